@@ -1,0 +1,85 @@
+"""The distributed law: every sensor keeps ``G_hat_i = n x_i`` by dynamic average consensus.
+
+Estimator ``"dac"`` (first-order dynamic average consensus), one gradient step k:
+
+1. every sensor moves with the Euler step, using its own ``G_hat_i`` in place of G;
+2. ``x_i <- sum_j w_ij x_j + phi_i(new) - phi_i(old)`` (the ``x_j`` of before the step);
+3. ``m - 1`` further plain rounds ``x_i <- sum_j w_ij x_j``.
+
+The per-sensor functions here are the only arithmetic of the distributed law: the
+reference engine loops over sensors calling them, and each agent process calls them
+on what it received, so the two engines agree to the last bit.
+"""
+
+import numpy as np
+
+from consensus.graphs import local_weights
+from consensus.law import history_from_positions
+from consensus.placement import local_term
+
+__all__ = ["first_round", "mix", "move", "run_distributed"]
+
+
+def move(law, i, s_i, G_hat_i):
+    """Return sensor ``i``'s position after one Euler step with its own estimate, shape (d,)."""
+    return np.asarray(s_i, dtype=float) - law.h * law.force_one(i, s_i, G_hat_i)
+
+
+def mix(x_i, w_ii, weights, received):
+    """Return ``w_ii x_i + sum_j w_ij x_j``, neighbours summed in increasing order.
+
+    Parameters
+    ----------
+    x_i : ndarray, shape (d, d)
+    w_ii : float
+    weights : mapping int -> float
+        ``w_ij`` for each neighbour.
+    received : mapping int -> ndarray, shape (d, d)
+        The neighbours' ``x_j`` of this round (a list indexed by sensor will do).
+    """
+    out = w_ii * np.asarray(x_i, dtype=float)
+    for j in sorted(weights):
+        out = out + weights[j] * received[j]
+    return out
+
+
+def first_round(x_i, w_ii, weights, received, phi_new, phi_old):
+    """Return ``sum_j w_ij x_j + phi_i(new) - phi_i(old)``: the round that follows a move."""
+    return mix(x_i, w_ii, weights, received) + phi_new - phi_old
+
+
+def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis"):
+    """Return the :class:`~consensus.law.History` (with ``G_hat``) of the dac law.
+
+    Parameters
+    ----------
+    law : Law
+    s0 : ndarray, shape (n, d)
+    graph : networkx.Graph
+        Connected, nodes ``0..n-1``.
+    steps : int
+    rounds_per_step : int
+        ``m >= 1`` consensus rounds per gradient step.
+    weights : {"metropolis", "max_degree"}
+    """
+    s = [np.array(row, dtype=float) for row in s0]
+    n = len(s)
+    degrees = dict(graph.degree())
+    max_degree = max(degrees.values())
+    local = [local_weights(i, degrees, graph.neighbors(i), kind=weights, max_degree=max_degree)
+             for i in range(n)]
+    phi = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
+    x = list(phi)
+    positions, G_hat = [np.array(s)], [n * np.array(x)]
+    for _ in range(steps):
+        s = [move(law, i, s[i], n * x[i]) for i in range(n)]
+        phi_new = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
+        x = [first_round(x[i], *local[i], x, phi_new[i], phi[i]) for i in range(n)]
+        phi = phi_new
+        for _ in range(rounds_per_step - 1):
+            x = [mix(x[i], *local[i], x) for i in range(n)]
+        positions.append(np.array(s))
+        G_hat.append(n * np.array(x))
+    return history_from_positions(law, np.array(positions), np.array(G_hat))
+
+

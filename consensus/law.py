@@ -1,0 +1,135 @@
+"""The gradient control law (eq. 8) and its integration for the all-to-all baseline."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from consensus.bounds import optimality_error
+from consensus.placement import bearings, fisher_G, grad_V_I, grad_V_I_one, V_I
+from consensus.potentials import NoPotential
+
+__all__ = ["History", "Law", "euler_step", "rk4_step", "run_all_to_all"]
+
+
+@dataclass(frozen=True)
+class Law:
+    """The gradient law ``ds_i/dt = -(k_I grad V_I + k_E grad V_E)`` of one problem.
+
+    Parameters
+    ----------
+    p : ndarray, shape (d,)
+        Target (estimate).
+    c : ndarray, shape (n,)
+        Weights ``1 / sigma_i``.
+    potential : Potential
+        The external potential V_E.
+    k_I, k_E : float
+        Gains of the inter-sensor and external potentials.
+    h : float
+        Step of the integrator.
+    """
+
+    p: np.ndarray
+    c: np.ndarray
+    potential: object = field(default_factory=NoPotential)
+    k_I: float = 1.0
+    k_E: float = 1.0
+    h: float = 0.1
+
+    def force(self, s, G=None):
+        """Return ``k_I grad V_I + k_E grad V_E`` for every sensor, shape (n, d)."""
+        return self.k_I * grad_V_I(s, self.p, self.c, G) + self.k_E * self.potential.grad(s)
+
+    def force_one(self, i, s_i, G_hat_i):
+        """Return sensor ``i``'s force using its own estimate ``G_hat_i``, shape (d,)."""
+        s_i = np.asarray(s_i, dtype=float)
+        f_I = grad_V_I_one(s_i, self.p, self.c[i], G_hat_i)
+        f_E = self.potential.restrict([i]).grad(s_i[None, :])[0]
+        return self.k_I * f_I + self.k_E * f_E
+
+    def G(self, s):
+        """Return the true G of the placement ``s``, shape (d, d)."""
+        return fisher_G(bearings(s, self.p), self.c)
+
+    def measures(self, s):
+        """Return (objective ``||G||^2``, optimality error, ``V_E``) of a placement."""
+        G = self.G(s)
+        return V_I(G), optimality_error(G, self.c), self.potential.value(s)
+
+
+def euler_step(law, s):
+    """Return ``s - h F(s)``: one forward-Euler step of the all-to-all law."""
+    return s - law.h * law.force(s)
+
+
+def rk4_step(law, s):
+    """Return one classical Runge-Kutta step of the all-to-all law."""
+    h = law.h
+    k1 = -law.force(s)
+    k2 = -law.force(s + 0.5 * h * k1)
+    k3 = -law.force(s + 0.5 * h * k2)
+    k4 = -law.force(s + h * k3)
+    return s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+INTEGRATORS = {"euler": euler_step, "rk4": rk4_step}
+
+
+@dataclass
+class History:
+    """Per-step record of a run; index k is the placement after k steps (0: initial).
+
+    Attributes
+    ----------
+    positions : ndarray, shape (K + 1, n, d)
+    objective, optimality_error, constraint_residual : ndarray, shape (K + 1,)
+    G_hat : ndarray, shape (K + 1, n, d, d) or None
+        Every sensor's estimate of G (None for the all-to-all law).
+    """
+
+    positions: np.ndarray
+    objective: np.ndarray
+    optimality_error: np.ndarray
+    constraint_residual: np.ndarray
+    G_hat: np.ndarray | None = None
+
+    @property
+    def steps(self):
+        """Return the number of steps run."""
+        return len(self.positions) - 1
+
+
+def history_from_positions(law, positions, G_hat=None):
+    """Return the :class:`History` of a sequence of placements, shape (K + 1, n, d)."""
+    positions = np.asarray(positions, dtype=float)
+    rows = np.array([law.measures(s) for s in positions]).reshape(-1, 3)
+    return History(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat)
+
+
+def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0):
+    """Return the :class:`History` of the all-to-all law from ``s0``.
+
+    Parameters
+    ----------
+    law : Law
+    s0 : ndarray, shape (n, d)
+    steps : int
+        Number of steps to run.
+    integrator : {"euler", "rk4"}
+    tolerance : float, optional
+        Stop early once both the optimality error and V_E are below it (0: never).
+    """
+    step = INTEGRATORS[integrator]
+    s = np.array(s0, dtype=float)
+    out = [s]
+    for _ in range(steps):
+        if tolerance > 0 and _converged(law, out[-1], tolerance):
+            break
+        s = step(law, s)
+        out.append(s)
+    return history_from_positions(law, np.array(out))
+
+
+def _converged(law, s, tolerance):
+    _, err, v_e = law.measures(s)
+    return err < tolerance and v_e < tolerance

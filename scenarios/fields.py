@@ -1,0 +1,163 @@
+"""Typed field readers for scenario tables: each names the key in its error.
+
+A reader takes the table, the dotted prefix of the table and the key, and returns the
+value converted to plain Python (float, int, str, tuples), or raises
+:class:`ScenarioError` with a one-line message that starts with the key.
+"""
+
+import math
+
+__all__ = [
+    "ScenarioError",
+    "check_keys",
+    "read_bool",
+    "read_choice",
+    "read_float",
+    "read_int",
+    "read_matrix",
+    "read_str",
+    "read_vector",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario that is malformed or impossible; the message names the key."""
+
+
+def _name(prefix, key):
+    return f"{prefix}.{key}" if prefix else key
+
+
+def check_keys(table, prefix, allowed):
+    """Raise on the first key of ``table`` not in ``allowed`` (typos are errors)."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"{prefix}: expected a table, got {_kind(table)}")
+    for key in table:
+        if key not in allowed:
+            raise ScenarioError(
+                f"{_name(prefix, key)}: unknown key (expected one of: {', '.join(allowed)})"
+            )
+
+
+def _kind(value):
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def _missing(table, prefix, key, required, default):
+    if key in table:
+        return False
+    if required:
+        raise ScenarioError(f"{_name(prefix, key)}: required key is missing")
+    return True
+
+
+def _number(value, name):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{name}: expected a number, got {_kind(value)}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"{name}: expected a finite number, got {value}")
+    return value
+
+
+def read_float(table, prefix, key, *, required=False, default=None, low=None, high=None,
+               low_open=False):
+    """Return a finite float from ``table[key]`` within ``[low, high]`` (``(low, high]`` if ``low_open``)."""
+    if _missing(table, prefix, key, required, default):
+        return default
+    name = _name(prefix, key)
+    value = _number(table[key], name)
+    if low is not None and (value < low or (low_open and value == low)):
+        raise ScenarioError(f"{name}: expected a number {'>' if low_open else '>='} {low}, got {value:g}")
+    if high is not None and value > high:
+        raise ScenarioError(f"{name}: expected a number <= {high}, got {value:g}")
+    return value
+
+
+def read_int(table, prefix, key, *, required=False, default=None, low=None, high=None):
+    """Return an integer from ``table[key]`` within ``[low, high]``."""
+    if _missing(table, prefix, key, required, default):
+        return default
+    name = _name(prefix, key)
+    value = table[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ScenarioError(f"{name}: expected an integer, got {_kind(value)}")
+    if low is not None and value < low:
+        raise ScenarioError(f"{name}: expected an integer >= {low}, got {value}")
+    if high is not None and value > high:
+        raise ScenarioError(f"{name}: expected an integer <= {high}, got {value}")
+    return value
+
+
+def read_str(table, prefix, key, *, required=False, default=None):
+    """Return a non-empty string from ``table[key]``."""
+    if _missing(table, prefix, key, required, default):
+        return default
+    name = _name(prefix, key)
+    value = table[key]
+    if not isinstance(value, str) or not value.strip():
+        raise ScenarioError(f"{name}: expected a non-empty string, got {_kind(value)}")
+    return value
+
+
+def read_bool(table, prefix, key, *, required=False, default=None):
+    """Return a boolean from ``table[key]``."""
+    if _missing(table, prefix, key, required, default):
+        return default
+    value = table[key]
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{_name(prefix, key)}: expected true or false, got {_kind(value)}")
+    return value
+
+
+def read_choice(table, prefix, key, choices, *, required=False, default=None):
+    """Return a string from ``table[key]`` that is one of ``choices``."""
+    value = read_str(table, prefix, key, required=required, default=default)
+    if value not in choices:
+        raise ScenarioError(
+            f"{_name(prefix, key)}: expected one of {', '.join(map(repr, choices))}, got {value!r}"
+        )
+    return value
+
+
+def read_vector(table, prefix, key, length, *, required=False, default=None, positive=False):
+    """Return a tuple of ``length`` finite floats from ``table[key]`` (any length if None)."""
+    if _missing(table, prefix, key, required, default):
+        return default
+    return _vector(table[key], _name(prefix, key), length, positive)
+
+
+def _vector(value, name, length, positive):
+    if not isinstance(value, list):
+        raise ScenarioError(f"{name}: expected a list of numbers, got {_kind(value)}")
+    if length is not None and len(value) != length:
+        raise ScenarioError(f"{name}: expected {length} numbers, got {len(value)}")
+    out = tuple(_number(v, f"{name}[{k}]") for k, v in enumerate(value))
+    if positive:
+        for k, v in enumerate(out):
+            if v <= 0:
+                raise ScenarioError(f"{name}[{k}]: expected a positive number, got {v:g}")
+    return out
+
+
+def read_matrix(table, prefix, key, cols, *, required=False, default=None, min_rows=1):
+    """Return a tuple of rows, each a tuple of ``cols`` finite floats."""
+    if _missing(table, prefix, key, required, default):
+        return default
+    name = _name(prefix, key)
+    value = table[key]
+    if not isinstance(value, list):
+        raise ScenarioError(f"{name}: expected a list of rows, got {_kind(value)}")
+    if len(value) < min_rows:
+        raise ScenarioError(f"{name}: expected at least {min_rows} rows, got {len(value)}")
+    return tuple(_vector(row, f"{name}[{k}]", cols, False) for k, row in enumerate(value))

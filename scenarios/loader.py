@@ -1,0 +1,124 @@
+"""Find, read, override and write scenario files."""
+
+import copy
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from scenarios.fields import ScenarioError
+from scenarios.schema import validate
+
+__all__ = [
+    "DEFAULT_SCENARIO",
+    "apply_override",
+    "dump_toml",
+    "find_scenario",
+    "list_shipped",
+    "load_scenario",
+]
+
+#: The scenario a bare ``swarm run`` runs.
+DEFAULT_SCENARIO = "swarm-uav-ugv-ring-3d"
+
+
+def _shipped_dir():
+    return resources.files("scenarios") / "shipped"
+
+
+def list_shipped():
+    """Return ``[(name, description)]`` of the shipped scenarios, sorted by name."""
+    out = []
+    for entry in sorted(_shipped_dir().iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".toml"):
+            raw = tomllib.loads(entry.read_text())
+            out.append((entry.name[:-5], raw.get("description", "")))
+    return out
+
+
+def find_scenario(name_or_path):
+    """Return the text and the source of a scenario given by path or shipped name."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path.read_text(), str(path)
+    entry = _shipped_dir() / f"{name_or_path}.toml"
+    if entry.is_file():
+        return entry.read_text(), f"shipped:{name_or_path}"
+    names = ", ".join(name for name, _ in list_shipped())
+    raise ScenarioError(f"scenario: no file or shipped scenario named {name_or_path!r} (shipped: {names})")
+
+
+def parse_value(text):
+    """Return the TOML value of ``text`` (a bare word that is no TOML value is a string)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_override(raw, assignment):
+    """Apply one ``KEY=VALUE`` override (dotted key, TOML value) to a raw table in place."""
+    key, sep, text = assignment.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ScenarioError(f"--set {assignment!r}: expected KEY=VALUE, e.g. control.step=0.05")
+    *tables, last = key.split(".")
+    node = raw
+    for k, part in enumerate(tables):
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"--set {key}: {'.'.join(tables[:k + 1])} is not a table")
+    node[last] = parse_value(text.strip())
+
+
+def load_scenario(name_or_path, overrides=()):
+    """Return the validated :class:`~scenarios.schema.Scenario` of a file or shipped name.
+
+    Parameters
+    ----------
+    name_or_path : str
+        A path to a ``.toml`` file or the name of a shipped scenario.
+    overrides : iterable of str
+        ``KEY=VALUE`` assignments applied before validation.
+
+    Raises
+    ------
+    ScenarioError
+        With a one-line message naming the offending key.
+    """
+    text, source = find_scenario(name_or_path)
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML ({exc})") from None
+    raw = copy.deepcopy(raw)
+    for assignment in overrides:
+        apply_override(raw, assignment)
+    return validate(raw)
+
+
+def dump_toml(table):
+    """Return the TOML text of a resolved scenario (scalars, lists and one level of tables)."""
+    head = [f"{k} = {_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
+    body = []
+    for k, v in table.items():
+        if isinstance(v, dict):
+            body.append(f"\n[{k}]")
+            body.extend(f"{kk} = {_value(vv)}" for kk, vv in v.items())
+    return "\n".join(head + body) + "\n"
+
+
+def _value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v) or math.isinf(v):
+            raise ScenarioError(f"cannot write the non-finite number {v}")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise ScenarioError(f"cannot write a value of type {type(v).__name__}")

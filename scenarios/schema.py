@@ -1,0 +1,259 @@
+"""Version-1 scenario schema: validate a TOML table into a resolved :class:`Scenario`.
+
+The loader is the one gate: everything inside trusts what it returns. Every error
+names its key, e.g. ``sensors.positions[2]: expected 3 numbers, got 2``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from consensus.graphs import GRAPH_KINDS, GraphError, build_graph
+from consensus.law import Law
+from consensus.placement import MIN_RANGE
+from consensus.potentials import Altitude, Ellipse, NoPotential
+from scenarios.fields import (
+    ScenarioError,
+    check_keys,
+    read_choice,
+    read_float,
+    read_int,
+    read_matrix,
+    read_str,
+    read_vector,
+)
+
+__all__ = ["SECTIONS", "Scenario", "validate"]
+
+TOP_KEYS = ("name", "description", "dim", "seed")
+
+
+def _target(t, sc):
+    return {"position": read_vector(t, "target", "position", sc["dim"], required=True)}
+
+
+def _sensors(t, sc):
+    dim = sc["dim"]
+    positions = read_matrix(t, "sensors", "positions", dim, required=True)
+    n = len(positions)
+    if n < dim:
+        raise ScenarioError(f"sensors.positions: expected at least dim = {dim} sensors, got {n}")
+    out = {
+        "positions": positions,
+        "sigmas": read_vector(t, "sensors", "sigmas", n, default=(1.0,) * n, positive=True),
+    }
+    altitudes = read_vector(t, "sensors", "altitudes", n)
+    if altitudes is not None:
+        out["altitudes"] = altitudes
+    return out
+
+
+def _constraint(t, sc):
+    kind = read_choice(t, "constraint", "kind", ("none", "ellipse", "altitude"), default="none")
+    allowed = {"none": ("kind",), "ellipse": ("kind", "center", "semi_axes"), "altitude": ("kind",)}
+    check_keys(t, "constraint", allowed[kind])
+    out = {"kind": kind}
+    if kind == "ellipse":
+        if sc["dim"] != 2:
+            raise ScenarioError(f"constraint.kind: 'ellipse' needs dim = 2, got dim = {sc['dim']}")
+        out["center"] = read_vector(t, "constraint", "center", 2, default=(0.0, 0.0))
+        out["semi_axes"] = read_vector(t, "constraint", "semi_axes", 2, required=True, positive=True)
+    if kind == "altitude" and sc["dim"] != 3:
+        raise ScenarioError(f"constraint.kind: 'altitude' needs dim = 3, got dim = {sc['dim']}")
+    return out
+
+
+def _control(t, sc):
+    p = "control"
+    return {
+        "k_I": read_float(t, p, "k_I", default=1.0, low=0.0, low_open=True),
+        "k_E": read_float(t, p, "k_E", default=1.0, low=0.0, low_open=True),
+        "step": read_float(t, p, "step", default=0.1, low=0.0, low_open=True),
+        "steps": read_int(t, p, "steps", default=1500, low=0, high=10_000_000),
+        "integrator": read_choice(t, p, "integrator", ("euler", "rk4"), default="euler"),
+        "tolerance": read_float(t, p, "tolerance", default=0.0, low=0.0),
+    }
+
+
+def _network(t, sc):
+    p = "network"
+    out = {
+        "graph": read_choice(t, p, "graph", GRAPH_KINDS, default="complete"),
+        "weights": read_choice(t, p, "weights", ("metropolis", "max_degree"), default="metropolis"),
+        "rounds_per_step": read_int(t, p, "rounds_per_step", default=1, low=1, high=10_000),
+        "estimator": read_choice(t, p, "estimator", ESTIMATORS, default="dac"),
+        "timeout_s": read_float(t, p, "timeout_s", default=10.0, low=0.0, low_open=True),
+    }
+    for key, reader, kw in (
+        ("radius", read_float, {"low": 0.0, "low_open": True}),
+        ("p", read_float, {"low": 0.0, "high": 1.0, "low_open": True}),
+        ("k", read_int, {"low": 2}),
+        ("rows", read_int, {"low": 1}),
+        ("cols", read_int, {"low": 1}),
+    ):
+        value = reader(t, p, key, **kw)
+        if value is not None:
+            out[key] = value
+    if "edges" in t:
+        out["edges"] = _edges(t["edges"])
+    if out["graph"] == "edges" and "edges" not in out:
+        raise ScenarioError("network.edges: required when network.graph = 'edges'")
+    return out
+
+
+def _edges(value):
+    if not isinstance(value, list):
+        raise ScenarioError("network.edges: expected a list of [i, j] pairs")
+    out = []
+    for e, pair in enumerate(value):
+        if (not isinstance(pair, list) or len(pair) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in pair)):
+            raise ScenarioError(f"network.edges[{e}]: expected a pair of integers [i, j], got {pair!r}")
+        out.append((pair[0], pair[1]))
+    return tuple(out)
+
+
+#: Estimators of G_hat known to the engines ("dac" is the default of DESIGN.md).
+ESTIMATORS = ["dac"]
+
+#: Table name -> (validator, allowed keys or None to let the validator check).
+SECTIONS = {
+    "target": (_target, ("position",)),
+    "sensors": (_sensors, ("positions", "sigmas", "altitudes")),
+    "constraint": (_constraint, None),
+    "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance")),
+    "network": (_network, ("graph", "edges", "radius", "p", "k", "rows", "cols", "weights",
+                           "rounds_per_step", "estimator", "timeout_s")),
+}
+REQUIRED = ("target", "sensors")
+#: Tables whose absence means something (no [network]: all-to-all communication).
+OPTIONAL_ABSENT = ["network"]
+
+
+def validate(raw):
+    """Return the :class:`Scenario` of a parsed TOML table, or raise :class:`ScenarioError`."""
+    check_keys(raw, "", TOP_KEYS + tuple(SECTIONS))
+    sc = {
+        "name": read_str(raw, "", "name", required=True),
+        "description": read_str(raw, "", "description", default=""),
+        "dim": read_int(raw, "", "dim", required=True),
+        "seed": read_int(raw, "", "seed", default=0, low=0),
+    }
+    if sc["dim"] not in (2, 3):
+        raise ScenarioError(f"dim: expected 2 or 3, got {sc['dim']}")
+    for section, (reader, allowed) in SECTIONS.items():
+        if section not in raw and section in REQUIRED:
+            raise ScenarioError(f"{section}: required table is missing")
+        if section not in raw and section in OPTIONAL_ABSENT:
+            continue
+        table = raw.get(section, {})
+        if allowed is not None:
+            check_keys(table, section, allowed)
+        sc[section] = reader(table, sc)
+    _cross_checks(sc)
+    return Scenario(sc)
+
+
+def _cross_checks(sc):
+    n = len(sc["sensors"]["positions"])
+    kind = sc["constraint"]["kind"]
+    if kind == "altitude" and "altitudes" not in sc["sensors"]:
+        raise ScenarioError("sensors.altitudes: required when constraint.kind = 'altitude'")
+    if kind != "altitude" and "altitudes" in sc["sensors"]:
+        raise ScenarioError(
+            f"sensors.altitudes: only allowed with constraint.kind = 'altitude' (kind is {kind!r})"
+        )
+    p = np.array(sc["target"]["position"])
+    for i, row in enumerate(sc["sensors"]["positions"]):
+        if np.linalg.norm(np.array(row) - p) < MIN_RANGE:
+            raise ScenarioError(f"sensors.positions[{i}]: the sensor is at the target; its bearing is undefined")
+    if sc["control"]["integrator"] == "rk4" and "network" in sc:
+        raise ScenarioError(
+            "control.integrator: 'rk4' runs the all-to-all law only; use 'euler' with a [network]"
+        )
+    net = sc.get("network", {"graph": "complete"})
+    try:
+        build_graph(net["graph"], n, seed=sc["seed"], **_graph_params(net))
+    except GraphError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _graph_params(net):
+    return {k: net[k] for k in ("edges", "radius", "p", "k", "rows", "cols") if k in net}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``resolved`` holds every key with its default filled in."""
+
+    resolved: dict
+
+    def __getitem__(self, section):
+        return self.resolved[section]
+
+    @property
+    def name(self):
+        return self.resolved["name"]
+
+    @property
+    def dim(self):
+        return self.resolved["dim"]
+
+    @property
+    def seed(self):
+        return self.resolved["seed"]
+
+    @property
+    def n(self):
+        return len(self.resolved["sensors"]["positions"])
+
+    @property
+    def positions(self):
+        """Return the initial placement, ndarray shape (n, dim)."""
+        return np.array(self.resolved["sensors"]["positions"], dtype=float)
+
+    @property
+    def target(self):
+        """Return the (initial) target estimate p, ndarray shape (dim,)."""
+        return np.array(self.resolved["target"]["position"], dtype=float)
+
+    @property
+    def c(self):
+        """Return the weights ``c_i = 1 / sigma_i``, ndarray shape (n,)."""
+        return 1.0 / np.array(self.resolved["sensors"]["sigmas"], dtype=float)
+
+    def potential(self):
+        """Return the external potential of ``[constraint]``."""
+        con = self.resolved["constraint"]
+        if con["kind"] == "ellipse":
+            return Ellipse(tuple(con["center"]), tuple(con["semi_axes"]))
+        if con["kind"] == "altitude":
+            return Altitude(tuple(self.resolved["sensors"]["altitudes"]))
+        return NoPotential()
+
+    def law(self, p=None):
+        """Return the gradient :class:`~consensus.law.Law` (target ``p`` if given)."""
+        ctl = self.resolved["control"]
+        return Law(
+            p=self.target if p is None else np.asarray(p, dtype=float),
+            c=self.c,
+            potential=self.potential(),
+            k_I=ctl["k_I"],
+            k_E=ctl["k_E"],
+            h=ctl["step"],
+        )
+
+    @property
+    def timeout_s(self):
+        """Return the longest any wait may take, in seconds (``network.timeout_s``)."""
+        return self.resolved.get("network", {}).get("timeout_s", 10.0)
+
+    @property
+    def all_to_all(self):
+        """Return True when the scenario has no ``[network]`` (the paper's all-to-all setting)."""
+        return "network" not in self.resolved
+
+    def graph(self):
+        """Return the communication graph of ``[network]`` (complete if absent), nodes 0..n-1."""
+        net = self.resolved.get("network", {"graph": "complete"})
+        return build_graph(net["graph"], self.n, seed=self.seed, **_graph_params(net))
