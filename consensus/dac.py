@@ -14,7 +14,7 @@ on what it received, so the two engines agree to the last bit.
 import numpy as np
 
 from consensus.graphs import local_weights
-from consensus.law import history_from_positions
+from consensus.law import converged, history_from_positions
 from consensus.placement import local_term
 
 __all__ = ["first_round", "mix", "move", "run_distributed"]
@@ -48,7 +48,8 @@ def first_round(x_i, w_ii, weights, received, phi_new, phi_old):
     return mix(x_i, w_ii, weights, received) + phi_new - phi_old
 
 
-def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis"):
+def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis",
+                    tolerance=0.0):
     """Return the :class:`~consensus.law.History` (with ``G_hat``) of the dac law.
 
     Parameters
@@ -61,6 +62,10 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     rounds_per_step : int
         ``m >= 1`` consensus rounds per gradient step.
     weights : {"metropolis", "max_degree"}
+    tolerance : float, optional
+        Stop before the first step whose placement already has a true optimality error
+        and V_E both below it (0: never). It only decides when to stop; the arithmetic
+        of the steps that are run does not change.
     """
     s = [np.array(row, dtype=float) for row in s0]
     n = len(s)
@@ -72,6 +77,8 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     x = list(phi)
     positions, G_hat = [np.array(s)], [n * np.array(x)]
     for _ in range(steps):
+        if tolerance > 0 and converged(law, positions[-1], tolerance):
+            break
         s = [move(law, i, s[i], n * x[i]) for i in range(n)]
         phi_new = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
         x = [first_round(x[i], *local[i], x, phi_new[i], phi[i]) for i in range(n)]

@@ -8,7 +8,8 @@ from consensus.bounds import optimality_error
 from consensus.placement import bearings, fisher_G, grad_V_I, grad_V_I_one, V_I
 from consensus.potentials import NoPotential
 
-__all__ = ["History", "Law", "euler_step", "rk4_step", "run_all_to_all"]
+__all__ = ["History", "Law", "converged", "euler_step", "history_from_positions", "rk4_step",
+           "run_all_to_all"]
 
 
 @dataclass(frozen=True)
@@ -123,13 +124,14 @@ def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0):
     s = np.array(s0, dtype=float)
     out = [s]
     for _ in range(steps):
-        if tolerance > 0 and _converged(law, out[-1], tolerance):
+        if tolerance > 0 and converged(law, out[-1], tolerance):
             break
         s = step(law, s)
         out.append(s)
     return history_from_positions(law, np.array(out))
 
 
-def _converged(law, s, tolerance):
+def converged(law, s, tolerance):
+    """Return True when the placement's optimality error and V_E are both below ``tolerance``."""
     _, err, v_e = law.measures(s)
     return err < tolerance and v_e < tolerance
