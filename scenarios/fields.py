@@ -10,6 +10,7 @@ import math
 __all__ = [
     "ScenarioError",
     "check_keys",
+    "describe",
     "read_bool",
     "read_choice",
     "read_float",
@@ -31,7 +32,7 @@ def _name(prefix, key):
 def check_keys(table, prefix, allowed):
     """Raise on the first key of ``table`` not in ``allowed`` (typos are errors)."""
     if not isinstance(table, dict):
-        raise ScenarioError(f"{prefix}: expected a table, got {_kind(table)}")
+        raise ScenarioError(f"{prefix}: expected a table, got {describe(table)}")
     for key in table:
         if key not in allowed:
             raise ScenarioError(
@@ -39,7 +40,8 @@ def check_keys(table, prefix, allowed):
             )
 
 
-def _kind(value):
+def describe(value):
+    """Return a short description of a TOML value for an error message."""
     if isinstance(value, bool):
         return "a boolean"
     if isinstance(value, (int, float)):
@@ -63,7 +65,7 @@ def _missing(table, prefix, key, required, default):
 
 def _number(value, name):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{name}: expected a number, got {_kind(value)}")
+        raise ScenarioError(f"{name}: expected a number, got {describe(value)}")
     value = float(value)
     if not math.isfinite(value):
         raise ScenarioError(f"{name}: expected a finite number, got {value}")
@@ -91,7 +93,7 @@ def read_int(table, prefix, key, *, required=False, default=None, low=None, high
     name = _name(prefix, key)
     value = table[key]
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ScenarioError(f"{name}: expected an integer, got {_kind(value)}")
+        raise ScenarioError(f"{name}: expected an integer, got {describe(value)}")
     if low is not None and value < low:
         raise ScenarioError(f"{name}: expected an integer >= {low}, got {value}")
     if high is not None and value > high:
@@ -99,14 +101,16 @@ def read_int(table, prefix, key, *, required=False, default=None, low=None, high
     return value
 
 
-def read_str(table, prefix, key, *, required=False, default=None):
-    """Return a non-empty string from ``table[key]``."""
+def read_str(table, prefix, key, *, required=False, default=None, allow_empty=False):
+    """Return a string from ``table[key]``, non-empty unless ``allow_empty``."""
     if _missing(table, prefix, key, required, default):
         return default
     name = _name(prefix, key)
     value = table[key]
-    if not isinstance(value, str) or not value.strip():
-        raise ScenarioError(f"{name}: expected a non-empty string, got {_kind(value)}")
+    if not isinstance(value, str):
+        raise ScenarioError(f"{name}: expected a string, got {describe(value)}")
+    if not allow_empty and not value.strip():
+        raise ScenarioError(f"{name}: expected a non-empty string, got {describe(value)}")
     return value
 
 
@@ -116,7 +120,7 @@ def read_bool(table, prefix, key, *, required=False, default=None):
         return default
     value = table[key]
     if not isinstance(value, bool):
-        raise ScenarioError(f"{_name(prefix, key)}: expected true or false, got {_kind(value)}")
+        raise ScenarioError(f"{_name(prefix, key)}: expected true or false, got {describe(value)}")
     return value
 
 
@@ -139,7 +143,7 @@ def read_vector(table, prefix, key, length, *, required=False, default=None, pos
 
 def _vector(value, name, length, positive):
     if not isinstance(value, list):
-        raise ScenarioError(f"{name}: expected a list of numbers, got {_kind(value)}")
+        raise ScenarioError(f"{name}: expected a list of numbers, got {describe(value)}")
     if length is not None and len(value) != length:
         raise ScenarioError(f"{name}: expected {length} numbers, got {len(value)}")
     out = tuple(_number(v, f"{name}[{k}]") for k, v in enumerate(value))
@@ -157,7 +161,7 @@ def read_matrix(table, prefix, key, cols, *, required=False, default=None, min_r
     name = _name(prefix, key)
     value = table[key]
     if not isinstance(value, list):
-        raise ScenarioError(f"{name}: expected a list of rows, got {_kind(value)}")
+        raise ScenarioError(f"{name}: expected a list of rows, got {describe(value)}")
     if len(value) < min_rows:
         raise ScenarioError(f"{name}: expected at least {min_rows} rows, got {len(value)}")
     return tuple(_vector(row, f"{name}[{k}]", cols, False) for k, row in enumerate(value))

@@ -40,12 +40,21 @@ def find_scenario(name_or_path):
     """Return the text and the source of a scenario given by path or shipped name."""
     path = Path(name_or_path)
     if path.is_file():
-        return path.read_text(), str(path)
+        return _read_text(path, str(path)), str(path)
     entry = _shipped_dir() / f"{name_or_path}.toml"
     if entry.is_file():
-        return entry.read_text(), f"shipped:{name_or_path}"
+        return _read_text(entry, name_or_path), f"shipped:{name_or_path}"
     names = ", ".join(name for name, _ in list_shipped())
     raise ScenarioError(f"scenario: no file or shipped scenario named {name_or_path!r} (shipped: {names})")
+
+
+def _read_text(path, shown):
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{shown}: not valid TOML (not UTF-8 text: {exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{shown}: cannot read the scenario ({exc.strerror})") from None
 
 
 def parse_value(text):
@@ -98,14 +107,54 @@ def load_scenario(name_or_path, overrides=()):
 
 
 def dump_toml(table):
-    """Return the TOML text of a resolved scenario (scalars, lists and one level of tables)."""
-    head = [f"{k} = {_value(v)}" for k, v in table.items() if not isinstance(v, dict)]
-    body = []
+    """Return the TOML text of a resolved scenario.
+
+    Scalars and lists first, then each table as ``[a]`` (nested ones as ``[a.b]``) and
+    each list of tables as ``[[a.b]]``; reading the text back with :mod:`tomllib` gives
+    the same values (tuples come back as lists).
+
+    Examples
+    --------
+    >>> print(dump_toml({"name": "x", "dim": 2, "control": {"step": 0.1}}), end="")
+    name = "x"
+    dim = 2
+    <BLANKLINE>
+    [control]
+    step = 0.1
+    """
+    return "\n".join(_table_lines(table, ())) + "\n"
+
+
+def _table_lines(table, path):
+    def is_table_list(v):
+        return isinstance(v, (list, tuple)) and len(v) > 0 and all(isinstance(x, dict) for x in v)
+
+    lines = [f"{_key(k)} = {_value(v)}" for k, v in table.items()
+             if not isinstance(v, dict) and not is_table_list(v)]
     for k, v in table.items():
+        sub = path + (_key(k),)
         if isinstance(v, dict):
-            body.append(f"\n[{k}]")
-            body.extend(f"{kk} = {_value(vv)}" for kk, vv in v.items())
-    return "\n".join(head + body) + "\n"
+            lines.extend(["", f"[{'.'.join(sub)}]"] + _table_lines(v, sub))
+        elif is_table_list(v):
+            for item in v:
+                lines.extend(["", f"[[{'.'.join(sub)}]]"] + _table_lines(item, sub))
+    return lines
+
+
+def _key(k):
+    k = str(k)
+    if k and all(ch.isascii() and (ch.isalnum() or ch in "-_") for ch in k):
+        return k
+    return _value(k)
+
+
+_ESCAPES = {"\\": "\\\\", '"': '\\"', "\n": "\\n", "\t": "\\t", "\r": "\\r"}
+
+
+def _escape(ch):
+    if ch in _ESCAPES:
+        return _ESCAPES[ch]
+    return f"\\u{ord(ch):04x}" if ord(ch) < 32 or ord(ch) == 127 else ch
 
 
 def _value(v):
@@ -118,7 +167,9 @@ def _value(v):
             raise ScenarioError(f"cannot write the non-finite number {v}")
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        return '"' + "".join(_escape(ch) for ch in v) + '"'
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
     raise ScenarioError(f"cannot write a value of type {type(v).__name__}")

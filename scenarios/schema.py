@@ -14,6 +14,7 @@ from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
 from scenarios.fields import (
     ScenarioError,
+    describe,
     check_keys,
     read_choice,
     read_float,
@@ -98,7 +99,24 @@ def _network(t, sc):
         out["edges"] = _edges(t["edges"])
     if out["graph"] == "edges" and "edges" not in out:
         raise ScenarioError("network.edges: required when network.graph = 'edges'")
+    for key in GRAPH_PARAMS:
+        if key in out and key not in GRAPH_PARAMS_OF.get(out["graph"], ()):
+            raise ScenarioError(
+                f"network.{key}: not a parameter of network.graph = {out['graph']!r}"
+                f" (its parameters: {', '.join(GRAPH_PARAMS_OF.get(out['graph'], ())) or 'none'})"
+            )
     return out
+
+
+GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
+#: The parameters each graph kind reads (any other one is a mistake).
+GRAPH_PARAMS_OF = {
+    "edges": ("edges",),
+    "random_geometric": ("radius",),
+    "erdos_renyi": ("p",),
+    "watts_strogatz": ("k", "p"),
+    "grid": ("rows", "cols"),
+}
 
 
 def _edges(value):
@@ -135,7 +153,7 @@ def validate(raw):
     check_keys(raw, "", TOP_KEYS + tuple(SECTIONS))
     sc = {
         "name": read_str(raw, "", "name", required=True),
-        "description": read_str(raw, "", "description", default=""),
+        "description": read_str(raw, "", "description", default="", allow_empty=True),
         "dim": read_int(raw, "", "dim", required=True),
         "seed": read_int(raw, "", "seed", default=0, low=0),
     }
@@ -147,6 +165,8 @@ def validate(raw):
         if section not in raw and section in OPTIONAL_ABSENT:
             continue
         table = raw.get(section, {})
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{section}: expected a table [{section}], got {describe(table)}")
         if allowed is not None:
             check_keys(table, section, allowed)
         sc[section] = reader(table, sc)
@@ -179,7 +199,7 @@ def _cross_checks(sc):
 
 
 def _graph_params(net):
-    return {k: net[k] for k in ("edges", "radius", "p", "k", "rows", "cols") if k in net}
+    return {k: net[k] for k in GRAPH_PARAMS if k in net}
 
 
 @dataclass(frozen=True)
