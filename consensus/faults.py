@@ -1,0 +1,185 @@
+"""The distributed law with faults: sensors that leave and messages that are lost.
+
+A single-process simulation of what the agent processes do when ``[faults]`` is set,
+for the estimators ``"dac"`` (first-order dynamic average consensus, biased by faults)
+and ``"flow"`` (edge flows with running sums, see :mod:`consensus.flow`). Sensor ``k``
+leaving at step ``K`` takes no part from step ``K`` on; its neighbours drop it at once.
+The message from ``j`` to ``i`` of (step, round) is lost when
+``loss_draw(seed, i, j, step, round) < loss``; ``"dac"`` then reuses the last ``x_j``
+that arrived, ``"flow"`` keeps the last flow (the next message carries the running sum).
+Every measure is taken over the sensors alive at that step.
+"""
+
+from dataclasses import dataclass
+
+import networkx as nx
+import numpy as np
+
+from consensus.bounds import optimality_error
+from consensus.dac import first_round, mix, move
+from consensus.flow import flow_receive, flow_send, flow_state, flow_weights, loss_draw
+from consensus.graphs import GraphError, local_weights
+from consensus.law import History
+from consensus.placement import V_I, local_term
+
+__all__ = ["FaultHistory", "consensus_errors", "run_with_faults", "survivor_measures"]
+
+
+@dataclass
+class FaultHistory(History):
+    """A :class:`~consensus.law.History` whose measures are over the sensors alive.
+
+    Attributes
+    ----------
+    alive : ndarray of bool, shape (K + 1, n)
+    consensus_error : ndarray, shape (K + 1,)
+        ``max_i ||G_hat_i - G||_F / ||G||_F`` over the sensors alive.
+    """
+
+    alive: np.ndarray | None = None
+    consensus_error: np.ndarray | None = None
+
+
+def survivor_measures(law, s, alive):
+    """Return (objective, optimality error, V_E, G) of the sensors flagged ``alive``."""
+    idx = np.flatnonzero(alive)
+    G = sum(local_term(s[i], law.p, law.c[i]) for i in idx)
+    v_e = law.potential.restrict(idx).value(s[idx])
+    return V_I(G), optimality_error(G, law.c[idx]), v_e, G
+
+
+def consensus_errors(G_hat, G, alive):
+    """Return ``max_i ||G_hat_i - G||_F / ||G||_F`` over the sensors flagged ``alive``."""
+    idx = np.flatnonzero(alive)
+    diff = np.linalg.norm(G_hat[idx] - G, axis=(1, 2))
+    return float(diff.max() / np.linalg.norm(G))
+
+
+def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow",
+                    departures=None, loss=0.0, seed=0):
+    """Return the :class:`FaultHistory` of the distributed law under faults.
+
+    Parameters
+    ----------
+    law : Law
+    s0 : ndarray, shape (n, d)
+    graph : networkx.Graph
+        Connected, nodes ``0..n-1``.
+    steps : int
+    rounds_per_step : int
+    estimator : {"flow", "dac"}
+    departures : mapping int -> int, optional
+        Sensor -> the step from which it takes no part.
+    loss : float
+        Probability that one message is lost.
+    seed : int
+        Root of the loss draws.
+
+    Raises
+    ------
+    GraphError
+        If the survivors' graph is disconnected.
+    """
+    sim = _Swarm(law, s0, graph, estimator, loss, seed)
+    departures = dict(departures or {})
+    for k in range(steps):
+        for i in sorted(i for i, when in departures.items() if when == k):
+            sim.depart(i)
+        sim.step(k, rounds_per_step)
+    return sim.history()
+
+
+class _Swarm:
+    """The state of every sensor; a shell over the per-sensor functions."""
+
+    def __init__(self, law, s0, graph, estimator, loss, seed):
+        self.law, self.estimator, self.loss, self.seed = law, estimator, loss, seed
+        self.n = len(s0)
+        self.s = [np.array(row, dtype=float) for row in s0]
+        self.alive = np.ones(self.n, dtype=bool)
+        self.nbrs = {i: set(graph.neighbors(i)) for i in range(self.n)}
+        self.phi = [local_term(self.s[i], law.p, law.c[i]) for i in range(self.n)]
+        self.x = list(self.phi)
+        self.last = {i: {} for i in range(self.n)}          # dac: last x_j received
+        self.sent = {i: {} for i in range(self.n)}          # flow: A_ij
+        self.flows = {i: {} for i in range(self.n)}         # flow: f_ij
+        self.degs = {i: {j: len(self.nbrs[j]) for j in self.nbrs[i]} for i in range(self.n)}
+        self.record = [self._snapshot()]
+
+    def depart(self, k):
+        self.alive[k] = False
+        for i in self.nbrs.pop(k):
+            self.nbrs[i].discard(k)
+            for table in (self.last[i], self.sent[i], self.flows[i], self.degs[i]):
+                table.pop(k, None)
+        live = [i for i in range(self.n) if self.alive[i]]
+        sub = nx.Graph([(i, j) for i in live for j in self.nbrs[i]])
+        sub.add_nodes_from(live)
+        if not nx.is_connected(sub):
+            raise GraphError(f"the survivors' graph is disconnected after sensor {k} left")
+
+    def live(self):
+        return [i for i in range(self.n) if self.alive[i]]
+
+    def step(self, k, m):
+        n_alive = int(self.alive.sum())
+        live = self.live()
+        for i in live:
+            self.s[i] = move(self.law, i, self.s[i], n_alive * self.x[i])
+        phi_new = {i: local_term(self.s[i], self.law.p, self.law.c[i]) for i in live}
+        for r in range(m):
+            arrived = {i: [j for j in sorted(self.nbrs[i])
+                           if loss_draw(self.seed, i, j, k, r) >= self.loss] for i in live}
+            if self.estimator == "flow":
+                self._flow_round(live, phi_new, arrived)
+            else:
+                self._dac_round(live, phi_new if r == 0 else None, arrived)
+        for i in live:
+            self.phi[i] = phi_new[i]
+        self.record.append(self._snapshot())
+
+    def _dac_round(self, live, phi_new, arrived):
+        degrees = {i: len(self.nbrs[i]) for i in live}
+        new = {}
+        for i in live:
+            for j in arrived[i]:
+                self.last[i][j] = self.x[j]
+            w_ii, w = local_weights(i, degrees, self.nbrs[i])
+            received = {j: self.last[i].get(j, self.x[j]) for j in w}
+            if phi_new is None:
+                new[i] = mix(self.x[i], w_ii, w, received)
+            else:
+                new[i] = first_round(self.x[i], w_ii, w, received, phi_new[i], self.phi[i])
+        for i in live:
+            self.x[i] = new[i]
+
+    def _flow_round(self, live, phi_new, arrived):
+        sent = {}
+        for i in live:
+            w = flow_weights(len(self.nbrs[i]), self.degs[i])
+            sent[i] = flow_send(self.sent[i], w, self.x[i])
+        for i in live:
+            received = {j: sent[j][i] for j in arrived[i]}
+            for j in arrived[i]:
+                self.degs[i][j] = len(self.nbrs[j])
+            self.sent[i] = sent[i]
+            self.flows[i] = flow_receive(self.flows[i], sent[i], received)
+            self.x[i] = flow_state(phi_new[i], self.flows[i])
+
+    def _snapshot(self):
+        n_alive = int(self.alive.sum())
+        G_hat = np.array([n_alive * x for x in self.x])
+        return np.array(self.s), G_hat, self.alive.copy()
+
+    def history(self):
+        positions = np.array([p for p, _, _ in self.record])
+        G_hat = np.array([g for _, g, _ in self.record])
+        alive = np.array([a for _, _, a in self.record])
+        rows, errs = [], []
+        for s, g, a in zip(positions, G_hat, alive):
+            obj, err, v_e, G = survivor_measures(self.law, s, a)
+            rows.append((obj, err, v_e))
+            errs.append(consensus_errors(g, G, a))
+        rows = np.array(rows)
+        return FaultHistory(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat,
+                            alive=alive, consensus_error=np.array(errs))

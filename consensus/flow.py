@@ -1,0 +1,108 @@
+"""Estimator ``"flow"``: dynamic average consensus on edge flows with running sums.
+
+The first-order ``"dac"`` estimator keeps the invariant ``sum_i x_i = sum_i phi_i`` only
+while nothing goes wrong: a sensor that leaves takes its share of the mass with it, and
+a lost message breaks the symmetry of one exchange. Both leave a permanent bias.
+
+``"flow"`` writes the same iteration on the edges. Sensor ``i`` keeps, for every
+neighbour ``j``, the running sum ``A_ij = sum_t w_ij(t) x_i(t)`` of what it has sent
+towards ``j`` and the flow ``f_ij = A_ij - A_ji`` as of the last message it received from
+``j``; its state is
+
+    x_i = phi_i - sum_j f_ij.
+
+Flows are antisymmetric by construction (``f_ij = -f_ji`` once both ends have heard each
+other through the same round), so ``sum_i x_i = sum_i phi_i`` over any set of sensors
+that drop their flows with the ones that left: a departure is handled by forgetting
+``f_ik``. A lost message only delays the flow of one edge: the next message carries the
+running sum, so nothing is lost for good (running-sum consensus). Without faults it is
+the ``"dac"`` iteration, ``x_i(r+1) - x_i(r) = dphi_i - sum_j w_ij (x_i(r) - x_j(r))``,
+up to round-off.
+"""
+
+import numpy as np
+
+__all__ = [
+    "flow_receive",
+    "flow_send",
+    "flow_state",
+    "flow_weights",
+    "loss_draw",
+]
+
+_MASK = (1 << 64) - 1
+
+
+def _splitmix64(z):
+    z = (z + 0x9E3779B97F4A7C15) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
+def loss_draw(seed, receiver, sender, step, round_):
+    """Return a uniform number in [0, 1) fixed by (seed, receiver, sender, step, round).
+
+    A stateless draw, so that every engine decides the loss of a message the same way,
+    whatever happened before (departures, other losses).
+
+    Examples
+    --------
+    >>> loss_draw(0, 1, 2, 3, 0) == loss_draw(0, 1, 2, 3, 0)
+    True
+    >>> 0.0 <= loss_draw(7, 0, 1, 0, 0) < 1.0
+    True
+    """
+    z = seed & _MASK
+    for part in (receiver, sender, step, round_):
+        z = _splitmix64(z ^ (part & _MASK))
+    return (z >> 11) * (1.0 / (1 << 53))
+
+
+def flow_weights(deg_i, degrees):
+    """Return Metropolis weights ``{j: 1 / (1 + max(deg_i, deg_j))}`` for the known degrees."""
+    return {j: 1.0 / (1.0 + max(deg_i, degrees[j])) for j in sorted(degrees)}
+
+
+def flow_send(sent, weights, x_i):
+    """Return the running sums ``A_ij + w_ij x_i`` to send this round, one per neighbour.
+
+    Parameters
+    ----------
+    sent : mapping int -> ndarray, shape (d, d)
+        ``A_ij`` through the previous round (missing: zero).
+    weights : mapping int -> float
+        ``w_ij`` of this round.
+    x_i : ndarray, shape (d, d)
+    """
+    out = {}
+    for j in sorted(weights):
+        previous = sent.get(j)
+        out[j] = weights[j] * x_i if previous is None else previous + weights[j] * x_i
+    return out
+
+
+def flow_receive(flows, sent, received):
+    """Return the flows ``f_ij = A_ij - A_ji`` updated for the neighbours heard this round.
+
+    Parameters
+    ----------
+    flows : mapping int -> ndarray, shape (d, d)
+        The flows as of the last message from each neighbour.
+    sent : mapping int -> ndarray
+        ``A_ij`` through this round (from :func:`flow_send`).
+    received : mapping int -> ndarray
+        ``A_ji`` through this round, for the neighbours whose message arrived.
+    """
+    out = dict(flows)
+    for j in sorted(received):
+        out[j] = sent[j] - received[j]
+    return out
+
+
+def flow_state(phi_i, flows):
+    """Return ``x_i = phi_i - sum_j f_ij``, neighbours summed in increasing order."""
+    out = np.array(phi_i, dtype=float)
+    for j in sorted(flows):
+        out = out - flows[j]
+    return out
