@@ -12,6 +12,7 @@ from consensus.graphs import GRAPH_KINDS, GraphError, build_graph
 from consensus.law import Law
 from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
+from scenarios.faults_schema import FAULT_KEYS, read_faults
 from scenarios.fields import (
     ScenarioError,
     describe,
@@ -132,7 +133,7 @@ def _edges(value):
 
 
 #: Estimators of G_hat known to the engines ("dac" is the default of DESIGN.md).
-ESTIMATORS = ["dac"]
+ESTIMATORS = ["dac", "flow"]
 
 #: Table name -> (validator, allowed keys or None to let the validator check).
 SECTIONS = {
@@ -145,7 +146,8 @@ SECTIONS = {
 }
 REQUIRED = ("target", "sensors")
 #: Tables whose absence means something (no [network]: all-to-all communication).
-OPTIONAL_ABSENT = ["network"]
+OPTIONAL_ABSENT = ["network", "faults"]
+SECTIONS["faults"] = (read_faults, FAULT_KEYS)
 
 
 def validate(raw):

@@ -1,0 +1,60 @@
+"""The ``[faults]`` table: scheduled crashes, stalls, message loss and delay.
+
+```toml
+[faults]
+crashes = [{agent = 3, step = 100, mode = "kill"}]   # "kill": SIGKILL from the launcher; "exit": the agent exits
+stalls = [{agent = 2, step = 50}]                    # the agent stays alive but stops sending
+loss = 0.1                                           # probability that one round message is lost
+delay_s = 0.0                                        # up to this much extra latency per round message
+```
+"""
+
+from scenarios.fields import ScenarioError, check_keys, read_choice, read_float, read_int
+
+__all__ = ["FAULT_KEYS", "read_faults"]
+
+FAULT_KEYS = ("crashes", "stalls", "loss", "delay_s")
+
+
+def read_faults(t, sc):
+    """Return the resolved ``[faults]`` table (see the module docstring)."""
+    n = len(sc["sensors"]["positions"])
+    steps = sc["control"]["steps"]
+    out = {
+        "crashes": _events(t, "crashes", n, steps, modes=("kill", "exit")),
+        "stalls": _events(t, "stalls", n, steps),
+        "loss": read_float(t, "faults", "loss", default=0.0, low=0.0, high=0.9),
+        "delay_s": read_float(t, "faults", "delay_s", default=0.0, low=0.0, high=1.0),
+    }
+    seen = {}
+    for kind in ("crashes", "stalls"):
+        for k, event in enumerate(out[kind]):
+            if event["agent"] in seen:
+                raise ScenarioError(
+                    f"faults.{kind}[{k}].agent: agent {event['agent']} already has a fault in {seen[event['agent']]}"
+                )
+            seen[event["agent"]] = f"faults.{kind}"
+    if "network" not in sc and (out["crashes"] or out["stalls"] or out["loss"] > 0):
+        raise ScenarioError("faults: crashes, stalls and loss need a [network] (the all-to-all setting has no estimator to keep)")
+    return out
+
+
+def _events(t, key, n, steps, modes=None):
+    if key not in t:
+        return []
+    events = t[key]
+    if not isinstance(events, list):
+        raise ScenarioError(f"faults.{key}: expected a list of tables like {{agent = 1, step = 10}}")
+    out = []
+    for k, event in enumerate(events):
+        prefix = f"faults.{key}[{k}]"
+        allowed = ("agent", "step", "mode") if modes else ("agent", "step")
+        check_keys(event, prefix, allowed)
+        item = {
+            "agent": read_int(event, prefix, "agent", required=True, low=0, high=n - 1),
+            "step": read_int(event, prefix, "step", required=True, low=1, high=max(steps, 1)),
+        }
+        if modes:
+            item["mode"] = read_choice(event, prefix, "mode", modes, default="kill")
+        out.append(item)
+    return out
