@@ -2,16 +2,22 @@
 
 Node ``i`` of every graph is sensor ``i`` (row ``i`` of the positions); row order is
 never implicit: matrices are built with ``nodelist=range(n)``.
+
+The deterministic kinds (cycle, path, star, complete, grid, explicit edges) are built
+in plain Python by :func:`graph_edges`, so that a sensor process can learn its
+neighbours without importing networkx; networkx is imported only for the random kinds
+and for :func:`build_graph`, which returns a ``networkx.Graph``.
 """
 
-import networkx as nx
 import numpy as np
 
 __all__ = [
     "GRAPH_KINDS",
     "GraphError",
     "build_graph",
+    "graph_edges",
     "local_weights",
+    "neighbour_lists",
     "rho",
     "weight_matrix",
 ]
@@ -44,55 +50,115 @@ def build_graph(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=
         Parameters of ``random_geometric`` (radius), ``erdos_renyi`` (p),
         ``watts_strogatz`` (k, p) and ``grid`` (rows, cols).
 
+    Returns
+    -------
+    networkx.Graph
+
     Raises
     ------
     GraphError
         If the parameters do not fit or the graph is disconnected.
     """
-    graph = _make(kind, n, seed, edges, radius, p, k, rows, cols)
-    graph = nx.relabel_nodes(graph, {u: int(u) for u in graph.nodes})
-    if sorted(graph.nodes) != list(range(n)):
-        raise GraphError(f"network.graph = {kind!r} does not give nodes 0..{n - 1}")
-    if n > 1 and not nx.is_connected(graph):
-        parts = nx.number_connected_components(graph)
-        raise GraphError(
-            f"network: the {kind} graph is disconnected ({parts} components) and consensus "
-            "cannot converge; add edges, raise radius/p, or change the seed"
-        )
+    import networkx as nx
+
+    graph = nx.Graph()
+    graph.add_nodes_from(range(n))
+    graph.add_edges_from(graph_edges(kind, n, seed=seed, edges=edges, radius=radius, p=p, k=k,
+                                     rows=rows, cols=cols))
     return graph
+
+
+def graph_edges(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=None, cols=None):
+    """Return the edges ``(u, v)``, ``u < v``, sorted, of the connected graph of :func:`build_graph`.
+
+    Same parameters and errors as :func:`build_graph`; networkx is imported only for
+    the random kinds.
+
+    Examples
+    --------
+    >>> graph_edges("cycle", 4, seed=0)
+    ((0, 1), (0, 3), (1, 2), (2, 3))
+    """
+    pairs = _make(kind, n, seed, edges, radius, p, k, rows, cols)
+    out = tuple(sorted({(min(u, v), max(u, v)) for u, v in pairs}))
+    if n > 1:
+        parts = _components(neighbour_lists(out, n))
+        if parts > 1:
+            raise GraphError(
+                f"network: the {kind} graph is disconnected ({parts} components) and consensus "
+                "cannot converge; add edges, raise radius/p, or change the seed"
+            )
+    return out
+
+
+def neighbour_lists(edges, n):
+    """Return each node's neighbours in increasing order: a tuple of n tuples."""
+    nbrs = [set() for _ in range(n)]
+    for u, v in edges:
+        nbrs[u].add(v)
+        nbrs[v].add(u)
+    return tuple(tuple(sorted(s)) for s in nbrs)
+
+
+def _components(nbrs):
+    seen, parts = set(), 0
+    for start in range(len(nbrs)):
+        if start in seen:
+            continue
+        parts += 1
+        stack = [start]
+        seen.add(start)
+        while stack:
+            for v in nbrs[stack.pop()]:
+                if v not in seen:
+                    seen.add(v)
+                    stack.append(v)
+    return parts
 
 
 def _make(kind, n, seed, edges, radius, p, k, rows, cols):
     if kind == "cycle":
-        return nx.cycle_graph(n) if n > 2 else nx.path_graph(n)
+        return [(i, i + 1) for i in range(n - 1)] + ([(n - 1, 0)] if n > 2 else [])
     if kind == "path":
-        return nx.path_graph(n)
+        return [(i, i + 1) for i in range(n - 1)]
     if kind == "star":
-        return nx.star_graph(n - 1)
+        return [(0, i) for i in range(1, n)]
     if kind == "complete":
-        return nx.complete_graph(n)
+        return [(i, j) for i in range(n) for j in range(i + 1, n)]
     if kind == "grid":
         rows, cols = _grid_shape(n, rows, cols)
-        g = nx.grid_2d_graph(rows, cols)
-        return nx.relabel_nodes(g, {(r, c): r * cols + c for r, c in g.nodes})
+        right = [(r * cols + c, r * cols + c + 1) for r in range(rows) for c in range(cols - 1)]
+        down = [(r * cols + c, (r + 1) * cols + c) for r in range(rows - 1) for c in range(cols)]
+        return right + down
+    if kind == "edges":
+        return _explicit(edges, n)
+    if kind in ("random_geometric", "erdos_renyi", "watts_strogatz"):
+        return _random(kind, n, seed, radius, p, k)
+    raise GraphError(f"network.graph: unknown graph {kind!r}; expected one of {', '.join(GRAPH_KINDS)}")
+
+
+def _explicit(edges, n):
+    out = []
+    for e, (u, v) in enumerate(edges or []):
+        if not (0 <= u < n and 0 <= v < n) or u == v:
+            raise GraphError(f"network.edges[{e}]: [{u}, {v}] is not an edge between two of the nodes 0..{n - 1}")
+        out.append((u, v))
+    return out
+
+
+def _random(kind, n, seed, radius, p, k):
+    import networkx as nx
+
     if kind == "random_geometric":
-        return nx.random_geometric_graph(n, 0.5 if radius is None else radius, seed=seed)
-    if kind == "erdos_renyi":
-        return nx.erdos_renyi_graph(n, 0.5 if p is None else p, seed=seed)
-    if kind == "watts_strogatz":
+        g = nx.random_geometric_graph(n, 0.5 if radius is None else radius, seed=seed)
+    elif kind == "erdos_renyi":
+        g = nx.erdos_renyi_graph(n, 0.5 if p is None else p, seed=seed)
+    else:
         k = 4 if k is None else k
         if not 2 <= k < n:
             raise GraphError(f"network.k: watts_strogatz needs 2 <= k < n = {n}, got {k}")
-        return nx.watts_strogatz_graph(n, k, 0.1 if p is None else p, seed=seed)
-    if kind == "edges":
-        g = nx.Graph()
-        g.add_nodes_from(range(n))
-        for e, (u, v) in enumerate(edges or []):
-            if not (0 <= u < n and 0 <= v < n) or u == v:
-                raise GraphError(f"network.edges[{e}]: [{u}, {v}] is not an edge between two of the nodes 0..{n - 1}")
-            g.add_edge(u, v)
-        return g
-    raise GraphError(f"network.graph: unknown graph {kind!r}; expected one of {', '.join(GRAPH_KINDS)}")
+        g = nx.watts_strogatz_graph(n, k, 0.1 if p is None else p, seed=seed)
+    return [(int(u), int(v)) for u, v in g.edges]
 
 
 def _grid_shape(n, rows, cols):
