@@ -8,11 +8,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.graphs import GRAPH_KINDS, GraphError, build_graph
+from consensus.graphs import GRAPH_KINDS, GraphError, build_graph, graph_edges
 from consensus.law import Law
 from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
 from scenarios.faults_schema import FAULT_KEYS, read_faults
+from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
     ScenarioError,
     describe,
@@ -146,8 +147,9 @@ SECTIONS = {
 }
 REQUIRED = ("target", "sensors")
 #: Tables whose absence means something (no [network]: all-to-all communication).
-OPTIONAL_ABSENT = ["network", "faults"]
+OPTIONAL_ABSENT = ["network", "faults", "tracking"]
 SECTIONS["faults"] = (read_faults, FAULT_KEYS)
+SECTIONS["tracking"] = (tracking_section, None)
 
 
 def validate(raw):
@@ -195,7 +197,7 @@ def _cross_checks(sc):
         )
     net = sc.get("network", {"graph": "complete"})
     try:
-        build_graph(net["graph"], n, seed=sc["seed"], **_graph_params(net))
+        graph_edges(net["graph"], n, seed=sc["seed"], **_graph_params(net))
     except GraphError as exc:
         raise ScenarioError(str(exc)) from None
 
