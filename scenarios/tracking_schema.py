@@ -1,0 +1,170 @@
+"""The ``[tracking]`` table: a moving target tracked by an EKF on the swarm's ranges.
+
+``target.position`` is the target's TRUE initial position ``p(0)``; the EKF starts from
+``tracking.initial_estimate``. Registered in :data:`scenarios.schema.SECTIONS`; an absent
+table means a static, known target (the placement problem alone).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from consensus.motion import MOTIONS, make_motion
+from consensus.placement import MIN_RANGE
+from scenarios.fields import (
+    ScenarioError,
+    check_keys,
+    read_bool,
+    read_choice,
+    read_float,
+    read_int,
+    read_matrix,
+    read_vector,
+)
+
+__all__ = ["COMMON_KEYS", "TrackingSpec", "tracking_section", "tracking_spec"]
+
+P = "tracking"
+COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial_covariance",
+               "process_noise", "gradient_steps_per_update", "compare_stationary")
+MAX_STEPS = 10_000_000
+
+
+def tracking_section(t, sc):
+    """Return the resolved ``[tracking]`` table, or raise :class:`ScenarioError` naming the key."""
+    _check_other_tables(sc)
+    motion = read_choice(t, P, "motion", tuple(MOTIONS), required=True)
+    _check_motion_keys(t, motion)
+    dim = sc["dim"]
+    if motion == "paper" and dim != 3:
+        raise ScenarioError(f"{P}.motion: 'paper' is the paper's 3D path and needs dim = 3, got dim = {dim}")
+    out = {"motion": motion, **_motion_params(t, motion, sc)}
+    out["dt"] = read_float(t, P, "dt", required=True, low=0.0, low_open=True)
+    out.update(_horizon(t, out["dt"]))
+    out["initial_estimate"] = _initial_estimate(t, sc)
+    out["initial_covariance"] = _covariance(t, dim)
+    out["process_noise"] = read_float(t, P, "process_noise", default=1.0, low=0.0)
+    out["gradient_steps_per_update"] = read_int(t, P, "gradient_steps_per_update", default=1,
+                                                low=1, high=100_000)
+    out["compare_stationary"] = read_bool(t, P, "compare_stationary", default=False)
+    if out["steps"] * out["gradient_steps_per_update"] > MAX_STEPS:
+        raise ScenarioError(f"{P}.steps: steps x gradient_steps_per_update exceeds {MAX_STEPS}")
+    return out
+
+
+def _check_other_tables(sc):
+    if "faults" in sc:
+        raise ScenarioError(f"{P}: a tracking run with [faults] is not supported; remove one of the two tables")
+    estimator = sc.get("network", {}).get("estimator", "dac")
+    if estimator != "dac":
+        raise ScenarioError(f"network.estimator: a tracking run supports 'dac' only, got {estimator!r}")
+
+
+def _check_motion_keys(t, motion):
+    own = MOTIONS[motion][1]
+    for key in t:
+        if key in COMMON_KEYS or key in own:
+            continue
+        owners = [m for m, (_, names) in MOTIONS.items() if key in names]
+        if owners:
+            raise ScenarioError(f"{P}.{key}: only allowed with motion = {owners[0]!r} (motion is {motion!r})")
+        check_keys({key: None}, P, COMMON_KEYS + own)
+
+
+def _motion_params(t, motion, sc):
+    dim = sc["dim"]
+    if motion == "linear":
+        return {"velocity": read_vector(t, P, "velocity", dim, required=True)}
+    if motion != "circular":
+        return {}
+    center = read_vector(t, P, "center", dim, required=True)
+    omega = read_float(t, P, "omega", required=True)
+    p0 = sc["target"]["position"]
+    if np.hypot(p0[0] - center[0], p0[1] - center[1]) < MIN_RANGE:
+        raise ScenarioError(
+            f"{P}.center: the circle through target.position about it has zero radius; "
+            "move the center away from the target's (x, y)"
+        )
+    return {"center": center, "omega": omega}
+
+
+def _horizon(t, dt):
+    steps = read_int(t, P, "steps", low=1, high=MAX_STEPS)
+    duration = read_float(t, P, "duration", low=0.0, low_open=True)
+    if steps is None and duration is None:
+        raise ScenarioError(f"{P}.duration: required key is missing (give duration or steps)")
+    if steps is None:
+        steps = int(round(duration / dt))
+        if steps < 1:
+            raise ScenarioError(f"{P}.duration: {duration:g} is shorter than one dt = {dt:g}")
+        if steps > MAX_STEPS:
+            raise ScenarioError(f"{P}.duration: {duration:g} / dt = {steps} steps exceeds {MAX_STEPS}")
+    if duration is not None and abs(steps * dt - duration) > 1e-9 * duration:
+        raise ScenarioError(
+            f"{P}.duration: {duration:g} is not steps x dt = {steps} x {dt:g}; "
+            "give a whole number of dt steps"
+        )
+    return {"duration": steps * dt, "steps": steps}
+
+
+def _initial_estimate(t, sc):
+    est = read_vector(t, P, "initial_estimate", sc["dim"], default=sc["target"]["position"])
+    for i, row in enumerate(sc["sensors"]["positions"]):
+        if np.linalg.norm(np.subtract(row, est)) < MIN_RANGE:
+            raise ScenarioError(f"{P}.initial_estimate: it is at sensor {i}; the range model has no derivative there")
+    return tuple(est)
+
+
+def _covariance(t, dim):
+    key = "initial_covariance"
+    value = t.get(key, 1.0)
+    if not isinstance(value, list):
+        return read_float({key: value}, P, key, low=0.0, low_open=True)
+    rows = read_matrix(t, P, key, dim)
+    if len(rows) != dim:
+        raise ScenarioError(f"{P}.{key}: expected a number or {dim} rows of {dim} numbers, got {len(rows)} rows")
+    m = np.array(rows)
+    if np.max(np.abs(m - m.T)) > 1e-12 * max(1.0, np.max(np.abs(m))):
+        raise ScenarioError(f"{P}.{key}: expected a symmetric matrix")
+    try:
+        np.linalg.cholesky(m)
+    except np.linalg.LinAlgError:
+        smallest = float(np.linalg.eigvalsh(m)[0])
+        raise ScenarioError(
+            f"{P}.{key}: not positive definite (smallest eigenvalue {smallest:.3g})"
+        ) from None
+    return rows
+
+
+@dataclass(frozen=True)
+class TrackingSpec:
+    """The ``[tracking]`` table as the engines use it (numbers as arrays, the motion built)."""
+
+    motion: object
+    dt: float
+    steps: int
+    initial_estimate: np.ndarray
+    initial_covariance: np.ndarray
+    process_noise: float
+    gradient_steps: int
+    compare_stationary: bool
+
+
+def tracking_spec(scenario):
+    """Return the :class:`TrackingSpec` of a scenario, or None if it has no ``[tracking]``."""
+    t = scenario.resolved.get(P)
+    if t is None:
+        return None
+    params = {k: t[k] for k in MOTIONS[t["motion"]][1]}
+    cov = t["initial_covariance"]
+    P0 = np.array(cov, dtype=float) if isinstance(cov, tuple) else cov * np.eye(scenario.dim)
+    return TrackingSpec(
+        motion=make_motion(t["motion"], scenario.target, **params),
+        dt=t["dt"],
+        steps=t["steps"],
+        initial_estimate=np.array(t["initial_estimate"], dtype=float),
+        initial_covariance=P0,
+        process_noise=t["process_noise"],
+        gradient_steps=t["gradient_steps_per_update"],
+        compare_stationary=t["compare_stationary"],
+    )
