@@ -40,6 +40,10 @@ def run_reference(scenario):
     -------
     RunResult
     """
+    if "tracking" in scenario.resolved:
+        from agents.tracking_run import run_tracking_reference
+
+        return run_tracking_reference(scenario)
     law = scenario.law()
     start = time.perf_counter()
     empty = history_from_positions(law, scenario.positions[None, :, :])

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.summary import build_summary, consensus_errors, timeseries_rows
+from agents.tracking_results import write_tracking_files
 from scenarios.loader import dump_toml
 
 __all__ = ["default_out_dir", "print_summary", "write_results"]
@@ -84,6 +85,7 @@ def write_results(result, out, plots=True):
     summary["files"] = ["scenario.toml", "summary.json", "timeseries.csv", "trajectory.npz"]
     if plots:
         summary["files"] += _write_plots(result, out, consensus, summary)
+    summary["files"] += write_tracking_files(result, out, plots=plots)
     _write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     return out
 
