@@ -7,6 +7,7 @@ directly (no pyplot, no display, no global figure state).
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from consensus.bounds import lower_bound
 
@@ -45,6 +46,8 @@ def plot_trajectories(result, path):
     swarm, baseline = _paths(result.swarm), _paths(result.baseline)
     if baseline is not None and swarm is not None and result.baseline is result.swarm:
         baseline = None
+    if swarm is None:  # nothing was recorded: show where the sensors were to start
+        swarm = sc.positions[None, :, :]
     fig = _new_figure((7.6, 5.6))
     if sc.dim == 3:
         ax = fig.add_subplot(projection="3d")
@@ -137,6 +140,7 @@ def plot_errors(result, path, consensus=None):
         _semilog(axes[1], consensus, "max_i ||Ĝ_i − G|| / ||G||", "C3-")
         axes[1].set_ylabel("consensus error")
     for a in axes:
+        a.xaxis.set_major_locator(MaxNLocator(integer=True))
         a.set_xlabel("step k")
         a.grid(True, which="both", alpha=0.3)
         a.legend(loc="best", fontsize=8)

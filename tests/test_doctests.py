@@ -1,0 +1,23 @@
+"""The examples in the docstrings of the math package and the scenario loader are right."""
+
+import doctest
+import importlib
+import pkgutil
+
+import pytest
+
+import consensus
+
+MODULES = sorted(f"consensus.{m.name}" for m in pkgutil.iter_modules(consensus.__path__)) + [
+    "scenarios.loader"]
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name):
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.failed == 0, f"{result.failed} of {result.attempted} examples failed in {name}"
+
+
+def test_there_are_examples_to_run():
+    attempted = sum(doctest.testmod(importlib.import_module(n)).attempted for n in MODULES)
+    assert attempted >= 4

@@ -1,0 +1,85 @@
+"""The reference engine: which law runs as the swarm, the baseline, tolerance and timing."""
+
+import numpy as np
+import pytest
+
+from agents.reference import run_reference
+from consensus.dac import run_distributed
+from consensus.law import run_all_to_all
+from scenarios import load_scenario
+
+CYCLE = ['network.graph="cycle"']
+
+
+def test_without_network_the_swarm_is_the_all_to_all_run():
+    sc = load_scenario("fig4a-ellipse-2d-n2", ["control.steps=200"])
+    result = run_reference(sc)
+    assert result.engine == "reference" and result.status == "completed"
+    assert result.baseline is result.swarm and result.swarm.G_hat is None
+    expected = run_all_to_all(sc.law(), sc.positions, 200)
+    np.testing.assert_array_equal(result.swarm.positions, expected.positions)
+    assert result.timing["rounds_per_s"] == pytest.approx(200 / result.timing["wall_s"])
+
+
+def test_rk4_scenario_runs_rk4():
+    sc = load_scenario("fig4a-ellipse-2d-n2", ["control.steps=50", 'control.integrator="rk4"'])
+    expected = run_all_to_all(sc.law(), sc.positions, 50, integrator="rk4")
+    np.testing.assert_array_equal(run_reference(sc).swarm.positions, expected.positions)
+
+
+def test_with_network_the_swarm_is_distributed_and_the_baseline_all_to_all():
+    sc = load_scenario("fig4c-ellipse-2d-n4", CYCLE + ["network.rounds_per_step=2", "control.steps=300"])
+    result = run_reference(sc)
+    assert result.status == "completed"
+    expected = run_distributed(sc.law(), sc.positions, sc.graph(), 300, rounds_per_step=2)
+    np.testing.assert_array_equal(result.swarm.positions, expected.positions)
+    np.testing.assert_array_equal(result.swarm.G_hat, expected.G_hat)
+    np.testing.assert_array_equal(result.baseline.positions,
+                                  run_all_to_all(sc.law(), sc.positions, 300).positions)
+    assert result.timing["rounds_per_s"] == pytest.approx(600 / result.timing["wall_s"])
+
+
+def test_complete_graph_with_two_rounds_is_the_baseline_one_step_behind():
+    sc = load_scenario("fig5a-altitude-3d-n3", ['network.graph="complete"', "network.rounds_per_step=2",
+                                                 "control.steps=200"])
+    result = run_reference(sc)
+    # Step 0 has no inter-sensor force: each G_hat_i holds only its own term.
+    np.testing.assert_allclose(result.swarm.positions[1], result.swarm.positions[0], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(result.swarm.positions[1:], result.baseline.positions[:-1],
+                               rtol=1e-12, atol=1e-12)
+
+
+def test_max_degree_weights_are_used_when_asked():
+    # Degrees 1, 3, 2, 2: edge (2, 3) weighs 1/3 (Metropolis) or 1/4 (max degree).
+    sc = load_scenario("fig4c-ellipse-2d-n4", ['network.graph="edges"', "network.edges=[[0,1],[1,2],[2,3],[1,3]]",
+                                                'network.weights="max_degree"', "control.steps=50"])
+    expected = run_distributed(sc.law(), sc.positions, sc.graph(), 50, weights="max_degree")
+    np.testing.assert_array_equal(run_reference(sc).swarm.G_hat, expected.G_hat)
+    metropolis = run_distributed(sc.law(), sc.positions, sc.graph(), 50)
+    assert not np.array_equal(expected.G_hat, metropolis.G_hat)
+
+
+def test_distributed_tolerance_stops_at_the_first_converged_step_without_changing_steps():
+    tol = 1e-9
+    sc = load_scenario("fig4b-ellipse-2d-n3", CYCLE + [f"control.tolerance={tol}"])
+    short = run_reference(sc).swarm
+    full = run_distributed(sc.law(), sc.positions, sc.graph(), 1500)
+    done = (full.optimality_error < tol) & (full.constraint_residual < tol)
+    k = int(np.argmax(done))
+    assert done.any() and 0 < short.steps == k < 1500
+    np.testing.assert_array_equal(short.positions, full.positions[:k + 1])
+    np.testing.assert_array_equal(short.G_hat, full.G_hat[:k + 1])
+
+
+def test_a_diverging_run_is_failed_with_a_reason():
+    result = run_reference(load_scenario("fig4b-ellipse-2d-n3", ["control.step=50", "control.steps=40"]))
+    assert result.status == "failed"
+    assert "not finite" in result.reason and "control.step" in result.reason
+
+
+def test_zero_steps_is_a_completed_run_of_the_initial_placement():
+    sc = load_scenario("fig4b-ellipse-2d-n3", CYCLE + ["control.steps=0"])
+    result = run_reference(sc)
+    assert result.status == "completed" and result.swarm.steps == 0
+    np.testing.assert_array_equal(result.swarm.positions[0], sc.positions)
+    assert result.timing["rounds_per_s"] is None
