@@ -91,7 +91,10 @@ def _cmd_run(args):
     else:
         from agents.launcher import run_processes
 
-        result = run_processes(scenario, connect=args.connect, quiet=args.quiet)
+        try:
+            result = run_processes(scenario, connect=args.connect, quiet=args.quiet)
+        except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
+            return _bad_input(str(exc))
     from agents.results import default_out_dir, print_summary, write_results
 
     out = args.out or default_out_dir(scenario)
@@ -103,20 +106,29 @@ def _cmd_run(args):
 def _cmd_router(args):
     from agents.router import run_router
 
-    return run_router(args.listen)
+    try:
+        return run_router(args.listen)
+    except ValueError as exc:  # --listen
+        return _bad_input(str(exc))
 
 
 def _cmd_agent(args):
     from agents.agent import run_agent
 
-    return run_agent(load_scenario(args.scenario), args.id, args.run_id, args.connect)
+    try:
+        return run_agent(load_scenario(args.scenario), args.id, args.run_id, args.connect)
+    except ValueError as exc:  # --id, --run-id or --connect
+        return _bad_input(str(exc))
 
 
 def _cmd_monitor(args):
     from agents.monitor import run_monitor
 
-    return run_monitor(load_scenario(args.scenario), args.run_id, args.connect,
-                       out=args.out, plots=not args.no_plots)
+    try:
+        return run_monitor(load_scenario(args.scenario), args.run_id, args.connect,
+                           out=args.out, plots=not args.no_plots)
+    except ValueError as exc:  # --run-id or --connect
+        return _bad_input(str(exc))
 
 
 COMMANDS = {

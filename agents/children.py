@@ -1,0 +1,94 @@
+"""The launcher's child processes: each in its own session, all removed on exit."""
+
+import os
+import signal
+import subprocess
+import time
+
+__all__ = ["Children"]
+
+TERM_GRACE_S = 2.0
+
+
+class Children:
+    """Start children in their own process groups and remove every one of them on exit.
+
+    Used as a context manager: leaving the block (normally, on an error or on Ctrl-C)
+    sends SIGTERM to every group still alive, then SIGKILL after a grace period.
+
+    Parameters
+    ----------
+    folder : str
+        Where each child's stderr is kept (``<name>.err``).
+    """
+
+    def __init__(self, folder):
+        self.folder = folder
+        self.procs = {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            self.stop_all()
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        return False
+
+    def start(self, name, argv):
+        """Start ``argv`` as child ``name``; return its Popen."""
+        with open(self._err_path(name), "wb") as err:
+            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                    stderr=err, start_new_session=True)
+        self.procs[name] = proc
+        return proc
+
+    def wait_for(self, proc, timeout_s):
+        """Wait up to ``timeout_s`` for one child; return its exit code or None."""
+        try:
+            return proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop_all(self):
+        """Remove every child: SIGTERM to each live group, then SIGKILL after a grace period."""
+        live = [p for p in self.procs.values() if p.poll() is None]
+        for proc in live:
+            _signal_group(proc, signal.SIGTERM)
+        deadline = time.monotonic() + TERM_GRACE_S
+        for proc in live:
+            self.wait_for(proc, max(deadline - time.monotonic(), 0.01))
+        for proc in self.procs.values():
+            # The group may hold a grandchild even when the child itself is gone.
+            _signal_group(proc, signal.SIGKILL)
+            if proc.poll() is None:
+                proc.wait()
+
+    def last_error(self, name):
+        """Return the last non-empty line a child wrote to stderr ("" if none)."""
+        try:
+            with open(self._err_path(name), "rb") as fh:
+                lines = [ln.strip() for ln in fh.read().decode(errors="replace").splitlines() if ln.strip()]
+        except OSError:
+            return ""
+        return lines[-1] if lines else ""
+
+    def failures(self, limit=3):
+        """Return a one-line account of the children that exited with an error."""
+        bad = [(name, p.returncode) for name, p in self.procs.items() if p.returncode not in (None, 0)]
+        parts = [f"{name} exited {code}: {self.last_error(name)}" for name, code in bad[:limit]]
+        if len(bad) > limit:
+            parts.append(f"and {len(bad) - limit} more")
+        return "; ".join(parts)
+
+    def _err_path(self, name):
+        return os.path.join(self.folder, name.replace(" ", "-") + ".err")
+
+
+def _signal_group(proc, sig):
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass

@@ -1,0 +1,290 @@
+"""The monitor of a swarm run: it starts the run, collects telemetry and builds the RunResult.
+
+It declares its subscribers (all agents' telemetry, the liveliness tokens, control)
+and its own token ``alive/monitor``; waits until all n agents are alive and READY;
+publishes START (repeated until every agent's step-0 telemetry arrived); then reads
+one TELEMETRY per agent and step. Each complete step gets the true G, the optimality
+error and V_E; with ``control.tolerance`` > 0 the first step whose placement has both
+below it ends the run: the monitor publishes STOP, the agents agree on a common last
+step a little later, and the result is cut at that first step, as the reference
+engine's. It then runs the all-to-all baseline in-process from the same placement.
+
+An agent whose token disappears before its DONE, or silence for ``network.timeout_s``,
+fails the run (ABORT is published so every agent ends).
+
+Usage (normally started by the launcher)::
+
+    python -m agents.monitor SCENARIO --run-id R --connect ENDPOINT [--out DIR]
+"""
+
+import pickle
+import sys
+import time
+
+import numpy as np
+
+from agents import wire
+from agents.agent import check_supported, startup_timeout
+from agents.collector import Collector
+from agents.runresult import RunResult
+from agents.transport import WaitTimeout
+from consensus.law import run_all_to_all
+
+__all__ = ["Monitor", "run_monitor"]
+
+PROGRESS_PERIOD_S = 0.1
+START_PERIOD_S = 0.05
+
+
+class RunFailed(RuntimeError):
+    """The run cannot complete (an agent left, the launcher aborted)."""
+
+
+class Monitor:
+    """The monitor's zenoh side and the run's bookkeeping.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    scenario : scenarios.Scenario
+    keys : agents.wire.Keys
+    """
+
+    def __init__(self, session, scenario, keys):
+        import zenoh
+
+        from agents.watchdog import Watchdog
+
+        self.scenario, self.keys, self.n = scenario, keys, scenario.n
+        self._put = zenoh.SampleKind.PUT
+        self.collector = Collector(scenario)
+        self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
+        self.interrupted = False
+        self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
+        self.stop_sent = False
+        block = zenoh.CongestionControl.BLOCK
+        self._telemetry = session.declare_subscriber(keys.all_telemetry, zenoh.handlers.FifoChannel(1 << 16))
+        self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
+        self._control_sub = session.declare_subscriber(keys.control, self._on_control)
+        self._control = session.declare_publisher(keys.control, congestion_control=block)
+        self._progress = session.declare_publisher(keys.progress)
+        self.watchdog = Watchdog(session, scenario.timeout_s, keys.run, wire.MONITOR)
+        self._wake_key = keys.telemetry("monitor")
+        self._token = session.liveliness().declare_token(keys.monitor_alive)
+        self._last_progress = 0.0
+
+    # -- callbacks (set flags, nudge; never call zenoh) ----------------------------
+    def _on_alive(self, sample):
+        who = str(sample.key_expr).rsplit("/", 1)[-1]
+        if not who.isdigit():
+            return
+        i = int(who)
+        if sample.kind == self._put:
+            self.alive.add(i)
+        elif i not in self.done:
+            self.left.add(i)
+            self.watchdog.post()
+
+    def _on_control(self, sample):
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
+        except wire.Dropped:
+            return
+        if msg.kind == wire.ABORT and msg.sender == wire.LAUNCHER:
+            self.interrupted = True
+            self.watchdog.post()
+
+    # -- phases --------------------------------------------------------------------
+    def wait_ready(self, deadline):
+        """Wait until every agent's token is alive and its READY arrived."""
+        everyone = set(range(self.n))
+        while not (self.ready >= everyone and self.alive >= everyone):
+            self._check_flags()
+            if time.monotonic() > deadline:
+                missing = sorted(everyone - (self.ready & self.alive))
+                raise WaitTimeout(f"monitor: agents {missing} did not come up within the start-up time")
+            self._poll(0.02)
+
+    def start(self, deadline):
+        """Publish START until every agent's step-0 telemetry arrived; return the START time."""
+        t_start = time.perf_counter()
+        while self.collector.complete < 0:
+            self._check_flags()
+            if time.monotonic() > deadline:
+                raise WaitTimeout("monitor: not every agent acknowledged START within the start-up time")
+            self._send(wire.START)
+            self._poll(START_PERIOD_S)
+        return t_start
+
+    def collect(self):
+        """Read telemetry until every agent sent DONE (or the run fails)."""
+        watchdog = self.watchdog
+        while len(self.done) < self.n:
+            watchdog.waiting_key = self._wake_key
+            self._handle(self._telemetry.recv())
+        watchdog.waiting_key = None
+
+    # -- messages ------------------------------------------------------------------
+    def _poll(self, period_s):
+        end = time.monotonic() + period_s
+        while True:
+            sample = self._telemetry.try_recv()
+            if sample is not None:
+                self._handle(sample)
+            elif time.monotonic() >= end:
+                return
+            else:
+                time.sleep(0.002)
+
+    def _handle(self, sample):
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
+        except wire.Dropped as exc:
+            self.drops[exc.reason] += 1
+            return
+        if msg.kind == wire.WAKE:
+            return self._on_wake(msg)
+        if not 0 <= msg.sender < self.n:
+            self.drops["unknown_sender"] += 1
+        elif msg.kind == wire.TELEMETRY:
+            self._on_telemetry(msg)
+        elif msg.kind == wire.READY:
+            self.ready.add(msg.sender)
+        elif msg.kind == wire.DONE:
+            self.done.add(msg.sender)
+            self.watchdog.progress += 1
+
+    def _on_telemetry(self, msg):
+        dropped = self.collector.add(msg)
+        if dropped is not None:
+            self.drops[dropped] += 1
+            return
+        self.watchdog.progress += 1
+        complete = self.collector.update()
+        if complete is None:
+            return
+        now = time.monotonic()
+        if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps:
+            self._last_progress = now
+            self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, complete, -1, 0))
+        if self.collector.converged_at is not None and not self.stop_sent:
+            self.stop_sent = True
+            self._send(wire.STOP)
+
+    def _on_wake(self, msg):
+        cause = self.watchdog.classify(msg)
+        if cause is None:
+            self.drops["foreign"] += 1
+        elif cause == "timeout":
+            raise WaitTimeout(f"monitor: no telemetry for network.timeout_s = {self.watchdog.timeout_s:g} s "
+                              f"(steps complete: {max(self.collector.complete, 0)})")
+        else:
+            self._check_flags()
+
+    def _check_flags(self):
+        if self.interrupted:
+            raise KeyboardInterrupt
+        if self.left - self.done:
+            self._poll(0.2)  # a DONE may trail the token's removal
+            gone = sorted(self.left - self.done)
+            if gone:
+                raise RunFailed(f"agents {gone} left the run at step {max(self.collector.complete, 0)}")
+
+    def _send(self, kind):
+        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0))
+
+    def abort(self):
+        """Tell every agent to end now."""
+        self._send(wire.ABORT)
+
+    def close(self):
+        """Stop the watchdog and withdraw the token."""
+        self.watchdog.close()
+        self._token.undeclare()
+
+
+def monitor_run(session, scenario, keys, *, t0=None):
+    """Run the monitor's part of a run; return the :class:`RunResult` (any status)."""
+    t0 = time.perf_counter() if t0 is None else t0
+    deadline = time.monotonic() + startup_timeout(scenario)
+    monitor = Monitor(session, scenario, keys)
+    status, reason, t_start, t_end = "completed", "", None, None
+    try:
+        monitor.wait_ready(deadline)
+        t_start = monitor.start(deadline)
+        monitor.collect()
+        t_end = time.perf_counter()
+    except (WaitTimeout, RunFailed) as exc:
+        status, reason = "failed", str(exc)
+        monitor.abort()
+    except KeyboardInterrupt:
+        status, reason = "interrupted", "interrupted by the user"
+        monitor.abort()
+    finally:
+        monitor.close()
+    t_end = t_end or time.perf_counter()
+    return _result(scenario, monitor, status, reason, t0, t_start, t_end)
+
+
+def _result(scenario, monitor, status, reason, t0, t_start, t_end):
+    collector = monitor.collector
+    swarm = collector.history()
+    law, ctl = scenario.law(), scenario["control"]
+    t_base = time.perf_counter()
+    baseline = run_all_to_all(law, scenario.positions, ctl["steps"], tolerance=ctl["tolerance"])
+    wall = (t_end - t_start) if t_start is not None else 0.0
+    rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
+    timing = {"wall_s": wall, "rounds_per_s": rounds / wall if rounds and wall > 0 else None,
+              "startup_s": (t_start - t0) if t_start is not None else None,
+              "baseline_wall_s": time.perf_counter() - t_base}
+    dropped = dict(monitor.drops)
+    for reason_name, count in collector.agent_drops().items():
+        dropped[reason_name] += count
+    extra = {"messages": {"dropped": dropped, "dropped_total": int(sum(dropped.values()))},
+             "transport": {"layout": "client-router", "run_id": monitor.keys.root.split("/", 1)[1]}}
+    return RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
+
+
+def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None):
+    """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code."""
+    import zenoh
+
+    from agents.zconfig import client_config
+
+    t0 = time.perf_counter() if t0 is None else t0
+    check_supported(scenario)
+    keys = wire.Keys(run_id)
+    with zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario))) as session:
+        result = monitor_run(session, scenario, keys, t0=t0)
+    if result_file is not None:
+        with open(result_file, "wb") as fh:
+            pickle.dump(result, fh)
+    else:
+        from agents.results import default_out_dir, print_summary, write_results
+
+        out = out or default_out_dir(scenario)
+        write_results(result, out, plots=plots)
+        print_summary(result, out)
+    return {"completed": 0, "interrupted": 130}.get(result.status, 1)
+
+
+def main(argv=None):
+    """Entry point of ``python -m agents.monitor``: ``swarm monitor`` flags plus ``--result-file``."""
+    import argparse
+
+    from scenarios import load_scenario
+
+    parser = argparse.ArgumentParser(prog="python -m agents.monitor")
+    parser.add_argument("scenario")
+    parser.add_argument("--run-id", required=True)
+    parser.add_argument("--connect", required=True)
+    parser.add_argument("--out")
+    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--result-file", help="write the pickled RunResult here instead of a folder")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
+                       plots=not args.no_plots, result_file=args.result_file)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

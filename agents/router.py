@@ -1,0 +1,44 @@
+"""``swarm router``: a stand-alone Zenoh router for runs that span machines."""
+
+import sys
+import time
+
+__all__ = ["run_router"]
+
+
+def run_router(listen, *, ready=None):
+    """Run a router listening on ``listen`` until Ctrl-C or SIGTERM; return the exit code.
+
+    Parameters
+    ----------
+    listen : str
+        Endpoint, e.g. ``tcp/0.0.0.0:7447``.
+    ready : callable, optional
+        Called with the endpoint once the router listens (tests).
+
+    Raises
+    ------
+    ValueError
+        If ``listen`` is not an endpoint.
+    """
+    import zenoh
+
+    from agents.zconfig import check_endpoint, router_config
+
+    check_endpoint(listen, "--listen")
+    try:
+        session = zenoh.open(router_config(listen))
+    except zenoh.ZError as exc:
+        print(f"swarm router: cannot listen on {listen}: {exc}", file=sys.stderr)
+        return 1
+    print(f"swarm router: listening on {listen} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+    if ready is not None:
+        ready(listen)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        print("swarm router: stopped", file=sys.stderr)
+        return 0
+    finally:
+        session.close()

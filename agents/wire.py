@@ -1,0 +1,148 @@
+"""The wire format of a swarm run: key expressions and binary messages.
+
+Every message is a fixed 40-byte little-endian header followed by a payload of
+little-endian float64 numbers (lossless: the receiver gets the sender's bits)::
+
+    offset size field
+    0      4    magic      b"SWRM"
+    4      1    version    1
+    5      1    kind       one of KINDS (STATE, HELLO, READY, TELEMETRY, START, STOP, ...)
+    6      2    flags      reserved, 0
+    8      8    run        the first 8 bytes of blake2b(run id), as an unsigned integer
+    16     4    sender     sensor id, or MONITOR (-1) / LAUNCHER (-2)
+    20     4    step       gradient step k (-1 before the run)
+    24     4    round      consensus round within the step (-1 before the run)
+    28     4    degree     the sender's degree (for Metropolis-Hastings weights)
+    32     4    stop       the step at which the sender will stop (-1: none yet)
+    36     4    length     payload length in bytes (a multiple of 8)
+
+:func:`decode` raises :class:`Dropped` with the reason a receiver counts a message
+under (:data:`DROP_REASONS`); shape checks are the receiver's, who knows what it expects.
+"""
+
+import hashlib
+import re
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "DROP_REASONS",
+    "HEADER",
+    "KINDS",
+    "Dropped",
+    "Keys",
+    "Message",
+    "check_run_id",
+    "decode",
+    "encode",
+    "run_hash",
+]
+
+MAGIC = b"SWRM"
+VERSION = 1
+HEADER = struct.Struct("<4sBBHQiiiiiI")
+MONITOR, LAUNCHER = -1, -2
+
+#: Message kinds (the ``kind`` byte).
+STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE = range(1, 11)
+KINDS = {STATE: "state", HELLO: "hello", READY: "ready", TELEMETRY: "telemetry",
+         START: "start", STOP: "stop", ABORT: "abort", PROGRESS: "progress", WAKE: "wake",
+         DONE: "done"}
+
+#: Why a received message was dropped; telemetry reports the counts in this order.
+DROP_REASONS = ("stale", "foreign", "malformed", "wrong_shape", "non_finite",
+                "unknown_sender", "non_neighbour", "overflow")
+
+_RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+_F8 = np.dtype("<f8")
+
+
+class Dropped(ValueError):
+    """A received message that is not used; ``reason`` is one of :data:`DROP_REASONS`."""
+
+    def __init__(self, reason, detail=""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+class Message(NamedTuple):
+    """A decoded message; ``payload`` is a read-only float64 array, shape (length / 8,)."""
+
+    kind: int
+    sender: int
+    step: int
+    round: int
+    degree: int
+    stop: int
+    payload: np.ndarray
+
+
+def check_run_id(run_id):
+    """Return ``run_id`` if it can be one chunk of a key expression, else raise ValueError."""
+    if not isinstance(run_id, str) or not _RUN_ID.fullmatch(run_id):
+        raise ValueError(f"--run-id: {run_id!r} must be 1-64 letters, digits, '_', '-' or '.'")
+    return run_id
+
+
+def run_hash(run_id):
+    """Return the 64-bit tag of a run id carried in every header."""
+    return int.from_bytes(hashlib.blake2b(run_id.encode(), digest_size=8).digest(), "little")
+
+
+def encode(kind, run, sender, step, rnd, degree, payload=(), stop=-1):
+    """Return the bytes of one message; ``payload`` is any float array (sent as float64)."""
+    body = np.ascontiguousarray(payload, dtype=_F8).tobytes()
+    return HEADER.pack(MAGIC, VERSION, kind, 0, run, sender, step, rnd, degree, stop,
+                       len(body)) + body
+
+
+def decode(buf, run):
+    """Return the :class:`Message` in ``buf``, or raise :class:`Dropped`.
+
+    Parameters
+    ----------
+    buf : bytes
+    run : int
+        The receiver's :func:`run_hash`; another run's messages are ``foreign``.
+    """
+    if len(buf) < HEADER.size:
+        raise Dropped("malformed", f"{len(buf)} bytes is shorter than the header")
+    magic, version, kind, _, tag, sender, step, rnd, degree, stop, length = HEADER.unpack_from(buf)
+    if magic != MAGIC or version != VERSION or kind not in KINDS:
+        raise Dropped("malformed", "bad magic, version or kind")
+    if length != len(buf) - HEADER.size or length % 8:
+        raise Dropped("malformed", f"payload length {length} does not match")
+    if tag != run:
+        raise Dropped("foreign", "another run id")
+    payload = np.frombuffer(buf, dtype=_F8, offset=HEADER.size)
+    if not np.isfinite(payload).all():
+        raise Dropped("non_finite", f"from sender {sender}")
+    return Message(kind, sender, step, rnd, degree, stop, payload)
+
+
+class Keys:
+    """The key expressions of one run, all under ``swarm/<run_id>``."""
+
+    def __init__(self, run_id):
+        self.root = f"swarm/{check_run_id(run_id)}"
+        #: The run's tag in every header.
+        self.run = run_hash(run_id)
+        self.control = f"{self.root}/control"
+        self.progress = f"{self.root}/progress"
+        self.all_telemetry = f"{self.root}/agent/*/telemetry"
+        self.all_alive = f"{self.root}/alive/*"
+        self.monitor_alive = f"{self.root}/alive/monitor"
+
+    def state(self, i):
+        """Return the key of sensor ``i``'s round messages."""
+        return f"{self.root}/agent/{i}/state"
+
+    def telemetry(self, i):
+        """Return the key of sensor ``i``'s per-step report (``i`` may be a word)."""
+        return f"{self.root}/agent/{i}/telemetry"
+
+    def alive(self, i):
+        """Return the liveliness key of sensor ``i``."""
+        return f"{self.root}/alive/{i}"
