@@ -29,6 +29,7 @@ from consensus.placement import PlacementError, bearings, fisher_G, local_term
 __all__ = [
     "AllToAll",
     "Dac",
+    "DacState",
     "Still",
     "TrackingRecord",
     "measure_range",

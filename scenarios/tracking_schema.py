@@ -54,7 +54,8 @@ def tracking_section(t, sc):
 
 def _check_other_tables(sc):
     if "faults" in sc:
-        raise ScenarioError(f"{P}: a tracking run with [faults] is not supported; remove one of the two tables")
+        raise ScenarioError(
+            f"{P}: a tracking run with [faults] is not supported; remove one of the two tables")
     estimator = sc.get("network", {}).get("estimator", "dac")
     if estimator != "dac":
         raise ScenarioError(f"network.estimator: a tracking run supports 'dac' only, got {estimator!r}")
@@ -111,7 +112,8 @@ def _initial_estimate(t, sc):
     est = read_vector(t, P, "initial_estimate", sc["dim"], default=sc["target"]["position"])
     for i, row in enumerate(sc["sensors"]["positions"]):
         if np.linalg.norm(np.subtract(row, est)) < MIN_RANGE:
-            raise ScenarioError(f"{P}.initial_estimate: it is at sensor {i}; the range model has no derivative there")
+            raise ScenarioError(
+                f"{P}.initial_estimate: it is at sensor {i}; the range model has no derivative there")
     return tuple(est)
 
 
@@ -122,7 +124,8 @@ def _covariance(t, dim):
         return read_float({key: value}, P, key, low=0.0, low_open=True)
     rows = read_matrix(t, P, key, dim)
     if len(rows) != dim:
-        raise ScenarioError(f"{P}.{key}: expected a number or {dim} rows of {dim} numbers, got {len(rows)} rows")
+        raise ScenarioError(
+            f"{P}.{key}: expected a number or {dim} rows of {dim} numbers, got {len(rows)} rows")
     m = np.array(rows)
     if np.max(np.abs(m - m.T)) > 1e-12 * max(1.0, np.max(np.abs(m))):
         raise ScenarioError(f"{P}.{key}: expected a symmetric matrix")
