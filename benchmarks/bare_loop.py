@@ -14,6 +14,7 @@ Usage::
 import argparse
 import json
 import os
+import selectors
 import statistics
 import subprocess
 import sys
@@ -108,34 +109,74 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
         with tempfile.TemporaryDirectory(prefix="bare-loop-") as tmp, ChildGroup() as group:
             t_launch = time.time()
             for i, spec in enumerate(specs):
-                err = open(os.path.join(tmp, f"{i}.err"), "w")
-                group.start(_worker_argv(i, spec, run_id, args, endpoint, ports),
-                            stdout=subprocess.PIPE, stderr=err, text=True)
-                err.close()
-            deadline = t_launch + startup_timeout_s + rounds * timeout_s + 30.0
-            failed = group.wait_all(deadline)
+                with open(os.path.join(tmp, f"{i}.err"), "w") as err:
+                    group.start(_worker_argv(i, spec, run_id, args, endpoint, ports),
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True)
+            t_go = _start_barrier(group, t_launch + startup_timeout_s + 10.0, tmp)
+            failed = group.wait_all(t_go + rounds * timeout_s + 30.0)
             if failed:
-                i = group.children.index(failed[0])
-                tail = open(os.path.join(tmp, f"{i}.err")).read().strip().splitlines()[-3:]
-                raise RuntimeError(f"bare agent {i} exited {failed[0].returncode}: {' | '.join(tail)}")
+                raise RuntimeError(_failure(group, group.children.index(failed[0]), tmp))
             workers = [json.loads(p.stdout.read().strip().splitlines()[-1]) for p in group.children]
             router_memory = memory_of() if router is not None else None
     finally:
         if router is not None:
             router.close()
-    return summarize(workers, n=n, graph=graph, layout=layout, t_launch=t_launch,
+    return summarize(workers, n=n, graph=graph, layout=layout, t_launch=t_launch, t_go=t_go,
                      router_memory=router_memory)
 
 
-def summarize(workers, *, n, graph, layout, t_launch, router_memory=None):
+def _failure(group, i, tmp):
+    proc = group.children[i]
+    code = proc.poll()
+    with open(os.path.join(tmp, f"{i}.err")) as fh:
+        tail = fh.read().strip().splitlines()[-3:]
+    return f"bare agent {i} {'running' if code is None else f'exited {code}'}: {' | '.join(tail)}"
+
+
+def _start_barrier(group, deadline, tmp):
+    """Wait for every agent's ``ready`` line, then send ``go`` to all; return when.
+
+    Raises
+    ------
+    RuntimeError
+        If an agent exits (or closes its stdout) first.
+    TimeoutError
+        If some agent is not ready by the wall-clock ``deadline``.
+    """
+    selector = selectors.DefaultSelector()
+    for i, proc in enumerate(group.children):
+        selector.register(proc.stdout, selectors.EVENT_READ, i)
+    waiting = set(range(len(group.children)))
+    while waiting:
+        if time.time() > deadline:
+            raise TimeoutError(f"agents {sorted(waiting)[:10]} not ready by the start-up timeout")
+        for key, _ in selector.select(timeout=0.1):
+            line = key.fileobj.readline()
+            if line.strip() != "ready":
+                raise RuntimeError(_failure(group, key.data, tmp))
+            waiting.discard(key.data)
+            selector.unregister(key.fileobj)
+    selector.close()
+    t_go = time.time()
+    try:
+        for proc in group.children:
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
+    except OSError as exc:
+        raise RuntimeError(f"sending go: {exc}") from None
+    return t_go
+
+
+def summarize(workers, *, n, graph, layout, t_launch, t_go, router_memory=None):
     """Return the run's figures from the agents' reports.
 
-    ``rounds_per_s`` is R over the span from the first agent's round 0 to the last agent's
-    end; ``startup_s`` (all-alive) is from the first launch to the last agent's handshake;
+    ``rounds_per_s`` is R over the span from the go (every agent ready; round 0 starts) to
+    the last agent's end; ``startup_s`` (all-alive) is from the first launch to the last
+    agent's ready;
     memory figures are means over the agents, in MB.
     """
     rounds = workers[0]["rounds"]
-    span = max(w["t_end"] for w in workers) - min(w["t_ready"] for w in workers)
+    span = max(w["t_end"] for w in workers) - t_go
     mean = lambda key: statistics.fmean(w[key] for w in workers if w[key] is not None)  # noqa: E731
     return {
         "n": n, "graph": graph, "layout": layout, "rounds": rounds,

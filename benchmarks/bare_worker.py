@@ -3,7 +3,9 @@
 Nothing but a publisher, one FIFO subscriber per neighbour and the weighted sum
 x_i <- w_ii x_i + sum_j w_ij x_j (Metropolis weights, a d x d float64 payload as little-endian
 bytes), R synchronous rounds, blocking ``recv()`` in the main thread. Started by
-``bare_loop.py`` as a fresh interpreter; prints one JSON line on stdout at the end.
+``bare_loop.py`` as a fresh interpreter. After the hello handshake with its neighbours it
+prints ``ready`` and waits for ``go`` on stdin, so all agents start round 0 together; at the
+end it prints one JSON line.
 
 Wire format: a 12-byte header ``<iii`` (kind, sender, round) and then the payload.
 kind 0 = hello (payload: int32 ids of the neighbours heard so far), 1 = round data
@@ -16,6 +18,7 @@ T_INTERPRETER = time.time()
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import select  # noqa: E402
 import signal  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
@@ -29,8 +32,9 @@ T_IMPORTED = time.time()
 
 HEADER = struct.Struct("<iii")
 HELLO, DATA, DONE = 0, 1, 2
-HELLO_PERIOD_S = 0.25  # resend even when nothing changed: early hellos may be lost
-HELLO_THROTTLE_S = 0.02  # at most one changed hello per this interval
+HELLO_PERIOD_S = 0.5  # resend even when nothing changed: early hellos may be lost
+HELLO_THROTTLE_S = 0.05  # at most one changed hello per this interval
+NAP_MIN_S, NAP_MAX_S = 0.0005, 0.02  # polling back-off while nothing arrives
 
 
 class WaitTimeout(Exception):
@@ -81,7 +85,7 @@ def handshake(i, pub, subs, timeout_s):
     """
     heard, acked, early = set(), set(), {}
     deadline = time.time() + timeout_s
-    last_sent, changed = 0.0, True
+    last_sent, changed, nap = 0.0, True, NAP_MIN_S
     while len(heard) < len(subs) or len(acked) < len(subs):
         now = time.time()
         if now > deadline:
@@ -109,8 +113,9 @@ def handshake(i, pub, subs, timeout_s):
                 heard.add(j)
                 acked.add(j)
                 early[j] = raw
+        nap = NAP_MIN_S if got else min(2.0 * nap, NAP_MAX_S)
         if not got:
-            time.sleep(0.001)
+            time.sleep(nap)
     pub.put(_hello(i, heard))
     return early
 
@@ -149,6 +154,31 @@ def run_rounds(i, x, pub, subs, early, w_ii, w, rounds, timeout_s):
     return x
 
 
+def wait_for_go(subs, early, timeout_s):
+    """Say ready on stdout and wait for the launcher's go on stdin (the start barrier).
+
+    Meanwhile the neighbours' late hellos are drained, so no subscriber channel fills up
+    (a full FIFO channel would stall this session's network thread).
+    """
+    print("ready", flush=True)
+    deadline = time.time() + timeout_s
+    while time.time() < deadline:
+        readable, _, _ = select.select([sys.stdin], [], [], 0.01)
+        if readable:
+            if sys.stdin.readline().strip() != "go":
+                raise WaitTimeout("the launcher closed stdin without go")
+            return
+        for j, sub in subs.items():
+            while j not in early:
+                sample = sub.try_recv()
+                if sample is None:
+                    break
+                raw = sample.payload.to_bytes()
+                if HEADER.unpack_from(raw)[0] == DATA:
+                    early[j] = raw
+    raise WaitTimeout("no go from the launcher")
+
+
 def finish(i, pub, subs, timeout_s):
     """Say done and wait for the neighbours' done (so our last round reached them)."""
     pub.put(HEADER.pack(DONE, i, -1))
@@ -181,7 +211,8 @@ def main(argv=None):
         subs = {j: session.declare_subscriber(f"{base}/{j}") for j in neighbours}
         early = handshake(args.id, pub, subs, args.startup_timeout)
         t_ready = time.time()
-        cpu0 = time.process_time()
+        wait_for_go(subs, early, args.startup_timeout)
+        t_go, cpu0 = time.time(), time.process_time()
         x = run_rounds(args.id, x, pub, subs, early, w_ii, w, args.rounds, args.timeout)
         t_end, cpu1 = time.time(), time.process_time()
         memory = memory_of()
@@ -189,8 +220,8 @@ def main(argv=None):
     report = {
         "id": args.id, "rounds": args.rounds, "t_spawn": args.t_spawn,
         "t_interpreter": T_INTERPRETER, "t_imported": T_IMPORTED, "t_session": t_session,
-        "t_ready": t_ready, "t_end": t_end, "startup_s": t_ready - args.t_spawn,
-        "rounds_per_s": args.rounds / max(t_end - t_ready, 1e-9), "cpu_s": cpu1 - cpu0,
+        "t_ready": t_ready, "t_go": t_go, "t_end": t_end, "startup_s": t_ready - args.t_spawn,
+        "rounds_per_s": args.rounds / max(t_end - t_go, 1e-9), "cpu_s": cpu1 - cpu0,
         "done_missing": missing, **memory,
     }
     if args.report_state:

@@ -1,0 +1,127 @@
+"""Markdown tables of the benchmark figures gathered by ``run.py`` (medians over repeats)."""
+
+import statistics
+
+__all__ = ["median_of", "render", "machine_line"]
+
+RATIO_TARGET, RSS_TARGET_MB, RATIO_SIZES, COMPLETE_N = 0.70, 60.0, (10, 50), 100
+
+
+def median_of(runs, key):
+    """Return the median of ``key`` over the runs that have it (None if none has)."""
+    values = [r[key] for r in runs if r and "error" not in r and r.get(key) is not None]
+    return statistics.median(values) if values else None
+
+
+def _ratio(reps, m):
+    """Median over repeats of engine rounds/s over bare (router) rounds/s of the same repeat."""
+    values = []
+    for rep in reps:
+        bare, eng = rep.get("router") or {}, (rep.get("engine") or {}).get(m) or {}
+        if bare.get("rounds_per_s") and eng.get("rounds_per_s"):
+            values.append(eng["rounds_per_s"] / bare["rounds_per_s"])
+    return statistics.median(values) if values else None
+
+
+def _fmt(value, spec=".0f"):
+    return "—" if value is None else format(value, spec)
+
+
+def _mem(runs):
+    rss, private = median_of(runs, "rss_mb"), median_of(runs, "private_mb")
+    return "—" if rss is None else f"{rss:.1f} ({_fmt(private, '.1f')})"
+
+
+def _failed(runs):
+    errors = [r["error"] for r in runs if r and "error" in r]
+    return f" **failed {len(errors)}/{len(runs)}**" if errors else ""
+
+
+def engine_table(results, opts):
+    """Return the engine-vs-bare table lines."""
+    lines = ["| graph | n | m | rounds | bare rounds/s | engine rounds/s | engine/bare | "
+             "start-up s bare | start-up s engine | RSS MB/agent bare (private) | "
+             "RSS MB/agent engine (private) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for (graph, n), reps in results.items():
+        bare = [rep.get("router") for rep in reps]
+        for m in opts.m:
+            eng = [(rep.get("engine") or {}).get(m) for rep in reps]
+            lines.append(
+                f"| {graph} | {n} | {m} | {reps[0]['rounds']} | {_fmt(median_of(bare, 'rounds_per_s'))}"
+                f"{_failed(bare)} | {_fmt(median_of(eng, 'rounds_per_s'))}{_failed(eng)} | "
+                f"{_fmt(_ratio(reps, m), '.2f')} | {_fmt(median_of(bare, 'startup_s'), '.2f')} | "
+                f"{_fmt(median_of(eng, 'startup_s'), '.2f')} | {_mem(bare)} | {_mem(eng)} |")
+    return lines
+
+
+def layout_table(results):
+    """Return the router-vs-peer table lines of the bare loop (rows where both ran)."""
+    lines = ["| graph | n | router rounds/s | peer rounds/s | peer/router | "
+             "start-up s router | start-up s peer | RSS MB/agent peer (private) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for (graph, n), reps in results.items():
+        router, peer = [rep.get("router") for rep in reps], [rep.get("peer") for rep in reps]
+        if not any(peer) or not any(router):
+            continue
+        r, p = median_of(router, "rounds_per_s"), median_of(peer, "rounds_per_s")
+        ratio = p / r if r and p else None
+        lines.append(f"| {graph} | {n} | {_fmt(r)}{_failed(router)} | {_fmt(p)}{_failed(peer)} | "
+                     f"{_fmt(ratio, '.2f')} | {_fmt(median_of(router, 'startup_s'), '.2f')} | "
+                     f"{_fmt(median_of(peer, 'startup_s'), '.2f')} | {_mem(peer)} |")
+    return lines if len(lines) > 2 else []
+
+
+def target_lines(results, opts):
+    """Return one line per target of the processes engine: the figure and met / not met."""
+    if opts.no_engine or 1 not in opts.m:
+        return []
+    lines = []
+    for (graph, n), reps in results.items():
+        if n in RATIO_SIZES:
+            ratio = _ratio(reps, 1)
+            verdict = "not measured" if ratio is None else ("met" if ratio >= RATIO_TARGET else "NOT met")
+            lines.append(f"- engine/bare ≥ {RATIO_TARGET:.2f} on {graph}, n = {n}: "
+                         f"{_fmt(ratio, '.2f')} — {verdict}")
+        if n == COMPLETE_N:
+            eng = [(rep.get("engine") or {}).get(1) for rep in reps]
+            done = sum(1 for e in eng if e and "error" not in e)
+            lines.append(f"- {n} agent processes complete a run on {graph}: {done}/{len(eng)} runs"
+                         f" — {'met' if done == len(eng) else 'NOT met'}")
+    worst = [median_of([(rep.get("engine") or {}).get(m) for rep in reps], "rss_mb")
+             for reps in results.values() for m in opts.m]
+    worst = [w for w in worst if w is not None]
+    if worst:
+        lines.append(f"- RSS per agent ≤ {RSS_TARGET_MB:.0f} MB: at most {max(worst):.1f} MB — "
+                     f"{'met' if max(worst) <= RSS_TARGET_MB else 'NOT met'}")
+    return lines
+
+
+def machine_line(machine):
+    """Return the one-line description of the machine, the date and the load."""
+    return (f"Machine: {machine['nproc']} cores, {machine['cpu']}, {machine['ram_gb']} GB RAM, "
+            f"Linux {machine['kernel']}, Python {machine['python']}, zenoh {machine['zenoh']}, "
+            f"numpy {machine['numpy']}; {machine['date']}; took {machine['duration_s']} s; "
+            f"load average {machine['loadavg_start'][0]} at the start, "
+            f"{machine['loadavg_end'][0]} at the end.")
+
+
+def render(results, opts, machine):
+    """Return the whole markdown report."""
+    out = [f"Command: `{machine['command']}`", "", machine_line(machine), ""]
+    if not opts.no_engine:
+        out += [f"### Processes engine ({opts.engine}) vs the bare loop (router layout)", "",
+                *engine_table(results, opts), ""]
+        targets = target_lines(results, opts)
+        if targets:
+            out += ["Targets (ratios within this run):", "", *targets, ""]
+    else:
+        out += ["### Bare loop (router layout)", "", *engine_table(results, opts), ""]
+    layouts = layout_table(results)
+    if layouts:
+        out += ["### Bare loop: router vs peer-to-peer", "", *layouts, ""]
+    out.append("rounds/s: R over the span from the first agent's round 0 to the last agent's end "
+               "(engine: summary.json timing.rounds_per_s). Start-up: first launch to all agents "
+               "ready. RSS: VmRSS, private = Private_Clean + Private_Dirty of smaps_rollup; "
+               "bare: at the end of the rounds, engine: peak of samples every 0.25 s.")
+    return "\n".join(out)
