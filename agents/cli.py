@@ -5,6 +5,7 @@ Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad i
 """
 
 import argparse
+import os
 import sys
 
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
@@ -82,8 +83,22 @@ def _cmd_list(args):
     return EXIT_OK
 
 
+def _check_out(out):
+    """Refuse, before the run, a results folder that cannot be made."""
+    if out is None:
+        return None
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as exc:
+        return _bad_input(f"--out {out}: cannot make the results folder ({exc.strerror})")
+    return None
+
+
 def _cmd_run(args):
     scenario = load_scenario(args.scenario, args.overrides)
+    bad_out = _check_out(args.out)
+    if bad_out is not None:
+        return bad_out
     if args.engine == "reference":
         from agents.reference import run_reference
 

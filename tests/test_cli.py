@@ -55,6 +55,8 @@ def runs(tmp_path_factory):
     jobs["bad-flag"] = (["run", E2E, "--engine", "warp"], None)
     jobs["diverges"] = (["run", E2E, "--engine", "reference", "--no-plots", "--out",
                          str(root / "diverges"), "--set", "control.step=50"], root / "diverges")
+    (root / "a-file").write_text("not a folder")
+    jobs["out-is-a-file"] = (["run", E2E, "--engine", "reference", "--out", str(root / "a-file")], None)
     jobs["default-out"] = (["run", "fig4a-ellipse-2d-n2", "--engine", "reference", "--no-plots",
                             "--set", "control.steps=20"], root)
     with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
@@ -79,6 +81,12 @@ def test_a_bad_flag_exits_2_with_one_line(runs):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "--engine" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_an_out_folder_that_cannot_be_made_exits_2_before_the_run(runs):
+    proc, _ = runs["out-is-a-file"]
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "--out" in proc.stderr and proc.stdout == ""
 
 
 def test_list_names_every_shipped_scenario(runs):
