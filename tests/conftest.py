@@ -1,0 +1,57 @@
+"""Shared fixtures: a guard that fails any test leaving a swarm process behind.
+
+Every process a test starts inherits ``SWARM_TEST_SESSION`` (set here, once per pytest
+session), so the guard finds this session's leftovers by scanning ``/proc`` for that
+marker and a swarm command line, and never confuses them with another session's.
+"""
+
+import os
+import signal
+import time
+import uuid
+
+import pytest
+
+MARKER = "SWARM_TEST_SESSION"
+os.environ.setdefault(MARKER, uuid.uuid4().hex)
+_TAG = f"{MARKER}={os.environ[MARKER]}".encode()
+_PATTERNS = (b"agents.agent", b"agents.monitor", b"agents.cli", b"bin/swarm", b"bare_worker")
+GRACE_S = 5.0
+
+
+def swarm_processes():
+    """Return ``{pid: command line}`` of live swarm processes started by this test session."""
+    found = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit() or int(entry) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                cmdline = fh.read()
+            if not any(p in cmdline for p in _PATTERNS):
+                continue
+            with open(f"/proc/{entry}/environ", "rb") as fh:
+                if _TAG not in fh.read().split(b"\0"):
+                    continue
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+        found[int(entry)] = cmdline.replace(b"\0", b" ").decode(errors="replace").strip()
+    return found
+
+
+@pytest.fixture(autouse=True)
+def no_swarm_process_left():
+    """Fail the test if a swarm process it started is still running after it."""
+    yield
+    deadline = time.monotonic() + GRACE_S
+    left = swarm_processes()
+    while left and time.monotonic() < deadline:
+        time.sleep(0.1)
+        left = swarm_processes()
+    if left:
+        for pid in left:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        pytest.fail(f"{len(left)} swarm process(es) left running: " + "; ".join(list(left.values())[:3]))

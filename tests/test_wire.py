@@ -1,0 +1,96 @@
+"""The wire format: lossless payloads, a fixed header, and every drop reason."""
+
+import struct
+
+import numpy as np
+import pytest
+
+from agents import wire
+
+
+RUN = wire.run_hash("run-a")
+
+
+def _message(payload=(1.0, 2.0), **kw):
+    fields = dict(kind=wire.STATE, run=RUN, sender=3, step=7, rnd=2, degree=4, stop=-1)
+    fields.update(kw)
+    return wire.encode(fields["kind"], fields["run"], fields["sender"], fields["step"], fields["rnd"],
+                       fields["degree"], payload, fields["stop"])
+
+
+def test_header_is_40_bytes_little_endian():
+    buf = _message(payload=())
+    assert wire.HEADER.size == 40 and len(buf) == 40
+    assert buf[:4] == b"SWRM" and buf[4] == 1 and buf[5] == wire.STATE
+    assert struct.unpack_from("<Q", buf, 8)[0] == RUN
+    assert struct.unpack_from("<iiiiiI", buf, 16) == (3, 7, 2, 4, -1, 0)
+
+
+def test_round_trip_is_bit_exact():
+    rng = np.random.default_rng(np.random.SeedSequence(1))
+    x = np.concatenate([rng.normal(size=50) * 10.0 ** rng.integers(-300, 300, size=50),
+                        [0.0, -0.0, 5e-324, np.finfo(float).max, np.finfo(float).tiny, 1 / 3]])
+    msg = wire.decode(_message(payload=x, stop=12), RUN)
+    assert msg.payload.tobytes() == x.astype("<f8").tobytes()
+    assert (msg.kind, msg.sender, msg.step, msg.round, msg.degree, msg.stop) == (wire.STATE, 3, 7, 2, 4, 12)
+    assert np.signbit(msg.payload[-5]) and not np.signbit(msg.payload[-6])
+
+
+def test_matrix_payload_round_trips_row_major():
+    G = np.arange(9.0).reshape(3, 3) / 7.0
+    got = wire.decode(_message(payload=G.ravel()), RUN).payload.reshape(3, 3)
+    assert np.array_equal(got, G)
+
+
+@pytest.mark.parametrize("mangle, reason", [
+    (lambda b: b[:39], "malformed"),
+    (lambda b: b"XXXX" + b[4:], "malformed"),
+    (lambda b: b[:4] + b"\x02" + b[5:], "malformed"),
+    (lambda b: b[:5] + b"\xee" + b[6:], "malformed"),
+    (lambda b: b + b"\x00", "malformed"),
+    (lambda b: b[:-4], "malformed"),
+    (lambda b: b"", "malformed"),
+])
+def test_malformed(mangle, reason):
+    with pytest.raises(wire.Dropped) as info:
+        wire.decode(mangle(_message()), RUN)
+    assert info.value.reason == reason
+
+
+def test_another_run_is_foreign():
+    with pytest.raises(wire.Dropped) as info:
+        wire.decode(_message(run=wire.run_hash("run-b")), RUN)
+    assert info.value.reason == "foreign"
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite(bad):
+    with pytest.raises(wire.Dropped) as info:
+        wire.decode(_message(payload=(1.0, bad)), RUN)
+    assert info.value.reason == "non_finite"
+
+
+def test_run_hash_is_stable_and_distinct():
+    assert wire.run_hash("abc") == wire.run_hash("abc")
+    assert len({wire.run_hash(f"r{i}") for i in range(1000)}) == 1000
+
+
+def test_keys_of_a_run():
+    keys = wire.Keys("r1")
+    assert keys.state(3) == "swarm/r1/agent/3/state"
+    assert keys.telemetry(0) == "swarm/r1/agent/0/telemetry"
+    assert keys.alive(2) == "swarm/r1/alive/2"
+    assert keys.monitor_alive == "swarm/r1/alive/monitor"
+    assert keys.control == "swarm/r1/control"
+    assert keys.run == wire.run_hash("r1")
+
+
+@pytest.mark.parametrize("bad", ["", "a/b", "a*", "x" * 65, "sp ace", "$x", None])
+def test_bad_run_id_names_the_flag(bad):
+    with pytest.raises(ValueError, match="--run-id"):
+        wire.check_run_id(bad)
+
+
+def test_every_drop_reason_is_distinct():
+    assert len(set(wire.DROP_REASONS)) == len(wire.DROP_REASONS)
+    assert {"stale", "foreign", "malformed", "wrong_shape", "non_finite"} <= set(wire.DROP_REASONS)
