@@ -13,6 +13,8 @@ from consensus.bounds import lower_bound
 
 __all__ = ["ERROR_FLOOR", "ROUND_OFF_ULPS", "plot_errors", "plot_trajectories"]
 
+#: With more sensors than this the legend has one entry for all of them.
+MAX_LEGEND_SENSORS = 10
 #: Consensus errors at or below this (exact zeros) are drawn at this value on log axes.
 ERROR_FLOOR = 1e-16
 #: Optimality errors below this many ulps of the lower bound are round-off, drawn at that level.
@@ -79,7 +81,8 @@ def _draw_paths(ax, sc, swarm, baseline):
         if baseline is not None:
             ax.plot(*baseline[:, i].T, color=colors[i], linestyle="--", linewidth=0.8, alpha=0.5,
                     label="baseline (all-to-all)" if i == 0 else None)
-        ax.plot(*swarm[:, i].T, color=colors[i], linewidth=1.5, label=f"sensor {i}")
+        label = f"sensor {i}" if sc.n <= MAX_LEGEND_SENSORS else ("sensors" if i == 0 else None)
+        ax.plot(*swarm[:, i].T, color=colors[i], linewidth=1.5, label=label)
         ax.plot(*swarm[0, i], marker="o", markerfacecolor="white", color=colors[i], linestyle="none",
                 label="start" if i == 0 else None)
         ax.plot(*swarm[-1, i], marker="s", color=colors[i], linestyle="none",

@@ -131,6 +131,10 @@ def _write_plots(result, out, consensus, summary):
     return written
 
 
+#: Beyond this many sensor pairs the summary gives the range of the angles only.
+MAX_ANGLES_SHOWN = 10
+
+
 def _fmt(value, spec=".3g"):
     return "n/a" if value is None else format(value, spec)
 
@@ -142,14 +146,17 @@ def print_summary(result, out, file=None):
     mode = "all-to-all" if s["network"] is None else (
         f"{s['network']['graph']} graph, {s['network']['rounds_per_step']} round(s)/step")
     angles = final.get("angles_deg")
+    if angles is not None and len(angles) > MAX_ANGLES_SHOWN:
+        angles_text = f"{len(angles)} pairs, from {min(angles):.2f} to {max(angles):.2f}"
+    else:
+        angles_text = "n/a" if angles is None else " ".join(_fmt(a, ".2f") for a in angles)
     lines = [
         f"{s['scenario']} [{s['engine']}, {mode}]: {s['status']}"
         + (f" ({s['reason']})" if s["reason"] else ""),
         f"  optimality error {_fmt(final.get('optimality_error'))}"
         f"  (lower bound {s['lower_bound']:.6g}, k0 = {s['k0']}),"
         f"  V_E {_fmt(final.get('constraint_residual'))}",
-        "  angles at the target (deg): "
-        + ("n/a" if angles is None else " ".join(_fmt(a, ".2f") for a in angles)),
+        f"  angles at the target (deg): {angles_text}",
         f"  consensus error {_fmt(final.get('consensus_error'))}",
         f"  steps to 1e-6: {_fmt(s['steps_to_1e-6'], 'd')} (baseline {_fmt(base['steps_to_1e-6'], 'd')}),"
         f" {s['steps']} steps in {_fmt(s['timing'].get('wall_s'), '.2f')} s",
