@@ -32,6 +32,7 @@ __all__ = ["scenario_toml", "run_engine"]
 
 AGENT_MARKERS = ("agents.agent", "swarm agent")
 SAMPLE_PERIOD_S = 0.25
+TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def scenario_toml(graph, n, *, steps, rounds_per_step=1, seed=0, timeout_s=10.0):
@@ -69,12 +70,29 @@ timeout_s = {timeout_s!r}
 """
 
 
-def _ppid(pid):
+def _stat_fields(pid):
     try:
         with open(f"/proc/{pid}/stat") as fh:
-            return int(fh.read().rsplit(")", 1)[1].split()[1])
-    except (OSError, ValueError, IndexError):
+            return fh.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
         return None
+
+
+def _ppid(pid):
+    fields = _stat_fields(pid)
+    return int(fields[1]) if fields else None
+
+
+def start_time(pid):
+    """Return the start time of a process in clock ticks since boot (None if gone)."""
+    fields = _stat_fields(pid)
+    return int(fields[19]) if fields else None
+
+
+def cpu_seconds(pid):
+    """Return the user + system CPU time of a process so far, in seconds (None if gone)."""
+    fields = _stat_fields(pid)
+    return (int(fields[11]) + int(fields[12])) / TICKS if fields else None
 
 
 def _cmdline(pid):
@@ -104,23 +122,40 @@ def descendants(root):
     return found
 
 
-def _is_agent(pid):
+def _role(pid):
     cmd = _cmdline(pid)
-    return any(marker in cmd for marker in AGENT_MARKERS) and "monitor" not in cmd
+    if "agents.monitor" in cmd or "swarm monitor" in cmd:
+        return "monitor"
+    return "agent" if any(marker in cmd for marker in AGENT_MARKERS) else "other"
 
 
 class MemorySampler:
-    """Peak VmRSS / private memory of each agent process seen under one root process."""
+    """Peak VmRSS / private memory of each agent, and the CPU time of every process, of a run.
+
+    The CPU times are the last sampled ones (a process's last quarter second is missed).
+    """
 
     def __init__(self, root):
         self.root = root
         self.peak = {}
         self.seen = set()
+        self.started = {}
+        self.cpu = {}
+
+    def still_ours(self, pid):
+        """Return whether ``pid`` is still the process seen (not a reused pid)."""
+        return pid in self.started and self.started[pid] is not None and start_time(pid) == self.started[pid]
 
     def sample(self):
-        for pid in descendants(self.root):
-            self.seen.add(pid)
-            if not _is_agent(pid):
+        for pid in [self.root, *descendants(self.root)]:
+            if pid not in self.seen:
+                self.seen.add(pid)
+                self.started[pid] = start_time(pid)
+                self.cpu[pid] = ["launcher" if pid == self.root else _role(pid), 0.0]
+            cpu = cpu_seconds(pid)
+            if cpu is not None:
+                self.cpu[pid][1] = cpu
+            if self.cpu[pid][0] != "agent":
                 continue
             mem = memory_of(pid)
             if mem["rss_mb"] is None:
@@ -135,24 +170,31 @@ class MemorySampler:
         for key in ("rss_mb", "private_mb", "pss_mb", "hwm_mb"):
             values = [m[key] for m in self.peak.values() if m[key] is not None]
             out[key] = float(np.mean(values)) if values else None
+        for role in ("launcher", "monitor", "agent"):
+            out[f"cpu_s_{role}"] = sum(c for r, c in self.cpu.values() if r == role)
         return out
 
 
 def _stop(proc, sampler):
-    """Interrupt the run, give it time to clean up, then kill whatever is left."""
+    """Interrupt the run, give it time to clean up, then kill whatever of it is left.
+
+    Only processes seen under the run and still the same (same start time) are killed.
+    """
     if proc.poll() is None:
         try:
             os.killpg(proc.pid, signal.SIGINT)
             proc.wait(timeout=10)
         except (ProcessLookupError, subprocess.TimeoutExpired):
             pass
-    for pid in [proc.pid, *sorted(sampler.seen)]:
-        for kill in (os.killpg, os.kill):
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    for pid in sorted(sampler.seen - {proc.pid}):
+        if sampler.still_ours(pid):
             try:
-                kill(pid, signal.SIGKILL)
+                os.kill(pid, signal.SIGKILL)
             except (ProcessLookupError, PermissionError):
                 pass
-    proc.wait()
 
 
 def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes",
@@ -188,21 +230,42 @@ def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes"
             wall = time.time() - t0
             err.seek(0)
             tail = err.read().strip().splitlines()[-3:]
+        summary = _read_summary(out)
         if proc.returncode != 0:
-            raise RuntimeError(f"swarm run exited {proc.returncode}: {' | '.join(tail)}")
-        with open(os.path.join(out, "summary.json")) as fh:
-            summary = json.load(fh)
+            reason = (summary or {}).get("reason") or " | ".join(tail)
+            raise RuntimeError(f"swarm run exited {proc.returncode}: {reason}")
+        if summary is None:
+            raise RuntimeError("swarm run wrote no summary.json")
     return _figures(summary, sampler, graph=graph, n=n, steps=steps, m=rounds_per_step,
                     engine=engine, wall=wall)
 
 
+def _read_summary(out):
+    try:
+        with open(os.path.join(out, "summary.json")) as fh:
+            return json.load(fh)
+    except (OSError, ValueError):
+        return None
+
+
 def _figures(summary, sampler, *, graph, n, steps, m, engine, wall):
+    """Return the figures of one run from its summary.json and the memory samples.
+
+    ``startup_s`` is launch to start: the launcher's ``launch_to_end_s`` less the rounds
+    (``wall_s``) and the baseline computed after them, so it also holds the few tenths of
+    a second of shutdown and result hand-over; ``monitor_startup_s`` is summary.json's own
+    ``timing.startup_s`` (counted by the monitor from its own start, after its imports).
+    """
     timing = summary.get("timing", {})
+    startup = timing.get("startup_s")
+    if timing.get("launch_to_end_s") is not None and timing.get("wall_s") is not None:
+        startup = timing["launch_to_end_s"] - timing["wall_s"] - (timing.get("baseline_wall_s") or 0.0)
     return {
         "n": n, "graph": graph, "engine": engine, "steps": steps, "rounds_per_step": m,
         "rounds": steps * m, "rounds_per_s": timing.get("rounds_per_s"),
-        "wall_s": timing.get("wall_s"), "startup_s": timing.get("startup_s"),
-        "command_wall_s": wall, "timing": timing, **sampler.means(),
+        "wall_s": timing.get("wall_s"), "startup_s": startup,
+        "monitor_startup_s": timing.get("startup_s"), "command_wall_s": wall,
+        "timing": timing, **sampler.means(),
         "optimality_error": summary.get("final", {}).get("optimality_error"),
         "consensus_error": summary.get("final", {}).get("consensus_error"),
     }

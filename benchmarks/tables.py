@@ -120,8 +120,11 @@ def render(results, opts, machine):
     layouts = layout_table(results)
     if layouts:
         out += ["### Bare loop: router vs peer-to-peer", "", *layouts, ""]
-    out.append("rounds/s: R over the span from the first agent's round 0 to the last agent's end "
-               "(engine: summary.json timing.rounds_per_s). Start-up: first launch to all agents "
-               "ready. RSS: VmRSS, private = Private_Clean + Private_Dirty of smaps_rollup; "
-               "bare: at the end of the rounds, engine: peak of samples every 0.25 s.")
+    out += ["rounds/s: bare, R over the span from the start barrier (all agents ready) to the "
+            "last agent's end; engine, summary.json `timing.rounds_per_s` (rounds from the "
+            "monitor's start to the last step). Start-up: bare, first launch to the last agent "
+            "ready; engine, `launch_to_end_s - wall_s - baseline_wall_s` (launch to start, plus "
+            "the shutdown). RSS: VmRSS and, in brackets, private memory (Private_Clean + "
+            "Private_Dirty of smaps_rollup); bare: each agent at the end of its rounds, "
+            "engine: each agent's peak over samples every 0.25 s; means over the agents."]
     return "\n".join(out)
