@@ -181,7 +181,11 @@ def run_agent(scenario, i, run_id, connect):
     neighbours, degrees, _ = plan_for(scenario, i)
     shape = (scenario.dim, scenario.dim)
     deadline = time.monotonic() + startup_timeout(scenario)
-    session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario)))
+    try:
+        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario)))
+    except zenoh.ZError as exc:
+        print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
+        return 1
     link = None
     try:
         link = SensorLink(session, keys, i, scenario.n, neighbours, degrees[i], shape, scenario.timeout_s)

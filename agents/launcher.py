@@ -65,10 +65,14 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None):
         check_endpoint(connect)
     keys = wire.Keys(run_id)
     t0 = time.perf_counter()
-    if connect is None:
-        session, endpoint = open_router()
-    else:
-        session, endpoint = zenoh.open(client_config(connect, timeout_s=scenario.timeout_s)), connect
+    try:
+        if connect is None:
+            session, endpoint = open_router()
+        else:
+            session, endpoint = zenoh.open(client_config(connect, timeout_s=scenario.timeout_s)), connect
+    except (zenoh.ZError, RuntimeError) as exc:
+        where = connect or "an embedded router on 127.0.0.1"
+        return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
     try:
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
             return _launch(scenario, session, keys, endpoint, tmp, t0, quiet)
@@ -138,12 +142,9 @@ def _collect(scenario, result_file, failure, t0, children):
         with open(result_file, "rb") as fh:
             result = pickle.load(fh)
     if result is None:
-        law = scenario.law()
-        empty = history_from_positions(law, scenario.positions[None, :, :])
-        status = "interrupted" if failure == "interrupted by the user" else "failed"
-        result = RunResult(scenario, "processes", empty, empty, status,
-                           failure or "the monitor wrote no result", {"wall_s": time.perf_counter() - t0,
-                                                                      "rounds_per_s": None})
+        result = _failed(scenario, failure or "the monitor wrote no result", t0)
+        if failure == "interrupted by the user":
+            result.status = "interrupted"
     elif failure == "interrupted by the user":
         result.status, result.reason = "interrupted", failure
     if result.status == "failed":
@@ -152,3 +153,10 @@ def _collect(scenario, result_file, failure, t0, children):
             result.reason = f"{result.reason}; {detail}"
     result.timing["launch_to_end_s"] = time.perf_counter() - t0
     return result
+
+
+def _failed(scenario, reason, t0):
+    """Return a failed RunResult that holds only the initial placement."""
+    empty = history_from_positions(scenario.law(), scenario.positions[None, :, :])
+    return RunResult(scenario, "processes", empty, empty, "failed", reason,
+                     {"wall_s": time.perf_counter() - t0, "rounds_per_s": None})

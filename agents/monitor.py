@@ -254,7 +254,12 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
     t0 = time.perf_counter() if t0 is None else t0
     check_supported(scenario)
     keys = wire.Keys(run_id)
-    with zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario))) as session:
+    try:
+        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario)))
+    except zenoh.ZError as exc:
+        print(f"swarm monitor: cannot connect to {connect}: {exc}", file=sys.stderr)
+        return 1
+    with session:
         result = monitor_run(session, scenario, keys, t0=t0)
     if result_file is not None:
         with open(result_file, "wb") as fh:

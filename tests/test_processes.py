@@ -1,0 +1,140 @@
+"""The processes engine (real processes, real Zenoh on 127.0.0.1) against theory and the reference."""
+
+import numpy as np
+import pytest
+
+from agents.launcher import run_processes
+from agents.reference import run_reference
+from agents.summary import consensus_errors, steps_to
+from consensus.graphs import rho, weight_matrix
+from consensus.law import run_all_to_all
+from scenarios import load_scenario
+from swarm_util import make_scenario, random_positions, rel_error
+
+def _completed(result):
+    assert result.status == "completed", result.reason
+    assert result.engine == "processes"
+    return result
+
+
+GRAPHS = [
+    ("cycle", {}),
+    ("path", {}),
+    ("star", {}),
+    ("grid", {"rows": 2, "cols": 3}),
+    ("random_geometric", {"radius": 0.8}),
+]
+
+
+@pytest.mark.parametrize("graph, params", GRAPHS, ids=[g for g, _ in GRAPHS])
+def test_static_average_consensus_contracts_by_rho_and_keeps_the_average(graph, params):
+    # k_I so small that no sensor moves: the rounds are plain average consensus of phi_i.
+    n, steps = 6, 25
+    sc = make_scenario(f"static-{graph}", random_positions(n, 3, seed=11), [0.0, 0.0, 0.0],
+                       control={"k_I": 1e-300, "steps": steps},
+                       network={"graph": graph, **params, "timeout_s": 20.0})
+    result = _completed(run_processes(sc, quiet=True))
+    hist = result.swarm
+    assert hist.steps == steps
+    assert np.array_equal(hist.positions[-1], hist.positions[0])
+    X = hist.G_hat.reshape(steps + 1, n, -1) / n
+    mean = X.mean(axis=1)
+    assert np.max(np.abs(mean - mean[0])) <= 1e-12 * np.max(np.abs(mean[0]))
+    r = rho(weight_matrix(sc.graph()))
+    e = np.linalg.norm(X - mean[:, None, :], axis=(1, 2))
+    assert (e[1:] <= r * e[:-1] * (1 + 1e-9) + 1e-15).all(), (r, e[1:] / e[:-1])
+    assert e[-1] < 0.5 * e[0]
+
+
+CASES = [
+    # (graph, params, rounds_per_step, dim, constraint)
+    ("cycle", {}, 1, 3, "altitude"),
+    ("grid", {"rows": 2, "cols": 3}, 2, 2, "ellipse"),
+    ("random_geometric", {"radius": 0.7}, 3, 3, "none"),
+]
+
+
+def _case_scenario(graph, params, m, dim, constraint, steps=120):
+    n = 6
+    s0 = random_positions(n, dim, seed=5)
+    kw = {}
+    if constraint == "altitude":
+        kw = {"constraint": {"kind": "altitude"}, "altitudes": [0.0, 2.0, 4.0, 0.0, 3.0, 5.0]}
+    elif constraint == "ellipse":
+        kw = {"constraint": {"kind": "ellipse", "center": [0.0, 0.0], "semi_axes": [5.0, 4.0]}}
+    return make_scenario(f"exact-{graph}", s0, [0.3, -0.2, 0.1][:dim],
+                         control={"k_I": 2.0, "step": 0.05, "steps": steps},
+                         network={"graph": graph, **params, "rounds_per_step": m, "timeout_s": 20.0}, **kw)
+
+
+@pytest.mark.parametrize("graph, params, m, dim, constraint", CASES, ids=[c[0] for c in CASES])
+def test_processes_reproduce_the_reference_distributed_run(graph, params, m, dim, constraint):
+    sc = _case_scenario(graph, params, m, dim, constraint)
+    ref = run_reference(sc)
+    got = _completed(run_processes(sc, quiet=True))
+    assert got.swarm.positions.shape == ref.swarm.positions.shape
+    assert rel_error(ref.swarm.positions, got.swarm.positions) <= 1e-9
+    assert rel_error(ref.swarm.G_hat, got.swarm.G_hat) <= 1e-9
+    assert rel_error(ref.baseline.positions, got.baseline.positions) <= 1e-12
+    assert got.extra["messages"]["dropped_total"] == 0
+    # the run did move: the comparison is not of two initial placements
+    assert rel_error(ref.swarm.positions[0], ref.swarm.positions[-1]) > 1e-3
+
+
+def test_all_to_all_processes_reproduce_run_all_to_all():
+    sc = load_scenario("fig5b-altitude-3d-n4", ["control.steps=400"])
+    assert sc.all_to_all
+    got = _completed(run_processes(sc, quiet=True))
+    base = run_all_to_all(sc.law(), sc.positions, 400)
+    assert got.swarm.G_hat is None
+    assert rel_error(base.positions, got.swarm.positions) <= 1e-9
+    assert rel_error(base.positions, got.baseline.positions) == 0.0
+    assert got.swarm.optimality_error[-1] < 1e-3 * got.swarm.optimality_error[0]
+
+
+def test_rk4_on_the_processes_engine_is_refused_naming_the_key():
+    sc = load_scenario("fig5b-altitude-3d-n4", ["control.integrator=rk4"])
+    with pytest.raises(ValueError, match="control.integrator"):
+        run_processes(sc, quiet=True)
+
+
+def test_complete_graph_with_two_rounds_is_the_all_to_all_run_one_step_behind():
+    # No constraint: step 0 (only the own term in G_hat) does not move anyone.
+    n, steps = 5, 60
+    sc = make_scenario("complete-m2", random_positions(n, 3, seed=3), [0.0, 0.0, 0.0],
+                       control={"k_I": 1.0, "step": 0.05, "steps": steps},
+                       network={"graph": "complete", "rounds_per_step": 2, "timeout_s": 20.0})
+    base = run_all_to_all(sc.law(), sc.positions, steps - 1)
+    for result in (run_reference(sc), _completed(run_processes(sc, quiet=True))):
+        s = result.swarm.positions
+        assert np.array_equal(s[1], s[0])
+        assert rel_error(base.positions, s[1:]) <= 1e-9
+        assert base.optimality_error[-1] < 0.1 * base.optimality_error[0]
+
+
+def test_tolerance_stops_at_the_same_step_as_the_reference():
+    sc = load_scenario("swarm-ellipse-path-2d", ["control.tolerance=1e-7"])
+    ref = run_reference(sc)
+    got = _completed(run_processes(sc, quiet=True))
+    assert 0 < ref.swarm.steps < sc["control"]["steps"]
+    assert got.swarm.steps == ref.swarm.steps
+    assert rel_error(ref.swarm.positions, got.swarm.positions) <= 1e-9
+
+
+SHIPPED = ["swarm-uav-ugv-ring-3d", "swarm-ellipse-path-2d", "swarm-grid-3d-n12",
+           "swarm-star-ellipse-2d-n7", "swarm-rgg-3d-n30"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_swarm_scenario_converges_on_the_processes_engine(name):
+    sc = load_scenario(name)
+    assert sc.name == name and not sc.all_to_all
+    result = _completed(run_processes(sc, quiet=True))
+    hist = result.swarm
+    assert hist.steps == sc["control"]["steps"]
+    assert hist.optimality_error[-1] < 1e-8
+    assert consensus_errors(hist, sc.law())[-1] < 1e-8
+    ours, theirs = steps_to(hist), steps_to(result.baseline)
+    assert ours is not None and theirs is not None
+    assert ours <= 1.25 * theirs
