@@ -94,9 +94,19 @@ class Watchdog:
             pass
         self._thread.join(timeout=2.0)
         if self._old_wakeup is not None:
-            signal.set_wakeup_fd(self._old_wakeup)
+            self._restore_wakeup_fd()
         os.close(self._read_fd)
         os.close(self._write_fd)
+
+    def _restore_wakeup_fd(self):
+        current = signal.set_wakeup_fd(-1)
+        if current != self._write_fd:  # another watchdog took it over since: leave it
+            signal.set_wakeup_fd(current)
+            return
+        try:
+            signal.set_wakeup_fd(self._old_wakeup)
+        except (OSError, ValueError):  # that owner has closed its pipe
+            pass
 
     def _loop(self):
         tick = min(max(self.timeout_s / 4.0, 0.01), 1.0)
