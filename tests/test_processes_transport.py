@@ -1,0 +1,169 @@
+"""The transport of one sensor over real Zenoh sessions: waits, wakes, drops, handshake."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from agents import wire
+from agents.transport import Aborted, SensorLink, WaitTimeout
+from agents.watchdog import Watchdog
+from agents.zconfig import client_config, open_router
+
+
+@pytest.fixture
+def router():
+    session, endpoint = open_router()
+    yield endpoint
+    session.close()
+
+
+@pytest.fixture
+def clients(router):
+    opened = []
+
+    def make():
+        s = zenoh.open(client_config(router))
+        opened.append(s)
+        return s
+
+    yield make
+    for s in opened:
+        s.close()
+
+
+def _settle():
+    time.sleep(0.3)  # let declarations propagate through the router
+
+
+def test_session_local_put_reaches_only_its_own_session(clients):
+    a, b = clients(), clients()
+    sub_a, sub_b = a.declare_subscriber("t/x"), b.declare_subscriber("t/x")
+    _settle()
+    a.put("t/x", b"local", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+    b.put("t/x", b"remote")
+    _settle()
+    got_a = [bytes(s.payload.to_bytes()) for s in iter(sub_a.try_recv, None)]
+    got_b = [bytes(s.payload.to_bytes()) for s in iter(sub_b.try_recv, None)]
+    assert got_a == [b"local", b"remote"]
+    assert got_b == [b"remote"]
+
+
+def test_watchdog_ends_a_blocking_recv_after_the_timeout(clients):
+    session = clients()
+    keys = wire.Keys("wd1")
+    sub = session.declare_subscriber(keys.state(1))
+    dog = Watchdog(session, 0.4, keys.run, 0)
+    try:
+        dog.waiting_key = keys.state(1)
+        t0 = time.monotonic()
+        msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
+        elapsed = time.monotonic() - t0
+        assert msg.kind == wire.WAKE and dog.classify(msg) == "timeout"
+        assert 0.4 <= elapsed < 1.2
+        dog.progress += 1
+        assert dog.classify(msg) == "stale"
+    finally:
+        dog.close()
+
+
+def test_watchdog_nudge_and_forged_wake(clients):
+    session = clients()
+    keys = wire.Keys("wd2")
+    sub = session.declare_subscriber(keys.state(1))
+    dog = Watchdog(session, 30.0, keys.run, 0)
+    try:
+        dog.waiting_key = keys.state(1)
+        threading.Timer(0.2, dog.post).start()
+        msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
+        assert dog.classify(msg) == "nudge"
+        forged = wire.decode(wire.encode(wire.WAKE, keys.run, 0, -1, -1, 0, [1.0, 1.0, 0.0]), keys.run)
+        assert dog.classify(forged) is None
+    finally:
+        dog.close()
+
+
+def _link(session, run_id, i, n, neighbours, timeout_s=5.0, d=2):
+    return SensorLink(session, wire.Keys(run_id), i, n, neighbours, len(neighbours), (d, d), timeout_s)
+
+
+def test_sensor_link_drops_and_counts_every_bad_message(clients):
+    me, other = clients(), clients()
+    link = _link(me, "drops", 0, 3, [1])
+    keys = wire.Keys("drops")
+    _settle()
+    good, later = np.arange(4.0), np.arange(4.0) + 10
+
+    def put(buf):
+        other.put(keys.state(1), buf, congestion_control=zenoh.CongestionControl.BLOCK)
+
+    state = lambda run, sender, step, rnd, x: wire.encode(wire.STATE, run, sender, step, rnd, 1, x)  # noqa: E731
+    put(b"junk")                                                        # malformed
+    put(state(wire.run_hash("another-run"), 1, 0, 0, good))             # foreign
+    put(state(keys.run, 1, 0, 0, [1.0, np.nan, 0.0, 0.0]))              # non_finite
+    put(state(keys.run, 1, 0, 0, [1.0, 2.0, 3.0]))                      # wrong_shape
+    put(state(keys.run, 1, -3, 0, good))                                # stale
+    put(state(keys.run, 99, 0, 0, good))                                # unknown_sender
+    put(state(keys.run, 2, 0, 0, good))                                 # non_neighbour
+    put(state(keys.run, 1, 0, 1, later))                                # early: kept
+    put(state(keys.run, 1, 0, 0, good))                                 # the one awaited
+    try:
+        np.testing.assert_array_equal(link.receive(1, 0, 0), good.reshape(2, 2))
+        np.testing.assert_array_equal(link.receive(1, 0, 1), later.reshape(2, 2))
+        expected = {"malformed": 1, "foreign": 1, "non_finite": 1, "wrong_shape": 1, "stale": 1,
+                    "unknown_sender": 1, "non_neighbour": 1, "overflow": 0}
+        assert link.drops == expected
+    finally:
+        link.close()
+
+
+def test_sensor_link_times_out_on_a_silent_neighbour(clients):
+    link = _link(clients(), "silent", 0, 2, [1], timeout_s=0.5)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(WaitTimeout, match="neighbour 1 for step 0 round 0"):
+            link.receive(1, 0, 0)
+        assert 0.5 <= time.monotonic() - t0 < 1.5
+    finally:
+        link.close()
+
+
+def test_abort_ends_a_wait_at_once(clients):
+    me, monitor = clients(), clients()
+    link = _link(me, "abort", 0, 2, [1], timeout_s=30.0)
+    keys = wire.Keys("abort")
+    _settle()
+    threading.Timer(0.3, lambda: monitor.put(keys.control, wire.encode(wire.ABORT, keys.run, wire.MONITOR, -1, -1, 0))).start()
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(Aborted):
+            link.receive(1, 0, 0)
+        assert time.monotonic() - t0 < 3.0
+    finally:
+        link.close()
+
+
+def test_handshake_proves_both_directions_and_carries_degrees(clients):
+    a = _link(clients(), "hs", 0, 3, [1, 2])
+    b = _link(clients(), "hs", 1, 3, [0])
+    c = _link(clients(), "hs", 2, 3, [0])
+    out = {}
+    deadline = time.monotonic() + 20.0
+    threads = [threading.Thread(target=lambda k=k, link=link: out.__setitem__(k, link.handshake(deadline)))
+               for k, link in enumerate((a, b, c))]
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(25.0)
+        assert out == {0: {1: 1, 2: 1}, 1: {0: 2}, 2: {0: 2}}
+        # after the handshake round 0 gets through in both directions
+        a.send(0, 0, np.ones(4))
+        b.send(0, 0, 2 * np.ones(4))
+        np.testing.assert_array_equal(b.receive(0, 0, 0), np.ones((2, 2)))
+        np.testing.assert_array_equal(a.receive(1, 0, 0), 2 * np.ones((2, 2)))
+    finally:
+        for link in (a, b, c):
+            link.close()
