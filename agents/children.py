@@ -75,16 +75,27 @@ class Children:
             return ""
         return lines[-1] if lines else ""
 
-    def failures(self, limit=3):
-        """Return a one-line account of the children that exited with an error."""
-        bad = [(name, p.returncode) for name, p in self.procs.items() if p.returncode not in (None, 0)]
-        parts = [f"{name} exited {code}: {self.last_error(name)}" for name, code in bad[:limit]]
+    def failures(self, *, expected=(0, 130), skip=("monitor",), limit=3):
+        """Return a one-line account of the children that died or exited with an error.
+
+        Exit codes in ``expected`` (done, or ended on request) and the children named in
+        ``skip`` (whose own report is elsewhere) are left out.
+        """
+        bad = [(name, p.returncode) for name, p in self.procs.items()
+               if p.returncode not in (None, *expected) and name not in skip]
+        parts = [_account(name, code, self.last_error(name)) for name, code in bad[:limit]]
         if len(bad) > limit:
             parts.append(f"and {len(bad) - limit} more")
         return "; ".join(parts)
 
     def _err_path(self, name):
         return os.path.join(self.folder, name.replace(" ", "-") + ".err")
+
+
+def _account(name, code, last_line):
+    if code < 0:
+        return f"{name} was killed by {signal.Signals(-code).name}"
+    return f"{name} exited {code}" + (f": {last_line}" if last_line else "")
 
 
 def _signal_group(proc, sig):

@@ -231,7 +231,9 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     swarm = collector.history()
     law, ctl = scenario.law(), scenario["control"]
     t_base = time.perf_counter()
-    baseline = run_all_to_all(law, scenario.positions, ctl["steps"], tolerance=ctl["tolerance"])
+    # A run that did not complete is compared over the steps it did.
+    steps = ctl["steps"] if status == "completed" else collector.complete_steps
+    baseline = run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
     wall = (t_end - t_start) if t_start is not None else 0.0
     rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
     timing = {"wall_s": wall, "rounds_per_s": rounds / wall if rounds and wall > 0 else None,
