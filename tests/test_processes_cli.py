@@ -1,0 +1,165 @@
+"""The processes engine from the command line: bad input, several runs at once, a router
+shared between runs, Ctrl-C and a killed agent; no process is ever left behind."""
+
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from agents import wire
+from agents.cli import main
+from agents.reference import run_reference
+from agents.zconfig import client_config, open_router
+from conftest import swarm_processes
+from scenarios import load_scenario
+from swarm_util import free_port, make_scenario, random_positions, read_summary, rel_error, start_swarm, swarm, write_scenario
+
+PATH = "swarm-ellipse-path-2d"
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["run", "fig4a-ellipse-2d-n2", "--set", "control.integrator=rk4"], "control.integrator"),
+    (["run", PATH, "--connect", "bogus"], "--connect"),
+    (["agent", PATH, "--id", "6", "--run-id", "r1", "--connect", "tcp/127.0.0.1:9"], "--id"),
+    (["agent", PATH, "--id", "0", "--run-id", "a/b", "--connect", "tcp/127.0.0.1:9"], "--run-id"),
+    (["agent", PATH, "--id", "0", "--run-id", "r1", "--connect", "nowhere"], "--connect"),
+    (["monitor", PATH, "--run-id", "r1", "--connect", "nope"], "--connect"),
+    (["router", "--listen", "nope"], "--listen"),
+    (["agent", PATH, "--id", "x", "--run-id", "r1", "--connect", "tcp/127.0.0.1:9"], "--id"),
+])
+def test_bad_input_is_exit_2_with_one_line(argv, key, tmp_path, capsys):
+    out = tmp_path / "out"
+    if argv[0] == "run":
+        argv = [*argv, "--out", str(out), "--no-plots"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and key in err[0] and "Traceback" not in err[0]
+    assert not (out / "summary.json").exists()
+
+
+def test_bad_scenario_from_a_fresh_process_is_exit_2_and_starts_nothing(tmp_path):
+    done = swarm("run", "fig4a-ellipse-2d-n2", "--set", "control.integrator=rk4", "--out", tmp_path / "o")
+    assert done.returncode == 2
+    assert "control.integrator" in done.stderr and "Traceback" not in done.stderr
+    assert swarm_processes() == {}
+
+
+def _small(name, n, seed, steps=150, graph="cycle"):
+    return make_scenario(name, random_positions(n, 3, seed=seed), [0.0, 0.0, 0.0],
+                         control={"k_I": 1.0, "step": 0.05, "steps": steps},
+                         network={"graph": graph, "rounds_per_step": 2, "timeout_s": 20.0})
+
+
+def _fuzz(session, stop):
+    junk_state = wire.encode(wire.STATE, wire.run_hash("not-a-run"), 0, 0, 0, 2, np.ones(9))
+    while not stop.is_set():
+        session.put("swarm/*/agent/*/state", b"garbage")
+        session.put("swarm/*/agent/*/state", junk_state)
+        session.put("swarm/*/agent/*/telemetry", b"garbage")
+        time.sleep(0.005)
+
+
+def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
+    router, endpoint = open_router()
+    fuzzer = zenoh.open(client_config(endpoint))
+    stop = threading.Event()
+    thread = threading.Thread(target=_fuzz, args=(fuzzer, stop), daemon=True)
+    scenarios = [_small("swarm-a", 4, seed=1), _small("swarm-b", 5, seed=2, graph="path")]
+    try:
+        thread.start()
+        runs = [start_swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint,
+                            "--out", tmp_path / sc.name, "--no-plots", "--quiet") for sc in scenarios]
+        codes = [p.wait(timeout=180) for p in runs]
+    finally:
+        stop.set()
+        thread.join()
+        fuzzer.close()
+        router.close()
+    assert codes == [0, 0], [p.stderr.read() for p in runs]
+    for sc in scenarios:
+        summary = read_summary(tmp_path / sc.name)
+        assert summary["status"] == "completed" and summary["n"] == sc.n
+        dropped = summary["messages"]["dropped"]
+        assert dropped["malformed"] > 0 and dropped["foreign"] > 0
+        ref = run_reference(sc)
+        assert rel_error(ref.swarm.positions[-1], summary["final"]["positions"]) <= 1e-9
+
+
+def test_router_monitor_and_agents_as_separate_commands(tmp_path):
+    sc = _small("multi", 3, seed=4, steps=100)
+    path = write_scenario(sc, tmp_path)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    run = ["--run-id", "mm-1", "--connect", endpoint]
+    # Clients come first: they keep retrying until the router listens.
+    monitor = start_swarm("monitor", path, *run, "--out", tmp_path / "out", "--no-plots")
+    agents = [start_swarm("agent", path, "--id", i, *run) for i in range(sc.n)]
+    time.sleep(1.0)
+    router = start_swarm("router", "--listen", endpoint)
+    try:
+        assert monitor.wait(timeout=120) == 0, monitor.stderr.read()
+        assert [a.wait(timeout=30) for a in agents] == [0] * sc.n
+    finally:
+        router.send_signal(signal.SIGINT)
+        router_code = router.wait(timeout=20)
+        for p in [monitor, *agents]:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+    assert router_code == 0
+    summary = read_summary(tmp_path / "out")
+    assert summary["status"] == "completed" and summary["engine"] == "processes"
+    assert rel_error(run_reference(sc).swarm.positions[-1], summary["final"]["positions"]) <= 1e-9
+
+
+def _wait_for_agents(count, timeout_s=60.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        agents = {pid: cmd for pid, cmd in swarm_processes().items() if "agents.agent" in cmd}
+        if len(agents) >= count:
+            return agents
+        time.sleep(0.1)
+    raise AssertionError(f"fewer than {count} agents came up")
+
+
+def _long_run(tmp_path):
+    sc = _small("long", 3, seed=6, steps=200000)
+    return start_swarm("run", write_scenario(sc, tmp_path), "--out", tmp_path / "out", "--no-plots", "--quiet")
+
+
+def test_ctrl_c_ends_the_run_with_130_and_removes_every_process(tmp_path):
+    launcher = _long_run(tmp_path)
+    try:
+        _wait_for_agents(3)
+        time.sleep(2.0)
+        launcher.send_signal(signal.SIGINT)
+        assert launcher.wait(timeout=30) == 130, launcher.stderr.read()
+    finally:
+        if launcher.poll() is None:
+            os.killpg(launcher.pid, signal.SIGKILL)
+            launcher.wait()
+    summary = read_summary(tmp_path / "out")
+    assert summary["status"] == "interrupted"
+
+
+def test_a_killed_agent_fails_the_run_quickly(tmp_path):
+    launcher = _long_run(tmp_path)
+    try:
+        agents = _wait_for_agents(3)
+        time.sleep(2.0)
+        victim = next(pid for pid, cmd in agents.items() if "--id 1 " in cmd + " ")
+        os.kill(victim, signal.SIGKILL)
+        t0 = time.monotonic()
+        assert launcher.wait(timeout=60) == 1, launcher.stderr.read()
+        assert time.monotonic() - t0 < 15.0
+    finally:
+        if launcher.poll() is None:
+            os.killpg(launcher.pid, signal.SIGKILL)
+            launcher.wait()
+    summary = read_summary(tmp_path / "out")
+    assert summary["status"] == "failed" and "[1]" in summary["reason"]
+    assert summary["steps"] > 0
