@@ -46,6 +46,8 @@ def build_parser():
 
     router = sub.add_parser("router", help="run a Zenoh router for runs that span machines")
     router.add_argument("--listen", required=True, metavar="ENDPOINT")
+    router.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="another router to join (repeatable), e.g. one per host")
 
     agent = sub.add_parser("agent", help="run one sensor agent")
     agent.add_argument("scenario")
@@ -122,7 +124,7 @@ def _cmd_router(args):
     from agents.router import run_router
 
     try:
-        return run_router(args.listen)
+        return run_router(args.listen, connect=args.connect)
     except ValueError as exc:  # --listen
         return _bad_input(str(exc))
 

@@ -6,20 +6,22 @@ import time
 __all__ = ["run_router"]
 
 
-def run_router(listen, *, ready=None):
+def run_router(listen, *, connect=(), ready=None):
     """Run a router listening on ``listen`` until Ctrl-C or SIGTERM; return the exit code.
 
     Parameters
     ----------
     listen : str
         Endpoint, e.g. ``tcp/0.0.0.0:7447``.
+    connect : sequence of str
+        Other routers to join (one router per host, all linked).
     ready : callable, optional
         Called with the endpoint once the router listens (tests).
 
     Raises
     ------
     ValueError
-        If ``listen`` is not an endpoint.
+        If an endpoint is malformed.
     """
     import zenoh
 
@@ -27,11 +29,12 @@ def run_router(listen, *, ready=None):
 
     check_endpoint(listen, "--listen")
     try:
-        session = zenoh.open(router_config(listen))
+        session = zenoh.open(router_config(listen, connect=connect))
     except zenoh.ZError as exc:
         print(f"swarm router: cannot listen on {listen}: {exc}", file=sys.stderr)
         return 1
-    print(f"swarm router: listening on {listen} (Ctrl-C to stop)", file=sys.stderr, flush=True)
+    joined = f", joined to {', '.join(connect)}" if connect else ""
+    print(f"swarm router: listening on {listen}{joined} (Ctrl-C to stop)", file=sys.stderr, flush=True)
     if ready is not None:
         ready(listen)
     try:

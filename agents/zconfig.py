@@ -67,9 +67,13 @@ def peer_config(listen, connect, *, timeout_s=10.0):
     return _base("peer", list(connect), [listen], timeout_s)
 
 
-def router_config(listen, *, admin=False):
-    """Return the config of a router listening on ``listen`` (admin space only if asked)."""
-    conf = _base("router", [], [listen], 10.0)
+def router_config(listen, *, connect=(), admin=False):
+    """Return the config of a router listening on ``listen`` and joining the routers ``connect``.
+
+    The admin space is enabled only if asked (to read back a kernel-chosen port).
+    """
+    conf = _base("router", list(connect), [listen], 10.0)
+    conf.insert_json5("connect/timeout_ms", "-1")  # keep trying to join the other routers
     conf.insert_json5("listen/exit_on_failure", "true")
     if admin:
         conf.insert_json5("adminspace/enabled", "true")

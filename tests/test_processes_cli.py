@@ -90,27 +90,30 @@ def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
         assert rel_error(ref.swarm.positions[-1], summary["final"]["positions"]) <= 1e-9
 
 
-def test_router_monitor_and_agents_as_separate_commands(tmp_path):
+def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
+    # Two linked routers (as on two hosts): the monitor and agent 0 on one, the rest on the other.
     sc = _small("multi", 3, seed=4, steps=100)
     path = write_scenario(sc, tmp_path)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    run = ["--run-id", "mm-1", "--connect", endpoint]
-    # Clients come first: they keep retrying until the router listens.
-    monitor = start_swarm("monitor", path, *run, "--out", tmp_path / "out", "--no-plots")
-    agents = [start_swarm("agent", path, "--id", i, *run) for i in range(sc.n)]
+    first, second = (f"tcp/127.0.0.1:{free_port()}" for _ in range(2))
+    run = ["--run-id", "mm-1", "--connect"]
+    # Clients come first: they keep retrying until their router listens.
+    monitor = start_swarm("monitor", path, *run, first, "--out", tmp_path / "out", "--no-plots")
+    agents = [start_swarm("agent", path, "--id", i, *run, first if i == 0 else second) for i in range(sc.n)]
     time.sleep(1.0)
-    router = start_swarm("router", "--listen", endpoint)
+    routers = [start_swarm("router", "--listen", first),
+               start_swarm("router", "--listen", second, "--connect", first)]
     try:
         assert monitor.wait(timeout=120) == 0, monitor.stderr.read()
         assert [a.wait(timeout=30) for a in agents] == [0] * sc.n
     finally:
-        router.send_signal(signal.SIGINT)
-        router_code = router.wait(timeout=20)
+        for router in routers:
+            router.send_signal(signal.SIGINT)
+        router_codes = [router.wait(timeout=20) for router in routers]
         for p in [monitor, *agents]:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
-    assert router_code == 0
+    assert router_codes == [0, 0]
     summary = read_summary(tmp_path / "out")
     assert summary["status"] == "completed" and summary["engine"] == "processes"
     assert rel_error(run_reference(sc).swarm.positions[-1], summary["final"]["positions"]) <= 1e-9
