@@ -49,7 +49,7 @@ def _attempt(label, func, *args, **kwargs):
     try:
         figures = func(*args, **kwargs)
     except (RuntimeError, TimeoutError, OSError) as exc:
-        print(f"  {label}: FAILED {exc}", file=sys.stderr, flush=True)
+        print(f"  {label}: FAILED {str(exc)[:400]}", file=sys.stderr, flush=True)
         return {"error": str(exc)}
     rate = figures.get("rounds_per_s")
     print(f"  {label}: {rate if rate is None else round(rate, 1)} rounds/s "

@@ -1,5 +1,6 @@
 """Markdown tables of the benchmark figures gathered by ``run.py`` (medians over repeats)."""
 
+import re
 import statistics
 
 __all__ = ["median_of", "render", "machine_line"]
@@ -97,6 +98,29 @@ def target_lines(results, opts):
     return lines
 
 
+LONG_LIST = re.compile(r"\[(\d+(?:, \d+){5,})\]")
+
+
+def _shorten(match):
+    ids = match.group(1).split(", ")
+    return f"[{', '.join(ids[:3])}, … {len(ids)} ids]"
+
+
+def failure_lines(results, *, width=240):
+    """Return one line per failed measurement: which, and the start of its error."""
+    lines = []
+    for (graph, n), reps in results.items():
+        for k, rep in enumerate(reps):
+            runs = [("bare router", rep.get("router")), ("bare peer", rep.get("peer"))]
+            runs += [(f"engine m={m}", r) for m, r in (rep.get("engine") or {}).items()]
+            for label, run in runs:
+                if run and "error" in run:
+                    text = LONG_LIST.sub(_shorten, run["error"])
+                    text = text if len(run["error"]) <= width else run["error"][:width] + " …"
+                    lines.append(f"- {label}, {graph}, n = {n}, repeat {k + 1}: {text}")
+    return lines
+
+
 def machine_line(machine):
     """Return the one-line description of the machine, the date and the load."""
     return (f"Machine: {machine['nproc']} cores, {machine['cpu']}, {machine['ram_gb']} GB RAM, "
@@ -117,6 +141,9 @@ def render(results, opts, machine):
             out += ["Targets (ratios within this run):", "", *targets, ""]
     else:
         out += ["### Bare loop (router layout)", "", *engine_table(results, opts), ""]
+    failures = failure_lines(results)
+    if failures:
+        out += ["Failed runs:", "", *failures, ""]
     layouts = layout_table(results)
     if layouts:
         out += ["### Bare loop: router vs peer-to-peer", "", *layouts, ""]
