@@ -107,7 +107,7 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
     ports = free_ports(n) if layout == "peer" else None
     try:
         with tempfile.TemporaryDirectory(prefix="bare-loop-") as tmp, ChildGroup() as group:
-            t_launch = time.time()
+            t_launch, cpu_launch = time.time(), time.process_time()
             for i, spec in enumerate(specs):
                 with open(os.path.join(tmp, f"{i}.err"), "w") as err:
                     group.start(_worker_argv(i, spec, run_id, args, endpoint, ports),
@@ -118,11 +118,14 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
                 raise RuntimeError(_failure(group, group.children.index(failed[0]), tmp))
             workers = [json.loads(p.stdout.read().strip().splitlines()[-1]) for p in group.children]
             router_memory = memory_of() if router is not None else None
+            router_cpu_s = time.process_time() - cpu_launch
     finally:
         if router is not None:
             router.close()
-    return summarize(workers, n=n, graph=graph, layout=layout, t_launch=t_launch, t_go=t_go,
-                     router_memory=router_memory)
+    report = summarize(workers, n=n, graph=graph, layout=layout, t_launch=t_launch, t_go=t_go,
+                       router_memory=router_memory)
+    report["launcher_cpu_s"] = router_cpu_s
+    return report
 
 
 def _failure(group, i, tmp):
