@@ -17,8 +17,8 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.wire`
    has all n tokens and all n READYs (which prove the telemetry path).
 4. Steps: the exact per-sensor arithmetic of :func:`consensus.dac.run_distributed`
    (``move``, ``local_term``, ``first_round``, ``mix``; neighbours summed in increasing
-   id order), one STATE message per round, then TELEMETRY (position, G_hat_i, drop
-   counts) per step, and DONE after the last one.
+   id order), one STATE message per round; TELEMETRY (position, G_hat_i, drop counts)
+   of every step, in batches of consecutive steps; DONE after the last one.
 5. Without ``[network]`` every agent sends its phi_i to all others and moves with the
    exact G = sum_j phi_j (increasing j): the all-to-all law, Euler only.
 6. Early stop (``control.tolerance``): the monitor publishes STOP; the sensors agree on
@@ -124,12 +124,13 @@ class Sensor:
         s = np.array(self.s0, dtype=float)
         phi = local_term(s, law.p, law.c[i])
         x = phi
-        link.report(0, s, n * x)
+        G_hat = n * x
+        link.report(0, s, G_hat)
         k = 0
         while k < self.steps and not link.agree_stop(k):
             law = self.law_at(k)
             link.send(k, 0, x)
-            s = move(law, i, s, n * x)
+            s = move(law, i, s, G_hat)
             phi_new = local_term(s, law.p, law.c[i])
             x = first_round(x, self.w_ii, self.w, link.gather(k, 0), phi_new, phi)
             phi = phi_new
@@ -137,7 +138,8 @@ class Sensor:
                 link.send(k, r, x)
                 x = mix(x, self.w_ii, self.w, link.gather(k, r))
             k += 1
-            link.report(k, s, n * x)
+            G_hat = n * x
+            link.report(k, s, G_hat)
         return k
 
     def _run_all_to_all(self):
@@ -192,7 +194,7 @@ def run_agent(scenario, i, run_id, connect):
         sensor = Sensor(scenario, i, link, link.handshake(deadline))
         link.announce(deadline)
         last = sensor.run()
-        link.report(last, np.zeros(scenario.dim), np.zeros(shape), kind=wire.DONE)
+        link.done(last)
         return 0
     except (WaitTimeout, PlacementError, ScenarioError) as exc:
         print(f"swarm agent {i}: {exc}", file=sys.stderr)

@@ -1,7 +1,8 @@
 """The monitor's record of a run: every agent's telemetry, step by step.
 
-A TELEMETRY payload is ``s_i`` (d floats), ``G_hat_i`` (d * d) and the agent's drop
-counts (one per :data:`agents.wire.DROP_REASONS`), for one step k.
+A TELEMETRY message of agent i holds consecutive steps ``step .. step + round - 1``; each
+row of its payload is ``s_i`` (d floats), ``G_hat_i`` (d * d) and the agent's drop counts
+(one per :data:`agents.wire.DROP_REASONS`) after that step.
 """
 
 import numpy as np
@@ -28,30 +29,36 @@ class Collector:
         self.tolerance = scenario["control"]["tolerance"]
         self.all_to_all = scenario.all_to_all
         self.s0 = scenario.positions
-        self.positions = np.full((self.steps + 1, n, d), np.nan)
-        self.G_hat = np.full((self.steps + 1, n, d, d), np.nan)
+        self._width = d + d * d + len(DROP_REASONS)
+        self.rows = np.full((self.steps + 1, n, self._width), np.nan)
         self.seen = np.zeros((self.steps + 1, n), dtype=bool)
         self.count = np.zeros(self.steps + 1, dtype=int)
-        self.drops = np.zeros((n, len(DROP_REASONS)))
         #: The last step every agent has reported (-1: not even step 0).
         self.complete = -1
         #: The first complete step whose placement is within tolerance (None: none yet).
         self.converged_at = None
-        self._length = d + d * d + len(DROP_REASONS)
+
+    @property
+    def positions(self):
+        """Return every reported position, shape (steps + 1, n, d) (NaN where not yet)."""
+        return self.rows[:, :, :self.d]
+
+    @property
+    def G_hat(self):
+        """Return every reported estimate, shape (steps + 1, n, d, d)."""
+        d = self.d
+        return self.rows[:, :, d:d + d * d].reshape(self.steps + 1, self.n, d, d)
 
     def add(self, msg):
-        """Store one TELEMETRY message; return None, or why it was dropped."""
-        k, i, payload = msg.step, msg.sender, msg.payload
-        if len(payload) != self._length:
+        """Store one TELEMETRY message (a batch of steps); return None, or why it was dropped."""
+        first, count, i = msg.step, msg.round, msg.sender
+        if count < 1 or len(msg.payload) != count * self._width:
             return "wrong_shape"
-        if not 0 <= k <= self.steps or self.seen[k, i]:
+        if first < 0 or first + count > self.steps + 1 or self.seen[first:first + count, i].any():
             return "stale"
-        d = self.d
-        self.positions[k, i] = payload[:d]
-        self.G_hat[k, i] = payload[d:d + d * d].reshape(d, d)
-        self.drops[i] = np.maximum(self.drops[i], payload[d + d * d:])
-        self.seen[k, i] = True
-        self.count[k] += 1
+        self.rows[first:first + count, i] = msg.payload.reshape(count, self._width)
+        self.seen[first:first + count, i] = True
+        self.count[first:first + count] += 1
         return None
 
     def update(self):
@@ -80,5 +87,7 @@ class Collector:
         return history_from_positions(self.law, self.positions[:last + 1].copy(), G_hat)
 
     def agent_drops(self):
-        """Return ``{reason: total}`` over the agents' latest reports."""
-        return {r: int(self.drops[:, k].sum()) for k, r in enumerate(DROP_REASONS)}
+        """Return ``{reason: total}`` over the agents' latest reports (counts only grow)."""
+        counts = np.nan_to_num(np.nanmax(self.rows[:, :, self.d + self.d * self.d:], axis=0,
+                                         initial=0.0))
+        return {r: int(counts[:, k].sum()) for k, r in enumerate(DROP_REASONS)}

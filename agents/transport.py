@@ -21,6 +21,8 @@ __all__ = ["Aborted", "SensorLink", "WaitTimeout"]
 #: The most messages of later rounds kept per neighbour.
 EARLY_LIMIT = 64
 HANDSHAKE_PERIOD_S = 0.02
+#: Telemetry goes out in batches of at most this many steps, at least this often.
+TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
 
 
 class WaitTimeout(RuntimeError):
@@ -67,6 +69,10 @@ class SensorLink:
         self._state = session.declare_publisher(keys.state(i), congestion_control=block)
         self._telemetry = session.declare_publisher(keys.telemetry(i), congestion_control=block)
         self._control = session.declare_subscriber(keys.control, self._on_control)
+        d = self.shape[0]
+        self._row = d + self.size + len(wire.DROP_REASONS)
+        self._batch = np.zeros((TELEMETRY_BATCH, self._row))
+        self._batched, self._batch_step, self._batch_t = 0, 0, 0.0
         self.watchdog = Watchdog(session, timeout_s, self.run, i)
         self._token = None
 
@@ -76,11 +82,38 @@ class SensorLink:
         stop = -1 if self.stop_at is None else self.stop_at
         self._state.put(wire.encode(wire.STATE, self.run, self.i, step, rnd, self.degree, x.ravel(), stop))
 
-    def report(self, step, s_i, G_hat_i, kind=wire.TELEMETRY):
-        """Publish the telemetry of a step: position, estimate and drop counts."""
-        payload = np.concatenate((s_i, np.ravel(G_hat_i), list(self.drops.values())))
-        stop = -1 if self.stop_at is None else self.stop_at
-        self._telemetry.put(wire.encode(kind, self.run, self.i, step, -1, self.degree, payload, stop))
+    def report(self, step, s_i, G_hat_i):
+        """Queue the telemetry of a step (position, estimate, drop counts); send a batch when due.
+
+        A TELEMETRY message carries consecutive steps: ``step`` is the first, ``round`` the
+        count, the payload one row per step. Step 0 goes out at once (it acknowledges START);
+        later ones in batches of up to :data:`TELEMETRY_BATCH` steps or every
+        :data:`TELEMETRY_PERIOD_S`, whichever comes first.
+        """
+        d, k = self.shape[0], self._batched
+        if k == 0:
+            self._batch_step, self._batch_t = step, time.monotonic()
+        row = self._batch[k]
+        row[:d] = s_i
+        row[d:d + self.size] = np.ravel(G_hat_i)
+        row[d + self.size:] = tuple(self.drops.values())
+        self._batched = k + 1
+        if (step == 0 or self._batched == TELEMETRY_BATCH
+                or time.monotonic() - self._batch_t >= TELEMETRY_PERIOD_S):
+            self.flush()
+
+    def flush(self):
+        """Send the queued telemetry now."""
+        if self._batched:
+            stop = -1 if self.stop_at is None else self.stop_at
+            self._telemetry.put(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, self._batched,
+                                            self.degree, self._batch[:self._batched], stop))
+            self._batched = 0
+
+    def done(self, last_step):
+        """Send the queued telemetry, then DONE with the last step."""
+        self.flush()
+        self._telemetry.put(wire.encode(wire.DONE, self.run, self.i, last_step, -1, self.degree))
 
     # -- receiving -----------------------------------------------------------------
     def gather(self, step, rnd):
