@@ -74,13 +74,18 @@ def free_ports(count, *, low=20000, high=32000):
     """Return ``count`` distinct TCP ports of 127.0.0.1 that are free now, all below 32768.
 
     Ports below the ephemeral range cannot collide with an outgoing connection's source port.
+    The scan starts at a random port of the range (and wraps around), so that two runs
+    started at the same time rarely probe the same ports.
     """
+    import random
     import socket
 
+    start = random.Random(time.time_ns() ^ os.getpid()).randrange(low, high)
     ports = []
-    for port in range(low, high):
+    for k in range(high - low):
         if len(ports) == count:
             break
+        port = low + (start - low + k) % (high - low)
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
             try:
                 sock.bind(("127.0.0.1", port))

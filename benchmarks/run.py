@@ -37,20 +37,29 @@ PEER_MAX_N, QUICK_PEER_MAX_N = 50, 10
 def auto_rounds(graph, n, *, quick=False):
     """Return a round count that takes a few seconds: fewer for more messages per round."""
     if graph == "complete":
-        rounds = max(40, min(2000, 200_000 // (n * n)))
+        rounds = max(40, min(1000, 100_000 // (n * n)))
     else:
-        rounds = max(150, min(2000, 20_000 // n))
+        rounds = max(150, min(1000, 10_000 // n))
     return max(40, rounds // 4) if quick else rounds
 
 
 def _attempt(label, func, *args, **kwargs):
-    """Run one measurement; return its figures, or ``{"error": ...}`` if it failed."""
+    """Run one measurement; return its figures, or ``{"error": ...}`` if it failed.
+
+    A run that lost a listen port to another process between the probe and the bind is
+    tried once more (that is a race on a shared machine, not a result).
+    """
     t0 = time.time()
-    try:
-        figures = func(*args, **kwargs)
-    except (RuntimeError, TimeoutError, OSError) as exc:
-        print(f"  {label}: FAILED {str(exc)[:400]}", file=sys.stderr, flush=True)
-        return {"error": str(exc)}
+    for attempt in (1, 2):
+        try:
+            figures = func(*args, **kwargs)
+            break
+        except (RuntimeError, TimeoutError, OSError) as exc:
+            if attempt == 1 and "Address already in use" in str(exc):
+                print(f"  {label}: a port was taken meanwhile, once more", file=sys.stderr, flush=True)
+                continue
+            print(f"  {label}: FAILED {str(exc)[:400]}", file=sys.stderr, flush=True)
+            return {"error": str(exc)}
     rate = figures.get("rounds_per_s")
     print(f"  {label}: {rate if rate is None else round(rate, 1)} rounds/s "
           f"({time.time() - t0:.1f} s)", file=sys.stderr, flush=True)
