@@ -76,7 +76,7 @@ class Monitor:
     # -- callbacks (set flags, nudge; never call zenoh) ----------------------------
     def _on_alive(self, sample):
         who = str(sample.key_expr).rsplit("/", 1)[-1]
-        if not who.isdigit():
+        if not who.isdigit() or int(who) >= self.n:
             return
         i = int(who)
         if sample.kind == self._put:

@@ -20,7 +20,7 @@ __all__ = ["Aborted", "SensorLink", "WaitTimeout"]
 
 #: The most messages of later rounds kept per neighbour.
 EARLY_LIMIT = 64
-HANDSHAKE_PERIOD_S = 0.02
+HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
 #: Telemetry goes out in batches of at most this many steps, at least this often.
 TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
 
@@ -219,26 +219,36 @@ class SensorLink:
         """Exchange hellos until every neighbour is heard and has heard us; return their degrees.
 
         A hello lists the neighbours its sender has heard. Messages published before a
-        subscription has propagated are lost silently, so hellos repeat until both
-        directions of every link are proven; one last hello then tells the neighbours.
+        subscription has propagated are lost silently, so hellos repeat (at once when there
+        is news, else every :data:`HELLO_REPEAT_S`) until both directions of every link are
+        proven; one last hello then tells the neighbours.
         """
         heard, acked, degrees = set(), set(), {}
         wanted = set(self.neighbours)
+        last_sent, told = 0.0, None
         while heard != wanted or acked != wanted:
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 missing = sorted(wanted - (heard & acked))
                 raise WaitTimeout(f"sensor {self.i}: no handshake with neighbours {missing} within the start-up time")
-            self._hello(heard)
-            time.sleep(HANDSHAKE_PERIOD_S)
+            if (told != len(heard) and now - last_sent >= HANDSHAKE_PERIOD_S) or now - last_sent >= HELLO_REPEAT_S:
+                self._hello(heard)
+                last_sent, told = now, len(heard)
+            time.sleep(HANDSHAKE_PERIOD_S / 2)
             for j in self.neighbours:
-                self._poll_hellos(j, heard, acked, degrees)
+                self._poll(j, heard, acked, degrees)
         self._hello(heard)
         return degrees
 
     def _hello(self, heard):
         self._state.put(wire.encode(wire.HELLO, self.run, self.i, -1, -1, self.degree, sorted(heard)))
 
-    def _poll_hellos(self, j, heard, acked, degrees):
+    def _poll(self, j, heard=None, acked=None, degrees=None):
+        """Empty neighbour ``j``'s channel without waiting (a full channel stalls the session).
+
+        Hellos update ``heard``/``acked``/``degrees`` when given; round messages are kept
+        for round 0 on.
+        """
         while (sample := self._subs[j].try_recv()) is not None:
             try:
                 msg = wire.decode(sample.payload.to_bytes(), self.run)
@@ -246,15 +256,21 @@ class SensorLink:
                 self.drops[exc.reason] += 1
                 continue
             if msg.kind == wire.HELLO and msg.sender == j:
-                heard.add(j)
-                degrees[j] = msg.degree
-                if self.i in msg.payload:
-                    acked.add(j)
+                if heard is not None:
+                    heard.add(j)
+                    degrees[j] = msg.degree
+                    if self.i in msg.payload:
+                        acked.add(j)
+            elif msg.kind == wire.STATE and msg.sender == j:
+                self._file(j, msg, 0, 0)
             else:
                 self._other(j, msg, -1, -1)
 
-    def announce(self, deadline, period_s=0.05):
+    def announce(self, deadline, period_s=0.1):
         """Declare the liveliness token and repeat READY until the monitor's START.
+
+        The neighbours' channels are emptied meanwhile: late hellos of neighbours still
+        shaking hands would otherwise fill them.
 
         Raises
         ------
@@ -262,13 +278,19 @@ class SensorLink:
             If no START comes before ``deadline``.
         """
         self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
+        last_ready = 0.0
         while not self.started:
             if self.aborted:
                 raise Aborted(f"sensor {self.i}: the run was aborted before it started")
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise WaitTimeout(f"sensor {self.i}: no start from the monitor within the start-up time")
-            self._telemetry.put(wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree))
-            time.sleep(period_s)
+            if now - last_ready >= period_s:
+                self._telemetry.put(wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree))
+                last_ready = now
+            time.sleep(HANDSHAKE_PERIOD_S)
+            for j in self.neighbours:
+                self._poll(j)
 
     def close(self):
         """Stop the watchdog and withdraw the liveliness token."""
