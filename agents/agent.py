@@ -164,7 +164,7 @@ class Sensor:
         return k
 
 
-def run_agent(scenario, i, run_id, connect):
+def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     """Run sensor ``i`` of a run until it ends; return the exit code (0, 1 or 130).
 
     Raises
@@ -184,7 +184,8 @@ def run_agent(scenario, i, run_id, connect):
     shape = (scenario.dim, scenario.dim)
     deadline = time.monotonic() + startup_timeout(scenario)
     try:
-        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario)))
+        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario),
+                                           zenoh_config=zenoh_config))
     except zenoh.ZError as exc:
         print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
         return 1

@@ -61,6 +61,9 @@ def build_parser():
     monitor.add_argument("--connect", required=True, metavar="ENDPOINT")
     monitor.add_argument("--out")
     monitor.add_argument("--no-plots", action="store_true")
+    for command in (run, router, agent, monitor):
+        command.add_argument("--zenoh-config", metavar="FILE",
+                             help="a Zenoh configuration file (JSON5) to start from: TLS, authentication...")
     return parser
 
 
@@ -96,9 +99,23 @@ def _check_out(out):
     return None
 
 
+def _check_zenoh_config(args):
+    """Refuse, before anything starts, a ``--zenoh-config`` file zenoh cannot read (exit 2)."""
+    if getattr(args, "zenoh_config", None) is None:
+        return None
+    from agents.zconfig import check_zenoh_config
+
+    try:
+        check_zenoh_config(args.zenoh_config)
+    except ValueError as exc:
+        return _bad_input(str(exc))
+    args.zenoh_config = os.path.abspath(args.zenoh_config)
+    return None
+
+
 def _cmd_run(args):
     scenario = load_scenario(args.scenario, args.overrides)
-    bad_out = _check_out(args.out)
+    bad_out = _check_out(args.out) or _check_zenoh_config(args)
     if bad_out is not None:
         return bad_out
     if args.engine == "reference":
@@ -109,7 +126,8 @@ def _cmd_run(args):
         from agents.launcher import run_processes
 
         try:
-            result = run_processes(scenario, connect=args.connect, quiet=args.quiet)
+            result = run_processes(scenario, connect=args.connect, quiet=args.quiet,
+                                   zenoh_config=args.zenoh_config)
         except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
             return _bad_input(str(exc))
     from agents.results import default_out_dir, print_summary, write_results
@@ -123,8 +141,11 @@ def _cmd_run(args):
 def _cmd_router(args):
     from agents.router import run_router
 
+    bad = _check_zenoh_config(args)
+    if bad is not None:
+        return bad
     try:
-        return run_router(args.listen, connect=args.connect)
+        return run_router(args.listen, connect=args.connect, zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --listen
         return _bad_input(str(exc))
 
@@ -132,8 +153,12 @@ def _cmd_router(args):
 def _cmd_agent(args):
     from agents.agent import run_agent
 
+    bad = _check_zenoh_config(args)
+    if bad is not None:
+        return bad
     try:
-        return run_agent(load_scenario(args.scenario), args.id, args.run_id, args.connect)
+        return run_agent(load_scenario(args.scenario), args.id, args.run_id, args.connect,
+                         zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --id, --run-id or --connect
         return _bad_input(str(exc))
 
@@ -141,9 +166,12 @@ def _cmd_agent(args):
 def _cmd_monitor(args):
     from agents.monitor import run_monitor
 
+    bad = _check_zenoh_config(args)
+    if bad is not None:
+        return bad
     try:
         return run_monitor(load_scenario(args.scenario), args.run_id, args.connect,
-                           out=args.out, plots=not args.no_plots)
+                           out=args.out, plots=not args.no_plots, zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --run-id or --connect
         return _bad_input(str(exc))
 

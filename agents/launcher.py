@@ -37,7 +37,7 @@ def new_run_id():
     return secrets.token_hex(6)
 
 
-def run_processes(scenario, *, connect=None, quiet=False, run_id=None):
+def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None):
     """Run a scenario on the processes engine; return its :class:`RunResult`.
 
     Parameters
@@ -49,6 +49,8 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None):
         No progress bar (it is off anyway when stderr is not a terminal).
     run_id : str, optional
         Default: a fresh random id.
+    zenoh_config : str, optional
+        A Zenoh configuration file for the router and every child (TLS, authentication...).
 
     Raises
     ------
@@ -67,26 +69,29 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None):
     t0 = time.perf_counter()
     try:
         if connect is None:
-            session, endpoint = open_router()
+            session, endpoint = open_router(zenoh_config=zenoh_config)
         else:
-            session, endpoint = zenoh.open(client_config(connect, timeout_s=scenario.timeout_s)), connect
+            conf = client_config(connect, timeout_s=scenario.timeout_s, zenoh_config=zenoh_config)
+            session, endpoint = zenoh.open(conf), connect
     except (zenoh.ZError, RuntimeError) as exc:
         where = connect or "an embedded router on 127.0.0.1"
         return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
     try:
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
-            return _launch(scenario, session, keys, endpoint, tmp, t0, quiet)
+            return _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
     finally:
         session.close()
 
 
-def _launch(scenario, session, keys, endpoint, tmp, t0, quiet):
+def _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None):
     path = os.path.join(tmp, "scenario.toml")
     with open(path, "w") as fh:
         fh.write(dump_toml(scenario.resolved))
     result_file = os.path.join(tmp, "result.pickle")
     run_id = keys.root.split("/", 1)[1]
     common = ["--run-id", run_id, "--connect", endpoint]
+    if zenoh_config is not None:
+        common += ["--zenoh-config", os.path.abspath(zenoh_config)]
     bar = ProgressBar(scenario["control"]["steps"], enabled=not quiet and sys.stderr.isatty())
     progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:

@@ -247,7 +247,8 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     return RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
 
 
-def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None):
+def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
+                zenoh_config=None):
     """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code."""
     import zenoh
 
@@ -257,7 +258,8 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
     check_supported(scenario)
     keys = wire.Keys(run_id)
     try:
-        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario)))
+        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario),
+                                           zenoh_config=zenoh_config))
     except zenoh.ZError as exc:
         print(f"swarm monitor: cannot connect to {connect}: {exc}", file=sys.stderr)
         return 1
@@ -288,9 +290,10 @@ def main(argv=None):
     parser.add_argument("--out")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--result-file", help="write the pickled RunResult here instead of a folder")
+    parser.add_argument("--zenoh-config")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
-                       plots=not args.no_plots, result_file=args.result_file)
+                       plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ import time
 __all__ = ["run_router"]
 
 
-def run_router(listen, *, connect=(), ready=None):
+def run_router(listen, *, connect=(), ready=None, zenoh_config=None):
     """Run a router listening on ``listen`` until Ctrl-C or SIGTERM; return the exit code.
 
     Parameters
@@ -17,11 +17,13 @@ def run_router(listen, *, connect=(), ready=None):
         Other routers to join (one router per host, all linked).
     ready : callable, optional
         Called with the endpoint once the router listens (tests).
+    zenoh_config : str, optional
+        A Zenoh configuration file to start from (TLS, authentication...).
 
     Raises
     ------
     ValueError
-        If an endpoint is malformed.
+        If an endpoint or the configuration file is malformed.
     """
     import zenoh
 
@@ -29,7 +31,7 @@ def run_router(listen, *, connect=(), ready=None):
 
     check_endpoint(listen, "--listen")
     try:
-        session = zenoh.open(router_config(listen, connect=connect))
+        session = zenoh.open(router_config(listen, connect=connect, zenoh_config=zenoh_config))
     except zenoh.ZError as exc:
         print(f"swarm router: cannot listen on {listen}: {exc}", file=sys.stderr)
         return 1

@@ -4,6 +4,12 @@ Every session has multicast and gossip scouting off (endpoints are always explic
 a short link lease so that a frozen process is noticed within about a second, and
 connection retries on: a client started before its router keeps trying for
 ``timeout_s`` seconds before it gives up.
+
+A user's Zenoh configuration file (``--zenoh-config FILE``, JSON5 as zenoh reads it) is
+the starting point of every config when given: its settings (TLS, user/password
+authentication, buffer sizes...) are kept, the mode is always the caller's, the
+endpoints of the flags are added to the file's, and each of the settings above is
+applied only where the file leaves zenoh's default.
 """
 
 import json
@@ -12,6 +18,7 @@ import re
 __all__ = [
     "LEASE_MS",
     "check_endpoint",
+    "check_zenoh_config",
     "client_config",
     "open_router",
     "peer_config",
@@ -30,23 +37,43 @@ def check_endpoint(endpoint, flag="--connect"):
     return endpoint
 
 
-def _base(mode, connect, listen, timeout_s):
+def check_zenoh_config(path, flag="--zenoh-config"):
+    """Return the ``zenoh.Config`` read from ``path``, or raise ValueError naming ``flag``."""
     import zenoh
 
-    conf = zenoh.Config()
+    try:
+        return zenoh.Config.from_file(str(path))
+    except (zenoh.ZError, OSError, ValueError) as exc:
+        detail = re.sub(r" at \S+\.rs:\d+\.?", "", " ".join(str(exc).split()))[:200]
+        raise ValueError(f"{flag} {path}: not a readable Zenoh configuration ({detail})") from None
+
+
+def _base(mode, connect, listen, timeout_s, zenoh_config=None, lease_ms=LEASE_MS):
+    import zenoh
+
+    conf = zenoh.Config() if zenoh_config is None else check_zenoh_config(zenoh_config)
+    default = zenoh.Config()
+
+    def setdefault(key, value):
+        if zenoh_config is None or conf.get_json(key) == default.get_json(key):
+            conf.insert_json5(key, value)
+
     conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("connect/endpoints", json.dumps([check_endpoint(e) for e in connect]))
-    conf.insert_json5("listen/endpoints", json.dumps([check_endpoint(e, "--listen") for e in listen]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
-    conf.insert_json5("transport/link/tx/lease", str(LEASE_MS))
-    conf.insert_json5("connect/timeout_ms", str(int(timeout_s * 1000)))
-    conf.insert_json5("connect/retry", json.dumps(
+    for key, ours, flag in (("connect/endpoints", connect, "--connect"), ("listen/endpoints", listen, "--listen")):
+        theirs = json.loads(conf.get_json(key)) if zenoh_config is not None else []
+        theirs = theirs if isinstance(theirs, list) else []  # a per-mode default is not the file's
+        merged = [check_endpoint(e, flag) for e in ours] + [e for e in theirs if e not in ours]
+        conf.insert_json5(key, json.dumps(merged))
+    setdefault("scouting/multicast/enabled", "false")
+    setdefault("scouting/gossip/enabled", "false")
+    setdefault("transport/link/tx/lease", str(int(lease_ms)))
+    setdefault("connect/timeout_ms", str(int(timeout_s * 1000)))
+    setdefault("connect/retry", json.dumps(
         {"period_init_ms": 50, "period_max_ms": 1000, "period_increase_factor": 2}))
     return conf
 
 
-def client_config(connect, *, timeout_s=10.0):
+def client_config(connect, *, timeout_s=10.0, zenoh_config=None, lease_ms=LEASE_MS):
     """Return the config of a client session (an agent or a monitor) of a router.
 
     Parameters
@@ -55,24 +82,29 @@ def client_config(connect, *, timeout_s=10.0):
         Router endpoint(s), e.g. ``"tcp/127.0.0.1:7447"``.
     timeout_s : float
         How long opening the session keeps retrying before it fails.
+    zenoh_config : str or Path, optional
+        A user's Zenoh configuration file to start from (see the module docstring).
+    lease_ms : int
+        The link lease this session announces: the router declares it gone (and its
+        liveliness tokens with it) after this long without a word from it.
     """
     connect = [connect] if isinstance(connect, str) else list(connect)
-    conf = _base("client", connect, [], timeout_s)
+    conf = _base("client", connect, [], timeout_s, zenoh_config, lease_ms)
     conf.insert_json5("connect/exit_on_failure", "true")
     return conf
 
 
-def peer_config(listen, connect, *, timeout_s=10.0):
+def peer_config(listen, connect, *, timeout_s=10.0, zenoh_config=None):
     """Return the config of a peer that listens on ``listen`` and dials ``connect`` itself."""
-    return _base("peer", list(connect), [listen], timeout_s)
+    return _base("peer", list(connect), [listen], timeout_s, zenoh_config)
 
 
-def router_config(listen, *, connect=(), admin=False):
+def router_config(listen, *, connect=(), admin=False, zenoh_config=None):
     """Return the config of a router listening on ``listen`` and joining the routers ``connect``.
 
     The admin space is enabled only if asked (to read back a kernel-chosen port).
     """
-    conf = _base("router", list(connect), [listen], 10.0)
+    conf = _base("router", list(connect), [listen], 10.0, zenoh_config)
     conf.insert_json5("connect/timeout_ms", "-1")  # keep trying to join the other routers
     conf.insert_json5("listen/exit_on_failure", "true")
     if admin:
@@ -80,7 +112,7 @@ def router_config(listen, *, connect=(), admin=False):
     return conf
 
 
-def open_router(host="127.0.0.1", port=0):
+def open_router(host="127.0.0.1", port=0, *, zenoh_config=None):
     """Open a router session on ``tcp/host:port``; return ``(session, endpoint)``.
 
     With ``port=0`` the kernel picks a free port (never one in use by an outgoing
@@ -93,7 +125,7 @@ def open_router(host="127.0.0.1", port=0):
     """
     import zenoh
 
-    session = zenoh.open(router_config(f"tcp/{host}:{port}", admin=port == 0))
+    session = zenoh.open(router_config(f"tcp/{host}:{port}", admin=port == 0, zenoh_config=zenoh_config))
     if port:
         return session, f"tcp/{host}:{port}"
     for reply in session.get(f"@/{session.zid()}/router", timeout=5.0):
