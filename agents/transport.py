@@ -185,6 +185,18 @@ class SensorLink:
             raise WaitTimeout(f"sensor {self.i}: no message from neighbour {j} for step {step} "
                               f"round {rnd} within network.timeout_s = {self.watchdog.timeout_s:g} s")
 
+    def remove_neighbour(self, j):
+        """Stop waiting for neighbour ``j`` (it left the run): the neighbour set can shrink.
+
+        What the remaining sensors then compute (new weights, a robust estimator) is the
+        estimator's business; "dac" as specified assumes a fixed graph.
+        """
+        if j in self._subs:
+            self.neighbours.remove(j)
+            self._subs.pop(j).undeclare()
+            self._early.pop(j, None)
+            self._state_keys.pop(j, None)
+
     # -- control -------------------------------------------------------------------
     def _on_control(self, sample):
         # A zenoh callback: set flags and nudge, never block or call zenoh here.

@@ -167,3 +167,19 @@ def test_handshake_proves_both_directions_and_carries_degrees(clients):
     finally:
         for link in (a, b, c):
             link.close()
+
+
+def test_removed_neighbour_is_no_longer_awaited(clients):
+    me, other = clients(), clients()
+    link = _link(me, "shrink", 0, 3, [1, 2], timeout_s=0.5)
+    keys = wire.Keys("shrink")
+    _settle()
+    other.put(keys.state(1), wire.encode(wire.STATE, keys.run, 1, 0, 0, 1, np.ones(4)))
+    try:
+        link.remove_neighbour(2)
+        assert link.neighbours == [1]
+        assert list(link.gather(0, 0)) == [1]
+        with pytest.raises(WaitTimeout):
+            link.gather(0, 1)
+    finally:
+        link.close()
