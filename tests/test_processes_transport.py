@@ -114,7 +114,8 @@ def test_sensor_link_drops_and_counts_every_bad_message(clients):
         np.testing.assert_array_equal(link.receive(1, 0, 1), later.reshape(2, 2))
         expected = {"malformed": 1, "foreign": 1, "non_finite": 1, "wrong_shape": 1, "stale": 1,
                     "unknown_sender": 1, "non_neighbour": 1, "overflow": 0}
-        assert link.drops == expected
+        assert {reason: link.drops[reason] for reason in expected} == expected
+        assert sum(link.drops.values()) == 7
     finally:
         link.close()
 
