@@ -46,14 +46,16 @@ HEADER = struct.Struct("<4sBBHQiiiiiI")
 MONITOR, LAUNCHER = -1, -2
 
 #: Message kinds (the ``kind`` byte).
-STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE = range(1, 11)
+STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE, SILENT = range(1, 12)
 KINDS = {STATE: "state", HELLO: "hello", READY: "ready", TELEMETRY: "telemetry",
          START: "start", STOP: "stop", ABORT: "abort", PROGRESS: "progress", WAKE: "wake",
-         DONE: "done"}
+         DONE: "done", SILENT: "silent"}
 
 #: Why a received message was dropped; telemetry reports the counts in this order.
+#: "unexpected": a well-formed message of a kind that has no place there (a READY once
+#: the run has started...); "lost": discarded by the ``faults.loss`` injection.
 DROP_REASONS = ("stale", "foreign", "malformed", "wrong_shape", "non_finite",
-                "unknown_sender", "non_neighbour", "overflow")
+                "unknown_sender", "non_neighbour", "overflow", "unexpected", "lost")
 
 _RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 _F8 = np.dtype("<f8")

@@ -6,8 +6,9 @@ and ``"flow"`` (edge flows with running sums, see :mod:`consensus.flow`). Sensor
 leaving at step ``K`` takes no part from step ``K`` on; its neighbours drop it at once.
 The message from ``j`` to ``i`` of (step, round) is lost when
 ``loss_draw(seed, i, j, step, round) < loss``; ``"dac"`` then reuses the last ``x_j``
-that arrived, ``"flow"`` keeps the last flow (the next message carries the running sum).
-Every measure is taken over the sensors alive at that step.
+that arrived (its own ``x_i`` if none has yet: the edge adds nothing that round),
+``"flow"`` keeps the last flow and the last degree heard (the next message carries the
+running sum). Every measure is taken over the sensors alive at that step.
 """
 
 from dataclasses import dataclass
@@ -22,7 +23,8 @@ from consensus.graphs import GraphError, local_weights
 from consensus.law import History
 from consensus.placement import V_I, local_term
 
-__all__ = ["FaultHistory", "consensus_errors", "run_with_faults", "survivor_measures"]
+__all__ = ["FaultHistory", "consensus_errors", "fault_history", "run_with_faults", "survivor_components",
+           "survivor_measures"]
 
 
 @dataclass
@@ -55,8 +57,44 @@ def consensus_errors(G_hat, G, alive):
     return float(diff.max() / np.linalg.norm(G))
 
 
+def fault_history(law, positions, G_hat, alive):
+    """Return the :class:`FaultHistory` of recorded steps, every measure over the survivors.
+
+    Parameters
+    ----------
+    law : Law
+    positions : ndarray, shape (K + 1, n, d)
+    G_hat : ndarray, shape (K + 1, n, d, d)
+    alive : ndarray of bool, shape (K + 1, n)
+    """
+    positions, G_hat = np.asarray(positions, dtype=float), np.asarray(G_hat, dtype=float)
+    alive = np.asarray(alive, dtype=bool)
+    rows, errs = [], []
+    for s, g, a in zip(positions, G_hat, alive):
+        obj, err, v_e, G = survivor_measures(law, s, a)
+        rows.append((obj, err, v_e))
+        errs.append(consensus_errors(g, G, a))
+    rows = np.array(rows).reshape(-1, 3)
+    return FaultHistory(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat,
+                        alive=alive, consensus_error=np.array(errs))
+
+
+def survivor_components(graph, alive):
+    """Return the connected components of the survivors' graph, each a sorted list of ids.
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+        The full communication graph, nodes ``0..n-1``.
+    alive : sequence of bool
+    """
+    live = [i for i, a in enumerate(alive) if a]
+    sub = graph.subgraph(live)
+    return sorted(sorted(int(v) for v in c) for c in nx.connected_components(sub))
+
+
 def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow",
-                    departures=None, loss=0.0, seed=0):
+                    departures=None, loss=0.0, seed=0, tolerance=0.0):
     """Return the :class:`FaultHistory` of the distributed law under faults.
 
     Parameters
@@ -74,6 +112,9 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
         Probability that one message is lost.
     seed : int
         Root of the loss draws.
+    tolerance : float, optional
+        Stop before the first step whose placement already has the survivors' optimality
+        error and V_E both below it (0: never), as :func:`consensus.dac.run_distributed`.
 
     Raises
     ------
@@ -83,6 +124,8 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
     sim = _Swarm(law, s0, graph, estimator, loss, seed)
     departures = dict(departures or {})
     for k in range(steps):
+        if tolerance > 0 and sim.converged(tolerance):
+            break
         for i in sorted(i for i, when in departures.items() if when == k):
             sim.depart(i)
         sim.step(k, rounds_per_step)
@@ -116,10 +159,17 @@ class _Swarm:
         sub = nx.Graph([(i, j) for i in live for j in self.nbrs[i]])
         sub.add_nodes_from(live)
         if not nx.is_connected(sub):
-            raise GraphError(f"the survivors' graph is disconnected after sensor {k} left")
+            parts = sorted(sorted(c) for c in nx.connected_components(sub))
+            raise GraphError(f"the survivors' graph is disconnected after sensor {k} left: "
+                             f"components {parts}")
 
     def live(self):
         return [i for i in range(self.n) if self.alive[i]]
+
+    def converged(self, tolerance):
+        s, _, alive = self.record[-1]
+        _, err, v_e, _ = survivor_measures(self.law, s, alive)
+        return err < tolerance and v_e < tolerance
 
     def step(self, k, m):
         n_alive = int(self.alive.sum())
@@ -145,7 +195,7 @@ class _Swarm:
             for j in arrived[i]:
                 self.last[i][j] = self.x[j]
             w_ii, w = local_weights(i, degrees, self.nbrs[i])
-            received = {j: self.last[i].get(j, self.x[j]) for j in w}
+            received = {j: self.last[i].get(j, self.x[i]) for j in w}
             if phi_new is None:
                 new[i] = mix(self.x[i], w_ii, w, received)
             else:
@@ -175,11 +225,4 @@ class _Swarm:
         positions = np.array([p for p, _, _ in self.record])
         G_hat = np.array([g for _, g, _ in self.record])
         alive = np.array([a for _, _, a in self.record])
-        rows, errs = [], []
-        for s, g, a in zip(positions, G_hat, alive):
-            obj, err, v_e, G = survivor_measures(self.law, s, a)
-            rows.append((obj, err, v_e))
-            errs.append(consensus_errors(g, G, a))
-        rows = np.array(rows)
-        return FaultHistory(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat,
-                            alive=alive, consensus_error=np.array(errs))
+        return fault_history(self.law, positions, G_hat, alive)
