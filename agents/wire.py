@@ -60,6 +60,11 @@ DROP_REASONS = ("stale", "foreign", "malformed", "wrong_shape", "non_finite",
 _RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 _F8 = np.dtype("<f8")
 
+#: Target tracking (:mod:`agents.tracking_agent`, :mod:`agents.fusion`): a sensor's range
+#: measurement and the fusion's estimate (and their handshake HELLOs on the same keys).
+RANGE, ESTIMATE = 20, 21
+KINDS.update({RANGE: "range", ESTIMATE: "estimate"})
+
 
 class Dropped(ValueError):
     """A received message that is not used; ``reason`` is one of :data:`DROP_REASONS`."""
@@ -136,6 +141,8 @@ class Keys:
         self.all_telemetry = f"{self.root}/agent/*/telemetry"
         self.all_alive = f"{self.root}/alive/*"
         self.monitor_alive = f"{self.root}/alive/monitor"
+        #: The fusion's target estimate of every time step (tracking runs).
+        self.estimate = f"{self.root}/estimate"
 
     def state(self, i):
         """Return the key of sensor ``i``'s round messages."""
@@ -148,3 +155,7 @@ class Keys:
     def alive(self, i):
         """Return the liveliness key of sensor ``i``."""
         return f"{self.root}/alive/{i}"
+
+    def range(self, i):
+        """Return the key of sensor ``i``'s range measurements (tracking runs)."""
+        return f"{self.root}/agent/{i}/range"
