@@ -66,7 +66,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
     if connect is not None:
         check_endpoint(connect)
     keys = wire.Keys(run_id)
-    t0 = time.perf_counter()
+    t0 = time.monotonic()
     try:
         if connect is None:
             session, endpoint = open_router(zenoh_config=zenoh_config)
@@ -97,7 +97,7 @@ def _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None
     with Children(tmp) as children:
         try:
             monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
-                                                 "--result-file", result_file])
+                                                 "--result-file", result_file, "--launched-at", repr(t0)])
             for i in range(scenario.n):
                 children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i), *common])
             failure = _wait(children, monitor, scenario)
@@ -156,7 +156,7 @@ def _collect(scenario, result_file, failure, t0, children):
         detail = children.failures()
         if detail:
             result.reason = f"{result.reason}; {detail}"
-    result.timing["launch_to_end_s"] = time.perf_counter() - t0
+    result.timing["launch_to_end_s"] = time.monotonic() - t0
     return result
 
 
@@ -164,4 +164,4 @@ def _failed(scenario, reason, t0):
     """Return a failed RunResult that holds only the initial placement."""
     empty = history_from_positions(scenario.law(), scenario.positions[None, :, :])
     return RunResult(scenario, "processes", empty, empty, "failed", reason,
-                     {"wall_s": time.perf_counter() - t0, "rounds_per_s": None})
+                     {"wall_s": time.monotonic() - t0, "rounds_per_s": None})

@@ -107,7 +107,7 @@ class Monitor:
 
     def start(self, deadline):
         """Publish START until every agent's step-0 telemetry arrived; return the START time."""
-        t_start = time.perf_counter()
+        t_start = time.monotonic()
         while self.collector.complete < 0:
             self._check_flags()
             if time.monotonic() > deadline:
@@ -205,7 +205,7 @@ class Monitor:
 
 def monitor_run(session, scenario, keys, *, t0=None):
     """Run the monitor's part of a run; return the :class:`RunResult` (any status)."""
-    t0 = time.perf_counter() if t0 is None else t0
+    t0 = time.monotonic() if t0 is None else t0
     deadline = time.monotonic() + startup_timeout(scenario)
     monitor = Monitor(session, scenario, keys)
     status, reason, t_start, t_end = "completed", "", None, None
@@ -213,7 +213,7 @@ def monitor_run(session, scenario, keys, *, t0=None):
         monitor.wait_ready(deadline)
         t_start = monitor.start(deadline)
         monitor.collect()
-        t_end = time.perf_counter()
+        t_end = time.monotonic()
     except (WaitTimeout, RunFailed) as exc:
         status, reason = "failed", str(exc)
         monitor.abort()
@@ -222,7 +222,7 @@ def monitor_run(session, scenario, keys, *, t0=None):
         monitor.abort()
     finally:
         monitor.close()
-    t_end = t_end or time.perf_counter()
+    t_end = t_end or time.monotonic()
     return _result(scenario, monitor, status, reason, t0, t_start, t_end)
 
 
@@ -230,7 +230,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     collector = monitor.collector
     swarm = collector.history()
     law, ctl = scenario.law(), scenario["control"]
-    t_base = time.perf_counter()
+    t_base = time.monotonic()
     # A run that did not complete is compared over the steps it did.
     steps = ctl["steps"] if status == "completed" else collector.complete_steps
     baseline = run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
@@ -238,7 +238,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
     timing = {"wall_s": wall, "rounds_per_s": rounds / wall if rounds and wall > 0 else None,
               "startup_s": (t_start - t0) if t_start is not None else None,
-              "baseline_wall_s": time.perf_counter() - t_base}
+              "baseline_wall_s": time.monotonic() - t_base}
     dropped = dict(monitor.drops)
     for reason_name, count in collector.agent_drops().items():
         dropped[reason_name] += count
@@ -254,7 +254,7 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
 
     from agents.zconfig import client_config
 
-    t0 = time.perf_counter() if t0 is None else t0
+    t0 = time.monotonic() if t0 is None else t0
     check_supported(scenario)
     keys = wire.Keys(run_id)
     try:
@@ -290,10 +290,13 @@ def main(argv=None):
     parser.add_argument("--out")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--result-file", help="write the pickled RunResult here instead of a folder")
+    parser.add_argument("--launched-at", type=float,
+                        help="time.monotonic() of the launch, so that startup_s counts from there")
     parser.add_argument("--zenoh-config")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
-                       plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config)
+                       plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config,
+                       t0=args.launched_at)
 
 
 if __name__ == "__main__":
