@@ -22,7 +22,7 @@ from scenarios.fields import (
     read_vector,
 )
 
-__all__ = ["COMMON_KEYS", "TrackingSpec", "tracking_section", "tracking_spec"]
+__all__ = ["COMMON_KEYS", "TrackingSpec", "gradient_step_count", "tracking_section", "tracking_spec"]
 
 P = "tracking"
 COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial_covariance",
@@ -171,3 +171,15 @@ def tracking_spec(scenario):
         gradient_steps=t["gradient_steps_per_update"],
         compare_stationary=t["compare_stationary"],
     )
+
+
+def gradient_step_count(scenario):
+    """Return the number of gradient steps a run takes.
+
+    ``control.steps``, or with ``[tracking]`` ``tracking.steps x gradient_steps_per_update``
+    (``control.steps`` is not used there).
+    """
+    t = scenario.resolved.get(P)
+    if t is None:
+        return scenario["control"]["steps"]
+    return t["steps"] * t["gradient_steps_per_update"]
