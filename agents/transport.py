@@ -278,6 +278,11 @@ class SensorLink:
             else:
                 self._other(j, msg, -1, -1)
 
+    def drain(self):
+        """Empty every neighbour's channel without waiting (in any wait before START)."""
+        for j in self.neighbours:
+            self._poll(j)
+
     def announce(self, deadline, period_s=0.1):
         """Declare the liveliness token and repeat READY until the monitor's START.
 
