@@ -110,8 +110,12 @@ class Sensor:
             self.w_ii, self.w = local_weights(i, {i: degrees[i], **heard_degrees}, neighbours,
                                               kind=net["weights"], max_degree=max_degree)
 
-    def law_at(self, step):
-        """Return the law of a step (the hook a moving-target estimate replaces)."""
+    def law_at(self, step, s_i=None):
+        """Return the law of gradient step ``step``, taken from position ``s_i``.
+
+        The hook a moving-target estimate replaces (:mod:`agents.tracking_agent`);
+        ``s_i = None`` asks for the law of the initial local terms.
+        """
         return self.law
 
     def run(self):
@@ -128,7 +132,7 @@ class Sensor:
         link.report(0, s, G_hat)
         k = 0
         while k < self.steps and not link.agree_stop(k):
-            law = self.law_at(k)
+            law = self.law_at(k, s)
             link.send(k, 0, x)
             s = move(law, i, s, G_hat)
             phi_new = local_term(s, law.p, law.c[i])
@@ -150,7 +154,8 @@ class Sensor:
         link.report(0, s, n * phi)
         k = 0
         while k < self.steps and not link.agree_stop(k):
-            law = self.law_at(k)
+            law = self.law_at(k, s)
+            phi = local_term(s, law.p, law.c[i])  # about this step's target
             link.send(k, 0, phi)
             terms = link.gather(k, 0)
             terms[i] = phi
@@ -158,7 +163,6 @@ class Sensor:
             for j in range(1, n):
                 G = G + terms[j]
             s = move(law, i, s, G)
-            phi = local_term(s, law.p, law.c[i])
             k += 1
             link.report(k, s, G)
         return k
