@@ -84,11 +84,13 @@ def _worker_argv(i, spec, run_id, args, endpoint, ports):
         argv += ["--port", str(ports[i]), "--peer-endpoints", json.dumps(peers)]
     if args["report_state"]:
         argv.append("--report-state")
+    if args["lease_ms"]:
+        argv += ["--lease-ms", str(args["lease_ms"])]
     return argv
 
 
 def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, timeout_s=10.0,
-             startup_timeout_s=None, report_state=False):
+             startup_timeout_s=None, report_state=False, lease_ms=None):
     """Run the bare loop once and return its aggregated report (see :func:`summarize`).
 
     Raises
@@ -100,7 +102,7 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
         raise ValueError(f"layout: expected 'router' or 'peer', got {layout!r}")
     startup_timeout_s = startup_timeout_s or 30.0 + 0.6 * n
     args = dict(layout=layout, rounds=rounds, dim=dim, seed=seed, timeout_s=timeout_s,
-                startup_timeout_s=startup_timeout_s, report_state=report_state)
+                startup_timeout_s=startup_timeout_s, report_state=report_state, lease_ms=lease_ms)
     specs = graph_spec(graph, n, seed=seed)
     run_id = uuid.uuid4().hex[:12]
     router, endpoint = open_router() if layout == "router" else (None, None)
@@ -206,11 +208,13 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one message, s")
     parser.add_argument("--report-state", action="store_true", help="keep each agent's final x_i")
+    parser.add_argument("--lease-ms", type=int, help="zenoh link lease of the agents (default: zenoh's)")
     parser.add_argument("--json", action="store_true", help="print the whole report as JSON")
     args = parser.parse_args(argv)
     try:
         report = run_bare(args.n, args.graph, rounds=args.rounds, layout=args.layout, dim=args.dim,
-                          seed=args.seed, timeout_s=args.timeout, report_state=args.report_state)
+                          seed=args.seed, timeout_s=args.timeout, report_state=args.report_state,
+                          lease_ms=args.lease_ms)
     except (RuntimeError, TimeoutError, ValueError) as exc:
         print(f"bare_loop: {exc}", file=sys.stderr)
         return 1

@@ -49,6 +49,8 @@ def make_config(args):
     """Return the zenoh Config of this agent for the router or the peer layout."""
     conf = zenoh.Config()
     conf.insert_json5("scouting/multicast/enabled", "false")
+    if args.lease_ms:
+        conf.insert_json5("transport/link/tx/lease", str(args.lease_ms))
     if args.layout == "router":
         conf.insert_json5("mode", '"client"')
         conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
@@ -245,6 +247,7 @@ def parse_args(argv):
     parser.add_argument("--t-spawn", type=float, required=True, help="wall clock when launched")
     parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one message")
     parser.add_argument("--startup-timeout", type=float, default=60.0)
+    parser.add_argument("--lease-ms", type=int, help="zenoh link lease (default: zenoh's)")
     parser.add_argument("--report-state", action="store_true", help="include the final x_i")
     return parser.parse_args(argv)
 
