@@ -183,6 +183,10 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     if not 0 <= i < scenario.n:
         raise ValueError(f"--id: {i} is not a sensor of this scenario (0..{scenario.n - 1})")
     check_supported(scenario)
+    if "tracking" in scenario.resolved:
+        from agents.tracking_agent import run_tracking_agent
+
+        return run_tracking_agent(scenario, i, run_id, connect, zenoh_config=zenoh_config)
     keys = wire.Keys(run_id)
     neighbours, degrees, _ = plan_for(scenario, i)
     shape = (scenario.dim, scenario.dim)

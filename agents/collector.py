@@ -9,6 +9,7 @@ import numpy as np
 
 from agents.wire import DROP_REASONS
 from consensus.law import converged, history_from_positions
+from scenarios.tracking_schema import gradient_step_count
 
 __all__ = ["Collector"]
 
@@ -24,9 +25,10 @@ class Collector:
     def __init__(self, scenario):
         n, d = scenario.n, scenario.dim
         self.n, self.d = n, d
-        self.steps = scenario["control"]["steps"]
+        self.steps = gradient_step_count(scenario)
         self.law = scenario.law()
-        self.tolerance = scenario["control"]["tolerance"]
+        # A tracking run has no tolerance: it runs every time step.
+        self.tolerance = 0.0 if "tracking" in scenario.resolved else scenario["control"]["tolerance"]
         self.all_to_all = scenario.all_to_all
         self.s0 = scenario.positions
         self._width = d + d * d + len(DROP_REASONS)

@@ -27,6 +27,7 @@ from agents.children import Children
 from agents.progress import ProgressBar
 from agents.runresult import RunResult
 from consensus.law import history_from_positions
+from scenarios.tracking_schema import gradient_step_count
 from scenarios import dump_toml
 
 __all__ = ["new_run_id", "run_processes"]
@@ -92,7 +93,7 @@ def _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None
     common = ["--run-id", run_id, "--connect", endpoint]
     if zenoh_config is not None:
         common += ["--zenoh-config", os.path.abspath(zenoh_config)]
-    bar = ProgressBar(scenario["control"]["steps"], enabled=not quiet and sys.stderr.isatty())
+    bar = ProgressBar(gradient_step_count(scenario), enabled=not quiet and sys.stderr.isatty())
     progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:
         try:
@@ -122,7 +123,7 @@ def _on_progress(sample, keys, bar):
 
 def _wait(children, monitor, scenario):
     """Wait for the monitor; return None, or what went wrong with the children."""
-    limit = startup_timeout(scenario) + 60.0 + scenario["control"]["steps"] * scenario.timeout_s
+    limit = startup_timeout(scenario) + 60.0 + gradient_step_count(scenario) * scenario.timeout_s
     deadline = time.monotonic() + limit
     while monitor.poll() is None:
         if time.monotonic() > deadline:

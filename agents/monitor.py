@@ -72,6 +72,12 @@ class Monitor:
         self._wake_key = keys.telemetry("monitor")
         self._token = session.liveliness().declare_token(keys.monitor_alive)
         self._last_progress = 0.0
+        #: The EKF of a tracking run (its own thread on this session), or None.
+        self.fusion = None
+        if "tracking" in scenario.resolved:
+            from agents.fusion import Fusion
+
+            self.fusion = Fusion(session, scenario, keys, self.watchdog.post)
 
     # -- callbacks (set flags, nudge; never call zenoh) ----------------------------
     def _on_alive(self, sample):
@@ -184,6 +190,8 @@ class Monitor:
     def _check_flags(self):
         if self.interrupted:
             raise KeyboardInterrupt
+        if self.fusion is not None and self.fusion.failure:
+            raise RunFailed(self.fusion.failure)
         if self.left - self.done:
             self._poll(0.2)  # a DONE may trail the token's removal
             gone = sorted(self.left - self.done)
@@ -198,7 +206,9 @@ class Monitor:
         self._send(wire.ABORT)
 
     def close(self):
-        """Stop the watchdog and withdraw the token."""
+        """Stop the fusion and the watchdog and withdraw the token."""
+        if self.fusion is not None:
+            self.fusion.close()
         self.watchdog.close()
         self._token.undeclare()
 
@@ -232,7 +242,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     law, ctl = scenario.law(), scenario["control"]
     t_base = time.monotonic()
     # A run that did not complete is compared over the steps it did.
-    steps = ctl["steps"] if status == "completed" else collector.complete_steps
+    steps = collector.steps if status == "completed" else collector.complete_steps
     baseline = run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
     wall = (t_end - t_start) if t_start is not None else 0.0
     rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
@@ -244,7 +254,9 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
         dropped[reason_name] += count
     extra = {"messages": {"dropped": dropped, "dropped_total": int(sum(dropped.values()))},
              "transport": {"layout": "client-router", "run_id": monitor.keys.root.split("/", 1)[1]}}
-    return RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
+    result = RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
+    # A tracking run: swarm and baseline are replaced by the tracking runs (agents.fusion_result).
+    return result if monitor.fusion is None else monitor.fusion.finish(result, collector)
 
 
 def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
