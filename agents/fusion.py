@@ -11,7 +11,7 @@ Algorithm 1 for the swarm:
    silently; neither the ranges nor the estimate of step 0 can be);
 2. for every time step ``k``: it waits for the RANGE of step ``k`` of every agent, in
    increasing id order (payload ``s_i`` then ``m_i``), each with a blocking ``recv()``
-   on that agent's FIFO subscriber, bounded by its own
+   on that agent's subscriber (a ring channel), bounded by its own
    :class:`~agents.watchdog.Watchdog` (``network.timeout_s``); then
    ``(x, P) = consensus.ekf.ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q)``
    with ``(x, P)`` starting at ``(initial_estimate, initial_covariance)``, and
@@ -45,6 +45,9 @@ from scenarios.tracking_schema import tracking_spec
 __all__ = ["Fusion"]
 
 POLL_S, HELLO_GAP_S = 0.005, 0.02
+#: Capacity of each range channel: a ring, so that messages arriving after the last time
+#: step (or a flood) can never stall the monitor's session; it drops the oldest.
+RANGE_CHANNEL = 1 << 10
 
 
 class Closed(Exception):
@@ -88,7 +91,8 @@ class Fusion:
         self._x, self._P = spec.initial_estimate.copy(), spec.initial_covariance.copy()
         self._session, self._nudge = session, nudge
         self._keys = [keys.range(i) for i in range(self.n)]
-        self._subs = [session.declare_subscriber(key) for key in self._keys]
+        self._subs = [session.declare_subscriber(key, zenoh.handlers.RingChannel(RANGE_CHANNEL))
+                      for key in self._keys]
         self._early = [{} for _ in range(self.n)]
         self._estimate = session.declare_publisher(keys.estimate,
                                                    congestion_control=zenoh.CongestionControl.BLOCK)

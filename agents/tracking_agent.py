@@ -45,7 +45,8 @@ from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["ESTIMATE_CHANNEL", "TrackingSensor", "run_tracking_agent"]
 
-#: Capacity of an agent's estimate channel (it holds the fusion's hellos until step 0).
+#: Capacity of an agent's estimate channel: a ring (it holds the fusion's hellos until step
+#: 0, and a flood of messages on the key can never stall the session; it drops the oldest).
 ESTIMATE_CHANNEL = 1 << 12
 HELLO_PERIOD_S, POLL_S = 0.05, 0.01
 
@@ -78,7 +79,7 @@ class TrackingSensor(Sensor):
         self._early = {}
         self._estimate_key = keys.estimate
         self._estimates = session.declare_subscriber(keys.estimate,
-                                                     zenoh.handlers.FifoChannel(ESTIMATE_CHANNEL))
+                                                     zenoh.handlers.RingChannel(ESTIMATE_CHANNEL))
         self._range = session.declare_publisher(keys.range(i),
                                                 congestion_control=zenoh.CongestionControl.BLOCK)
 
