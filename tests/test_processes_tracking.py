@@ -1,0 +1,173 @@
+"""Tracking (Algorithm 1) on the processes engine against the reference engine.
+
+Real agent processes measure their ranges and steer by the estimate that the fusion (the
+EKF on a thread of the monitor) publishes, over a real Zenoh router on 127.0.0.1.
+"""
+
+import csv
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from agents import wire
+from agents.launcher import run_processes
+from agents.reference import run_reference
+from agents.results import write_results
+from agents.zconfig import client_config, open_router
+from scenarios import load_scenario
+from swarm_util import read_summary, rel_error, swarm
+
+TOL = 1e-9
+
+
+def _completed(result):
+    assert result.status == "completed", result.reason
+    assert result.engine == "processes"
+    return result
+
+
+def _block_difference(a, b, path="tracking"):
+    """Return the largest relative difference of two summary blocks; fail on any other mismatch."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), (path, set(a) ^ set(b))
+        return max([_block_difference(a[k], b[k], f"{path}.{k}") for k in a] + [0.0])
+    if isinstance(a, (list, tuple, np.ndarray)):
+        assert len(a) == len(b), path
+        return max([_block_difference(x, y, path) for x, y in zip(a, b)] + [0.0])
+    if isinstance(a, (float, np.floating)) and not isinstance(a, bool):
+        return abs(float(a) - float(b)) / max(abs(float(a)), 1e-300)
+    assert a == b, (path, a, b)
+    return 0.0
+
+
+def _assert_same_runs(ref, got):
+    """Every tracking run of the two results: same estimates, covariances and positions to TOL."""
+    assert set(ref.records) == set(got.records)
+    for label, a in ref.records.items():
+        b = got.records[label]
+        assert len(a.t) == len(b.t) and a.positions.shape == b.positions.shape, label
+        assert np.array_equal(a.t, b.t) and np.array_equal(a.truth, b.truth), label
+        for name in ("estimate", "P", "measured_from", "positions", "steering"):
+            assert rel_error(getattr(a, name), getattr(b, name)) <= TOL, (label, name)
+        assert (a.G_hat is None) == (b.G_hat is None), label
+        if a.G_hat is not None:
+            assert rel_error(a.G_hat, b.G_hat) <= TOL, label
+    assert rel_error(ref.swarm.positions, got.swarm.positions) <= TOL
+    assert rel_error(ref.baseline.positions, got.baseline.positions) <= TOL
+    assert _block_difference(ref.extra["tracking"], got.extra["tracking"]) <= TOL
+
+
+def test_swarm_run_paper_tracking_on_processes_matches_the_reference(tmp_path):
+    # The default engine, from the command line; the reference written by the same writer.
+    proc = swarm("run", "paper-tracking", "--out", tmp_path / "p", "--no-plots", "--quiet", timeout=180)
+    assert proc.returncode == 0, proc.stderr
+    summary = read_summary(tmp_path / "p")
+    assert summary["engine"] == "processes" and summary["status"] == "completed"
+    ref = run_reference(load_scenario("paper-tracking"))
+    write_results(ref, tmp_path / "r", plots=False)
+    expected = read_summary(tmp_path / "r")["tracking"]
+    assert _block_difference(expected, summary["tracking"]) <= TOL
+    block = summary["tracking"]
+    assert block["time_steps"] == 400 and block["moving"]["time_steps"] == 400
+    assert block["moving"]["rmse"] < 0.7 * block["stationary"]["rmse"]
+    assert summary["messages"]["dropped_total"] == 0
+    with open(tmp_path / "p" / "tracking.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    estimate = np.array([[float(r[f"moving_{a}"]) for a in "xyz"] for r in rows])
+    assert rel_error(ref.records["moving"].estimate, estimate) <= TOL
+    positions = np.load(tmp_path / "p" / "trajectory.npz")["positions"]
+    assert rel_error(ref.records["moving"].positions, positions) <= TOL
+    # the sensors did move: this is not a comparison of two initial placements
+    assert rel_error(positions[0], positions[-1]) > 0.1
+
+
+DAC = {
+    # the paper's UAVs on a path, 2 consensus rounds, 2 gradient steps per EKF update
+    "paper-path": ("paper-tracking", ["network.graph=path", "network.rounds_per_step=2",
+                                      "tracking.duration=10.0", "tracking.gradient_steps_per_update=2"]),
+    # 2D: seven sensors on an ellipse around a circling target, a star graph, unequal sigmas
+    "star-circular-2d": ("swarm-star-ellipse-2d-n7", [
+        "tracking.motion=circular", "tracking.center=[0.0, 0.0]", "tracking.omega=0.3",
+        "tracking.dt=0.1", "tracking.steps=60", "tracking.initial_estimate=[0.5, 0.0]",
+        "tracking.compare_stationary=true", "sensors.sigmas=[1.0, 1.5, 1.0, 2.0, 1.0, 1.2, 0.8]"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAC))
+def test_dac_tracking_on_processes_matches_the_reference(case):
+    name, overrides = DAC[case]
+    sc = load_scenario(name, overrides)
+    assert not sc.all_to_all
+    ref = run_reference(sc)
+    got = _completed(run_processes(sc, quiet=True))
+    _assert_same_runs(ref, got)
+    assert got.swarm.G_hat is not None and got.baseline.G_hat is None
+    assert got.extra["messages"]["dropped_total"] == 0
+    assert got.extra["tracking"]["all_to_all"] is not None
+    moving = got.records["moving"]
+    assert rel_error(moving.positions[0], moving.positions[-1]) > 1e-2
+
+
+def _flood(session, keys, stop, counts):
+    d = 3
+    junk = [
+        (keys.estimate, b"not a message"),                                                        # malformed
+        (keys.estimate, wire.encode(wire.ESTIMATE, wire.run_hash("other"), wire.MONITOR, 0, -1, 0, np.zeros(d))),
+        (keys.estimate, wire.encode(wire.ESTIMATE, keys.run, wire.MONITOR, -5, -1, 0, np.zeros(d))),  # stale
+        (keys.estimate, wire.encode(wire.ESTIMATE, keys.run, wire.MONITOR, 10**6, -1, 0, np.zeros(2))),  # shape
+        (keys.estimate, wire.encode(wire.ESTIMATE, keys.run, 1, 10**6, -1, 0, np.zeros(d))),  # not the monitor
+        (keys.range(0), b"garbage"),                                                              # malformed
+        (keys.range(0), wire.encode(wire.RANGE, keys.run, 1, 10**6, -1, 2, np.zeros(d + 1))),     # foreign
+    ]
+    while not stop.is_set():
+        for key, buf in junk:
+            session.put(key, buf)
+        counts[0] += 1
+        time.sleep(0.02)
+
+
+def test_bad_estimate_and_range_messages_are_dropped_counted_and_change_nothing():
+    sc = load_scenario("paper-tracking", ["tracking.duration=20.0", "tracking.compare_stationary=false"])
+    run_id = "tracking-flood"
+    router, endpoint = open_router()
+    flooder = zenoh.open(client_config(endpoint))
+    stop, counts = threading.Event(), [0]
+    thread = threading.Thread(target=_flood, args=(flooder, wire.Keys(run_id), stop, counts), daemon=True)
+    try:
+        thread.start()
+        got = run_processes(sc, connect=endpoint, run_id=run_id, quiet=True)
+    finally:
+        stop.set()
+        thread.join()
+        flooder.close()
+        router.close()
+    _completed(got)
+    assert counts[0] > 10
+    _assert_same_runs(run_reference(sc), got)
+    dropped = got.extra["messages"]["dropped"]
+    for reason in ("malformed", "foreign", "stale", "wrong_shape", "unknown_sender"):
+        assert dropped[reason] > 0, (reason, dropped)
+    assert got.extra["messages"]["dropped_total"] == sum(dropped.values())
+    json.dumps(got.extra["messages"])  # plain numbers for summary.json
+
+
+BAD = [
+    (["network.graph=cycle", "network.estimator=flow"], "network.estimator"),
+    (["network.graph=cycle", "faults.loss=0.1"], "tracking: a tracking run with [faults]"),
+    (["control.integrator=rk4"], "control.integrator"),
+]
+
+
+@pytest.mark.parametrize("overrides, key", BAD, ids=["flow", "faults", "rk4"])
+def test_unsupported_tracking_combinations_exit_2_naming_the_key(tmp_path, overrides, key):
+    sets = [arg for o in overrides for arg in ("--set", o)]
+    proc = swarm("run", "paper-tracking", *sets, "--out", tmp_path / "o", "--quiet", timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert lines[0].startswith(f"swarm: error: {key}"), lines[0]
+    assert not (tmp_path / "o" / "summary.json").exists()
