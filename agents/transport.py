@@ -80,7 +80,7 @@ class SensorLink:
     def send(self, step, rnd, x):
         """Publish this sensor's round message ``x`` (any float array) of (step, round)."""
         stop = -1 if self.stop_at is None else self.stop_at
-        self._state.put(wire.encode(wire.STATE, self.run, self.i, step, rnd, self.degree, x.ravel(), stop))
+        self._state.put(wire.encode(wire.STATE, self.run, self.i, step, rnd, self.degree, x, stop))
 
     def report(self, step, s_i, G_hat_i):
         """Queue the telemetry of a step (position, estimate, drop counts); send a batch when due.
@@ -96,7 +96,6 @@ class SensorLink:
         row = self._batch[k]
         row[:d] = s_i
         row[d:d + self.size] = np.ravel(G_hat_i)
-        row[d + self.size:] = tuple(self.drops.values())
         self._batched = k + 1
         if (step == 0 or self._batched == TELEMETRY_BATCH
                 or time.monotonic() - self._batch_t >= TELEMETRY_PERIOD_S):
@@ -105,6 +104,8 @@ class SensorLink:
     def flush(self):
         """Send the queued telemetry now."""
         if self._batched:
+            # The counts only grow: the batch's last row is what the monitor keeps.
+            self._batch[:self._batched, self.shape[0] + self.size:] = tuple(self.drops.values())
             stop = -1 if self.stop_at is None else self.stop_at
             self._telemetry.put(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, self._batched,
                                             self.degree, self._batch[:self._batched], stop))
