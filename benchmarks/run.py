@@ -30,7 +30,7 @@ from procs import machine_info  # noqa: E402
 from tables import render  # noqa: E402
 
 FULL_SIZES, QUICK_SIZES = (4, 10, 20, 50, 100), (10, 50)
-FULL_M, QUICK_M = (1, 5), (1,)
+FULL_M, QUICK_M = (1,), (1,)
 PEER_MAX_N, QUICK_PEER_MAX_N = 50, 10
 
 
@@ -106,9 +106,9 @@ def parse_args(argv):
     parser.add_argument("--rounds", type=int, help="rounds per run (default: by graph and n)")
     parser.add_argument("--layout", choices=("router", "peer", "both"), default="both",
                         help="bare-loop layouts (both: peer only up to n = 50)")
-    parser.add_argument("--m", type=_ints, help="engine rounds_per_step values (default 1,5; quick: 1)")
+    parser.add_argument("--m", type=_ints, help="engine rounds_per_step values, e.g. 1,5 (default 1)")
     parser.add_argument("--repeat", type=int, default=1, help="median of this many runs")
-    parser.add_argument("--quick", action="store_true", help="n = 10, 50, m = 1 and fewer rounds")
+    parser.add_argument("--quick", action="store_true", help="n = 10, 50 and fewer rounds")
     parser.add_argument("--engine", default="processes", choices=("processes", "reference"))
     parser.add_argument("--no-engine", action="store_true", help="bare loop only")
     parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one message, s")
