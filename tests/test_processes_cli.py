@@ -129,40 +129,60 @@ def _wait_for_agents(count, timeout_s=60.0):
     raise AssertionError(f"fewer than {count} agents came up")
 
 
-def _long_run(tmp_path):
+@pytest.fixture
+def running(tmp_path):
+    """Start a long run through a router of the test's own; yield (launcher, wait_for_step)."""
+    router, endpoint = open_router()
+    watcher = zenoh.open(client_config(endpoint))
+    steps = []
+
+    def on_progress(sample):
+        try:
+            run = wire.run_hash(str(sample.key_expr).split("/")[1])
+            steps.append(wire.decode(sample.payload.to_bytes(), run).step)
+        except wire.Dropped:
+            pass
+
+    sub = watcher.declare_subscriber("swarm/*/progress", on_progress)
     sc = _small("long", 3, seed=6, steps=200000)
-    return start_swarm("run", write_scenario(sc, tmp_path), "--out", tmp_path / "out", "--no-plots", "--quiet")
+    launcher = start_swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint,
+                           "--out", tmp_path / "out", "--no-plots", "--quiet")
 
+    def wait_for_step(step, timeout_s=90.0):
+        deadline = time.monotonic() + timeout_s
+        while not (steps and max(steps) >= step):
+            assert time.monotonic() < deadline and launcher.poll() is None, "the run made no progress"
+            time.sleep(0.05)
 
-def test_ctrl_c_ends_the_run_with_130_and_removes_every_process(tmp_path):
-    launcher = _long_run(tmp_path)
     try:
-        _wait_for_agents(3)
-        time.sleep(2.0)
-        launcher.send_signal(signal.SIGINT)
-        assert launcher.wait(timeout=30) == 130, launcher.stderr.read()
+        yield launcher, wait_for_step
     finally:
         if launcher.poll() is None:
             os.killpg(launcher.pid, signal.SIGKILL)
             launcher.wait()
+        sub.undeclare()
+        watcher.close()
+        router.close()
+
+
+def test_ctrl_c_ends_the_run_with_130_and_removes_every_process(running, tmp_path):
+    launcher, wait_for_step = running
+    wait_for_step(50)
+    launcher.send_signal(signal.SIGINT)
+    assert launcher.wait(timeout=30) == 130, launcher.stderr.read()
     summary = read_summary(tmp_path / "out")
-    assert summary["status"] == "interrupted"
+    assert summary["status"] == "interrupted" and summary["steps"] >= 50
 
 
-def test_a_killed_agent_fails_the_run_quickly(tmp_path):
-    launcher = _long_run(tmp_path)
-    try:
-        agents = _wait_for_agents(3)
-        time.sleep(2.0)
-        victim = next(pid for pid, cmd in agents.items() if "--id 1 " in cmd + " ")
-        os.kill(victim, signal.SIGKILL)
-        t0 = time.monotonic()
-        assert launcher.wait(timeout=60) == 1, launcher.stderr.read()
-        assert time.monotonic() - t0 < 15.0
-    finally:
-        if launcher.poll() is None:
-            os.killpg(launcher.pid, signal.SIGKILL)
-            launcher.wait()
+def test_a_killed_agent_fails_the_run_quickly(running, tmp_path):
+    launcher, wait_for_step = running
+    wait_for_step(50)
+    agents = _wait_for_agents(3)
+    victim = next(pid for pid, cmd in agents.items() if "--id 1 " in cmd + " ")
+    os.kill(victim, signal.SIGKILL)
+    t0 = time.monotonic()
+    assert launcher.wait(timeout=60) == 1, launcher.stderr.read()
+    assert time.monotonic() - t0 < 15.0
     summary = read_summary(tmp_path / "out")
     assert summary["status"] == "failed" and "[1]" in summary["reason"]
-    assert summary["steps"] > 0
+    assert summary["steps"] >= 50
