@@ -39,7 +39,7 @@ from agents import wire
 from agents.agent import Sensor, plan_for, startup_timeout
 from agents.transport import EARLY_LIMIT, Aborted, SensorLink, WaitTimeout
 from consensus.placement import PlacementError
-from consensus.tracking import measure_range, noise_stream
+from consensus.ranging import measure_range, noise_stream
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import tracking_spec
 

@@ -25,6 +25,7 @@ from consensus.ekf import ekf_step
 from consensus.graphs import local_weights
 from consensus.law import INTEGRATORS, History
 from consensus.placement import PlacementError, bearings, fisher_G, local_term
+from consensus.ranging import measure_range, noise_draws, noise_stream
 
 __all__ = [
     "AllToAll",
@@ -40,38 +41,6 @@ __all__ = [
     "tracking_metrics",
     "true_optimality_error",
 ]
-
-
-def noise_stream(seed, i):
-    """Return sensor ``i``'s own random stream; its draws are that sensor's range noise."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
-
-
-def noise_draws(seed, n, steps):
-    """Return ``z``, shape (steps, n): ``z[k, i]`` is the k-th standard normal of stream ``i``.
-
-    Drawing ``steps`` numbers at once gives the same numbers as ``steps`` successive
-    ``stream.standard_normal()`` calls, so an agent may draw one per time step.
-    """
-    return np.column_stack([noise_stream(seed, i).standard_normal(steps) for i in range(n)])
-
-
-def measure_range(p, s_i, sigma_i, z_i):
-    """Return sensor i's range measurement ``||p - s_i|| + sigma_i z_i`` (a float).
-
-    Parameters
-    ----------
-    p : ndarray, shape (d,)
-        The true target position.
-    s_i : ndarray, shape (d,)
-        The sensor's position.
-    sigma_i : float
-        Its range noise standard deviation.
-    z_i : float
-        Its standard normal draw for this time step.
-    """
-    diff = np.asarray(p, dtype=float) - np.asarray(s_i, dtype=float)
-    return float(np.sqrt(diff @ diff)) + float(sigma_i) * float(z_i)
 
 
 def true_optimality_error(s, p, c):
