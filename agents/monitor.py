@@ -8,6 +8,8 @@ error and V_E; with ``control.tolerance`` > 0 the first step whose placement has
 below it ends the run: the monitor publishes STOP, the agents agree on a common last
 step a little later, and the result is cut at that first step, as the reference
 engine's. It then runs the all-to-all baseline in-process from the same placement.
+With ``[tracking]`` it also runs the fusion role (the EKF, :mod:`agents.fusion`) on a
+thread of its own, and the result is the tracking result (:mod:`agents.fusion_result`).
 
 An agent whose token disappears before its DONE, or silence for ``network.timeout_s``,
 fails the run (ABORT is published so every agent ends).
