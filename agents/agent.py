@@ -24,9 +24,10 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.wire`
 6. Early stop (``control.tolerance``): the monitor publishes STOP; the sensors agree on
    a common last step through the ``stop`` header field
    (:meth:`agents.transport.SensorLink.agree_stop`).
-8. With ``[tracking]`` the agent is :func:`agents.tracking_agent.run_tracking_agent`:
-   every time step it measures its range, publishes it and steers by the estimate of
-   the fusion (:mod:`agents.fusion`, in the monitor), through :meth:`Sensor.law_at`.
+
+With ``[tracking]`` the agent is :func:`agents.tracking_agent.run_tracking_agent`: every
+time step it measures its range, publishes it and steers by the estimate of the fusion
+(:mod:`agents.fusion`, in the monitor), through :meth:`Sensor.law_at`.
 
 Every wait is bounded (``network.timeout_s``, and a start-up allowance); ABORT on
 ``control`` ends the agent at once.
