@@ -45,8 +45,7 @@ class Law:
         """Return sensor ``i``'s force using its own estimate ``G_hat_i``, shape (d,)."""
         s_i = np.asarray(s_i, dtype=float)
         f_I = grad_V_I_one(s_i, self.p, self.c[i], G_hat_i)
-        f_E = self.potential.restrict([i]).grad(s_i[None, :])[0]
-        return self.k_I * f_I + self.k_E * f_E
+        return self.k_I * f_I + self.k_E * self.potential.grad_one(i, s_i)
 
     def G(self, s):
         """Return the true G of the placement ``s``, shape (d, d)."""

@@ -5,6 +5,8 @@ Notation of the paper: target estimate ``p``, sensor positions ``s_i``,
 ``G = sum_i c_i^2 g_i g_i^T`` and ``V_I = ||G||_F^2``.
 """
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -89,8 +91,17 @@ def fisher_G(g, c):
 
 def local_term(s_i, p, c_i):
     """Return one sensor's term ``phi_i = c_i^2 g_i g_i^T`` of G, shape (d, d)."""
-    g_i = bearings(np.asarray(s_i, dtype=float)[None, :], p)[0]
-    return (c_i * c_i) * np.outer(g_i, g_i)
+    g_i, _ = _bearing_one(s_i, p)
+    return (c_i * c_i) * (g_i[:, None] * g_i[None, :])
+
+
+def _bearing_one(s_i, p):
+    """Return one sensor's bearing and range; the agent loop's lean path."""
+    r = np.asarray(s_i, dtype=float) - p
+    rn = math.sqrt(float(r @ r))
+    if not rn >= MIN_RANGE:
+        raise PlacementError(f"a sensor is at the target (range {rn:.3g}); its bearing is undefined")
+    return r / rn, rn
 
 
 def V_I(G):
@@ -116,10 +127,9 @@ def grad_V_I_one(s_i, p, c_i, G):
     -------
     ndarray, shape (d,)
     """
-    r, ranges = relative_positions(np.asarray(s_i, dtype=float)[None, :], p)
-    g_i = r[0] / ranges[0]
+    g_i, rn = _bearing_one(s_i, p)
     Gg = np.asarray(G, dtype=float) @ g_i
-    return (4.0 * c_i * c_i / ranges[0]) * (Gg - g_i * (g_i @ Gg))
+    return (4.0 * c_i * c_i / rn) * (Gg - g_i * float(g_i @ Gg))
 
 
 def grad_V_I(s, p, c, G=None):

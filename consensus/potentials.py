@@ -2,7 +2,8 @@
 
 Every potential is vectorised over sensors: ``value(s)`` is the total ``V_E`` of the
 rows of ``s`` and ``grad(s)`` the per-sensor gradients, shape (n, d). A sensor that
-runs alone uses ``restrict([i])``, the same potential seen by sensor ``i`` only.
+runs alone uses ``grad_one(i, s_i)`` (its own force, cheap enough for the agent loop)
+or ``restrict([i])``, the same potential seen by sensor ``i`` only.
 """
 
 from dataclasses import dataclass
@@ -27,6 +28,10 @@ class NoPotential:
     def grad(self, s):
         """Return zero forces, shape (n, d)."""
         return np.zeros_like(np.atleast_2d(np.asarray(s, dtype=float)))
+
+    def grad_one(self, i, s_i):
+        """Return sensor ``i``'s zero force, shape (d,)."""
+        return np.zeros(len(s_i))
 
     def restrict(self, indices):
         """Return the same (empty) constraint for a subset of sensors."""
@@ -71,6 +76,14 @@ class Ellipse:
         res = np.sum(e * e * q, axis=1) - 1.0
         return 4.0 * res[:, None] * (e * q)
 
+    def grad_one(self, i, s_i):
+        """Return sensor ``i``'s force (eq. 13), shape (2,); the rows of :meth:`grad` one at a time."""
+        e = s_i - np.asarray(self.center, dtype=float)
+        q = 1.0 / np.asarray(self.semi_axes, dtype=float) ** 2
+        eq = e * q
+        res = (e[0] * eq[0] + e[1] * eq[1]) - 1.0
+        return (4.0 * res) * eq
+
     def restrict(self, indices):
         """Return the same ellipse (it does not depend on the sensor)."""
         return self
@@ -102,6 +115,12 @@ class Altitude:
         s = np.atleast_2d(np.asarray(s, dtype=float))
         out = np.zeros_like(s)
         out[:, 2] = 2.0 * (s[:, 2] - np.asarray(self.altitudes, dtype=float))
+        return out
+
+    def grad_one(self, i, s_i):
+        """Return sensor ``i``'s force ``2 (e_3^T s_i - l_i) e_3`` (eq. 15), shape (3,)."""
+        out = np.zeros(3)
+        out[2] = 2.0 * (s_i[2] - self.altitudes[i])
         return out
 
     def restrict(self, indices):
