@@ -73,6 +73,8 @@ class Fusion:
         the EKF's ``x`` (d,) and ``P`` (d, d) after the update.
     failure : str
         Why the fusion stopped ("" while it runs or when it completed).
+    stopped : str
+        ``"time step k: ..."`` when the estimate reached a sensor (the record's failure).
     drops : dict
         Dropped range messages by reason.
     """
@@ -83,7 +85,7 @@ class Fusion:
         self.sigmas = np.array(scenario["sensors"]["sigmas"], dtype=float)
         self.timeout_s = scenario.timeout_s
         self.positions, self.ranges, self.estimates, self.covariances = [], [], [], []
-        self.failure = ""
+        self.failure = self.stopped = ""
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
         self.closed = False
         self.watchdog = None
@@ -113,7 +115,10 @@ class Fusion:
         except WaitTimeout as exc:
             self._fail(str(exc))
         except PlacementError as exc:
-            self._fail(f"the moving run stopped at time step {len(self.estimates)}: {exc}")
+            self.stopped = f"time step {len(self.estimates)}: {exc}"
+            self._fail(f"the moving run stopped at {self.stopped}")
+        except Exception as exc:  # noqa: BLE001 - anything else must still end the run, not hang it
+            self._fail(f"fusion: time step {len(self.estimates)}: {exc!r}")
         finally:
             with self._lock:  # close() must never post to a closed watchdog
                 watchdog, self.watchdog = self.watchdog, None
@@ -156,6 +161,8 @@ class Fusion:
         m = [float(row[self.d]) for row in rows]
         self._x, self._P = ekf_step(self._x, self._P, s, m, self.sigmas,
                                     dt=self.spec.dt if k else 0.0, q=self.spec.process_noise)
+        if not np.isfinite(self._x).all():
+            raise ValueError(f"the estimate is not finite: {self._x}")
         self.positions.append(s)
         self.ranges.append(m)
         self.estimates.append(self._x)

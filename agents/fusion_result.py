@@ -92,8 +92,11 @@ def tracking_result(fusion, result, collector):
     scenario, spec = result.scenario, fusion.spec
     failure = ""
     if result.status != "completed":
-        failure = f"time step {len(fusion.estimates)}: {fusion.failure or result.reason}"
+        failure = fusion.stopped or f"time step {len(fusion.estimates)}: {result.reason}"
     moving = moving_record(fusion, collector, scenario, failure)
+    status, reason = result.status, result.reason
+    if moving.failure and status == "completed":  # the true target reached a sensor
+        status, reason = "failed", f"the moving run stopped at {moving.failure}"
     records, timing = {"moving": moving}, dict(result.timing)
     steps = spec.steps if result.status == "completed" else len(moving.t)
     law = scenario.law(p=spec.initial_estimate)
@@ -115,8 +118,8 @@ def tracking_result(fusion, result, collector):
     extra = dict(result.extra)
     extra["messages"] = _with_fusion_drops(extra.get("messages"), fusion.drops)
     extra["tracking"] = tracking_block(scenario, spec, records)
-    return TrackingRunResult(scenario, result.engine, swarm, baseline, result.status, result.reason,
-                             timing, extra, records=records)
+    return TrackingRunResult(scenario, result.engine, swarm, baseline, status, reason, timing, extra,
+                             records=records)
 
 
 def _with_fusion_drops(block, drops):
