@@ -6,6 +6,8 @@ EKF on a thread of the monitor) publishes, over a real Zenoh router on 127.0.0.1
 
 import csv
 import json
+import os
+import signal
 import threading
 import time
 
@@ -171,3 +173,58 @@ def test_unsupported_tracking_combinations_exit_2_naming_the_key(tmp_path, overr
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert lines[0].startswith(f"swarm: error: {key}"), lines[0]
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def _child_agent(i):
+    """Return the pid of this process's child ``python -m agents.agent ... --id i``, or None."""
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                argv = fh.read().split(b"\0")
+        except OSError:
+            continue
+        if ppid == os.getpid() and b"agents.agent" in argv and argv[argv.index(b"--id") + 1] == str(i).encode():
+            return int(entry)
+    return None
+
+
+def test_a_killed_agent_fails_the_tracking_run_and_keeps_what_ran():
+    sc = load_scenario("paper-tracking", ["network.graph=path", "tracking.gradient_steps_per_update=5",
+                                          "tracking.duration=20.0"])
+    run_id = "tracking-kill"
+    router, endpoint = open_router()
+    watcher = zenoh.open(client_config(endpoint))
+    keys, killed = wire.Keys(run_id), threading.Event()
+
+    def on_progress(sample):
+        msg = wire.decode(sample.payload.to_bytes(), keys.run)
+        if msg.step >= 200 and not killed.is_set():
+            killed.set()
+            os.kill(_child_agent(1), signal.SIGKILL)
+
+    sub = watcher.declare_subscriber(keys.progress, on_progress)
+    try:
+        got = run_processes(sc, connect=endpoint, run_id=run_id, quiet=True)
+    finally:
+        sub.undeclare()
+        watcher.close()
+        router.close()
+    assert killed.is_set()
+    assert got.status == "failed" and "agent 1" in got.reason, got.reason
+    moving = got.records["moving"]
+    steps = len(moving.t)
+    assert 10 <= steps < 200 and moving.failure.startswith(f"time step {steps}: ")
+    assert got.extra["tracking"]["moving"]["time_steps"] == steps
+    # what ran is the reference's run up to there; the in-process runs cover the same time steps
+    ref = run_reference(sc)
+    last = moving.positions.shape[0]
+    assert rel_error(ref.records["moving"].estimate[:steps], moving.estimate) <= TOL
+    assert rel_error(ref.records["moving"].positions[:last], moving.positions) <= TOL
+    assert rel_error(ref.records["moving"].G_hat[:last], moving.G_hat) <= TOL
+    for label in ("stationary", "all_to_all"):
+        assert len(got.records[label].t) == steps
+        assert rel_error(ref.records[label].estimate[:steps], got.records[label].estimate) <= TOL
