@@ -32,6 +32,10 @@ time step it measures its range, publishes it and steers by the estimate of the 
 Every wait is bounded (``network.timeout_s``, and a start-up allowance); ABORT on
 ``control`` ends the agent at once.
 
+7. With estimator ``"flow"`` or a ``[faults]`` table the loop is
+   :class:`agents.robust_sensor.RobustSensor`: it survives neighbours that leave and
+   applies the scenario's fault injections (:mod:`agents.faults`).
+
 Usage (normally started by the launcher)::
 
     python -m agents.agent SCENARIO --id I --run-id R --connect ENDPOINT
@@ -43,7 +47,7 @@ import time
 import numpy as np
 
 from agents import wire
-from agents.transport import Aborted, SensorLink, WaitTimeout
+from agents.transport import Aborted, WaitTimeout
 from consensus.dac import first_round, mix, move
 from consensus.graphs import graph_edges, local_weights, neighbour_lists
 from consensus.placement import PlacementError, local_term
@@ -53,7 +57,7 @@ __all__ = ["ENGINE_ESTIMATORS", "Sensor", "check_supported", "main", "plan_for",
            "startup_timeout"]
 
 #: Estimators the processes engine runs.
-ENGINE_ESTIMATORS = ("dac",)
+ENGINE_ESTIMATORS = ("dac", "flow")
 _GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
 
 
@@ -182,6 +186,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     """
     import zenoh
 
+    from agents import faults
     from agents.zconfig import client_config
 
     if not 0 <= i < scenario.n:
@@ -197,19 +202,24 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     deadline = time.monotonic() + startup_timeout(scenario)
     try:
         session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario),
-                                           zenoh_config=zenoh_config))
+                                           zenoh_config=zenoh_config, lease_ms=faults.lease_ms(scenario)))
     except zenoh.ZError as exc:
         print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
         return 1
     link = None
     try:
-        link = SensorLink(session, keys, i, scenario.n, neighbours, degrees[i], shape, scenario.timeout_s)
-        sensor = Sensor(scenario, i, link, link.handshake(deadline))
+        link = faults.open_link(session, keys, scenario, i, neighbours, degrees[i], shape)
+        sensor = faults.make_sensor(scenario, i, link, link.handshake(deadline))
         link.announce(deadline)
         last = sensor.run()
         link.done(last)
         return 0
-    except (WaitTimeout, PlacementError, ScenarioError) as exc:
+    except faults.ScheduledExit as exc:
+        print(f"swarm agent {i}: {exc}", file=sys.stderr)
+        return faults.EXIT_LEFT
+    except (WaitTimeout, PlacementError, ScenarioError, faults.Isolated) as exc:
+        if isinstance(exc, WaitTimeout) and link is not None:
+            faults.report_silence(link, exc)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return 1
     except Aborted as exc:

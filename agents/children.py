@@ -57,6 +57,7 @@ class Children:
         live = [p for p in self.procs.values() if p.poll() is None]
         for proc in live:
             _signal_group(proc, signal.SIGTERM)
+            _signal_group(proc, signal.SIGCONT)  # a frozen (SIGSTOP) child can then end at once
         deadline = time.monotonic() + TERM_GRACE_S
         for proc in live:
             self.wait_for(proc, max(deadline - time.monotonic(), 0.01))

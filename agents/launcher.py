@@ -24,6 +24,7 @@ import time
 from agents import wire
 from agents.agent import check_supported, startup_timeout
 from agents.children import Children
+from agents.faults import Killer
 from agents.progress import ProgressBar
 from agents.runresult import RunResult
 from consensus.law import history_from_positions
@@ -96,6 +97,7 @@ def _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None
     bar = ProgressBar(gradient_step_count(scenario), enabled=not quiet and sys.stderr.isatty())
     progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:
+        killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
         try:
             monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
                                                  "--result-file", result_file, "--launched-at", repr(t0)])
@@ -108,8 +110,16 @@ def _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None
             failure = "interrupted by the user"
         finally:
             progress.undeclare()
+            killer.close()
             bar.close()
-    return _collect(scenario, result_file, failure, t0, children)
+    result = _collect(scenario, result_file, failure, t0, children)
+    killer.annotate(result)
+    return result
+
+
+def _pid(children, name):
+    proc = children.procs.get(name)
+    return None if proc is None or proc.poll() is not None else proc.pid
 
 
 def _on_progress(sample, keys, bar):

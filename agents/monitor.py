@@ -11,8 +11,11 @@ engine's. It then runs the all-to-all baseline in-process from the same placemen
 With ``[tracking]`` it also runs the fusion role (the EKF, :mod:`agents.fusion`) on a
 thread of its own, and the result is the tracking result (:mod:`agents.fusion_result`).
 
-An agent whose token disappears before its DONE, or silence for ``network.timeout_s``,
-fails the run (ABORT is published so every agent ends).
+An agent whose token disappears before its DONE fails the run (ABORT is published so
+every agent ends), unless the run survives departures (:mod:`agents.faults`): then the
+departure is recorded and the run goes on while the survivors' graph stays connected.
+An agent that reports a silent neighbour (SILENT), or silence for a little over
+``network.timeout_s`` (:func:`agents.faults.monitor_timeout`), fails the run.
 
 Usage (normally started by the launcher)::
 
@@ -28,6 +31,7 @@ import numpy as np
 from agents import wire
 from agents.agent import check_supported, startup_timeout
 from agents.collector import Collector
+from agents.faults import FaultWatch, lease_ms, monitor_timeout
 from agents.runresult import RunResult
 from agents.transport import WaitTimeout
 from consensus.law import run_all_to_all
@@ -60,6 +64,8 @@ class Monitor:
         self.scenario, self.keys, self.n = scenario, keys, scenario.n
         self._put = zenoh.SampleKind.PUT
         self.collector = Collector(scenario)
+        self.faults = FaultWatch(scenario)
+        self._silence_started = False
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
@@ -70,7 +76,7 @@ class Monitor:
         self._control_sub = session.declare_subscriber(keys.control, self._on_control)
         self._control = session.declare_publisher(keys.control, congestion_control=block)
         self._progress = session.declare_publisher(keys.progress)
-        self.watchdog = Watchdog(session, scenario.timeout_s, keys.run, wire.MONITOR)
+        self.watchdog = Watchdog(session, monitor_timeout(scenario), keys.run, wire.MONITOR)
         self._wake_key = keys.telemetry("monitor")
         self._token = session.liveliness().declare_token(keys.monitor_alive)
         self._last_progress = 0.0
@@ -90,17 +96,23 @@ class Monitor:
         if sample.kind == self._put:
             self.alive.add(i)
         elif i not in self.done:
+            self.faults.token_lost(i)
             self.left.add(i)
             self.watchdog.post()
 
     def _on_control(self, sample):
         try:
             msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
-        except wire.Dropped:
+        except wire.Dropped as exc:
+            self.drops[exc.reason] += 1
             return
         if msg.kind == wire.ABORT and msg.sender == wire.LAUNCHER:
             self.interrupted = True
             self.watchdog.post()
+        elif msg.sender not in (wire.MONITOR, wire.LAUNCHER):
+            self.drops["unknown_sender"] += 1
+        elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT):
+            self.drops["unexpected"] += 1  # not one of this monitor's own messages
 
     # -- phases --------------------------------------------------------------------
     def wait_ready(self, deadline):
@@ -127,7 +139,7 @@ class Monitor:
     def collect(self):
         """Read telemetry until every agent sent DONE (or the run fails)."""
         watchdog = self.watchdog
-        while len(self.done) < self.n:
+        while len(self.done) + len(self.faults.departed) < self.n:
             watchdog.waiting_key = self._wake_key
             self._handle(self._telemetry.recv())
         watchdog.waiting_key = None
@@ -154,13 +166,28 @@ class Monitor:
             return self._on_wake(msg)
         if not 0 <= msg.sender < self.n:
             self.drops["unknown_sender"] += 1
+        elif not str(sample.key_expr).endswith(f"/{msg.sender}/telemetry"):
+            self.drops["foreign"] += 1  # a sender on a key not its own
         elif msg.kind == wire.TELEMETRY:
+            self.faults.heard(msg.sender)
             self._on_telemetry(msg)
-        elif msg.kind == wire.READY:
+        elif msg.kind == wire.READY and not self.collector.seen[0, msg.sender]:
             self.ready.add(msg.sender)
         elif msg.kind == wire.DONE:
             self.done.add(msg.sender)
             self.watchdog.progress += 1
+        elif msg.kind == wire.SILENT and self.faults.note_silent(msg):
+            self._on_silent()
+        else:
+            self.drops["unexpected"] += 1
+
+    def _on_silent(self):
+        """Collect the SILENT reports that follow the first one, then fail naming the silent agent."""
+        if self._silence_started:
+            return
+        self._silence_started = True
+        self._poll(self.faults.silence_window())
+        raise RunFailed(self.faults.silence_reason())
 
     def _on_telemetry(self, msg):
         dropped = self.collector.add(msg)
@@ -184,8 +211,8 @@ class Monitor:
         if cause is None:
             self.drops["foreign"] += 1
         elif cause == "timeout":
-            raise WaitTimeout(f"monitor: no telemetry for network.timeout_s = {self.watchdog.timeout_s:g} s "
-                              f"(steps complete: {max(self.collector.complete, 0)})")
+            raise WaitTimeout(f"monitor: no telemetry for {self.watchdog.timeout_s:g} s "
+                              f"(steps complete: {max(self.collector.complete, 0)}{self._laggards()})")
         else:
             self._check_flags()
 
@@ -194,11 +221,25 @@ class Monitor:
             raise KeyboardInterrupt
         if self.fusion is not None and self.fusion.failure:
             raise RunFailed(self.fusion.failure)
-        if self.left - self.done:
+        if self.left - self.done - set(self.faults.departed) and not self._silence_started:
             self._poll(0.2)  # a DONE may trail the token's removal
-            gone = sorted(self.left - self.done)
-            if gone:
-                raise RunFailed(f"agents {gone} left the run at step {max(self.collector.complete, 0)}")
+            gone = sorted(self.left - self.done - set(self.faults.departed))
+            if gone and self.collector.complete < 0:
+                raise RunFailed(f"agents {gone} left the run before it started")
+            failure = self.faults.depart(gone, self.collector) if gone else None
+            if failure:
+                raise RunFailed(failure)
+
+    def _laggards(self):
+        """Return ``"; agent(s) ... behind at step k"`` for the agents that reported least."""
+        seen = self.collector.seen
+        last = np.array([np.flatnonzero(seen[:, i])[-1] if seen[:, i].any() else -1 for i in range(self.n)])
+        live = [i for i in range(self.n) if i not in self.done and i not in self.faults.departed]
+        if not live:
+            return ""
+        low = min(last[i] for i in live)
+        behind = [i for i in live if last[i] == low]
+        return f"; furthest behind: agent{'s' if len(behind) > 1 else ''} {behind} at step {low}"
 
     def _send(self, kind):
         self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0))
@@ -256,6 +297,9 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
         dropped[reason_name] += count
     extra = {"messages": {"dropped": dropped, "dropped_total": int(sum(dropped.values()))},
              "transport": {"layout": "client-router", "run_id": monitor.keys.root.split("/", 1)[1]}}
+    if monitor.faults.tolerant:
+        survivors = [i for i in range(scenario.n) if i not in monitor.faults.departed]
+        extra["faults"] = monitor.faults.block(survivors, dropped)
     result = RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
     # A tracking run: swarm and baseline are replaced by the tracking runs (agents.fusion_result).
     return result if monitor.fusion is None else monitor.fusion.finish(result, collector)
@@ -273,7 +317,7 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
     keys = wire.Keys(run_id)
     try:
         session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario),
-                                           zenoh_config=zenoh_config))
+                                           zenoh_config=zenoh_config, lease_ms=lease_ms(scenario)))
     except zenoh.ZError as exc:
         print(f"swarm monitor: cannot connect to {connect}: {exc}", file=sys.stderr)
         return 1

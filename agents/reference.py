@@ -9,15 +9,20 @@ import time
 
 import numpy as np
 
+from agents.fault_summary import reference_faults_block, run_faulty, run_flow
 from agents.runresult import RunResult
 from consensus.dac import run_distributed
+from consensus.graphs import GraphError
 from consensus.law import history_from_positions, run_all_to_all
 from consensus.placement import PlacementError
 
-__all__ = ["DISTRIBUTED", "run_reference"]
+__all__ = ["DISTRIBUTED", "WITH_FAULTS", "run_reference"]
 
 #: ``network.estimator`` -> the function that runs that distributed law in one process.
-DISTRIBUTED = {"dac": run_distributed}
+DISTRIBUTED = {"dac": run_distributed, "flow": run_flow}
+#: ``network.estimator`` -> the function ``(scenario, law)`` that runs it under ``[faults]``
+#: (:func:`consensus.faults.run_with_faults`: crashes as departures, message loss).
+WITH_FAULTS = {"dac": run_faulty, "flow": run_faulty}
 
 
 def run_reference(scenario):
@@ -59,12 +64,13 @@ def run_reference(scenario):
                 t0 = time.perf_counter()
                 baseline = _run_baseline(scenario, law)
                 timing["baseline_wall_s"] = time.perf_counter() - t0
-    except (PlacementError, NotImplementedError) as exc:
+    except (PlacementError, NotImplementedError, GraphError) as exc:
         return _ended(scenario, swarm, baseline, "failed", f"the run stopped: {exc}", start)
     except KeyboardInterrupt:
         return _ended(scenario, swarm, baseline, "interrupted", "interrupted by the user", start)
     status, reason = _check_finite(swarm, baseline)
-    return RunResult(scenario, "reference", swarm, baseline, status, reason, timing)
+    extra = {"faults": reference_faults_block(scenario, swarm)} if "faults" in scenario.resolved else {}
+    return RunResult(scenario, "reference", swarm, baseline, status, reason, timing, extra)
 
 
 def _run_swarm(scenario, law):
@@ -73,6 +79,8 @@ def _run_swarm(scenario, law):
         return run_all_to_all(law, scenario.positions, ctl["steps"],
                               integrator=ctl["integrator"], tolerance=ctl["tolerance"])
     net = scenario["network"]
+    if "faults" in scenario.resolved:
+        return WITH_FAULTS[net["estimator"]](scenario, law)
     run = DISTRIBUTED.get(net["estimator"])
     if run is None:
         raise NotImplementedError(f"network.estimator = {net['estimator']!r} has no reference implementation")

@@ -52,6 +52,8 @@ def consensus_errors(history, law):
     """
     if history is None or history.G_hat is None:
         return None
+    if getattr(history, "consensus_error", None) is not None:  # over the survivors (FaultHistory)
+        return np.asarray(history.consensus_error, dtype=float)
     out = np.full(len(history.G_hat), np.nan)
     for k, (s, G_hat) in enumerate(zip(history.positions, history.G_hat)):
         try:
@@ -149,6 +151,10 @@ def build_summary(result, *, consensus=_UNSET):
         if key in STANDARD_KEYS:
             raise ValueError(f"RunResult.extra[{key!r}] would replace a standard summary key")
         summary[key] = block
+    if getattr(swarm, "alive", None) is not None and summary["final"] is not None:
+        from agents.fault_summary import describe_faults
+
+        describe_faults(summary, swarm, sc, consensus)
     return jsonable(summary)
 
 
@@ -161,6 +167,9 @@ def timeseries_rows(result, *, consensus=_UNSET):
     header = ["step", "objective", "optimality_error", "constraint_residual",
               "consensus_error", "baseline_optimality_error"]
     swarm, baseline = result.swarm, result.baseline
+    alive = getattr(swarm, "alive", None)  # a run with faults: how many sensors each step had
+    if alive is not None:
+        header.append("n_alive")
     if consensus is _UNSET:
         consensus = consensus_errors(swarm, result.scenario.law())
     n_base = _length(baseline)
@@ -174,6 +183,8 @@ def timeseries_rows(result, *, consensus=_UNSET):
             None if consensus is None else float(consensus[k]),
             float(baseline.optimality_error[k]) if k < n_base else None,
         ])
+        if alive is not None:
+            rows[-1].append(int(np.sum(alive[k])))
     return header, rows
 
 

@@ -16,15 +16,15 @@ from dataclasses import dataclass
 import networkx as nx
 import numpy as np
 
-from consensus.bounds import optimality_error
+from consensus.bounds import irregularity, lower_bound
 from consensus.dac import first_round, mix, move
 from consensus.flow import flow_receive, flow_send, flow_state, flow_weights, loss_draw
 from consensus.graphs import GraphError, local_weights
 from consensus.law import History
 from consensus.placement import V_I, local_term
 
-__all__ = ["FaultHistory", "consensus_errors", "fault_history", "run_with_faults", "survivor_components",
-           "survivor_measures"]
+__all__ = ["FaultHistory", "consensus_errors", "fault_history", "run_with_faults", "survivor_bound",
+           "survivor_components", "survivor_measures"]
 
 
 @dataclass
@@ -36,10 +36,30 @@ class FaultHistory(History):
     alive : ndarray of bool, shape (K + 1, n)
     consensus_error : ndarray, shape (K + 1,)
         ``max_i ||G_hat_i - G||_F / ||G||_F`` over the sensors alive.
+    lost : int
+        Messages lost to the ``loss`` injection (simulator only).
     """
 
     alive: np.ndarray | None = None
     consensus_error: np.ndarray | None = None
+    lost: int = 0
+
+
+def survivor_bound(c, d):
+    """Return ``(k0, lower bound of ||G||^2)`` of the weights ``c`` of the survivors in dimension d.
+
+    With fewer sensors than dimensions every one is its own direction: the bound is
+    ``sum_i c_i^4`` (orthogonal bearings) and k0 is the number of sensors.
+
+    Examples
+    --------
+    >>> survivor_bound([1.0, 2.0], 3)
+    (2, 17.0)
+    """
+    c = np.asarray(c, dtype=float)
+    if len(c) < d:
+        return len(c), float(np.sum(c ** 4))
+    return irregularity(c, d), lower_bound(c, d)
 
 
 def survivor_measures(law, s, alive):
@@ -47,7 +67,8 @@ def survivor_measures(law, s, alive):
     idx = np.flatnonzero(alive)
     G = sum(local_term(s[i], law.p, law.c[i]) for i in idx)
     v_e = law.potential.restrict(idx).value(s[idx])
-    return V_I(G), optimality_error(G, law.c[idx]), v_e, G
+    _, bound = survivor_bound(law.c[idx], len(law.p))
+    return V_I(G), float(np.sum(G * G)) - bound, v_e, G
 
 
 def consensus_errors(G_hat, G, alive):
@@ -148,6 +169,7 @@ class _Swarm:
         self.flows = {i: {} for i in range(self.n)}         # flow: f_ij
         self.degs = {i: {j: len(self.nbrs[j]) for j in self.nbrs[i]} for i in range(self.n)}
         self.record = [self._snapshot()]
+        self.lost = 0
 
     def depart(self, k):
         self.alive[k] = False
@@ -180,6 +202,7 @@ class _Swarm:
         for r in range(m):
             arrived = {i: [j for j in sorted(self.nbrs[i])
                            if loss_draw(self.seed, i, j, k, r) >= self.loss] for i in live}
+            self.lost += sum(len(self.nbrs[i]) - len(arrived[i]) for i in live)
             if self.estimator == "flow":
                 self._flow_round(live, phi_new, arrived)
             else:
@@ -225,4 +248,6 @@ class _Swarm:
         positions = np.array([p for p, _, _ in self.record])
         G_hat = np.array([g for _, g, _ in self.record])
         alive = np.array([a for _, _, a in self.record])
-        return fault_history(self.law, positions, G_hat, alive)
+        history = fault_history(self.law, positions, G_hat, alive)
+        history.lost = self.lost
+        return history

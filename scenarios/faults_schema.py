@@ -11,7 +11,7 @@ delay_s = 0.0                                        # up to this much extra lat
 
 from scenarios.fields import ScenarioError, check_keys, read_choice, read_float, read_int
 
-__all__ = ["FAULT_KEYS", "read_faults"]
+__all__ = ["FAULT_KEYS", "check_network", "read_faults"]
 
 FAULT_KEYS = ("crashes", "stalls", "loss", "delay_s")
 
@@ -37,6 +37,22 @@ def read_faults(t, sc):
     if "network" not in sc and (out["crashes"] or out["stalls"] or out["loss"] > 0):
         raise ScenarioError("faults: crashes, stalls and loss need a [network] (the all-to-all setting has no estimator to keep)")
     return out
+
+
+def check_network(sc):
+    """Refuse what the fault-surviving estimators cannot do (called after every table is read).
+
+    Estimator "flow", and any run with ``[faults]``, recompute Metropolis weights from
+    the degrees in the messages when neighbours leave: max-degree weights would need
+    the largest degree of a graph nobody knows any more.
+    """
+    net = sc.get("network")
+    if net is None or (net["estimator"] != "flow" and "faults" not in sc):
+        return
+    if net["weights"] != "metropolis":
+        why = "estimator 'flow'" if net["estimator"] == "flow" else "a [faults] table"
+        raise ScenarioError(f"network.weights: {net['weights']!r} is not available with {why}; "
+                            "use 'metropolis' (weights from the degrees in the messages)")
 
 
 def _events(t, key, n, steps, modes=None):

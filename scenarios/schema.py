@@ -12,7 +12,7 @@ from consensus.graphs import GRAPH_KINDS, GraphError, build_graph, graph_edges
 from consensus.law import Law
 from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
-from scenarios.faults_schema import FAULT_KEYS, read_faults
+from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
 from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
     ScenarioError,
@@ -200,6 +200,7 @@ def _cross_checks(sc):
         graph_edges(net["graph"], n, seed=sc["seed"], **_graph_params(net))
     except GraphError as exc:
         raise ScenarioError(str(exc)) from None
+    check_network(sc)
 
 
 def _graph_params(net):

@@ -1,0 +1,249 @@
+"""Faults on the processes engine (real processes, real Zenoh): crashes, loss, delay, stalls,
+external kills and Ctrl-C; the reference simulator as the yardstick and for plain dac's bias."""
+
+import csv
+import os
+import signal
+import time
+import tomllib
+
+import numpy as np
+import pytest
+import zenoh
+
+from agents import wire
+from agents.launcher import run_processes
+from agents.reference import DISTRIBUTED, run_reference
+from conftest import swarm_processes
+from agents.zconfig import client_config, open_router
+from consensus.faults import run_with_faults
+from scenarios import dump_toml, load_scenario, validate
+from swarm_util import make_scenario, random_positions, read_summary, rel_error, start_swarm, swarm, write_scenario
+
+
+def _ring(name, n=6, steps=80, m=2, estimator="flow", faults=None, timeout_s=20.0, seed=5):
+    sc = make_scenario(name, random_positions(n, 3, seed=seed), [0.3, -0.2, 0.1],
+                       control={"k_I": 2.0, "step": 0.05, "steps": steps},
+                       network={"graph": "cycle", "rounds_per_step": m, "timeout_s": timeout_s,
+                                "estimator": estimator})
+    if faults is None:
+        return sc
+    raw = tomllib.loads(dump_toml(sc.resolved))
+    return validate({**raw, "faults": faults})
+
+
+def _completed(result):
+    assert result.status == "completed", result.reason
+    return result
+
+
+def test_flow_on_processes_reproduces_the_fault_simulator():
+    sc = _ring("flow-exact")
+    sim = run_with_faults(sc.law(), sc.positions, sc.graph(), 80, rounds_per_step=2, estimator="flow")
+    got = _completed(run_processes(sc, quiet=True))
+    assert rel_error(sim.positions, got.swarm.positions) <= 1e-9
+    assert rel_error(sim.G_hat, got.swarm.G_hat) <= 1e-9
+    assert got.extra["messages"]["dropped_total"] == 0
+    assert rel_error(sim.positions[0], sim.positions[-1]) > 1e-3           # it did move
+    ref = run_reference(sc)                                                  # registered as "flow"
+    assert DISTRIBUTED["flow"] is not DISTRIBUTED["dac"]
+    assert np.array_equal(ref.swarm.positions, sim.positions)
+
+
+def test_message_loss_processes_equal_the_simulator_and_converge_dac_does_not():
+    sc = load_scenario("faults-cycle8-loss")
+    assert sc["faults"]["loss"] == 0.1 and sc["network"]["estimator"] == "flow"
+    got = _completed(run_processes(sc, quiet=True))
+    ref = run_reference(sc)
+    assert rel_error(ref.swarm.positions, got.swarm.positions) <= 1e-9
+    assert rel_error(ref.swarm.G_hat, got.swarm.G_hat) <= 1e-9
+    assert got.swarm.consensus_error[-1] < 1e-6
+    assert got.swarm.optimality_error[-1] < 1e-8
+    lost = got.extra["messages"]["dropped"]["lost"]
+    rounds = sc["control"]["steps"] * sc["network"]["rounds_per_step"] * 2 * sc.n
+    assert lost == ref.swarm.lost and 0.08 < lost / rounds < 0.12
+    dac = run_reference(load_scenario("faults-cycle8-loss", ["network.estimator=dac"]))
+    assert dac.swarm.consensus_error[-1] > 1e-3                              # why "flow" exists
+
+
+def test_a_delay_changes_the_timing_and_never_the_numbers():
+    faults = {"loss": 0.1, "delay_s": 0.004}
+    sc = _ring("delayed", n=4, steps=25, faults=faults)
+    t0 = time.perf_counter()
+    got = _completed(run_processes(sc, quiet=True))
+    assert time.perf_counter() - t0 > 25 * 2 * 0.002 * 0.5                  # the sleeps happened
+    plain = _ring("delayed", n=4, steps=25, faults={"loss": 0.1})
+    ref = run_reference(plain)
+    assert np.array_equal(ref.swarm.positions, got.swarm.positions)
+    assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat)
+
+
+def _run_cli(tmp_path, scenario, *extra, timeout=120):
+    out = tmp_path / "out"
+    t0 = time.monotonic()
+    done = swarm("run", scenario, "--out", out, "--no-plots", "--quiet", *extra, timeout=timeout)
+    return done, out, time.monotonic() - t0
+
+
+@pytest.mark.slow
+def test_killing_one_agent_of_a_cycle_of_ten_the_survivors_reconverge(tmp_path):
+    done, out, _ = _run_cli(tmp_path, "faults-cycle10-kill")
+    assert done.returncode == 0, done.stderr
+    s = read_summary(out)
+    faults = s["faults"]
+    (gone,) = faults["departed"]
+    assert gone["agent"] == 4 and gone["cause"] == "kill" and gone["last_step"] >= 150
+    assert 0.0 <= gone["detection_s"] < 1.0
+    assert faults["survivors"] == [0, 1, 2, 3, 5, 6, 7, 8, 9]
+    final = s["final"]
+    assert final["n"] == 9 and final["survivors"] == faults["survivors"] and len(final["positions"]) == 9
+    assert final["lower_bound"] == pytest.approx(9 ** 2 / 3)                # the survivors' own bound
+    assert final["consensus_error"] < 1e-6
+    assert final["optimality_error"] < 1e-8
+    assert gone["step"] < faults["recovered_step"] < s["steps"]
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0]["n_alive"] == "10" and rows[-1]["n_alive"] == "9"
+    jump = float(rows[gone["step"] + 1]["consensus_error"])
+    assert jump > 1e-2                                                       # the departure was felt
+    _survivors_keep_the_sum(out, faults["survivors"])
+    # Plain dac under the same crash keeps a permanent bias (reference simulator).
+    dac = run_reference(load_scenario("faults-cycle10-kill", ["network.estimator=dac"]))
+    assert dac.swarm.consensus_error[-1] > 1e-2
+    assert dac.swarm.optimality_error[-1] > 1e-2
+
+
+def test_killing_the_hub_of_a_star_fails_cleanly_within_timeout(tmp_path):
+    done, out, elapsed = _run_cli(tmp_path, "swarm-star-ellipse-2d-n7", "--set", "network.estimator=flow",
+                                  "--set", "network.timeout_s=5.0", "--set", "faults.crashes=[{agent=0, step=40}]")
+    assert done.returncode == 1, done.stderr
+    s = read_summary(out)
+    assert s["status"] == "failed"
+    assert "agent 0 left the run" in s["reason"] and "disconnected" in s["reason"]
+    assert "[[1], [2], [3], [4], [5], [6]]" in s["reason"]
+    assert [d["agent"] for d in s["faults"]["departed"]] == [0]
+    assert s["steps"] >= 40
+    assert elapsed < 60.0
+    assert swarm_processes() == {}
+
+
+class Watched:
+    """A run through a router of the test's own, whose progress messages the test reads."""
+
+    def __init__(self, scenario, tmp_path):
+        self.router, self.endpoint = open_router()
+        self.session = zenoh.open(client_config(self.endpoint))
+        self.step = -1
+        self._sub = self.session.declare_subscriber("swarm/*/progress", self._on_progress)
+        time.sleep(0.2)
+        self.proc = start_swarm("run", write_scenario(scenario, tmp_path), "--connect", self.endpoint,
+                                "--out", tmp_path / "out", "--no-plots", "--quiet")
+
+    def _on_progress(self, sample):
+        msg = wire.decode(sample.payload.to_bytes(), wire.run_hash(str(sample.key_expr).split("/")[1]))
+        self.step = max(self.step, msg.step)
+
+    def wait_step(self, k, timeout_s=90.0):
+        """Wait until every agent has reported step ``k``; return the agents' pids by id."""
+        deadline = time.monotonic() + timeout_s
+        while self.step < k:
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"the run never reached step {k}: {self.proc.stderr.read()[-1500:]}")
+            time.sleep(0.02)
+        return {int(cmd.split("--id ")[1].split()[0]): pid for pid, cmd in swarm_processes().items()
+                if "agents.agent" in cmd}
+
+    def close(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+        self._sub.undeclare()
+        self.session.close()
+        self.router.close()
+
+
+@pytest.fixture
+def watched(tmp_path):
+    runs = []
+
+    def start(scenario):
+        runs.append(Watched(scenario, tmp_path))
+        return runs[-1]
+
+    yield start
+    for run in runs:
+        run.close()
+
+
+def _long_flow(n=6, steps=200000, **faults):
+    return _ring("long-flow", n=n, steps=steps, m=2, timeout_s=3.0, faults=faults or None)
+
+
+def _survivors_keep_the_sum(out, alive, rtol=1e-9):
+    """The invariant of "flow": the survivors' mean G_hat_i is the survivors' true G."""
+    from consensus.placement import local_term
+
+    data = np.load(out / "trajectory.npz")
+    s, G_hat = data["positions"][-1], data["G_hat"][-1]
+    sc = load_scenario(str(out / "scenario.toml"))
+    G = sum(local_term(s[i], sc.target, sc.c[i]) for i in alive)
+    mean = G_hat[alive].mean(axis=0)
+    assert np.abs(mean - G).max() <= rtol * np.abs(G).max()
+
+
+def test_an_agent_killed_from_outside_is_a_departure_of_a_flow_run(tmp_path, watched):
+    run = watched(_ring("outside-kill", n=6, steps=300, m=4, timeout_s=5.0))
+    os.kill(run.wait_step(60)[2], signal.SIGKILL)
+    assert run.proc.wait(timeout=120) == 0, run.proc.stderr.read()
+    s = read_summary(tmp_path / "out")
+    assert s["status"] == "completed" and s["steps"] == 300
+    (gone,) = s["faults"]["departed"]
+    assert gone["agent"] == 2 and gone["cause"] == "external" and gone["silence_s"] < 1.0
+    assert gone["last_step"] >= 60
+    assert s["final"]["n"] == 5 and s["final"]["survivors"] == [0, 1, 3, 4, 5]
+    with open(tmp_path / "out" / "timeseries.csv") as fh:
+        errors = [float(row["consensus_error"]) for row in csv.DictReader(fh)]
+    assert errors[-1] < 1e-3 * max(errors[gone["step"]:])                  # it re-converged
+    _survivors_keep_the_sum(tmp_path / "out", [0, 1, 3, 4, 5])
+
+
+def test_a_stalled_agent_fails_the_run_within_timeout_naming_it(tmp_path):
+    sc = _ring("stall", n=5, steps=100000, m=2, timeout_s=2.0, faults={"stalls": [{"agent": 2, "step": 40}]})
+    done, out, elapsed = _run_cli(tmp_path, write_scenario(sc, tmp_path))
+    assert done.returncode == 1, done.stderr
+    s = read_summary(out)
+    assert s["status"] == "failed" and "agent 2 is silent" in s["reason"]
+    assert 0 < s["steps"] <= 40    # complete steps: telemetry still queued in blocked agents is not counted
+    # From START: the steps up to 40 take well under a second, then one timeout_s and a little.
+    assert s["timing"]["wall_s"] < 2.0 * 1.25 + 2.0
+
+
+def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched):
+    run = watched(_long_flow(n=5))
+    os.kill(run.wait_step(50)[3], signal.SIGSTOP)
+    t0 = time.monotonic()
+    assert run.proc.wait(timeout=60) == 1, run.proc.stderr.read()
+    assert time.monotonic() - t0 < 3.0 * 1.25 + 5.0      # the timeout, then the launcher's clean-up
+    s = read_summary(tmp_path / "out")
+    assert s["status"] == "failed" and "agent 3 is silent" in s["reason"]
+
+
+@pytest.mark.parametrize("target", ["group", "launcher"])
+def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tmp_path, watched, target):
+    run = watched(_long_flow(n=4, loss=0.05))
+    run.wait_step(50)
+    t0 = time.monotonic()
+    if target == "group":
+        os.killpg(run.proc.pid, signal.SIGINT)
+    else:
+        run.proc.send_signal(signal.SIGINT)
+    children = {pid for pid, cmd in swarm_processes().items() if pid != run.proc.pid}
+    assert children
+    while set(swarm_processes()) & children and time.monotonic() - t0 < 10.0:
+        time.sleep(0.02)
+    assert not set(swarm_processes()) & children
+    assert time.monotonic() - t0 < 5.0                                     # every child is gone
+    assert run.proc.wait(timeout=30) == 130, run.proc.stderr.read()
+    s = read_summary(tmp_path / "out")
+    assert s["status"] == "interrupted" and s["steps"] >= 50
+    assert s["faults"]["dropped"]["lost"] > 0
