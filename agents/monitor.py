@@ -90,7 +90,10 @@ class Monitor:
     # -- callbacks (set flags, nudge; never call zenoh) ----------------------------
     def _on_alive(self, sample):
         who = str(sample.key_expr).rsplit("/", 1)[-1]
+        if who == "monitor":
+            return
         if not who.isdigit() or int(who) >= self.n:
+            self.drops["unknown_sender"] += 1  # a token of an id outside the run
             return
         i = int(who)
         if sample.kind == self._put:

@@ -205,7 +205,8 @@ class RobustLink(SensorLink):
         except wire.Dropped as exc:
             self.drops[exc.reason] += 1
             return
-        if msg.sender in (wire.MONITOR, wire.LAUNCHER) and msg.kind not in (wire.START, wire.STOP, wire.ABORT):
+        if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT))
+                or (msg.sender == wire.LAUNCHER and msg.kind != wire.ABORT)):
             self.drops["unexpected"] += 1
             return
         super()._on_control(sample)

@@ -9,16 +9,14 @@ import tomllib
 
 import numpy as np
 import pytest
-import zenoh
 
-from agents import wire
 from agents.launcher import run_processes
 from agents.reference import DISTRIBUTED, run_reference
 from conftest import swarm_processes
-from agents.zconfig import client_config, open_router
 from consensus.faults import run_with_faults
+from fault_util import Watched
 from scenarios import dump_toml, load_scenario, validate
-from swarm_util import make_scenario, random_positions, read_summary, rel_error, start_swarm, swarm, write_scenario
+from swarm_util import make_scenario, random_positions, read_summary, rel_error, swarm, write_scenario
 
 
 def _ring(name, n=6, steps=80, m=2, estimator="flow", faults=None, timeout_s=20.0, seed=5):
@@ -125,41 +123,6 @@ def test_killing_the_hub_of_a_star_fails_cleanly_within_timeout(tmp_path):
     assert s["steps"] >= 40
     assert elapsed < 60.0
     assert swarm_processes() == {}
-
-
-class Watched:
-    """A run through a router of the test's own, whose progress messages the test reads."""
-
-    def __init__(self, scenario, tmp_path):
-        self.router, self.endpoint = open_router()
-        self.session = zenoh.open(client_config(self.endpoint))
-        self.step = -1
-        self._sub = self.session.declare_subscriber("swarm/*/progress", self._on_progress)
-        time.sleep(0.2)
-        self.proc = start_swarm("run", write_scenario(scenario, tmp_path), "--connect", self.endpoint,
-                                "--out", tmp_path / "out", "--no-plots", "--quiet")
-
-    def _on_progress(self, sample):
-        msg = wire.decode(sample.payload.to_bytes(), wire.run_hash(str(sample.key_expr).split("/")[1]))
-        self.step = max(self.step, msg.step)
-
-    def wait_step(self, k, timeout_s=90.0):
-        """Wait until every agent has reported step ``k``; return the agents' pids by id."""
-        deadline = time.monotonic() + timeout_s
-        while self.step < k:
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                raise AssertionError(f"the run never reached step {k}: {self.proc.stderr.read()[-1500:]}")
-            time.sleep(0.02)
-        return {int(cmd.split("--id ")[1].split()[0]): pid for pid, cmd in swarm_processes().items()
-                if "agents.agent" in cmd}
-
-    def close(self):
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
-        self._sub.undeclare()
-        self.session.close()
-        self.router.close()
 
 
 @pytest.fixture

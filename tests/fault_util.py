@@ -1,0 +1,50 @@
+"""Helpers of the fault tests: a run through the test's own router, watched step by step."""
+
+import os
+import signal
+import time
+
+import zenoh
+
+from agents import wire
+from agents.zconfig import client_config, open_router
+from conftest import swarm_processes
+from swarm_util import start_swarm, write_scenario
+
+__all__ = ["Watched"]
+
+
+class Watched:
+    """A run through a router of the test's own, whose progress messages the test reads."""
+
+    def __init__(self, scenario, tmp_path):
+        self.router, self.endpoint = open_router()
+        self.session = zenoh.open(client_config(self.endpoint))
+        self.step, self.run_id = -1, None
+        self._sub = self.session.declare_subscriber("swarm/*/progress", self._on_progress)
+        time.sleep(0.2)
+        self.proc = start_swarm("run", write_scenario(scenario, tmp_path), "--connect", self.endpoint,
+                                "--out", tmp_path / "out", "--no-plots", "--quiet")
+
+    def _on_progress(self, sample):
+        self.run_id = str(sample.key_expr).split("/")[1]
+        msg = wire.decode(sample.payload.to_bytes(), wire.run_hash(self.run_id))
+        self.step = max(self.step, msg.step)
+
+    def wait_step(self, k, timeout_s=90.0):
+        """Wait until every agent has reported step ``k``; return the agents' pids by id."""
+        deadline = time.monotonic() + timeout_s
+        while self.step < k:
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"the run never reached step {k}: {self.proc.stderr.read()[-1500:]}")
+            time.sleep(0.02)
+        return {int(cmd.split("--id ")[1].split()[0]): pid for pid, cmd in swarm_processes().items()
+                if "agents.agent" in cmd}
+
+    def close(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+        self._sub.undeclare()
+        self.session.close()
+        self.router.close()
