@@ -83,9 +83,9 @@ def reference_faults_block(scenario, history):
     """Return the ``faults`` block of a reference run (departures at their scheduled step)."""
     faults = faults_of(scenario)
     ran = history.steps
-    departed = [{"agent": c["agent"], "cause": c["mode"], "step": c["step"], "last_step": c["step"],
+    departed = [{"agent": c["agent"], "cause": c["mode"], "step": c["step"] + 1, "last_step": c["step"],
                  "detection_s": 0.0, "silence_s": 0.0} for c in sorted(faults["crashes"], key=lambda c: c["step"])
-                if c["step"] <= ran]
+                if c["step"] < ran]
     survivors = np.flatnonzero(history.alive[-1]).tolist()
     return {
         "survives_departures": True,

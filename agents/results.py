@@ -154,7 +154,8 @@ def print_summary(result, out, file=None):
         f"{s['scenario']} [{s['engine']}, {mode}]: {s['status']}"
         + (f" ({s['reason']})" if s["reason"] else ""),
         f"  optimality error {_fmt(final.get('optimality_error'))}"
-        f"  (lower bound {s['lower_bound']:.6g}, k0 = {s['k0']}),"
+        f"  (lower bound {final.get('lower_bound', s['lower_bound']):.6g}, k0 = {final.get('k0', s['k0'])}"
+        + (f", {final['n']} survivors of {s['n']}" if final.get("n", s["n"]) != s["n"] else "") + "),"
         f"  V_E {_fmt(final.get('constraint_residual'))}",
         f"  angles at the target (deg): {angles_text}",
         f"  consensus error {_fmt(final.get('consensus_error'))}",

@@ -210,3 +210,17 @@ def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tm
     s = read_summary(tmp_path / "out")
     assert s["status"] == "interrupted" and s["steps"] >= 50
     assert s["faults"]["dropped"]["lost"] > 0
+
+
+def test_an_agent_that_exits_as_scheduled_and_plain_dac_keeps_its_bias(tmp_path):
+    # Plain dac under [faults] runs the fault-surviving loop too: it goes on, biased.
+    sc = _ring("exit-dac", n=6, steps=200, m=3, estimator="dac", faults={"crashes": [{"agent": 1, "step": 30, "mode": "exit"}]})
+    done, out, _ = _run_cli(tmp_path, write_scenario(sc, tmp_path))
+    assert done.returncode == 0, done.stderr
+    s = read_summary(out)
+    (gone,) = s["faults"]["departed"]
+    assert gone["agent"] == 1 and gone["cause"] == "exit" and gone["last_step"] == 30
+    assert s["final"]["n"] == 5 and s["steps"] == 200
+    assert s["final"]["consensus_error"] > 1e-2                             # the bias of first-order dac
+    flow = run_reference(_ring("exit-flow", n=6, steps=200, m=3, faults=sc["faults"]))
+    assert flow.swarm.consensus_error[-1] < 1e-2 * s["final"]["consensus_error"]

@@ -100,3 +100,16 @@ def test_a_router_with_password_authentication_admits_only_the_right_password(au
             if router.poll() is None:
                 os.killpg(router.pid, signal.SIGKILL)
                 router.wait()
+
+
+def test_everything_listens_on_loopback_only_by_default():
+    from agents.zconfig import open_router
+
+    session, endpoint = open_router()
+    try:
+        assert endpoint.startswith("tcp/127.0.0.1:")
+        locators = json.loads(list(session.get(f"@/{session.zid()}/router", timeout=5.0))[0].ok.payload.to_string())
+        assert locators["locators"] and all(loc.startswith("tcp/127.0.0.1:") for loc in locators["locators"])
+    finally:
+        session.close()
+    assert json.loads(client_config("tcp/127.0.0.1:7447").get_json("listen/endpoints")) == []

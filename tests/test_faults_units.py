@@ -1,0 +1,134 @@
+"""The pieces of fault handling without processes: flow payloads, survivors' bounds and
+summaries, the monitor's verdicts, the schema's refusals, the reference engine's fault runs."""
+
+import numpy as np
+import pytest
+
+from agents import wire
+from agents.collector import Collector
+from agents.fault_summary import recovered_step
+from agents.faults import FaultWatch, lease_ms, monitor_timeout, survives_departures
+from agents.reference import run_reference
+from agents.robust_link import pack_flow, pick_flow
+from agents.summary import build_summary, timeseries_rows
+from consensus.bounds import lower_bound
+from consensus.faults import survivor_bound, survivor_measures
+from scenarios import ScenarioError, load_scenario
+from swarm_util import make_scenario, random_positions
+
+
+def test_flow_payload_round_trip_and_refusals():
+    rng = np.random.default_rng(0)
+    sent = {1: rng.normal(size=(3, 3)), 4: rng.normal(size=(3, 3)), 7: rng.normal(size=(3, 3))}
+    payload = pack_flow(sent)
+    assert payload.shape == (3 * 10,)
+    for j in sent:
+        np.testing.assert_array_equal(pick_flow(payload, 3, j, 3), sent[j])
+    assert pick_flow(payload, 3, 2, 3) is None                      # no block for us
+    assert pick_flow(payload, 2, 1, 3) is None                      # header and length disagree
+    assert pick_flow(payload[:-1], 3, 1, 3) is None
+    shuffled = np.concatenate([payload[10:20], payload[:10], payload[20:]])
+    assert pick_flow(shuffled, 3, 1, 3) is None                     # labels not increasing
+    fractional = payload.copy()
+    fractional[0] = 1.5
+    assert pick_flow(fractional, 3, 4, 3) is None
+    assert pick_flow(np.zeros(0), 0, 1, 3) is None
+
+
+def test_survivor_bound_is_the_frame_bound_or_orthogonal_bearings():
+    c = np.array([1.0, 2.0, 0.5, 1.5])
+    assert survivor_bound(c, 3) == (survivor_bound(c, 3)[0], lower_bound(c, 3))
+    k0, bound = survivor_bound(c[:2], 3)                            # fewer sensors than dimensions
+    assert k0 == 2 and bound == pytest.approx(1.0 + 16.0)
+    G = np.diag([1.0, 4.0, 0.0])                                    # orthogonal bearings reach it
+    assert float(np.sum(G * G)) == pytest.approx(bound)
+
+
+def test_survivor_measures_drop_the_departed():
+    sc = load_scenario("faults-cycle10-kill")
+    law, s = sc.law(), sc.positions
+    alive = np.ones(sc.n, dtype=bool)
+    alive[4] = False
+    obj, err, v_e, G = survivor_measures(law, s, alive)
+    sub = sc.law()
+    G_true = sum(np.outer(g, g) * sub.c[i] ** 2 for i, g in
+                 ((i, (s[i] - law.p) / np.linalg.norm(s[i] - law.p)) for i in range(sc.n) if i != 4))
+    np.testing.assert_allclose(G, G_true, rtol=1e-13)
+    assert err == pytest.approx(float(np.sum(G * G)) - lower_bound(np.delete(sc.c, 4), 3))
+
+
+def test_recovered_step():
+    e = np.array([1.0, 1e-7, 0.5, 1e-3, 1e-7, 1e-8, 1e-9])
+    assert recovered_step(e, 2) == 4
+    assert recovered_step(e, 5) == 5
+    assert recovered_step(np.r_[e, 1.0], 2) is None
+    assert recovered_step(None, 2) is None
+
+
+def _star_flow(n=5):
+    return make_scenario("star", random_positions(n, 2, seed=3), [0.0, 0.0], control={"steps": 20},
+                         network={"graph": "star", "estimator": "flow", "timeout_s": 2.0})
+
+
+def _telemetry(collector, sc, steps):
+    width = sc.dim + sc.dim ** 2 + len(wire.DROP_REASONS)
+    s0 = sc.positions
+    for i in range(sc.n):
+        rows = np.zeros((steps + 1, width))
+        rows[:, :sc.dim] = s0[i]
+        rows[:, sc.dim:sc.dim + sc.dim ** 2] = np.eye(sc.dim).ravel()
+        msg = wire.Message(wire.TELEMETRY, i, 0, steps + 1, 1, -1, rows.ravel())
+        assert collector.add(msg) is None
+    collector.update()
+
+
+def test_monitor_verdicts_on_departures():
+    sc = _star_flow()
+    assert survives_departures(sc) and lease_ms(sc) > 1000 * sc.timeout_s
+    assert monitor_timeout(sc) > sc.timeout_s
+    watch, collector = FaultWatch(sc), Collector(sc)
+    _telemetry(collector, sc, 5)
+    assert watch.depart([3], collector) is None                    # a leaf: the rest stays connected
+    assert collector.needed[6] == sc.n - 1 and collector.needed[5] == sc.n
+    reason = watch.depart([0], collector)                          # the hub
+    assert reason.startswith("agent 0 left the run") and "[[1], [2], [4]]" in reason
+    history = collector.history()
+    assert history.alive[-1].all()                                  # both had reported every step kept
+    plain = make_scenario("plain", random_positions(4, 2, seed=3), [0.0, 0.0], control={"steps": 20},
+                          network={"graph": "cycle"})
+    assert not survives_departures(plain)
+    assert FaultWatch(plain).depart([2], Collector(plain)).startswith("agents [2] left the run")
+
+
+def test_the_silent_agent_is_the_one_reported_that_reports_nobody():
+    sc = _star_flow()
+    watch = FaultWatch(sc)
+    for sender, silent in ((1, 2), (0, 1), (3, 2), (4, 0)):        # 2 is frozen; 1 and 0 wait behind it
+        assert watch.note_silent(wire.Message(wire.SILENT, sender, 7, 1, 1, -1, np.array([float(silent)])))
+    assert not watch.note_silent(wire.Message(wire.SILENT, 3, 7, 1, 1, -1, np.array([9.0])))
+    reason = watch.silence_reason()
+    assert reason.startswith("agent 2 is silent: agents 1, 3 got no message from it for step 7 round 1")
+    assert "agent 0 is silent" not in reason and "agent 1 is silent" not in reason
+    assert 0 < watch.silence_window() <= 1.3
+
+
+@pytest.mark.parametrize("override", ["network.weights=max_degree"])
+def test_fault_surviving_runs_need_metropolis_weights(override):
+    with pytest.raises(ScenarioError, match="network.weights"):
+        load_scenario("faults-cycle8-loss", [override])
+    with pytest.raises(ScenarioError, match="network.weights"):
+        load_scenario("swarm-star-ellipse-2d-n7", ["network.estimator=flow", override])
+
+
+def test_reference_engine_fault_runs():
+    kill = run_reference(load_scenario("faults-cycle10-kill"))
+    assert kill.status == "completed" and not kill.swarm.alive[-1][4] and kill.swarm.alive[150].all()
+    summary = build_summary(kill)
+    assert summary["faults"]["departed"][0] == {"agent": 4, "cause": "kill", "step": 151, "last_step": 150,
+                                                 "detection_s": 0.0, "silence_s": 0.0}
+    assert summary["final"]["n"] == 9 and summary["n"] == 10
+    header, rows = timeseries_rows(kill)
+    assert header[-1] == "n_alive" and rows[150][-1] == 10 and rows[151][-1] == 9
+    hub = run_reference(load_scenario("swarm-star-ellipse-2d-n7",
+                                      ["network.estimator=flow", "faults.crashes=[{agent=0, step=10}]"]))
+    assert hub.status == "failed" and "disconnected" in hub.reason and "[[1], [2], [3], [4], [5], [6]]" in hub.reason
