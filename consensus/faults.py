@@ -13,7 +13,6 @@ running sum). Every measure is taken over the sensors alive at that step.
 
 from dataclasses import dataclass
 
-import networkx as nx
 import numpy as np
 
 from consensus.bounds import irregularity, lower_bound
@@ -109,6 +108,8 @@ def survivor_components(graph, alive):
         The full communication graph, nodes ``0..n-1``.
     alive : sequence of bool
     """
+    import networkx as nx  # here, not at the top: agent processes import this module
+
     live = [i for i, a in enumerate(alive) if a]
     sub = graph.subgraph(live)
     return sorted(sorted(int(v) for v in c) for c in nx.connected_components(sub))
@@ -177,6 +178,8 @@ class _Swarm:
             self.nbrs[i].discard(k)
             for table in (self.last[i], self.sent[i], self.flows[i], self.degs[i]):
                 table.pop(k, None)
+        import networkx as nx
+
         live = [i for i in range(self.n) if self.alive[i]]
         sub = nx.Graph([(i, j) for i in live for j in self.nbrs[i]])
         sub.add_nodes_from(live)
