@@ -47,7 +47,12 @@ class SilentNeighbour(WaitTimeout):
 
 def pack_flow(sent):
     """Return the flow payload of ``{j: A_ij}``: ``[j, A_ij...]`` for each j in increasing order."""
-    return np.concatenate([np.r_[float(j), np.ravel(sent[j])] for j in sorted(sent)]) if sent else np.zeros(0)
+    labels = sorted(sent)
+    out = np.empty((len(labels), 1 + (sent[labels[0]].size if labels else 0)))
+    for row, j in zip(out, labels):
+        row[0] = j
+        row[1:] = sent[j].ravel()
+    return out.ravel()
 
 
 def pick_flow(payload, blocks, i, d):
@@ -59,11 +64,15 @@ def pick_flow(payload, blocks, i, d):
     width = 1 + d * d
     if blocks < 1 or len(payload) != blocks * width:
         return None
-    labels = payload[::width]
-    if (labels != np.floor(labels)).any() or (blocks > 1 and (np.diff(labels) <= 0).any()):
-        return None
-    at = int(np.searchsorted(labels, i))
-    if at == blocks or labels[at] != i:
+    labels = payload[::width].tolist()
+    previous, at = -1.0, None
+    for k, label in enumerate(labels):
+        if label <= previous or label != int(label):
+            return None
+        if label == i:
+            at = k
+        previous = label
+    if at is None:
         return None
     return payload[at * width + 1:(at + 1) * width].reshape(d, d)
 
