@@ -218,8 +218,8 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return faults.EXIT_LEFT
     except (WaitTimeout, PlacementError, ScenarioError, faults.Isolated) as exc:
-        if isinstance(exc, WaitTimeout) and link is not None:
-            faults.report_silence(link, exc)
+        if link is not None:
+            faults.report_failure(link, exc)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return 1
     except Aborted as exc:

@@ -6,7 +6,8 @@ over a :class:`~agents.robust_link.RobustLink`. A plain ``"dac"`` run without ``
 assumes a fixed graph, as DESIGN.md specifies it, and fails when an agent leaves.
 
 - Agent: :func:`open_link` and :func:`make_sensor` pick the robust classes;
-  :func:`report_silence` names a silent neighbour to the monitor before giving up.
+  :func:`report_failure` sends what the agent has and names a silent neighbour to the
+  monitor before it gives up.
 - Launcher: :class:`Killer` sends SIGKILL to each agent of ``faults.crashes`` with mode
   "kill" as soon as that agent's telemetry shows the scheduled step reached.
 - Monitor: :class:`FaultWatch` records departures (step, detection time), keeps the
@@ -26,7 +27,7 @@ from agents import wire
 from consensus.faults import survivor_components
 
 __all__ = ["EXIT_LEFT", "FaultWatch", "Isolated", "Killer", "ScheduledExit", "lease_ms", "make_sensor",
-           "monitor_timeout", "open_link", "report_silence", "survives_departures"]
+           "monitor_timeout", "open_link", "report_failure", "report_silence", "survives_departures"]
 
 #: Exit code of an agent that left the run as ``faults.crashes`` (mode "exit") asked.
 EXIT_LEFT = 3
@@ -84,6 +85,19 @@ def make_sensor(scenario, i, link, heard_degrees):
     return Sensor(scenario, i, link, heard_degrees)
 
 
+def report_failure(link, exc):
+    """Before an agent gives up: send its queued telemetry and, after a timed-out wait, a SILENT
+    report naming the neighbour it waited for (best effort, never raises)."""
+    try:
+        link.flush()
+    except Exception:  # noqa: BLE001 - the session may be going down
+        return
+    from agents.transport import WaitTimeout
+
+    if isinstance(exc, WaitTimeout):
+        report_silence(link, exc)
+
+
 def report_silence(link, exc):
     """Tell the monitor which neighbour a timed-out wait was for (best effort, never raises)."""
     neighbour = getattr(exc, "neighbour", None)
@@ -97,7 +111,6 @@ def report_silence(link, exc):
         neighbour = int(parts[-2])
     step, rnd = getattr(exc, "step", -1), getattr(exc, "round", -1)
     try:
-        link.flush()
         link._telemetry.put(wire.encode(wire.SILENT, link.run, link.i, step, rnd, link.degree,
                                         [float(neighbour)]))
     except Exception:  # noqa: BLE001 - the session may be going down
@@ -217,6 +230,7 @@ class FaultWatch:
             if len(parts) > 1:
                 return (f"agent {i} left the run after step {last}: the survivors' graph is disconnected "
                         f"into components {parts}")
+        collector.update()  # the steps that waited only for the departed are complete now
         return None
 
     def note_silent(self, msg):
@@ -243,8 +257,9 @@ class FaultWatch:
         for j in roots:
             reporters = sorted({who for who, _, _ in self.silences[j]})
             _, step, rnd = min(self.silences[j], key=lambda r: (r[1], r[2]))
+            when = f" for step {step} round {rnd}" if step >= 0 else ""
             parts.append(f"agent {j} is silent: agent{'s' if len(reporters) > 1 else ''} "
-                         f"{', '.join(map(str, reporters))} got no message from it for step {step} round {rnd} "
+                         f"{', '.join(map(str, reporters))} got no message from it{when} "
                          f"within network.timeout_s = {self.timeout_s:g} s")
         return "; ".join(parts)
 

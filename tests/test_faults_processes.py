@@ -181,8 +181,10 @@ def test_a_stalled_agent_fails_the_run_within_timeout_naming_it(tmp_path):
     assert s["timing"]["wall_s"] < 2.0 * 1.25 + 2.0
 
 
-def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched):
-    run = watched(_long_flow(n=5))
+@pytest.mark.parametrize("estimator", ["flow", "dac"])
+def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched, estimator):
+    # "dac" without [faults] runs the plain loop: its timeouts name the silent neighbour too.
+    run = watched(_ring("frozen", n=5, steps=200000, m=2, timeout_s=3.0, estimator=estimator))
     os.kill(run.wait_step(50)[3], signal.SIGSTOP)
     t0 = time.monotonic()
     assert run.proc.wait(timeout=60) == 1, run.proc.stderr.read()
