@@ -113,3 +113,47 @@ def test_everything_listens_on_loopback_only_by_default():
     finally:
         session.close()
     assert json.loads(client_config("tcp/127.0.0.1:7447").get_json("listen/endpoints")) == []
+
+
+def _certificates(folder):
+    """Make a CA and a router certificate for 127.0.0.1 with openssl; return their paths."""
+    import subprocess
+
+    def ssl(*args):
+        subprocess.run(["openssl", *args], check=True, capture_output=True, cwd=folder, timeout=60)
+
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca-key.pem", "-out", "ca.pem", "-days", "2",
+        "-subj", "/CN=swarm-test-ca")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "key.pem", "-out", "req.csr", "-subj", "/CN=localhost")
+    (folder / "ext.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    ssl("x509", "-req", "-in", "req.csr", "-CA", "ca.pem", "-CAkey", "ca-key.pem", "-CAcreateserial",
+        "-out", "cert.pem", "-days", "2", "-extfile", "ext.cnf")
+    return folder / "ca.pem", folder / "cert.pem", folder / "key.pem"
+
+
+@pytest.mark.skipif(__import__("shutil").which("openssl") is None, reason="needs openssl to make certificates")
+def test_a_whole_run_over_tls(tmp_path):
+    ca, cert, key = _certificates(tmp_path)
+    router_file = _write(tmp_path / "router.json5", json.dumps(
+        {"transport": {"link": {"tls": {"listen_certificate": str(cert), "listen_private_key": str(key)}}}}))
+    client_file = _write(tmp_path / "client.json5", json.dumps(
+        {"transport": {"link": {"tls": {"root_ca_certificate": str(ca)}}}}))
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    router = start_swarm("router", "--listen", endpoint, "--zenoh-config", router_file)
+    try:
+        assert _open(endpoint, client_file, timeout_s=20.0)
+        assert not _open(endpoint, None, timeout_s=1.5)          # a client that does not trust the CA
+        sc = make_scenario("tls-run", random_positions(3, 3, seed=9), [0.0, 0.0, 0.0],
+                           control={"steps": 30}, network={"graph": "cycle", "estimator": "flow"})
+        done = swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint, "--out", tmp_path / "out",
+                     "--no-plots", "--quiet", "--zenoh-config", client_file)
+        assert done.returncode == 0, done.stderr
+        assert read_summary(tmp_path / "out")["status"] == "completed"
+    finally:
+        router.send_signal(signal.SIGINT)
+        try:
+            router.wait(timeout=20)
+        finally:
+            if router.poll() is None:
+                os.killpg(router.pid, signal.SIGKILL)
+                router.wait()
