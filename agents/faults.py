@@ -23,6 +23,8 @@ import os
 import signal
 import time
 
+import numpy as np
+
 from agents import wire
 from consensus.faults import survivor_components
 
@@ -232,6 +234,17 @@ class FaultWatch:
                         f"into components {parts}")
         collector.update()  # the steps that waited only for the departed are complete now
         return None
+
+    def laggards(self, collector, done):
+        """Return ``"; furthest behind: agent(s) [...] at step k"`` (the agents still in the run)."""
+        seen = collector.seen
+        live = [i for i in range(self.n) if i not in done and i not in self.departed]
+        if not live:
+            return ""
+        last = {i: int(np.flatnonzero(seen[:, i])[-1]) if seen[:, i].any() else -1 for i in live}
+        low = min(last.values())
+        behind = [i for i in live if last[i] == low]
+        return f"; furthest behind: agent{'s' if len(behind) > 1 else ''} {behind} at step {low}"
 
     def note_silent(self, msg):
         """Record a SILENT report (agent ``msg.sender`` waited in vain); False if malformed."""

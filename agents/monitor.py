@@ -215,7 +215,7 @@ class Monitor:
             self.drops["foreign"] += 1
         elif cause == "timeout":
             raise WaitTimeout(f"monitor: no telemetry for {self.watchdog.timeout_s:g} s "
-                              f"(steps complete: {max(self.collector.complete, 0)}{self._laggards()})")
+                              f"(steps complete: {max(self.collector.complete, 0)}{self.faults.laggards(self.collector, self.done)})")
         else:
             self._check_flags()
 
@@ -233,16 +233,6 @@ class Monitor:
             if failure:
                 raise RunFailed(failure)
 
-    def _laggards(self):
-        """Return ``"; agent(s) ... behind at step k"`` for the agents that reported least."""
-        seen = self.collector.seen
-        last = np.array([np.flatnonzero(seen[:, i])[-1] if seen[:, i].any() else -1 for i in range(self.n)])
-        live = [i for i in range(self.n) if i not in self.done and i not in self.faults.departed]
-        if not live:
-            return ""
-        low = min(last[i] for i in live)
-        behind = [i for i in live if last[i] == low]
-        return f"; furthest behind: agent{'s' if len(behind) > 1 else ''} {behind} at step {low}"
 
     def _send(self, kind):
         self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0))

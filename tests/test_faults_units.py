@@ -94,6 +94,7 @@ def test_monitor_verdicts_on_departures():
     assert reason.startswith("agent 0 left the run") and "[[1], [2], [4]]" in reason
     history = collector.history()
     assert history.alive[-1].all()                                  # both had reported every step kept
+    assert watch.laggards(collector, {1}) == "; furthest behind: agents [2, 4] at step 5"
     plain = make_scenario("plain", random_positions(4, 2, seed=3), [0.0, 0.0], control={"steps": 20},
                           network={"graph": "cycle"})
     assert not survives_departures(plain)
