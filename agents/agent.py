@@ -25,7 +25,7 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.wire`
    a common last step through the ``stop`` header field
    (:meth:`agents.transport.SensorLink.agree_stop`).
 
-With ``[tracking]`` the agent is :func:`agents.tracking_agent.run_tracking_agent`: every
+With ``[tracking]`` the sensor is :class:`agents.tracking_agent.TrackingSensor`: every
 time step it measures its range, publishes it and steers by the estimate of the fusion
 (:mod:`agents.fusion`, in the monitor), through :meth:`Sensor.law_at`.
 
@@ -192,10 +192,6 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     if not 0 <= i < scenario.n:
         raise ValueError(f"--id: {i} is not a sensor of this scenario (0..{scenario.n - 1})")
     check_supported(scenario)
-    if "tracking" in scenario.resolved:
-        from agents.tracking_agent import run_tracking_agent
-
-        return run_tracking_agent(scenario, i, run_id, connect, zenoh_config=zenoh_config)
     keys = wire.Keys(run_id)
     neighbours, degrees, _ = plan_for(scenario, i)
     shape = (scenario.dim, scenario.dim)
@@ -209,7 +205,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     link = None
     try:
         link = faults.open_link(session, keys, scenario, i, neighbours, degrees[i], shape)
-        sensor = faults.make_sensor(scenario, i, link, link.handshake(deadline))
+        sensor = _make_sensor(scenario, i, link, link.handshake(deadline), session, keys, deadline)
         link.announce(deadline)
         last = sensor.run()
         link.done(last)
@@ -229,6 +225,19 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         if link is not None:
             link.close()
         session.close()
+
+
+def _make_sensor(scenario, i, link, heard_degrees, session, keys, deadline):
+    """Return the sensor of a run; a tracking sensor has joined the fusion before READY."""
+    if "tracking" in scenario.resolved:
+        from agents.tracking_agent import TrackingSensor
+
+        sensor = TrackingSensor(scenario, i, link, heard_degrees, session, keys)
+        sensor.join_fusion(deadline)
+        return sensor
+    from agents import faults
+
+    return faults.make_sensor(scenario, i, link, heard_degrees)
 
 
 def main(argv=None):

@@ -16,7 +16,6 @@ graph were measured no faster on a cycle and slower on dense graphs (README,
 import os
 import pickle
 import secrets
-import subprocess
 import sys
 import tempfile
 import time

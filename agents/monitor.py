@@ -26,8 +26,6 @@ import pickle
 import sys
 import time
 
-import numpy as np
-
 from agents import wire
 from agents.agent import check_supported, startup_timeout
 from agents.collector import Collector

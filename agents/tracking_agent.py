@@ -19,8 +19,8 @@ Estimate messages that are malformed, of another run, not from the monitor, of t
 wrong length or of an earlier step are dropped and counted by reason like round
 messages; one of a later step is kept until its step comes.
 
-Start-up (:func:`run_tracking_agent`, called by :func:`agents.agent.run_agent` for a
-scenario with ``[tracking]``): the neighbour handshake of :class:`agents.transport.SensorLink`,
+Start-up (in :func:`agents.agent.run_agent`, for a scenario with ``[tracking]``): the
+neighbour handshake of :class:`agents.transport.SensorLink`,
 then the fusion's, then READY until START. Before READY the sensor proves both directions of the fusion's path
 (:meth:`TrackingSensor.join_fusion`): it repeats a HELLO on its range key until a
 HELLO from the fusion on ``estimate`` lists it. A message sent before the receiving
@@ -28,7 +28,6 @@ subscription has propagated is lost silently; this way neither the range of step
 nor the estimate of step 0 can be.
 """
 
-import sys
 import time
 from dataclasses import replace
 
@@ -36,14 +35,12 @@ import numpy as np
 import zenoh
 
 from agents import wire
-from agents.agent import Sensor, plan_for, startup_timeout
-from agents.transport import EARLY_LIMIT, Aborted, SensorLink, WaitTimeout
-from consensus.placement import PlacementError
+from agents.agent import Sensor
+from agents.transport import EARLY_LIMIT, Aborted, WaitTimeout
 from consensus.ranging import measure_range, noise_stream
-from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import tracking_spec
 
-__all__ = ["ESTIMATE_CHANNEL", "TrackingSensor", "run_tracking_agent"]
+__all__ = ["ESTIMATE_CHANNEL", "TrackingSensor"]
 
 #: Capacity of an agent's estimate channel: a ring (it holds the fusion's hellos until step
 #: 0, and a flood of messages on the key can never stall the session; it drops the oldest).
@@ -202,42 +199,3 @@ class TrackingSensor(Sensor):
             if msg.kind == wire.HELLO and msg.sender == wire.MONITOR and self.i in msg.payload:
                 return True
         return False
-
-
-def run_tracking_agent(scenario, i, run_id, connect, *, zenoh_config=None):
-    """Run sensor ``i`` of a tracking run until it ends; return the exit code (0, 1 or 130).
-
-    The start-up and the endings of :func:`agents.agent.run_agent`, with
-    :meth:`TrackingSensor.join_fusion` between the neighbour handshake and READY.
-    """
-    from agents.zconfig import client_config
-
-    keys = wire.Keys(run_id)
-    neighbours, degrees, _ = plan_for(scenario, i)
-    shape = (scenario.dim, scenario.dim)
-    deadline = time.monotonic() + startup_timeout(scenario)
-    try:
-        session = zenoh.open(client_config(connect, timeout_s=startup_timeout(scenario),
-                                           zenoh_config=zenoh_config))
-    except zenoh.ZError as exc:
-        print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
-        return 1
-    link = None
-    try:
-        link = SensorLink(session, keys, i, scenario.n, neighbours, degrees[i], shape, scenario.timeout_s)
-        sensor = TrackingSensor(scenario, i, link, link.handshake(deadline), session, keys)
-        sensor.join_fusion(deadline)
-        link.announce(deadline)
-        last = sensor.run()
-        link.done(last)
-        return 0
-    except (WaitTimeout, PlacementError, ScenarioError) as exc:
-        print(f"swarm agent {i}: {exc}", file=sys.stderr)
-        return 1
-    except Aborted as exc:
-        print(f"swarm agent {i}: {exc}", file=sys.stderr)
-        return 130
-    finally:
-        if link is not None:
-            link.close()
-        session.close()
