@@ -37,6 +37,8 @@ from consensus.law import run_all_to_all
 __all__ = ["Monitor", "run_monitor"]
 
 PROGRESS_PERIOD_S = 0.1
+#: How long a vanished token may wait for its agent's DONE before it counts as a departure.
+DONE_GRACE_S = 2.0
 START_PERIOD_S = 0.05
 
 
@@ -223,7 +225,10 @@ class Monitor:
         if self.fusion is not None and self.fusion.failure:
             raise RunFailed(self.fusion.failure)
         if self.left - self.done - set(self.faults.departed) and not self._silence_started:
-            self._poll(0.2)  # a DONE may trail the token's removal
+            # A DONE may trail the token's removal, by more on a crowded machine.
+            end = time.monotonic() + DONE_GRACE_S
+            while self.left - self.done - set(self.faults.departed) and time.monotonic() < end:
+                self._poll(0.02)
             gone = sorted(self.left - self.done - set(self.faults.departed))
             if gone and self.collector.complete < 0:
                 raise RunFailed(f"agents {gone} left the run before it started")
