@@ -207,18 +207,13 @@ class RobustLink(SensorLink):
         super()._on_wake(j, msg, step, rnd)
 
     # -- control -------------------------------------------------------------------
-    def _on_control(self, sample):
-        # A zenoh callback: count what the base class ignores, then let it act.
-        try:
-            msg = wire.decode(sample.payload.to_bytes(), self.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
-            return
+    def _control_message(self, msg):
+        # From the zenoh callback: count what the base class ignores, then let it act.
         if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT))
                 or (msg.sender == wire.LAUNCHER and msg.kind != wire.ABORT)):
             self.drops["unexpected"] += 1
             return
-        super()._on_control(sample)
+        super()._control_message(msg)
 
     # -- the neighbour set ---------------------------------------------------------
     def remove_neighbour(self, j):

@@ -153,15 +153,7 @@ class TrackingSensor(Sensor):
         return ""
 
     def _on_wake(self, msg, k):
-        link = self.link
-        cause = link.watchdog.classify(msg)
-        if cause is None:
-            link.drops["foreign"] += 1
-        elif link.aborted:
-            raise Aborted(f"sensor {self.i}: the run was aborted")
-        elif cause == "timeout":
-            raise WaitTimeout(f"sensor {self.i}: no estimate of time step {k} from the fusion within "
-                              f"network.timeout_s = {link.watchdog.timeout_s:g} s")
+        self.link.check_wake(msg, f"no estimate of time step {k} from the fusion")
 
     def join_fusion(self, deadline):
         """Repeat a HELLO on the range key until the fusion's HELLO on ``estimate`` lists us.

@@ -177,14 +177,21 @@ class SensorLink:
             self.drops["foreign"] += 1
 
     def _on_wake(self, j, msg, step, rnd):
+        self.check_wake(msg, f"no message from neighbour {j} for step {step} round {rnd}")
+
+    def check_wake(self, msg, waiting_for):
+        """Act on a WAKE met in a wait: count a foreign one, raise on abort or time-out.
+
+        ``waiting_for`` says what the wait was for, in the :class:`WaitTimeout` message.
+        """
         cause = self.watchdog.classify(msg)
         if cause is None:
             self.drops["foreign"] += 1
         elif self.aborted:
             raise Aborted(f"sensor {self.i}: the run was aborted")
         elif cause == "timeout":
-            raise WaitTimeout(f"sensor {self.i}: no message from neighbour {j} for step {step} "
-                              f"round {rnd} within network.timeout_s = {self.watchdog.timeout_s:g} s")
+            raise WaitTimeout(f"sensor {self.i}: {waiting_for} within "
+                              f"network.timeout_s = {self.watchdog.timeout_s:g} s")
 
     def remove_neighbour(self, j):
         """Stop waiting for neighbour ``j`` (it left the run): the neighbour set can shrink.
@@ -206,6 +213,10 @@ class SensorLink:
         except wire.Dropped as exc:
             self.drops[exc.reason] += 1
             return
+        self._control_message(msg)
+
+    def _control_message(self, msg):
+        """Act on one decoded control message (from the zenoh callback)."""
         if msg.sender != wire.MONITOR and msg.sender != wire.LAUNCHER:
             self.drops["unknown_sender"] += 1
         elif msg.kind == wire.START:
