@@ -17,7 +17,7 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.wire`
    has all n tokens and all n READYs (which prove the telemetry path).
 4. Steps: the exact per-sensor arithmetic of :func:`consensus.dac.run_distributed`
    (``move``, ``local_term``, ``first_round``, ``mix``; neighbours summed in increasing
-   id order), one STATE message per round; TELEMETRY (position, G_hat_i, drop counts)
+   id order), on plain floats (:mod:`consensus.local`), one STATE message per round; TELEMETRY (position, G_hat_i, drop counts)
    of every step, in batches of consecutive steps; DONE after the last one.
 5. Without ``[network]`` every agent sends its phi_i to all others and moves with the
    exact G = sum_j phi_j (increasing j): the all-to-all law, Euler only.
@@ -44,13 +44,10 @@ Usage (normally started by the launcher)::
 import sys
 import time
 
-import numpy as np
-
 from agents import wire
 from agents.transport import Aborted, WaitTimeout
-from consensus.dac import first_round, mix, move
 from consensus.graphs import graph_edges, local_weights, neighbour_lists
-from consensus.placement import PlacementError, local_term
+from consensus.local import PlacementError, first_round, mix
 from scenarios.fields import ScenarioError
 
 __all__ = ["ENGINE_ESTIMATORS", "Sensor", "check_supported", "main", "plan_for", "run_agent",
@@ -131,46 +128,49 @@ class Sensor:
         return self._run_all_to_all() if self.all_to_all else self._run_dac()
 
     def _run_dac(self):
-        link, i, n = self.link, self.i, self.n
+        # consensus.dac.run_distributed for one sensor, on plain floats (consensus.local):
+        # positions are d-tuples, x and G_hat flat row-major d * d sequences.
+        link, i, n, w_ii = self.link, self.i, self.n, self.w_ii
+        weights = [self.w[j] for j in link.neighbours]
         law = self.law_at(0)
-        s = np.array(self.s0, dtype=float)
-        phi = local_term(s, law.p, law.c[i])
+        s = tuple(float(v) for v in self.s0)
+        phi = law.local(i).phi(s)
         x = phi
-        G_hat = n * x
+        G_hat = [n * v for v in x]
         link.report(0, s, G_hat)
         k = 0
         while k < self.steps and not link.agree_stop(k):
-            law = self.law_at(k, s)
+            local = self.law_at(k, s).local(i)
             link.send(k, 0, x)
-            s = move(law, i, s, G_hat)
-            phi_new = local_term(s, law.p, law.c[i])
-            x = first_round(x, self.w_ii, self.w, link.gather(k, 0), phi_new, phi)
+            s = local.move(s, G_hat)
+            phi_new = local.phi(s)
+            x = first_round(x, w_ii, zip(weights, link.gather(k, 0)), phi_new, phi)
             phi = phi_new
             for r in range(1, self.rounds):
                 link.send(k, r, x)
-                x = mix(x, self.w_ii, self.w, link.gather(k, r))
+                x = mix(x, w_ii, zip(weights, link.gather(k, r)))
             k += 1
-            G_hat = n * x
+            G_hat = [n * v for v in x]
             link.report(k, s, G_hat)
         return k
 
     def _run_all_to_all(self):
-        link, i, n = self.link, self.i, self.n
+        link, i = self.link, self.i
         law = self.law_at(0)
-        s = np.array(self.s0, dtype=float)
-        phi = local_term(s, law.p, law.c[i])
-        link.report(0, s, n * phi)
+        s = tuple(float(v) for v in self.s0)
+        phi = law.local(i).phi(s)
+        link.report(0, s, [self.n * v for v in phi])
         k = 0
         while k < self.steps and not link.agree_stop(k):
-            law = self.law_at(k, s)
-            phi = local_term(s, law.p, law.c[i])  # about this step's target
+            local = self.law_at(k, s).local(i)
+            phi = local.phi(s)  # about this step's target
             link.send(k, 0, phi)
-            terms = link.gather(k, 0)
-            terms[i] = phi
+            terms = link.gather(k, 0)  # every other sensor, in increasing id order
+            terms.insert(i, phi)
             G = terms[0]
-            for j in range(1, n):
-                G = G + terms[j]
-            s = move(law, i, s, G)
+            for term in terms[1:]:
+                G = [a + b for a, b in zip(G, term)]
+            s = local.move(s, G)
             k += 1
             link.report(k, s, G)
         return k

@@ -64,51 +64,61 @@ class SensorLink:
         self._session = session
         self._state_keys = {j: keys.state(j) for j in self.neighbours}
         self._subs = {j: session.declare_subscriber(self._state_keys[j]) for j in self.neighbours}
+        #: Messages of later rounds per neighbour: (step, round) -> payload (a tuple).
         self._early = {j: {} for j in self.neighbours}
+        self._codec = wire.StateCodec(self.run, self.size)
         block = zenoh.CongestionControl.BLOCK
         self._state = session.declare_publisher(keys.state(i), congestion_control=block)
         self._telemetry = session.declare_publisher(keys.telemetry(i), congestion_control=block)
         self._control = session.declare_subscriber(keys.control, self._on_control)
-        d = self.shape[0]
-        self._row = d + self.size + len(wire.DROP_REASONS)
-        self._batch = np.zeros((TELEMETRY_BATCH, self._row))
+        self._rows = []
         self._batched, self._batch_step, self._batch_t = 0, 0, 0.0
         self.watchdog = Watchdog(session, timeout_s, self.run, i)
         self._token = None
 
     # -- sending -------------------------------------------------------------------
     def send(self, step, rnd, x):
-        """Publish this sensor's round message ``x`` (any float array) of (step, round)."""
+        """Publish this sensor's round message ``x`` of (step, round).
+
+        ``x`` is a flat tuple or list of d * d floats (the fast path) or any float array.
+        """
         stop = -1 if self.stop_at is None else self.stop_at
-        self._state.put(wire.encode(wire.STATE, self.run, self.i, step, rnd, self.degree, x, stop))
+        if type(x) in (tuple, list) and len(x) == self.size:
+            self._state.put(self._codec.pack(self.i, step, rnd, self.degree, x, stop))
+        else:
+            self._state.put(wire.encode(wire.STATE, self.run, self.i, step, rnd, self.degree, x, stop))
 
     def report(self, step, s_i, G_hat_i):
         """Queue the telemetry of a step (position, estimate, drop counts); send a batch when due.
 
-        A TELEMETRY message carries consecutive steps: ``step`` is the first, ``round`` the
-        count, the payload one row per step. Step 0 goes out at once (it acknowledges START);
-        later ones in batches of up to :data:`TELEMETRY_BATCH` steps or every
-        :data:`TELEMETRY_PERIOD_S`, whichever comes first.
+        ``s_i`` (d floats) and ``G_hat_i`` (d * d floats, row-major) are flat tuples or
+        lists, or arrays. A TELEMETRY message carries consecutive steps: ``step`` is the
+        first, ``round`` the count, the payload one row per step. Step 0 goes out at once
+        (it acknowledges START); later ones in batches of up to :data:`TELEMETRY_BATCH`
+        steps or every :data:`TELEMETRY_PERIOD_S`, whichever comes first.
         """
-        d, k = self.shape[0], self._batched
-        if k == 0:
+        if self._batched == 0:
             self._batch_step, self._batch_t = step, time.monotonic()
-        row = self._batch[k]
-        row[:d] = s_i
-        row[d:d + self.size] = np.ravel(G_hat_i)
-        self._batched = k + 1
+        rows = self._rows
+        rows.extend(s_i)
+        rows.extend(G_hat_i if type(G_hat_i) in (tuple, list) else np.ravel(G_hat_i).tolist())
+        self._batched += 1
         if (step == 0 or self._batched == TELEMETRY_BATCH
                 or time.monotonic() - self._batch_t >= TELEMETRY_PERIOD_S):
             self.flush()
 
     def flush(self):
         """Send the queued telemetry now."""
-        if self._batched:
+        k = self._batched
+        if k:
+            batch = np.empty((k, self.shape[0] + self.size + len(wire.DROP_REASONS)))
+            batch[:, :self.shape[0] + self.size] = np.reshape(np.array(self._rows, dtype=float), (k, -1))
             # The counts only grow: the batch's last row is what the monitor keeps.
-            self._batch[:self._batched, self.shape[0] + self.size:] = tuple(self.drops.values())
+            batch[:, self.shape[0] + self.size:] = tuple(self.drops.values())
             stop = -1 if self.stop_at is None else self.stop_at
-            self._telemetry.put(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, self._batched,
-                                            self.degree, self._batch[:self._batched], stop))
+            self._telemetry.put(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, k,
+                                            self.degree, batch, stop))
+            self._rows.clear()
             self._batched = 0
 
     def done(self, last_step):
@@ -118,11 +128,14 @@ class SensorLink:
 
     # -- receiving -----------------------------------------------------------------
     def gather(self, step, rnd):
-        """Return ``{j: x_j}`` of every neighbour for (step, round), each of :attr:`shape`."""
-        return {j: self.receive(j, step, rnd) for j in self.neighbours}
+        """Return the neighbours' payloads of (step, round), in :attr:`neighbours` order."""
+        return [self.receive(j, step, rnd) for j in self.neighbours]
 
     def receive(self, j, step, rnd):
-        """Return neighbour ``j``'s payload of (step, round), waiting for it if needed.
+        """Return neighbour ``j``'s payload of (step, round), a tuple of d * d floats.
+
+        Waits for it if needed. A well-formed STATE message takes one ``struct`` call
+        (:class:`agents.wire.StateCodec`); anything else goes through :func:`agents.wire.decode`.
 
         Raises
         ------
@@ -136,33 +149,60 @@ class SensorLink:
             hit = early.pop((step, rnd), None)
             if hit is not None:
                 return hit
-        sub, watchdog = self._subs[j], self.watchdog
+        sub, watchdog, unpack = self._subs[j], self.watchdog, self._codec.unpack
         watchdog.waiting_key = self._state_keys[j]
         while True:
-            try:
-                msg = wire.decode(sub.recv().payload.to_bytes(), self.run)
-            except wire.Dropped as exc:
-                self.drops[exc.reason] += 1
-                continue
-            if msg.kind == wire.STATE and msg.sender == j:
-                if msg.step == step and msg.round == rnd and len(msg.payload) == self.size:
-                    watchdog.progress += 1
-                    if msg.stop >= 0 and (self.stop_at is None or msg.stop < self.stop_at):
-                        self.stop_at = msg.stop
-                    return msg.payload.reshape(self.shape)
-                self._file(j, msg, step, rnd)
+            raw = sub.recv().payload.to_bytes()
+            fast = unpack(raw)
+            if fast is None:
+                fast = self._slow(j, raw, step, rnd)
+                if fast is None:
+                    continue
+            sender, m_step, m_rnd, stop, x = fast
+            if sender != j:
+                self._other_sender(sender)
+            elif m_step == step and m_rnd == rnd:
+                watchdog.progress += 1
+                if stop >= 0 and (self.stop_at is None or stop < self.stop_at):
+                    self.stop_at = stop
+                return x
             else:
-                self._other(j, msg, step, rnd)
+                self._keep_early(j, m_step, m_rnd, x, step, rnd)
 
-    def _file(self, j, msg, step, rnd):
-        if len(msg.payload) != self.size:
-            self.drops["wrong_shape"] += 1
-        elif (msg.step, msg.round) < (step, rnd):
+    def _slow(self, j, raw, step, rnd):
+        """Decode a message the fast path refused; return it as the fast path would, or None."""
+        try:
+            msg = wire.decode(raw, self.run)
+        except wire.Dropped as exc:
+            self.drops[exc.reason] += 1
+            return None
+        if msg.kind == wire.STATE and msg.sender == j:
+            if len(msg.payload) != self.size:
+                self.drops["wrong_shape"] += 1
+                return None
+            return msg.sender, msg.step, msg.round, msg.stop, tuple(msg.payload.tolist())
+        self._other(j, msg, step, rnd)
+        return None
+
+    def _other_sender(self, sender):
+        # A well-formed STATE message of this run on neighbour j's key from someone else.
+        self.drops["unknown_sender" if not 0 <= sender < self.n else
+                   "non_neighbour" if sender not in self._subs else "foreign"] += 1
+
+    def _keep_early(self, j, m_step, m_rnd, x, step, rnd):
+        """Keep a message of a later round for when it is needed; count a stale one."""
+        if (m_step, m_rnd) < (step, rnd):
             self.drops["stale"] += 1
         elif len(self._early[j]) >= EARLY_LIMIT:
             self.drops["overflow"] += 1
         else:
-            self._early[j][(msg.step, msg.round)] = msg.payload.reshape(self.shape)
+            self._early[j][(m_step, m_rnd)] = x
+
+    def _file(self, j, msg, step, rnd):
+        if len(msg.payload) != self.size:
+            self.drops["wrong_shape"] += 1
+        else:
+            self._keep_early(j, msg.step, msg.round, tuple(msg.payload.tolist()), step, rnd)
 
     def _other(self, j, msg, step, rnd):
         if msg.kind == wire.WAKE:

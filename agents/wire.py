@@ -21,6 +21,7 @@ under (:data:`DROP_REASONS`); shape checks are the receiver's, who knows what it
 """
 
 import hashlib
+import math
 import re
 import struct
 from typing import NamedTuple
@@ -34,6 +35,7 @@ __all__ = [
     "Dropped",
     "Keys",
     "Message",
+    "StateCodec",
     "check_run_id",
     "decode",
     "encode",
@@ -127,6 +129,45 @@ def decode(buf, run):
     if not np.isfinite(payload).all():
         raise Dropped("non_finite", f"from sender {sender}")
     return Message(kind, sender, step, rnd, degree, stop, payload)
+
+
+class StateCodec:
+    """The fast path of one run's STATE messages of ``size`` numbers, on plain floats.
+
+    One ``struct`` call packs or unpacks a whole message. :meth:`unpack` accepts only a
+    well-formed, finite STATE message of this run and size and returns None for anything
+    else, which the caller then hands to :func:`decode` to learn why (or, for finite
+    numbers whose sum overflows, to use it after all).
+
+    Parameters
+    ----------
+    run : int
+        The run's :func:`run_hash`.
+    size : int
+        Numbers in the payload (d * d).
+    """
+
+    def __init__(self, run, size):
+        self.run, self.size = run, size
+        self._struct = struct.Struct(HEADER.format + f"{size}d")
+        self.nbytes = self._struct.size
+
+    def pack(self, sender, step, rnd, degree, x, stop=-1):
+        """Return the bytes of the STATE message with payload ``x`` (``size`` floats)."""
+        return self._struct.pack(MAGIC, VERSION, STATE, 0, self.run, sender, step, rnd, degree, stop,
+                                 8 * self.size, *x)
+
+    def unpack(self, buf):
+        """Return ``(sender, step, round, stop, x)`` of a STATE message (``x`` a tuple), or None."""
+        if len(buf) != self.nbytes:
+            return None
+        f = self._struct.unpack(buf)
+        if f[0] != MAGIC or f[1] != VERSION or f[2] != STATE or f[4] != self.run or f[10] != 8 * self.size:
+            return None
+        x = f[11:]
+        if not math.isfinite(sum(x)):
+            return None
+        return f[5], f[6], f[7], f[9], x
 
 
 class Keys:

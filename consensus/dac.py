@@ -7,8 +7,9 @@ Estimator ``"dac"`` (first-order dynamic average consensus), one gradient step k
 3. ``m - 1`` further plain rounds ``x_i <- sum_j w_ij x_j``.
 
 The per-sensor functions here are the only arithmetic of the distributed law: the
-reference engine loops over sensors calling them, and each agent process calls them
-on what it received, so the two engines agree to the last bit.
+reference engine loops over sensors calling them, and each agent process calls their
+plain-float twins in :mod:`consensus.local` (the same operations in the same order) on
+what it received, so the two engines agree to the last bit.
 """
 
 import numpy as np
@@ -21,8 +22,12 @@ __all__ = ["first_round", "mix", "move", "run_distributed"]
 
 
 def move(law, i, s_i, G_hat_i):
-    """Return sensor ``i``'s position after one Euler step with its own estimate, shape (d,)."""
-    return np.asarray(s_i, dtype=float) - law.h * law.force_one(i, s_i, G_hat_i)
+    """Return sensor ``i``'s position after one Euler step with its own estimate, shape (d,).
+
+    The arithmetic is :meth:`consensus.local.LocalLaw.move`'s (the agent loop's), bit for bit.
+    """
+    s_i = np.asarray(s_i, dtype=float).tolist()
+    return np.array(law.local(i).move(s_i, np.ravel(np.asarray(G_hat_i, dtype=float)).tolist()))
 
 
 def mix(x_i, w_ii, weights, received):

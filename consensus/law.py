@@ -5,7 +5,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from consensus.bounds import optimality_error
-from consensus.placement import bearings, fisher_G, grad_V_I, grad_V_I_one, V_I
+from consensus.local import LocalLaw
+from consensus.placement import bearings, fisher_G, grad_V_I, V_I
 from consensus.potentials import NoPotential
 
 __all__ = ["History", "Law", "converged", "euler_step", "history_from_positions", "rk4_step",
@@ -41,11 +42,23 @@ class Law:
         """Return ``k_I grad V_I + k_E grad V_E`` for every sensor, shape (n, d)."""
         return self.k_I * grad_V_I(s, self.p, self.c, G) + self.k_E * self.potential.grad(s)
 
+    def __post_init__(self):
+        object.__setattr__(self, "_local", {})
+
+    def local(self, i):
+        """Return sensor ``i``'s :class:`~consensus.local.LocalLaw` (its terms on plain floats)."""
+        found = self._local.get(i)
+        if found is None:
+            found = self._local[i] = LocalLaw(self, i)
+        return found
+
     def force_one(self, i, s_i, G_hat_i):
-        """Return sensor ``i``'s force using its own estimate ``G_hat_i``, shape (d,)."""
-        s_i = np.asarray(s_i, dtype=float)
-        f_I = grad_V_I_one(s_i, self.p, self.c[i], G_hat_i)
-        return self.k_I * f_I + self.k_E * self.potential.grad_one(i, s_i)
+        """Return sensor ``i``'s force using its own estimate ``G_hat_i``, shape (d,).
+
+        The arithmetic is :meth:`LocalLaw.force`'s (the agent loop's), bit for bit.
+        """
+        s_i = np.asarray(s_i, dtype=float).tolist()
+        return np.array(self.local(i).force(s_i, np.ravel(np.asarray(G_hat_i, dtype=float)).tolist()))
 
     def G(self, s):
         """Return the true G of the placement ``s``, shape (d, d)."""

@@ -5,9 +5,10 @@ Notation of the paper: target estimate ``p``, sensor positions ``s_i``,
 ``G = sum_i c_i^2 g_i g_i^T`` and ``V_I = ||G||_F^2``.
 """
 
-import math
-
 import numpy as np
+
+from consensus import local
+from consensus.local import MIN_RANGE, PlacementError
 
 __all__ = [
     "MIN_RANGE",
@@ -21,14 +22,6 @@ __all__ = [
     "pairwise_angles",
     "relative_positions",
 ]
-
-#: A sensor closer than this to the target has no defined bearing.
-MIN_RANGE = 1e-9
-
-
-class PlacementError(ValueError):
-    """A placement for which the bearings are undefined (a sensor on the target)."""
-
 
 def relative_positions(s, p):
     """Return ``r = s - p`` and the ranges ``||r_i||``, refusing a sensor on the target.
@@ -90,18 +83,17 @@ def fisher_G(g, c):
 
 
 def local_term(s_i, p, c_i):
-    """Return one sensor's term ``phi_i = c_i^2 g_i g_i^T`` of G, shape (d, d)."""
-    g_i, _ = _bearing_one(s_i, p)
-    return (c_i * c_i) * (g_i[:, None] * g_i[None, :])
+    """Return one sensor's term ``phi_i = c_i^2 g_i g_i^T`` of G, shape (d, d).
+
+    The arithmetic is :func:`consensus.local.phi`'s (the agent loop's), bit for bit.
+    """
+    s_i = _floats(s_i)
+    d = len(s_i)
+    return np.array(local.phi(s_i, _floats(p), float(c_i))).reshape(d, d)
 
 
-def _bearing_one(s_i, p):
-    """Return one sensor's bearing and range; the agent loop's lean path."""
-    r = np.asarray(s_i, dtype=float) - p
-    rn = math.sqrt(float(r @ r))
-    if not rn >= MIN_RANGE:
-        raise PlacementError(f"a sensor is at the target (range {rn:.3g}); its bearing is undefined")
-    return r / rn, rn
+def _floats(v):
+    return np.asarray(v, dtype=float).ravel().tolist()
 
 
 def V_I(G):
@@ -113,6 +105,7 @@ def V_I(G):
 def grad_V_I_one(s_i, p, c_i, G):
     """Return one sensor's inter-sensor force (eq. 11) for a given (estimate of) G.
 
+    The arithmetic is :func:`consensus.local.grad_V_I`'s (the agent loop's), bit for bit:
     ``grad_{s_i} V_I = (4 c_i^2 / ||r_i||) (I - g_i g_i^T) G g_i``.
 
     Parameters
@@ -127,9 +120,7 @@ def grad_V_I_one(s_i, p, c_i, G):
     -------
     ndarray, shape (d,)
     """
-    g_i, rn = _bearing_one(s_i, p)
-    Gg = np.asarray(G, dtype=float) @ g_i
-    return (4.0 * c_i * c_i / rn) * (Gg - g_i * float(g_i @ Gg))
+    return np.array(local.grad_V_I(_floats(s_i), _floats(p), float(c_i), _floats(G)))
 
 
 def grad_V_I(s, p, c, G=None):

@@ -2,8 +2,8 @@
 
 Every potential is vectorised over sensors: ``value(s)`` is the total ``V_E`` of the
 rows of ``s`` and ``grad(s)`` the per-sensor gradients, shape (n, d). A sensor that
-runs alone uses ``grad_one(i, s_i)`` (its own force, cheap enough for the agent loop)
-or ``restrict([i])``, the same potential seen by sensor ``i`` only.
+runs alone uses ``grad_one(i, s_i)`` (its own force; ``grad_one_floats`` is the same on
+plain floats, for the agent loop) or ``restrict([i])``, the same potential seen by sensor ``i`` only.
 """
 
 from dataclasses import dataclass
@@ -32,6 +32,10 @@ class NoPotential:
     def grad_one(self, i, s_i):
         """Return sensor ``i``'s zero force, shape (d,)."""
         return np.zeros(len(s_i))
+
+    def grad_one_floats(self, i, s_i):
+        """Return sensor ``i``'s zero force as a tuple of d floats."""
+        return (0.0,) * len(s_i)
 
     def restrict(self, indices):
         """Return the same (empty) constraint for a subset of sensors."""
@@ -78,11 +82,15 @@ class Ellipse:
 
     def grad_one(self, i, s_i):
         """Return sensor ``i``'s force (eq. 13), shape (2,); the rows of :meth:`grad` one at a time."""
-        e = s_i - np.asarray(self.center, dtype=float)
-        q = 1.0 / np.asarray(self.semi_axes, dtype=float) ** 2
-        eq = e * q
-        res = (e[0] * eq[0] + e[1] * eq[1]) - 1.0
-        return (4.0 * res) * eq
+        return np.array(self.grad_one_floats(i, s_i))
+
+    def grad_one_floats(self, i, s_i):
+        """Return sensor ``i``'s force (eq. 13) as a tuple of 2 floats."""
+        (c0, c1), (a, b) = self.center, self.semi_axes
+        e0, e1 = s_i[0] - c0, s_i[1] - c1
+        eq0, eq1 = e0 * (1.0 / (a * a)), e1 * (1.0 / (b * b))
+        res = (e0 * eq0 + e1 * eq1) - 1.0
+        return (4.0 * res * eq0, 4.0 * res * eq1)
 
     def restrict(self, indices):
         """Return the same ellipse (it does not depend on the sensor)."""
@@ -119,9 +127,11 @@ class Altitude:
 
     def grad_one(self, i, s_i):
         """Return sensor ``i``'s force ``2 (e_3^T s_i - l_i) e_3`` (eq. 15), shape (3,)."""
-        out = np.zeros(3)
-        out[2] = 2.0 * (s_i[2] - self.altitudes[i])
-        return out
+        return np.array(self.grad_one_floats(i, s_i))
+
+    def grad_one_floats(self, i, s_i):
+        """Return sensor ``i``'s force (eq. 15) as a tuple of 3 floats."""
+        return (0.0, 0.0, 2.0 * (s_i[2] - self.altitudes[i]))
 
     def restrict(self, indices):
         """Return the altitude constraint of the sensors ``indices`` only."""

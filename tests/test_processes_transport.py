@@ -108,14 +108,17 @@ def test_sensor_link_drops_and_counts_every_bad_message(clients):
     put(state(keys.run, 99, 0, 0, good))                                # unknown_sender
     put(state(keys.run, 2, 0, 0, good))                                 # non_neighbour
     put(state(keys.run, 1, 0, 1, later))                                # early: kept
+    put(state(keys.run, 1, 0, 2, [1e308, 1e308, -np.inf, 0.0]))         # non_finite, sum not finite
+    put(state(keys.run, 1, 0, 2, [1e308, 1e308, 0.0, 0.0]))             # finite, only the sum overflows
     put(state(keys.run, 1, 0, 0, good))                                 # the one awaited
     try:
-        np.testing.assert_array_equal(link.receive(1, 0, 0), good.reshape(2, 2))
-        np.testing.assert_array_equal(link.receive(1, 0, 1), later.reshape(2, 2))
-        expected = {"malformed": 1, "foreign": 1, "non_finite": 1, "wrong_shape": 1, "stale": 1,
+        assert link.receive(1, 0, 0) == tuple(good)
+        assert link.receive(1, 0, 1) == tuple(later)
+        assert link.receive(1, 0, 2) == (1e308, 1e308, 0.0, 0.0)
+        expected = {"malformed": 1, "foreign": 1, "non_finite": 2, "wrong_shape": 1, "stale": 1,
                     "unknown_sender": 1, "non_neighbour": 1, "overflow": 0}
         assert {reason: link.drops[reason] for reason in expected} == expected
-        assert sum(link.drops.values()) == 7
+        assert sum(link.drops.values()) == 8
     finally:
         link.close()
 
@@ -163,8 +166,8 @@ def test_handshake_proves_both_directions_and_carries_degrees(clients):
         # after the handshake round 0 gets through in both directions
         a.send(0, 0, np.ones(4))
         b.send(0, 0, 2 * np.ones(4))
-        np.testing.assert_array_equal(b.receive(0, 0, 0), np.ones((2, 2)))
-        np.testing.assert_array_equal(a.receive(1, 0, 0), 2 * np.ones((2, 2)))
+        assert b.receive(0, 0, 0) == (1.0,) * 4
+        assert a.receive(1, 0, 0) == (2.0,) * 4
     finally:
         for link in (a, b, c):
             link.close()
@@ -179,7 +182,7 @@ def test_removed_neighbour_is_no_longer_awaited(clients):
     try:
         link.remove_neighbour(2)
         assert link.neighbours == [1]
-        assert list(link.gather(0, 0)) == [1]
+        assert link.gather(0, 0) == [(1.0,) * 4]
         with pytest.raises(WaitTimeout):
             link.gather(0, 1)
     finally:

@@ -94,3 +94,20 @@ def test_bad_run_id_names_the_flag(bad):
 def test_every_drop_reason_is_distinct():
     assert len(set(wire.DROP_REASONS)) == len(wire.DROP_REASONS)
     assert {"stale", "foreign", "malformed", "wrong_shape", "non_finite"} <= set(wire.DROP_REASONS)
+
+
+def test_state_codec_packs_the_bytes_of_encode_and_refuses_what_it_cannot_use():
+    codec = wire.StateCodec(RUN, 4)
+    x = (1.5, -0.0, 5e-324, 1e308)
+    buf = codec.pack(3, 7, 2, 4, x, 12)
+    assert buf == wire.encode(wire.STATE, RUN, 3, 7, 2, 4, x, 12)
+    assert codec.unpack(buf) == (3, 7, 2, 12, x)
+    assert codec.unpack(buf[:-8]) is None                                     # another size
+    assert codec.unpack(wire.encode(wire.STATE, RUN + 1, 3, 7, 2, 4, x)) is None  # another run
+    assert codec.unpack(wire.encode(wire.HELLO, RUN, 3, 7, 2, 4, x)) is None     # another kind
+    assert codec.unpack(b"XXXX" + buf[4:]) is None                            # bad magic
+    assert codec.unpack(codec.pack(3, 7, 2, 4, (1.0, np.nan, 0.0, 0.0))) is None  # not finite
+    # finite numbers whose sum overflows are refused here, and decode() accepts them
+    big = codec.pack(3, 7, 2, 4, (1e308, 1e308, 0.0, 0.0))
+    assert codec.unpack(big) is None
+    assert wire.decode(big, RUN).payload.tolist() == [1e308, 1e308, 0.0, 0.0]
