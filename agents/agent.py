@@ -24,6 +24,9 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.wire`
 6. Early stop (``control.tolerance``): the monitor publishes STOP; the sensors agree on
    a common last step through the ``stop`` header field
    (:meth:`agents.transport.SensorLink.agree_stop`).
+7. After DONE the agent waits (at most ``network.timeout_s``) for the monitor's END,
+   sent once every DONE has arrived: its teardown then takes no CPU from the sensors
+   still running.
 
 With ``[tracking]`` the sensor is :class:`agents.tracking_agent.TrackingSensor`: every
 time step it measures its range, publishes it and steers by the estimate of the fusion
@@ -32,7 +35,7 @@ time step it measures its range, publishes it and steers by the estimate of the 
 Every wait is bounded (``network.timeout_s``, and a start-up allowance); ABORT on
 ``control`` ends the agent at once.
 
-7. With estimator ``"flow"`` or a ``[faults]`` table the loop is
+8. With estimator ``"flow"`` or a ``[faults]`` table the loop is
    :class:`agents.robust_sensor.RobustSensor`: it survives neighbours that leave and
    applies the scenario's fault injections (:mod:`agents.faults`).
 
@@ -209,6 +212,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         link.announce(deadline)
         last = sensor.run()
         link.done(last)
+        link.linger(scenario.timeout_s)
         return 0
     except faults.ScheduledExit as exc:
         print(f"swarm agent {i}: {exc}", file=sys.stderr)

@@ -114,7 +114,7 @@ class Monitor:
             self.watchdog.post()
         elif msg.sender not in (wire.MONITOR, wire.LAUNCHER):
             self.drops["unknown_sender"] += 1
-        elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT):
+        elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END):
             self.drops["unexpected"] += 1  # not one of this monitor's own messages
 
     # -- phases --------------------------------------------------------------------
@@ -244,6 +244,10 @@ class Monitor:
         """Tell every agent to end now."""
         self._send(wire.ABORT)
 
+    def end(self):
+        """Tell the agents, all done, that they may close (they wait so as not to slow the last ones)."""
+        self._send(wire.END)
+
     def close(self):
         """Stop the fusion and the watchdog and withdraw the token."""
         if self.fusion is not None:
@@ -263,6 +267,7 @@ def monitor_run(session, scenario, keys, *, t0=None):
         t_start = monitor.start(deadline)
         monitor.collect()
         t_end = time.monotonic()
+        monitor.end()
     except (WaitTimeout, RunFailed) as exc:
         status, reason = "failed", str(exc)
         monitor.abort()

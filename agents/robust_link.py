@@ -209,7 +209,7 @@ class RobustLink(SensorLink):
     # -- control -------------------------------------------------------------------
     def _control_message(self, msg):
         # From the zenoh callback: count what the base class ignores, then let it act.
-        if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT))
+        if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END))
                 or (msg.sender == wire.LAUNCHER and msg.kind != wire.ABORT)):
             self.drops["unexpected"] += 1
             return

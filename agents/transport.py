@@ -8,6 +8,7 @@ and counted by reason (:data:`agents.wire.DROP_REASONS`). A :class:`~agents.watc
 ends a wait that made no progress for ``timeout_s``.
 """
 
+import threading
 import time
 
 import numpy as np
@@ -57,7 +58,9 @@ class SensorLink:
         self.neighbours = list(neighbours)
         self.run = keys.run
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
-        self.started = self.stop_requested = self.aborted = False
+        self.started = self.stop_requested = self.aborted = self.ended = False
+        #: Set by the control callback on START, ABORT and END (the flags say which).
+        self._news = threading.Event()
         #: The step after which this sensor stops (agreed through the headers), or None.
         self.stop_at = None
         self._keys = keys
@@ -261,11 +264,16 @@ class SensorLink:
             self.drops["unknown_sender"] += 1
         elif msg.kind == wire.START:
             self.started = True
+            self._news.set()
         elif msg.kind == wire.STOP:
             self.stop_requested = True
         elif msg.kind == wire.ABORT:
             self.aborted = True
             self.watchdog.post()
+            self._news.set()
+        elif msg.kind == wire.END:
+            self.ended = True
+            self._news.set()
 
     def agree_stop(self, step):
         """At a step boundary: turn a stop request into a proposed last step.
@@ -357,9 +365,25 @@ class SensorLink:
             if now - last_ready >= period_s:
                 self._telemetry.put(wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree))
                 last_ready = now
-            time.sleep(HANDSHAKE_PERIOD_S)
+            self._news.wait(HANDSHAKE_PERIOD_S)  # START wakes it at once
+            self._news.clear()
             for j in self.neighbours:
                 self._poll(j)
+
+    def linger(self, timeout_s):
+        """After DONE: wait for the monitor's END, ABORT or ``timeout_s``; return True on END.
+
+        A sensor that is done closes only once every sensor is: closing a session and
+        leaving the interpreter take CPU that the sensors still running need.
+        """
+        deadline = time.monotonic() + timeout_s
+        while not (self.ended or self.aborted):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._news.wait(left)
+            self._news.clear()
+        return self.ended
 
     def close(self):
         """Stop the watchdog and withdraw the liveliness token."""

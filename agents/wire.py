@@ -48,10 +48,11 @@ HEADER = struct.Struct("<4sBBHQiiiiiI")
 MONITOR, LAUNCHER = -1, -2
 
 #: Message kinds (the ``kind`` byte).
-STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE, SILENT = range(1, 12)
+#: END (monitor, on ``control``): every agent's DONE has arrived, so agents may close.
+STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE, SILENT, END = range(1, 13)
 KINDS = {STATE: "state", HELLO: "hello", READY: "ready", TELEMETRY: "telemetry",
          START: "start", STOP: "stop", ABORT: "abort", PROGRESS: "progress", WAKE: "wake",
-         DONE: "done", SILENT: "silent"}
+         DONE: "done", SILENT: "silent", END: "end"}
 
 #: Why a received message was dropped; telemetry reports the counts in this order.
 #: "unexpected": a well-formed message of a kind that has no place there (a READY once

@@ -187,3 +187,35 @@ def test_removed_neighbour_is_no_longer_awaited(clients):
             link.gather(0, 1)
     finally:
         link.close()
+
+
+def test_a_finished_sensor_lingers_until_the_monitors_end(clients):
+    me, monitor = clients(), clients()
+    link = _link(me, "linger", 0, 2, [1])
+    keys = wire.Keys("linger")
+    _settle()
+    try:
+        t0 = time.monotonic()
+        assert link.linger(0.3) is False  # nothing came: it gives up after its timeout
+        assert 0.3 <= time.monotonic() - t0 < 1.0
+        end = wire.encode(wire.END, keys.run, wire.MONITOR, -1, -1, 0)
+        threading.Timer(0.2, lambda: monitor.put(keys.control, end)).start()
+        t0 = time.monotonic()
+        assert link.linger(20.0) is True
+        assert time.monotonic() - t0 < 3.0
+    finally:
+        link.close()
+
+
+def test_start_wakes_the_announce_wait_at_once(clients):
+    me, monitor = clients(), clients()
+    link = _link(me, "wake-start", 0, 2, [1])
+    keys = wire.Keys("wake-start")
+    _settle()
+    start = wire.encode(wire.START, keys.run, wire.MONITOR, -1, -1, 0)
+    threading.Timer(0.3, lambda: monitor.put(keys.control, start)).start()
+    try:
+        link.announce(time.monotonic() + 20.0)
+        assert link.started
+    finally:
+        link.close()
