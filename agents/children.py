@@ -13,8 +13,8 @@ TERM_GRACE_S = 2.0
 class Children:
     """Start children in their own process groups and remove every one of them on exit.
 
-    Used as a context manager: leaving the block (normally, on an error or on Ctrl-C)
-    sends SIGTERM to every group still alive, then SIGKILL after a grace period.
+    Used as a context manager: leaving the block (normally, on an error, on Ctrl-C or
+    SIGTERM) sends SIGTERM to every group still alive, then SIGKILL after a grace period.
 
     Parameters
     ----------
@@ -30,11 +30,12 @@ class Children:
         return self
 
     def __exit__(self, *exc):
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
             self.stop_all()
         finally:
-            signal.signal(signal.SIGINT, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         return False
 
     def start(self, name, argv):

@@ -6,7 +6,9 @@ Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad i
 
 import argparse
 import os
+import signal
 import sys
+import threading
 
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
 
@@ -73,6 +75,7 @@ def main(argv=None):
         args = build_parser().parse_args(argv)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    previous = _on_sigterm_interrupt()
     try:
         return COMMANDS[args.command](args)
     except ScenarioError as exc:
@@ -80,6 +83,25 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("swarm: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _on_sigterm_interrupt():
+    """Make SIGTERM end a command like Ctrl-C (clean-up, partial results, exit 130).
+
+    Returns the previous handler (None when not in the main thread, where no handler
+    can be set).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _sigterm)
+
+
+def _sigterm(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up must not be cut short
+    raise KeyboardInterrupt
 
 
 def _cmd_list(args):

@@ -193,15 +193,17 @@ def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched, estim
     assert s["status"] == "failed" and "agent 3 is silent" in s["reason"]
 
 
-@pytest.mark.parametrize("target", ["group", "launcher"])
-def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tmp_path, watched, target):
+@pytest.mark.parametrize("target, sig", [("group", signal.SIGINT), ("launcher", signal.SIGINT),
+                                         ("launcher", signal.SIGTERM)])
+def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tmp_path, watched, target, sig):
+    # SIGTERM to the launcher is handled like Ctrl-C: no child is left behind.
     run = watched(_long_flow(n=4, loss=0.05))
     run.wait_step(50)
     t0 = time.monotonic()
     if target == "group":
-        os.killpg(run.proc.pid, signal.SIGINT)
+        os.killpg(run.proc.pid, sig)
     else:
-        run.proc.send_signal(signal.SIGINT)
+        run.proc.send_signal(sig)
     children = {pid for pid, cmd in swarm_processes().items() if pid != run.proc.pid}
     assert children
     while set(swarm_processes()) & children and time.monotonic() - t0 < 10.0:
