@@ -22,6 +22,9 @@ __all__ = ["Aborted", "SensorLink", "WaitTimeout"]
 #: The most messages of later rounds kept per neighbour.
 EARLY_LIMIT = 64
 HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
+#: Above this many neighbours the hello periods grow with the degree: every hello goes
+#: to every neighbour, and n sensors of degree n - 1 would otherwise flood the router.
+HELLO_FANOUT = 8
 #: Telemetry goes out in batches of at most this many steps, at least this often.
 TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
 
@@ -293,17 +296,20 @@ class SensorLink:
         A hello lists the neighbours its sender has heard. Messages published before a
         subscription has propagated are lost silently, so hellos repeat (at once when there
         is news, else every :data:`HELLO_REPEAT_S`) until both directions of every link are
-        proven; one last hello then tells the neighbours.
+        proven; one last hello then tells the neighbours. Both periods grow with the degree
+        above :data:`HELLO_FANOUT` neighbours.
         """
         heard, acked, degrees = set(), set(), {}
         wanted = set(self.neighbours)
         last_sent, told = 0.0, None
+        news_s = HANDSHAKE_PERIOD_S * max(1.0, len(wanted) / HELLO_FANOUT)
+        repeat_s = max(HELLO_REPEAT_S, 4.0 * news_s)
         while heard != wanted or acked != wanted:
             now = time.monotonic()
             if now > deadline:
                 missing = sorted(wanted - (heard & acked))
                 raise WaitTimeout(f"sensor {self.i}: no handshake with neighbours {missing} within the start-up time")
-            if (told != len(heard) and now - last_sent >= HANDSHAKE_PERIOD_S) or now - last_sent >= HELLO_REPEAT_S:
+            if (told != len(heard) and now - last_sent >= news_s) or now - last_sent >= repeat_s:
                 self._hello(heard)
                 last_sent, told = now, len(heard)
             time.sleep(HANDSHAKE_PERIOD_S / 2)

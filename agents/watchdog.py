@@ -7,7 +7,8 @@ key with ``allowed_destination=SESSION_LOCAL``: it reaches only this session's o
 subscriber, never another process. Reasons to wake:
 
 - no progress for ``timeout_s`` (the main loop bumps :attr:`Watchdog.progress` on every
-  message it uses, a plain integer increment: the fast path costs nothing else);
+  message it uses, a plain integer increment: the fast path costs nothing else), counted
+  from the last progress or from when the wait began, whichever is later;
 - :meth:`Watchdog.post` (from a zenoh callback, e.g. a control message or a
   liveliness token that disappeared: callbacks must not call zenoh themselves);
 - a signal (Ctrl-C, SIGTERM): ``signal.set_wakeup_fd`` makes the C-level handler
@@ -110,15 +111,17 @@ class Watchdog:
 
     def _loop(self):
         tick = min(max(self.timeout_s / 4.0, 0.01), 1.0)
-        seen, since = self.progress, time.monotonic()
+        seen, seen_key, since = self.progress, None, time.monotonic()
         while not self._closed:
             ready, _, _ = select.select([self._read_fd], [], [], tick)
             nudged = bool(ready) and self._drain()
             if self._closed:
                 return
             now = time.monotonic()
-            if self.progress != seen:
-                seen, since = self.progress, now
+            # The clock restarts on progress and when a wait begins (or moves to another
+            # key): a start-up longer than timeout_s must not time out the first wait.
+            if self.progress != seen or self.waiting_key != seen_key:
+                seen, seen_key, since = self.progress, self.waiting_key, now
             if nudged:
                 self._wake(NUDGE)
             if self.waiting_key is not None and now - since >= self.timeout_s:

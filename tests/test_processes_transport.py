@@ -85,6 +85,23 @@ def test_watchdog_nudge_and_forged_wake(clients):
         dog.close()
 
 
+def test_the_watchdog_clock_starts_with_the_wait_not_with_the_link(clients):
+    # A start-up longer than timeout_s (100 agents on 2 cores) must not time out the first wait.
+    session = clients()
+    keys = wire.Keys("wd3")
+    sub = session.declare_subscriber(keys.state(1))
+    dog = Watchdog(session, 0.5, keys.run, 0)
+    try:
+        time.sleep(1.2)
+        t0 = time.monotonic()
+        dog.waiting_key = keys.state(1)
+        msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
+        assert dog.classify(msg) == "timeout"
+        assert 0.5 <= time.monotonic() - t0 < 1.5
+    finally:
+        dog.close()
+
+
 def _link(session, run_id, i, n, neighbours, timeout_s=5.0, d=2):
     return SensorLink(session, wire.Keys(run_id), i, n, neighbours, len(neighbours), (d, d), timeout_s)
 
