@@ -34,11 +34,15 @@ PEER_MAX_N, QUICK_PEER_MAX_N = 50, 10
 
 
 def auto_rounds(graph, n, *, quick=False):
-    """Return a round count that takes a few seconds: fewer for more messages per round."""
+    """Return a round count that takes the bare loop about 2-4 s here: fewer for more messages.
+
+    Runs much shorter than that measure the first and last rounds (every agent starting
+    and finishing) more than the rounds themselves.
+    """
     if graph == "complete":
-        rounds = max(40, min(1000, 100_000 // (n * n)))
+        rounds = max(100, min(2000, 300_000 // (n * n)))
     else:
-        rounds = max(150, min(1000, 10_000 // n))
+        rounds = max(300, min(2000, 30_000 // n))
     return max(40, rounds // 4) if quick else rounds
 
 
