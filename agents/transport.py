@@ -26,7 +26,7 @@ HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
 #: to every neighbour, and n sensors of degree n - 1 would otherwise flood the router.
 HELLO_FANOUT = 8
 #: Telemetry goes out in batches of at most this many steps, at least this often.
-TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
+TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 64, 0.1
 
 
 class WaitTimeout(RuntimeError):

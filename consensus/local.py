@@ -49,7 +49,7 @@ def phi(s_i, p, c_i):
     """Return the local term ``c_i^2 g_i g_i^T``, row-major, d * d floats."""
     g, _ = bearing(s_i, p)
     c2 = c_i * c_i
-    return tuple(c2 * (a * b) for a in g for b in g)
+    return tuple([c2 * (a * b) for a in g for b in g])
 
 
 def grad_V_I(s_i, p, c_i, G):
@@ -92,8 +92,8 @@ def mix(x_i, w_ii, weighted):
 
 
 def first_round(x_i, w_ii, weighted, phi_new, phi_old):
-    """Return ``mix(...) + phi_new - phi_old``: the round that follows a move."""
-    return tuple(m + a - b for m, a, b in zip(mix(x_i, w_ii, weighted), phi_new, phi_old))
+    """Return ``mix(...) + phi_new - phi_old`` (a list): the round that follows a move."""
+    return [m + a - b for m, a, b in zip(mix(x_i, w_ii, weighted), phi_new, phi_old)]
 
 
 class LocalLaw:
@@ -119,12 +119,12 @@ class LocalLaw:
         f_I = grad_V_I(s_i, self.p, self.c_i, G)
         f_E = self._grad_E(self.i, s_i)
         k_I, k_E = self.k_I, self.k_E
-        return tuple(k_I * a + k_E * b for a, b in zip(f_I, f_E))
+        return tuple([k_I * a + k_E * b for a, b in zip(f_I, f_E)])
 
     def move(self, s_i, G_hat_i):
         """Return the position after one Euler step with the estimate ``G_hat_i``, d floats."""
         h = self.h
-        return tuple(a - h * b for a, b in zip(s_i, self.force(s_i, G_hat_i)))
+        return tuple([a - h * b for a, b in zip(s_i, self.force(s_i, G_hat_i))])
 
     def phi(self, s_i):
         """Return the local term at ``s_i``, d * d floats."""
