@@ -25,8 +25,10 @@ HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
 #: Above this many neighbours the hello periods grow with the degree: every hello goes
 #: to every neighbour, and n sensors of degree n - 1 would otherwise flood the router.
 HELLO_FANOUT = 8
-#: Telemetry goes out in batches of at most this many steps, at least this often.
-TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 64, 0.1
+#: Telemetry goes out in batches of at most this many steps, at least this often. A batch
+#: stays under 3 KB: larger messages raised every agent's RSS from 48 to 73 MB here (zenoh
+#: maps its shared-memory pool for them).
+TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
 
 
 class WaitTimeout(RuntimeError):

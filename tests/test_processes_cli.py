@@ -3,7 +3,6 @@ shared between runs, Ctrl-C and a killed agent; no process is ever left behind."
 
 import os
 import signal
-import subprocess
 import threading
 import time
 
@@ -16,7 +15,6 @@ from agents.cli import main
 from agents.reference import run_reference
 from agents.zconfig import client_config, open_router
 from conftest import swarm_processes
-from scenarios import load_scenario
 from swarm_util import free_port, make_scenario, random_positions, read_summary, rel_error, start_swarm, swarm, write_scenario
 
 PATH = "swarm-ellipse-path-2d"

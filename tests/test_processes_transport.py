@@ -51,12 +51,16 @@ def test_session_local_put_reaches_only_its_own_session(clients):
     assert got_b == [b"remote"]
 
 
-def test_watchdog_ends_a_blocking_recv_after_the_timeout(clients):
+@pytest.mark.parametrize("startup_s", [0.0, 1.2])
+def test_watchdog_ends_a_blocking_recv_after_the_timeout(clients, startup_s):
+    # The clock starts with the wait: a start-up longer than timeout_s (100 agents on 2 cores)
+    # must not time out the first wait at once.
     session = clients()
     keys = wire.Keys("wd1")
     sub = session.declare_subscriber(keys.state(1))
     dog = Watchdog(session, 0.4, keys.run, 0)
     try:
+        time.sleep(startup_s)
         dog.waiting_key = keys.state(1)
         t0 = time.monotonic()
         msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
@@ -81,23 +85,6 @@ def test_watchdog_nudge_and_forged_wake(clients):
         assert dog.classify(msg) == "nudge"
         forged = wire.decode(wire.encode(wire.WAKE, keys.run, 0, -1, -1, 0, [1.0, 1.0, 0.0]), keys.run)
         assert dog.classify(forged) is None
-    finally:
-        dog.close()
-
-
-def test_the_watchdog_clock_starts_with_the_wait_not_with_the_link(clients):
-    # A start-up longer than timeout_s (100 agents on 2 cores) must not time out the first wait.
-    session = clients()
-    keys = wire.Keys("wd3")
-    sub = session.declare_subscriber(keys.state(1))
-    dog = Watchdog(session, 0.5, keys.run, 0)
-    try:
-        time.sleep(1.2)
-        t0 = time.monotonic()
-        dog.waiting_key = keys.state(1)
-        msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
-        assert dog.classify(msg) == "timeout"
-        assert 0.5 <= time.monotonic() - t0 < 1.5
     finally:
         dog.close()
 
@@ -156,7 +143,7 @@ def test_abort_ends_a_wait_at_once(clients):
     link = _link(me, "abort", 0, 2, [1], timeout_s=30.0)
     keys = wire.Keys("abort")
     _settle()
-    threading.Timer(0.3, lambda: monitor.put(keys.control, wire.encode(wire.ABORT, keys.run, wire.MONITOR, -1, -1, 0))).start()
+    _control_later(monitor, keys, wire.ABORT, 0.3)
     try:
         t0 = time.monotonic()
         with pytest.raises(Aborted):
@@ -206,6 +193,12 @@ def test_removed_neighbour_is_no_longer_awaited(clients):
         link.close()
 
 
+def _control_later(session, keys, kind, delay_s):
+    """Publish the monitor's control message ``kind`` from ``session`` after ``delay_s``."""
+    msg = wire.encode(kind, keys.run, wire.MONITOR, -1, -1, 0)
+    threading.Timer(delay_s, lambda: session.put(keys.control, msg)).start()
+
+
 def test_a_finished_sensor_lingers_until_the_monitors_end(clients):
     me, monitor = clients(), clients()
     link = _link(me, "linger", 0, 2, [1])
@@ -215,8 +208,7 @@ def test_a_finished_sensor_lingers_until_the_monitors_end(clients):
         t0 = time.monotonic()
         assert link.linger(0.3) is False  # nothing came: it gives up after its timeout
         assert 0.3 <= time.monotonic() - t0 < 1.0
-        end = wire.encode(wire.END, keys.run, wire.MONITOR, -1, -1, 0)
-        threading.Timer(0.2, lambda: monitor.put(keys.control, end)).start()
+        _control_later(monitor, keys, wire.END, 0.2)
         t0 = time.monotonic()
         assert link.linger(20.0) is True
         assert time.monotonic() - t0 < 3.0
@@ -229,8 +221,7 @@ def test_start_wakes_the_announce_wait_at_once(clients):
     link = _link(me, "wake-start", 0, 2, [1])
     keys = wire.Keys("wake-start")
     _settle()
-    start = wire.encode(wire.START, keys.run, wire.MONITOR, -1, -1, 0)
-    threading.Timer(0.3, lambda: monitor.put(keys.control, start)).start()
+    _control_later(monitor, keys, wire.START, 0.3)
     try:
         link.announce(time.monotonic() + 20.0)
         assert link.started

@@ -10,7 +10,6 @@ import pytest
 from agents.reference import run_reference
 from agents.results import default_out_dir, print_summary, write_results
 from agents.runresult import RunResult
-from consensus.law import history_from_positions
 from consensus.placement import bearings, fisher_G
 from scenarios import load_scenario
 

@@ -111,3 +111,11 @@ def test_state_codec_packs_the_bytes_of_encode_and_refuses_what_it_cannot_use():
     big = codec.pack(3, 7, 2, 4, (1e308, 1e308, 0.0, 0.0))
     assert codec.unpack(big) is None
     assert wire.decode(big, RUN).payload.tolist() == [1e308, 1e308, 0.0, 0.0]
+
+
+def test_a_telemetry_batch_stays_under_3_kb_in_3d():
+    # Larger messages made zenoh map its shared-memory pool: +25 MB RSS per agent (measured).
+    from agents.transport import TELEMETRY_BATCH
+
+    row = 3 + 9 + len(wire.DROP_REASONS)
+    assert wire.HEADER.size + 8 * row * TELEMETRY_BATCH <= 3072
