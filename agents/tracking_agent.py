@@ -28,7 +28,6 @@ subscription has propagated is lost silently; this way neither the range of step
 nor the estimate of step 0 can be.
 """
 
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -36,7 +35,7 @@ import zenoh
 
 from agents import wire
 from agents.agent import Sensor
-from agents.transport import EARLY_LIMIT, Aborted, WaitTimeout
+from agents.transport import EARLY_LIMIT
 from consensus.ranging import measure_range, noise_stream
 from scenarios.tracking_schema import tracking_spec
 
@@ -45,7 +44,7 @@ __all__ = ["ESTIMATE_CHANNEL", "TrackingSensor"]
 #: Capacity of an agent's estimate channel: a ring (it holds the fusion's hellos until step
 #: 0, and a flood of messages on the key can never stall the session; it drops the oldest).
 ESTIMATE_CHANNEL = 1 << 12
-HELLO_PERIOD_S, POLL_S = 0.05, 0.01
+HELLO_PERIOD_S = 0.05
 
 
 class TrackingSensor(Sensor):
@@ -165,21 +164,9 @@ class TrackingSensor(Sensor):
         Aborted
             The run was aborted meanwhile.
         """
-        link, last = self.link, 0.0
-        hello = wire.encode(wire.HELLO, link.run, self.i, -1, -1, link.degree)
-        while True:
-            if link.aborted:
-                raise Aborted(f"sensor {self.i}: the run was aborted before it started")
-            now = time.monotonic()
-            if now > deadline:
-                raise WaitTimeout(f"sensor {self.i}: no answer from the fusion (monitor) within the start-up time")
-            if now - last >= HELLO_PERIOD_S:
-                self._range.put(hello)
-                last = now
-            time.sleep(POLL_S)
-            link.drain()
-            if self._acknowledged():
-                return
+        hello = wire.encode(wire.HELLO, self.link.run, self.i, -1, -1, self.link.degree)
+        self.link.repeat_until(self._acknowledged, lambda: self._range.put(hello), HELLO_PERIOD_S, deadline,
+                               "no answer from the fusion (monitor)")
 
     def _acknowledged(self):
         while (sample := self._estimates.try_recv()) is not None:

@@ -363,20 +363,35 @@ class SensorLink:
             If no START comes before ``deadline``.
         """
         self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
-        last_ready = 0.0
-        while not self.started:
+        ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree)
+        self.repeat_until(lambda: self.started, lambda: self._telemetry.put(ready), period_s, deadline,
+                          "no start from the monitor")
+
+    def repeat_until(self, done, send, period_s, deadline, waiting_for):
+        """Call ``send()`` every ``period_s`` until ``done()``; empty the neighbours' channels meanwhile.
+
+        A control message (START, ABORT, END) ends the pause between two looks at once.
+
+        Raises
+        ------
+        WaitTimeout
+            ``"sensor i: <waiting_for> within the start-up time"``, past ``deadline``.
+        Aborted
+            If the run is aborted meanwhile.
+        """
+        last = 0.0
+        while not done():
             if self.aborted:
                 raise Aborted(f"sensor {self.i}: the run was aborted before it started")
             now = time.monotonic()
             if now > deadline:
-                raise WaitTimeout(f"sensor {self.i}: no start from the monitor within the start-up time")
-            if now - last_ready >= period_s:
-                self._telemetry.put(wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree))
-                last_ready = now
-            self._news.wait(HANDSHAKE_PERIOD_S)  # START wakes it at once
+                raise WaitTimeout(f"sensor {self.i}: {waiting_for} within the start-up time")
+            if now - last >= period_s:
+                send()
+                last = now
+            self._news.wait(HANDSHAKE_PERIOD_S)
             self._news.clear()
-            for j in self.neighbours:
-                self._poll(j)
+            self.drain()
 
     def linger(self, timeout_s):
         """After DONE: wait for the monitor's END, ABORT or ``timeout_s``; return True on END.
