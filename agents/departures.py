@@ -79,10 +79,8 @@ class Departures:
             self._post()
 
     def _on_done(self, sample):
-        try:
-            msg = wire.decode(sample.payload.to_bytes(), self._run)
-        except wire.Dropped as exc:
-            self._drops[exc.reason] += 1
+        msg = wire.decode_counted(sample.payload.to_bytes(), self._run, self._drops)
+        if msg is None:
             return
         who = str(sample.key_expr).rsplit("/", 2)[-2]
         if not 0 <= msg.sender < self.n:

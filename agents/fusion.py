@@ -196,11 +196,7 @@ class Fusion:
                 self._early[i].setdefault(msg.step, msg.payload)
 
     def _decode(self, sample):
-        try:
-            return wire.decode(sample.payload.to_bytes(), self.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
-            return None
+        return wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
 
     def _sort(self, i, msg, k):
         """Return ``msg`` if it is a usable range of step ``k`` or later, else None (counted)."""

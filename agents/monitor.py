@@ -104,10 +104,8 @@ class Monitor:
             self.watchdog.post()
 
     def _on_control(self, sample):
-        try:
-            msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
+        if msg is None:
             return
         if msg.kind == wire.ABORT and msg.sender == wire.LAUNCHER:
             self.interrupted = True
@@ -160,10 +158,8 @@ class Monitor:
                 time.sleep(0.002)
 
     def _handle(self, sample):
-        try:
-            msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
+        if msg is None:
             return
         if msg.kind == wire.WAKE:
             return self._on_wake(msg)

@@ -157,10 +157,8 @@ class RobustLink(SensorLink):
 
     def _take(self, j, sample, step, rnd):
         """Handle one sample of ``j``'s key; return ``(payload, degree)`` if it is the awaited one."""
-        try:
-            msg = wire.decode(sample.payload.to_bytes(), self.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
+        if msg is None:
             return None
         if msg.kind != wire.STATE or msg.sender != j:
             self._other(j, msg, step, rnd)

@@ -117,10 +117,8 @@ class TrackingSensor(Sensor):
         link, watchdog = self.link, self.link.watchdog
         watchdog.waiting_key = self._estimate_key
         while True:
-            try:
-                msg = wire.decode(self._estimates.recv().payload.to_bytes(), link.run)
-            except wire.Dropped as exc:
-                link.drops[exc.reason] += 1
+            msg = wire.decode_counted(self._estimates.recv().payload.to_bytes(), link.run, link.drops)
+            if msg is None:
                 continue
             if msg.kind == wire.WAKE:
                 self._on_wake(msg, k)
@@ -170,10 +168,8 @@ class TrackingSensor(Sensor):
 
     def _acknowledged(self):
         while (sample := self._estimates.try_recv()) is not None:
-            try:
-                msg = wire.decode(sample.payload.to_bytes(), self.link.run)
-            except wire.Dropped as exc:
-                self.link.drops[exc.reason] += 1
+            msg = wire.decode_counted(sample.payload.to_bytes(), self.link.run, self.link.drops)
+            if msg is None:
                 continue
             if msg.kind == wire.HELLO and msg.sender == wire.MONITOR and self.i in msg.payload:
                 return True

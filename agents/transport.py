@@ -179,10 +179,8 @@ class SensorLink:
 
     def _slow(self, j, raw, step, rnd):
         """Decode a message the fast path refused; return it as the fast path would, or None."""
-        try:
-            msg = wire.decode(raw, self.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
+        msg = wire.decode_counted(raw, self.run, self.drops)
+        if msg is None:
             return None
         if msg.kind == wire.STATE and msg.sender == j:
             if len(msg.payload) != self.size:
@@ -256,10 +254,8 @@ class SensorLink:
     # -- control -------------------------------------------------------------------
     def _on_control(self, sample):
         # A zenoh callback: set flags and nudge, never block or call zenoh here.
-        try:
-            msg = wire.decode(sample.payload.to_bytes(), self.run)
-        except wire.Dropped as exc:
-            self.drops[exc.reason] += 1
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
+        if msg is None:
             return
         self._control_message(msg)
 
@@ -330,10 +326,8 @@ class SensorLink:
         for round 0 on.
         """
         while (sample := self._subs[j].try_recv()) is not None:
-            try:
-                msg = wire.decode(sample.payload.to_bytes(), self.run)
-            except wire.Dropped as exc:
-                self.drops[exc.reason] += 1
+            msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
+            if msg is None:
                 continue
             if msg.kind == wire.HELLO and msg.sender == j:
                 if heard is not None:

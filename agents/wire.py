@@ -38,6 +38,7 @@ __all__ = [
     "StateCodec",
     "check_run_id",
     "decode",
+    "decode_counted",
     "encode",
     "run_hash",
 ]
@@ -130,6 +131,15 @@ def decode(buf, run):
     if not np.isfinite(payload).all():
         raise Dropped("non_finite", f"from sender {sender}")
     return Message(kind, sender, step, rnd, degree, stop, payload)
+
+
+def decode_counted(buf, run, drops):
+    """Return :func:`decode` of ``buf``, or None after counting its drop reason in ``drops``."""
+    try:
+        return decode(buf, run)
+    except Dropped as exc:
+        drops[exc.reason] += 1
+        return None
 
 
 class StateCodec:

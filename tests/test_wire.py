@@ -119,3 +119,11 @@ def test_a_telemetry_batch_stays_under_3_kb_in_3d():
 
     row = 3 + 9 + len(wire.DROP_REASONS)
     assert wire.HEADER.size + 8 * row * TELEMETRY_BATCH <= 3072
+
+
+def test_decode_counted_counts_the_reason_and_returns_none():
+    drops = dict.fromkeys(wire.DROP_REASONS, 0)
+    assert wire.decode_counted(b"junk", RUN, drops) is None
+    assert wire.decode_counted(_message(run=RUN + 1), RUN, drops) is None
+    assert wire.decode_counted(_message(), RUN, drops).payload.tolist() == [1.0, 2.0]
+    assert {k: v for k, v in drops.items() if v} == {"malformed": 1, "foreign": 1}
