@@ -18,6 +18,17 @@ def _write(path, text):
     return path
 
 
+def _stop_router(router):
+    """End a `swarm router` with Ctrl-C, or kill its group if it does not stop within 20 s."""
+    router.send_signal(signal.SIGINT)
+    try:
+        router.wait(timeout=20)
+    finally:
+        if router.poll() is None:
+            os.killpg(router.pid, signal.SIGKILL)
+            router.wait()
+
+
 @pytest.mark.parametrize("command", [
     ["run", "fig4a-ellipse-2d-n2", "--no-plots"],
     ["router", "--listen", "tcp/127.0.0.1:9"],
@@ -93,13 +104,7 @@ def test_a_router_with_password_authentication_admits_only_the_right_password(au
         assert done.returncode == 0, done.stderr
         assert read_summary(tmp_path / "out")["status"] == "completed"
     finally:
-        router.send_signal(signal.SIGINT)
-        try:
-            router.wait(timeout=20)
-        finally:
-            if router.poll() is None:
-                os.killpg(router.pid, signal.SIGKILL)
-                router.wait()
+        _stop_router(router)
 
 
 def test_everything_listens_on_loopback_only_by_default():
@@ -150,10 +155,4 @@ def test_a_whole_run_over_tls(tmp_path):
         assert done.returncode == 0, done.stderr
         assert read_summary(tmp_path / "out")["status"] == "completed"
     finally:
-        router.send_signal(signal.SIGINT)
-        try:
-            router.wait(timeout=20)
-        finally:
-            if router.poll() is None:
-                os.killpg(router.pid, signal.SIGKILL)
-                router.wait()
+        _stop_router(router)
