@@ -4,35 +4,18 @@ Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad i
 (scenario, flags) with a one-line message and no traceback; 130 interrupted.
 """
 
-import argparse
 import os
-import signal
 import sys
-import threading
 
-from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
+from agents.command import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, Parser, bad_input, run_command
+from scenarios import DEFAULT_SCENARIO, list_shipped, load_scenario
 
 __all__ = ["main"]
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit 2."""
-
-    def error(self, message):
-        raise SystemExit(_bad_input(f"{self.prog}: {message}"))
-
-
-def _bad_input(message):
-    print(f"swarm: error: {message}", file=sys.stderr)
-    return EXIT_BAD_INPUT
-
-
 def build_parser():
     """Return the argument parser of ``swarm``."""
-    parser = _Parser(prog="swarm", description="Distributed optimal deployment of range-only sensors.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = Parser(prog="swarm", description="Distributed optimal deployment of range-only sensors.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
     run = sub.add_parser("run", help="run a scenario (default: the default swarm scenario)")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="path or shipped name")
@@ -75,33 +58,7 @@ def main(argv=None):
         args = build_parser().parse_args(argv)
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
-    previous = _on_sigterm_interrupt()
-    try:
-        return COMMANDS[args.command](args)
-    except ScenarioError as exc:
-        return _bad_input(str(exc))
-    except KeyboardInterrupt:
-        print("swarm: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-
-
-def _on_sigterm_interrupt():
-    """Make SIGTERM end a command like Ctrl-C (clean-up, partial results, exit 130).
-
-    Returns the previous handler (None when not in the main thread, where no handler
-    can be set).
-    """
-    if threading.current_thread() is not threading.main_thread():
-        return None
-    return signal.signal(signal.SIGTERM, _sigterm)
-
-
-def _sigterm(signum, frame):
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up must not be cut short
-    raise KeyboardInterrupt
+    return run_command(COMMANDS[args.command], args)
 
 
 def _cmd_list(args):
@@ -117,7 +74,7 @@ def _check_out(out):
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as exc:
-        return _bad_input(f"--out {out}: cannot make the results folder ({exc.strerror})")
+        return bad_input(f"--out {out}: cannot make the results folder ({exc.strerror})")
     return None
 
 
@@ -125,12 +82,12 @@ def _check_zenoh_config(args):
     """Refuse, before anything starts, a ``--zenoh-config`` file zenoh cannot read (exit 2)."""
     if getattr(args, "zenoh_config", None) is None:
         return None
-    from agents.zconfig import check_zenoh_config
+    from agents.transport.zconfig import check_zenoh_config
 
     try:
         check_zenoh_config(args.zenoh_config)
     except ValueError as exc:
-        return _bad_input(str(exc))
+        return bad_input(str(exc))
     args.zenoh_config = os.path.abspath(args.zenoh_config)
     return None
 
@@ -141,18 +98,19 @@ def _cmd_run(args):
     if bad_out is not None:
         return bad_out
     if args.engine == "reference":
-        from agents.reference import run_reference
+        from agents.engines.reference import run_reference
 
         result = run_reference(scenario)
     else:
-        from agents.launcher import run_processes
+        from agents.engines.launcher import run_processes
 
         try:
             result = run_processes(scenario, connect=args.connect, quiet=args.quiet,
                                    zenoh_config=args.zenoh_config)
         except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
-            return _bad_input(str(exc))
-    from agents.results import default_out_dir, print_summary, write_results
+            return bad_input(str(exc))
+    from agents.results.console import print_summary
+    from agents.results.folder import default_out_dir, write_results
 
     out = args.out or default_out_dir(scenario)
     write_results(result, out, plots=not args.no_plots)
@@ -161,7 +119,7 @@ def _cmd_run(args):
 
 
 def _cmd_router(args):
-    from agents.router import run_router
+    from agents.transport.router import run_router
 
     bad = _check_zenoh_config(args)
     if bad is not None:
@@ -169,11 +127,11 @@ def _cmd_router(args):
     try:
         return run_router(args.listen, connect=args.connect, zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --listen
-        return _bad_input(str(exc))
+        return bad_input(str(exc))
 
 
 def _cmd_agent(args):
-    from agents.agent import run_agent
+    from agents.agent.process import run_agent
 
     bad = _check_zenoh_config(args)
     if bad is not None:
@@ -182,11 +140,11 @@ def _cmd_agent(args):
         return run_agent(load_scenario(args.scenario), args.id, args.run_id, args.connect,
                          zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --id, --run-id or --connect
-        return _bad_input(str(exc))
+        return bad_input(str(exc))
 
 
 def _cmd_monitor(args):
-    from agents.monitor import run_monitor
+    from agents.monitor.run import run_monitor
 
     bad = _check_zenoh_config(args)
     if bad is not None:
@@ -195,7 +153,7 @@ def _cmd_monitor(args):
         return run_monitor(load_scenario(args.scenario), args.run_id, args.connect,
                            out=args.out, plots=not args.no_plots, zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --run-id or --connect
-        return _bad_input(str(exc))
+        return bad_input(str(exc))
 
 
 COMMANDS = {

@@ -6,8 +6,8 @@ import time
 
 import zenoh
 
-from agents import wire
-from agents.zconfig import client_config, open_router
+from agents.transport import wire
+from agents.transport.zconfig import client_config, open_router
 from conftest import swarm_processes
 from swarm_util import start_swarm, write_scenario
 

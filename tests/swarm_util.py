@@ -2,15 +2,28 @@
 
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
 from scenarios import validate
 
-SWARM = [sys.executable, "-m", "agents.cli"]
+
+
+def swarm_script():
+    """Return the path of the installed ``swarm`` console script next to this interpreter.
+
+    The one way the tests find it: every command-line test runs the real script.
+    """
+    here = Path(sys.executable).parent / "swarm"
+    found = str(here) if here.exists() else shutil.which("swarm")
+    if not found:
+        raise RuntimeError("the `swarm` console script is not installed (pip install -e .)")
+    return found
 
 
 def make_scenario(name, positions, target, *, network=None, control=None, constraint=None, altitudes=None):
@@ -58,12 +71,12 @@ def free_port():
 
 def swarm(*args, timeout=120, **kw):
     """Run the ``swarm`` command line in a fresh interpreter; return the CompletedProcess."""
-    return subprocess.run([*SWARM, *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
+    return subprocess.run([swarm_script(), *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
 
 
 def start_swarm(*args, **kw):
     """Start the ``swarm`` command line in its own session; return the Popen."""
-    return subprocess.Popen([*SWARM, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    return subprocess.Popen([swarm_script(), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True, **kw)
 
 

@@ -8,7 +8,7 @@ HEAVY = ("networkx", "scipy", "matplotlib", "filterpy")
 
 def test_agent_modules_do_not_import_heavy_libraries():
     code = (
-        "import sys, agents.agent, agents.robust_sensor, agents.tracking_agent; "
+        "import sys, agents.agent.process, agents.agent.__main__; "
         f"print(','.join(m for m in {HEAVY!r} if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

@@ -7,30 +7,19 @@ interpreter start-up), then every test checks its own finished run.
 import csv
 import json
 import os
-import shutil
 import subprocess
-import sys
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agents.reference import run_reference
+from agents.engines.reference import run_reference
 from scenarios import list_shipped, load_scenario
+from swarm_util import swarm_script
 from test_loader import BAD_FILES, bad_case
 
 E2E = "fig4b-ellipse-2d-n3"
 TIMEOUT_S = 120
-
-
-def swarm_script():
-    """Return the path of the installed ``swarm`` script next to this interpreter."""
-    here = Path(sys.executable).parent / "swarm"
-    found = str(here) if here.exists() else shutil.which("swarm")
-    if not found:
-        raise RuntimeError("the `swarm` console script is not installed (pip install -e .)")
-    return found
 
 
 def _run(args, cwd):

@@ -10,8 +10,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from agents.launcher import run_processes
-from agents.reference import DISTRIBUTED, run_reference
+from agents.engines.launcher import run_processes
+from agents.engines.reference import DISTRIBUTED, run_reference
 from conftest import swarm_processes
 from consensus.faults import run_with_faults
 from fault_util import Watched

@@ -4,13 +4,14 @@ summaries, the monitor's verdicts, the schema's refusals, the reference engine's
 import numpy as np
 import pytest
 
-from agents import wire
-from agents.collector import Collector
-from agents.fault_summary import recovered_step
-from agents.faults import FaultWatch, lease_ms, monitor_timeout, survives_departures
-from agents.reference import run_reference
-from agents.robust_link import pack_flow, pick_flow
-from agents.summary import build_summary, timeseries_rows
+from agents.transport import wire
+from agents.monitor.collector import Collector
+from agents.results.survivors import recovered_step
+from agents.monitor.faultwatch import FaultWatch
+from agents.plan import plan_run
+from agents.engines.reference import run_reference
+from agents.transport.robust_link import pack_flow, pick_flow
+from agents.results.summary import build_summary, timeseries_rows
 from consensus.bounds import lower_bound
 from consensus.faults import survivor_bound, survivor_measures
 from scenarios import ScenarioError, load_scenario
@@ -84,9 +85,10 @@ def _telemetry(collector, sc, steps):
 
 def test_monitor_verdicts_on_departures():
     sc = _star_flow()
-    assert survives_departures(sc) and lease_ms(sc) > 1000 * sc.timeout_s
-    assert monitor_timeout(sc) > sc.timeout_s
-    watch, collector = FaultWatch(sc), Collector(sc)
+    plan = plan_run(sc)
+    assert plan.survives_departures and plan.lease_ms > 1000 * sc.timeout_s
+    assert plan.monitor_timeout_s > sc.timeout_s
+    watch, collector = FaultWatch(sc, plan), Collector(sc, plan)
     _telemetry(collector, sc, 5)
     assert watch.depart([3], collector) is None                    # a leaf: the rest stays connected
     assert collector.needed[6] == sc.n - 1 and collector.needed[5] == sc.n
@@ -97,13 +99,14 @@ def test_monitor_verdicts_on_departures():
     assert watch.laggards(collector, {1}) == "; furthest behind: agents [2, 4] at step 5"
     plain = make_scenario("plain", random_positions(4, 2, seed=3), [0.0, 0.0], control={"steps": 20},
                           network={"graph": "cycle"})
-    assert not survives_departures(plain)
-    assert FaultWatch(plain).depart([2], Collector(plain)).startswith("agents [2] left the run")
+    plain_plan = plan_run(plain)
+    assert not plain_plan.survives_departures
+    assert FaultWatch(plain, plain_plan).depart([2], Collector(plain, plain_plan)).startswith("agents [2] left the run")
 
 
 def test_the_silent_agent_is_the_one_reported_that_reports_nobody():
     sc = _star_flow()
-    watch = FaultWatch(sc)
+    watch = FaultWatch(sc, plan_run(sc))
     for sender, silent in ((1, 2), (0, 1), (3, 2), (4, 0)):        # 2 is frozen; 1 and 0 wait behind it
         assert watch.note_silent(wire.Message(wire.SILENT, sender, 7, 1, 1, -1, np.array([float(silent)])))
     assert not watch.note_silent(wire.Message(wire.SILENT, 3, 7, 1, 1, -1, np.array([9.0])))

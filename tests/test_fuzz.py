@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from agents import wire
-from agents.reference import run_reference
+from agents.transport import wire
+from agents.engines.reference import run_reference
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary, rel_error
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from agents.launcher import run_processes
-from agents.reference import run_reference
-from agents.summary import consensus_errors, steps_to
+from agents.engines.launcher import run_processes
+from agents.engines.reference import run_reference
+from agents.results.summary import consensus_errors, steps_to
 from consensus.graphs import rho, weight_matrix
 from consensus.law import run_all_to_all
 from scenarios import load_scenario

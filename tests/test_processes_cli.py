@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import zenoh
 
-from agents import wire
+from agents.transport import wire
 from agents.cli import main
-from agents.reference import run_reference
-from agents.zconfig import client_config, open_router
+from agents.engines.reference import run_reference
+from agents.transport.zconfig import client_config, open_router
 from conftest import swarm_processes
 from swarm_util import free_port, make_scenario, random_positions, read_summary, rel_error, start_swarm, swarm, write_scenario
 

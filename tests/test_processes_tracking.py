@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from agents import wire
-from agents.launcher import run_processes
-from agents.reference import run_reference
-from agents.results import write_results
-from agents.zconfig import client_config, open_router
+from agents.transport import wire
+from agents.engines.launcher import run_processes
+from agents.engines.reference import run_reference
+from agents.results.folder import write_results
+from agents.transport.zconfig import client_config, open_router
 from scenarios import load_scenario
 from swarm_util import read_summary, rel_error, swarm
 

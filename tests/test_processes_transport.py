@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from agents import wire
-from agents.transport import Aborted, SensorLink, WaitTimeout
-from agents.watchdog import Watchdog
-from agents.zconfig import client_config, open_router
+from agents.transport import wire
+from agents.transport.errors import Aborted, WaitTimeout
+from agents.transport.link import SensorLink
+from agents.transport.watchdog import Watchdog
+from agents.transport.zconfig import client_config, open_router
 
 
 @pytest.fixture

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agents.reference import run_reference
+from agents.engines.reference import run_reference
 from consensus.dac import run_distributed
 from consensus.law import run_all_to_all
 from scenarios import load_scenario

@@ -7,9 +7,10 @@ import json
 import numpy as np
 import pytest
 
-from agents.reference import run_reference
-from agents.results import default_out_dir, print_summary, write_results
-from agents.runresult import RunResult
+from agents.engines.reference import run_reference
+from agents.results.console import print_summary
+from agents.results.folder import default_out_dir, write_results
+from agents.results.runresult import RunResult
 from consensus.placement import bearings, fisher_G
 from scenarios import load_scenario
 

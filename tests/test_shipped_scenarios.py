@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from agents.reference import run_reference
+from agents.engines.reference import run_reference
 from consensus.bounds import irregularity
 from consensus.law import run_all_to_all
 from consensus.placement import bearings, fisher_G, pairwise_angles

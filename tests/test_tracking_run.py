@@ -3,18 +3,16 @@
 import csv
 import json
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agents.reference import run_reference
-from agents.results import write_results
-from agents.tracking_run import TrackingRunResult
+from agents.engines.reference import run_reference
+from agents.results.folder import write_results
+from agents.results.runresult import TrackingRunResult
 from scenarios import load_scenario
+from swarm_util import swarm_script
 
-SWARM = [str(Path(sys.executable).with_name("swarm"))]
 SEEDS = range(6)
 #: Moving sensors must beat stationary ones by at least this fraction of the RMSE.
 MARGIN = 0.3
@@ -91,7 +89,7 @@ def test_results_folder_has_the_tracking_csv(tmp_path, paper_runs):
 
 def test_swarm_run_paper_tracking_end_to_end(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run(SWARM + ["run", "paper-tracking", "--engine", "reference", "--out", str(out)],
+    proc = subprocess.run([swarm_script(), "run", "paper-tracking", "--engine", "reference", "--out", str(out)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((out / "summary.json").read_text())

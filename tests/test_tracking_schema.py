@@ -1,18 +1,16 @@
 """The [tracking] table: defaults, resolution, and errors that name the key (also from the CLI)."""
 
 import subprocess
-import sys
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from scenarios import ScenarioError, dump_toml, load_scenario, validate
 from scenarios.tracking_schema import tracking_spec
+from swarm_util import swarm_script
 
 #: The installed ``swarm`` command of this interpreter's environment.
-SWARM = [str(Path(sys.executable).with_name("swarm"))]
 
 
 def _raw(**tracking):
@@ -132,7 +130,7 @@ def test_cli_exits_2_with_one_line_naming_the_key(tmp_path, old, new, key):
         key = "tracking.motion: 'paper'"
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    proc = subprocess.run(SWARM + ["run", str(path), "--engine", "reference", "--out", str(tmp_path / "o")],
+    proc = subprocess.run([swarm_script(), "run", str(path), "--engine", "reference", "--out", str(tmp_path / "o")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()

@@ -5,7 +5,7 @@ import struct
 import numpy as np
 import pytest
 
-from agents import wire
+from agents.transport import wire
 
 
 RUN = wire.run_hash("run-a")
@@ -115,7 +115,7 @@ def test_state_codec_packs_the_bytes_of_encode_and_refuses_what_it_cannot_use():
 
 def test_a_telemetry_batch_stays_under_3_kb_in_3d():
     # Larger messages made zenoh map its shared-memory pool: +25 MB RSS per agent (measured).
-    from agents.transport import TELEMETRY_BATCH
+    from agents.transport.telemetry import TELEMETRY_BATCH
 
     row = 3 + 9 + len(wire.DROP_REASONS)
     assert wire.HEADER.size + 8 * row * TELEMETRY_BATCH <= 3072

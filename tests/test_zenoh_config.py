@@ -1,4 +1,4 @@
-"""``--zenoh-config FILE``: read and merged by agents.zconfig, refused when unreadable,
+"""``--zenoh-config FILE``: read and merged by agents.transport.zconfig, refused when unreadable,
 honoured by a real router (user/password authentication) and passed to every child."""
 
 import json
@@ -9,7 +9,7 @@ import pytest
 import zenoh
 
 from agents.cli import main
-from agents.zconfig import LEASE_MS, client_config, router_config
+from agents.transport.zconfig import LEASE_MS, client_config, router_config
 from swarm_util import free_port, make_scenario, random_positions, read_summary, start_swarm, swarm, write_scenario
 
 
@@ -108,7 +108,7 @@ def test_a_router_with_password_authentication_admits_only_the_right_password(au
 
 
 def test_everything_listens_on_loopback_only_by_default():
-    from agents.zconfig import open_router
+    from agents.transport.zconfig import open_router
 
     session, endpoint = open_router()
     try:

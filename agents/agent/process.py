@@ -1,0 +1,93 @@
+"""The life of one sensor process: session, handshake, READY until START, the loop, DONE, END.
+
+Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.transport.wire`):
+
+1. The agent opens a client session to the router and declares, in this order, one
+   FIFO subscriber per neighbour on ``agent/<j>/state``, its publishers and a callback
+   subscriber on ``control`` (:class:`agents.transport.link.SensorLink`).
+2. Handshake: it publishes HELLO (round -1, its degree, the ids it has heard) on
+   ``agent/<i>/state`` until it has heard every neighbour and every neighbour has listed
+   it, then one last HELLO. A message published before the receiving subscription has
+   propagated is lost silently; the two-way proof guarantees that round 0 is not.
+   Weights come from the degrees in the hellos (checked against the scenario's graph).
+3. It declares its liveliness token ``alive/<i>`` and publishes READY on
+   ``agent/<i>/telemetry`` until START arrives on ``control``. The monitor publishes
+   START once it has all n tokens and all n READYs (which prove the telemetry path).
+4. The sensor loop of :mod:`agents.agent.roles` runs every step (one STATE message per
+   round, TELEMETRY in batches); DONE after the last one.
+5. Early stop (``control.tolerance``): the monitor publishes STOP; the sensors agree on
+   a common last step through the ``stop`` header field
+   (:meth:`agents.transport.link.SensorLink.agree_stop`).
+6. After DONE the agent waits (at most ``network.timeout_s``) for the monitor's END,
+   sent once every DONE has arrived: its teardown then takes no CPU from the sensors
+   still running.
+
+Every wait is bounded (``network.timeout_s``, and the plan's start-up allowance);
+ABORT on ``control`` ends the agent at once.
+
+Usage (normally started by the launcher)::
+
+    python -m agents.agent SCENARIO --id I --run-id R --connect ENDPOINT
+"""
+
+import sys
+import time
+
+import zenoh
+
+from agents.agent import failures
+from agents.agent.roles import make_sensor, open_link
+from agents.plan import check_supported, plan_run
+from agents.transport import wire
+from agents.transport.errors import Aborted, WaitTimeout
+from agents.transport.zconfig import client_config
+from consensus.local import PlacementError
+from scenarios.fields import ScenarioError
+
+__all__ = ["run_agent"]
+
+
+def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
+    """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3 or 130).
+
+    Raises
+    ------
+    ValueError
+        For a bad id, run id or endpoint (the command line turns it into exit 2).
+    """
+    if not 0 <= i < scenario.n:
+        raise ValueError(f"--id: {i} is not a sensor of this scenario (0..{scenario.n - 1})")
+    check_supported(scenario)
+    plan = plan_run(scenario)
+    keys = wire.Keys(run_id)
+    deadline = time.monotonic() + plan.startup_s
+    try:
+        session = zenoh.open(client_config(connect, timeout_s=plan.startup_s, zenoh_config=zenoh_config,
+                                           lease_ms=plan.lease_ms))
+    except zenoh.ZError as exc:
+        print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
+        return 1
+    link = None
+    try:
+        link = open_link(session, keys, scenario, plan, i)
+        sensor = make_sensor(scenario, plan, i, link, link.handshake(deadline), session, keys, deadline)
+        link.announce(deadline)
+        last = sensor.run()
+        link.done(last)
+        link.linger(plan.timeout_s)
+        return 0
+    except failures.ScheduledExit as exc:
+        print(f"swarm agent {i}: {exc}", file=sys.stderr)
+        return failures.EXIT_LEFT
+    except (WaitTimeout, PlacementError, ScenarioError, failures.Isolated) as exc:
+        if link is not None:
+            failures.report_failure(link, exc)
+        print(f"swarm agent {i}: {exc}", file=sys.stderr)
+        return 1
+    except Aborted as exc:
+        print(f"swarm agent {i}: {exc}", file=sys.stderr)
+        return 130
+    finally:
+        if link is not None:
+            link.close()
+        session.close()

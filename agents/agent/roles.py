@@ -1,0 +1,42 @@
+"""Which link and which sensor loop a run plan asks for: the one place that knows every role.
+
+- a run that survives departures (estimator ``"flow"`` or a ``[faults]`` table): a
+  :class:`~agents.transport.robust_link.RobustLink` and the
+  :class:`~agents.agent.robust.RobustSensor` loop;
+- a ``[tracking]`` run: the :class:`~agents.agent.tracking.TrackingSensor` (it joins the
+  fusion before READY);
+- otherwise the plain :class:`~agents.agent.sensor.Sensor` over a
+  :class:`~agents.transport.link.SensorLink` (a fixed graph, as DESIGN.md specifies
+  estimator ``"dac"``).
+"""
+
+from agents.agent.robust import RobustSensor
+from agents.agent.sensor import Sensor
+from agents.agent.tracking import TrackingSensor
+from agents.plan import faults_of
+from agents.transport.link import SensorLink
+from agents.transport.robust_link import RobustLink
+
+__all__ = ["make_sensor", "open_link"]
+
+
+def open_link(session, keys, scenario, plan, i):
+    """Return the link of sensor ``i``: a RobustLink when the run survives departures."""
+    shape = (plan.dim, plan.dim)
+    args = (session, keys, i, plan.n, plan.neighbours[i], plan.degrees[i], shape, plan.timeout_s)
+    if not plan.survives_departures:
+        return SensorLink(*args)
+    faults = faults_of(scenario)
+    return RobustLink(*args, flow=plan.estimator == "flow", loss=faults["loss"],
+                      delay_s=faults["delay_s"], seed=scenario.seed)
+
+
+def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline):
+    """Return the sensor loop of sensor ``i``; a tracking sensor has joined the fusion."""
+    if plan.tracking:
+        sensor = TrackingSensor(scenario, plan, i, link, heard_degrees, session, keys)
+        sensor.join_fusion(deadline)
+        return sensor
+    if plan.survives_departures:
+        return RobustSensor(scenario, plan, i, link, heard_degrees)
+    return Sensor(scenario, plan, i, link, heard_degrees)

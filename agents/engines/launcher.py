@@ -1,0 +1,176 @@
+"""The processes engine: one fresh interpreter per sensor plus the monitor, over Zenoh.
+
+The launcher opens an embedded Zenoh router (a session in router mode) on a free
+loopback port (port 0, read back), multicast scouting off, unless ``connect`` names an
+existing router. It writes the resolved scenario to a private folder, starts the
+monitor and every agent with ``subprocess.Popen([sys.executable, "-m", ...])`` in their
+own sessions (process groups) -- never ``fork`` after zenoh is opened -- shows the
+monitor's progress on stderr, and waits. Every child is removed on exit, on failure
+and on Ctrl-C (ABORT on ``control``, then SIGTERM, then SIGKILL to each group).
+
+Layout: every agent is a client of the router. Peer-to-peer links that mirror the
+graph were measured no faster on a cycle and slower on dense graphs (README,
+"Multi-machine runs"), and a router is what runs that span machines need anyway.
+"""
+
+import os
+import pickle
+import secrets
+import sys
+import tempfile
+import time
+
+import zenoh
+
+from agents.engines.children import Children
+from agents.engines.killer import Killer
+from agents.engines.progress import ProgressBar
+from agents.plan import check_supported, plan_run
+from agents.results.runresult import RunResult
+from agents.transport import wire
+from agents.transport.zconfig import check_endpoint, client_config, open_router
+from consensus.law import history_from_positions
+from scenarios import dump_toml
+
+__all__ = ["new_run_id", "run_processes"]
+
+
+def new_run_id():
+    """Return a fresh run id (12 hex digits)."""
+    return secrets.token_hex(6)
+
+
+def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None):
+    """Run a scenario on the processes engine; return its :class:`RunResult`.
+
+    Parameters
+    ----------
+    scenario : scenarios.Scenario
+    connect : str, optional
+        Endpoint of an existing router; default: an embedded router on 127.0.0.1.
+    quiet : bool
+        No progress bar (it is off anyway when stderr is not a terminal).
+    run_id : str, optional
+        Default: a fresh random id.
+    zenoh_config : str, optional
+        A Zenoh configuration file for the router and every child (TLS, authentication...).
+
+    Raises
+    ------
+    ScenarioError, ValueError
+        For what the processes engine cannot run, before any process is started.
+    """
+    check_supported(scenario)
+    plan = plan_run(scenario)
+    run_id = wire.check_run_id(run_id or new_run_id())
+    if connect is not None:
+        check_endpoint(connect)
+    keys = wire.Keys(run_id)
+    t0 = time.monotonic()
+    try:
+        if connect is None:
+            session, endpoint = open_router(zenoh_config=zenoh_config)
+        else:
+            conf = client_config(connect, timeout_s=plan.timeout_s, zenoh_config=zenoh_config)
+            session, endpoint = zenoh.open(conf), connect
+    except (zenoh.ZError, RuntimeError) as exc:
+        where = connect or "an embedded router on 127.0.0.1"
+        return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
+    try:
+        with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
+            return _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
+    finally:
+        session.close()
+
+
+def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None):
+    path = os.path.join(tmp, "scenario.toml")
+    with open(path, "w") as fh:
+        fh.write(dump_toml(scenario.resolved))
+    result_file = os.path.join(tmp, "result.pickle")
+    run_id = keys.root.split("/", 1)[1]
+    common = ["--run-id", run_id, "--connect", endpoint]
+    if zenoh_config is not None:
+        common += ["--zenoh-config", os.path.abspath(zenoh_config)]
+    bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())
+    progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
+    with Children(tmp) as children:
+        killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
+        try:
+            monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
+                                                 "--result-file", result_file, "--launched-at", repr(t0)])
+            for i in range(scenario.n):
+                children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i), *common])
+            failure = _wait(children, monitor, plan)
+        except KeyboardInterrupt:
+            _abort(session, keys)
+            children.wait_for(monitor, 5.0)
+            failure = "interrupted by the user"
+        finally:
+            progress.undeclare()
+            killer.close()
+            bar.close()
+    result = _collect(scenario, result_file, failure, t0, children)
+    killer.annotate(result)
+    return result
+
+
+def _pid(children, name):
+    proc = children.procs.get(name)
+    return None if proc is None or proc.poll() is not None else proc.pid
+
+
+def _on_progress(sample, keys, bar):
+    try:
+        msg = wire.decode(sample.payload.to_bytes(), keys.run)
+    except wire.Dropped:
+        return
+    if msg.kind == wire.PROGRESS:
+        bar.update(msg.step)
+
+
+def _wait(children, monitor, plan):
+    """Wait for the monitor; return None, or what went wrong with the children."""
+    limit = plan.startup_s + 60.0 + plan.steps * plan.timeout_s
+    deadline = time.monotonic() + limit
+    while monitor.poll() is None:
+        if time.monotonic() > deadline:
+            return f"the monitor did not finish within {limit:.0f} s"
+        time.sleep(0.05)
+    if monitor.returncode not in (0, 1, 130):
+        return f"the monitor exited with code {monitor.returncode}: {children.last_error('monitor')}"
+    return None
+
+
+def _abort(session, keys):
+    try:
+        session.put(keys.control, wire.encode(wire.ABORT, keys.run, wire.LAUNCHER, -1, -1, 0))
+    except Exception:  # noqa: BLE001 - the session may already be closing on Ctrl-C
+        pass
+
+
+def _collect(scenario, result_file, failure, t0, children):
+    """Return the monitor's RunResult, or a failed/interrupted one built here."""
+    result = None
+    if os.path.exists(result_file):
+        with open(result_file, "rb") as fh:
+            result = pickle.load(fh)
+    if result is None:
+        result = _failed(scenario, failure or "the monitor wrote no result", t0)
+        if failure == "interrupted by the user":
+            result.status = "interrupted"
+    elif failure == "interrupted by the user":
+        result.status, result.reason = "interrupted", failure
+    if result.status == "failed":
+        detail = children.failures()
+        if detail:
+            result.reason = f"{result.reason}; {detail}"
+    result.timing["launch_to_end_s"] = time.monotonic() - t0
+    return result
+
+
+def _failed(scenario, reason, t0):
+    """Return a failed RunResult that holds only the initial placement."""
+    empty = history_from_positions(scenario.law(), scenario.positions[None, :, :])
+    return RunResult(scenario, "processes", empty, empty, "failed", reason,
+                     {"wall_s": time.monotonic() - t0, "rounds_per_s": None})

@@ -1,0 +1,52 @@
+"""The reference engine's runs with faults: estimator "flow", ``[faults]``, and the ``faults`` block.
+
+:func:`consensus.faults.run_with_faults` simulates in one process what the agent
+processes do: crashes are departures at their scheduled step, lost messages are the
+same stateless draws.
+"""
+
+import numpy as np
+
+from agents.plan import faults_of
+from consensus.faults import run_with_faults
+
+__all__ = ["reference_faults_block", "run_faulty", "run_flow"]
+
+
+def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0):
+    """Run estimator "flow" without faults (the signature of :func:`consensus.dac.run_distributed`)."""
+    return run_with_faults(law, s0, graph, steps, rounds_per_step=rounds_per_step, estimator="flow",
+                           tolerance=tolerance)
+
+
+def run_faulty(scenario, law):
+    """Run the scenario's ``[faults]`` in one process: crashes are departures at their step.
+
+    Stalls have no meaning in one process (nobody waits); a scenario with stalls is run
+    as if they were not there, and the ``faults`` block says so.
+    """
+    net, ctl, faults = scenario["network"], scenario["control"], faults_of(scenario)
+    departures = {c["agent"]: c["step"] for c in faults["crashes"]}
+    return run_with_faults(law, scenario.positions, scenario.graph(), ctl["steps"],
+                           rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
+                           departures=departures, loss=faults["loss"], seed=scenario.seed,
+                           tolerance=ctl["tolerance"])
+
+
+def reference_faults_block(scenario, history):
+    """Return the ``faults`` block of a reference run (departures at their scheduled step)."""
+    faults = faults_of(scenario)
+    ran = history.steps
+    departed = [{"agent": c["agent"], "cause": c["mode"], "step": c["step"] + 1, "last_step": c["step"],
+                 "detection_s": 0.0, "silence_s": 0.0} for c in sorted(faults["crashes"], key=lambda c: c["step"])
+                if c["step"] < ran]
+    survivors = np.flatnonzero(history.alive[-1]).tolist()
+    return {
+        "survives_departures": True,
+        "injected": {k: faults.get(k) for k in ("crashes", "stalls", "loss", "delay_s")},
+        "departed": departed,
+        "survivors": survivors,
+        "dropped": {"lost": int(getattr(history, "lost", 0))},
+        "note": "reference engine: departures take effect at their scheduled step; stalls are not simulated"
+                if faults["stalls"] else "reference engine: departures take effect at their scheduled step",
+    }

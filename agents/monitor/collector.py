@@ -1,0 +1,136 @@
+"""The monitor's record of a run: every agent's telemetry, step by step.
+
+A TELEMETRY message of agent i holds consecutive steps ``step .. step + round - 1``; each
+row of its payload is ``s_i`` (d floats), ``G_hat_i`` (d * d) and the agent's drop counts
+(one per :data:`agents.transport.wire.DROP_REASONS`) after that step.
+
+An agent that left the run (:meth:`Collector.depart`) counts up to its last report;
+the history of a run that survives departures is a
+:class:`~consensus.faults.FaultHistory` over the sensors alive at each step, the
+departed ones standing where they last reported.
+"""
+
+import numpy as np
+
+from agents.transport.wire import DROP_REASONS
+from consensus.faults import fault_history, survivor_measures
+from consensus.law import converged, history_from_positions
+
+__all__ = ["Collector"]
+
+
+class Collector:
+    """Positions and estimates of every agent at every step, and which steps are complete.
+
+    Parameters
+    ----------
+    scenario : scenarios.Scenario
+    plan : agents.plan.RunPlan
+    """
+
+    def __init__(self, scenario, plan):
+        n, d = plan.n, plan.dim
+        self.n, self.d = n, d
+        self.steps = plan.steps
+        self.law = scenario.law()
+        # A tracking run has no tolerance: it runs every time step.
+        self.tolerance = 0.0 if plan.tracking else scenario["control"]["tolerance"]
+        self.all_to_all = scenario.all_to_all
+        self.s0 = scenario.positions
+        self._width = d + d * d + len(DROP_REASONS)
+        self.rows = np.full((self.steps + 1, n, self._width), np.nan)
+        self.seen = np.zeros((self.steps + 1, n), dtype=bool)
+        self.count = np.zeros(self.steps + 1, dtype=int)
+        #: How many agents each step waits for (fewer after departures).
+        self.needed = np.full(self.steps + 1, n, dtype=int)
+        #: Agent that left -> its last reported step.
+        self.gone_after = {}
+        self.survivors_only = plan.survives_departures
+        #: The last step every agent has reported (-1: not even step 0).
+        self.complete = -1
+        #: The first complete step whose placement is within tolerance (None: none yet).
+        self.converged_at = None
+
+    @property
+    def positions(self):
+        """Return every reported position, shape (steps + 1, n, d) (NaN where not yet)."""
+        return self.rows[:, :, :self.d]
+
+    @property
+    def G_hat(self):
+        """Return every reported estimate, shape (steps + 1, n, d, d)."""
+        d = self.d
+        return self.rows[:, :, d:d + d * d].reshape(self.steps + 1, self.n, d, d)
+
+    def add(self, msg):
+        """Store one TELEMETRY message (a batch of steps); return None, or why it was dropped."""
+        first, count, i = msg.step, msg.round, msg.sender
+        if count < 1 or len(msg.payload) != count * self._width:
+            return "wrong_shape"
+        if first < 0 or first + count > self.steps + 1 or self.seen[first:first + count, i].any():
+            return "stale"
+        if i in self.gone_after and first + count - 1 > self.gone_after[i]:
+            return "stale"
+        self.rows[first:first + count, i] = msg.payload.reshape(count, self._width)
+        self.seen[first:first + count, i] = True
+        self.count[first:first + count] += 1
+        return None
+
+    def update(self):
+        """Advance :attr:`complete`; return it if it moved, else None."""
+        before = self.complete
+        while self.complete < self.steps and self.count[self.complete + 1] >= self.needed[self.complete + 1]:
+            self.complete += 1
+            if self.tolerance > 0 and self.converged_at is None and self._converged(self.complete):
+                self.converged_at = self.complete
+        return self.complete if self.complete != before else None
+
+    def _converged(self, k):
+        if not self.gone_after:
+            return converged(self.law, self.positions[k], self.tolerance)
+        _, err, v_e, _ = survivor_measures(self.law, self.positions[k], self.alive_mask(k + 1)[k])
+        return err < self.tolerance and v_e < self.tolerance
+
+    def depart(self, i):
+        """Count agent ``i`` no more after its last report; return that step (-1: none)."""
+        reported = np.flatnonzero(self.seen[:, i])
+        last = int(reported[-1]) if reported.size else -1
+        self.gone_after[i] = last
+        self.needed[last + 1:] -= 1
+        return last
+
+    def alive_mask(self, length):
+        """Return which agents were in the run at each of the first ``length`` steps."""
+        alive = np.ones((length, self.n), dtype=bool)
+        for i, last in self.gone_after.items():
+            alive[last + 1:, i] = False
+        return alive
+
+    @property
+    def complete_steps(self):
+        """Return the number of steps the result keeps (cut at the converged step)."""
+        if self.converged_at is not None:
+            return self.converged_at
+        return max(self.complete, 0)
+
+    def history(self):
+        """Return the swarm's :class:`~consensus.law.History` of the complete steps."""
+        if self.complete < 0:
+            return history_from_positions(self.law, self.s0[None, :, :])
+        last = self.complete_steps
+        G_hat = None if self.all_to_all else self.G_hat[:last + 1].copy()
+        positions = self.positions[:last + 1].copy()
+        if not self.survivors_only:
+            return history_from_positions(self.law, positions, G_hat)
+        for i, gone in self.gone_after.items():  # the departed stay where they last reported
+            if not 0 <= gone < last:
+                continue
+            positions[gone + 1:, i] = positions[gone, i]
+            G_hat[gone + 1:, i] = G_hat[gone, i]
+        return fault_history(self.law, positions, G_hat, self.alive_mask(last + 1))
+
+    def agent_drops(self):
+        """Return ``{reason: total}`` over the agents' latest reports (counts only grow)."""
+        counts = np.nan_to_num(np.nanmax(self.rows[:, :, self.d + self.d * self.d:], axis=0,
+                                         initial=0.0))
+        return {r: int(counts[:, k].sum()) for k, r in enumerate(DROP_REASONS)}

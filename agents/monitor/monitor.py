@@ -1,0 +1,243 @@
+"""The monitor's Zenoh side and the phases of a run: ready, start, collect, end.
+
+It declares its subscribers (all agents' telemetry, the liveliness tokens, control)
+and its own token ``alive/monitor``; waits until all n agents are alive and READY;
+publishes START (repeated until every agent's step-0 telemetry arrived); then reads
+one TELEMETRY per agent and step. Each complete step gets the true G, the optimality
+error and V_E; with ``control.tolerance`` > 0 the first step whose placement has both
+below it ends the run: the monitor publishes STOP, the agents agree on a common last
+step a little later, and the result is cut at that first step, as the reference
+engine's. It then runs the all-to-all baseline in-process from the same placement.
+With ``[tracking]`` it also runs the fusion role (the EKF, :mod:`agents.monitor.fusion`) on a
+thread of its own, and the result is the tracking result (:mod:`agents.monitor.tracking`).
+
+An agent whose token disappears before its DONE fails the run (ABORT is published so
+every agent ends), unless the run survives departures (:mod:`agents.monitor.faultwatch`): then the
+departure is recorded and the run goes on while the survivors' graph stays connected.
+An agent that reports a silent neighbour (SILENT), or silence for a little over
+``network.timeout_s`` (:attr:`agents.plan.RunPlan.monitor_timeout_s`), fails the run.
+The process around it is :mod:`agents.monitor.run`.
+"""
+
+import time
+
+import zenoh
+
+from agents.monitor.collector import Collector
+from agents.monitor.faultwatch import FaultWatch
+from agents.transport import wire
+from agents.transport.errors import WaitTimeout
+from agents.transport.watchdog import Watchdog
+
+__all__ = ["DONE_GRACE_S", "Monitor", "RunFailed"]
+
+PROGRESS_PERIOD_S = 0.1
+#: How long a vanished token may wait for its agent's DONE before it counts as a departure.
+DONE_GRACE_S = 2.0
+START_PERIOD_S = 0.05
+
+
+class RunFailed(RuntimeError):
+    """The run cannot complete (an agent left, the launcher aborted)."""
+
+
+class Monitor:
+    """The monitor's zenoh side and the run's bookkeeping.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    scenario : scenarios.Scenario
+    plan : agents.plan.RunPlan
+    keys : agents.transport.wire.Keys
+    """
+
+    def __init__(self, session, scenario, plan, keys):
+        self.scenario, self.plan, self.keys, self.n = scenario, plan, keys, plan.n
+        self._put = zenoh.SampleKind.PUT
+        self.collector = Collector(scenario, plan)
+        self.faults = FaultWatch(scenario, plan)
+        self._silence_started = False
+        self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
+        self.interrupted = False
+        self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
+        self.stop_sent = False
+        block = zenoh.CongestionControl.BLOCK
+        self._telemetry = session.declare_subscriber(keys.all_telemetry, zenoh.handlers.FifoChannel(1 << 16))
+        self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
+        self._control_sub = session.declare_subscriber(keys.control, self._on_control)
+        self._control = session.declare_publisher(keys.control, congestion_control=block)
+        self._progress = session.declare_publisher(keys.progress)
+        self.watchdog = Watchdog(session, plan.monitor_timeout_s, keys.run, wire.MONITOR)
+        self._wake_key = keys.telemetry("monitor")
+        self._token = session.liveliness().declare_token(keys.monitor_alive)
+        self._last_progress = 0.0
+        #: The EKF of a tracking run (its own thread on this session), or None.
+        self.fusion = None
+        if plan.tracking:
+            from agents.monitor.fusion import Fusion  # filterpy's EKF: only for a tracking run
+
+            self.fusion = Fusion(session, scenario, keys, self.watchdog.post)
+
+    # -- callbacks (set flags, nudge; never call zenoh) ----------------------------
+    def _on_alive(self, sample):
+        i = wire.token_owner(sample.key_expr, self.n)
+        if i == wire.MONITOR_TOKEN:
+            return
+        if i is None:
+            self.drops["unknown_sender"] += 1  # a token of an id outside the run
+            return
+        if sample.kind == self._put:
+            self.alive.add(i)
+        elif i not in self.done:
+            self.faults.token_lost(i)
+            self.left.add(i)
+            self.watchdog.post()
+
+    def _on_control(self, sample):
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
+        if msg is None:
+            return
+        if msg.kind == wire.ABORT and msg.sender == wire.LAUNCHER:
+            self.interrupted = True
+            self.watchdog.post()
+        elif msg.sender not in (wire.MONITOR, wire.LAUNCHER):
+            self.drops["unknown_sender"] += 1
+        elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END):
+            self.drops["unexpected"] += 1  # not one of this monitor's own messages
+
+    # -- phases --------------------------------------------------------------------
+    def wait_ready(self, deadline):
+        """Wait until every agent's token is alive and its READY arrived."""
+        everyone = set(range(self.n))
+        while not (self.ready >= everyone and self.alive >= everyone):
+            self._check_flags()
+            if time.monotonic() > deadline:
+                missing = sorted(everyone - (self.ready & self.alive))
+                raise WaitTimeout(f"monitor: agents {missing} did not come up within the start-up time")
+            self._poll(0.02)
+
+    def start(self, deadline):
+        """Publish START until every agent's step-0 telemetry arrived; return the START time."""
+        t_start = time.monotonic()
+        while self.collector.complete < 0:
+            self._check_flags()
+            if time.monotonic() > deadline:
+                raise WaitTimeout("monitor: not every agent acknowledged START within the start-up time")
+            self._send(wire.START)
+            self._poll(START_PERIOD_S)
+        return t_start
+
+    def collect(self):
+        """Read telemetry until every agent sent DONE (or the run fails)."""
+        watchdog = self.watchdog
+        while len(self.done) + len(self.faults.departed) < self.n:
+            watchdog.waiting_key = self._wake_key
+            self._handle(self._telemetry.recv())
+        watchdog.waiting_key = None
+
+    # -- messages ------------------------------------------------------------------
+    def _poll(self, period_s):
+        end = time.monotonic() + period_s
+        while True:
+            sample = self._telemetry.try_recv()
+            if sample is not None:
+                self._handle(sample)
+            elif time.monotonic() >= end:
+                return
+            else:
+                time.sleep(0.002)
+
+    def _handle(self, sample):
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
+        if msg is None:
+            return
+        if msg.kind == wire.WAKE:
+            return self._on_wake(msg)
+        if not 0 <= msg.sender < self.n:
+            self.drops["unknown_sender"] += 1
+        elif not str(sample.key_expr).endswith(f"/{msg.sender}/telemetry"):
+            self.drops["foreign"] += 1  # a sender on a key not its own
+        elif msg.kind == wire.TELEMETRY:
+            self.faults.heard(msg.sender)
+            self._on_telemetry(msg)
+        elif msg.kind == wire.READY and not self.collector.seen[0, msg.sender]:
+            self.ready.add(msg.sender)
+        elif msg.kind == wire.DONE:
+            self.done.add(msg.sender)
+            self.watchdog.progress += 1
+        elif msg.kind == wire.SILENT and self.faults.note_silent(msg):
+            self._on_silent()
+        else:
+            self.drops["unexpected"] += 1
+
+    def _on_silent(self):
+        """Collect the SILENT reports that follow the first one, then fail naming the silent agent."""
+        if self._silence_started:
+            return
+        self._silence_started = True
+        self._poll(self.faults.silence_window())
+        raise RunFailed(self.faults.silence_reason())
+
+    def _on_telemetry(self, msg):
+        dropped = self.collector.add(msg)
+        if dropped is not None:
+            self.drops[dropped] += 1
+            return
+        self.watchdog.progress += 1
+        complete = self.collector.update()
+        if complete is None:
+            return
+        now = time.monotonic()
+        if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps:
+            self._last_progress = now
+            self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, complete, -1, 0))
+        if self.collector.converged_at is not None and not self.stop_sent:
+            self.stop_sent = True
+            self._send(wire.STOP)
+
+    def _on_wake(self, msg):
+        cause = self.watchdog.classify(msg)
+        if cause is None:
+            self.drops["foreign"] += 1
+        elif cause == "timeout":
+            raise WaitTimeout(f"monitor: no telemetry for {self.watchdog.timeout_s:g} s "
+                              f"(steps complete: {max(self.collector.complete, 0)}{self.faults.laggards(self.collector, self.done)})")
+        else:
+            self._check_flags()
+
+    def _check_flags(self):
+        if self.interrupted:
+            raise KeyboardInterrupt
+        if self.fusion is not None and self.fusion.failure:
+            raise RunFailed(self.fusion.failure)
+        if self.left - self.done - set(self.faults.departed) and not self._silence_started:
+            # A DONE may trail the token's removal, by more on a crowded machine.
+            end = time.monotonic() + DONE_GRACE_S
+            while self.left - self.done - set(self.faults.departed) and time.monotonic() < end:
+                self._poll(0.02)
+            gone = sorted(self.left - self.done - set(self.faults.departed))
+            if gone and self.collector.complete < 0:
+                raise RunFailed(f"agents {gone} left the run before it started")
+            failure = self.faults.depart(gone, self.collector) if gone else None
+            if failure:
+                raise RunFailed(failure)
+
+
+    def _send(self, kind):
+        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0))
+
+    def abort(self):
+        """Tell every agent to end now."""
+        self._send(wire.ABORT)
+
+    def end(self):
+        """Tell the agents, all done, that they may close (they wait so as not to slow the last ones)."""
+        self._send(wire.END)
+
+    def close(self):
+        """Stop the fusion and the watchdog and withdraw the token."""
+        if self.fusion is not None:
+            self.fusion.close()
+        self.watchdog.close()
+        self._token.undeclare()

@@ -1,0 +1,122 @@
+"""The monitor process of a run: start it, collect it, build and write its result.
+
+Usage (normally started by the launcher)::
+
+    python -m agents.monitor SCENARIO --run-id R --connect ENDPOINT [--out DIR]
+"""
+
+import pickle
+import sys
+import time
+
+import zenoh
+
+from agents.monitor.monitor import Monitor, RunFailed
+from agents.plan import check_supported, plan_run
+from agents.results.folder import default_out_dir, write_results
+from agents.results.console import print_summary
+from agents.results.runresult import RunResult
+from agents.transport import wire
+from agents.transport.errors import WaitTimeout
+from agents.transport.zconfig import client_config
+from consensus.law import run_all_to_all
+
+__all__ = ["main", "monitor_run", "run_monitor"]
+
+
+def monitor_run(session, scenario, keys, *, t0=None):
+    """Run the monitor's part of a run; return the :class:`RunResult` (any status)."""
+    t0 = time.monotonic() if t0 is None else t0
+    plan = plan_run(scenario)
+    deadline = time.monotonic() + plan.startup_s
+    monitor = Monitor(session, scenario, plan, keys)
+    status, reason, t_start, t_end = "completed", "", None, None
+    try:
+        monitor.wait_ready(deadline)
+        t_start = monitor.start(deadline)
+        monitor.collect()
+        t_end = time.monotonic()
+        monitor.end()
+    except (WaitTimeout, RunFailed) as exc:
+        status, reason = "failed", str(exc)
+        monitor.abort()
+    except KeyboardInterrupt:
+        status, reason = "interrupted", "interrupted by the user"
+        monitor.abort()
+    finally:
+        monitor.close()
+    t_end = t_end or time.monotonic()
+    return _result(scenario, monitor, status, reason, t0, t_start, t_end)
+
+
+def _result(scenario, monitor, status, reason, t0, t_start, t_end):
+    collector = monitor.collector
+    swarm = collector.history()
+    law, ctl = scenario.law(), scenario["control"]
+    t_base = time.monotonic()
+    # A run that did not complete is compared over the steps it did.
+    steps = collector.steps if status == "completed" else collector.complete_steps
+    baseline = run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
+    wall = (t_end - t_start) if t_start is not None else 0.0
+    rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
+    timing = {"wall_s": wall, "rounds_per_s": rounds / wall if rounds and wall > 0 else None,
+              "startup_s": (t_start - t0) if t_start is not None else None,
+              "baseline_wall_s": time.monotonic() - t_base}
+    dropped = dict(monitor.drops)
+    for reason_name, count in collector.agent_drops().items():
+        dropped[reason_name] += count
+    extra = {"messages": {"dropped": dropped, "dropped_total": int(sum(dropped.values()))},
+             "transport": {"layout": "client-router", "run_id": monitor.keys.root.split("/", 1)[1]}}
+    if monitor.faults.tolerant:
+        survivors = [i for i in range(scenario.n) if i not in monitor.faults.departed]
+        extra["faults"] = monitor.faults.block(survivors, dropped)
+    result = RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
+    # A tracking run: swarm and baseline are replaced by the tracking runs (agents.monitor.tracking).
+    return result if monitor.fusion is None else monitor.fusion.finish(result, collector)
+
+
+def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
+                zenoh_config=None):
+    """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code."""
+    t0 = time.monotonic() if t0 is None else t0
+    check_supported(scenario)
+    plan = plan_run(scenario)
+    keys = wire.Keys(run_id)
+    try:
+        session = zenoh.open(client_config(connect, timeout_s=plan.startup_s,
+                                           zenoh_config=zenoh_config, lease_ms=plan.lease_ms))
+    except zenoh.ZError as exc:
+        print(f"swarm monitor: cannot connect to {connect}: {exc}", file=sys.stderr)
+        return 1
+    with session:
+        result = monitor_run(session, scenario, keys, t0=t0)
+    if result_file is not None:
+        with open(result_file, "wb") as fh:
+            pickle.dump(result, fh)
+    else:
+        out = out or default_out_dir(scenario)
+        write_results(result, out, plots=plots)
+        print_summary(result, out)
+    return {"completed": 0, "interrupted": 130}.get(result.status, 1)
+
+
+def main(argv=None):
+    """Entry point of ``python -m agents.monitor``: ``swarm monitor`` flags plus ``--result-file``."""
+    import argparse
+
+    from scenarios import load_scenario
+
+    parser = argparse.ArgumentParser(prog="python -m agents.monitor")
+    parser.add_argument("scenario")
+    parser.add_argument("--run-id", required=True)
+    parser.add_argument("--connect", required=True)
+    parser.add_argument("--out")
+    parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--result-file", help="write the pickled RunResult here instead of a folder")
+    parser.add_argument("--launched-at", type=float,
+                        help="time.monotonic() of the launch, so that startup_s counts from there")
+    parser.add_argument("--zenoh-config")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
+                       plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config,
+                       t0=args.launched_at)

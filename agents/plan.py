@@ -1,0 +1,121 @@
+"""The run plan: the facts a scenario asks of the processes engine, computed once.
+
+Every role (launcher, monitor, agent) used to derive these facts itself; now
+:func:`plan_run` computes them once from the scenario and every role reads the same
+:class:`RunPlan`: the graph's neighbour lists and degrees, which estimator and which
+sensor loop run, whether departures are survived, the start-up allowance, the link
+lease and the monitor's silence bound.
+
+Nothing here opens a session or a file: the plan is pure, so the agent processes,
+which compute it from the same resolved scenario file, all get the same one.
+"""
+
+from dataclasses import dataclass
+
+from consensus.graphs import graph_edges, neighbour_lists
+from scenarios.fields import ScenarioError
+from scenarios.tracking_schema import gradient_step_count
+
+__all__ = ["ENGINE_ESTIMATORS", "RunPlan", "check_supported", "faults_of", "plan_run"]
+
+#: Estimators the processes engine runs.
+ENGINE_ESTIMATORS = ("dac", "flow")
+GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
+#: The resolved ``[faults]`` table of a scenario without one.
+NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """What the processes engine needs to know of a scenario, for every role.
+
+    Attributes
+    ----------
+    n, dim : int
+    neighbours : tuple of tuple of int
+        ``neighbours[i]``: the sorted ids whose round messages sensor ``i`` uses (every
+        other sensor without ``[network]``).
+    degrees : tuple of int
+        ``degrees[i] = len(neighbours[i])``.
+    estimator : str or None
+        ``network.estimator``, None for the all-to-all law.
+    tracking : bool
+        The scenario has ``[tracking]``.
+    survives_departures : bool
+        The agents run the fault-surviving loop (estimator ``"flow"`` or a ``[faults]``
+        table, with ``[network]``).
+    steps : int
+        Gradient steps of the run (``tracking.steps x gradient_steps_per_update`` for a
+        tracking run).
+    timeout_s : float
+        ``network.timeout_s``: the longest any wait may take.
+    startup_s : float
+        The longest the start-up (imports, connections, handshakes) may take.
+    lease_ms : int
+        The link lease of an agent's or the monitor's session, longer than any wait, so a
+        frozen process keeps its token and is found as a silent agent.
+    monitor_timeout_s : float
+        The monitor's silence bound: a little over ``timeout_s``, so the agents that wait
+        for a silent neighbour report it first.
+    """
+
+    n: int
+    dim: int
+    neighbours: tuple
+    degrees: tuple
+    estimator: str | None
+    tracking: bool
+    survives_departures: bool
+    steps: int
+    timeout_s: float
+    startup_s: float
+    lease_ms: int
+    monitor_timeout_s: float
+
+    @property
+    def max_degree(self):
+        """Return the largest degree of the graph."""
+        return max(self.degrees)
+
+    def degree_map(self):
+        """Return ``{j: degree of j}`` for every sensor."""
+        return dict(enumerate(self.degrees))
+
+
+def plan_run(scenario):
+    """Return the :class:`RunPlan` of a validated scenario."""
+    n, timeout_s = scenario.n, scenario.timeout_s
+    if scenario.all_to_all:
+        lists = [tuple(j for j in range(n) if j != i) for i in range(n)]
+        estimator = None
+    else:
+        net = scenario["network"]
+        params = {k: net[k] for k in GRAPH_PARAMS if k in net}
+        lists = [tuple(nb) for nb in neighbour_lists(graph_edges(net["graph"], n, seed=scenario.seed, **params), n)]
+        estimator = net["estimator"]
+    return RunPlan(
+        n=n, dim=scenario.dim, neighbours=tuple(lists), degrees=tuple(len(nb) for nb in lists),
+        estimator=estimator, tracking="tracking" in scenario.resolved,
+        survives_departures=estimator is not None and (estimator == "flow" or "faults" in scenario.resolved),
+        steps=gradient_step_count(scenario), timeout_s=timeout_s,
+        startup_s=timeout_s + 30.0 + 0.6 * n,
+        lease_ms=int(1000 * (2.0 * timeout_s + 1.0)),
+        monitor_timeout_s=timeout_s + max(1.0, 0.5 * timeout_s),
+    )
+
+
+def check_supported(scenario):
+    """Raise :class:`ScenarioError` for what the processes engine does not run."""
+    ctl = scenario["control"]
+    if ctl["integrator"] != "euler":
+        raise ScenarioError(f"control.integrator: {ctl['integrator']!r} is not available on the "
+                            "processes engine (euler only); use --engine reference")
+    if not scenario.all_to_all and scenario["network"]["estimator"] not in ENGINE_ESTIMATORS:
+        raise ScenarioError(f"network.estimator: {scenario['network']['estimator']!r} is not available "
+                            f"on the processes engine (expected one of: {', '.join(ENGINE_ESTIMATORS)})")
+
+
+def faults_of(scenario):
+    """Return the resolved ``[faults]`` table (the defaults when there is none)."""
+    return scenario.resolved.get("faults", NO_FAULTS)
+

@@ -1,0 +1,205 @@
+"""The numbers of a run, as the blocks of ``summary.json`` and the columns of ``timeseries.csv``.
+
+Everything here is computed from a :class:`~agents.results.runresult.RunResult` and its scenario,
+so every engine gets the same summary for the same trajectories.
+"""
+
+import math
+
+import numpy as np
+
+from agents.results.survivors import describe_faults
+from consensus.bounds import irregularity, lower_bound
+from consensus.graphs import rho, weight_matrix
+from consensus.placement import PlacementError, pairwise_angles
+
+__all__ = [
+    "CONVERGED",
+    "build_summary",
+    "consensus_errors",
+    "jsonable",
+    "steps_to",
+    "timeseries_rows",
+]
+
+#: The optimality error that counts as converged for ``steps_to_1e-6``.
+CONVERGED = 1e-6
+
+#: Top-level keys of summary.json that ``RunResult.extra`` must not replace.
+STANDARD_KEYS = (
+    "scenario", "description", "engine", "status", "reason", "dim", "n", "k0",
+    "lower_bound", "target", "steps", "steps_to_1e-6", "initial", "final", "network",
+    "baseline", "timing", "files", "plot_errors",
+)
+
+
+def _length(history):
+    return 0 if history is None else len(history.positions)
+
+
+def steps_to(history, threshold=CONVERGED):
+    """Return the first step whose optimality error is below ``threshold``, or None."""
+    if _length(history) == 0:
+        return None
+    below = np.flatnonzero(np.asarray(history.optimality_error) < threshold)
+    return int(below[0]) if below.size else None
+
+
+def consensus_errors(history, law):
+    """Return ``max_i ||G_hat_i - G||_F / ||G||_F`` per step, shape (K + 1,), or None.
+
+    None when the history has no estimates (the all-to-all law). Steps whose placement
+    has no bearings (a sensor at the target, non-finite positions) give NaN.
+    """
+    if history is None or history.G_hat is None:
+        return None
+    if getattr(history, "consensus_error", None) is not None:  # over the survivors (FaultHistory)
+        return np.asarray(history.consensus_error, dtype=float)
+    out = np.full(len(history.G_hat), np.nan)
+    for k, (s, G_hat) in enumerate(zip(history.positions, history.G_hat)):
+        try:
+            G = law.G(s)
+        except PlacementError:
+            continue
+        diff = np.linalg.norm(np.asarray(G_hat) - G, axis=(1, 2))
+        out[k] = float(np.max(diff)) / float(np.linalg.norm(G))
+    return out
+
+
+def _measures(history, k, consensus=None):
+    """Return the ``{objective, optimality_error, constraint_residual}`` block of step k."""
+    block = {
+        "objective": history.objective[k],
+        "optimality_error": history.optimality_error[k],
+        "constraint_residual": history.constraint_residual[k],
+    }
+    if consensus is not None:
+        block["consensus_error"] = consensus
+    return block
+
+
+def _final(history, p, consensus):
+    """Return the ``final`` block of a history (None when it has no step at all)."""
+    if _length(history) == 0:
+        return None
+    block = _measures(history, -1)
+    s = np.asarray(history.positions[-1])
+    block["positions"] = s
+    try:
+        block["angles_deg"] = pairwise_angles(s, p) if np.isfinite(s).all() else None
+    except PlacementError:
+        block["angles_deg"] = None
+    block["consensus_error"] = None if consensus is None else consensus[-1]
+    return block
+
+
+def network_block(scenario):
+    """Return the ``network`` block (graph, edges, rho, rounds_per_step, ...) or None."""
+    if scenario.all_to_all:
+        return None
+    net = scenario["network"]
+    graph = scenario.graph()
+    W = weight_matrix(graph, kind=net["weights"])
+    return {
+        "graph": net["graph"],
+        "edges": sorted(tuple(sorted((int(u), int(v)))) for u, v in graph.edges),
+        "rho": rho(W),
+        "rounds_per_step": net["rounds_per_step"],
+        "weights": net["weights"],
+        "estimator": net["estimator"],
+    }
+
+
+_UNSET = object()
+
+
+def build_summary(result, *, consensus=_UNSET):
+    """Return the summary of a run as a plain dict (DESIGN.md section 5), JSON-ready.
+
+    ``result.extra`` blocks are merged in at the top level; an extra block that would
+    replace a standard key is an error. ``consensus`` may pass in the
+    :func:`consensus_errors` of the swarm when they are already known.
+    """
+    sc = result.scenario
+    law = sc.law()
+    swarm, baseline = result.swarm, result.baseline
+    if consensus is _UNSET:
+        consensus = consensus_errors(swarm, law)
+    summary = {
+        "scenario": sc.name,
+        "description": sc.resolved.get("description", ""),
+        "engine": result.engine,
+        "status": result.status,
+        "reason": result.reason,
+        "dim": sc.dim,
+        "n": sc.n,
+        "k0": irregularity(sc.c, sc.dim),
+        "lower_bound": lower_bound(sc.c, sc.dim),
+        "target": sc.target,
+        "steps": max(_length(swarm) - 1, 0),
+        "steps_to_1e-6": steps_to(swarm),
+        "initial": _measures(swarm, 0) if _length(swarm) else None,
+        "final": _final(swarm, law.p, consensus),
+        "network": network_block(sc),
+        "baseline": {
+            "steps": max(_length(baseline) - 1, 0),
+            "steps_to_1e-6": steps_to(baseline),
+            "final": _final(baseline, law.p, None),
+        },
+        "timing": dict(result.timing),
+    }
+    for key, block in result.extra.items():
+        if key in STANDARD_KEYS:
+            raise ValueError(f"RunResult.extra[{key!r}] would replace a standard summary key")
+        summary[key] = block
+    if getattr(swarm, "alive", None) is not None and summary["final"] is not None:
+        describe_faults(summary, swarm, sc, consensus)
+    return jsonable(summary)
+
+
+def timeseries_rows(result, *, consensus=_UNSET):
+    """Return the header and the per-step rows of ``timeseries.csv``.
+
+    One row per step of the swarm; a cell is None where the value does not apply
+    (no estimates in an all-to-all run, a baseline shorter than the swarm).
+    """
+    header = ["step", "objective", "optimality_error", "constraint_residual",
+              "consensus_error", "baseline_optimality_error"]
+    swarm, baseline = result.swarm, result.baseline
+    alive = getattr(swarm, "alive", None)  # a run with faults: how many sensors each step had
+    if alive is not None:
+        header.append("n_alive")
+    if consensus is _UNSET:
+        consensus = consensus_errors(swarm, result.scenario.law())
+    n_base = _length(baseline)
+    rows = []
+    for k in range(_length(swarm)):
+        rows.append([
+            k,
+            float(swarm.objective[k]),
+            float(swarm.optimality_error[k]),
+            float(swarm.constraint_residual[k]),
+            None if consensus is None else float(consensus[k]),
+            float(baseline.optimality_error[k]) if k < n_base else None,
+        ])
+        if alive is not None:
+            rows[-1].append(int(np.sum(alive[k])))
+    return header, rows
+
+
+def jsonable(value):
+    """Return ``value`` as plain JSON types: arrays as lists, NaN and infinities as None."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    return value

@@ -1,0 +1,219 @@
+"""The results of a tracking run: the ``tracking`` summary block, ``tracking.csv`` and plots.
+
+The block reaches ``summary.json`` through ``RunResult.extra["tracking"]``; the files are
+written by :func:`write_tracking_files`, which the common results writer calls for every
+run (it does nothing for a run without tracking records).
+
+Per run (``moving``, ``stationary``, ``all_to_all``): ``rmse`` of the position estimate
+over every time step (m), ``final_error`` (m), ``mean_optimality_error`` (the optimality
+error of the measuring placement about the TRUE target, averaged over the time steps),
+``mean_nees`` and the final truth, estimate, ``tr(P)`` and angles at the true target.
+"""
+
+import csv
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+from agents.results.atomic import write_atomic
+from consensus.ekf import nees
+from consensus.placement import PlacementError, pairwise_angles
+from consensus.tracking import AllToAll, Dac, Still, tracking_metrics
+from scenarios.tracking_schema import tracking_spec
+
+__all__ = ["LABELS", "run_block", "tracking_block", "tracking_movers", "tracking_rows", "write_tracking_files"]
+
+#: The runs of a tracking result, in the order of the CSV columns and the legends.
+LABELS = ("moving", "stationary", "all_to_all")
+AXES = "xyz"
+
+
+def tracking_movers(scenario):
+    """Return ``{label: mover}`` of the runs (:data:`LABELS`) a tracking scenario asks for.
+
+    ``moving`` is the swarm (the dac law over ``[network]``, else the all-to-all law),
+    ``all_to_all`` the baseline (only with ``[network]``: without it the swarm is that run),
+    ``stationary`` the sensors held still (with ``compare_stationary``).
+    """
+    spec = tracking_spec(scenario)
+    baseline = AllToAll(scenario["control"]["integrator"])
+    movers = {"moving": baseline}
+    if not scenario.all_to_all:
+        net = scenario["network"]
+        movers["moving"] = Dac(scenario.graph(), net["rounds_per_step"], net["weights"])
+        movers["all_to_all"] = baseline
+    if spec.compare_stationary:
+        movers["stationary"] = Still()
+    return movers
+
+
+def _distinct(records):
+    """Return ``{label: record}`` without a baseline that is the moving run itself."""
+    out = {k: records.get(k) for k in LABELS if records.get(k) is not None}
+    if out.get("all_to_all") is out.get("moving"):
+        out.pop("all_to_all", None)
+    return out
+
+
+def run_block(record):
+    """Return the summary numbers of one :class:`~consensus.tracking.TrackingRecord`."""
+    block = {**tracking_metrics(record), "time_steps": len(record.t), "failure": record.failure or None}
+    if len(record.t) == 0:
+        return block
+    err = record.estimate - record.truth
+    try:
+        angles = pairwise_angles(record.measured_from[-1], record.truth[-1])
+    except PlacementError:
+        angles = None
+    block.update({
+        "mean_nees": float(np.mean([nees(e, P) for e, P in zip(err, record.P)])),
+        "final_truth": record.truth[-1],
+        "final_estimate": record.estimate[-1],
+        "final_trace_P": float(np.trace(record.P[-1])),
+        "final_angles_deg": angles,
+    })
+    return block
+
+
+def tracking_block(scenario, spec, records):
+    """Return the ``tracking`` block of ``summary.json`` (plain values and arrays)."""
+    runs = _distinct(records)
+    block = {
+        "motion": scenario["tracking"]["motion"],
+        "dt": spec.dt,
+        "time_steps": spec.steps,
+        "duration": scenario["tracking"]["duration"],
+        "gradient_steps_per_update": spec.gradient_steps,
+        "process_noise": spec.process_noise,
+        "initial_estimate": spec.initial_estimate,
+        "optimality_error_about": "true target",
+    }
+    for label in LABELS:
+        block[label] = run_block(runs[label]) if label in runs else None
+    moving, still = block["moving"], block["stationary"]
+    if moving and still and moving["rmse"] is not None and still["rmse"]:
+        block["rmse_reduction"] = 1.0 - moving["rmse"] / still["rmse"]
+    return block
+
+
+def tracking_rows(records, dim):
+    """Return the header and rows of ``tracking.csv``: one row per time step."""
+    runs = _distinct(records)
+    axes = AXES[:dim]
+    header = ["t"] + [f"true_{a}" for a in axes]
+    for label in runs:
+        header += [f"{label}_{a}" for a in axes]
+        header += [f"{label}_error", f"{label}_trace_P", f"{label}_optimality_error"]
+    longest = max(runs.values(), key=lambda r: len(r.t))
+    rows = []
+    for k in range(len(longest.t)):
+        row = [float(longest.t[k]), *map(float, longest.truth[k])]
+        for rec in runs.values():
+            row += _cells(rec, k, dim)
+        rows.append(row)
+    return header, rows
+
+
+def _cells(rec, k, dim):
+    if k >= len(rec.t):
+        return [None] * (dim + 3)
+    est = rec.estimate[k]
+    return [*map(float, est), float(np.linalg.norm(est - rec.truth[k])),
+            float(np.trace(rec.P[k])), float(rec.optimality_error[k])]
+
+
+
+def write_tracking_files(result, out, plots=True):
+    """Write ``tracking.csv`` (and the two tracking plots); return the names written.
+
+    Returns ``[]`` for a result without tracking records.
+    """
+    records = getattr(result, "records", None) or {}
+    runs = _distinct(records)
+    if "moving" not in runs or len(runs["moving"].t) == 0:
+        return []
+    out = Path(out)
+    header, rows = tracking_rows(records, result.scenario.dim)
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(header)
+    writer.writerows(["" if v is None else repr(v) for v in row] for row in rows)
+    write_atomic(out / "tracking.csv", buf.getvalue())
+    names = ["tracking.csv"]
+    if plots:
+        for name, draw in (("tracking_paths.png", plot_tracking_paths),
+                           ("tracking_error.png", plot_tracking_error)):
+            tmp = out / f".{name}.{os.getpid()}.tmp.png"
+            draw(result, runs, tmp)
+            os.replace(tmp, out / name)
+            names.append(name)
+    return names
+
+
+def _figure(size):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, dpi=110, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def plot_tracking_paths(result, runs, path):
+    """Draw the paths of the target, its estimates and the sensors (the paper's Fig. 6)."""
+    sc = result.scenario
+    fig = _figure((6.6, 5.6))
+    ax = fig.add_subplot(projection="3d") if sc.dim == 3 else fig.add_subplot()
+    moving = runs["moving"]
+    ax.plot(*moving.truth.T, color="k", linewidth=2.0, label="target")
+    ax.plot(*moving.estimate.T, color="C3", linewidth=0.9, label="estimate (moving sensors)")
+    if "stationary" in runs:
+        ax.plot(*runs["stationary"].estimate.T, color="0.55", linewidth=0.8, linestyle="--",
+                label="estimate (stationary sensors)")
+    for i in range(sc.n):
+        ax.plot(*moving.positions[:, i].T, color=f"C{i % 10}", linewidth=1.5,
+                label=f"sensor {i}")
+        ax.plot(*moving.positions[0, i], marker="o", markerfacecolor="white", color=f"C{i % 10}",
+                linestyle="none", label="start (= stationary)" if i == 0 else None)
+        ax.plot(*moving.positions[-1, i], marker="s", color=f"C{i % 10}", linestyle="none")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if sc.dim == 3:
+        ax.set_zlabel("z (m)")
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
+    fig.suptitle(f"{sc.name}: target tracking ({result.engine})", fontsize=9)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=7)
+    fig.savefig(path)
+
+
+def plot_tracking_error(result, runs, path):
+    """Draw the estimate per axis, the estimation error and the optimality error over time."""
+    dim = result.scenario.dim
+    fig = _figure((6.6, 1.9 * (dim + 2)))
+    axes = [fig.add_subplot(dim + 2, 1, k + 1) for k in range(dim + 2)]
+    moving = runs["moving"]
+    styles = {"moving": ("C3", "-"), "stationary": ("0.45", "--"), "all_to_all": ("C2", ":")}
+    for a in range(dim):
+        axes[a].plot(moving.t, moving.truth[:, a], color="k", linewidth=1.6, label="target")
+        axes[a].set_ylabel(f"{AXES[a]} (m)")
+    for label, rec in runs.items():
+        color, line = styles[label]
+        for a in range(dim):
+            axes[a].plot(rec.t, rec.estimate[:, a], color=color, linestyle=line, linewidth=0.9,
+                         label=label.replace("_", "-"))
+        axes[dim].plot(rec.t, np.linalg.norm(rec.estimate - rec.truth, axis=1), color=color,
+                       linestyle=line, label=label.replace("_", "-"))
+        axes[dim + 1].semilogy(rec.t, np.maximum(rec.optimality_error, 1e-16), color=color,
+                               linestyle=line, label=label.replace("_", "-"))
+    axes[dim].set_ylabel("||p̂ − p|| (m)")
+    axes[dim + 1].set_ylabel("optimality error\n(about true target)")
+    axes[-1].set_xlabel("t (s)")
+    axes[0].legend(fontsize=7, loc="upper left")
+    axes[dim].legend(fontsize=7, loc="upper right")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{result.scenario.name}: estimation with moving and stationary sensors", fontsize=9)
+    fig.savefig(path)

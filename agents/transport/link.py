@@ -1,0 +1,246 @@
+"""The Zenoh side of one sensor: its publishers, one FIFO subscriber per neighbour, the waits.
+
+A sensor reads its neighbours' round messages in increasing id order, each with a
+blocking ``recv()`` on that neighbour's own key (per-key order holds, so round k of a
+neighbour always arrives before its round k + 1). Messages of a later round are kept
+until needed; stale, foreign, malformed, wrong-shape and non-finite ones are dropped
+and counted by reason (:data:`agents.transport.wire.DROP_REASONS`). A :class:`~agents.transport.watchdog.Watchdog`
+ends a wait that made no progress for ``timeout_s``.
+
+The start-up (handshake, READY until START, END) is :mod:`agents.transport.startup`,
+the reports to the monitor :mod:`agents.transport.telemetry`.
+"""
+
+import threading
+
+import numpy as np
+import zenoh
+
+from agents.transport import wire
+from agents.transport.errors import Aborted, WaitTimeout
+from agents.transport.startup import StartupMixin
+from agents.transport.telemetry import TelemetryMixin
+from agents.transport.watchdog import Watchdog
+
+__all__ = ["EARLY_LIMIT", "SensorLink"]
+
+#: The most messages of later rounds kept per neighbour.
+EARLY_LIMIT = 64
+
+
+class SensorLink(StartupMixin, TelemetryMixin):
+    """Publishers and subscribers of sensor ``i`` in one run.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    keys : agents.transport.wire.Keys
+    i, n : int
+        This sensor and the number of sensors.
+    neighbours : sequence of int
+        Sorted ids whose round messages this sensor uses.
+    degree : int
+        This sensor's degree, sent in every header.
+    shape : tuple of int
+        Shape of a round message, (d, d).
+    timeout_s : float
+    """
+
+    def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s):
+        self.i, self.n, self.degree = i, n, degree
+        self.shape, self.size = tuple(shape), int(np.prod(shape))
+        self.neighbours = list(neighbours)
+        self.run = keys.run
+        self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
+        self.started = self.stop_requested = self.aborted = self.ended = False
+        #: Set by the control callback on START, ABORT and END (the flags say which).
+        self._news = threading.Event()
+        #: The step after which this sensor stops (agreed through the headers), or None.
+        self.stop_at = None
+        self._keys = keys
+        self._session = session
+        self._state_keys = {j: keys.state(j) for j in self.neighbours}
+        self._subs = {j: session.declare_subscriber(self._state_keys[j]) for j in self.neighbours}
+        #: Messages of later rounds per neighbour: (step, round) -> payload (a tuple).
+        self._early = {j: {} for j in self.neighbours}
+        self._codec = wire.StateCodec(self.run, self.size)
+        block = zenoh.CongestionControl.BLOCK
+        self._state = session.declare_publisher(keys.state(i), congestion_control=block)
+        self._telemetry = session.declare_publisher(keys.telemetry(i), congestion_control=block)
+        self._control = session.declare_subscriber(keys.control, self._on_control)
+        self._rows = []
+        self._batched, self._batch_step, self._batch_t = 0, 0, 0.0
+        self.watchdog = Watchdog(session, timeout_s, self.run, i)
+        self._token = None
+
+    # -- sending -------------------------------------------------------------------
+    def send(self, step, rnd, x):
+        """Publish this sensor's round message ``x`` of (step, round).
+
+        ``x`` is a flat tuple or list of d * d floats (the fast path) or any float array.
+        """
+        stop = -1 if self.stop_at is None else self.stop_at
+        if type(x) in (tuple, list) and len(x) == self.size:
+            self._state.put(self._codec.pack(self.i, step, rnd, self.degree, x, stop))
+        else:
+            self._state.put(wire.encode(wire.STATE, self.run, self.i, step, rnd, self.degree, x, stop))
+
+    # -- receiving -----------------------------------------------------------------
+    def gather(self, step, rnd):
+        """Return the neighbours' payloads of (step, round), in :attr:`neighbours` order."""
+        return [self.receive(j, step, rnd) for j in self.neighbours]
+
+    def receive(self, j, step, rnd):
+        """Return neighbour ``j``'s payload of (step, round), a tuple of d * d floats.
+
+        Waits for it if needed. A well-formed STATE message takes one ``struct`` call
+        (:class:`agents.transport.wire.StateCodec`); anything else goes through :func:`agents.transport.wire.decode`.
+
+        Raises
+        ------
+        WaitTimeout
+            No usable message arrived for ``timeout_s``.
+        Aborted
+            The monitor aborted the run while this sensor waited.
+        """
+        early = self._early[j]
+        if early:
+            hit = early.pop((step, rnd), None)
+            if hit is not None:
+                return hit
+        sub, watchdog, unpack = self._subs[j], self.watchdog, self._codec.unpack
+        watchdog.waiting_key = self._state_keys[j]
+        while True:
+            raw = sub.recv().payload.to_bytes()
+            fast = unpack(raw)
+            if fast is None:
+                fast = self._slow(j, raw, step, rnd)
+                if fast is None:
+                    continue
+            sender, m_step, m_rnd, stop, x = fast
+            if sender != j:
+                self._other_sender(sender)
+            elif m_step == step and m_rnd == rnd:
+                watchdog.progress += 1
+                if stop >= 0 and (self.stop_at is None or stop < self.stop_at):
+                    self.stop_at = stop
+                return x
+            else:
+                self._keep_early(j, m_step, m_rnd, x, step, rnd)
+
+    def _slow(self, j, raw, step, rnd):
+        """Decode a message the fast path refused; return it as the fast path would, or None."""
+        msg = wire.decode_counted(raw, self.run, self.drops)
+        if msg is None:
+            return None
+        if msg.kind == wire.STATE and msg.sender == j:
+            if len(msg.payload) != self.size:
+                self.drops["wrong_shape"] += 1
+                return None
+            return msg.sender, msg.step, msg.round, msg.stop, tuple(msg.payload.tolist())
+        self._other(j, msg, step, rnd)
+        return None
+
+    def _other_sender(self, sender):
+        # A well-formed STATE message of this run on neighbour j's key from someone else.
+        self.drops["unknown_sender" if not 0 <= sender < self.n else
+                   "non_neighbour" if sender not in self._subs else "foreign"] += 1
+
+    def _keep_early(self, j, m_step, m_rnd, x, step, rnd):
+        """Keep a message of a later round for when it is needed; count a stale one."""
+        if (m_step, m_rnd) < (step, rnd):
+            self.drops["stale"] += 1
+        elif len(self._early[j]) >= EARLY_LIMIT:
+            self.drops["overflow"] += 1
+        else:
+            self._early[j][(m_step, m_rnd)] = x
+
+    def _file(self, j, msg, step, rnd):
+        if len(msg.payload) != self.size:
+            self.drops["wrong_shape"] += 1
+        else:
+            self._keep_early(j, msg.step, msg.round, tuple(msg.payload.tolist()), step, rnd)
+
+    def _other(self, j, msg, step, rnd):
+        if msg.kind == wire.WAKE:
+            self._on_wake(j, msg, step, rnd)
+        elif msg.kind == wire.HELLO and msg.sender == j:
+            pass  # a neighbour's last handshake messages
+        elif not 0 <= msg.sender < self.n:
+            self.drops["unknown_sender"] += 1
+        elif msg.sender not in self._subs:
+            self.drops["non_neighbour"] += 1
+        else:
+            self.drops["foreign"] += 1
+
+    def _on_wake(self, j, msg, step, rnd):
+        self.check_wake(msg, f"no message from neighbour {j} for step {step} round {rnd}")
+
+    def check_wake(self, msg, waiting_for):
+        """Act on a WAKE met in a wait: count a foreign one, raise on abort or time-out.
+
+        ``waiting_for`` says what the wait was for, in the :class:`WaitTimeout` message.
+        """
+        cause = self.watchdog.classify(msg)
+        if cause is None:
+            self.drops["foreign"] += 1
+        elif self.aborted:
+            raise Aborted(f"sensor {self.i}: the run was aborted")
+        elif cause == "timeout":
+            raise WaitTimeout(f"sensor {self.i}: {waiting_for} within "
+                              f"network.timeout_s = {self.watchdog.timeout_s:g} s")
+
+    def remove_neighbour(self, j):
+        """Stop waiting for neighbour ``j`` (it left the run): the neighbour set can shrink.
+
+        What the remaining sensors then compute (new weights, a robust estimator) is the
+        estimator's business; "dac" as specified assumes a fixed graph.
+        """
+        if j in self._subs:
+            self.neighbours.remove(j)
+            self._subs.pop(j).undeclare()
+            self._early.pop(j, None)
+            self._state_keys.pop(j, None)
+
+    # -- control -------------------------------------------------------------------
+    def _on_control(self, sample):
+        # A zenoh callback: set flags and nudge, never block or call zenoh here.
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
+        if msg is None:
+            return
+        self._control_message(msg)
+
+    def _control_message(self, msg):
+        """Act on one decoded control message (from the zenoh callback)."""
+        if msg.sender != wire.MONITOR and msg.sender != wire.LAUNCHER:
+            self.drops["unknown_sender"] += 1
+        elif msg.kind == wire.START:
+            self.started = True
+            self._news.set()
+        elif msg.kind == wire.STOP:
+            self.stop_requested = True
+        elif msg.kind == wire.ABORT:
+            self.aborted = True
+            self.watchdog.post()
+            self._news.set()
+        elif msg.kind == wire.END:
+            self.ended = True
+            self._news.set()
+
+    def agree_stop(self, step):
+        """At a step boundary: turn a stop request into a proposed last step.
+
+        The proposal ``step + 2 n + 1`` is carried in every header and each sensor keeps
+        the smallest it has seen; sensors differ by at most n - 1 rounds, so every one
+        learns the agreed step before reaching it and all stop after the same step.
+        """
+        if self.stop_requested and self.stop_at is None:
+            self.stop_at = step + 2 * self.n + 1
+        return self.stop_at is not None and step >= self.stop_at
+
+    def close(self):
+        """Stop the watchdog and withdraw the liveliness token."""
+        self.watchdog.waiting_key = None
+        self.watchdog.close()
+        if self._token is not None:
+            self._token.undeclare()

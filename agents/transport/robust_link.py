@@ -1,0 +1,232 @@
+"""The transport of a sensor that survives faults: departures, lost and late messages.
+
+:class:`RobustLink` is a :class:`~agents.transport.link.SensorLink` whose waits also end
+when the awaited neighbour has left the run (its liveliness token went away, see
+:mod:`agents.transport.departures`), that applies the ``[faults]`` injections of the scenario,
+and whose round messages may have any length (estimator ``"flow"`` sends one block
+per neighbour).
+
+Fault injections (stateless and seeded, so every engine decides alike):
+
+- ``faults.loss``: the receiver of the message of (step, round) from ``j`` discards
+  it when ``consensus.flow.loss_draw(seed, i, j, step, round) < loss`` and counts it
+  as ``lost``. The message did arrive, so a loss costs no timeout; its payload and the
+  degree in its header are not used (the stop proposal in its header still is).
+- ``faults.delay_s``: the sender sleeps a uniform ``[0, delay_s]`` s, drawn from its
+  own seeded stream, before it publishes each round message. Rounds are synchronous,
+  so a delay changes the timing and never the numbers.
+
+The flow payload: for each neighbour ``j`` in increasing order, the number ``j``
+followed by the running sum ``A_ij`` (d x d); the header's degree is the number of
+blocks. The receiver uses the block labelled with its own id.
+"""
+
+import time
+
+import numpy as np
+
+from agents.transport import wire
+from agents.transport.departures import Departures
+from agents.transport.errors import WaitTimeout
+from agents.transport.link import EARLY_LIMIT, SensorLink
+from consensus.flow import loss_draw
+
+__all__ = ["GONE", "LOST", "RobustLink", "SilentNeighbour", "pack_flow", "pick_flow"]
+
+#: What :meth:`RobustLink.receive` returns for a neighbour that left, and for a lost message.
+GONE, LOST = "gone", "lost"
+_DELAY_STREAM = 0x44454C41
+
+
+class SilentNeighbour(WaitTimeout):
+    """A live neighbour sent nothing usable for ``timeout_s``."""
+
+    def __init__(self, message, neighbour, step, rnd):
+        super().__init__(message)
+        self.neighbour, self.step, self.round = neighbour, step, rnd
+
+
+def pack_flow(sent):
+    """Return the flow payload of ``{j: A_ij}``: ``[j, A_ij...]`` for each j in increasing order."""
+    labels = sorted(sent)
+    out = np.empty((len(labels), 1 + (sent[labels[0]].size if labels else 0)))
+    for row, j in zip(out, labels):
+        row[0] = j
+        row[1:] = sent[j].ravel()
+    return out.ravel()
+
+
+def pick_flow(payload, blocks, i, d):
+    """Return the ``A_ji`` labelled ``i`` in a flow payload of ``blocks`` blocks, or None.
+
+    None when the payload is not ``blocks`` blocks of ``1 + d * d`` numbers with
+    strictly increasing integer labels, or has no block for ``i``.
+    """
+    width = 1 + d * d
+    if blocks < 1 or len(payload) != blocks * width:
+        return None
+    labels = payload[::width].tolist()
+    previous, at = -1.0, None
+    for k, label in enumerate(labels):
+        if label <= previous or label != int(label):
+            return None
+        if label == i:
+            at = k
+        previous = label
+    if at is None:
+        return None
+    return payload[at * width + 1:(at + 1) * width].reshape(d, d)
+
+
+class RobustLink(SensorLink):
+    """A :class:`~agents.transport.link.SensorLink` that survives departures and injects faults.
+
+    Parameters
+    ----------
+    session, keys, i, n, neighbours, degree, shape, timeout_s
+        As for :class:`~agents.transport.link.SensorLink`.
+    flow : bool
+        Round messages are flow payloads (:func:`pack_flow`) rather than d x d matrices.
+    loss, delay_s : float
+        ``faults.loss`` and ``faults.delay_s``.
+    seed : int
+        The scenario's seed (loss draws and delay streams).
+    """
+
+    def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *,
+                 flow=False, loss=0.0, delay_s=0.0, seed=0):
+        super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s)
+        self.flow, self.loss, self.delay_s, self.seed = flow, float(loss), float(delay_s), seed
+        #: The degree in the header of the last message used from each neighbour.
+        self.heard = {}
+        self._delays = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_DELAY_STREAM, i)))
+        self.departures = Departures(session, keys, i, n, self.drops, self.watchdog.post)
+
+    # -- sending -------------------------------------------------------------------
+    def send(self, step, rnd, x):
+        """Publish a round message, after the injected delay if any."""
+        if self.delay_s > 0:
+            time.sleep(self._delays.uniform(0.0, self.delay_s))
+        super().send(step, rnd, x)
+
+    def done(self, last_step):
+        """Send the queued telemetry and DONE, then announce the end to the other agents."""
+        super().done(last_step)
+        self.departures.finish(last_step)
+
+    # -- receiving -----------------------------------------------------------------
+    def receive(self, j, step, rnd):
+        """Return ``j``'s payload of (step, round) (``A_ji`` for flow), :data:`LOST` or :data:`GONE`.
+
+        Raises
+        ------
+        SilentNeighbour
+            ``j`` is alive but sent nothing usable for ``timeout_s``.
+        Aborted
+            The monitor aborted the run while this sensor waited.
+        """
+        hit = self._early[j].pop((step, rnd), None)
+        if hit is None:
+            hit = self._wait(j, step, rnd)
+            if hit is GONE:
+                return GONE
+        payload, degree = hit
+        if self.loss > 0 and loss_draw(self.seed, self.i, j, step, rnd) < self.loss:
+            self.drops["lost"] += 1
+            return LOST
+        self.heard[j] = degree
+        return payload
+
+    def _wait(self, j, step, rnd):
+        sub, watchdog = self._subs[j], self.watchdog
+        watchdog.waiting_key = self._state_keys[j]
+        while True:
+            if self.departures.gone(j):
+                return self._last_call(j, step, rnd)
+            got = self._take(j, sub.recv(), step, rnd)
+            if got is not None:
+                return got
+
+    def _last_call(self, j, step, rnd):
+        """``j``'s token is gone: use its message if it is already here, else it left."""
+        self.departures.settle(j)
+        while (sample := self._subs[j].try_recv()) is not None:
+            got = self._take(j, sample, step, rnd)
+            if got is not None:
+                return got
+        return GONE
+
+    def _take(self, j, sample, step, rnd):
+        """Handle one sample of ``j``'s key; return ``(payload, degree)`` if it is the awaited one."""
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
+        if msg is None:
+            return None
+        if msg.kind != wire.STATE or msg.sender != j:
+            self._other(j, msg, step, rnd)
+            return None
+        payload = self._unpack(msg)
+        if payload is not None and msg.step == step and msg.round == rnd:
+            self.watchdog.progress += 1
+            if msg.stop >= 0 and (self.stop_at is None or msg.stop < self.stop_at):
+                self.stop_at = msg.stop
+            return payload, msg.degree
+        self._keep(j, msg, payload, step, rnd)
+        return None
+
+    def _unpack(self, msg):
+        if self.flow:
+            return pick_flow(msg.payload, msg.degree, self.i, self.shape[0])
+        return msg.payload.reshape(self.shape) if len(msg.payload) == self.size else None
+
+    def _keep(self, j, msg, payload, step, rnd):
+        if payload is None:
+            self.drops["wrong_shape"] += 1
+        elif (msg.step, msg.round) < (step, rnd):
+            self.drops["stale"] += 1
+        elif len(self._early[j]) >= EARLY_LIMIT:
+            self.drops["overflow"] += 1
+        else:
+            self._early[j][(msg.step, msg.round)] = (payload, msg.degree)
+
+    def _file(self, j, msg, step, rnd):
+        # Round messages that arrive while the run starts (SensorLink._poll).
+        self._keep(j, msg, self._unpack(msg), step, rnd)
+
+    def _other(self, j, msg, step, rnd):
+        if msg.kind == wire.HELLO and msg.sender == j and (step, rnd) > (0, 0):
+            self.drops["unexpected"] += 1  # j's hellos all came before its round 0
+        else:
+            super()._other(j, msg, step, rnd)
+
+    def _on_wake(self, j, msg, step, rnd):
+        if self.watchdog.classify(msg) == "timeout" and not self.aborted:
+            raise SilentNeighbour(f"sensor {self.i}: no message from neighbour {j} for step {step} "
+                                  f"round {rnd} within network.timeout_s = {self.watchdog.timeout_s:g} s",
+                                  j, step, rnd)
+        super()._on_wake(j, msg, step, rnd)
+
+    # -- control -------------------------------------------------------------------
+    def _control_message(self, msg):
+        # From the zenoh callback: count what the base class ignores, then let it act.
+        if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END))
+                or (msg.sender == wire.LAUNCHER and msg.kind != wire.ABORT)):
+            self.drops["unexpected"] += 1
+            return
+        super()._control_message(msg)
+
+    # -- the neighbour set ---------------------------------------------------------
+    def remove_neighbour(self, j):
+        """Forget neighbour ``j`` (it left): no more waits for it; the header degree drops."""
+        super().remove_neighbour(j)
+        self.heard.pop(j, None)
+        self.degree = len(self.neighbours)
+
+    def report_silence(self, exc):
+        """Tell the monitor which neighbour fell silent (before this agent gives up)."""
+        self._telemetry.put(wire.encode(wire.SILENT, self.run, self.i, exc.step, exc.round, self.degree,
+                                        [float(exc.neighbour)]))
+
+    def close(self):
+        """Undeclare the departure subscriptions, then close as a SensorLink."""
+        self.departures.close()
+        super().close()

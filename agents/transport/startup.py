@@ -1,0 +1,139 @@
+"""The start and the end of a sensor's link: the neighbour handshake, READY until START, END.
+
+:class:`StartupMixin` is part of :class:`agents.transport.link.SensorLink`; it uses the
+link's subscribers, publishers and flags.
+
+A message published before the receiving subscription has propagated is lost
+silently, so round 0 only starts once both directions of every link are proven by the
+hello handshake, and nobody computes before the monitor's START.
+"""
+
+import time
+
+from agents.transport import wire
+from agents.transport.errors import Aborted, WaitTimeout
+
+__all__ = ["HANDSHAKE_PERIOD_S", "HELLO_FANOUT", "HELLO_REPEAT_S", "StartupMixin"]
+
+HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
+#: Above this many neighbours the hello periods grow with the degree: every hello goes
+#: to every neighbour, and n sensors of degree n - 1 would otherwise flood the router.
+HELLO_FANOUT = 8
+
+
+class StartupMixin:
+    """Handshake, announcement and the waits around the rounds of a :class:`SensorLink`."""
+
+    def handshake(self, deadline):
+        """Exchange hellos until every neighbour is heard and has heard us; return their degrees.
+
+        A hello lists the neighbours its sender has heard. Messages published before a
+        subscription has propagated are lost silently, so hellos repeat (at once when there
+        is news, else every :data:`HELLO_REPEAT_S`) until both directions of every link are
+        proven; one last hello then tells the neighbours. Both periods grow with the degree
+        above :data:`HELLO_FANOUT` neighbours.
+        """
+        heard, acked, degrees = set(), set(), {}
+        wanted = set(self.neighbours)
+        last_sent, told = 0.0, None
+        news_s = HANDSHAKE_PERIOD_S * max(1.0, len(wanted) / HELLO_FANOUT)
+        repeat_s = max(HELLO_REPEAT_S, 4.0 * news_s)
+        while heard != wanted or acked != wanted:
+            now = time.monotonic()
+            if now > deadline:
+                missing = sorted(wanted - (heard & acked))
+                raise WaitTimeout(f"sensor {self.i}: no handshake with neighbours {missing} within the start-up time")
+            if (told != len(heard) and now - last_sent >= news_s) or now - last_sent >= repeat_s:
+                self._hello(heard)
+                last_sent, told = now, len(heard)
+            time.sleep(HANDSHAKE_PERIOD_S / 2)
+            for j in self.neighbours:
+                self._poll(j, heard, acked, degrees)
+        self._hello(heard)
+        return degrees
+
+    def _hello(self, heard):
+        self._state.put(wire.encode(wire.HELLO, self.run, self.i, -1, -1, self.degree, sorted(heard)))
+
+    def _poll(self, j, heard=None, acked=None, degrees=None):
+        """Empty neighbour ``j``'s channel without waiting (a full channel stalls the session).
+
+        Hellos update ``heard``/``acked``/``degrees`` when given; round messages are kept
+        for round 0 on.
+        """
+        while (sample := self._subs[j].try_recv()) is not None:
+            msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
+            if msg is None:
+                continue
+            if msg.kind == wire.HELLO and msg.sender == j:
+                if heard is not None:
+                    heard.add(j)
+                    degrees[j] = msg.degree
+                    if self.i in msg.payload:
+                        acked.add(j)
+            elif msg.kind == wire.STATE and msg.sender == j:
+                self._file(j, msg, 0, 0)
+            else:
+                self._other(j, msg, -1, -1)
+
+    def drain(self):
+        """Empty every neighbour's channel without waiting (in any wait before START)."""
+        for j in self.neighbours:
+            self._poll(j)
+
+    def announce(self, deadline, period_s=0.1):
+        """Declare the liveliness token and repeat READY until the monitor's START.
+
+        The neighbours' channels are emptied meanwhile: late hellos of neighbours still
+        shaking hands would otherwise fill them.
+
+        Raises
+        ------
+        WaitTimeout
+            If no START comes before ``deadline``.
+        """
+        self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
+        ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree)
+        self.repeat_until(lambda: self.started, lambda: self._telemetry.put(ready), period_s, deadline,
+                          "no start from the monitor")
+
+    def repeat_until(self, done, send, period_s, deadline, waiting_for):
+        """Call ``send()`` every ``period_s`` until ``done()``; empty the neighbours' channels meanwhile.
+
+        A control message (START, ABORT, END) ends the pause between two looks at once.
+
+        Raises
+        ------
+        WaitTimeout
+            ``"sensor i: <waiting_for> within the start-up time"``, past ``deadline``.
+        Aborted
+            If the run is aborted meanwhile.
+        """
+        last = 0.0
+        while not done():
+            if self.aborted:
+                raise Aborted(f"sensor {self.i}: the run was aborted before it started")
+            now = time.monotonic()
+            if now > deadline:
+                raise WaitTimeout(f"sensor {self.i}: {waiting_for} within the start-up time")
+            if now - last >= period_s:
+                send()
+                last = now
+            self._news.wait(HANDSHAKE_PERIOD_S)
+            self._news.clear()
+            self.drain()
+
+    def linger(self, timeout_s):
+        """After DONE: wait for the monitor's END, ABORT or ``timeout_s``; return True on END.
+
+        A sensor that is done closes only once every sensor is: closing a session and
+        leaving the interpreter take CPU that the sensors still running need.
+        """
+        deadline = time.monotonic() + timeout_s
+        while not (self.ended or self.aborted):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._news.wait(left)
+            self._news.clear()
+        return self.ended

@@ -1,0 +1,65 @@
+"""A sensor's reports to the monitor: TELEMETRY in batches, DONE, SILENT.
+
+:class:`TelemetryMixin` is part of :class:`agents.transport.link.SensorLink`.
+"""
+
+import time
+
+import numpy as np
+
+from agents.transport import wire
+
+__all__ = ["TELEMETRY_BATCH", "TELEMETRY_PERIOD_S", "TelemetryMixin"]
+
+#: Telemetry goes out in batches of at most this many steps, at least this often. A batch
+#: stays under 3 KB: larger messages raised every agent's RSS from 48 to 73 MB here (zenoh
+#: maps its shared-memory pool for them).
+TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
+
+
+class TelemetryMixin:
+    """What a :class:`SensorLink` tells the monitor."""
+
+    def report(self, step, s_i, G_hat_i):
+        """Queue the telemetry of a step (position, estimate, drop counts); send a batch when due.
+
+        ``s_i`` (d floats) and ``G_hat_i`` (d * d floats, row-major) are flat tuples or
+        lists, or arrays. A TELEMETRY message carries consecutive steps: ``step`` is the
+        first, ``round`` the count, the payload one row per step. Step 0 goes out at once
+        (it acknowledges START); later ones in batches of up to :data:`TELEMETRY_BATCH`
+        steps or every :data:`TELEMETRY_PERIOD_S`, whichever comes first.
+        """
+        if self._batched == 0:
+            self._batch_step, self._batch_t = step, time.monotonic()
+        rows = self._rows
+        rows.extend(s_i)
+        rows.extend(G_hat_i if type(G_hat_i) in (tuple, list) else np.ravel(G_hat_i).tolist())
+        self._batched += 1
+        if (step == 0 or self._batched == TELEMETRY_BATCH
+                or time.monotonic() - self._batch_t >= TELEMETRY_PERIOD_S):
+            self.flush()
+
+    def flush(self):
+        """Send the queued telemetry now."""
+        k = self._batched
+        if k:
+            batch = np.empty((k, self.shape[0] + self.size + len(wire.DROP_REASONS)))
+            batch[:, :self.shape[0] + self.size] = np.reshape(np.array(self._rows, dtype=float), (k, -1))
+            # The counts only grow: the batch's last row is what the monitor keeps.
+            batch[:, self.shape[0] + self.size:] = tuple(self.drops.values())
+            stop = -1 if self.stop_at is None else self.stop_at
+            self._telemetry.put(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, k,
+                                            self.degree, batch, stop))
+            self._rows.clear()
+            self._batched = 0
+
+    def done(self, last_step):
+        """Send the queued telemetry, then DONE with the last step."""
+        self.flush()
+        self._telemetry.put(wire.encode(wire.DONE, self.run, self.i, last_step, -1, self.degree))
+
+
+    def silent(self, neighbour, step, rnd):
+        """Tell the monitor that a wait for ``neighbour``'s message of (step, round) timed out."""
+        self._telemetry.put(wire.encode(wire.SILENT, self.run, self.i, step, rnd, self.degree,
+                                        [float(neighbour)]))

@@ -1,0 +1,146 @@
+"""A thread that wakes the main thread out of a blocking ``Subscriber.recv()``.
+
+zenoh-python's ``recv()`` has no timeout and is not interrupted by signals, and
+polling ``try_recv()`` is slow; so the main thread blocks in ``recv()`` on the key it
+waits for, and this thread, when there is reason to, puts a *wake* message on that
+key with ``allowed_destination=SESSION_LOCAL``: it reaches only this session's own
+subscriber, never another process. Reasons to wake:
+
+- no progress for ``timeout_s`` (the main loop bumps :attr:`Watchdog.progress` on every
+  message it uses, a plain integer increment: the fast path costs nothing else), counted
+  from the last progress or from when the wait began, whichever is later;
+- :meth:`Watchdog.post` (from a zenoh callback, e.g. a control message or a
+  liveliness token that disappeared: callbacks must not call zenoh themselves);
+- a signal (Ctrl-C, SIGTERM): ``signal.set_wakeup_fd`` makes the C-level handler
+  write to a pipe this thread selects on, so the Python handler can run.
+
+A wake carries a random per-process token, its cause (timeout or nudge) and the
+progress count at which it was sent, so a forged wake is dropped and a late one is
+recognised as stale. The owner keeps its own flags (abort, a lost neighbour...); a
+nudge only makes the main thread look at them.
+"""
+
+import os
+import select
+import signal
+import threading
+import time
+
+import zenoh
+
+from agents.transport import wire
+
+__all__ = ["Watchdog"]
+
+TIMEOUT, NUDGE = 1.0, 2.0
+
+
+class Watchdog:
+    """Wake the main thread when a wait overruns or something was posted.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    timeout_s : float
+        The longest a wait may go without progress.
+    run : int
+        The run's :func:`~agents.transport.wire.run_hash` (wakes are ordinary wire messages).
+    sender : int
+        Id written in the wakes' header.
+    """
+
+    def __init__(self, session, timeout_s, run, sender):
+        self.progress = 0
+        #: The key the main thread is blocked on (None: it is not blocked in recv).
+        self.waiting_key = None
+        self.timeout_s = float(timeout_s)
+        self._session, self._run, self._sender = session, run, sender
+        # A random integer below 2**52 is an exact float64.
+        self._token = float(int.from_bytes(os.urandom(7), "little") >> 4)
+        self._read_fd, self._write_fd = os.pipe()
+        os.set_blocking(self._read_fd, False)
+        os.set_blocking(self._write_fd, False)
+        self._old_wakeup = None
+        if threading.current_thread() is threading.main_thread():
+            self._old_wakeup = signal.set_wakeup_fd(self._write_fd, warn_on_full_buffer=False)
+        self._closed = False
+        self._thread = threading.Thread(target=self._loop, name="swarm-watchdog", daemon=True)
+        self._thread.start()
+
+    def post(self):
+        """Ask for a nudge of the main thread (safe to call from a zenoh callback)."""
+        try:
+            os.write(self._write_fd, b"p")
+        except (BlockingIOError, OSError):
+            pass
+
+    def classify(self, message):
+        """Return what a WAKE message means: "timeout", "nudge", "stale", or None if forged.
+
+        A timeout is stale once the main loop made progress after it was sent.
+        """
+        payload = message.payload
+        if len(payload) != 3 or payload[0] != self._token:
+            return None
+        if payload[1] == NUDGE:
+            return "nudge"
+        return "timeout" if payload[2] == self.progress else "stale"
+
+    def close(self):
+        """Stop the thread and restore the previous signal wake-up fd."""
+        self._closed = True
+        try:
+            os.write(self._write_fd, b"c")
+        except OSError:
+            pass
+        self._thread.join(timeout=2.0)
+        if self._old_wakeup is not None:
+            self._restore_wakeup_fd()
+        os.close(self._read_fd)
+        os.close(self._write_fd)
+
+    def _restore_wakeup_fd(self):
+        current = signal.set_wakeup_fd(-1)
+        if current != self._write_fd:  # another watchdog took it over since: leave it
+            signal.set_wakeup_fd(current)
+            return
+        try:
+            signal.set_wakeup_fd(self._old_wakeup)
+        except (OSError, ValueError):  # that owner has closed its pipe
+            pass
+
+    def _loop(self):
+        tick = min(max(self.timeout_s / 4.0, 0.01), 1.0)
+        seen, seen_key, since = self.progress, None, time.monotonic()
+        while not self._closed:
+            ready, _, _ = select.select([self._read_fd], [], [], tick)
+            nudged = bool(ready) and self._drain()
+            if self._closed:
+                return
+            now = time.monotonic()
+            # The clock restarts on progress and when a wait begins (or moves to another
+            # key): a start-up longer than timeout_s must not time out the first wait.
+            if self.progress != seen or self.waiting_key != seen_key:
+                seen, seen_key, since = self.progress, self.waiting_key, now
+            if nudged:
+                self._wake(NUDGE)
+            if self.waiting_key is not None and now - since >= self.timeout_s:
+                self._wake(TIMEOUT)
+                since = now
+
+    def _drain(self):
+        try:
+            return bool(os.read(self._read_fd, 4096))
+        except BlockingIOError:
+            return False
+
+    def _wake(self, cause):
+        key = self.waiting_key
+        if key is None:
+            return
+        payload = (self._token, cause, float(self.progress))
+        try:
+            self._session.put(key, wire.encode(wire.WAKE, self._run, self._sender, -1, -1, 0, payload),
+                              allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        except zenoh.ZError:
+            pass

@@ -1,0 +1,233 @@
+"""The wire format of a swarm run: key expressions and binary messages.
+
+Every message is a fixed 40-byte little-endian header followed by a payload of
+little-endian float64 numbers (lossless: the receiver gets the sender's bits)::
+
+    offset size field
+    0      4    magic      b"SWRM"
+    4      1    version    1
+    5      1    kind       one of KINDS (STATE, HELLO, READY, TELEMETRY, START, STOP, ...)
+    6      2    flags      reserved, 0
+    8      8    run        the first 8 bytes of blake2b(run id), as an unsigned integer
+    16     4    sender     sensor id, or MONITOR (-1) / LAUNCHER (-2)
+    20     4    step       gradient step k (-1 before the run)
+    24     4    round      consensus round within the step (-1 before the run)
+    28     4    degree     the sender's degree (for Metropolis-Hastings weights)
+    32     4    stop       the step at which the sender will stop (-1: none yet)
+    36     4    length     payload length in bytes (a multiple of 8)
+
+:func:`decode` raises :class:`Dropped` with the reason a receiver counts a message
+under (:data:`DROP_REASONS`); shape checks are the receiver's, who knows what it expects.
+"""
+
+import hashlib
+import math
+import re
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "DROP_REASONS",
+    "HEADER",
+    "KINDS",
+    "Dropped",
+    "Keys",
+    "MONITOR_TOKEN",
+    "Message",
+    "StateCodec",
+    "check_run_id",
+    "decode",
+    "decode_counted",
+    "encode",
+    "run_hash",
+    "token_owner",
+]
+
+MAGIC = b"SWRM"
+VERSION = 1
+HEADER = struct.Struct("<4sBBHQiiiiiI")
+MONITOR, LAUNCHER = -1, -2
+
+#: Message kinds (the ``kind`` byte).
+#: END (monitor, on ``control``): every agent's DONE has arrived, so agents may close.
+STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE, SILENT, END = range(1, 13)
+KINDS = {STATE: "state", HELLO: "hello", READY: "ready", TELEMETRY: "telemetry",
+         START: "start", STOP: "stop", ABORT: "abort", PROGRESS: "progress", WAKE: "wake",
+         DONE: "done", SILENT: "silent", END: "end"}
+
+#: Why a received message was dropped; telemetry reports the counts in this order.
+#: "unexpected": a well-formed message of a kind that has no place there (a READY once
+#: the run has started...); "lost": discarded by the ``faults.loss`` injection.
+DROP_REASONS = ("stale", "foreign", "malformed", "wrong_shape", "non_finite",
+                "unknown_sender", "non_neighbour", "overflow", "unexpected", "lost")
+
+_RUN_ID = re.compile(r"[A-Za-z0-9_.-]{1,64}")
+_F8 = np.dtype("<f8")
+
+#: Target tracking (:mod:`agents.agent.tracking`, :mod:`agents.monitor.fusion`): a sensor's range
+#: measurement and the fusion's estimate (and their handshake HELLOs on the same keys).
+RANGE, ESTIMATE = 20, 21
+KINDS.update({RANGE: "range", ESTIMATE: "estimate"})
+
+
+class Dropped(ValueError):
+    """A received message that is not used; ``reason`` is one of :data:`DROP_REASONS`."""
+
+    def __init__(self, reason, detail=""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+class Message(NamedTuple):
+    """A decoded message; ``payload`` is a read-only float64 array, shape (length / 8,)."""
+
+    kind: int
+    sender: int
+    step: int
+    round: int
+    degree: int
+    stop: int
+    payload: np.ndarray
+
+
+#: :func:`token_owner` of the monitor's liveliness token.
+MONITOR_TOKEN = "monitor"
+
+
+def token_owner(key_expr, n):
+    """Return who holds a liveliness token ``.../alive/<who>``: a sensor id, "monitor", or None.
+
+    None for anything else (an id outside ``0..n-1``, a word that is not "monitor"): a token
+    that is no part of the run.
+    """
+    who = str(key_expr).rsplit("/", 1)[-1]
+    if who == MONITOR_TOKEN:
+        return MONITOR_TOKEN
+    if who.isdigit() and int(who) < n:
+        return int(who)
+    return None
+
+
+def check_run_id(run_id):
+    """Return ``run_id`` if it can be one chunk of a key expression, else raise ValueError."""
+    if not isinstance(run_id, str) or not _RUN_ID.fullmatch(run_id):
+        raise ValueError(f"--run-id: {run_id!r} must be 1-64 letters, digits, '_', '-' or '.'")
+    return run_id
+
+
+def run_hash(run_id):
+    """Return the 64-bit tag of a run id carried in every header."""
+    return int.from_bytes(hashlib.blake2b(run_id.encode(), digest_size=8).digest(), "little")
+
+
+def encode(kind, run, sender, step, rnd, degree, payload=(), stop=-1):
+    """Return the bytes of one message; ``payload`` is any float array (sent as float64)."""
+    body = np.ascontiguousarray(payload, dtype=_F8).tobytes()
+    return HEADER.pack(MAGIC, VERSION, kind, 0, run, sender, step, rnd, degree, stop,
+                       len(body)) + body
+
+
+def decode(buf, run):
+    """Return the :class:`Message` in ``buf``, or raise :class:`Dropped`.
+
+    Parameters
+    ----------
+    buf : bytes
+    run : int
+        The receiver's :func:`run_hash`; another run's messages are ``foreign``.
+    """
+    if len(buf) < HEADER.size:
+        raise Dropped("malformed", f"{len(buf)} bytes is shorter than the header")
+    magic, version, kind, _, tag, sender, step, rnd, degree, stop, length = HEADER.unpack_from(buf)
+    if magic != MAGIC or version != VERSION or kind not in KINDS:
+        raise Dropped("malformed", "bad magic, version or kind")
+    if length != len(buf) - HEADER.size or length % 8:
+        raise Dropped("malformed", f"payload length {length} does not match")
+    if tag != run:
+        raise Dropped("foreign", "another run id")
+    payload = np.frombuffer(buf, dtype=_F8, offset=HEADER.size)
+    if not np.isfinite(payload).all():
+        raise Dropped("non_finite", f"from sender {sender}")
+    return Message(kind, sender, step, rnd, degree, stop, payload)
+
+
+def decode_counted(buf, run, drops):
+    """Return :func:`decode` of ``buf``, or None after counting its drop reason in ``drops``."""
+    try:
+        return decode(buf, run)
+    except Dropped as exc:
+        drops[exc.reason] += 1
+        return None
+
+
+class StateCodec:
+    """The fast path of one run's STATE messages of ``size`` numbers, on plain floats.
+
+    One ``struct`` call packs or unpacks a whole message. :meth:`unpack` accepts only a
+    well-formed, finite STATE message of this run and size and returns None for anything
+    else, which the caller then hands to :func:`decode` to learn why (or, for finite
+    numbers whose sum overflows, to use it after all).
+
+    Parameters
+    ----------
+    run : int
+        The run's :func:`run_hash`.
+    size : int
+        Numbers in the payload (d * d).
+    """
+
+    def __init__(self, run, size):
+        self.run, self.size = run, size
+        self._struct = struct.Struct(HEADER.format + f"{size}d")
+        self.nbytes = self._struct.size
+
+    def pack(self, sender, step, rnd, degree, x, stop=-1):
+        """Return the bytes of the STATE message with payload ``x`` (``size`` floats)."""
+        return self._struct.pack(MAGIC, VERSION, STATE, 0, self.run, sender, step, rnd, degree, stop,
+                                 8 * self.size, *x)
+
+    def unpack(self, buf):
+        """Return ``(sender, step, round, stop, x)`` of a STATE message (``x`` a tuple), or None."""
+        if len(buf) != self.nbytes:
+            return None
+        f = self._struct.unpack(buf)
+        if f[0] != MAGIC or f[1] != VERSION or f[2] != STATE or f[4] != self.run or f[10] != 8 * self.size:
+            return None
+        x = f[11:]
+        if not math.isfinite(sum(x)):
+            return None
+        return f[5], f[6], f[7], f[9], x
+
+
+class Keys:
+    """The key expressions of one run, all under ``swarm/<run_id>``."""
+
+    def __init__(self, run_id):
+        self.root = f"swarm/{check_run_id(run_id)}"
+        #: The run's tag in every header.
+        self.run = run_hash(run_id)
+        self.control = f"{self.root}/control"
+        self.progress = f"{self.root}/progress"
+        self.all_telemetry = f"{self.root}/agent/*/telemetry"
+        self.all_alive = f"{self.root}/alive/*"
+        self.monitor_alive = f"{self.root}/alive/{MONITOR_TOKEN}"
+        #: The fusion's target estimate of every time step (tracking runs).
+        self.estimate = f"{self.root}/estimate"
+
+    def state(self, i):
+        """Return the key of sensor ``i``'s round messages."""
+        return f"{self.root}/agent/{i}/state"
+
+    def telemetry(self, i):
+        """Return the key of sensor ``i``'s per-step report (``i`` may be a word)."""
+        return f"{self.root}/agent/{i}/telemetry"
+
+    def alive(self, i):
+        """Return the liveliness key of sensor ``i``."""
+        return f"{self.root}/alive/{i}"
+
+    def range(self, i):
+        """Return the key of sensor ``i``'s range measurements (tracking runs)."""
+        return f"{self.root}/agent/{i}/range"
