@@ -1,4 +1,4 @@
-"""The ``swarm`` command line: run, list, router, agent, monitor.
+"""The ``swarm`` command line: run, sweep, list, router, agent, monitor.
 
 Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad input
 (scenario, flags) with a one-line message and no traceback; 130 interrupted.
@@ -8,7 +8,8 @@ import os
 import sys
 
 from agents.command import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, Parser, bad_input, run_command
-from scenarios import DEFAULT_SCENARIO, list_shipped, load_scenario
+from agents.engines.select import ENGINES, run_scenario
+from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
 
 __all__ = ["main"]
 
@@ -19,13 +20,26 @@ def build_parser():
 
     run = sub.add_parser("run", help="run a scenario (default: the default swarm scenario)")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="path or shipped name")
-    run.add_argument("--engine", choices=("processes", "reference"), default="processes")
+    run.add_argument("--engine", choices=ENGINES, default=ENGINES[0])
     run.add_argument("--out", help="results folder (default runs/<name>-<timestamp>/)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override one scenario key, e.g. control.step=0.05 (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--connect", metavar="ENDPOINT", help="use an existing Zenoh router")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    sweep = sub.add_parser("sweep", help="run a scenario over every combination of varied keys")
+    sweep.add_argument("scenario", help="path or shipped name")
+    sweep.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="a scenario key and its values (repeatable; the runs are the Cartesian product)")
+    sweep.add_argument("--engine", choices=ENGINES, default="reference")
+    sweep.add_argument("--out", help="the sweep's folder (default sweeps/<name>/); a rerun resumes it")
+    sweep.add_argument("--jobs", type=int, help="worker processes (default: the cores)")
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override one scenario key in every run (repeatable)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS",
+                       help="a Dask distributed scheduler to send the runs to (pip install -e \".[cluster]\")")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sub.add_parser("list", help="list the shipped scenarios")
 
@@ -97,18 +111,11 @@ def _cmd_run(args):
     bad_out = _check_out(args.out) or _check_zenoh_config(args)
     if bad_out is not None:
         return bad_out
-    if args.engine == "reference":
-        from agents.engines.reference import run_reference
-
-        result = run_reference(scenario)
-    else:
-        from agents.engines.launcher import run_processes
-
-        try:
-            result = run_processes(scenario, connect=args.connect, quiet=args.quiet,
-                                   zenoh_config=args.zenoh_config)
-        except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
-            return bad_input(str(exc))
+    try:
+        result = run_scenario(scenario, args.engine, connect=args.connect, quiet=args.quiet,
+                              zenoh_config=args.zenoh_config)
+    except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
+        return bad_input(str(exc))
     from agents.results.console import print_summary
     from agents.results.folder import default_out_dir, write_results
 
@@ -116,6 +123,27 @@ def _cmd_run(args):
     write_results(result, out, plots=not args.no_plots)
     print_summary(result, out)
     return {"completed": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(result.status, EXIT_FAILED)
+
+
+def _cmd_sweep(args):
+    from agents.sweep.grid import parse_vary
+    from agents.sweep.runner import run_sweep
+
+    varied = parse_vary(args.vary)
+    base = load_scenario(args.scenario, args.overrides)  # the sweep's own scenario must be valid
+    if args.jobs is not None and args.jobs < 1:
+        return bad_input(f"--jobs: expected a whole number >= 1, got {args.jobs}")
+    out = args.out or os.path.join("sweeps", base.name)
+    try:
+        counts = run_sweep(args.scenario, varied, engine=args.engine, out=out, jobs=args.jobs,
+                           scheduler=args.scheduler, overrides=args.overrides, quiet=args.quiet)
+    except (ValueError, OSError) as exc:  # --scheduler without the extra, or unreachable
+        if isinstance(exc, ScenarioError):
+            raise
+        return bad_input(f"--scheduler {args.scheduler}: {exc}" if args.scheduler else str(exc))
+    text = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
+    print(f"swarm sweep: {sum(counts.values())} rows ({text}); {os.path.join(out, 'sweep.csv')}")
+    return EXIT_OK
 
 
 def _cmd_router(args):
@@ -159,6 +187,7 @@ def _cmd_monitor(args):
 COMMANDS = {
     "run": _cmd_run,
     "list": _cmd_list,
+    "sweep": _cmd_sweep,
     "router": _cmd_router,
     "agent": _cmd_agent,
     "monitor": _cmd_monitor,

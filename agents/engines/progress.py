@@ -17,10 +17,12 @@ class ProgressBar:
     ----------
     total : int
     enabled : bool
+    unit : str
+        What is counted ("steps", "runs").
     """
 
-    def __init__(self, total, *, enabled, stream=None):
-        self.total, self.enabled = max(int(total), 1), enabled
+    def __init__(self, total, *, enabled, stream=None, unit="steps"):
+        self.total, self.enabled, self.unit = max(int(total), 1), enabled, unit
         self.stream = stream or sys.stderr
         self._t0 = time.monotonic()
         self._last = 0.0
@@ -36,7 +38,7 @@ class ProgressBar:
             self._last = now
             done = min(max(step, 0), self.total)
             fill = int(WIDTH * done / self.total)
-            self.stream.write(f"\rswarm: [{'#' * fill}{'.' * (WIDTH - fill)}] {done}/{self.total} steps"
+            self.stream.write(f"\rswarm: [{'#' * fill}{'.' * (WIDTH - fill)}] {done}/{self.total} {self.unit}"
                               f"  {now - self._t0:5.1f} s")
             self.stream.flush()
             self._drawn = True

@@ -1,0 +1,36 @@
+"""One entry to every engine: ``run_scenario(scenario, engine)``."""
+
+__all__ = ["ENGINES", "run_scenario"]
+
+#: The engines of ``swarm run --engine`` (and ``swarm sweep --engine``); the first is the default.
+ENGINES = ("processes", "reference")
+
+
+def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=None):
+    """Return the :class:`~agents.results.runresult.RunResult` of ``scenario`` on ``engine``.
+
+    Parameters
+    ----------
+    scenario : scenarios.Scenario
+    engine : str
+        One of :data:`ENGINES`.
+    connect, quiet, zenoh_config
+        Passed to the processes engine (see :func:`agents.engines.launcher.run_processes`).
+
+    Raises
+    ------
+    ValueError
+        For an unknown engine, or a flag the processes engine refuses (a bad endpoint).
+    ScenarioError
+        For what the engine cannot run.
+    """
+    # Each engine is imported only when asked for: the reference engine needs no zenoh.
+    if engine == "reference":
+        from agents.engines.reference import run_reference
+
+        return run_reference(scenario)
+    if engine == "processes":
+        from agents.engines.launcher import run_processes
+
+        return run_processes(scenario, connect=connect, quiet=quiet, zenoh_config=zenoh_config)
+    raise ValueError(f"--engine: {engine!r} is not an engine (expected one of: {', '.join(ENGINES)})")

@@ -1,0 +1,62 @@
+"""``sweep.csv``: one row per combination, rewritten whole as rows complete; read back to resume.
+
+Next to it ``sweep.json`` records the command (scenario, varied keys, overrides, engine), so
+that a rerun into the same folder resumes only the same sweep.
+"""
+
+import csv
+import io
+import json
+from pathlib import Path
+
+from agents.results.atomic import write_atomic
+from agents.sweep.worker import RESULT_COLUMNS
+from scenarios import ScenarioError
+
+__all__ = ["DONE", "check_command", "read_rows", "write_rows"]
+
+#: Statuses of a row that a rerun keeps (an interrupted one is run again).
+DONE = ("completed", "failed", "invalid")
+
+
+def check_command(out, command):
+    """Record the sweep's command in ``out/sweep.json``; refuse a folder that holds another sweep."""
+    path = Path(out) / "sweep.json"
+    if path.exists():
+        try:
+            previous = json.loads(path.read_text())
+        except (OSError, ValueError):
+            previous = None
+        if previous != command:
+            raise ScenarioError(f"--out {out}: holds a sweep of another command (see its sweep.json); "
+                                "choose another folder")
+        return
+    Path(out).mkdir(parents=True, exist_ok=True)
+    write_atomic(path, json.dumps(command, indent=2) + "\n")
+
+
+def read_rows(out, keys):
+    """Return ``{combination key: row}`` of the finished rows of ``out/sweep.csv`` (empty if none)."""
+    path = Path(out) / "sweep.csv"
+    if not path.exists():
+        return {}
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return {tuple(r[k] for k in keys): r for r in rows if r.get("status") in DONE}
+
+
+def write_rows(out, keys, rows):
+    """Write ``out/sweep.csv``: one column per varied key, then :data:`RESULT_COLUMNS`.
+
+    ``rows`` is a list of ``(values, row)`` in the order of the combinations.
+    """
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([*keys, *RESULT_COLUMNS])
+    for values, row in rows:
+        writer.writerow([*values, *("" if row.get(c) is None else _cell(row[c]) for c in RESULT_COLUMNS)])
+    write_atomic(Path(out) / "sweep.csv", buf.getvalue())
+
+
+def _cell(value):
+    return repr(value) if isinstance(value, float) else str(value)

@@ -1,0 +1,63 @@
+"""One combination of a sweep, run in a worker process and turned into one row of ``sweep.csv``."""
+
+import json
+import signal
+import time
+from pathlib import Path
+
+from agents.engines.select import run_scenario
+from agents.results.folder import write_results
+from scenarios import ScenarioError, load_scenario
+
+__all__ = ["RESULT_COLUMNS", "init_worker", "run_combination"]
+
+#: The columns of ``sweep.csv`` after the varied keys.
+RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "rho",
+                  "final_optimality_error", "final_consensus_error", "wall_s", "rounds_per_s", "run")
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def init_worker():
+    """Make SIGTERM end a worker like Ctrl-C, so an engine it runs cleans up its children."""
+    signal.signal(signal.SIGTERM, _sigterm)
+
+
+def run_combination(scenario_ref, overrides, engine, run_dir):
+    """Run one combination; write its results folder; return its row (a dict of :data:`RESULT_COLUMNS`).
+
+    A combination the scenario loader or the engine refuses is a row with status
+    ``"invalid"`` and the one-line reason, not an error.
+
+    Parameters
+    ----------
+    scenario_ref : str
+        A scenario path (absolute) or a shipped name.
+    overrides : list of str
+        ``KEY=VALUE`` overrides: the sweep's ``--set`` ones, then the combination's.
+    engine : str
+    run_dir : str
+        The run's results folder (absolute).
+    """
+    row = dict.fromkeys(RESULT_COLUMNS)
+    t0 = time.perf_counter()
+    try:
+        scenario = load_scenario(scenario_ref, overrides)
+        result = run_scenario(scenario, engine, quiet=True)
+    except (ScenarioError, ValueError) as exc:
+        row.update(status="invalid", reason=str(exc), wall_s=time.perf_counter() - t0)
+        return row
+    write_results(result, run_dir, plots=False)
+    with open(Path(run_dir) / "summary.json") as fh:
+        summary = json.load(fh)
+    final, network, timing = summary.get("final") or {}, summary.get("network") or {}, summary["timing"]
+    row.update({
+        "status": summary["status"], "reason": summary["reason"], "n": summary["n"], "steps": summary["steps"],
+        "steps_to_1e-6": summary["steps_to_1e-6"], "baseline_steps_to_1e-6": summary["baseline"]["steps_to_1e-6"],
+        "rho": network.get("rho"), "final_optimality_error": final.get("optimality_error"),
+        "final_consensus_error": final.get("consensus_error"), "wall_s": timing.get("wall_s"),
+        "rounds_per_s": timing.get("rounds_per_s"), "run": str(run_dir),
+    })
+    return row
