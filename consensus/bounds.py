@@ -2,10 +2,12 @@
 
 import numpy as np
 
+from consensus.checks import finite_array, weights
+
 __all__ = ["irregularity", "lower_bound", "optimality_error"]
 
 
-def irregularity(c, d):
+def irregularity(c, d: int) -> int:
     """Return the irregularity ``k0`` of the weights ``c`` with respect to ``d`` (Definition 1).
 
     With ``c`` sorted non-increasing, ``k0`` is the smallest ``k >= 0`` such that
@@ -25,7 +27,7 @@ def irregularity(c, d):
     >>> irregularity([1.0, 1.0, 1.0], 2)
     0
     """
-    c2 = np.sort(np.asarray(c, dtype=float) ** 2)[::-1]
+    c2 = _sorted_squares(c, d)
     for k in range(d):
         # Relative slack absorbs round-off when equality holds (tight frames).
         if c2[k] * (d - k) <= c2[k:].sum() * (1.0 + 1e-12):
@@ -33,7 +35,7 @@ def irregularity(c, d):
     return d - 1
 
 
-def lower_bound(c, d):
+def lower_bound(c, d: int) -> float:
     """Return the lower bound of ``||G||^2`` (eq. 4 if regular, eq. 6 if irregular).
 
     ``sum_{i <= k0} c_i^4 + (1 / (d - k0)) (sum_{i > k0} c_i^2)^2`` with ``c`` sorted
@@ -45,11 +47,19 @@ def lower_bound(c, d):
     20.0
     """
     k0 = irregularity(c, d)
-    c2 = np.sort(np.asarray(c, dtype=float) ** 2)[::-1]
+    c2 = _sorted_squares(c, d)
     return float(np.sum(c2[:k0] ** 2) + c2[k0:].sum() ** 2 / (d - k0))
 
 
-def optimality_error(G, c):
+def optimality_error(G, c) -> float:
     """Return ``||G||^2`` minus its lower bound (zero, up to round-off, at an optimum)."""
-    G = np.asarray(G, dtype=float)
+    G = finite_array(G, "G", ndim=2, finite=False)
     return float(np.sum(G * G)) - lower_bound(c, G.shape[0])
+
+
+def _sorted_squares(c, d):
+    """Return ``c_i^2`` sorted non-increasing, checking ``c`` (positive) and ``1 <= d <= n``."""
+    c = weights(c, "c")
+    if not 1 <= int(d) <= len(c):
+        raise ValueError(f"d: expected 1 <= d <= n = {len(c)}, got {d}")
+    return np.sort(c ** 2)[::-1]

@@ -8,6 +8,7 @@ Notation of the paper: target estimate ``p``, sensor positions ``s_i``,
 import numpy as np
 
 from consensus import local
+from consensus.checks import finite_array, points, vector, weights
 from consensus.local import MIN_RANGE, PlacementError
 
 __all__ = [
@@ -23,7 +24,7 @@ __all__ = [
     "relative_positions",
 ]
 
-def relative_positions(s, p):
+def relative_positions(s, p) -> tuple[np.ndarray, np.ndarray]:
     """Return ``r = s - p`` and the ranges ``||r_i||``, refusing a sensor on the target.
 
     Parameters
@@ -42,8 +43,11 @@ def relative_positions(s, p):
     ------
     PlacementError
         If some sensor is within ``MIN_RANGE`` of the target.
+    ValueError
+        If ``s`` is not (n, d) or ``p`` not (d,), or either is not finite.
     """
-    r = np.asarray(s, dtype=float) - np.asarray(p, dtype=float)
+    s = points(s, "s", finite=False)
+    r = s - vector(p, "p", s.shape[1])
     ranges = np.linalg.norm(r, axis=-1)
     close = np.flatnonzero(np.atleast_1d(ranges) < MIN_RANGE)
     if close.size:
@@ -54,13 +58,13 @@ def relative_positions(s, p):
     return r, ranges
 
 
-def bearings(s, p):
+def bearings(s, p) -> np.ndarray:
     """Return the unit bearings ``g_i = r_i / ||r_i||``, shape (n, d)."""
     r, ranges = relative_positions(s, p)
     return r / ranges[..., None]
 
 
-def fisher_G(g, c):
+def fisher_G(g, c) -> np.ndarray:
     """Return ``G = sum_i c_i^2 g_i g_i^T``, shape (d, d).
 
     Parameters
@@ -77,12 +81,12 @@ def fisher_G(g, c):
     array([[1., 0.],
            [0., 1.]])
     """
-    g = np.asarray(g, dtype=float)
-    c2 = np.asarray(c, dtype=float) ** 2
+    g = points(g, "g", finite=False)
+    c2 = weights(c, "c", len(g)) ** 2
     return (g * c2[:, None]).T @ g
 
 
-def local_term(s_i, p, c_i):
+def local_term(s_i, p, c_i: float) -> np.ndarray:
     """Return one sensor's term ``phi_i = c_i^2 g_i g_i^T`` of G, shape (d, d).
 
     The arithmetic is :func:`consensus.local.phi`'s (the agent loop's), bit for bit.
@@ -96,13 +100,13 @@ def _floats(v):
     return np.asarray(v, dtype=float).ravel().tolist()
 
 
-def V_I(G):
+def V_I(G) -> float:
     """Return the inter-sensor potential ``||G||_F^2``."""
-    G = np.asarray(G, dtype=float)
+    G = finite_array(G, "G", ndim=2, finite=False)
     return float(np.sum(G * G))
 
 
-def grad_V_I_one(s_i, p, c_i, G):
+def grad_V_I_one(s_i, p, c_i: float, G) -> np.ndarray:
     """Return one sensor's inter-sensor force (eq. 11) for a given (estimate of) G.
 
     The arithmetic is :func:`consensus.local.grad_V_I`'s (the agent loop's), bit for bit:
@@ -123,7 +127,7 @@ def grad_V_I_one(s_i, p, c_i, G):
     return np.array(local.grad_V_I(_floats(s_i), _floats(p), float(c_i), _floats(G)))
 
 
-def grad_V_I(s, p, c, G=None):
+def grad_V_I(s, p, c, G=None) -> np.ndarray:
     """Return the inter-sensor forces of all sensors (eq. 11), shape (n, d).
 
     Parameters
@@ -136,15 +140,15 @@ def grad_V_I(s, p, c, G=None):
     """
     r, ranges = relative_positions(s, p)
     g = r / ranges[:, None]
-    c = np.asarray(c, dtype=float)
+    c = weights(c, "c", len(g))
     if G is None:
         G = fisher_G(g, c)
-    Gg = g @ np.asarray(G, dtype=float).T
+    Gg = g @ finite_array(G, "G", ndim=2, finite=False).T
     radial = np.sum(g * Gg, axis=1)
     return (4.0 * c * c / ranges)[:, None] * (Gg - g * radial[:, None])
 
 
-def pairwise_angles(s, p):
+def pairwise_angles(s, p) -> np.ndarray:
     """Return the angles at the target between every pair of sensors, in degrees.
 
     Pairs ``(i, j)`` with ``i < j`` in row-major order: (0,1), (0,2), ..., (1,2), ...
