@@ -13,8 +13,8 @@ Notation of the paper: ``r_i = s_i - p``, ``g_i = r_i / ||r_i||``,
 
 import math
 
-__all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "bearing", "first_round", "grad_V_I", "mix",
-           "phi"]
+__all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "bearing", "first_round", "first_round_stacked",
+           "grad_V_I", "mix", "phi"]
 
 #: A sensor closer than this to the target has no defined bearing.
 MIN_RANGE = 1e-9
@@ -94,6 +94,19 @@ def mix(x_i, w_ii, weighted):
 def first_round(x_i, w_ii, weighted, phi_new, phi_old):
     """Return ``mix(...) + phi_new - phi_old`` (a list): the round that follows a move."""
     return [m + a - b for m, a, b in zip(mix(x_i, w_ii, weighted), phi_new, phi_old)]
+
+
+def first_round_stacked(x_i, w_ii, weighted, phi_new, phi_old):
+    """Return the round after a move on a stacked state ``[x_G | x_info]`` (a list).
+
+    Every element is mixed; only the first ``len(phi_new)`` (the G block) also get
+    ``phi_new - phi_old``: the rest (the information block of consensus tracking, injected
+    when the sensor measured) is a plain :func:`mix` round. The twin of
+    :func:`consensus.info_rounds.first_round_stacked`.
+    """
+    m = mix(x_i, w_ii, weighted)
+    g = len(phi_new)
+    return [v + a - b for v, a, b in zip(m[:g], phi_new, phi_old)] + m[g:]
 
 
 class LocalLaw:
