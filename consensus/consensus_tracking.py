@@ -81,7 +81,7 @@ def survivor_optimality_error(s, p, c, alive):
 
 def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
                            rounds_per_step=1, weights="metropolis", estimator="dac", moving=True,
-                           departures=None, loss=0.0, seed=0):
+                           departures=None, loss=0.0, seed=0, fuse=fuse_i):
     """Return the :class:`ConsensusTrackingRecord` of consensus tracking over ``len(z)`` steps.
 
     Parameters
@@ -113,8 +113,20 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt, q, 
         Probability that one round message is lost (:func:`consensus.flow.loss_draw`).
     seed : int
         Root of the loss draws.
+    fuse : callable, optional
+        ``fuse(x_i, P_i, info_i, n_alive) -> (x, P)``, :func:`consensus.infofilter.fuse_i`
+        (a variant may be put in its place, e.g. to show what double counting does).
+
+    A run whose estimate or target reaches a sensor, whose survivors' graph falls apart
+    or whose fused information is not positive definite stops early; the record keeps
+    what ran and says why in ``failure``.
+
+    Raises
+    ------
+    consensus.placement.PlacementError
+        If ``x0`` sits on a sensor (there is no first local term).
     """
-    run = _Run(law, s0, graph, np.asarray(sigmas, dtype=float), x0, P0, dict(departures or {}),
+    run = _Run(law, s0, np.asarray(sigmas, dtype=float), x0, P0, dict(departures or {}), fuse,
                InfoNetwork(graph, [local_term(s0[i], x0, law.c[i]) for i in range(len(s0))],
                            estimator=estimator, weights=weights, loss=loss, seed=seed))
     try:
@@ -129,8 +141,8 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt, q, 
 class _Run:
     """The state of every sensor: positions, own filters, the consensus network."""
 
-    def __init__(self, law, s0, graph, sigmas, x0, P0, departures, net):
-        self.law, self.sigmas, self.departures, self.net = law, sigmas, departures, net
+    def __init__(self, law, s0, sigmas, x0, P0, departures, fuse, net):
+        self.law, self.sigmas, self.departures, self.fuse, self.net = law, sigmas, departures, fuse, net
         self.n, self.d = np.shape(s0)
         self.s = [np.array(row, dtype=float) for row in s0]
         self.x = [np.array(x0, dtype=float) for _ in range(self.n)]
@@ -162,7 +174,7 @@ class _Run:
             self._gradient_step(k * gradient_steps + g, m, moving)
         n_alive = int(self.net.alive.sum())
         for i in self.net.live():
-            self.x[i], self.P[i] = fuse_i(self.x[i], self.P[i], self.net.info(i), n_alive)
+            self.x[i], self.P[i] = self.fuse(self.x[i], self.P[i], self.net.info(i), n_alive)
         self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), np.array(self.x), np.array(self.P)))
 
     def _gradient_step(self, step, m, moving):

@@ -10,6 +10,7 @@ delay_s = 0.0                                        # up to this much extra lat
 """
 
 from scenarios.fields import ScenarioError, check_keys, read_choice, read_float, read_int
+from scenarios.tracking_schema import check_faults
 
 __all__ = ["FAULT_KEYS", "check_network", "read_faults"]
 
@@ -19,7 +20,8 @@ FAULT_KEYS = ("crashes", "stalls", "loss", "delay_s")
 def read_faults(t, sc):
     """Return the resolved ``[faults]`` table (see the module docstring)."""
     n = len(sc["sensors"]["positions"])
-    steps = sc["control"]["steps"]
+    check_faults(sc)
+    steps = _gradient_steps(sc)
     out = {
         "crashes": _events(t, "crashes", n, steps, modes=("kill", "exit")),
         "stalls": _events(t, "stalls", n, steps),
@@ -37,6 +39,14 @@ def read_faults(t, sc):
     if "network" not in sc and (out["crashes"] or out["stalls"] or out["loss"] > 0):
         raise ScenarioError("faults: crashes, stalls and loss need a [network] (the all-to-all setting has no estimator to keep)")
     return out
+
+
+def _gradient_steps(sc):
+    """Return the gradient steps of the run: ``control.steps``, or those of ``[tracking]``."""
+    t = sc.get("tracking")
+    if t is None:
+        return sc["control"]["steps"]
+    return t["steps"] * t["gradient_steps_per_update"]
 
 
 def check_network(sc):

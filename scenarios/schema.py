@@ -148,8 +148,8 @@ SECTIONS = {
 REQUIRED = ("target", "sensors")
 #: Tables whose absence means something (no [network]: all-to-all communication).
 OPTIONAL_ABSENT = ["network", "faults", "tracking"]
-SECTIONS["faults"] = (read_faults, FAULT_KEYS)
 SECTIONS["tracking"] = (tracking_section, None)
+SECTIONS["faults"] = (read_faults, FAULT_KEYS)  # after [tracking]: its steps bound the fault steps
 
 
 def validate(raw):

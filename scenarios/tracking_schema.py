@@ -1,8 +1,15 @@
 """The ``[tracking]`` table: a moving target tracked by an EKF on the swarm's ranges.
 
 ``target.position`` is the target's TRUE initial position ``p(0)``; the EKF starts from
-``tracking.initial_estimate``. Registered in :data:`scenarios.schema.SECTIONS`; an absent
+``tracking.initial_estimate``. Registered in :data:`scenarios.schema.SECTIONS` (read
+before ``[faults]``, which :func:`check_faults` then checks against it); an absent
 table means a static, known target (the placement problem alone).
+
+``fusion``: ``"central"`` (Algorithm 1: one EKF fed by every range) or ``"consensus"``
+(every sensor its own information filter, fused by consensus over ``[network]``:
+:mod:`consensus.consensus_tracking`). Only the consensus fusion with estimator
+``"flow"`` runs with ``[faults]``: the central filter is a single point of failure, and
+the ``"dac"`` estimator keeps the mass of a sensor that left.
 """
 
 from dataclasses import dataclass
@@ -22,17 +29,19 @@ from scenarios.fields import (
     read_vector,
 )
 
-__all__ = ["COMMON_KEYS", "TrackingSpec", "gradient_step_count", "tracking_section", "tracking_spec"]
+__all__ = ["COMMON_KEYS", "FUSIONS", "TrackingSpec", "check_faults", "gradient_step_count",
+           "tracking_section", "tracking_spec"]
 
 P = "tracking"
 COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial_covariance",
-               "process_noise", "gradient_steps_per_update", "compare_stationary")
+               "process_noise", "gradient_steps_per_update", "compare_stationary", "fusion")
+#: Values of ``tracking.fusion``; the first is the default.
+FUSIONS = ("central", "consensus")
 MAX_STEPS = 10_000_000
 
 
 def tracking_section(t, sc):
     """Return the resolved ``[tracking]`` table, or raise :class:`ScenarioError` naming the key."""
-    _check_other_tables(sc)
     motion = read_choice(t, P, "motion", tuple(MOTIONS), required=True)
     _check_motion_keys(t, motion)
     dim = sc["dim"]
@@ -47,18 +56,42 @@ def tracking_section(t, sc):
     out["gradient_steps_per_update"] = read_int(t, P, "gradient_steps_per_update", default=1,
                                                 low=1, high=100_000)
     out["compare_stationary"] = read_bool(t, P, "compare_stationary", default=False)
+    out["fusion"] = read_choice(t, P, "fusion", FUSIONS, default=FUSIONS[0])
+    _check_network(sc, out["fusion"])
     if out["steps"] * out["gradient_steps_per_update"] > MAX_STEPS:
         raise ScenarioError(f"{P}.steps: steps x gradient_steps_per_update exceeds {MAX_STEPS}")
     return out
 
 
-def _check_other_tables(sc):
-    if "faults" in sc:
-        raise ScenarioError(
-            f"{P}: a tracking run with [faults] is not supported; remove one of the two tables")
-    estimator = sc.get("network", {}).get("estimator", "dac")
-    if estimator != "dac":
-        raise ScenarioError(f"network.estimator: a tracking run supports 'dac' only, got {estimator!r}")
+def _check_network(sc, fusion):
+    net = sc.get("network")
+    estimator = net["estimator"] if net else "dac"
+    if fusion == "consensus":
+        if net is None:
+            raise ScenarioError(f"{P}.fusion: 'consensus' needs a [network] (the graph of its consensus "
+                                "rounds), e.g. --set network.graph=cycle")
+    elif estimator != "dac":
+        raise ScenarioError(f"network.estimator: a tracking run supports 'dac' only with "
+                            f"tracking.fusion = 'central', got {estimator!r}")
+
+
+def check_faults(sc):
+    """Refuse ``[faults]`` that a tracking run cannot survive (called by ``read_faults``).
+
+    Parameters
+    ----------
+    sc : dict
+        The scenario resolved so far, ``[tracking]`` included when present.
+    """
+    t = sc.get(P)
+    if t is None:
+        return
+    if t["fusion"] != "consensus":
+        raise ScenarioError(f"{P}: a tracking run with [faults] needs tracking.fusion = 'consensus' "
+                            "(the central filter is a single point of failure); set it or remove [faults]")
+    if sc["network"]["estimator"] != "flow":
+        raise ScenarioError(f"network.estimator: a consensus-tracking run with [faults] needs 'flow' "
+                            f"(it survives departures), got {sc['network']['estimator']!r}")
 
 
 def _check_motion_keys(t, motion):
@@ -151,6 +184,7 @@ class TrackingSpec:
     process_noise: float
     gradient_steps: int
     compare_stationary: bool
+    fusion: str = FUSIONS[0]
 
 
 def tracking_spec(scenario):
@@ -170,6 +204,7 @@ def tracking_spec(scenario):
         process_noise=t["process_noise"],
         gradient_steps=t["gradient_steps_per_update"],
         compare_stationary=t["compare_stationary"],
+        fusion=t.get("fusion", FUSIONS[0]),
     )
 
 

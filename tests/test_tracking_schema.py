@@ -40,7 +40,8 @@ def test_defaults_and_steps_instead_of_duration():
     t = validate(raw)["tracking"]
     assert t == {"motion": "static", "dt": 0.5, "duration": 3.5, "steps": 7,
                  "initial_estimate": (0.0, 0.0, 0.0), "initial_covariance": 1.0,
-                 "process_noise": 1.0, "gradient_steps_per_update": 1, "compare_stationary": False}
+                 "process_noise": 1.0, "gradient_steps_per_update": 1, "compare_stationary": False,
+                 "fusion": "central"}
 
 
 def test_resolved_tracking_round_trips_through_toml():
@@ -139,3 +140,49 @@ def test_cli_exits_2_with_one_line_naming_the_key(tmp_path, old, new, key):
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert lines[0].startswith(f"swarm: error: {key}"), lines[0]
     assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------- tracking.fusion
+
+def test_shipped_consensus_scenario_and_the_fusion_key():
+    sc = load_scenario("consensus-tracking-cycle8")
+    assert sc["tracking"]["fusion"] == "consensus" and tracking_spec(sc).fusion == "consensus"
+    assert sc.n == 8 and sc["network"]["graph"] == "cycle"
+    assert tracking_spec(load_scenario("paper-tracking")).fusion == "central"
+    flow = load_scenario("consensus-tracking-cycle8", ["network.estimator=flow"])
+    assert flow["network"]["estimator"] == "flow"
+
+
+FUSION_BAD = [
+    ({"fusion": "gossip"}, None, "tracking.fusion: expected one of 'central', 'consensus', got 'gossip'"),
+    ({"fusion": "consensus"}, None, "tracking.fusion: 'consensus' needs a [network]"),
+    ({}, {"faults": {"crashes": [{"agent": 1, "step": 10}]}, "network": {"graph": "path", "estimator": "flow"}},
+     "network.estimator: a tracking run supports 'dac' only with tracking.fusion = 'central', got 'flow'"),
+    ({}, {"faults": {"crashes": [{"agent": 1, "step": 10}]}, "network": {"graph": "path"}},
+     "tracking: a tracking run with [faults] needs tracking.fusion = 'consensus'"),
+    ({"fusion": "consensus"}, {"faults": {"loss": 0.1}, "network": {"graph": "cycle"}},
+     "network.estimator: a consensus-tracking run with [faults] needs 'flow'"),
+    ({"fusion": "consensus"}, {"faults": {"crashes": [{"agent": 1, "step": 401}]},
+                               "network": {"graph": "cycle", "estimator": "flow"}},
+     "faults.crashes[0].step: expected an integer <= 400"),
+]
+
+
+@pytest.mark.parametrize("change, tables, message", FUSION_BAD, ids=[f"fusion{k}" for k in range(len(FUSION_BAD))])
+def test_fusion_combinations_that_are_refused(change, tables, message):
+    raw = _raw(**change)
+    raw.update(tables or {})
+    with pytest.raises(ScenarioError) as err:
+        validate(raw)
+    assert str(err.value).startswith(message), str(err.value)
+
+
+def test_consensus_fusion_with_flow_takes_faults_bounded_by_the_tracking_steps():
+    raw = _raw(fusion="consensus", steps=400, duration=40.0, gradient_steps_per_update=2)
+    raw["control"]["steps"] = 100  # not used by a tracking run: it does not bound the faults
+    raw["network"] = {"graph": "cycle", "estimator": "flow"}
+    raw["faults"] = {"crashes": [{"agent": 1, "step": 700}], "loss": 0.05}
+    sc = validate(raw)
+    assert sc["faults"]["crashes"] == [{"agent": 1, "step": 700, "mode": "kill"}]
+    again = validate(tomllib.loads(dump_toml(sc.resolved)))
+    assert again["faults"] == sc["faults"] and again["tracking"] == sc["tracking"]
