@@ -59,7 +59,7 @@ class ConsensusTrackingRecord(TrackingRecord):
     alive : ndarray of bool, shape (K, n)
         Who took part in the fusion of ``t_k``.
     departures : dict
-        Sensor -> the gradient step from which it took no part.
+        Sensor -> the gradient step from which it took no part (those that happened).
     lost : int
         Round messages lost to the ``loss`` injection.
     """
@@ -72,16 +72,17 @@ class ConsensusTrackingRecord(TrackingRecord):
     lost: int = 0
 
 
-def survivor_optimality_error(s, p, c, alive):
+def survivor_optimality_error(s, p, c, alive) -> float:
     """Return the optimality error about ``p`` of the sensors flagged ``alive``."""
     idx = np.flatnonzero(alive)
     G = fisher_G(bearings(s[idx], p), c[idx])
     return float(np.sum(G * G)) - survivor_bound(c[idx], len(p))[1]
 
 
-def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
-                           rounds_per_step=1, weights="metropolis", estimator="dac", moving=True,
-                           departures=None, loss=0.0, seed=0, fuse=fuse_i):
+def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: float, q: float,
+                           gradient_steps: int = 1, rounds_per_step: int = 1, weights: str = "metropolis",
+                           estimator: str = "dac", moving: bool = True, departures=None, loss: float = 0.0,
+                           seed: int = 0, fuse=fuse_i) -> ConsensusTrackingRecord:
     """Return the :class:`ConsensusTrackingRecord` of consensus tracking over ``len(z)`` steps.
 
     Parameters
@@ -123,10 +124,13 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt, q, 
 
     Raises
     ------
+    ValueError
+        For inconsistent shapes, non-finite numbers or counts below 1.
     consensus.placement.PlacementError
         If ``x0`` sits on a sensor (there is no first local term).
     """
-    run = _Run(law, s0, np.asarray(sigmas, dtype=float), x0, P0, dict(departures or {}), fuse,
+    s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step)
+    run = _Run(law, s0, sigmas, x0, P0, dict(departures or {}), fuse,
                InfoNetwork(graph, [local_term(s0[i], x0, law.c[i]) for i in range(len(s0))],
                            estimator=estimator, weights=weights, loss=loss, seed=seed))
     try:
@@ -138,6 +142,24 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt, q, 
     return run.record()
 
 
+def _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step):
+    s0, z = np.asarray(s0, dtype=float), np.asarray(z, dtype=float)
+    sigmas, x0, P0 = (np.asarray(v, dtype=float) for v in (sigmas, x0, P0))
+    if s0.ndim != 2 or graph.number_of_nodes() != len(s0):
+        raise ValueError(f"s0: expected shape (n, d) with n = {graph.number_of_nodes()} graph nodes, "
+                         f"got {s0.shape}")
+    n, d = s0.shape
+    for name, v, shape in (("z", z, (len(z), n)), ("sigmas", sigmas, (n,)), ("x0", x0, (d,)), ("P0", P0, (d, d))):
+        if v.shape != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {v.shape}")
+    if not all(np.isfinite(v).all() for v in (s0, z, sigmas, x0, P0)):
+        raise ValueError("s0, z, sigmas, x0, P0: not finite")
+    if gradient_steps < 1 or rounds_per_step < 1:
+        raise ValueError(f"gradient_steps, rounds_per_step: expected >= 1, got {gradient_steps}, "
+                         f"{rounds_per_step}")
+    return s0, z, sigmas, x0, P0
+
+
 class _Run:
     """The state of every sensor: positions, own filters, the consensus network."""
 
@@ -147,7 +169,7 @@ class _Run:
         self.s = [np.array(row, dtype=float) for row in s0]
         self.x = [np.array(x0, dtype=float) for _ in range(self.n)]
         self.P = [np.array(P0, dtype=float) for _ in range(self.n)]
-        self.rows, self.failure = [], ""
+        self.rows, self.failure, self.left = [], "", {}
         self.traj = [self._snapshot()]
 
     def _snapshot(self):
@@ -156,6 +178,7 @@ class _Run:
 
     def _leave(self, step):
         for i in sorted(i for i, when in self.departures.items() if when == step):
+            self.left[i] = step
             self.net.depart(i)
 
     def time_step(self, k, t, p, z_k, dt, q, gradient_steps, m, moving):
@@ -206,4 +229,4 @@ class _Run:
             steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=self.failure,
             sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
             sensor_steering=steer, alive=alive.reshape(-1, n),
-            departures=dict(self.departures), lost=self.net.lost)
+            departures=dict(self.left), lost=self.net.lost)

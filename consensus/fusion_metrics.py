@@ -24,7 +24,7 @@ def _arrays(record):
     return x, truth, alive
 
 
-def per_sensor_rmse(record):
+def per_sensor_rmse(record) -> list:
     """Return each sensor's ``sqrt(mean_k ||x_i,k - p_k||^2)`` over its time steps (a list)."""
     x, truth, alive = _arrays(record)
     sq = np.sum((x - truth[:, None, :]) ** 2, axis=2)
@@ -32,7 +32,7 @@ def per_sensor_rmse(record):
             for i in range(x.shape[1])]
 
 
-def disagreement_series(record):
+def disagreement_series(record) -> np.ndarray:
     """Return ``max_i ||x_i,k - mean_j x_j,k||`` over the sensors taking part, shape (K,)."""
     x, _, alive = _arrays(record)
     out = np.empty(len(x))
@@ -42,13 +42,13 @@ def disagreement_series(record):
     return out
 
 
-def disagreement(record):
+def disagreement(record) -> float | None:
     """Return the time mean of :func:`disagreement_series` (m), or None for no time step."""
     series = disagreement_series(record)
     return float(series.mean()) if len(series) else None
 
 
-def per_sensor_mean_nees(record):
+def per_sensor_mean_nees(record) -> list:
     """Return each sensor's mean NEES ``e^T P_i^-1 e`` over its time steps (a list)."""
     x, truth, alive = _arrays(record)
     P = np.asarray(record.sensor_P, dtype=float)
@@ -58,7 +58,7 @@ def per_sensor_mean_nees(record):
             for i in range(x.shape[1])]
 
 
-def consensus_metrics(record):
+def consensus_metrics(record) -> dict:
     """Return :func:`consensus.tracking.tracking_metrics` of the mean estimate, plus the
     per-sensor numbers: ``per_sensor_rmse``, ``per_sensor_mean_nees`` (lists) and
     ``disagreement`` (float).

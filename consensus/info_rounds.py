@@ -39,12 +39,12 @@ from consensus.infofilter import info_size, inject
 __all__ = ["InfoNetwork", "first_round_stacked", "stack"]
 
 
-def stack(G_part, info_part):
+def stack(G_part, info_part) -> np.ndarray:
     """Return the flat round vector ``[G_part (d*d) | info_part (d*d + d)]``."""
     return np.concatenate([np.ravel(np.asarray(G_part, dtype=float)), np.asarray(info_part, dtype=float)])
 
 
-def first_round_stacked(z_i, w_ii, weights, received, phi_new, phi_old):
+def first_round_stacked(z_i, w_ii: float, weights, received, phi_new, phi_old) -> np.ndarray:
     """Return the round after a move on a stacked state, shape (2 d*d + d,).
 
     Parameters
@@ -59,8 +59,11 @@ def first_round_stacked(z_i, w_ii, weights, received, phi_new, phi_old):
 
     The arithmetic of :func:`consensus.local.first_round_stacked`, element for element.
     """
-    out = mix(z_i, w_ii, weights, received)
     g = np.size(phi_new)
+    if np.size(phi_old) != g or np.size(z_i) <= g:
+        raise ValueError(f"phi_new, phi_old, z_i: expected {g}, {g} and more than {g} numbers, "
+                         f"got {np.size(phi_new)}, {np.size(phi_old)} and {np.size(z_i)}")
+    out = mix(z_i, w_ii, weights, received)
     out[:g] = out[:g] + np.ravel(phi_new) - np.ravel(phi_old)
     return out
 

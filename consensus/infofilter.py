@@ -37,12 +37,12 @@ from consensus.ekf import ekf_predict, range_jacobian, ranges
 __all__ = ["contribution_i", "fuse_i", "info_size", "inject", "predict_i", "split_info"]
 
 
-def info_size(d):
+def info_size(d: int) -> int:
     """Return the length ``d*d + d`` of one information vector ``[U | y]``."""
     return d * d + d
 
 
-def split_info(info, d):
+def split_info(info, d: int):
     """Return ``(U, y)`` of a flat information vector, shapes (d, d) and (d,)."""
     info = _vector(info, "info", info_size(d))
     return info[: d * d].reshape(d, d), info[d * d:]
@@ -149,7 +149,11 @@ def fuse_i(x_i, P_i, info_i, weight: float):
     omega = np.linalg.inv(P_i)
     omega = 0.5 * (omega + omega.T)
     post = omega + weight * U
-    L = np.linalg.cholesky(post)
+    try:
+        L = np.linalg.cholesky(post)
+    except np.linalg.LinAlgError:
+        raise np.linalg.LinAlgError(f"the fused information P^-1 + {weight:g} U_bar is not positive "
+                                    "definite") from None
     L_inv = np.linalg.inv(L)
     P = L_inv.T @ L_inv
     P = 0.5 * (P + P.T)

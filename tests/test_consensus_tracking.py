@@ -121,6 +121,18 @@ def test_flow_is_the_dac_without_faults_up_to_round_off():
     np.testing.assert_allclose(flow.positions, dac.positions, rtol=0, atol=1e-8)
 
 
+def test_lost_messages_are_counted_and_flow_keeps_tracking():
+    x0 = np.array([-4.0, 5.0, 3.0])
+    args = (_altitude_law(x0), S0, build_graph("cycle", 3, seed=0), PaperPath((0.0, 0.0, 0.0)),
+            noise_draws(2, 3, 150), np.full(3, SIGMA), x0, 25.0 * np.eye(3))
+    clean = run_consensus_tracking(*args, dt=0.1, q=4.0, rounds_per_step=3, estimator="flow")
+    lossy = run_consensus_tracking(*args, dt=0.1, q=4.0, rounds_per_step=3, estimator="flow", loss=0.2, seed=7)
+    # 150 steps x 3 rounds x 6 directed edges, each lost with probability 0.2
+    assert clean.lost == 0 and abs(lossy.lost - 0.2 * 2700) < 4 * np.sqrt(2700 * 0.2 * 0.8)
+    assert lossy.failure == "" and not np.array_equal(lossy.sensor_estimate, clean.sensor_estimate)
+    assert tracking_metrics(lossy)["rmse"] < 1.5 * tracking_metrics(clean)["rmse"]
+
+
 def test_record_is_the_mean_of_the_sensors_and_failures_are_kept():
     x0 = np.array([-4.0, 5.0, 3.0])
     rec = run_consensus_tracking(_altitude_law(x0), S0, build_graph("cycle", 3, seed=0),
@@ -141,6 +153,21 @@ def test_record_is_the_mean_of_the_sensors_and_failures_are_kept():
                                  PaperPath((0.0, 0.0, 0.0)), noise_draws(0, 3, 20), np.full(3, SIGMA), x0,
                                  25.0 * np.eye(3), dt=0.1, q=4.0, estimator="flow", departures={1: 5})
     assert "time step 5" in cut.failure and "disconnected" in cut.failure and len(cut.t) == 5
+
+
+def test_bad_input_is_refused():
+    x0 = np.array([-4.0, 5.0, 3.0])
+    args = [_altitude_law(x0), S0, build_graph("path", 3, seed=0), Static((0.0, 0.0, 0.0)),
+            np.zeros((4, 3)), np.full(3, SIGMA), x0, np.eye(3)]
+    for k, bad, message in ((2, build_graph("path", 4, seed=0), "s0: expected shape"),
+                            (4, np.zeros((4, 2)), "z: expected shape"), (6, x0[:2], "x0: expected"),
+                            (7, np.full((3, 3), np.nan), "not finite")):
+        wrong = list(args)
+        wrong[k] = bad
+        with pytest.raises(ValueError, match=message):
+            run_consensus_tracking(*wrong, dt=0.1, q=1.0)
+    with pytest.raises(ValueError, match="rounds_per_step"):
+        run_consensus_tracking(*args, dt=0.1, q=1.0, rounds_per_step=0)
 
 
 # ---------------------------------------------------------------- consistency

@@ -85,7 +85,7 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="not finite"):
         fuse_i([0.0, np.nan], np.eye(2), np.zeros(6), 3)
     # an "average" information that removes more than the prior holds
-    with pytest.raises(np.linalg.LinAlgError):
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
         fuse_i([0.0, 0.0], np.eye(2), stack(-np.eye(2), np.zeros(2)), 3)
 
 
