@@ -8,7 +8,7 @@ import pytest
 
 import consensus
 
-MODULES = sorted(f"consensus.{m.name}" for m in pkgutil.iter_modules(consensus.__path__)) + [
+MODULES = ["consensus"] + sorted(f"consensus.{m.name}" for m in pkgutil.iter_modules(consensus.__path__)) + [
     "scenarios.loader"]
 
 
@@ -21,3 +21,11 @@ def test_docstring_examples(name):
 def test_there_are_examples_to_run():
     attempted = sum(doctest.testmod(importlib.import_module(n)).attempted for n in MODULES)
     assert attempted >= 4
+
+
+def test_the_package_front_exports_every_name_it_lists():
+    missing = [name for name in consensus.__all__ if getattr(consensus, name, None) is None]
+    assert not missing and len(consensus.__all__) >= 40
+    assert consensus.run_distributed is importlib.import_module("consensus.dac").run_distributed
+    with pytest.raises(AttributeError, match="no attribute 'nothing'"):
+        consensus.nothing  # noqa: B018
