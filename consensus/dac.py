@@ -14,7 +14,7 @@ what it received, so the two engines agree to the last bit.
 
 import numpy as np
 
-from consensus.graphs import local_weights
+from consensus.graphs import sensor_weights
 from consensus.law import converged, history_from_positions
 from consensus.placement import local_term
 
@@ -66,7 +66,8 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     steps : int
     rounds_per_step : int
         ``m >= 1`` consensus rounds per gradient step.
-    weights : {"metropolis", "max_degree"}
+    weights : {"metropolis", "max_degree", "optimal"}
+        See :func:`consensus.graphs.sensor_weights`.
     tolerance : float, optional
         Stop before the first step whose placement already has a true optimality error
         and V_E both below it (0: never). It only decides when to stop; the arithmetic
@@ -74,10 +75,7 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     """
     s = [np.array(row, dtype=float) for row in s0]
     n = len(s)
-    degrees = dict(graph.degree())
-    max_degree = max(degrees.values())
-    local = [local_weights(i, degrees, graph.neighbors(i), kind=weights, max_degree=max_degree)
-             for i in range(n)]
+    local = sensor_weights(graph, weights)
     phi = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
     x = list(phi)
     positions, G_hat = [np.array(s)], [n * np.array(x)]

@@ -11,6 +11,9 @@ and for :func:`build_graph`, which returns a ``networkx.Graph``.
 
 import numpy as np
 
+from consensus.optimal_weights import optimal_weights
+from consensus.spectrum import rho
+
 __all__ = [
     "GRAPH_KINDS",
     "GraphError",
@@ -18,9 +21,14 @@ __all__ = [
     "graph_edges",
     "local_weights",
     "neighbour_lists",
+    "WEIGHT_KINDS",
     "rho",
+    "sensor_weights",
     "weight_matrix",
 ]
+
+#: ``network.weights``: degree-based (``local_weights``) and fastest-mixing (``optimal_weights``).
+WEIGHT_KINDS = ("metropolis", "max_degree", "optimal")
 
 GRAPH_KINDS = (
     "cycle", "path", "star", "complete", "grid",
@@ -181,7 +189,9 @@ def local_weights(i, degrees, neighbours, *, kind="metropolis", max_degree=None)
 
     Metropolis-Hastings: ``w_ij = 1 / (1 + max(deg_i, deg_j))``; max-degree:
     ``w_ij = 1 / (1 + max_degree)``. In both, ``w_ii = 1 - sum_j w_ij``, summed over
-    the neighbours in increasing order, so every engine gets the same bits.
+    the neighbours in increasing order, so every engine gets the same bits. The
+    ``"optimal"`` weights need the whole graph: :func:`sensor_weights`, or
+    ``consensus.optimal_weights.optimal_weights(edges, n).local(i)``.
 
     Parameters
     ----------
@@ -193,6 +203,9 @@ def local_weights(i, degrees, neighbours, *, kind="metropolis", max_degree=None)
     max_degree : int, optional
         The largest degree of the graph (max-degree weights only).
     """
+    if kind not in ("metropolis", "max_degree"):
+        raise ValueError(f"network.weights: local_weights computes 'metropolis' and 'max_degree' from "
+                         f"degrees, not {kind!r} (use consensus.graphs.sensor_weights for the whole graph)")
     w = {}
     for j in sorted(neighbours):
         if kind == "metropolis":
@@ -205,21 +218,33 @@ def local_weights(i, degrees, neighbours, *, kind="metropolis", max_degree=None)
     return w_ii, w
 
 
-def weight_matrix(graph, *, kind="metropolis"):
-    """Return the consensus matrix ``W`` (n x n, doubly stochastic) of a graph."""
+def sensor_weights(graph, kind="metropolis"):
+    """Return every sensor's ``(w_ii, {j: w_ij})``, a list indexed by sensor, for any weight kind.
+
+    Parameters
+    ----------
+    graph : networkx.Graph
+        Connected, nodes ``0..n-1``.
+    kind : {"metropolis", "max_degree", "optimal"}
+    """
+    if kind not in WEIGHT_KINDS:
+        raise ValueError(f"network.weights: expected one of {', '.join(WEIGHT_KINDS)}, got {kind!r}")
     n = graph.number_of_nodes()
+    if kind == "optimal":
+        table = optimal_weights([(int(u), int(v)) for u, v in graph.edges], n)
+        return [table.local(i) for i in range(n)]
     degrees = dict(graph.degree())
     max_degree = max(degrees.values()) if degrees else 0
+    return [local_weights(i, degrees, graph.neighbors(i), kind=kind, max_degree=max_degree)
+            for i in range(n)]
+
+
+def weight_matrix(graph, *, kind="metropolis"):
+    """Return the consensus matrix ``W`` (n x n, symmetric, doubly stochastic) of a graph."""
+    n = graph.number_of_nodes()
     W = np.zeros((n, n))
-    for i in range(n):
-        w_ii, w = local_weights(i, degrees, graph.neighbors(i), kind=kind, max_degree=max_degree)
+    for i, (w_ii, w) in enumerate(sensor_weights(graph, kind)):
         W[i, i] = w_ii
         for j, w_ij in w.items():
             W[i, j] = w_ij
     return W
-
-
-def rho(W):
-    """Return the spectral rate ``||W - 11^T / n||_2`` of a consensus matrix."""
-    n = len(W)
-    return float(np.linalg.norm(np.asarray(W) - np.full((n, n), 1.0 / n), 2))

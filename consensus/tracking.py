@@ -22,7 +22,7 @@ import numpy as np
 from consensus.bounds import optimality_error
 from consensus.dac import first_round, mix, move
 from consensus.ekf import ekf_step
-from consensus.graphs import local_weights
+from consensus.graphs import sensor_weights
 from consensus.law import INTEGRATORS, History
 from consensus.placement import PlacementError, bearings, fisher_G, local_term
 from consensus.ranging import measure_range, noise_draws, noise_stream
@@ -105,11 +105,7 @@ class Dac:
     local: list = field(init=False, compare=False)
 
     def __post_init__(self):
-        degrees = dict(self.graph.degree())
-        top = max(degrees.values())
-        local = [local_weights(i, degrees, self.graph.neighbors(i), kind=self.weights, max_degree=top)
-                 for i in range(self.graph.number_of_nodes())]
-        object.__setattr__(self, "local", local)
+        object.__setattr__(self, "local", sensor_weights(self.graph, self.weights))
 
     def start(self, s0, p_hat, c):
         """Return the initial :class:`DacState`."""
