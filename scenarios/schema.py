@@ -8,10 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.graphs import GRAPH_KINDS, GraphError, build_graph, graph_edges
+from consensus.graphs import GRAPH_KINDS, WEIGHT_KINDS, GraphError, build_graph, graph_edges
 from consensus.law import Law
 from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
+from scenarios.estimator_schema import FAST_ESTIMATORS, read_momentum, resolve_estimator
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
 from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
@@ -80,13 +81,19 @@ def _control(t, sc):
 
 def _network(t, sc):
     p = "network"
+    estimator = read_choice(t, p, "estimator", ESTIMATORS, default="dac")
     out = {
         "graph": read_choice(t, p, "graph", GRAPH_KINDS, default="complete"),
-        "weights": read_choice(t, p, "weights", ("metropolis", "max_degree"), default="metropolis"),
-        "rounds_per_step": read_int(t, p, "rounds_per_step", default=1, low=1, high=10_000),
-        "estimator": read_choice(t, p, "estimator", ESTIMATORS, default="dac"),
+        "weights": read_choice(t, p, "weights", WEIGHT_KINDS, default="metropolis"),
+        # finite_time: None until the graph sets it (scenarios.estimator_schema)
+        "rounds_per_step": read_int(t, p, "rounds_per_step", default=None if estimator == "finite_time" else 1,
+                                    low=1, high=10_000),
+        "estimator": estimator,
         "timeout_s": read_float(t, p, "timeout_s", default=10.0, low=0.0, low_open=True),
     }
+    momentum = read_momentum(t, estimator)
+    if momentum is not None:
+        out["momentum"] = momentum
     for key, reader, kw in (
         ("radius", read_float, {"low": 0.0, "low_open": True}),
         ("p", read_float, {"low": 0.0, "high": 1.0, "low_open": True}),
@@ -134,7 +141,7 @@ def _edges(value):
 
 
 #: Estimators of G_hat known to the engines ("dac" is the default of DESIGN.md).
-ESTIMATORS = ["dac", "flow"]
+ESTIMATORS = ["dac", "flow", *FAST_ESTIMATORS]
 
 #: Table name -> (validator, allowed keys or None to let the validator check).
 SECTIONS = {
@@ -143,7 +150,7 @@ SECTIONS = {
     "constraint": (_constraint, None),
     "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance")),
     "network": (_network, ("graph", "edges", "radius", "p", "k", "rows", "cols", "weights",
-                           "rounds_per_step", "estimator", "timeout_s")),
+                           "rounds_per_step", "estimator", "momentum", "timeout_s")),
 }
 REQUIRED = ("target", "sensors")
 #: Tables whose absence means something (no [network]: all-to-all communication).
@@ -201,6 +208,8 @@ def _cross_checks(sc):
     except GraphError as exc:
         raise ScenarioError(str(exc)) from None
     check_network(sc)
+    if net.get("estimator") in FAST_ESTIMATORS:
+        resolve_estimator(sc, build_graph(net["graph"], n, seed=sc["seed"], **_graph_params(net)))
 
 
 def _graph_params(net):
