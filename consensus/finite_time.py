@@ -14,6 +14,12 @@ One gradient step: every sensor moves with ``G_hat_i = n x_i``, restarts from
 ``x_i = phi_i(new)`` and runs the K rounds: after them ``G_hat_i = G`` to round-off, so the
 run is the all-to-all run one step behind (at step 0 ``G_hat_i = n phi_i``, as in dac).
 
+Eigenvalues closer than 1e-11 are one (LAPACK splits a multiple eigenvalue by ~1e-15);
+the SDP's weights (``network.weights = "optimal"``) leave their optimum's multiple
+eigenvalues ~1e-9 apart, so with them a step takes the rounds of distinct eigenvalues
+(19 on a random geometric graph of 20 whose optimum has 15 to 1e-7; Metropolis: 19 too),
+and a cycle's closed-form weights keep its 5.
+
 Numerics: the factored form is applied with its roots in Leja order (each next root
 the farthest, in product of distances, from those already applied and from 1); the
 coefficients of p are never formed (they overflow for n in the tens). Measured residuals

@@ -48,11 +48,13 @@ def canonical(value: float) -> float:
     return round(value / QUANTUM) * QUANTUM
 
 
-def distinct_eigenvalues(W: np.ndarray, *, tol: float = 1e-9) -> tuple:
+def distinct_eigenvalues(W: np.ndarray, *, tol: float = 1e-11) -> tuple:
     """Return the distinct eigenvalues of a symmetric W, increasing, each a cluster's mean.
 
-    Eigenvalues closer than ``tol`` to their predecessor are one eigenvalue (a double
-    eigenvalue of a cycle comes out of LAPACK as two numbers ~1e-15 apart).
+    Eigenvalues closer than ``tol`` to their predecessor are one eigenvalue: a double
+    eigenvalue of a cycle comes out of LAPACK as two numbers ~1e-15 apart (the error
+    bound is about n eps ||W||, 2e-13 at n = 500); eigenvalues that are merely close
+    (1e-9 apart, as the SDP's optimal weights leave them) stay apart.
 
     Examples
     --------

@@ -14,6 +14,7 @@ from consensus.accelerated import (
 )
 from consensus.graphs import build_graph, rho, weight_matrix
 from consensus.law import Law, run_all_to_all
+from fast_util import cycle_of_100
 from consensus.local import phi
 from consensus.optimal_weights import optimal_weights
 from scenarios.loader import dump_toml, load_scenario
@@ -139,16 +140,6 @@ def test_steps_to_1e_6_on_the_ring_of_10(m, weights, at_most):
     h = run_accelerated(law, sc.positions, sc.graph(), 2000, rounds_per_step=m, weights=weights, tolerance=1e-6)
     assert h.optimality_error[-1] < 1e-6 and h.constraint_residual[-1] < 1e-6
     assert base == 131 and h.steps <= at_most * base
-
-
-def cycle_of_100():
-    """Return (law, s0, graph): 100 sensors in 3D at seeded directions 5-10 from the target, h = 0.008."""
-    n = 100
-    rng = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(n,)))
-    directions = rng.standard_normal((n, 3))
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    s0 = directions * rng.uniform(5.0, 10.0, size=(n, 1))
-    return Law(p=np.zeros(3), c=np.ones(n), h=0.008), s0, build_graph("cycle", n, seed=0)
 
 
 def test_steps_to_1e_6_on_the_cycle_of_100():
