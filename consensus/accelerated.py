@@ -30,7 +30,7 @@ neighbour; ``x'_i`` stays local.
 
 import math
 
-from consensus.graphs import sensor_weights, weight_matrix
+from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.local import mix
 from consensus.plain import gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import canonical, rho
@@ -126,7 +126,10 @@ def run_accelerated(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     if not isinstance(rounds_per_step, int) or rounds_per_step < 1:
         raise ValueError(f"rounds_per_step: expected an integer >= 1, got {rounds_per_step!r}")
     hoods = neighbourhoods(sensor_weights(graph, weights))
-    beta = momentum_for(graph, weights) if momentum is None else check_momentum(momentum)
+    if momentum is None:
+        beta = momentum_for(edges_of(graph), graph.number_of_nodes(), weights)
+    else:
+        beta = check_momentum(momentum)
     laws, s, phi = start(law, s0)
     n = len(s)
     x, prev = [list(p) for p in phi], [list(p) for p in phi]
@@ -148,6 +151,6 @@ def run_accelerated(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     return history(law, positions, xs)
 
 
-def momentum_for(graph, weights="metropolis") -> float:
-    """Return :func:`optimal_momentum` of ``rho`` of the graph's consensus matrix."""
-    return optimal_momentum(rho(weight_matrix(graph, kind=weights)))
+def momentum_for(edges, n, weights="metropolis") -> float:
+    """Return :func:`optimal_momentum` of ``rho`` of the consensus matrix of the graph ``(edges, n)``."""
+    return optimal_momentum(rho(table_matrix(local_weight_table(edges, n, weights))))

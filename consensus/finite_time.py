@@ -35,7 +35,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from consensus.graphs import sensor_weights, weight_matrix
+from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.local import mix
 from consensus.plain import gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import distinct_eigenvalues, fingerprint
@@ -140,20 +140,18 @@ def _residual(W, roots, divisors):
     return float(np.abs(x - probes.mean(axis=0)).max() / np.abs(probes).max())
 
 
+def plan_for(edges, n, weights="metropolis") -> FiniteTimePlan:
+    """Return the :class:`FiniteTimePlan` of the consensus matrix of the graph ``(edges, n)``.
+
+    Computed once per process for a graph and weight kind (cached); no networkx.
+    """
+    return _plan_cached(tuple(sorted((min(int(u), int(v)), max(int(u), int(v))) for u, v in edges)),
+                        int(n), weights)
+
+
 @lru_cache(maxsize=32)
 def _plan_cached(edges, n, weights):
-    import networkx as nx
-
-    graph = nx.Graph()
-    graph.add_nodes_from(range(n))
-    graph.add_edges_from(edges)
-    return finite_time_plan(weight_matrix(graph, kind=weights))
-
-
-def plan_for(graph, weights="metropolis") -> FiniteTimePlan:
-    """Return the (cached) :class:`FiniteTimePlan` of a graph's consensus matrix."""
-    edges = tuple(sorted((min(int(u), int(v)), max(int(u), int(v))) for u, v in graph.edges))
-    return _plan_cached(edges, graph.number_of_nodes(), weights)
+    return finite_time_plan(table_matrix(local_weight_table(edges, n, weights)))
 
 
 def finite_time_round(x_i, w_ii, weighted, root, divisor):
@@ -174,7 +172,7 @@ def run_finite_time(law, s0, graph, steps, *, rounds_per_step=None, weights="met
     Same parameters as :func:`consensus.dac.run_distributed`, except that the graph sets
     the rounds: ``rounds_per_step`` must be None or :func:`plan_for`'s ``rounds``.
     """
-    plan = plan_for(graph, weights)
+    plan = plan_for(edges_of(graph), graph.number_of_nodes(), weights)
     if rounds_per_step is not None and rounds_per_step != plan.rounds:
         raise ValueError(f"rounds_per_step: 'finite_time' takes {plan.rounds} rounds a step on this graph, "
                          f"got {rounds_per_step!r}")

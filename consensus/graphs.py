@@ -18,12 +18,15 @@ __all__ = [
     "GRAPH_KINDS",
     "GraphError",
     "build_graph",
+    "edges_of",
     "graph_edges",
+    "local_weight_table",
     "local_weights",
     "neighbour_lists",
     "WEIGHT_KINDS",
     "rho",
     "sensor_weights",
+    "table_matrix",
     "weight_matrix",
 ]
 
@@ -218,33 +221,52 @@ def local_weights(i, degrees, neighbours, *, kind="metropolis", max_degree=None)
     return w_ii, w
 
 
-def sensor_weights(graph, kind="metropolis"):
+def local_weight_table(edges, n, kind="metropolis"):
     """Return every sensor's ``(w_ii, {j: w_ij})``, a list indexed by sensor, for any weight kind.
+
+    From the edges alone (no networkx), so that a sensor process computes exactly what
+    the reference engine does.
 
     Parameters
     ----------
-    graph : networkx.Graph
-        Connected, nodes ``0..n-1``.
+    edges : iterable of (int, int)
+        The connected graph's undirected edges between nodes ``0..n-1``.
+    n : int
     kind : {"metropolis", "max_degree", "optimal"}
     """
     if kind not in WEIGHT_KINDS:
         raise ValueError(f"network.weights: expected one of {', '.join(WEIGHT_KINDS)}, got {kind!r}")
-    n = graph.number_of_nodes()
+    edges = tuple(sorted({(min(int(u), int(v)), max(int(u), int(v))) for u, v in edges}))
     if kind == "optimal":
-        table = optimal_weights([(int(u), int(v)) for u, v in graph.edges], n)
+        table = optimal_weights(edges, n)
         return [table.local(i) for i in range(n)]
-    degrees = dict(graph.degree())
+    nbrs = neighbour_lists(edges, n)
+    degrees = {i: len(nbrs[i]) for i in range(n)}
     max_degree = max(degrees.values()) if degrees else 0
-    return [local_weights(i, degrees, graph.neighbors(i), kind=kind, max_degree=max_degree)
-            for i in range(n)]
+    return [local_weights(i, degrees, nbrs[i], kind=kind, max_degree=max_degree) for i in range(n)]
 
 
-def weight_matrix(graph, *, kind="metropolis"):
-    """Return the consensus matrix ``W`` (n x n, symmetric, doubly stochastic) of a graph."""
-    n = graph.number_of_nodes()
+def edges_of(graph):
+    """Return a networkx graph's edges ``(u, v)``, ``u < v``, sorted (nodes must be ``0..n-1``)."""
+    return tuple(sorted((min(int(u), int(v)), max(int(u), int(v))) for u, v in graph.edges))
+
+
+def sensor_weights(graph, kind="metropolis"):
+    """Return :func:`local_weight_table` of a ``networkx.Graph`` (connected, nodes ``0..n-1``)."""
+    return local_weight_table(edges_of(graph), graph.number_of_nodes(), kind)
+
+
+def table_matrix(table):
+    """Return the consensus matrix ``W`` (n x n) of ``[(w_ii, {j: w_ij}), ...]``."""
+    n = len(table)
     W = np.zeros((n, n))
-    for i, (w_ii, w) in enumerate(sensor_weights(graph, kind)):
+    for i, (w_ii, w) in enumerate(table):
         W[i, i] = w_ii
         for j, w_ij in w.items():
             W[i, j] = w_ij
     return W
+
+
+def weight_matrix(graph, *, kind="metropolis"):
+    """Return the consensus matrix ``W`` (n x n, symmetric, doubly stochastic) of a graph."""
+    return table_matrix(sensor_weights(graph, kind))

@@ -35,16 +35,17 @@ def read_momentum(t, estimator):
     return value
 
 
-def resolve_estimator(sc, graph):
+def resolve_estimator(sc, edges):
     """Fill in the graph-dependent keys of the faster estimators in ``sc["network"]``.
 
     Parameters
     ----------
     sc : dict
         The scenario being validated, every table read.
-    graph : networkx.Graph
-        Its communication graph.
+    edges : tuple of (int, int)
+        Its communication graph's edges (:func:`consensus.graphs.graph_edges`).
     """
+    n = len(sc["sensors"]["positions"])
     net = sc.get("network")
     if net is None or net["estimator"] not in FAST_ESTIMATORS:
         return
@@ -53,10 +54,10 @@ def resolve_estimator(sc, graph):
                             "(it needs every message of a fixed graph); use 'flow' or 'dac', or remove [faults]")
     if net["estimator"] == "accelerated":
         if net.get("momentum") is None:
-            net["momentum"] = momentum_for(graph, net["weights"])
+            net["momentum"] = momentum_for(edges, n, net["weights"])
         return
     try:
-        rounds = plan_for(graph, net["weights"]).rounds
+        rounds = plan_for(edges, n, net["weights"]).rounds
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
     if net["rounds_per_step"] is not None and net["rounds_per_step"] != rounds:

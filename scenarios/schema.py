@@ -204,12 +204,12 @@ def _cross_checks(sc):
         )
     net = sc.get("network", {"graph": "complete"})
     try:
-        graph_edges(net["graph"], n, seed=sc["seed"], **_graph_params(net))
+        edges = graph_edges(net["graph"], n, seed=sc["seed"], **_graph_params(net))
     except GraphError as exc:
         raise ScenarioError(str(exc)) from None
     check_network(sc)
     if net.get("estimator") in FAST_ESTIMATORS:
-        resolve_estimator(sc, build_graph(net["graph"], n, seed=sc["seed"], **_graph_params(net)))
+        resolve_estimator(sc, edges)
 
 
 def _graph_params(net):

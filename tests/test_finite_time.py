@@ -5,7 +5,7 @@ import pytest
 
 import consensus.finite_time as ft
 from consensus.finite_time import finite_time_plan, finite_time_round, leja_order, plan_for, run_finite_time
-from consensus.graphs import build_graph, sensor_weights, weight_matrix
+from consensus.graphs import build_graph, edges_of, sensor_weights, weight_matrix
 from consensus.law import run_all_to_all
 from fast_util import cycle_of_100
 from scenarios.fields import ScenarioError
@@ -35,7 +35,7 @@ def _rounds(graph, weights, x, roots):
 @pytest.mark.parametrize("kind, n, params, expected", GRAPHS, ids=[g[0] for g in GRAPHS])
 def test_exact_average_after_the_graph_s_rounds(kind, n, params, expected, weights):
     graph = build_graph(kind, n, seed=0, **params)
-    plan = plan_for(graph, weights)
+    plan = plan_for(edges_of(graph), n, weights)
     if expected is not None and weights == "metropolis":
         assert plan.rounds == expected
     rng = np.random.default_rng(np.random.SeedSequence(1, spawn_key=(n,)))
@@ -79,6 +79,8 @@ def test_ring_of_10_is_the_all_to_all_run_one_step_behind():
     base = run_all_to_all(law, sc.positions, 2000, tolerance=1e-6)
     h = run_finite_time(law, sc.positions, sc.graph(), 2000, rounds_per_step=5, tolerance=1e-6)
     assert h.steps == base.steps + 1 == 132
+    first = [int(np.argmax(x.optimality_error < 1e-6)) for x in (base, h)]  # summary's steps_to_1e-6
+    assert first[1] == first[0] + 1 == 109
     np.testing.assert_allclose(h.positions[1], sc.positions, rtol=0, atol=1e-14)  # V_E and V_I forces zero
     np.testing.assert_allclose(h.positions[1:], base.positions, rtol=0, atol=1e-10)
     for k in range(1, h.steps + 1):   # every estimate exact from step 1 on
@@ -92,7 +94,7 @@ def test_cycle_of_100_is_the_all_to_all_run_one_step_behind():
     law, s0, graph = cycle_of_100()
     base = run_all_to_all(law, s0, 2000, tolerance=1e-6).steps
     h = run_finite_time(law, s0, graph, 2000, tolerance=1e-6)
-    assert plan_for(graph).rounds == 50 and h.steps == base + 1 == 350
+    assert plan_for(edges_of(graph), 100).rounds == 50 and h.steps == base + 1 == 350
 
 
 def test_rounds_per_step_must_be_the_graph_s():
