@@ -29,8 +29,10 @@ neighbour; ``x'_i`` stays local.
 """
 
 import math
+from collections.abc import Iterable, Sequence
 
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
+from consensus.law import History
 from consensus.local import mix
 from consensus.plain import gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import canonical, rho
@@ -80,7 +82,8 @@ def check_momentum(momentum: float) -> float:
     return float(momentum)
 
 
-def accelerated_shift(x_i, prev_i, phi_new, phi_old):
+def accelerated_shift(x_i: Sequence[float], prev_i: Sequence[float], phi_new: Sequence[float],
+                      phi_old: Sequence[float]) -> tuple[list, list]:
     """Return both registers shifted by ``dphi_i = phi_new - phi_old``: two lists of d * d floats.
 
     Examples
@@ -92,7 +95,8 @@ def accelerated_shift(x_i, prev_i, phi_new, phi_old):
     return [v + e for v, e in zip(x_i, dphi)], [v + e for v, e in zip(prev_i, dphi)]
 
 
-def accelerated_round(x_i, prev_i, w_ii, weighted, momentum):
+def accelerated_round(x_i: Sequence[float], prev_i: Sequence[float], w_ii: float,
+                      weighted: Iterable, momentum: float) -> tuple[list, list]:
     """Return ``(x_new, prev_new)``: ``(1 + beta) mix - beta x'_i`` and ``x_i``, lists of floats.
 
     Parameters
@@ -114,8 +118,8 @@ def accelerated_round(x_i, prev_i, w_ii, weighted, momentum):
     return [gain * m - momentum * p for m, p in zip(mix(x_i, w_ii, weighted), prev_i)], list(x_i)
 
 
-def run_accelerated(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis",
-                    momentum=None, tolerance=0.0):
+def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, weights: str = "metropolis",
+                    momentum: float | None = None, tolerance: float = 0.0) -> History:
     """Return the :class:`~consensus.law.History` (with ``G_hat``) of the accelerated law.
 
     Same parameters as :func:`consensus.dac.run_distributed`, and

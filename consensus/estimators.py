@@ -21,7 +21,7 @@ __all__ = ["RUNNERS", "estimator_options", "run_estimator"]
 RUNNERS = {"dac": run_distributed, "accelerated": run_accelerated, "finite_time": run_finite_time}
 
 
-def estimator_options(net):
+def estimator_options(net: dict) -> dict:
     """Return the keyword options of ``RUNNERS[net["estimator"]]`` from a resolved ``[network]``.
 
     Examples
@@ -36,7 +36,7 @@ def estimator_options(net):
     return out
 
 
-def run_estimator(law, s0, graph, steps, net, *, tolerance=0.0):
+def run_estimator(law, s0, graph, steps: int, net: dict, *, tolerance: float = 0.0):
     """Return the History of the estimator ``net["estimator"]`` with the table's options."""
     run = RUNNERS.get(net["estimator"])
     if run is None:

@@ -30,12 +30,14 @@ path of 50. Every plan is checked on probe vectors and refused above
 (n - 1 rounds a step is impractical there anyway).
 """
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
+from consensus.law import History
 from consensus.local import mix
 from consensus.plain import gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import distinct_eigenvalues, fingerprint
@@ -69,11 +71,11 @@ class FiniteTimePlan:
     residual: float
 
     @property
-    def rounds(self):
+    def rounds(self) -> int:
         """Return the number of rounds a step takes (distinct eigenvalues of W minus one)."""
         return len(self.roots)
 
-    def fingerprint(self):
+    def fingerprint(self) -> str:
         """Return 16 hex digits fixed by the roots' bits (for agents to compare)."""
         return fingerprint(self.roots)
 
@@ -140,7 +142,7 @@ def _residual(W, roots, divisors):
     return float(np.abs(x - probes.mean(axis=0)).max() / np.abs(probes).max())
 
 
-def plan_for(edges, n, weights="metropolis") -> FiniteTimePlan:
+def plan_for(edges, n: int, weights: str = "metropolis") -> FiniteTimePlan:
     """Return the :class:`FiniteTimePlan` of the consensus matrix of the graph ``(edges, n)``.
 
     Computed once per process for a graph and weight kind (cached); no networkx.
@@ -154,7 +156,8 @@ def _plan_cached(edges, n, weights):
     return finite_time_plan(table_matrix(local_weight_table(edges, n, weights)))
 
 
-def finite_time_round(x_i, w_ii, weighted, root, divisor):
+def finite_time_round(x_i: Sequence[float], w_ii: float, weighted: Iterable, root: float,
+                      divisor: float) -> list:
     """Return ``(w_ii x_i + sum_j w_ij x_j - root x_i) / divisor``, a list of floats.
 
     Examples
@@ -165,8 +168,8 @@ def finite_time_round(x_i, w_ii, weighted, root, divisor):
     return [(m - root * v) / divisor for m, v in zip(mix(x_i, w_ii, weighted), x_i)]
 
 
-def run_finite_time(law, s0, graph, steps, *, rounds_per_step=None, weights="metropolis",
-                    tolerance=0.0):
+def run_finite_time(law, s0, graph, steps: int, *, rounds_per_step: int | None = None,
+                    weights: str = "metropolis", tolerance: float = 0.0) -> History:
     """Return the :class:`~consensus.law.History` (with ``G_hat``) of the finite-time law.
 
     Same parameters as :func:`consensus.dac.run_distributed`, except that the graph sets

@@ -221,7 +221,7 @@ def local_weights(i, degrees, neighbours, *, kind="metropolis", max_degree=None)
     return w_ii, w
 
 
-def local_weight_table(edges, n, kind="metropolis"):
+def local_weight_table(edges, n: int, kind: str = "metropolis") -> list:
     """Return every sensor's ``(w_ii, {j: w_ij})``, a list indexed by sensor, for any weight kind.
 
     From the edges alone (no networkx), so that a sensor process computes exactly what
@@ -246,17 +246,17 @@ def local_weight_table(edges, n, kind="metropolis"):
     return [local_weights(i, degrees, nbrs[i], kind=kind, max_degree=max_degree) for i in range(n)]
 
 
-def edges_of(graph):
+def edges_of(graph) -> tuple:
     """Return a networkx graph's edges ``(u, v)``, ``u < v``, sorted (nodes must be ``0..n-1``)."""
     return tuple(sorted((min(int(u), int(v)), max(int(u), int(v))) for u, v in graph.edges))
 
 
-def sensor_weights(graph, kind="metropolis"):
+def sensor_weights(graph, kind: str = "metropolis") -> list:
     """Return :func:`local_weight_table` of a ``networkx.Graph`` (connected, nodes ``0..n-1``)."""
     return local_weight_table(edges_of(graph), graph.number_of_nodes(), kind)
 
 
-def table_matrix(table):
+def table_matrix(table) -> np.ndarray:
     """Return the consensus matrix ``W`` (n x n) of ``[(w_ii, {j: w_ij}), ...]``."""
     n = len(table)
     W = np.zeros((n, n))

@@ -76,11 +76,11 @@ class OptimalWeights:
         object.__setattr__(self, "_adjacent", [dict(sorted(a.items())) for a in adjacent])
 
     @property
-    def optimal(self):
+    def optimal(self) -> bool:
         """Return True when the weights solve the SDP (closed form or solver)."""
         return not self.message
 
-    def local(self, i):
+    def local(self, i: int) -> tuple[float, dict]:
         """Return sensor ``i``'s ``(w_ii, {j: w_ij})``, neighbours in increasing order."""
         w = dict(self._adjacent[i])
         w_ii = 1.0
@@ -88,7 +88,7 @@ class OptimalWeights:
             w_ii -= w[j]
         return w_ii, w
 
-    def matrix(self):
+    def matrix(self) -> np.ndarray:
         """Return W, shape (n, n), with exactly the entries of :meth:`local`."""
         W = np.zeros((self.n, self.n))
         for i in range(self.n):
@@ -98,7 +98,7 @@ class OptimalWeights:
                 W[i, j] = w_ij
         return W
 
-    def fingerprint(self):
+    def fingerprint(self) -> str:
         """Return 16 hex digits fixed by the weights' bits (for agents to compare)."""
         return fingerprint(self.values)
 
@@ -145,7 +145,7 @@ def _solve(edges, n):
     return _fallback(edges, n, f"the SDP is solved up to {SDP_MAX_NODES} sensors only (n = {n})")
 
 
-def closed_form_weight(edges, n):
+def closed_form_weight(edges, n: int) -> tuple | None:
     """Return ``(alpha, name)``, the optimal uniform weight, for the graphs that have one, else None.
 
     The graph is recognised by its structure (connected): complete, star (n >= 3), path,

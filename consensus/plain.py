@@ -5,11 +5,12 @@ in the agent loop (:mod:`consensus.local`); the runners call the per-sensor func
 exactly what a sensor process holds and receives, neighbours in increasing id order.
 """
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.law import converged, history_from_positions
+from consensus.law import History, converged, history_from_positions
 
 __all__ = ["Neighbourhood", "gather", "history", "move_all", "neighbourhoods", "start", "stop_now"]
 
@@ -23,7 +24,7 @@ class Neighbourhood:
     weights: tuple
 
 
-def neighbourhoods(local):
+def neighbourhoods(local) -> list:
     """Return one :class:`Neighbourhood` per sensor from ``[(w_ii, {j: w_ij}), ...]``."""
     out = []
     for w_ii, w in local:
@@ -32,12 +33,12 @@ def neighbourhoods(local):
     return out
 
 
-def gather(hood, x):
+def gather(hood: Neighbourhood, x) -> Iterable:
     """Return ``(w_ij, x_j)`` for each neighbour in increasing order: what a round receives."""
     return zip(hood.weights, [x[j] for j in hood.ids])
 
 
-def start(law, s0):
+def start(law, s0) -> tuple[list, list, list]:
     """Return ``(laws, s, phi)``: every sensor's LocalLaw, position tuple and local term."""
     s0 = np.asarray(s0, dtype=float)
     if s0.ndim != 2 or not np.isfinite(s0).all():
@@ -47,18 +48,18 @@ def start(law, s0):
     return laws, s, [laws[i].phi(s[i]) for i in range(len(s))]
 
 
-def move_all(laws, s, x):
+def move_all(laws, s, x) -> list:
     """Return every sensor's position after one Euler step with its own ``G_hat_i = n x_i``."""
     n = len(s)
     return [laws[i].move(s[i], [n * v for v in x[i]]) for i in range(n)]
 
 
-def stop_now(law, s, tolerance):
+def stop_now(law, s, tolerance: float) -> bool:
     """Return True when ``tolerance > 0`` and the placement ``s`` has converged to it."""
     return tolerance > 0 and converged(law, np.array(s), tolerance)
 
 
-def history(law, positions, xs):
+def history(law, positions, xs) -> History:
     """Return the :class:`~consensus.law.History` of recorded positions and states ``x``."""
     positions = np.array(positions, dtype=float)
     K, n, d = positions.shape

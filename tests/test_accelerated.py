@@ -172,3 +172,26 @@ def test_scenario_resolves_the_momentum_from_the_spectrum_and_reloads(tmp_path):
     given = load_scenario(RING, ["network.estimator=accelerated", "network.momentum=0.5"])
     assert given["network"]["momentum"] == 0.5
     assert optimal_weights(sc.graph().edges, 10).optimal
+
+
+@pytest.mark.parametrize("sets", [[], ["network.weights=optimal"],
+                                  ["network.estimator=accelerated", "network.weights=optimal"],
+                                  ["network.estimator=finite_time", "network.rounds_per_step=5"]])
+def test_the_registry_runs_each_estimator_from_its_resolved_table(sets):
+    from consensus.dac import run_distributed
+    from consensus.estimators import RUNNERS, run_estimator
+    from consensus.finite_time import run_finite_time
+
+    sc = load_scenario(RING, sets)
+    net, law = sc["network"], sc.law()
+    got = run_estimator(law, sc.positions, sc.graph(), 5, net)
+    if net["estimator"] == "accelerated":
+        want = run_accelerated(law, sc.positions, sc.graph(), 5, rounds_per_step=4, weights="optimal",
+                               momentum=optimal_momentum(rho(weight_matrix(sc.graph(), kind="optimal"))))
+    elif net["estimator"] == "finite_time":
+        want = run_finite_time(law, sc.positions, sc.graph(), 5)
+    else:
+        want = run_distributed(law, sc.positions, sc.graph(), 5, rounds_per_step=4, weights=net["weights"])
+    np.testing.assert_array_equal(got.G_hat, want.G_hat)
+    np.testing.assert_array_equal(got.positions, want.positions)
+    assert set(RUNNERS) == {"dac", "accelerated", "finite_time"}
