@@ -57,6 +57,8 @@ class RunPlan:
     monitor_timeout_s : float
         The monitor's silence bound: a little over ``timeout_s``, so the agents that wait
         for a silent neighbour report it first.
+    fusion : str or None
+        ``tracking.fusion`` (``"central"`` or ``"consensus"``), None without ``[tracking]``.
     """
 
     n: int
@@ -71,6 +73,26 @@ class RunPlan:
     startup_s: float
     lease_ms: int
     monitor_timeout_s: float
+    fusion: str | None = None
+
+    @property
+    def consensus_fusion(self):
+        """Return True for a tracking run whose sensors fuse by consensus (no central filter)."""
+        return self.fusion == "consensus"
+
+    @property
+    def round_size(self):
+        """Return the numbers in one round state: ``d*d`` (G_hat's), ``2 d*d + d`` with the
+        filter information of a consensus-fusion run (:mod:`consensus.info_rounds`)."""
+        d = self.dim
+        return 2 * d * d + d if self.consensus_fusion else d * d
+
+    @property
+    def telemetry_extra(self):
+        """Return the numbers a telemetry row carries after ``s_i`` and ``G_hat_i``: the
+        sensor's own estimate ``x_i`` (d) and ``P_i`` (d*d) in a consensus-fusion run."""
+        d = self.dim
+        return d + d * d if self.consensus_fusion else 0
 
     @property
     def max_degree(self):
@@ -101,6 +123,7 @@ def plan_run(scenario):
         startup_s=timeout_s + 30.0 + 0.6 * n,
         lease_ms=int(1000 * (2.0 * timeout_s + 1.0)),
         monitor_timeout_s=timeout_s + max(1.0, 0.5 * timeout_s),
+        fusion=scenario.resolved["tracking"].get("fusion", "central") if "tracking" in scenario.resolved else None,
     )
 
 

@@ -3,13 +3,17 @@
 - a run that survives departures (estimator ``"flow"`` or a ``[faults]`` table): a
   :class:`~agents.transport.robust_link.RobustLink` and the
   :class:`~agents.agent.robust.RobustSensor` loop;
-- a ``[tracking]`` run: the :class:`~agents.agent.tracking.TrackingSensor` (it joins the
-  fusion before READY);
+- a ``[tracking]`` run with the central fusion: the
+  :class:`~agents.agent.tracking.TrackingSensor` (it joins the fusion before READY);
+- a ``[tracking]`` run with ``fusion = "consensus"``: the
+  :class:`~agents.agent.consensus_tracking.ConsensusTrackingSensor` (its own filter; round
+  messages of ``plan.round_size`` numbers, telemetry rows with its estimate);
 - otherwise the plain :class:`~agents.agent.sensor.Sensor` over a
   :class:`~agents.transport.link.SensorLink` (a fixed graph, as DESIGN.md specifies
   estimator ``"dac"``).
 """
 
+from agents.agent.consensus_tracking import ConsensusTrackingSensor
 from agents.agent.robust import RobustSensor
 from agents.agent.sensor import Sensor
 from agents.agent.tracking import TrackingSensor
@@ -24,15 +28,18 @@ def open_link(session, keys, scenario, plan, i):
     """Return the link of sensor ``i``: a RobustLink when the run survives departures."""
     shape = (plan.dim, plan.dim)
     args = (session, keys, i, plan.n, plan.neighbours[i], plan.degrees[i], shape, plan.timeout_s)
+    widths = {"size": plan.round_size, "row_extra": plan.telemetry_extra} if plan.consensus_fusion else {}
     if not plan.survives_departures:
-        return SensorLink(*args)
+        return SensorLink(*args, **widths)
     faults = faults_of(scenario)
     return RobustLink(*args, flow=plan.estimator == "flow", loss=faults["loss"],
-                      delay_s=faults["delay_s"], seed=scenario.seed)
+                      delay_s=faults["delay_s"], seed=scenario.seed, **widths)
 
 
 def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline):
     """Return the sensor loop of sensor ``i``; a tracking sensor has joined the fusion."""
+    if plan.consensus_fusion:
+        return ConsensusTrackingSensor(scenario, plan, i, link, heard_degrees)
     if plan.tracking:
         sensor = TrackingSensor(scenario, plan, i, link, heard_degrees, session, keys)
         sensor.join_fusion(deadline)

@@ -9,6 +9,12 @@ Three runs share the same range-noise streams (sensor ``i``'s stream is
   ``moving`` when the scenario has no ``[network]``);
 - ``stationary`` (with ``compare_stationary``): the sensors held at their initial placement.
 
+With ``tracking.fusion = "consensus"`` the ``moving`` run is
+:func:`consensus.consensus_tracking.run_consensus_tracking` (every sensor its own filter;
+``[faults]`` crashes are departures at their gradient step, ``faults.loss`` the lost round
+messages, ``network.estimator`` dac or flow), and ``central`` is Algorithm 1's EKF with
+the dac law over the same graph and rounds, the comparison.
+
 The swarm :class:`~consensus.law.History` holds the placement after every gradient step;
 its objective and optimality error are measured about the estimate that steered that
 step (row 0: about ``tracking.initial_estimate``).
@@ -18,13 +24,15 @@ import time
 
 import numpy as np
 
+from agents.plan import faults_of
 from agents.results.runresult import TrackingRunResult, rate_timing
 from agents.results.tracking import tracking_block, tracking_movers
+from consensus.consensus_tracking import run_consensus_tracking
 from consensus.law import history_from_positions
 from consensus.tracking import noise_draws, run_tracking, tracking_history
 from scenarios.tracking_schema import tracking_spec
 
-__all__ = ["run_tracking_reference"]
+__all__ = ["run_consensus_moving", "run_tracking_reference"]
 
 
 def run_tracking_reference(scenario):
@@ -40,6 +48,12 @@ def run_tracking_reference(scenario):
     records, timing, status, reason = {}, {}, "completed", ""
     start = time.perf_counter()
     try:
+        if spec.fusion == "consensus":
+            t0 = time.perf_counter()
+            records["moving"] = run_consensus_moving(scenario, spec, law, z, sigmas)
+            timing["moving_wall_s"] = time.perf_counter() - t0
+            if records["moving"].failure:
+                status, reason = "failed", f"the moving run stopped at {records['moving'].failure}"
         for label, mover in tracking_movers(scenario).items():
             t0 = time.perf_counter()
             records[label] = run_tracking(
@@ -57,8 +71,36 @@ def run_tracking_reference(scenario):
         law, records["all_to_all"], scenario)
     timing.update(rate_timing(scenario, swarm.steps, timing.get("moving_wall_s", time.perf_counter() - start)))
     extra = {"tracking": tracking_block(scenario, spec, records)}
+    if "faults" in scenario.resolved and records.get("moving") is not None:
+        extra["faults"] = _faults_block(scenario, records["moving"])
     return TrackingRunResult(scenario, "reference", swarm, baseline, status, reason, timing,
                              extra, records=records)
+
+
+def run_consensus_moving(scenario, spec, law, z, sigmas):
+    """Return the :class:`~consensus.consensus_tracking.ConsensusTrackingRecord` of the swarm."""
+    net, faults = scenario["network"], faults_of(scenario)
+    return run_consensus_tracking(
+        law, scenario.positions, scenario.graph(), spec.motion, z, sigmas, spec.initial_estimate,
+        spec.initial_covariance, dt=spec.dt, q=spec.process_noise, gradient_steps=spec.gradient_steps,
+        rounds_per_step=net["rounds_per_step"], weights=net["weights"], estimator=net["estimator"],
+        departures={c["agent"]: c["step"] for c in faults["crashes"]}, loss=faults["loss"], seed=scenario.seed)
+
+
+def _faults_block(scenario, record):
+    """Return the ``faults`` block of a consensus-tracking run: departures at their gradient step."""
+    faults = faults_of(scenario)
+    departed = [{"agent": i, "cause": next(c["mode"] for c in faults["crashes"] if c["agent"] == i),
+                 "step": step + 1, "last_step": step, "detection_s": 0.0, "silence_s": 0.0}
+                for i, step in sorted(record.departures.items(), key=lambda item: item[1])]
+    return {
+        "survives_departures": True,
+        "injected": {k: faults.get(k) for k in ("crashes", "stalls", "loss", "delay_s")},
+        "departed": departed,
+        "survivors": [i for i in range(scenario.n) if i not in record.departures],
+        "dropped": {"lost": int(record.lost)},
+        "note": "reference engine: departures take effect at their scheduled gradient step",
+    }
 
 
 def _history(law, record, scenario):

@@ -1,8 +1,9 @@
 """The monitor's record of a run: every agent's telemetry, step by step.
 
 A TELEMETRY message of agent i holds consecutive steps ``step .. step + round - 1``; each
-row of its payload is ``s_i`` (d floats), ``G_hat_i`` (d * d) and the agent's drop counts
-(one per :data:`agents.transport.wire.DROP_REASONS`) after that step.
+row of its payload is ``s_i`` (d floats), ``G_hat_i`` (d * d), in a consensus-fusion
+tracking run the agent's own estimate ``x_i`` (d) and ``P_i`` (d * d), and the agent's drop
+counts (one per :data:`agents.transport.wire.DROP_REASONS`) after that step.
 
 An agent that left the run (:meth:`Collector.depart`) counts up to its last report;
 the history of a run that survives departures is a
@@ -37,7 +38,9 @@ class Collector:
         self.tolerance = 0.0 if plan.tracking else scenario["control"]["tolerance"]
         self.all_to_all = scenario.all_to_all
         self.s0 = scenario.positions
-        self._width = d + d * d + len(DROP_REASONS)
+        #: Where the drop counts start in a row (after s_i, G_hat_i and any estimate).
+        self._drops_at = d + d * d + plan.telemetry_extra
+        self._width = self._drops_at + len(DROP_REASONS)
         self.rows = np.full((self.steps + 1, n, self._width), np.nan)
         self.seen = np.zeros((self.steps + 1, n), dtype=bool)
         self.count = np.zeros(self.steps + 1, dtype=int)
@@ -61,6 +64,18 @@ class Collector:
         """Return every reported estimate, shape (steps + 1, n, d, d)."""
         d = self.d
         return self.rows[:, :, d:d + d * d].reshape(self.steps + 1, self.n, d, d)
+
+    @property
+    def estimates(self):
+        """Return every reported own estimate ``x_i`` (consensus fusion), shape (steps + 1, n, d)."""
+        d = self.d
+        return self.rows[:, :, d + d * d:2 * d + d * d]
+
+    @property
+    def covariances(self):
+        """Return every reported own covariance ``P_i`` (consensus fusion), shape (steps + 1, n, d, d)."""
+        d = self.d
+        return self.rows[:, :, 2 * d + d * d:2 * d + 2 * d * d].reshape(self.steps + 1, self.n, d, d)
 
     def add(self, msg):
         """Store one TELEMETRY message (a batch of steps); return None, or why it was dropped."""
@@ -131,6 +146,6 @@ class Collector:
 
     def agent_drops(self):
         """Return ``{reason: total}`` over the agents' latest reports (counts only grow)."""
-        counts = np.nan_to_num(np.nanmax(self.rows[:, :, self.d + self.d * self.d:], axis=0,
+        counts = np.nan_to_num(np.nanmax(self.rows[:, :, self._drops_at:], axis=0,
                                          initial=0.0))
         return {r: int(counts[:, k].sum()) for k, r in enumerate(DROP_REASONS)}

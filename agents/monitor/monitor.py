@@ -8,8 +8,11 @@ error and V_E; with ``control.tolerance`` > 0 the first step whose placement has
 below it ends the run: the monitor publishes STOP, the agents agree on a common last
 step a little later, and the result is cut at that first step, as the reference
 engine's. It then runs the all-to-all baseline in-process from the same placement.
-With ``[tracking]`` it also runs the fusion role (the EKF, :mod:`agents.monitor.fusion`) on a
-thread of its own, and the result is the tracking result (:mod:`agents.monitor.tracking`).
+With ``[tracking]`` and the central fusion it also runs the fusion role (the EKF,
+:mod:`agents.monitor.fusion`) on a thread of its own, and the result is the tracking result
+(:mod:`agents.monitor.tracking`); with ``tracking.fusion = "consensus"`` it runs no filter,
+only observes, and builds the result from the agents' telemetry
+(:mod:`agents.monitor.consensus_tracking`).
 
 An agent whose token disappears before its DONE fails the run (ABORT is published so
 every agent ends), unless the run survives departures (:mod:`agents.monitor.faultwatch`): then the
@@ -72,9 +75,9 @@ class Monitor:
         self._wake_key = keys.telemetry("monitor")
         self._token = session.liveliness().declare_token(keys.monitor_alive)
         self._last_progress = 0.0
-        #: The EKF of a tracking run (its own thread on this session), or None.
+        #: The EKF of a central-fusion tracking run (its own thread on this session), or None.
         self.fusion = None
-        if plan.tracking:
+        if plan.tracking and not plan.consensus_fusion:
             from agents.monitor.fusion import Fusion  # filterpy's EKF: only for a tracking run
 
             self.fusion = Fusion(session, scenario, keys, self.watchdog.post)

@@ -72,6 +72,10 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
         extra["faults"] = monitor.faults.block(survivors, dropped)
     result = RunResult(scenario, "processes", swarm, baseline, status, reason, timing, extra)
     # A tracking run: swarm and baseline are replaced by the tracking runs (agents.monitor.tracking).
+    if monitor.plan.consensus_fusion:
+        from agents.monitor.consensus_tracking import consensus_tracking_result
+
+        return consensus_tracking_result(result, collector)
     return result if monitor.fusion is None else monitor.fusion.finish(result, collector)
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from agents.results.runresult import TrackingRunResult
 from agents.results.tracking import tracking_block, tracking_movers
 from consensus.placement import PlacementError
+from scenarios.tracking_schema import tracking_spec
 from consensus.tracking import (
     TrackingRecord,
     noise_draws,
@@ -30,7 +31,7 @@ from consensus.tracking import (
     true_optimality_error,
 )
 
-__all__ = ["moving_record", "tracking_result"]
+__all__ = ["finish_tracking", "moving_record", "tracking_result"]
 
 
 def moving_record(fusion, collector, scenario, failure=""):
@@ -89,11 +90,22 @@ def tracking_result(fusion, result, collector):
     collector : agents.monitor.collector.Collector
         The agents' telemetry.
     """
-    scenario, spec = result.scenario, fusion.spec
     failure = ""
     if result.status != "completed":
         failure = fusion.stopped or f"time step {len(fusion.estimates)}: {result.reason}"
-    moving = moving_record(fusion, collector, scenario, failure)
+    moving = moving_record(fusion, collector, result.scenario, failure)
+    return finish_tracking(result, moving, fusion.drops)
+
+
+def finish_tracking(result, moving, drops=None):
+    """Return the :class:`~agents.results.runresult.TrackingRunResult` around the ``moving`` record.
+
+    The other runs of :func:`agents.results.tracking.tracking_movers` (``central`` of a
+    consensus-fusion run, ``all_to_all``, ``stationary``) run in this process over the time
+    steps the swarm completed (all of them for a completed run); ``drops`` (the fusion's
+    dropped range messages, if any) are added to ``messages.dropped``.
+    """
+    scenario, spec = result.scenario, tracking_spec(result.scenario)
     status, reason = result.status, result.reason
     if moving.failure and status == "completed":  # the true target reached a sensor
         status, reason = "failed", f"the moving run stopped at {moving.failure}"
@@ -116,7 +128,7 @@ def tracking_result(fusion, result, collector):
     baseline = swarm if records["all_to_all"] is moving else tracking_history(law, records["all_to_all"])
     timing["baseline_wall_s"] = time.perf_counter() - t_base
     extra = dict(result.extra)
-    extra["messages"] = _with_fusion_drops(extra.get("messages"), fusion.drops)
+    extra["messages"] = _with_fusion_drops(extra.get("messages"), drops or {})
     extra["tracking"] = tracking_block(scenario, spec, records)
     return TrackingRunResult(scenario, result.engine, swarm, baseline, status, reason, timing, extra,
                              records=records)

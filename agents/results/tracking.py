@@ -8,6 +8,13 @@ Per run (``moving``, ``stationary``, ``all_to_all``): ``rmse`` of the position e
 over every time step (m), ``final_error`` (m), ``mean_optimality_error`` (the optimality
 error of the measuring placement about the TRUE target, averaged over the time steps),
 ``mean_nees`` and the final truth, estimate, ``tr(P)`` and angles at the true target.
+
+With ``tracking.fusion = "consensus"`` the ``moving`` run is every sensor's own filter
+(:class:`~consensus.consensus_tracking.ConsensusTrackingRecord`): its numbers are those of
+the mean of the sensors' estimates, plus ``per_sensor_rmse``, ``per_sensor_mean_nees``,
+``disagreement`` (:func:`consensus.fusion_metrics.consensus_metrics`) and ``departures``;
+a ``central`` run (Algorithm 1's EKF with the dac law over the same graph, the same noise)
+is the comparison, and ``tracking.csv`` gets every sensor's estimate.
 """
 
 import csv
@@ -19,14 +26,16 @@ import numpy as np
 
 from agents.results.atomic import write_atomic
 from consensus.ekf import nees
+from consensus.fusion_metrics import consensus_metrics, disagreement_series
 from consensus.placement import PlacementError, pairwise_angles
 from consensus.tracking import AllToAll, Dac, Still, tracking_metrics
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["LABELS", "run_block", "tracking_block", "tracking_movers", "tracking_rows", "write_tracking_files"]
 
-#: The runs of a tracking result, in the order of the CSV columns and the legends.
-LABELS = ("moving", "stationary", "all_to_all")
+#: The runs of a tracking result, in the order of the CSV columns and the legends
+#: (``central`` only in a consensus-fusion run).
+LABELS = ("moving", "central", "stationary", "all_to_all")
 AXES = "xyz"
 
 
@@ -35,7 +44,9 @@ def tracking_movers(scenario):
 
     ``moving`` is the swarm (the dac law over ``[network]``, else the all-to-all law),
     ``all_to_all`` the baseline (only with ``[network]``: without it the swarm is that run),
-    ``stationary`` the sensors held still (with ``compare_stationary``).
+    ``stationary`` the sensors held still (with ``compare_stationary``). With
+    ``tracking.fusion = "consensus"`` the swarm is not a central-filter run: the dac mover
+    is the ``central`` comparison instead of ``moving``.
     """
     spec = tracking_spec(scenario)
     baseline = AllToAll(scenario["control"]["integrator"])
@@ -46,6 +57,8 @@ def tracking_movers(scenario):
         movers["all_to_all"] = baseline
     if spec.compare_stationary:
         movers["stationary"] = Still()
+    if spec.fusion == "consensus":
+        movers["central"] = movers.pop("moving")
     return movers
 
 
@@ -57,8 +70,12 @@ def _distinct(records):
     return out
 
 
-def run_block(record):
-    """Return the summary numbers of one :class:`~consensus.tracking.TrackingRecord`."""
+def run_block(record, spec=None):
+    """Return the summary numbers of one :class:`~consensus.tracking.TrackingRecord`.
+
+    ``spec`` (the :class:`~scenarios.tracking_schema.TrackingSpec`) dates the departures of
+    a consensus run in time steps and seconds.
+    """
     block = {**tracking_metrics(record), "time_steps": len(record.t), "failure": record.failure or None}
     if len(record.t) == 0:
         return block
@@ -74,6 +91,14 @@ def run_block(record):
         "final_trace_P": float(np.trace(record.P[-1])),
         "final_angles_deg": angles,
     })
+    if getattr(record, "sensor_estimate", None) is not None:
+        block.update(consensus_metrics(record))
+        # who left, and the first time step whose fusion it missed
+        g, dt = (spec.gradient_steps, spec.dt) if spec is not None else (1, None)
+        block["departures"] = [{"agent": int(i), "gradient_step": int(step), "time_step": int(step // g),
+                                "t": None if dt is None else (step // g) * dt}
+                               for i, step in sorted(record.departures.items())]
+        block["lost_messages"] = int(record.lost)
     return block
 
 
@@ -89,9 +114,13 @@ def tracking_block(scenario, spec, records):
         "process_noise": spec.process_noise,
         "initial_estimate": spec.initial_estimate,
         "optimality_error_about": "true target",
+        "fusion": spec.fusion,
     }
     for label in LABELS:
-        block[label] = run_block(runs[label]) if label in runs else None
+        if label in runs or label != "central":
+            block[label] = run_block(runs[label], spec) if label in runs else None
+    if block.get("central") and block["moving"] and block["central"]["rmse"] and block["moving"]["rmse"] is not None:
+        block["rmse_ratio_to_central"] = block["moving"]["rmse"] / block["central"]["rmse"]
     moving, still = block["moving"], block["stationary"]
     if moving and still and moving["rmse"] is not None and still["rmse"]:
         block["rmse_reduction"] = 1.0 - moving["rmse"] / still["rmse"]
@@ -99,19 +128,33 @@ def tracking_block(scenario, spec, records):
 
 
 def tracking_rows(records, dim):
-    """Return the header and rows of ``tracking.csv``: one row per time step."""
+    """Return the header and rows of ``tracking.csv``: one row per time step.
+
+    A consensus-fusion run adds every sensor's own estimate (``sensor<i>_x`` ...) and the
+    ``disagreement`` max_i ||x_i - mean_j x_j|| of that time step.
+    """
     runs = _distinct(records)
     axes = AXES[:dim]
     header = ["t"] + [f"true_{a}" for a in axes]
     for label in runs:
         header += [f"{label}_{a}" for a in axes]
         header += [f"{label}_error", f"{label}_trace_P", f"{label}_optimality_error"]
+    own = runs.get("moving")
+    own = own if getattr(own, "sensor_estimate", None) is not None and len(own.t) else None
+    if own is not None:
+        header += [f"sensor{i}_{a}" for i in range(own.sensor_estimate.shape[1]) for a in axes]
+        header.append("disagreement")
+        spread = disagreement_series(own)
     longest = max(runs.values(), key=lambda r: len(r.t))
     rows = []
     for k in range(len(longest.t)):
         row = [float(longest.t[k]), *map(float, longest.truth[k])]
         for rec in runs.values():
             row += _cells(rec, k, dim)
+        if own is not None:
+            inside = k < len(own.t)
+            row += own.sensor_estimate[k].ravel().tolist() if inside else [None] * own.sensor_estimate[0].size
+            row.append(float(spread[k]) if inside else None)
         rows.append(row)
     return header, rows
 
@@ -168,7 +211,13 @@ def plot_tracking_paths(result, runs, path):
     ax = fig.add_subplot(projection="3d") if sc.dim == 3 else fig.add_subplot()
     moving = runs["moving"]
     ax.plot(*moving.truth.T, color="k", linewidth=2.0, label="target")
-    ax.plot(*moving.estimate.T, color="C3", linewidth=0.9, label="estimate (moving sensors)")
+    ax.plot(*moving.estimate.T, color="C3", linewidth=0.9,
+            label="mean of the sensors' estimates" if hasattr(moving, "sensor_estimate") else "estimate (moving sensors)")
+    own = getattr(moving, "sensor_estimate", None)
+    if own is not None:  # consensus fusion: every sensor's own estimate, beside their mean
+        for i in range(sc.n):
+            ax.plot(*own[:, i].T, color=f"C{i % 10}", linewidth=0.4, alpha=0.8,
+                    label="sensors' own estimates" if i == 0 else None)
     if "stationary" in runs:
         ax.plot(*runs["stationary"].estimate.T, color="0.55", linewidth=0.8, linestyle="--",
                 label="estimate (stationary sensors)")
@@ -192,10 +241,13 @@ def plot_tracking_paths(result, runs, path):
 def plot_tracking_error(result, runs, path):
     """Draw the estimate per axis, the estimation error and the optimality error over time."""
     dim = result.scenario.dim
-    fig = _figure((6.6, 1.9 * (dim + 2)))
-    axes = [fig.add_subplot(dim + 2, 1, k + 1) for k in range(dim + 2)]
     moving = runs["moving"]
-    styles = {"moving": ("C3", "-"), "stationary": ("0.45", "--"), "all_to_all": ("C2", ":")}
+    spread = getattr(moving, "sensor_estimate", None) is not None
+    panels = dim + 2 + spread
+    fig = _figure((6.6, 1.9 * panels))
+    axes = [fig.add_subplot(panels, 1, k + 1) for k in range(panels)]
+    styles = {"moving": ("C3", "-"), "stationary": ("0.45", "--"), "all_to_all": ("C2", ":"),
+              "central": ("C0", "-.")}
     for a in range(dim):
         axes[a].plot(moving.t, moving.truth[:, a], color="k", linewidth=1.6, label="target")
         axes[a].set_ylabel(f"{AXES[a]} (m)")
@@ -208,6 +260,11 @@ def plot_tracking_error(result, runs, path):
                        linestyle=line, label=label.replace("_", "-"))
         axes[dim + 1].semilogy(rec.t, np.maximum(rec.optimality_error, 1e-16), color=color,
                                linestyle=line, label=label.replace("_", "-"))
+    if spread:
+        axes[-1].plot(moving.t, disagreement_series(moving), color="C3",
+                      label="max_i ||x̂_i − mean_j x̂_j||")
+        axes[-1].set_ylabel("disagreement (m)")
+        axes[-1].legend(fontsize=7, loc="upper right")
     axes[dim].set_ylabel("||p̂ − p|| (m)")
     axes[dim + 1].set_ylabel("optimality error\n(about true target)")
     axes[-1].set_xlabel("t (s)")

@@ -19,7 +19,7 @@ import zenoh
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.startup import StartupMixin
-from agents.transport.telemetry import TelemetryMixin
+from agents.transport.telemetry import TelemetryMixin, telemetry_batch
 from agents.transport.watchdog import Watchdog
 
 __all__ = ["EARLY_LIMIT", "SensorLink"]
@@ -42,13 +42,22 @@ class SensorLink(StartupMixin, TelemetryMixin):
     degree : int
         This sensor's degree, sent in every header.
     shape : tuple of int
-        Shape of a round message, (d, d).
+        Shape of G_hat_i, (d, d): a round message by default.
     timeout_s : float
+    size : int, optional
+        Numbers in a round message when it is not one d x d matrix (``2 d*d + d`` for the
+        stacked state of a consensus-fusion tracking run).
+    row_extra : int
+        Numbers a telemetry row carries after ``s_i`` and ``G_hat_i`` (0, or ``d + d*d``:
+        a consensus-fusion sensor's ``x_i`` and ``P_i``).
     """
 
-    def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s):
+    def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *, size=None, row_extra=0):
         self.i, self.n, self.degree = i, n, degree
-        self.shape, self.size = tuple(shape), int(np.prod(shape))
+        self.shape, self.size = tuple(shape), int(np.prod(shape)) if size is None else int(size)
+        #: Numbers of a telemetry row before the drop counts; the batch size that keeps a batch small.
+        self.row_numbers = self.shape[0] + int(np.prod(shape)) + row_extra
+        self.batch_steps = telemetry_batch(self.row_numbers + len(wire.DROP_REASONS))
         self.neighbours = list(neighbours)
         self.run = keys.run
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)

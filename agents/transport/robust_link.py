@@ -17,8 +17,9 @@ Fault injections (stateless and seeded, so every engine decides alike):
   so a delay changes the timing and never the numbers.
 
 The flow payload: for each neighbour ``j`` in increasing order, the number ``j``
-followed by the running sum ``A_ij`` (d x d); the header's degree is the number of
-blocks. The receiver uses the block labelled with its own id.
+followed by the running sum ``A_ij`` (d x d; in a consensus-fusion tracking run the
+stacked ``2 d*d + d`` numbers of :mod:`consensus.info_rounds`); the header's degree is the
+number of blocks. The receiver uses the block labelled with its own id.
 """
 
 import time
@@ -56,13 +57,17 @@ def pack_flow(sent):
     return out.ravel()
 
 
-def pick_flow(payload, blocks, i, d):
+def pick_flow(payload, blocks, i, d, size=None):
     """Return the ``A_ji`` labelled ``i`` in a flow payload of ``blocks`` blocks, or None.
 
-    None when the payload is not ``blocks`` blocks of ``1 + d * d`` numbers with
-    strictly increasing integer labels, or has no block for ``i``.
+    A block is a label and ``size`` numbers (default ``d * d``: then ``A_ji`` is returned
+    as a d x d matrix; any other size, e.g. the ``2 d*d + d`` of a consensus-fusion
+    tracking run's stacked state, as a flat vector). None when the payload is not
+    ``blocks`` blocks of ``1 + size`` numbers with strictly increasing integer labels, or
+    has no block for ``i``.
     """
-    width = 1 + d * d
+    size = d * d if size is None else size
+    width = 1 + size
     if blocks < 1 or len(payload) != blocks * width:
         return None
     labels = payload[::width].tolist()
@@ -75,7 +80,8 @@ def pick_flow(payload, blocks, i, d):
         previous = label
     if at is None:
         return None
-    return payload[at * width + 1:(at + 1) * width].reshape(d, d)
+    block = payload[at * width + 1:(at + 1) * width]
+    return block.reshape(d, d) if size == d * d else block
 
 
 class RobustLink(SensorLink):
@@ -87,6 +93,8 @@ class RobustLink(SensorLink):
         As for :class:`~agents.transport.link.SensorLink`.
     flow : bool
         Round messages are flow payloads (:func:`pack_flow`) rather than d x d matrices.
+    size, row_extra : int, optional
+        As for :class:`~agents.transport.link.SensorLink` (a round state of ``size`` numbers).
     loss, delay_s : float
         ``faults.loss`` and ``faults.delay_s``.
     seed : int
@@ -94,8 +102,9 @@ class RobustLink(SensorLink):
     """
 
     def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *,
-                 flow=False, loss=0.0, delay_s=0.0, seed=0):
-        super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s)
+                 flow=False, loss=0.0, delay_s=0.0, seed=0, size=None, row_extra=0):
+        super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s, size=size,
+                         row_extra=row_extra)
         self.flow, self.loss, self.delay_s, self.seed = flow, float(loss), float(delay_s), seed
         #: The degree in the header of the last message used from each neighbour.
         self.heard = {}
@@ -175,8 +184,10 @@ class RobustLink(SensorLink):
 
     def _unpack(self, msg):
         if self.flow:
-            return pick_flow(msg.payload, msg.degree, self.i, self.shape[0])
-        return msg.payload.reshape(self.shape) if len(msg.payload) == self.size else None
+            return pick_flow(msg.payload, msg.degree, self.i, self.shape[0], self.size)
+        if len(msg.payload) != self.size:
+            return None
+        return msg.payload.reshape(self.shape) if self.size == np.prod(self.shape) else msg.payload
 
     def _keep(self, j, msg, payload, step, rnd):
         if payload is None:

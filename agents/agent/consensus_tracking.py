@@ -1,0 +1,142 @@
+"""One sensor of a consensus-fusion tracking run (``tracking.fusion = "consensus"``).
+
+No central filter: the sensor keeps its own estimate ``(x_i, P_i)`` (an extended
+information filter, :mod:`consensus.infofilter`) and averages the filter information with
+its neighbours in the same round messages as G_hat_i's state. Its round state is the flat
+vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.info_rounds`, starting at
+``[phi_i(s0, x0) | 0]``. Time step ``k`` (``t_k = k dt``):
+
+1. ``k > 0``: ``(x_i, P_i) <- predict_i(x_i, P_i, dt=dt, q=q)``;
+2. measure ``m_i = measure_range(p_k, s_i, sigma_i, z_ik)`` (its own noise stream) and
+   compute ``c = contribution_i(x_i, s_i, m_i, sigma_i)``; inject it: estimator ``"dac"``
+   ``x_info <- inject(x_info, c, c_old)``, ``"flow"`` the local term becomes
+   ``[phi_old | c]`` and ``z_i = flow_state(...)``;
+3. ``gradient_steps_per_update`` times: send ``z_i``, move with
+   ``replace(law, p=x_i).local(i).move(s_i, n_alive x_G)``, ``phi_new`` its phi there,
+   then the rounds on the whole stacked vector: dac round 0
+   :func:`consensus.local.first_round_stacked`, later rounds :func:`consensus.local.mix`
+   (plain floats, neighbours in increasing id order); flow ``flow_send`` /
+   ``flow_receive`` / ``flow_state`` with the local term ``[phi_new | c]``;
+4. ``(x_i, P_i) <- fuse_i(x_i, P_i, x_info, n_alive)``.
+
+This is :func:`consensus.consensus_tracking.run_consensus_tracking` for one sensor, in the
+same order with the same functions, so without faults a processes run reproduces the
+reference bit for bit. Every telemetry row carries, after ``s_i`` and ``G_hat_i``, the
+sensor's ``x_i`` and ``P_i`` after that gradient step (at the last gradient step of a time
+step, after the fusion: the posterior of that time step). Nothing goes to a fusion: the
+monitor only observes.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+
+from agents.agent.robust import FlowRounds, RobustSensor
+from consensus.flow import flow_state
+from consensus.infofilter import contribution_i, fuse_i, info_size, inject, predict_i
+from consensus.local import first_round_stacked, mix
+from consensus.ranging import measure_range, noise_stream
+from scenarios.tracking_schema import tracking_spec
+
+__all__ = ["ConsensusTrackingSensor"]
+
+
+class ConsensusTrackingSensor(RobustSensor):
+    """A sensor that tracks the target with its own filter, fused by consensus.
+
+    Parameters
+    ----------
+    scenario : scenarios.Scenario
+        With ``[tracking]``, ``fusion = "consensus"`` and a ``[network]``.
+    plan : agents.plan.RunPlan
+    i : int
+    link : agents.transport.link.SensorLink
+        A :class:`~agents.transport.robust_link.RobustLink` when the run survives
+        departures (estimator ``"flow"``); round messages of ``plan.round_size`` numbers.
+    heard_degrees : dict int -> int
+    """
+
+    def __init__(self, scenario, plan, i, link, heard_degrees):
+        super().__init__(scenario, plan, i, link, heard_degrees)
+        spec = tracking_spec(scenario)
+        self.law = scenario.law(p=spec.initial_estimate)
+        self.robust, self.flow = plan.survives_departures, plan.estimator == "flow"
+        self.per_update, self.time_steps = spec.gradient_steps, spec.steps
+        self.motion, self.dt, self.q = spec.motion, spec.dt, spec.process_noise
+        self.x0, self.P0 = spec.initial_estimate, spec.initial_covariance
+        self.sigma = float(scenario["sensors"]["sigmas"][i])
+        self.noise = noise_stream(scenario.seed, i)
+        self.d = scenario.dim
+        if self.flow:
+            self.rounds_of = FlowRounds(link, self.n_alive, heard_degrees)
+
+    def n_alive(self):
+        """Return how many sensors are in the run, as this sensor knows it."""
+        return super().n_alive() if self.robust else self.n
+
+    def run(self):
+        """Run every time step; return the last gradient step reported."""
+        link, i, d = self.link, self.i, self.d
+        gd = d * d
+        s = tuple(float(v) for v in self.s0)
+        x, P = np.array(self.x0, dtype=float), np.array(self.P0, dtype=float)
+        phi = self.law.local(i).phi(s)  # about the initial estimate
+        c_old = [0.0] * info_size(d)
+        z = list(phi) + c_old
+        link.report(0, s, [self.n * v for v in z[:gd]], self._row(x, P))
+        step = 0
+        for k in range(self.time_steps):
+            if k:
+                x, P = predict_i(x, P, dt=self.dt, q=self.q)
+            m = measure_range(self.motion.position(k * self.dt), s, self.sigma, self.noise.standard_normal())
+            c = contribution_i(x, s, m, self.sigma).tolist()
+            z = self._inject(z, phi, c, c_old)
+            c_old = c
+            for g in range(self.per_update):
+                if self.robust:
+                    self.scheduled_fault(step)
+                n_alive = self.n_alive()
+                own = replace(self.law, p=x).local(i)
+                self._send(step, 0, z)
+                s = own.move(s, [n_alive * v for v in z[:gd]])
+                phi_new = own.phi(s)
+                z = self._round(step, 0, z, phi_new, phi, c)
+                for r in range(1, self.rounds):
+                    self._send(step, r, z)
+                    z = self._round(step, r, z, phi_new, phi_new, c)
+                phi = phi_new
+                step += 1
+                if g == self.per_update - 1:
+                    x, P = fuse_i(x, P, z[gd:], n_alive)
+                link.report(step, s, [n_alive * v for v in z[:gd]], self._row(x, P))
+        return step
+
+    @staticmethod
+    def _row(x, P):
+        return [*x.tolist(), *np.ravel(P).tolist()]
+
+    def _inject(self, z, phi_old, c, c_old):
+        """Return the round state after this time step's contribution ``c`` entered it."""
+        gd = self.d * self.d
+        if self.flow:
+            return flow_state(np.array(list(phi_old) + c), self.rounds_of.flows)
+        return z[:gd] + inject(z[gd:], c, c_old).tolist()
+
+    def _send(self, step, r, z):
+        if self.flow:
+            self.rounds_of.send(step, r, np.asarray(z, dtype=float))
+        else:
+            self.link.send(step, r, z)
+
+    def _round(self, step, r, z, phi_new, phi_old, c):
+        """Return ``z_i`` after round ``r`` of gradient step ``step`` (see the module)."""
+        if self.flow:
+            return self.rounds_of.update(step, r, z, np.array(list(phi_new) + c), None)
+        weighted = zip(self._weights, self.link.gather(step, r))
+        if r == 0:
+            return first_round_stacked(z, self.w_ii, weighted, phi_new, phi_old)
+        return mix(z, self.w_ii, weighted)
+
+    @property
+    def _weights(self):
+        return [self.w[j] for j in self.link.neighbours]
