@@ -96,7 +96,7 @@ def run_block(record, spec=None):
         # who left, and the first time step whose fusion it missed
         g, dt = (spec.gradient_steps, spec.dt) if spec is not None else (1, None)
         block["departures"] = [{"agent": int(i), "gradient_step": int(step), "time_step": int(step // g),
-                                "t": None if dt is None else (step // g) * dt}
+                                "t": None if dt is None else round((step // g) * dt, 9)}
                                for i, step in sorted(record.departures.items())]
         block["lost_messages"] = int(record.lost)
     return block
