@@ -13,7 +13,6 @@ object) stay inside :func:`ekf_predict` and :func:`ekf_update`, which map
 """
 
 import numpy as np
-from filterpy.kalman import ExtendedKalmanFilter
 
 from consensus.placement import relative_positions
 
@@ -46,6 +45,9 @@ def range_jacobian(p, s):
 
 
 def _filter(x, P, n):
+    # here, not at the top: agent processes use ranges / range_jacobian without filterpy (and scipy)
+    from filterpy.kalman import ExtendedKalmanFilter
+
     d = len(x)
     kf = ExtendedKalmanFilter(dim_x=d, dim_z=n)
     kf.x = np.array(x, dtype=float).reshape(d, 1)

@@ -32,7 +32,7 @@ agent process receives), so the reference loop and an agent call the same arithm
 
 import numpy as np
 
-from consensus.ekf import ekf_predict, range_jacobian, ranges
+from consensus.ekf import range_jacobian, ranges
 
 __all__ = ["contribution_i", "fuse_i", "info_size", "inject", "predict_i", "split_info"]
 
@@ -70,11 +70,13 @@ def _estimate(x, P):
 def predict_i(x_i, P_i, *, dt: float, q: float):
     """Return sensor ``i``'s prior ``(x, P)`` after ``dt`` seconds of the random walk.
 
-    The arithmetic of :func:`consensus.ekf.ekf_predict` (``P + q dt I``); ``dt = 0``
-    (the first time step) changes nothing.
+    The result of :func:`consensus.ekf.ekf_predict` bit for bit (filterpy's
+    ``F P F^T + Q`` with ``F = I`` is ``P + Q``, ``Q = (q dt) I``), without filterpy, so an
+    agent process need not import it (nor scipy); ``dt = 0`` (the first time step)
+    changes nothing.
     """
     x_i, P_i = _estimate(x_i, P_i)
-    return ekf_predict(x_i, P_i, dt=dt, q=q)
+    return x_i.copy(), P_i + (q * dt) * np.eye(len(x_i))
 
 
 def contribution_i(x_i, s_i, m_i: float, sigma_i: float) -> np.ndarray:
