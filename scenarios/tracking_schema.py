@@ -70,6 +70,9 @@ def _check_network(sc, fusion):
         if net is None:
             raise ScenarioError(f"{P}.fusion: 'consensus' needs a [network] (the graph of its consensus "
                                 "rounds), e.g. --set network.graph=cycle")
+        if estimator not in ("dac", "flow"):
+            raise ScenarioError(f"network.estimator: a consensus-tracking run supports 'dac' or 'flow' "
+                                f"(its rounds fuse information, not G_hat), got {estimator!r}")
     elif estimator != "dac":
         raise ScenarioError(f"network.estimator: a tracking run supports 'dac' only with "
                             f"tracking.fusion = 'central', got {estimator!r}")

@@ -1,8 +1,9 @@
 """The reference engine: one process runs the swarm and its all-to-all baseline.
 
 It calls the same step functions as every other engine (:mod:`consensus.law` for the
-all-to-all law, :mod:`consensus.dac` for the distributed one), so a processes run can be
-compared with it number for number.
+all-to-all law, :mod:`consensus.estimators` for the distributed estimators "dac",
+"accelerated" and "finite_time"), so a processes run can be compared with it number for
+number.
 """
 
 import time
@@ -12,15 +13,16 @@ import numpy as np
 from agents.engines.reference_faults import reference_faults_block, run_faulty, run_flow
 from agents.engines.reference_tracking import run_tracking_reference
 from agents.results.runresult import RunResult, rate_timing
-from consensus.dac import run_distributed
+from consensus.estimators import RUNNERS, run_estimator
 from consensus.graphs import GraphError
 from consensus.law import history_from_positions, run_all_to_all
 from consensus.placement import PlacementError
 
 __all__ = ["DISTRIBUTED", "WITH_FAULTS", "run_reference"]
 
-#: ``network.estimator`` -> the function that runs that distributed law in one process.
-DISTRIBUTED = {"dac": run_distributed, "flow": run_flow}
+#: ``network.estimator`` -> the function that runs that distributed law in one process
+#: (the signature of :func:`consensus.dac.run_distributed`).
+DISTRIBUTED = {**RUNNERS, "flow": run_flow}
 #: ``network.estimator`` -> the function ``(scenario, law)`` that runs it under ``[faults]``
 #: (:func:`consensus.faults.run_with_faults`: crashes as departures, message loss).
 WITH_FAULTS = {"dac": run_faulty, "flow": run_faulty}
@@ -80,6 +82,9 @@ def _run_swarm(scenario, law):
     net = scenario["network"]
     if "faults" in scenario.resolved:
         return WITH_FAULTS[net["estimator"]](scenario, law)
+    if net["estimator"] in RUNNERS:
+        return run_estimator(law, scenario.positions, scenario.graph(), ctl["steps"], net,
+                             tolerance=ctl["tolerance"])
     run = DISTRIBUTED.get(net["estimator"])
     if run is None:
         raise NotImplementedError(f"network.estimator = {net['estimator']!r} has no reference implementation")

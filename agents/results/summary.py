@@ -10,7 +10,8 @@ import numpy as np
 
 from agents.results.survivors import describe_faults
 from consensus.bounds import irregularity, lower_bound
-from consensus.graphs import rho, weight_matrix
+from consensus.graphs import edges_of, rho, weight_matrix
+from consensus.optimal_weights import optimal_weights
 from consensus.placement import PlacementError, pairwise_angles
 
 __all__ = [
@@ -100,7 +101,7 @@ def network_block(scenario):
     net = scenario["network"]
     graph = scenario.graph()
     W = weight_matrix(graph, kind=net["weights"])
-    return {
+    block = {
         "graph": net["graph"],
         "edges": sorted(tuple(sorted((int(u), int(v)))) for u, v in graph.edges),
         "rho": rho(W),
@@ -108,6 +109,22 @@ def network_block(scenario):
         "weights": net["weights"],
         "estimator": net["estimator"],
     }
+    block.update(_faster_fields(net, graph))
+    return block
+
+
+def _faster_fields(net, graph):
+    """Return the network fields of the faster estimators and weights (see README "Faster consensus")."""
+    out = {}
+    if net["weights"] == "optimal":
+        message = optimal_weights(edges_of(graph), graph.number_of_nodes()).message
+        if message:
+            out["weights_message"] = message
+    if net["estimator"] == "accelerated":
+        out["momentum"] = net["momentum"]
+    elif net["estimator"] == "finite_time":
+        out["rounds_set_by_graph"] = True  # rounds_per_step is the plan's K rounds a step
+    return out
 
 
 _UNSET = object()
