@@ -19,7 +19,7 @@ from scenarios.tracking_schema import gradient_step_count
 __all__ = ["ENGINE_ESTIMATORS", "RunPlan", "check_supported", "faults_of", "plan_run"]
 
 #: Estimators the processes engine runs.
-ENGINE_ESTIMATORS = ("dac", "flow")
+ENGINE_ESTIMATORS = ("dac", "flow", "accelerated", "finite_time")
 GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
 #: The resolved ``[faults]`` table of a scenario without one.
 NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
@@ -102,6 +102,10 @@ class RunPlan:
     def degree_map(self):
         """Return ``{j: degree of j}`` for every sensor."""
         return dict(enumerate(self.degrees))
+
+    def edges(self):
+        """Return the graph's edges ``(i, j)``, ``i < j``, sorted (what the weight tables take)."""
+        return tuple((i, j) for i, nb in enumerate(self.neighbours) for j in nb if i < j)
 
 
 def plan_run(scenario):

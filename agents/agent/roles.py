@@ -8,12 +8,19 @@
 - a ``[tracking]`` run with ``fusion = "consensus"``: the
   :class:`~agents.agent.consensus_tracking.ConsensusTrackingSensor` (its own filter; round
   messages of ``plan.round_size`` numbers, telemetry rows with its estimate);
+- estimator ``"accelerated"`` or ``"finite_time"``: the
+  :class:`~agents.agent.faster.FasterSensor` over a :class:`~agents.transport.link.SensorLink`;
 - otherwise the plain :class:`~agents.agent.sensor.Sensor` over a
   :class:`~agents.transport.link.SensorLink` (a fixed graph, as DESIGN.md specifies
   estimator ``"dac"``).
+
+On a fixed graph the hellos carry the fingerprint of the agent's optimal weights or
+finite-time plan (:mod:`agents.agent.fingerprint`).
 """
 
 from agents.agent.consensus_tracking import ConsensusTrackingSensor
+from agents.agent.faster import FASTER_ESTIMATORS, FasterSensor
+from agents.agent.fingerprint import consensus_fingerprint, tag_floats
 from agents.agent.robust import RobustSensor
 from agents.agent.sensor import Sensor
 from agents.agent.tracking import TrackingSensor
@@ -30,7 +37,9 @@ def open_link(session, keys, scenario, plan, i):
     args = (session, keys, i, plan.n, plan.neighbours[i], plan.degrees[i], shape, plan.timeout_s)
     widths = {"size": plan.round_size, "row_extra": plan.telemetry_extra} if plan.consensus_fusion else {}
     if not plan.survives_departures:
-        return SensorLink(*args, **widths)
+        link = SensorLink(*args, **widths)
+        link.hello_tag = tag_floats(consensus_fingerprint(scenario, plan))
+        return link
     faults = faults_of(scenario)
     return RobustLink(*args, flow=plan.estimator == "flow", loss=faults["loss"],
                       delay_s=faults["delay_s"], seed=scenario.seed, **widths)
@@ -46,4 +55,6 @@ def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline)
         return sensor
     if plan.survives_departures:
         return RobustSensor(scenario, plan, i, link, heard_degrees)
+    if plan.estimator in FASTER_ESTIMATORS:
+        return FasterSensor(scenario, plan, i, link, heard_degrees)
     return Sensor(scenario, plan, i, link, heard_degrees)

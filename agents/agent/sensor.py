@@ -12,7 +12,8 @@ The life of the process around this loop (session, handshake, READY/START, DONE/
 is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent.roles`.
 """
 
-from consensus.graphs import local_weights
+from agents.agent.fingerprint import check_fingerprints
+from consensus.graphs import local_weight_table
 from consensus.local import first_round, mix
 from scenarios.fields import ScenarioError
 
@@ -46,8 +47,10 @@ class Sensor:
         if not self.all_to_all:
             net = scenario["network"]
             self.rounds = net["rounds_per_step"]
-            self.w_ii, self.w = local_weights(i, {i: degrees[i], **heard_degrees}, neighbours,
-                                              kind=net["weights"], max_degree=plan.max_degree)
+            # Every weight kind from the whole graph (the degrees were checked above); the
+            # optimal weights and finite-time plans were compared in the handshake.
+            check_fingerprints(i, link)
+            self.w_ii, self.w = local_weight_table(plan.edges(), self.n, net["weights"])[i]
 
     def wait_for_law(self, step, s_i=None):
         """Return the law of gradient step ``step``, taken from position ``s_i``.

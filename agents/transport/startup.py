@@ -22,7 +22,18 @@ HELLO_FANOUT = 8
 
 
 class StartupMixin:
-    """Handshake, announcement and the waits around the rounds of a :class:`SensorLink`."""
+    """Handshake, announcement and the waits around the rounds of a :class:`SensorLink`.
+
+    Attributes
+    ----------
+    hello_tag : tuple of float
+        Sent after the heard ids in every hello (negative floats, never an id): the
+        fingerprint of the agent's consensus weights (:mod:`agents.agent.fingerprint`).
+    heard_tags : dict int -> tuple of float
+        Each neighbour's ``hello_tag``, filled in by :meth:`handshake`.
+    """
+
+    hello_tag = ()
 
     def handshake(self, deadline):
         """Exchange hellos until every neighbour is heard and has heard us; return their degrees.
@@ -34,6 +45,7 @@ class StartupMixin:
         above :data:`HELLO_FANOUT` neighbours.
         """
         heard, acked, degrees = set(), set(), {}
+        self.heard_tags = {}
         wanted = set(self.neighbours)
         last_sent, told = 0.0, None
         news_s = HANDSHAKE_PERIOD_S * max(1.0, len(wanted) / HELLO_FANOUT)
@@ -53,7 +65,8 @@ class StartupMixin:
         return degrees
 
     def _hello(self, heard):
-        self._state.put(wire.encode(wire.HELLO, self.run, self.i, -1, -1, self.degree, sorted(heard)))
+        self._state.put(wire.encode(wire.HELLO, self.run, self.i, -1, -1, self.degree,
+                                    [*sorted(heard), *self.hello_tag]))
 
     def _poll(self, j, heard=None, acked=None, degrees=None):
         """Empty neighbour ``j``'s channel without waiting (a full channel stalls the session).
@@ -69,6 +82,7 @@ class StartupMixin:
                 if heard is not None:
                     heard.add(j)
                     degrees[j] = msg.degree
+                    self.heard_tags[j] = tuple(float(v) for v in msg.payload if v < 0)
                     if self.i in msg.payload:
                         acked.add(j)
             elif msg.kind == wire.STATE and msg.sender == j:
