@@ -9,7 +9,8 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.trans
    ``agent/<i>/state`` until it has heard every neighbour and every neighbour has listed
    it, then one last HELLO. A message published before the receiving subscription has
    propagated is lost silently; the two-way proof guarantees that round 0 is not.
-   Weights come from the degrees in the hellos (checked against the scenario's graph).
+   Weights come from the scenario's graph, checked against the degrees in the hellos
+   and, for optimal weights or finite-time rounds, their fingerprint in the hellos.
 3. It declares its liveliness token ``alive/<i>`` and publishes READY on
    ``agent/<i>/telemetry`` until START arrives on ``control``. The monitor publishes
    START once it has all n tokens and all n READYs (which prove the telemetry path).
