@@ -14,6 +14,7 @@ what it received, so the two engines agree to the last bit.
 
 import numpy as np
 
+from consensus.divergence import finite_step
 from consensus.graphs import sensor_weights
 from consensus.law import converged, history_from_positions
 from consensus.placement import local_term
@@ -72,6 +73,9 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
         Stop before the first step whose placement already has a true optimality error
         and V_E both below it (0: never). It only decides when to stop; the arithmetic
         of the steps that are run does not change.
+
+    A step whose positions or estimates are not finite is not kept: the run stops
+    before it and the history's ``diverged_at`` says which step it was.
     """
     s = [np.array(row, dtype=float) for row in s0]
     n = len(s)
@@ -79,17 +83,28 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     phi = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
     x = list(phi)
     positions, G_hat = [np.array(s)], [n * np.array(x)]
-    for _ in range(steps):
-        if tolerance > 0 and converged(law, positions[-1], tolerance):
-            break
-        s = [move(law, i, s[i], n * x[i]) for i in range(n)]
-        phi_new = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
-        x = [first_round(x[i], *local[i], x, phi_new[i], phi[i]) for i in range(n)]
-        phi = phi_new
-        for _ in range(rounds_per_step - 1):
-            x = [mix(x[i], *local[i], x) for i in range(n)]
-        positions.append(np.array(s))
-        G_hat.append(n * np.array(x))
-    return history_from_positions(law, np.array(positions), np.array(G_hat))
+    diverged = None
+    with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
+        for _ in range(steps):
+            if tolerance > 0 and converged(law, positions[-1], tolerance):
+                break
+            s = [move(law, i, s[i], n * x[i]) for i in range(n)]
+            if not finite_step(s):
+                diverged = (len(positions), "the positions stopped being finite")
+                break
+            phi_new = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
+            x = [first_round(x[i], *local[i], x, phi_new[i], phi[i]) for i in range(n)]
+            phi = phi_new
+            for _ in range(rounds_per_step - 1):
+                x = [mix(x[i], *local[i], x) for i in range(n)]
+            if not finite_step(x, n * np.array(x)):
+                diverged = (len(positions), "the estimates G_hat stopped being finite")
+                break
+            positions.append(np.array(s))
+            G_hat.append(n * np.array(x))
+        history = history_from_positions(law, np.array(positions), np.array(G_hat))
+    if diverged is not None:
+        history.diverged_at, history.diverged_what = diverged
+    return history
 
 

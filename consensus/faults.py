@@ -17,6 +17,7 @@ import numpy as np
 
 from consensus.bounds import irregularity, lower_bound
 from consensus.dac import first_round, mix, move
+from consensus.divergence import finite_step
 from consensus.flow import flow_receive, flow_send, flow_state, flow_weights, loss_draw
 from consensus.graphs import GraphError, local_weights
 from consensus.law import History
@@ -138,6 +139,9 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
         Stop before the first step whose placement already has the survivors' optimality
         error and V_E both below it (0: never), as :func:`consensus.dac.run_distributed`.
 
+    A step whose positions or estimates are not finite is not kept: the run stops
+    before it and the history's ``diverged_at`` says which step it was.
+
     Raises
     ------
     GraphError
@@ -145,13 +149,20 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
     """
     sim = _Swarm(law, s0, graph, estimator, loss, seed)
     departures = dict(departures or {})
-    for k in range(steps):
-        if tolerance > 0 and sim.converged(tolerance):
-            break
-        for i in sorted(i for i, when in departures.items() if when == k):
-            sim.depart(i)
-        sim.step(k, rounds_per_step)
-    return sim.history()
+    diverged = None
+    with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
+        for k in range(steps):
+            if tolerance > 0 and sim.converged(tolerance):
+                break
+            for i in sorted(i for i, when in departures.items() if when == k):
+                sim.depart(i)
+            diverged = sim.step(k, rounds_per_step)
+            if diverged is not None:
+                break
+        history = sim.history()
+    if diverged is not None:
+        history.diverged_at, history.diverged_what = k + 1, diverged
+    return history
 
 
 class _Swarm:
@@ -201,6 +212,8 @@ class _Swarm:
         live = self.live()
         for i in live:
             self.s[i] = move(self.law, i, self.s[i], n_alive * self.x[i])
+        if not finite_step([self.s[i] for i in live]):
+            return "the positions stopped being finite"
         phi_new = {i: local_term(self.s[i], self.law.p, self.law.c[i]) for i in live}
         for r in range(m):
             arrived = {i: [j for j in sorted(self.nbrs[i])
@@ -212,7 +225,10 @@ class _Swarm:
                 self._dac_round(live, phi_new if r == 0 else None, arrived)
         for i in live:
             self.phi[i] = phi_new[i]
+        if not finite_step([n_alive * self.x[i] for i in live]):
+            return "the estimates G_hat stopped being finite"
         self.record.append(self._snapshot())
+        return None
 
     def _dac_round(self, live, phi_new, arrived):
         degrees = {i: len(self.nbrs[i]) for i in live}

@@ -98,6 +98,11 @@ class History:
     objective, optimality_error, constraint_residual : ndarray, shape (K + 1,)
     G_hat : ndarray, shape (K + 1, n, d, d) or None
         Every sensor's estimate of G (None for the all-to-all law).
+    diverged_at : int or None
+        The step the runner refused because it was not finite (it stopped there), or
+        None (:mod:`consensus.divergence`).
+    diverged_what : str
+        What stopped being finite at ``diverged_at``.
     """
 
     positions: np.ndarray
@@ -105,6 +110,8 @@ class History:
     optimality_error: np.ndarray
     constraint_residual: np.ndarray
     G_hat: np.ndarray | None = None
+    diverged_at: int | None = None
+    diverged_what: str = ""
 
     @property
     def steps(self):
@@ -131,16 +138,28 @@ def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0):
     integrator : {"euler", "rk4"}
     tolerance : float, optional
         Stop early once both the optimality error and V_E are below it (0: never).
+
+    A step whose positions are not finite is not kept: the run stops before it and
+    the history's ``diverged_at`` says which step it was.
     """
     step = INTEGRATORS[integrator]
     s = np.array(s0, dtype=float)
     out = [s]
-    for _ in range(steps):
-        if tolerance > 0 and converged(law, out[-1], tolerance):
-            break
-        s = step(law, s)
-        out.append(s)
-    return history_from_positions(law, np.array(out))
+    diverged = None
+    with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
+        for _ in range(steps):
+            if tolerance > 0 and converged(law, out[-1], tolerance):
+                break
+            s = step(law, s)
+            if not np.isfinite(s).all():
+                diverged = len(out)
+                break
+            out.append(s)
+        history = history_from_positions(law, np.array(out))
+    history.diverged_at = diverged
+    if diverged is not None:
+        history.diverged_what = "the positions stopped being finite"
+    return history
 
 
 def converged(law, s, tolerance):

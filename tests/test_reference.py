@@ -74,7 +74,7 @@ def test_distributed_tolerance_stops_at_the_first_converged_step_without_changin
 def test_a_diverging_run_is_failed_with_a_reason():
     result = run_reference(load_scenario("fig4b-ellipse-2d-n3", ["control.step=50", "control.steps=40"]))
     assert result.status == "failed"
-    assert "not finite" in result.reason and "control.step" in result.reason
+    assert result.reason.startswith("diverged at step") and "control.step" in result.reason
 
 
 def test_zero_steps_is_a_completed_run_of_the_initial_placement():

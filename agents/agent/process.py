@@ -48,7 +48,9 @@ __all__ = ["run_agent"]
 
 
 def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
-    """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3 or 130).
+    """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3, 4 or 130).
+
+    4: its position or estimate stopped being finite (it sent DIVERGED to the monitor).
 
     Raises
     ------
@@ -79,12 +81,14 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     except failures.ScheduledExit as exc:
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return failures.EXIT_LEFT
-    except (WaitTimeout, PlacementError, ScenarioError, failures.Isolated) as exc:
+    except (WaitTimeout, PlacementError, ScenarioError, failures.Isolated, failures.Diverged) as exc:
         if link is not None:
             failures.report_failure(link, exc)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
-        return 1
+        return failures.EXIT_DIVERGED if isinstance(exc, failures.Diverged) else 1
     except Aborted as exc:
+        if link is not None:
+            failures.report_failure(link, exc)  # the steps it made count (a diverged run keeps them)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return 130
     finally:

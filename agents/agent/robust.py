@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from agents.agent.failures import Isolated, ScheduledExit
+from agents.agent.failures import Isolated, ScheduledExit, check_finite
 from agents.agent.sensor import Sensor
 from agents.plan import faults_of
 from agents.transport.errors import Aborted, WaitTimeout
@@ -150,6 +150,10 @@ class RobustSensor(Sensor):
 
     def run(self):
         """Run every step; return the last step reported."""
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
+            return self._run()
+
+    def _run(self):
         link, i, est = self.link, self.i, self.rounds_of
         law = self.wait_for_law(0)
         s = np.array(self.s0, dtype=float)
@@ -162,6 +166,7 @@ class RobustSensor(Sensor):
             law, n_alive = self.wait_for_law(k, s), self.n_alive()
             est.send(k, 0, x)
             s = move(law, i, s, n_alive * x)
+            check_finite(i, k + 1, s)
             phi_new = local_term(s, law.p, law.c[i])
             x = est.update(k, 0, x, phi_new, phi)
             phi = phi_new
@@ -169,6 +174,7 @@ class RobustSensor(Sensor):
                 est.send(k, r, x)
                 x = est.update(k, r, x, phi, phi)
             k += 1
+            check_finite(i, k, s, n_alive * x)
             link.report(k, s, n_alive * x)
         return k
 

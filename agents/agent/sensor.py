@@ -4,7 +4,9 @@ One gradient step is the exact per-sensor arithmetic of
 :func:`consensus.dac.run_distributed` (``move``, ``local_term``, ``first_round``, ``mix``;
 neighbours summed in increasing id order), on plain floats (:mod:`consensus.local`),
 one STATE message per round through the sensor's :class:`~agents.transport.link.SensorLink`,
-and one TELEMETRY row (position, G_hat_i, drop counts) per step. Without ``[network]``
+and one TELEMETRY row (position, G_hat_i, drop counts) per step. A position or estimate
+that stops being finite ends the loop (:class:`agents.agent.failures.Diverged`): the
+step is not reported, the monitor is told. Without ``[network]``
 every agent sends its phi_i to all others and moves with the exact G = sum_j phi_j
 (increasing j): the all-to-all law, Euler only.
 
@@ -12,6 +14,7 @@ The life of the process around this loop (session, handshake, READY/START, DONE/
 is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent.roles`.
 """
 
+from agents.agent.failures import check_finite
 from consensus.graphs import local_weights
 from consensus.local import first_round, mix
 from scenarios.fields import ScenarioError
@@ -78,6 +81,7 @@ class Sensor:
             local = self.wait_for_law(k, s).local(i)
             link.send(k, 0, x)
             s = local.move(s, G_hat)
+            check_finite(i, k + 1, s)
             phi_new = local.phi(s)
             x = first_round(x, w_ii, zip(weights, link.gather(k, 0)), phi_new, phi)
             phi = phi_new
@@ -86,6 +90,7 @@ class Sensor:
                 x = mix(x, w_ii, zip(weights, link.gather(k, r)))
             k += 1
             G_hat = [n * v for v in x]
+            check_finite(i, k, s, G_hat)
             link.report(k, s, G_hat)
         return k
 
@@ -107,5 +112,6 @@ class Sensor:
                 G = [a + b for a, b in zip(G, term)]
             s = local.move(s, G)
             k += 1
+            check_finite(i, k, s)
             link.report(k, s, G)
         return k

@@ -22,6 +22,7 @@ import time
 
 import zenoh
 
+from agents.agent.failures import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.killer import Killer
 from agents.engines.progress import ProgressBar
@@ -162,7 +163,7 @@ def _collect(scenario, result_file, failure, t0, children):
     elif failure == "interrupted by the user":
         result.status, result.reason = "interrupted", failure
     if result.status == "failed":
-        detail = children.failures()
+        detail = children.failures(expected=(0, EXIT_DIVERGED, 130))  # a divergence is in the reason
         if detail:
             result.reason = f"{result.reason}; {detail}"
     result.timing["launch_to_end_s"] = time.monotonic() - t0

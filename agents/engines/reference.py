@@ -13,11 +13,12 @@ from agents.engines.reference_faults import reference_faults_block, run_faulty, 
 from agents.engines.reference_tracking import run_tracking_reference
 from agents.results.runresult import RunResult, rate_timing
 from consensus.dac import run_distributed
+from consensus.divergence import cut_at_divergence
 from consensus.graphs import GraphError
 from consensus.law import history_from_positions, run_all_to_all
 from consensus.placement import PlacementError
 
-__all__ = ["DISTRIBUTED", "WITH_FAULTS", "run_reference"]
+__all__ = ["DISTRIBUTED", "WITH_FAULTS", "cut_divergence", "run_reference"]
 
 #: ``network.estimator`` -> the function that runs that distributed law in one process.
 DISTRIBUTED = {"dac": run_distributed, "flow": run_flow}
@@ -34,8 +35,10 @@ def run_reference(scenario):
     swarm is the distributed law over ``scenario.graph()`` and the baseline the
     all-to-all law from the same initial placement.
 
-    A sensor that reaches the target or a placement that stops being finite ends the run
-    with status ``"failed"``; Ctrl-C ends it with ``"interrupted"``. Either way the
+    A sensor that reaches the target ends the run with status ``"failed"``; so does a
+    run that leaves the finite, sane range (:mod:`consensus.divergence`): it stops
+    there, keeps its finite steps and says ``"diverged at step k: lower control.step
+    (now h); ..."``. Ctrl-C ends it with ``"interrupted"``. Either way the
     result holds what is known (at least the initial placement).
 
     Parameters
@@ -52,24 +55,31 @@ def run_reference(scenario):
     start = time.perf_counter()
     empty = history_from_positions(law, scenario.positions[None, :, :])
     swarm = baseline = empty
-    timing = {}
+    timing, failure = {}, ""
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            swarm = _run_swarm(scenario, law)
+            swarm, failure = cut_divergence(scenario, _run_swarm(scenario, law))
             timing = rate_timing(scenario, swarm.steps, time.perf_counter() - start)
             if scenario.all_to_all:
                 baseline = swarm
             else:
                 t0 = time.perf_counter()
-                baseline = _run_baseline(scenario, law)
+                baseline, base_failure = cut_divergence(scenario, _run_baseline(scenario, law, swarm, failure),
+                                                        "the baseline ")
+                failure = failure or base_failure
                 timing["baseline_wall_s"] = time.perf_counter() - t0
     except (PlacementError, NotImplementedError, GraphError) as exc:
         return _ended(scenario, swarm, baseline, "failed", f"the run stopped: {exc}", start)
     except KeyboardInterrupt:
         return _ended(scenario, swarm, baseline, "interrupted", "interrupted by the user", start)
-    status, reason = _check_finite(swarm, baseline)
     extra = {"faults": reference_faults_block(scenario, swarm)} if "faults" in scenario.resolved else {}
-    return RunResult(scenario, "reference", swarm, baseline, status, reason, timing, extra)
+    return RunResult(scenario, "reference", swarm, baseline, "failed" if failure else "completed",
+                     failure, timing, extra)
+
+
+def cut_divergence(scenario, history, label=""):
+    """Return ``(history, reason)``: :func:`consensus.divergence.cut_at_divergence` for a scenario."""
+    return cut_at_divergence(history, scenario.c, scenario.dim, scenario["control"]["step"], label)
 
 
 def _run_swarm(scenario, law):
@@ -88,20 +98,13 @@ def _run_swarm(scenario, law):
                tolerance=ctl["tolerance"])
 
 
-def _run_baseline(scenario, law):
+def _run_baseline(scenario, law, swarm, failure):
+    """The all-to-all law from the same start: over the steps the swarm made when it failed."""
     ctl = scenario["control"]
-    return run_all_to_all(law, scenario.positions, ctl["steps"], tolerance=ctl["tolerance"])
+    steps = swarm.steps if failure else ctl["steps"]
+    return run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
 
 
 def _ended(scenario, swarm, baseline, status, reason, start):
     timing = {"wall_s": time.perf_counter() - start, "rounds_per_s": None}
     return RunResult(scenario, "reference", swarm, baseline, status, reason, timing)
-
-
-def _check_finite(swarm, baseline):
-    for label, history in (("swarm", swarm), ("baseline", baseline)):
-        bad = np.flatnonzero(~np.isfinite(history.positions).all(axis=(1, 2)))
-        if bad.size:
-            return "failed", (f"the {label} diverged: positions are not finite from step "
-                              f"{int(bad[0])} on; lower control.step")
-    return "completed", ""

@@ -53,6 +53,8 @@ class Collector:
         self.complete = -1
         #: The first complete step whose placement is within tolerance (None: none yet).
         self.converged_at = None
+        #: ``(step, what)`` of the first step an agent reported as not finite (None: none).
+        self.diverged = None
 
     @property
     def positions(self):
@@ -78,18 +80,40 @@ class Collector:
         return self.rows[:, :, 2 * d + d * d:2 * d + 2 * d * d].reshape(self.steps + 1, self.n, d, d)
 
     def add(self, msg):
-        """Store one TELEMETRY message (a batch of steps); return None, or why it was dropped."""
+        """Store one TELEMETRY message (a batch of steps); return None, or why it was dropped.
+
+        The rows before the first one that is not finite are kept; that row's step is
+        recorded in :attr:`diverged` (the rest of the batch is dropped).
+        """
         first, count, i = msg.step, msg.round, msg.sender
         if count < 1 or len(msg.payload) != count * self._width:
             return "wrong_shape"
-        if first < 0 or first + count > self.steps + 1 or self.seen[first:first + count, i].any():
+        batch = msg.payload.reshape(count, self._width)
+        finite = np.isfinite(batch).all(axis=1)
+        keep = count if finite.all() else int(np.argmin(finite))
+        fresh = self._fresh(first, max(keep, 1), i)
+        if keep < count and fresh:
+            self.note_diverged(first + keep, "the positions stopped being finite")
+        if keep == 0:
+            return "non_finite"
+        if not fresh:
             return "stale"
-        if i in self.gone_after and first + count - 1 > self.gone_after[i]:
-            return "stale"
-        self.rows[first:first + count, i] = msg.payload.reshape(count, self._width)
+        count = keep
+        self.rows[first:first + count, i] = batch[:count]
         self.seen[first:first + count, i] = True
         self.count[first:first + count] += 1
         return None
+
+    def _fresh(self, first, count, i):
+        """Return True when steps ``first .. first + count - 1`` of agent ``i`` are new and in range."""
+        if first < 0 or first + count > self.steps + 1 or self.seen[first:first + count, i].any():
+            return False
+        return not (i in self.gone_after and first + count - 1 > self.gone_after[i])
+
+    def note_diverged(self, step, what):
+        """Record that ``step`` of some agent is not finite (the earliest such step is kept)."""
+        if self.diverged is None or step < self.diverged[0]:
+            self.diverged = (int(step), what)
 
     def update(self):
         """Advance :attr:`complete`; return it if it moved, else None."""
@@ -129,9 +153,20 @@ class Collector:
         return max(self.complete, 0)
 
     def history(self):
-        """Return the swarm's :class:`~consensus.law.History` of the complete steps."""
+        """Return the swarm's :class:`~consensus.law.History` of the complete steps.
+
+        Its ``diverged_at`` is the first step an agent reported as not finite.
+        """
         if self.complete < 0:
-            return history_from_positions(self.law, self.s0[None, :, :])
+            history = history_from_positions(self.law, self.s0[None, :, :])
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's last steps
+                history = self._history()
+        if self.diverged is not None:
+            history.diverged_at, history.diverged_what = self.diverged
+        return history
+
+    def _history(self):
         last = self.complete_steps
         G_hat = None if self.all_to_all else self.G_hat[:last + 1].copy()
         positions = self.positions[:last + 1].copy()

@@ -17,6 +17,8 @@ only observes, and builds the result from the agents' telemetry
 An agent whose token disappears before its DONE fails the run (ABORT is published so
 every agent ends), unless the run survives departures (:mod:`agents.monitor.faultwatch`): then the
 departure is recorded and the run goes on while the survivors' graph stays connected.
+An agent whose position or estimate stops being finite (DIVERGED, or a telemetry row
+that is not finite) fails the run as diverged, once the steps before have arrived.
 An agent that reports a silent neighbour (SILENT), or silence for a little over
 ``network.timeout_s`` (:attr:`agents.plan.RunPlan.monitor_timeout_s`), fails the run.
 The process around it is :mod:`agents.monitor.run`.
@@ -31,6 +33,7 @@ from agents.monitor.faultwatch import FaultWatch
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
 from agents.transport.watchdog import Watchdog
+from consensus.divergence import divergence_reason
 
 __all__ = ["DONE_GRACE_S", "Monitor", "RunFailed"]
 
@@ -60,7 +63,7 @@ class Monitor:
         self._put = zenoh.SampleKind.PUT
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
-        self._silence_started = False
+        self._silence_started = self._diverging = False
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
@@ -171,6 +174,9 @@ class Monitor:
             self.watchdog.progress += 1
         elif msg.kind == wire.SILENT and self.faults.note_silent(msg):
             self._on_silent()
+        elif msg.kind == wire.DIVERGED and len(msg.payload) == 1 and msg.payload[0] in (0.0, 1.0):
+            self.collector.note_diverged(msg.step, wire.DIVERGED_WHAT[int(msg.payload[0])])
+            self._on_diverged()
         else:
             self.drops["unexpected"] += 1
 
@@ -182,8 +188,23 @@ class Monitor:
         self._poll(self.faults.silence_window())
         raise RunFailed(self.faults.silence_reason())
 
+    def _on_diverged(self):
+        """An agent's step is not finite: abort, keep the steps the agents flush, fail the run."""
+        if self._diverging:
+            return
+        self._diverging = True
+        self._send(wire.ABORT)  # every agent flushes its telemetry as it ends
+        wanted = self.collector.diverged[0] - 1
+        end = time.monotonic() + DONE_GRACE_S
+        while self.collector.complete < wanted and time.monotonic() < end:
+            self._poll(0.02)
+        k, what = self.collector.diverged
+        raise RunFailed(divergence_reason(k, what, self.scenario["control"]["step"]))
+
     def _on_telemetry(self, msg):
         dropped = self.collector.add(msg)
+        if self.collector.diverged is not None:
+            self._on_diverged()
         if dropped is not None:
             self.drops[dropped] += 1
             return

@@ -19,6 +19,7 @@ from agents.results.runresult import RunResult
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
 from agents.transport.zconfig import client_config
+from consensus.divergence import cut_at_divergence
 from consensus.law import run_all_to_all
 
 __all__ = ["main", "monitor_run", "run_monitor"]
@@ -51,12 +52,18 @@ def monitor_run(session, scenario, keys, *, t0=None):
 
 def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     collector = monitor.collector
-    swarm = collector.history()
     law, ctl = scenario.law(), scenario["control"]
+    swarm, diverged = cut_at_divergence(collector.history(), scenario.c, scenario.dim, ctl["step"])
+    if diverged:
+        status, reason = "failed", diverged
     t_base = time.monotonic()
     # A run that did not complete is compared over the steps it did.
-    steps = collector.steps if status == "completed" else collector.complete_steps
-    baseline = run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
+    steps = collector.steps if status == "completed" else swarm.steps
+    baseline, base_diverged = cut_at_divergence(run_all_to_all(law, scenario.positions, steps,
+                                                               tolerance=ctl["tolerance"]),
+                                                scenario.c, scenario.dim, ctl["step"], "the baseline ")
+    if base_diverged and status == "completed":
+        status, reason = "failed", base_diverged
     wall = (t_end - t_start) if t_start is not None else 0.0
     rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
     timing = {"wall_s": wall, "rounds_per_s": rounds / wall if rounds and wall > 0 else None,

@@ -137,7 +137,8 @@ def build_summary(result, *, consensus=_UNSET):
         "lower_bound": lower_bound(sc.c, sc.dim),
         "target": sc.target,
         "steps": max(_length(swarm) - 1, 0),
-        "steps_to_1e-6": steps_to(swarm),
+        # A failed run is never counted as converged (a diverging one passes below 1e-6).
+        "steps_to_1e-6": None if result.status == "failed" else steps_to(swarm),
         "initial": _measures(swarm, 0) if _length(swarm) else None,
         "final": _final(swarm, law.p, consensus),
         "network": network_block(sc),

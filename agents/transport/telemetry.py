@@ -72,6 +72,10 @@ class TelemetryMixin:
         self._telemetry.put(wire.encode(wire.DONE, self.run, self.i, last_step, -1, self.degree))
 
 
+    def diverged(self, step, what):
+        """Tell the monitor that this sensor's ``step`` is not finite (``what``: 0 position, 1 estimate)."""
+        self._telemetry.put(wire.encode(wire.DIVERGED, self.run, self.i, step, -1, self.degree, [float(what)]))
+
     def silent(self, neighbour, step, rnd):
         """Tell the monitor that a wait for ``neighbour``'s message of (step, round) timed out."""
         self._telemetry.put(wire.encode(wire.SILENT, self.run, self.i, step, rnd, self.degree,

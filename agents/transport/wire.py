@@ -17,7 +17,8 @@ little-endian float64 numbers (lossless: the receiver gets the sender's bits)::
     36     4    length     payload length in bytes (a multiple of 8)
 
 :func:`decode` raises :class:`Dropped` with the reason a receiver counts a message
-under (:data:`DROP_REASONS`); shape checks are the receiver's, who knows what it expects.
+under (:data:`DROP_REASONS`); shape checks are the receiver's, who knows what it expects,
+and so are the finiteness checks of TELEMETRY (whose finite rows are kept).
 """
 
 import hashlib
@@ -29,6 +30,7 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = [
+    "DIVERGED_WHAT",
     "DROP_REASONS",
     "HEADER",
     "KINDS",
@@ -56,6 +58,12 @@ STATE, HELLO, READY, TELEMETRY, START, STOP, ABORT, PROGRESS, WAKE, DONE, SILENT
 KINDS = {STATE: "state", HELLO: "hello", READY: "ready", TELEMETRY: "telemetry",
          START: "start", STOP: "stop", ABORT: "abort", PROGRESS: "progress", WAKE: "wake",
          DONE: "done", SILENT: "silent", END: "end"}
+#: DIVERGED (agent, on its telemetry key): its position (payload [0]) or estimate ([1]) of
+#: ``step`` is not finite; it reported the steps before and ends.
+DIVERGED = 13
+KINDS[DIVERGED] = "diverged"
+#: What stopped being finite, by the code a DIVERGED message carries.
+DIVERGED_WHAT = ("the positions stopped being finite", "the estimates G_hat stopped being finite")
 
 #: Why a received message was dropped; telemetry reports the counts in this order.
 #: "unexpected": a well-formed message of a kind that has no place there (a READY once
@@ -148,7 +156,8 @@ def decode(buf, run):
     if tag != run:
         raise Dropped("foreign", "another run id")
     payload = np.frombuffer(buf, dtype=_F8, offset=HEADER.size)
-    if not np.isfinite(payload).all():
+    # A telemetry batch keeps its finite rows: the monitor sorts them (a diverging run).
+    if kind != TELEMETRY and not np.isfinite(payload).all():
         raise Dropped("non_finite", f"from sender {sender}")
     return Message(kind, sender, step, rnd, degree, stop, payload)
 
