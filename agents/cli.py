@@ -9,6 +9,7 @@ import sys
 
 from agents.command import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, Parser, bad_input, run_command
 from agents.engines.select import ENGINES, run_scenario
+from agents.results.previous import previous_scenario
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
 
 __all__ = ["main"]
@@ -21,7 +22,10 @@ def build_parser():
     run = sub.add_parser("run", help="run a scenario (default: the default swarm scenario)")
     run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="path or shipped name")
     run.add_argument("--engine", choices=ENGINES, default=ENGINES[0])
-    run.add_argument("--out", help="results folder (default runs/<name>-<timestamp>/)")
+    run.add_argument("--out", help="results folder (default runs/<name>-<timestamp>/); an existing one "
+                     "must be empty or hold a previous result of the same scenario")
+    run.add_argument("--force", action="store_true",
+                     help="write into an existing --out folder whatever it holds")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override one scenario key, e.g. control.step=0.05 (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -81,10 +85,20 @@ def _cmd_list(args):
     return EXIT_OK
 
 
-def _check_out(out):
-    """Refuse, before the run, a results folder that cannot be made."""
+def _check_out(out, scenario, force=False):
+    """Refuse, before the run, a results folder that cannot be made or holds something else.
+
+    An existing, non-empty folder must hold a previous result of the same scenario
+    (its summary.json names it), unless ``force``.
+    """
     if out is None:
         return None
+    if os.path.isdir(out) and os.listdir(out) and not force:
+        previous = previous_scenario(out)
+        if previous != scenario.name:
+            what = "a result of scenario " + repr(previous) if previous else "files that are not a result"
+            return bad_input(f"--out {out}: the folder holds {what}; choose another folder, "
+                             "or pass --force to write there anyway")
     try:
         os.makedirs(out, exist_ok=True)
     except OSError as exc:
@@ -108,7 +122,7 @@ def _check_zenoh_config(args):
 
 def _cmd_run(args):
     scenario = load_scenario(args.scenario, args.overrides)
-    bad_out = _check_out(args.out) or _check_zenoh_config(args)
+    bad_out = _check_out(args.out, scenario, args.force) or _check_zenoh_config(args)
     if bad_out is not None:
         return bad_out
     try:
@@ -117,12 +131,39 @@ def _cmd_run(args):
     except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
         return bad_input(str(exc))
     from agents.results.console import print_summary
-    from agents.results.folder import default_out_dir, write_results
+    from agents.results.folder import default_out_dir
 
     out = args.out or default_out_dir(scenario)
-    write_results(result, out, plots=not args.no_plots)
-    print_summary(result, out)
+    summary = _write(result, out, plots=not args.no_plots)
+    print_summary(result, out, summary=summary)
     return {"completed": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(result.status, EXIT_FAILED)
+
+
+def _write(result, out, plots):
+    """Write the results folder; return its summary. Ctrl-C or SIGTERM meanwhile still leaves one.
+
+    An interrupted write starts again without plots, signals ignored, and the run is
+    then "interrupted" (exit 130).
+    """
+    import json
+    import signal
+
+    from agents.results.folder import write_results
+
+    try:
+        write_results(result, out, plots=plots)
+    except KeyboardInterrupt:
+        previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            result.status = "interrupted"
+            result.reason = "interrupted while the results were written" + (
+                f" (the run: {result.reason})" if result.reason else "")
+            write_results(result, out, plots=False)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    with open(os.path.join(out, "summary.json")) as fh:
+        return json.load(fh)
 
 
 def _cmd_sweep(args):

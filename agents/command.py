@@ -5,6 +5,7 @@ Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad i
 """
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -34,11 +35,16 @@ def run_command(command, args):
 
     A :class:`~scenarios.ScenarioError` is bad input (exit 2, one line); Ctrl-C, and
     SIGTERM while the command runs, end it as an interrupt (exit 130) after its own
-    clean-up has run.
+    clean-up has run; a reader of stdout that went away (``swarm list | head``) ends it
+    quietly with exit 0.
     """
     previous = _on_sigterm_interrupt()
     try:
-        return command(args)
+        code = command(args)
+        sys.stdout.flush()  # here, not at exit: a closed pipe is then handled below
+        return code
+    except BrokenPipeError:
+        return _reader_gone()
     except ScenarioError as exc:
         return bad_input(str(exc))
     except KeyboardInterrupt:
@@ -47,6 +53,17 @@ def run_command(command, args):
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _reader_gone():
+    """The reader of stdout went away (``swarm list | head``): not an error, exit 0.
+
+    stdout is pointed at /dev/null so that the interpreter's last flush is silent.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return EXIT_OK
 
 
 def _on_sigterm_interrupt():

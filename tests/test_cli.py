@@ -131,8 +131,9 @@ def test_a_diverging_run_exits_1_and_still_writes_a_readable_folder(runs):
     assert "Traceback" not in proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "control.step" in summary["reason"]
-    assert summary["final"]["optimality_error"] is None
-    assert not (out / "trajectories.png").exists()
+    assert summary["reason"].startswith("diverged at step") and summary["steps_to_1e-6"] is None
+    # The finite steps before the divergence are kept.
+    assert summary["steps"] >= 1 and summary["final"]["optimality_error"] is not None
 
 
 def test_default_results_folder_is_runs_name_timestamp(runs):

@@ -126,6 +126,9 @@ def test_processes_engine_fails_a_diverging_run_like_the_reference(variant, tmp_
     assert "silent" not in s["reason"] and "RuntimeWarning" not in done.stderr + done.stdout
     if variant == "dac":   # the agents ended at once: no wait for the diverged one timed out
         assert s["timing"]["wall_s"] < 30.0
+    logs = {p.name: p.read_text() for p in (tmp_path / "p" / "logs").iterdir()}   # a failed run keeps them
+    assert any("stopped being finite" in text for text in logs.values()), logs
+    assert all(f"logs/{name}" in s["files"] for name in logs)
     ref = run_reference(load_scenario(EXAMPLE, sets))
     assert s["reason"] == ref.reason and s["steps"] == ref.swarm.steps >= 1
     if variant == "dac":   # bit for bit, as every dac run (the all-to-all agents sum in another order)

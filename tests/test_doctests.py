@@ -9,7 +9,7 @@ import pytest
 import consensus
 
 MODULES = ["consensus"] + sorted(f"consensus.{m.name}" for m in pkgutil.iter_modules(consensus.__path__)) + [
-    "scenarios.loader"]
+    "scenarios.loader", "agents.results.ids", "agents.results.console"]
 
 
 @pytest.mark.parametrize("name", MODULES)

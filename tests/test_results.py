@@ -73,7 +73,7 @@ def test_summary_has_every_documented_key(distributed):
         assert key in summary, key
     assert set(summary["initial"]) == {"objective", "optimality_error", "constraint_residual"}
     assert set(summary["final"]) == {"objective", "optimality_error", "constraint_residual",
-                                     "positions", "angles_deg", "consensus_error"}
+                                     "positions", "angles_deg", "angle_stats", "consensus_error"}
     assert len(summary["final"]["angles_deg"]) == 6 and len(summary["final"]["positions"]) == 4
     assert set(summary["baseline"]) >= {"final", "steps_to_1e-6"}
     assert set(summary["timing"]) >= {"wall_s", "rounds_per_s"}

@@ -25,6 +25,8 @@ class Children:
     def __init__(self, folder):
         self.folder = folder
         self.procs = {}
+        #: Child name -> when it was first seen ended (time.monotonic()), by :meth:`note_exits`.
+        self.exited_at = {}
 
     def __enter__(self):
         return self
@@ -68,6 +70,26 @@ class Children:
             if proc.poll() is None:
                 proc.wait()
 
+    def note_exits(self):
+        """Record when each child that has ended was first seen ended (the first failures explain the rest)."""
+        now = time.monotonic()
+        for name, proc in self.procs.items():
+            if name not in self.exited_at and proc.poll() is not None:
+                self.exited_at[name] = now
+
+    def logs(self):
+        """Return ``{file name: stderr text}`` of every child that wrote anything (``agent-3.log``...)."""
+        out = {}
+        for name in self.procs:
+            try:
+                with open(self._err_path(name), "rb") as fh:
+                    text = fh.read().decode(errors="replace")
+            except OSError:
+                continue
+            if text.strip():
+                out[name.replace(" ", "-") + ".log"] = text
+        return out
+
     def last_error(self, name):
         """Return the last non-empty line a child wrote to stderr ("" if none)."""
         try:
@@ -80,11 +102,15 @@ class Children:
     def failures(self, *, expected=(0, 130), skip=("monitor",), limit=3):
         """Return a one-line account of the children that died or exited with an error.
 
+        The first to end come first: they usually explain the others.
+
         Exit codes in ``expected`` (done, or ended on request) and the children named in
         ``skip`` (whose own report is elsewhere) are left out.
         """
+        self.note_exits()
         bad = [(name, p.returncode) for name, p in self.procs.items()
                if p.returncode not in (None, *expected) and name not in skip]
+        bad.sort(key=lambda item: self.exited_at.get(item[0], float("inf")))  # the first to end first
         parts = [_account(name, code, self.last_error(name)) for name, code in bad[:limit]]
         if len(bad) > limit:
             parts.append(f"and {len(bad) - limit} more")

@@ -135,6 +135,7 @@ def _wait(children, monitor, plan):
     limit = plan.startup_s + 60.0 + plan.steps * plan.timeout_s
     deadline = time.monotonic() + limit
     while monitor.poll() is None:
+        children.note_exits()
         if time.monotonic() > deadline:
             return f"the monitor did not finish within {limit:.0f} s"
         time.sleep(0.05)
@@ -166,6 +167,7 @@ def _collect(scenario, result_file, failure, t0, children):
         detail = children.failures(expected=(0, EXIT_DIVERGED, 130))  # a divergence is in the reason
         if detail:
             result.reason = f"{result.reason}; {detail}"
+        result.logs = children.logs()  # the results folder keeps them (logs/)
     result.timing["launch_to_end_s"] = time.monotonic() - t0
     return result
 

@@ -30,6 +30,7 @@ import zenoh
 
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
+from agents.results.ids import agent_ids
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
 from agents.transport.watchdog import Watchdog
@@ -65,6 +66,8 @@ class Monitor:
         self.faults = FaultWatch(scenario, plan)
         self._silence_started = self._diverging = False
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
+        #: Agents whose handshake HELLO was seen (start-up only: who came up at all).
+        self.hello = set()
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
         self.stop_sent = False
@@ -72,6 +75,7 @@ class Monitor:
         self._telemetry = session.declare_subscriber(keys.all_telemetry, zenoh.handlers.FifoChannel(1 << 16))
         self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
         self._control_sub = session.declare_subscriber(keys.control, self._on_control)
+        self._hello_sub = session.declare_subscriber(f"{keys.root}/agent/*/state", self._on_hello)
         self._control = session.declare_publisher(keys.control, congestion_control=block)
         self._progress = session.declare_publisher(keys.progress)
         self.watchdog = Watchdog(session, plan.monitor_timeout_s, keys.run, wire.MONITOR)
@@ -100,6 +104,14 @@ class Monitor:
             self.left.add(i)
             self.watchdog.post()
 
+    def _on_hello(self, sample):
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
+        except wire.Dropped:
+            return
+        if msg.kind == wire.HELLO and 0 <= msg.sender < self.n:
+            self.hello.add(msg.sender)
+
     def _on_control(self, sample):
         msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
         if msg is None:
@@ -119,12 +131,25 @@ class Monitor:
         while not (self.ready >= everyone and self.alive >= everyone):
             self._check_flags()
             if time.monotonic() > deadline:
-                missing = sorted(everyone - (self.ready & self.alive))
-                raise WaitTimeout(f"monitor: agents {missing} did not come up within the start-up time")
+                raise WaitTimeout(self.startup_failure())
             self._poll(0.02)
+
+    def startup_failure(self):
+        """Return why the start-up failed: who never came up, who never became ready."""
+        everyone = set(range(self.n))
+        never = everyone - self.alive - self.ready - self.hello
+        stuck = everyone - self.ready - never
+        parts = []
+        if never:
+            parts.append(f"{agent_ids(never)} never came up (no liveliness token, no READY)")
+        if stuck:
+            cause = " waiting for the first" if never else ""
+            parts.append(f"{agent_ids(stuck)} did not finish the neighbour handshake{cause}")
+        return "monitor: " + "; ".join(parts) + " within the start-up time"
 
     def start(self, deadline):
         """Publish START until every agent's step-0 telemetry arrived; return the START time."""
+        self._stop_watching_hellos()
         t_start = time.monotonic()
         while self.collector.complete < 0:
             self._check_flags()
@@ -242,7 +267,7 @@ class Monitor:
                 self._poll(0.02)
             gone = sorted(self.left - self.done - set(self.faults.departed))
             if gone and self.collector.complete < 0:
-                raise RunFailed(f"agents {gone} left the run before it started")
+                raise RunFailed(f"{agent_ids(gone)} left the run before it started")
             failure = self.faults.depart(gone, self.collector) if gone else None
             if failure:
                 raise RunFailed(failure)
@@ -259,8 +284,14 @@ class Monitor:
         """Tell the agents, all done, that they may close (they wait so as not to slow the last ones)."""
         self._send(wire.END)
 
+    def _stop_watching_hellos(self):
+        if self._hello_sub is not None:
+            self._hello_sub.undeclare()
+            self._hello_sub = None
+
     def close(self):
         """Stop the fusion and the watchdog and withdraw the token."""
+        self._stop_watching_hellos()
         if self.fusion is not None:
             self.fusion.close()
         self.watchdog.close()

@@ -1,41 +1,109 @@
-"""The short summary of a run that ``swarm run`` prints at its end."""
+"""The short summary of a run that ``swarm run`` prints at its end.
+
+Besides the numbers of the swarm it tells, when they apply, a tracking run's result
+(RMSE moving vs stationary) and a fault run's story (who left, when, when the
+survivors recovered); an optimality error at round-off level is printed as such, and
+a run that never reached 1e-6 says so.
+"""
 
 import sys
 
 from agents.results.summary import build_summary
 
-__all__ = ["print_summary"]
+__all__ = ["ROUND_OFF", "format_error", "print_summary", "summary_lines"]
 
-#: Beyond this many sensor pairs the summary gives the range of the angles only.
-MAX_ANGLES_SHOWN = 10
+#: An optimality error within this many times the lower bound of zero is round-off.
+ROUND_OFF = 1e-12
+#: The threshold of ``steps_to_1e-6`` (:data:`agents.results.summary.CONVERGED`), as written.
+CONVERGED_TEXT = "1e-6"
 
 
 def _fmt(value, spec=".3g"):
     return "n/a" if value is None else format(value, spec)
 
 
-def print_summary(result, out, file=None):
-    """Print a short human summary of a run and where its results are."""
-    s = build_summary(result)
-    final, base = s["final"] or {}, s["baseline"]
+def format_error(value, bound):
+    """Return an optimality error for people: ``0 (round-off)`` when it is within round-off of 0.
+
+    >>> format_error(-7.11e-15, 4.5)
+    '0 (round-off)'
+    >>> format_error(0.0123, 4.5)
+    '0.0123'
+    """
+    if value is None:
+        return "n/a"
+    if abs(value) <= ROUND_OFF * max(abs(bound), 1.0):
+        return "0 (round-off)"
+    return format(value, ".3g")
+
+
+def _angles_text(final):
+    angles, stats = final.get("angles_deg"), final.get("angle_stats")
+    if angles is not None:
+        return " ".join(_fmt(a, ".2f") for a in angles)
+    if stats is None or not stats.get("pairs"):
+        return "n/a"
+    mean = "" if stats.get("mean") is None else f", mean {stats['mean']:.2f}"
+    return f"{stats['pairs']} pairs, from {stats['min']:.2f} to {stats['max']:.2f}{mean}"
+
+
+def _convergence_line(s):
+    base = s["baseline"]
+    k, kb = s["steps_to_1e-6"], base["steps_to_1e-6"]
+    wall = _fmt(s["timing"].get("wall_s"), ".2f")
+    if k is None and s["status"] == "completed":
+        told = f"  did not reach {CONVERGED_TEXT} in {s['steps']} steps"
+    else:
+        told = f"  steps to {CONVERGED_TEXT}: {_fmt(k, 'd')}"
+    return told + f" (baseline {_fmt(kb, 'd')}), {s['steps']} steps in {wall} s"
+
+
+def _tracking_lines(block):
+    runs = [(label, block.get(label)) for label in ("moving", "stationary", "all_to_all")]
+    parts = [f"{label} {_fmt(run.get('rmse'))}" for label, run in runs if isinstance(run, dict)]
+    return [f"  tracking RMSE: {', '.join(parts)}"] if parts else []
+
+
+def _faults_lines(block, final, n):
+    departed = block.get("departed") or []
+    if not departed:
+        return ["  faults: nobody left the run"] if block.get("injected", {}).get("crashes") else []
+    who = ", ".join(f"agent {d['agent']} ({d.get('cause', 'left')}) at step {d['step']}" for d in departed)
+    lines = [f"  faults: {who}; {final.get('n', n)} survivors of {n}"]
+    recovered = block.get("recovered_step")
+    lines.append(f"  recovered: consensus error below 1e-6 from step {recovered} on" if recovered is not None
+                 else "  not recovered: the survivors' consensus error did not stay below 1e-6")
+    return lines
+
+
+def summary_lines(s, out):
+    """Return the lines of the console summary of a summary dict (:func:`build_summary`)."""
+    final = s["final"] or {}
     mode = "all-to-all" if s["network"] is None else (
         f"{s['network']['graph']} graph, {s['network']['rounds_per_step']} round(s)/step")
-    angles = final.get("angles_deg")
-    if angles is not None and len(angles) > MAX_ANGLES_SHOWN:
-        angles_text = f"{len(angles)} pairs, from {min(angles):.2f} to {max(angles):.2f}"
-    else:
-        angles_text = "n/a" if angles is None else " ".join(_fmt(a, ".2f") for a in angles)
+    bound = final.get("lower_bound", s["lower_bound"])
     lines = [
-        f"{s['scenario']} [{s['engine']}, {mode}]: {s['status']}"
-        + (f" ({s['reason']})" if s["reason"] else ""),
-        f"  optimality error {_fmt(final.get('optimality_error'))}"
-        f"  (lower bound {final.get('lower_bound', s['lower_bound']):.6g}, k0 = {final.get('k0', s['k0'])}"
+        f"{s['scenario']} [{s['engine']}, {mode}]: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""),
+        f"  optimality error {format_error(final.get('optimality_error'), bound)}"
+        f"  (lower bound {bound:.6g}, k0 = {final.get('k0', s['k0'])}"
         + (f", {final['n']} survivors of {s['n']}" if final.get("n", s["n"]) != s["n"] else "") + "),"
         f"  V_E {_fmt(final.get('constraint_residual'))}",
-        f"  angles at the target (deg): {angles_text}",
+        f"  angles at the target (deg): {_angles_text(final)}",
         f"  consensus error {_fmt(final.get('consensus_error'))}",
-        f"  steps to 1e-6: {_fmt(s['steps_to_1e-6'], 'd')} (baseline {_fmt(base['steps_to_1e-6'], 'd')}),"
-        f" {s['steps']} steps in {_fmt(s['timing'].get('wall_s'), '.2f')} s",
-        f"  results: {out}",
+        _convergence_line(s),
     ]
-    print("\n".join(lines), file=file or sys.stdout)
+    if isinstance(s.get("tracking"), dict):
+        lines += _tracking_lines(s["tracking"])
+    if isinstance(s.get("faults"), dict):
+        lines += _faults_lines(s["faults"], final, s["n"])
+    lines.append(f"  results: {out}")
+    return lines
+
+
+def print_summary(result, out, file=None, *, summary=None):
+    """Print a short human summary of a run and where its results are.
+
+    ``summary`` may pass in the run's summary dict when it is already built.
+    """
+    s = summary if summary is not None else build_summary(result)
+    print("\n".join(summary_lines(s, out)), file=file or sys.stdout)

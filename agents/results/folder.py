@@ -5,7 +5,10 @@
     scenario.toml     the resolved scenario as run (load it to run it again)
     summary.json      the numbers of the run, its baseline, network and timing
     timeseries.csv    one row per step
-    trajectory.npz    positions (and G_hat) at every step, swarm and baseline
+    trajectory.npz    positions (and G_hat) at every step, swarm and baseline; the final
+                      angles at the target (angles_deg, baseline_angles_deg) up to
+                      1,000 sensors; the edges when summary.json does not list them
+    logs/             each process's stderr (agent-<i>.log, monitor.log), failed runs only
     trajectories.png  sensor paths around the target
     optimality_error.png
 
@@ -26,11 +29,16 @@ from pathlib import Path
 import numpy as np
 
 from agents.results.atomic import write_atomic
-from agents.results.summary import build_summary, consensus_errors, timeseries_rows
+from agents.results.angles import full_angles
+from agents.results.previous import previous_files, remove_stale
+from agents.results.summary import build_summary, consensus_errors, sorted_edges, timeseries_rows
 from agents.results.tracking import write_tracking_files
 from scenarios.loader import dump_toml
 
-__all__ = ["default_out_dir", "write_results"]
+__all__ = ["PATHS_MAX_N", "default_out_dir", "write_results"]
+
+#: Above this many sensors trajectories.png is not drawn (``plots_skipped`` in summary.json).
+PATHS_MAX_N = 200
 
 
 def default_out_dir(scenario, *, root="runs"):
@@ -61,7 +69,8 @@ def write_results(result, out, plots=True):
         From any engine; ``swarm`` and ``baseline`` may be short (or None) when the run
         failed or was interrupted.
     out : str or Path
-        The folder (created if missing; files in it are replaced).
+        The folder (created if missing; files in it are replaced, and the files of a
+        previous result there that this run does not write are removed).
     plots : bool
         Whether to draw the PNG plots.
 
@@ -71,17 +80,31 @@ def write_results(result, out, plots=True):
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    old_files = previous_files(out)
     consensus = consensus_errors(result.swarm, result.scenario.law())
     summary = build_summary(result, consensus=consensus)
     write_atomic(out / "scenario.toml", dump_toml(result.scenario.resolved))
     write_atomic(out / "timeseries.csv", _csv_text(*timeseries_rows(result, consensus=consensus)))
-    write_atomic(out / "trajectory.npz", _npz_bytes(result))
+    write_atomic(out / "trajectory.npz", _npz_bytes(result, summary))
     summary["files"] = ["scenario.toml", "summary.json", "timeseries.csv", "trajectory.npz"]
     if plots:
         summary["files"] += _write_plots(result, out, consensus, summary)
     summary["files"] += write_tracking_files(result, out, plots=plots)
+    summary["files"] += _write_logs(result, out)
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    remove_stale(out, old_files, summary["files"])
     return out
+
+
+def _write_logs(result, out):
+    """Write ``logs/<name>`` for each of the run's logs; return their paths in the folder."""
+    logs = getattr(result, "logs", None) or {}
+    if not logs:
+        return []
+    (out / "logs").mkdir(exist_ok=True)
+    for name, text in logs.items():
+        write_atomic(out / "logs" / name, text)
+    return [f"logs/{name}" for name in sorted(logs)]
 
 
 def _csv_text(header, rows):
@@ -93,12 +116,18 @@ def _csv_text(header, rows):
     return buf.getvalue()
 
 
-def _npz_bytes(result):
-    arrays = {"target": result.scenario.target}
+def _npz_bytes(result, summary):
+    sc = result.scenario
+    arrays = {"target": sc.target}
     for label, history in (("", result.swarm), ("baseline_", result.baseline)):
         if history is not None:
             arrays[f"{label}positions"] = np.asarray(history.positions, dtype=float)
             arrays[f"{label}optimality_error"] = np.asarray(history.optimality_error, dtype=float)
+            angles = full_angles(history.positions[-1], sc.target) if len(history.positions) else None
+            if angles is not None:
+                arrays[f"{label}angles_deg"] = angles
+    if summary.get("network") is not None and summary["network"]["edges"] is None:
+        arrays["edges"] = sorted_edges(sc.graph())
     if result.swarm is not None and result.swarm.G_hat is not None:
         arrays["G_hat"] = np.asarray(result.swarm.G_hat, dtype=float)
     buf = io.BytesIO()
@@ -111,8 +140,13 @@ def _write_plots(result, out, consensus, summary):
     from agents.results.plots import plot_errors, plot_trajectories
 
     written = []
-    for name, draw in (("trajectories.png", lambda p: plot_trajectories(result, p)),
-                       ("optimality_error.png", lambda p: plot_errors(result, p, consensus))):
+    plots = [("trajectories.png", lambda p: plot_trajectories(result, p)),
+             ("optimality_error.png", lambda p: plot_errors(result, p, consensus))]
+    if result.scenario.n > PATHS_MAX_N:  # matplotlib took 260 s for the 2,000 paths of n = 2,000
+        summary["plots_skipped"] = {"trajectories.png": f"{result.scenario.n} sensors are more paths than "
+                                    f"{PATHS_MAX_N}: the positions are in trajectory.npz"}
+        plots = plots[1:]
+    for name, draw in plots:
         tmp = out / f".{name}.{os.getpid()}.tmp.png"
         try:
             draw(tmp)

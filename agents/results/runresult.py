@@ -32,6 +32,9 @@ class RunResult:
         At least ``wall_s`` and ``rounds_per_s``.
     extra : dict
         Further summary blocks (e.g. ``faults``, ``tracking``, ``messages``).
+    logs : dict
+        ``{file name: text}`` written under ``logs/`` of the results folder (the
+        processes' stderr of a failed run: ``agent-3.log``, ``monitor.log``).
     """
 
     scenario: object
@@ -42,6 +45,7 @@ class RunResult:
     reason: str = ""
     timing: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
+    logs: dict = field(default_factory=dict)
 
 
 @dataclass

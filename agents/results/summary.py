@@ -10,26 +10,32 @@ import numpy as np
 
 from agents.results.survivors import describe_faults
 from consensus.bounds import irregularity, lower_bound
-from consensus.graphs import rho, weight_matrix
-from consensus.placement import PlacementError, pairwise_angles
+from agents.results.angles import angle_fields
+from consensus.placement import PlacementError
+from consensus.spectral import graph_rho
 
 __all__ = [
     "CONVERGED",
     "build_summary",
     "consensus_errors",
     "jsonable",
+    "network_block",
+    "sorted_edges",
     "steps_to",
     "timeseries_rows",
 ]
 
 #: The optimality error that counts as converged for ``steps_to_1e-6``.
 CONVERGED = 1e-6
+#: Up to this many edges ``network.edges`` lists them; above, it is None and the list is
+#: ``edges`` in trajectory.npz (``network.edge_count`` always says how many).
+EDGES_LISTED_MAX = 5000
 
 #: Top-level keys of summary.json that ``RunResult.extra`` must not replace.
 STANDARD_KEYS = (
     "scenario", "description", "engine", "status", "reason", "dim", "n", "k0",
     "lower_bound", "target", "steps", "steps_to_1e-6", "initial", "final", "network",
-    "baseline", "timing", "files", "plot_errors",
+    "baseline", "timing", "files", "plot_errors", "plots_skipped",
 )
 
 
@@ -85,12 +91,15 @@ def _final(history, p, consensus):
     block = _measures(history, -1)
     s = np.asarray(history.positions[-1])
     block["positions"] = s
-    try:
-        block["angles_deg"] = pairwise_angles(s, p) if np.isfinite(s).all() else None
-    except PlacementError:
-        block["angles_deg"] = None
+    block.update(angle_fields(s, p))
     block["consensus_error"] = None if consensus is None else consensus[-1]
     return block
+
+
+def sorted_edges(graph):
+    """Return the graph's edges ``(i, j)``, ``i < j``, sorted, as an int array of shape (m, 2)."""
+    edges = np.sort(np.array(list(graph.edges), dtype=np.int64).reshape(-1, 2), axis=1)
+    return edges[np.lexsort((edges[:, 1], edges[:, 0]))]
 
 
 def network_block(scenario):
@@ -99,11 +108,12 @@ def network_block(scenario):
         return None
     net = scenario["network"]
     graph = scenario.graph()
-    W = weight_matrix(graph, kind=net["weights"])
+    edges = sorted_edges(graph)
     return {
         "graph": net["graph"],
-        "edges": sorted(tuple(sorted((int(u), int(v)))) for u, v in graph.edges),
-        "rho": rho(W),
+        "edges": edges.tolist() if len(edges) <= EDGES_LISTED_MAX else None,
+        "edge_count": len(edges),
+        "rho": graph_rho(graph, kind=net["weights"]),
         "rounds_per_step": net["rounds_per_step"],
         "weights": net["weights"],
         "estimator": net["estimator"],

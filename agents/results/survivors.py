@@ -8,8 +8,8 @@ their k0 and lower bound (the bound for *their* weights), their positions and an
 
 import numpy as np
 
+from agents.results.angles import angle_fields
 from consensus.faults import survivor_bound
-from consensus.placement import PlacementError, pairwise_angles
 
 __all__ = ["RECOVERED", "describe_faults", "describe_survivors", "recovered_step"]
 
@@ -24,10 +24,7 @@ def describe_survivors(final, history, scenario):
     k0, bound = survivor_bound(scenario.c[idx], scenario.dim)
     s = np.asarray(history.positions[-1])[idx]
     final.update({"n": int(len(idx)), "survivors": idx.tolist(), "k0": k0, "lower_bound": bound, "positions": s})
-    try:
-        final["angles_deg"] = pairwise_angles(s, scenario.target) if np.isfinite(s).all() else None
-    except PlacementError:
-        final["angles_deg"] = None
+    final.update(angle_fields(s, scenario.target))
     return final
 
 

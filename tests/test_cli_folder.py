@@ -1,0 +1,88 @@
+"""The command line around a run: --out into an existing folder, a closed pipe, start-up messages."""
+
+import subprocess
+from types import SimpleNamespace
+
+import pytest
+
+from agents.cli import main
+from agents.engines.children import Children
+from agents.monitor.monitor import Monitor
+from agents.results.ids import agent_ids
+from swarm_util import read_summary, swarm_script
+
+NAME = "fig4b-ellipse-2d-n3"
+
+
+def _run(out, *extra, name=NAME):
+    return main(["run", name, "--engine", "reference", "--set", "control.steps=5", "--out", str(out), *extra])
+
+
+def test_out_into_a_folder_of_other_files_is_refused_with_one_line(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert _run(tmp_path) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--force" in err[0] and "--out" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_out_into_a_result_of_another_scenario_is_refused(tmp_path, capsys):
+    assert _run(tmp_path, name="fig4a-ellipse-2d-n2") == 0
+    capsys.readouterr()
+    assert _run(tmp_path) == 2
+    assert "fig4a-ellipse-2d-n2" in capsys.readouterr().err
+    assert read_summary(tmp_path)["scenario"] == "fig4a-ellipse-2d-n2"
+
+
+def test_force_writes_there_and_keeps_files_that_are_no_result(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert _run(tmp_path, "--force", "--no-plots") == 0
+    assert (tmp_path / "notes.txt").read_text() == "mine" and read_summary(tmp_path)["scenario"] == NAME
+
+
+def test_a_new_result_of_the_same_scenario_leaves_no_stale_file(tmp_path):
+    assert _run(tmp_path) == 0
+    assert (tmp_path / "trajectories.png").exists()
+    (tmp_path / "logs").mkdir()
+    (tmp_path / "logs" / "agent-0.log").write_text("old")   # a failed run's logs
+    assert _run(tmp_path, "--no-plots") == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted(read_summary(tmp_path)["files"]) == [
+        "scenario.toml", "summary.json", "timeseries.csv", "trajectory.npz"]
+
+
+def test_a_closed_pipe_is_no_error():
+    proc = subprocess.Popen([swarm_script(), "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()   # the reader is gone before the first line (as `swarm list | head -0`)
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) == 0 and "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def test_long_id_lists_are_summarised():
+    assert agent_ids(range(200)) == "200 agents (0-199)"
+    assert agent_ids([4]) == "agent 4"
+    text = agent_ids(list(range(0, 400, 2)))
+    assert text.startswith("200 agents (0, 2, 4, 6, ...") and len(text) < 60
+
+
+def test_the_start_up_failure_names_the_agent_that_never_came_up():
+    everyone = set(range(200))
+    monitor = SimpleNamespace(n=200, alive=everyone - {7, 8, 9}, ready=everyone - {7, 8, 9}, hello=everyone - {7})
+    reason = Monitor.startup_failure(monitor)
+    assert reason.startswith("monitor: agent 7 never came up")
+    assert "agents 8, 9 did not finish the neighbour handshake" in reason
+    monitor = SimpleNamespace(n=200, alive=set(), ready=set(), hello=set())
+    assert Monitor.startup_failure(monitor) == ("monitor: 200 agents (0-199) never came up (no liveliness "
+                                                "token, no READY) within the start-up time")
+
+
+def test_failures_list_the_first_child_to_end_first(tmp_path):
+    with Children(str(tmp_path)) as children:
+        late = children.start("agent 0", ["sh", "-c", "sleep 0.6; echo waited >&2; exit 1"])
+        first = children.start("agent 5", ["sh", "-c", "echo cannot start >&2; exit 1"])
+        first.wait()
+        children.note_exits()
+        late.wait()
+        children.note_exits()
+    assert children.failures().startswith("agent 5 exited 1: cannot start; agent 0 exited 1")
+    assert children.logs() == {"agent-5.log": "cannot start\n", "agent-0.log": "waited\n"}
