@@ -57,6 +57,7 @@ def build_parser():
     agent.add_argument("--id", type=int, required=True)
     agent.add_argument("--run-id", required=True)
     agent.add_argument("--connect", required=True, metavar="ENDPOINT")
+    agent.add_argument("--quiet", action="store_true", help="no start and end lines (the launcher's agents)")
 
     monitor = sub.add_parser("monitor", help="run the monitor of a swarm")
     monitor.add_argument("scenario")
@@ -205,11 +206,23 @@ def _cmd_agent(args):
     bad = _check_zenoh_config(args)
     if bad is not None:
         return bad
+    scenario = load_scenario(args.scenario)
+    if not args.quiet:
+        print(f"swarm agent {args.id}: starting: scenario {scenario.name} (n = {scenario.n}), run {args.run_id}, "
+              f"router {args.connect}", file=sys.stderr, flush=True)
     try:
-        return run_agent(load_scenario(args.scenario), args.id, args.run_id, args.connect,
-                         zenoh_config=args.zenoh_config)
+        code = run_agent(scenario, args.id, args.run_id, args.connect, zenoh_config=args.zenoh_config)
     except ValueError as exc:  # --id, --run-id or --connect
         return bad_input(str(exc))
+    if not args.quiet:
+        meaning = AGENT_ENDINGS.get(code, "failed")
+        print(f"swarm agent {args.id}: ended ({meaning}, exit code {code})", file=sys.stderr, flush=True)
+    return code
+
+
+#: What the exit code of ``swarm agent`` means (agents.agent.process.run_agent).
+AGENT_ENDINGS = {0: "done", 1: "failed", 3: "left the run as faults.crashes asked",
+                 4: "diverged", 130: "ended by the monitor or interrupted"}
 
 
 def _cmd_monitor(args):

@@ -37,6 +37,7 @@ import zenoh
 
 from agents.agent import failures
 from agents.agent.roles import make_sensor, open_link
+from agents.fingerprint import fingerprint
 from agents.plan import check_supported, plan_run
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
@@ -73,6 +74,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     try:
         link = open_link(session, keys, scenario, plan, i)
         sensor = make_sensor(scenario, plan, i, link, link.handshake(deadline), session, keys, deadline)
+        link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
         link.announce(deadline)
         last = sensor.run()
         link.done(last)

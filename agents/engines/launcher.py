@@ -101,7 +101,8 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
                                                  "--result-file", result_file, "--launched-at", repr(t0)])
             for i in range(scenario.n):
-                children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i), *common])
+                children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
+                                              "--quiet", *common])
             failure = _wait(children, monitor, plan)
         except KeyboardInterrupt:
             _abort(session, keys)

@@ -30,6 +30,7 @@ import zenoh
 
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
+from agents.fingerprint import fingerprint, mismatch_reason
 from agents.results.ids import agent_ids
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
@@ -65,6 +66,7 @@ class Monitor:
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
         self._silence_started = self._diverging = False
+        self._fingerprint = fingerprint(scenario.resolved)
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
         #: Agents whose handshake HELLO was seen (start-up only: who came up at all).
         self.hello = set()
@@ -193,6 +195,7 @@ class Monitor:
             self.faults.heard(msg.sender)
             self._on_telemetry(msg)
         elif msg.kind == wire.READY and not self.collector.seen[0, msg.sender]:
+            self._check_scenario(msg)
             self.ready.add(msg.sender)
         elif msg.kind == wire.DONE:
             self.done.add(msg.sender)
@@ -204,6 +207,12 @@ class Monitor:
             self._on_diverged()
         else:
             self.drops["unexpected"] += 1
+
+    def _check_scenario(self, msg):
+        """Fail the start-up when an agent's READY carries another scenario's fingerprint."""
+        if msg.sender in self.ready or not len(msg.payload) or list(msg.payload) == self._fingerprint:
+            return
+        raise RunFailed(mismatch_reason(self.scenario.resolved, msg.sender, msg.payload))
 
     def _on_silent(self):
         """Collect the SILENT reports that follow the first one, then fail naming the silent agent."""

@@ -93,7 +93,8 @@ class StartupMixin:
             If no START comes before ``deadline``.
         """
         self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
-        ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree)
+        # The payload: the fingerprint of this agent's scenario (agents.fingerprint), if set.
+        ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree, getattr(self, "fingerprint", ()))
         self.repeat_until(lambda: self.started, lambda: self._telemetry.put(ready), period_s, deadline,
                           "no start from the monitor")
 
