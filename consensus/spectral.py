@@ -2,7 +2,7 @@
 
 Up to :data:`DENSE_MAX_N` sensors ``rho`` is the 2-norm of the dense matrix
 (:func:`consensus.graphs.rho`); above, ``W`` is built sparse from the same per-sensor
-weights (:func:`consensus.graphs.local_weights`) and its extreme eigenvalues come from
+weights (:func:`consensus.graphs.sensor_weights`) and its extreme eigenvalues come from
 ARPACK (:func:`scipy.sparse.linalg.eigsh`): ``W`` is symmetric and doubly stochastic,
 so ``rho = max(|lambda_2|, |lambda_min|)``, ``lambda_1 = 1`` being the eigenvalue of the
 constant vector. ``lambda_2`` comes by shift-invert with the constant vector projected
@@ -13,7 +13,7 @@ the sparse way takes well under a second at 10,000 sensors on a ring.
 
 import numpy as np
 
-from consensus.graphs import local_weights, rho, weight_matrix
+from consensus.graphs import rho, sensor_weights, weight_matrix
 
 __all__ = ["DENSE_MAX_N", "graph_rho", "sparse_weight_matrix"]
 
@@ -26,16 +26,14 @@ SHIFT = 1e-9
 def sparse_weight_matrix(graph, *, kind: str = "metropolis"):
     """Return the consensus matrix ``W`` of a graph as a ``scipy.sparse`` CSC matrix.
 
-    Its entries are those of :func:`consensus.graphs.weight_matrix`, bit for bit.
+    Its entries are those of :func:`consensus.graphs.weight_matrix` (the same per-sensor
+    table, :func:`consensus.graphs.sensor_weights`), bit for bit.
     """
     from scipy import sparse
 
     n = graph.number_of_nodes()
-    degrees = dict(graph.degree())
-    max_degree = max(degrees.values()) if degrees else 0
     rows, cols, vals = [], [], []
-    for i in range(n):
-        w_ii, w = local_weights(i, degrees, graph.neighbors(i), kind=kind, max_degree=max_degree)
+    for i, (w_ii, w) in enumerate(sensor_weights(graph, kind)):
         rows.append(i)
         cols.append(i)
         vals.append(w_ii)
