@@ -45,7 +45,8 @@ def range_jacobian(p, s):
 
 
 def _filter(x, P, n):
-    # here, not at the top: agent processes use ranges / range_jacobian without filterpy (and scipy)
+    # Here, not at the top: filterpy pulls in scipy.linalg (2.4 s of CPU), which only a
+    # tracking run needs; agent processes use ranges / range_jacobian without it.
     from filterpy.kalman import ExtendedKalmanFilter
 
     d = len(x)

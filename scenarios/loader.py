@@ -41,6 +41,9 @@ def find_scenario(name_or_path):
     path = Path(name_or_path)
     if path.is_file():
         return _read_text(path, str(path)), str(path)
+    if path.is_dir():
+        raise ScenarioError(f"scenario: {name_or_path!r} is a folder; give a scenario file (.toml) "
+                            "or a shipped name (swarm list)")
     entry = _shipped_dir() / f"{name_or_path}.toml"
     if entry.is_file():
         return _read_text(entry, name_or_path), f"shipped:{name_or_path}"

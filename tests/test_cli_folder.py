@@ -1,6 +1,7 @@
 """The command line around a run: --out into an existing folder, a closed pipe, start-up messages."""
 
 import subprocess
+import sys
 from types import SimpleNamespace
 
 import pytest
@@ -8,6 +9,7 @@ import pytest
 from agents.cli import main
 from agents.engines.children import Children
 from agents.monitor.monitor import Monitor
+from agents.results.console import summary_lines
 from agents.results.ids import agent_ids
 from swarm_util import read_summary, swarm_script
 
@@ -86,3 +88,45 @@ def test_failures_list_the_first_child_to_end_first(tmp_path):
         children.note_exits()
     assert children.failures().startswith("agent 5 exited 1: cannot start; agent 0 exited 1")
     assert children.logs() == {"agent-5.log": "cannot start\n", "agent-0.log": "waited\n"}
+
+
+def test_a_folder_given_as_scenario_is_one_clear_line(tmp_path, capsys):
+    assert main(["run", str(tmp_path), "--engine", "reference"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is a folder" in err[0] and "scenario file" in err[0]
+
+
+def test_a_run_without_tracking_imports_neither_filterpy_nor_scipy():
+    code = ("import sys; import agents.cli, agents.engines.reference, agents.engines.launcher, "
+            "agents.monitor.run, agents.agent.process; "
+            "print(sorted(m for m in ('filterpy', 'scipy') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.stdout.strip() == "[]", done.stdout + done.stderr
+
+
+def _summary(**over):
+    s = {"scenario": "x", "engine": "reference", "status": "completed", "reason": "", "n": 10, "k0": 0,
+         "lower_bound": 4.5, "network": None, "steps": 40, "steps_to_1e-6": None,
+         "final": {"optimality_error": -7.11e-15, "constraint_residual": 0.0, "consensus_error": None,
+                   "angles_deg": None, "angle_stats": {"pairs": 45, "min": 10.0, "max": 170.0, "mean": 90.0}},
+         "baseline": {"steps_to_1e-6": 12}, "timing": {"wall_s": 1.0}}
+    s.update(over)
+    return s
+
+
+def test_the_console_says_round_off_and_did_not_reach():
+    text = "\n".join(summary_lines(_summary(), "out"))
+    assert "optimality error 0 (round-off)" in text
+    assert "did not reach 1e-6 in 40 steps (baseline 12)" in text
+    assert "45 pairs, from 10.00 to 170.00, mean 90.00" in text
+
+
+def test_the_console_tells_a_fault_run_and_a_tracking_run():
+    faults = {"injected": {"crashes": [{"agent": 4, "step": 150}]}, "recovered_step": 486,
+              "departed": [{"agent": 4, "cause": "kill", "step": 151}]}
+    final = {**_summary()["final"], "n": 9}
+    text = "\n".join(summary_lines(_summary(faults=faults, final=final, **{"steps_to_1e-6": 300}), "out"))
+    assert "faults: agent 4 (kill) at step 151; 9 survivors of 10" in text
+    assert "recovered: consensus error below 1e-6 from step 486 on" in text
+    tracking = {"moving": {"rmse": 0.25}, "stationary": {"rmse": 1.5}}
+    assert "tracking RMSE: moving 0.25, stationary 1.5" in "\n".join(summary_lines(_summary(tracking=tracking), "o"))

@@ -9,7 +9,8 @@ import pytest
 import consensus
 
 MODULES = ["consensus"] + sorted(f"consensus.{m.name}" for m in pkgutil.iter_modules(consensus.__path__)) + [
-    "scenarios.loader", "agents.results.ids", "agents.results.console", "agents.fingerprint"]
+    "scenarios.loader", "agents.results.ids", "agents.results.console", "agents.fingerprint",
+    "agents.transport.errors"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -40,7 +40,7 @@ from agents.agent.roles import make_sensor, open_link
 from agents.fingerprint import fingerprint
 from agents.plan import check_supported, plan_run
 from agents.transport import wire
-from agents.transport.errors import Aborted, WaitTimeout
+from agents.transport.errors import Aborted, WaitTimeout, zenoh_message
 from agents.transport.zconfig import client_config
 from consensus.local import PlacementError
 from scenarios.fields import ScenarioError
@@ -68,7 +68,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         session = zenoh.open(client_config(connect, timeout_s=plan.startup_s, zenoh_config=zenoh_config,
                                            lease_ms=plan.lease_ms))
     except zenoh.ZError as exc:
-        print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
+        print(f"swarm agent {i}: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
     link = None
     try:

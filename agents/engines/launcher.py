@@ -29,6 +29,7 @@ from agents.engines.progress import ProgressBar
 from agents.plan import check_supported, plan_run
 from agents.results.runresult import RunResult
 from agents.transport import wire
+from agents.transport.errors import zenoh_message
 from agents.transport.zconfig import check_endpoint, client_config, open_router
 from consensus.law import history_from_positions
 from scenarios import dump_toml
@@ -76,7 +77,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
             session, endpoint = zenoh.open(conf), connect
     except (zenoh.ZError, RuntimeError) as exc:
         where = connect or "an embedded router on 127.0.0.1"
-        return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
+        return _failed(scenario, f"cannot connect to {where}: {zenoh_message(exc)}", t0)
     try:
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
             return _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config)

@@ -17,7 +17,7 @@ from agents.results.folder import default_out_dir, write_results
 from agents.results.console import print_summary
 from agents.results.runresult import RunResult
 from agents.transport import wire
-from agents.transport.errors import WaitTimeout
+from agents.transport.errors import WaitTimeout, zenoh_message
 from agents.transport.zconfig import client_config
 from consensus.divergence import cut_at_divergence
 from consensus.law import run_all_to_all
@@ -97,7 +97,7 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
         session = zenoh.open(client_config(connect, timeout_s=plan.startup_s,
                                            zenoh_config=zenoh_config, lease_ms=plan.lease_ms))
     except zenoh.ZError as exc:
-        print(f"swarm monitor: cannot connect to {connect}: {exc}", file=sys.stderr)
+        print(f"swarm monitor: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
     with session:
         result = monitor_run(session, scenario, keys, t0=t0)
