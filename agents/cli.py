@@ -135,7 +135,12 @@ def _cmd_run(args):
     from agents.results.folder import default_out_dir
 
     out = args.out or default_out_dir(scenario)
+    talk = not args.quiet and sys.stderr.isatty()
+    if talk:
+        print(f"swarm: writing the results to {out} ...", end="\r", file=sys.stderr, flush=True)
     summary = _write(result, out, plots=not args.no_plots)
+    if talk:
+        print(" " * (40 + len(str(out))), end="\r", file=sys.stderr, flush=True)
     print_summary(result, out, summary=summary)
     return {"completed": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(result.status, EXIT_FAILED)
 

@@ -2,13 +2,12 @@
 
 import subprocess
 import sys
-from types import SimpleNamespace
 
 import pytest
 
 from agents.cli import main
 from agents.engines.children import Children
-from agents.monitor.monitor import Monitor
+from agents.monitor.startup import startup_failure
 from agents.results.console import summary_lines
 from agents.results.ids import agent_ids
 from swarm_util import read_summary, swarm_script
@@ -69,12 +68,10 @@ def test_long_id_lists_are_summarised():
 
 def test_the_start_up_failure_names_the_agent_that_never_came_up():
     everyone = set(range(200))
-    monitor = SimpleNamespace(n=200, alive=everyone - {7, 8, 9}, ready=everyone - {7, 8, 9}, hello=everyone - {7})
-    reason = Monitor.startup_failure(monitor)
+    reason = startup_failure(200, everyone - {7, 8, 9}, everyone - {7, 8, 9}, everyone - {7})
     assert reason.startswith("monitor: agent 7 never came up")
     assert "agents 8, 9 did not finish the neighbour handshake" in reason
-    monitor = SimpleNamespace(n=200, alive=set(), ready=set(), hello=set())
-    assert Monitor.startup_failure(monitor) == ("monitor: 200 agents (0-199) never came up (no liveliness "
+    assert startup_failure(200, set(), set(), set()) == ("monitor: 200 agents (0-199) never came up (no liveliness "
                                                 "token, no READY) within the start-up time")
 
 

@@ -95,6 +95,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
     if zenoh_config is not None:
         common += ["--zenoh-config", os.path.abspath(zenoh_config)]
     bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())
+    bar.phase(f"starting {scenario.n} agents")
     progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
@@ -128,7 +129,9 @@ def _on_progress(sample, keys, bar):
         msg = wire.decode(sample.payload.to_bytes(), keys.run)
     except wire.Dropped:
         return
-    if msg.kind == wire.PROGRESS:
+    if msg.kind == wire.PROGRESS and msg.step < 0:  # the start-up: how many agents are ready
+        bar.phase(f"starting {msg.degree} agents: {msg.round} ready")
+    elif msg.kind == wire.PROGRESS:
         bar.update(msg.step)
 
 

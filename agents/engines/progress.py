@@ -11,7 +11,9 @@ PERIOD_S = 0.1
 
 
 class ProgressBar:
-    """Draw ``[#####.....] k/total steps`` on one updating stderr line.
+    """Draw ``[#####.....] k/total steps  t s, about N s left`` on one updating stderr line.
+
+    :meth:`phase` shows the phases around the steps on the same line.
 
     Parameters
     ----------
@@ -27,21 +29,44 @@ class ProgressBar:
         self._t0 = time.monotonic()
         self._last = 0.0
         self._drawn = False
+        self._width = 0
+        #: (time, steps) of the first update: the rate of the steps, for the time left.
+        self._first = None
         self._lock = threading.Lock()
 
     def update(self, step):
-        """Show ``step`` steps done (at most ten redraws a second)."""
+        """Show ``step`` steps done, with an estimate of the time left (at most ten redraws a second)."""
         now = time.monotonic()
         if not self.enabled or (now - self._last < PERIOD_S and step < self.total):
             return
         with self._lock:
             self._last = now
             done = min(max(step, 0), self.total)
+            if self._first is None:
+                self._first = (now, done)
             fill = int(WIDTH * done / self.total)
-            self.stream.write(f"\rswarm: [{'#' * fill}{'.' * (WIDTH - fill)}] {done}/{self.total} {self.unit}"
-                              f"  {now - self._t0:5.1f} s")
-            self.stream.flush()
-            self._drawn = True
+            self._write(f"swarm: [{'#' * fill}{'.' * (WIDTH - fill)}] {done}/{self.total} {self.unit}"
+                        f"  {now - self._t0:5.1f} s{self._eta(now, done)}")
+
+    def phase(self, text):
+        """Show what happens before or after the steps (``starting 100 agents: 63 ready``)."""
+        if not self.enabled:
+            return
+        with self._lock:
+            self._write(f"swarm: {text}  {time.monotonic() - self._t0:5.1f} s")
+
+    def _eta(self, now, done):
+        t_first, k_first = self._first
+        if done >= self.total or done <= k_first or now <= t_first:
+            return ""
+        left = (now - t_first) / (done - k_first) * (self.total - done)
+        return f", about {left:.0f} s left"
+
+    def _write(self, line):
+        # Pad over a longer previous line; the caller holds the lock.
+        self.stream.write("\r" + line.ljust(self._width))
+        self.stream.flush()
+        self._width, self._drawn = len(line), True
 
     def close(self):
         """End the line if anything was drawn."""

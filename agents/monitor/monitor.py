@@ -31,6 +31,7 @@ import zenoh
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
 from agents.fingerprint import fingerprint, mismatch_reason
+from agents.monitor.startup import startup_failure
 from agents.results.ids import agent_ids
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
@@ -133,21 +134,17 @@ class Monitor:
         while not (self.ready >= everyone and self.alive >= everyone):
             self._check_flags()
             if time.monotonic() > deadline:
-                raise WaitTimeout(self.startup_failure())
+                raise WaitTimeout(startup_failure(self.n, self.alive, self.ready, self.hello))
             self._poll(0.02)
+            self._startup_progress()
 
-    def startup_failure(self):
-        """Return why the start-up failed: who never came up, who never became ready."""
-        everyone = set(range(self.n))
-        never = everyone - self.alive - self.ready - self.hello
-        stuck = everyone - self.ready - never
-        parts = []
-        if never:
-            parts.append(f"{agent_ids(never)} never came up (no liveliness token, no READY)")
-        if stuck:
-            cause = " waiting for the first" if never else ""
-            parts.append(f"{agent_ids(stuck)} did not finish the neighbour handshake{cause}")
-        return "monitor: " + "; ".join(parts) + " within the start-up time"
+    def _startup_progress(self):
+        """Publish how many agents are ready (PROGRESS with step -1; round: ready, degree: n)."""
+        now = time.monotonic()
+        if now - self._last_progress > 2 * PROGRESS_PERIOD_S:
+            self._last_progress = now
+            ready = len(self.ready & self.alive)
+            self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, -1, ready, self.n))
 
     def start(self, deadline):
         """Publish START until every agent's step-0 telemetry arrived; return the START time."""
