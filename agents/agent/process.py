@@ -38,9 +38,10 @@ import zenoh
 
 from agents.agent import failures
 from agents.agent.roles import make_sensor, open_link
+from agents.fingerprint import fingerprint
 from agents.plan import check_supported, plan_run
 from agents.transport import wire
-from agents.transport.errors import Aborted, WaitTimeout
+from agents.transport.errors import Aborted, WaitTimeout, zenoh_message
 from agents.transport.zconfig import client_config
 from consensus.local import PlacementError
 from scenarios.fields import ScenarioError
@@ -49,7 +50,9 @@ __all__ = ["run_agent"]
 
 
 def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
-    """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3 or 130).
+    """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3, 4 or 130).
+
+    4: its position or estimate stopped being finite (it sent DIVERGED to the monitor).
 
     Raises
     ------
@@ -66,12 +69,13 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         session = zenoh.open(client_config(connect, timeout_s=plan.startup_s, zenoh_config=zenoh_config,
                                            lease_ms=plan.lease_ms))
     except zenoh.ZError as exc:
-        print(f"swarm agent {i}: cannot connect to {connect}: {exc}", file=sys.stderr)
+        print(f"swarm agent {i}: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
     link = None
     try:
         link = open_link(session, keys, scenario, plan, i)
         sensor = make_sensor(scenario, plan, i, link, link.handshake(deadline), session, keys, deadline)
+        link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
         link.announce(deadline)
         last = sensor.run()
         link.done(last)
@@ -80,12 +84,14 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     except failures.ScheduledExit as exc:
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return failures.EXIT_LEFT
-    except (WaitTimeout, PlacementError, ScenarioError, failures.Isolated) as exc:
+    except (WaitTimeout, PlacementError, ScenarioError, failures.Isolated, failures.Diverged) as exc:
         if link is not None:
             failures.report_failure(link, exc)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
-        return 1
+        return failures.EXIT_DIVERGED if isinstance(exc, failures.Diverged) else 1
     except Aborted as exc:
+        if link is not None:
+            failures.report_failure(link, exc)  # the steps it made count (a diverged run keeps them)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return 130
     finally:

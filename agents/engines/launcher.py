@@ -22,12 +22,14 @@ import time
 
 import zenoh
 
+from agents.agent.failures import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.killer import Killer
 from agents.engines.progress import ProgressBar
 from agents.plan import check_supported, plan_run
 from agents.results.runresult import RunResult
 from agents.transport import wire
+from agents.transport.errors import zenoh_message
 from agents.transport.zconfig import check_endpoint, client_config, open_router
 from consensus.law import history_from_positions
 from scenarios import dump_toml
@@ -75,7 +77,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
             session, endpoint = zenoh.open(conf), connect
     except (zenoh.ZError, RuntimeError) as exc:
         where = connect or "an embedded router on 127.0.0.1"
-        return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
+        return _failed(scenario, f"cannot connect to {where}: {zenoh_message(exc)}", t0)
     try:
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
             return _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
@@ -93,6 +95,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
     if zenoh_config is not None:
         common += ["--zenoh-config", os.path.abspath(zenoh_config)]
     bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())
+    bar.phase(f"starting {scenario.n} agents")
     progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
@@ -100,7 +103,8 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
                                                  "--result-file", result_file, "--launched-at", repr(t0)])
             for i in range(scenario.n):
-                children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i), *common])
+                children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
+                                              "--quiet", *common])
             failure = _wait(children, monitor, plan)
         except KeyboardInterrupt:
             _abort(session, keys)
@@ -125,7 +129,9 @@ def _on_progress(sample, keys, bar):
         msg = wire.decode(sample.payload.to_bytes(), keys.run)
     except wire.Dropped:
         return
-    if msg.kind == wire.PROGRESS:
+    if msg.kind == wire.PROGRESS and msg.step < 0:  # the start-up: how many agents are ready
+        bar.phase(f"starting {msg.degree} agents: {msg.round} ready")
+    elif msg.kind == wire.PROGRESS:
         bar.update(msg.step)
 
 
@@ -134,6 +140,7 @@ def _wait(children, monitor, plan):
     limit = plan.startup_s + 60.0 + plan.steps * plan.timeout_s
     deadline = time.monotonic() + limit
     while monitor.poll() is None:
+        children.note_exits()
         if time.monotonic() > deadline:
             return f"the monitor did not finish within {limit:.0f} s"
         time.sleep(0.05)
@@ -162,9 +169,10 @@ def _collect(scenario, result_file, failure, t0, children):
     elif failure == "interrupted by the user":
         result.status, result.reason = "interrupted", failure
     if result.status == "failed":
-        detail = children.failures()
+        detail = children.failures(expected=(0, EXIT_DIVERGED, 130))  # a divergence is in the reason
         if detail:
             result.reason = f"{result.reason}; {detail}"
+        result.logs = children.logs()  # the results folder keeps them (logs/)
     result.timing["launch_to_end_s"] = time.monotonic() - t0
     return result
 

@@ -17,6 +17,8 @@ only observes, and builds the result from the agents' telemetry
 An agent whose token disappears before its DONE fails the run (ABORT is published so
 every agent ends), unless the run survives departures (:mod:`agents.monitor.faultwatch`): then the
 departure is recorded and the run goes on while the survivors' graph stays connected.
+An agent whose position or estimate stops being finite (DIVERGED, or a telemetry row
+that is not finite) fails the run as diverged, once the steps before have arrived.
 An agent that reports a silent neighbour (SILENT), or silence for a little over
 ``network.timeout_s`` (:attr:`agents.plan.RunPlan.monitor_timeout_s`), fails the run.
 The process around it is :mod:`agents.monitor.run`.
@@ -28,9 +30,13 @@ import zenoh
 
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
+from agents.fingerprint import fingerprint, mismatch_reason
+from agents.monitor.startup import startup_failure
+from agents.results.ids import agent_ids
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
 from agents.transport.watchdog import Watchdog
+from consensus.divergence import divergence_reason
 
 __all__ = ["DONE_GRACE_S", "Monitor", "RunFailed"]
 
@@ -60,8 +66,11 @@ class Monitor:
         self._put = zenoh.SampleKind.PUT
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
-        self._silence_started = False
+        self._silence_started = self._diverging = False
+        self._fingerprint = fingerprint(scenario.resolved)
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
+        #: Agents whose handshake HELLO was seen (start-up only: who came up at all).
+        self.hello = set()
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
         self.stop_sent = False
@@ -69,6 +78,7 @@ class Monitor:
         self._telemetry = session.declare_subscriber(keys.all_telemetry, zenoh.handlers.FifoChannel(1 << 16))
         self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
         self._control_sub = session.declare_subscriber(keys.control, self._on_control)
+        self._hello_sub = session.declare_subscriber(f"{keys.root}/agent/*/state", self._on_hello)
         self._control = session.declare_publisher(keys.control, congestion_control=block)
         self._progress = session.declare_publisher(keys.progress)
         self.watchdog = Watchdog(session, plan.monitor_timeout_s, keys.run, wire.MONITOR)
@@ -97,6 +107,14 @@ class Monitor:
             self.left.add(i)
             self.watchdog.post()
 
+    def _on_hello(self, sample):
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), self.keys.run)
+        except wire.Dropped:
+            return
+        if msg.kind == wire.HELLO and 0 <= msg.sender < self.n:
+            self.hello.add(msg.sender)
+
     def _on_control(self, sample):
         msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
         if msg is None:
@@ -116,12 +134,21 @@ class Monitor:
         while not (self.ready >= everyone and self.alive >= everyone):
             self._check_flags()
             if time.monotonic() > deadline:
-                missing = sorted(everyone - (self.ready & self.alive))
-                raise WaitTimeout(f"monitor: agents {missing} did not come up within the start-up time")
+                raise WaitTimeout(startup_failure(self.n, self.alive, self.ready, self.hello))
             self._poll(0.02)
+            self._startup_progress()
+
+    def _startup_progress(self):
+        """Publish how many agents are ready (PROGRESS with step -1; round: ready, degree: n)."""
+        now = time.monotonic()
+        if now - self._last_progress > 2 * PROGRESS_PERIOD_S:
+            self._last_progress = now
+            ready = len(self.ready & self.alive)
+            self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, -1, ready, self.n))
 
     def start(self, deadline):
         """Publish START until every agent's step-0 telemetry arrived; return the START time."""
+        self._stop_watching_hellos()
         t_start = time.monotonic()
         while self.collector.complete < 0:
             self._check_flags()
@@ -165,14 +192,24 @@ class Monitor:
             self.faults.heard(msg.sender)
             self._on_telemetry(msg)
         elif msg.kind == wire.READY and not self.collector.seen[0, msg.sender]:
+            self._check_scenario(msg)
             self.ready.add(msg.sender)
         elif msg.kind == wire.DONE:
             self.done.add(msg.sender)
             self.watchdog.progress += 1
         elif msg.kind == wire.SILENT and self.faults.note_silent(msg):
             self._on_silent()
+        elif msg.kind == wire.DIVERGED and len(msg.payload) == 1 and msg.payload[0] in (0.0, 1.0):
+            self.collector.note_diverged(msg.step, wire.DIVERGED_WHAT[int(msg.payload[0])])
+            self._on_diverged()
         else:
             self.drops["unexpected"] += 1
+
+    def _check_scenario(self, msg):
+        """Fail the start-up when an agent's READY carries another scenario's fingerprint."""
+        if msg.sender in self.ready or not len(msg.payload) or list(msg.payload) == self._fingerprint:
+            return
+        raise RunFailed(mismatch_reason(self.scenario.resolved, msg.sender, msg.payload))
 
     def _on_silent(self):
         """Collect the SILENT reports that follow the first one, then fail naming the silent agent."""
@@ -182,8 +219,23 @@ class Monitor:
         self._poll(self.faults.silence_window())
         raise RunFailed(self.faults.silence_reason())
 
+    def _on_diverged(self):
+        """An agent's step is not finite: abort, keep the steps the agents flush, fail the run."""
+        if self._diverging:
+            return
+        self._diverging = True
+        self._send(wire.ABORT)  # every agent flushes its telemetry as it ends
+        wanted = self.collector.diverged[0] - 1
+        end = time.monotonic() + DONE_GRACE_S
+        while self.collector.complete < wanted and time.monotonic() < end:
+            self._poll(0.02)
+        k, what = self.collector.diverged
+        raise RunFailed(divergence_reason(k, what, self.scenario["control"]["step"]))
+
     def _on_telemetry(self, msg):
         dropped = self.collector.add(msg)
+        if self.collector.diverged is not None:
+            self._on_diverged()
         if dropped is not None:
             self.drops[dropped] += 1
             return
@@ -221,7 +273,7 @@ class Monitor:
                 self._poll(0.02)
             gone = sorted(self.left - self.done - set(self.faults.departed))
             if gone and self.collector.complete < 0:
-                raise RunFailed(f"agents {gone} left the run before it started")
+                raise RunFailed(f"{agent_ids(gone)} left the run before it started")
             failure = self.faults.depart(gone, self.collector) if gone else None
             if failure:
                 raise RunFailed(failure)
@@ -238,8 +290,14 @@ class Monitor:
         """Tell the agents, all done, that they may close (they wait so as not to slow the last ones)."""
         self._send(wire.END)
 
+    def _stop_watching_hellos(self):
+        if self._hello_sub is not None:
+            self._hello_sub.undeclare()
+            self._hello_sub = None
+
     def close(self):
         """Stop the fusion and the watchdog and withdraw the token."""
+        self._stop_watching_hellos()
         if self.fusion is not None:
             self.fusion.close()
         self.watchdog.close()
