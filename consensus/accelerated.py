@@ -34,7 +34,7 @@ from collections.abc import Iterable, Sequence
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.law import History
 from consensus.local import mix
-from consensus.plain import gather, history, move_all, neighbourhoods, start, stop_now
+from consensus.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import canonical, rho
 
 __all__ = ["accelerated_rate", "accelerated_round", "accelerated_shift", "check_momentum",
@@ -142,6 +142,9 @@ def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, wei
         if stop_now(law, s, tolerance):
             break
         s = move_all(laws, s, x)
+        what = diverged(s)
+        if what is not None:  # the step is not kept; the history says where it went
+            return history(law, positions, xs, (len(positions), what))
         phi_new = [laws[i].phi(s[i]) for i in range(n)]
         shifted = [accelerated_shift(x[i], prev[i], phi_new[i], phi[i]) for i in range(n)]
         x, prev = [a for a, _ in shifted], [b for _, b in shifted]
@@ -150,6 +153,9 @@ def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, wei
             out = [accelerated_round(x[i], prev[i], hoods[i].w_ii, gather(hoods[i], x), beta)
                    for i in range(n)]
             x, prev = [a for a, _ in out], [b for _, b in out]
+        what = diverged(s, x)
+        if what is not None:  # the step is not kept; the history says where it went
+            return history(law, positions, xs, (len(positions), what))
         positions.append(s)
         xs.append(x)
     return history(law, positions, xs)

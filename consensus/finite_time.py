@@ -39,7 +39,7 @@ import numpy as np
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.law import History
 from consensus.local import mix
-from consensus.plain import gather, history, move_all, neighbourhoods, start, stop_now
+from consensus.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import distinct_eigenvalues, fingerprint
 
 __all__ = ["FINITE_TIME_MAX_NODES", "FiniteTimePlan", "RESIDUAL_TOLERANCE", "finite_time_plan",
@@ -188,10 +188,16 @@ def run_finite_time(law, s0, graph, steps: int, *, rounds_per_step: int | None =
         if stop_now(law, s, tolerance):
             break
         s = move_all(laws, s, x)
+        what = diverged(s)
+        if what is not None:  # the step is not kept; the history says where it went
+            return history(law, positions, xs, (len(positions), what))
         x = [list(laws[i].phi(s[i])) for i in range(n)]
         for root, divisor in zip(plan.roots, plan.divisors):
             x = [finite_time_round(x[i], hoods[i].w_ii, gather(hoods[i], x), root, divisor)
                  for i in range(n)]
+        what = diverged(s, x)
+        if what is not None:
+            return history(law, positions, xs, (len(positions), what))
         positions.append(s)
         xs.append(x)
     return history(law, positions, xs)

@@ -10,9 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from consensus.divergence import finite_floats
 from consensus.law import History, converged, history_from_positions
 
-__all__ = ["Neighbourhood", "gather", "history", "move_all", "neighbourhoods", "start", "stop_now"]
+__all__ = ["Neighbourhood", "diverged", "gather", "history", "move_all", "neighbourhoods", "start", "stop_now"]
 
 
 @dataclass(frozen=True)
@@ -59,9 +60,30 @@ def stop_now(law, s, tolerance: float) -> bool:
     return tolerance > 0 and converged(law, np.array(s), tolerance)
 
 
-def history(law, positions, xs) -> History:
-    """Return the :class:`~consensus.law.History` of recorded positions and states ``x``."""
+def diverged(s, x=()) -> str | None:
+    """Return what stopped being finite in a step (positions, then estimates), or None.
+
+    Check the positions right after the move (a local term of a non-finite position is
+    undefined) and the estimates after the rounds.
+    """
+    if not all(finite_floats(row) for row in s):
+        return "the positions stopped being finite"
+    if not all(finite_floats(row) for row in x):
+        return "the estimates G_hat stopped being finite"
+    return None
+
+
+def history(law, positions, xs, diverged_at=None) -> History:
+    """Return the :class:`~consensus.law.History` of recorded positions and states ``x``.
+
+    ``diverged_at`` is ``(step, what)`` of a step that was not kept because it stopped
+    being finite (:func:`diverged`), or None.
+    """
     positions = np.array(positions, dtype=float)
     K, n, d = positions.shape
     G_hat = n * np.array(xs, dtype=float).reshape(K, n, d, d)
-    return history_from_positions(law, positions, G_hat)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = history_from_positions(law, positions, G_hat)
+    if diverged_at is not None:
+        out.diverged_at, out.diverged_what = diverged_at
+    return out

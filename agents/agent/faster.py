@@ -15,6 +15,7 @@ the scenario) and the finite-time plan are computed by every agent from the grap
   rounds (:func:`~consensus.finite_time.finite_time_round`); ``rounds_per_step`` is K.
 """
 
+from agents.agent.failures import check_finite
 from agents.agent.sensor import Sensor
 from consensus.accelerated import accelerated_round, accelerated_shift, check_momentum
 from consensus.finite_time import finite_time_round, plan_for
@@ -64,6 +65,7 @@ class FasterSensor(Sensor):
         while k < self.steps and not link.agree_stop(k):
             local = self.wait_for_law(k, s).local(i)
             s = local.move(s, [n * v for v in x])
+            check_finite(i, k + 1, s)
             phi_new = local.phi(s)
             x, prev = accelerated_shift(x, prev, phi_new, phi)
             phi = phi_new
@@ -71,7 +73,9 @@ class FasterSensor(Sensor):
                 link.send(k, r, x)
                 x, prev = accelerated_round(x, prev, w_ii, zip(weights, link.gather(k, r)), beta)
             k += 1
-            link.report(k, s, [n * v for v in x])
+            G_hat = [n * v for v in x]
+            check_finite(i, k, s, G_hat)
+            link.report(k, s, G_hat)
         return k
 
     def _run_finite_time(self):
@@ -83,10 +87,13 @@ class FasterSensor(Sensor):
         while k < self.steps and not link.agree_stop(k):
             local = self.wait_for_law(k, s).local(i)
             s = local.move(s, [n * v for v in x])
+            check_finite(i, k + 1, s)
             x = list(local.phi(s))
             for r, (root, divisor) in enumerate(zip(self.plan.roots, self.plan.divisors)):
                 link.send(k, r, x)
                 x = finite_time_round(x, w_ii, zip(weights, link.gather(k, r)), root, divisor)
             k += 1
-            link.report(k, s, [n * v for v in x])
+            G_hat = [n * v for v in x]
+            check_finite(i, k, s, G_hat)
+            link.report(k, s, G_hat)
         return k
