@@ -1,4 +1,4 @@
-"""The ``swarm`` command line: run, list, router, agent, monitor.
+"""The ``swarm`` command line: run, list, router, agent, monitor; view, show, compare, animate.
 
 Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad input
 (scenario, flags) with a one-line message and no traceback; 130 interrupted.
@@ -10,6 +10,7 @@ import signal
 import sys
 import threading
 
+from agents.view import cli as view_cli
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
 
 __all__ = ["main"]
@@ -43,6 +44,7 @@ def build_parser():
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--connect", metavar="ENDPOINT", help="use an existing Zenoh router")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    view_cli.add_run_flags(run)
 
     sub.add_parser("list", help="list the shipped scenarios")
 
@@ -63,6 +65,7 @@ def build_parser():
     monitor.add_argument("--connect", required=True, metavar="ENDPOINT")
     monitor.add_argument("--out")
     monitor.add_argument("--no-plots", action="store_true")
+    view_cli.add_commands(sub)
     for command in (run, router, agent, monitor):
         command.add_argument("--zenoh-config", metavar="FILE",
                              help="a Zenoh configuration file (JSON5) to start from: TLS, authentication...")
@@ -137,7 +140,7 @@ def _check_zenoh_config(args):
 
 def _cmd_run(args):
     scenario = load_scenario(args.scenario, args.overrides)
-    bad_out = _check_out(args.out) or _check_zenoh_config(args)
+    bad_out = _check_out(args.out) or _check_zenoh_config(args) or view_cli.check_run_view(args)
     if bad_out is not None:
         return bad_out
     if args.engine == "reference":
@@ -149,7 +152,8 @@ def _cmd_run(args):
 
         try:
             result = run_processes(scenario, connect=args.connect, quiet=args.quiet,
-                                   zenoh_config=args.zenoh_config)
+                                   zenoh_config=args.zenoh_config,
+                                   view_port=args.view_port if args.view else None)
         except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
             return _bad_input(str(exc))
     from agents.results import default_out_dir, print_summary, write_results
@@ -204,6 +208,7 @@ COMMANDS = {
     "router": _cmd_router,
     "agent": _cmd_agent,
     "monitor": _cmd_monitor,
+    **view_cli.COMMANDS,
 }
 
 if __name__ == "__main__":

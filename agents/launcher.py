@@ -38,7 +38,7 @@ def new_run_id():
     return secrets.token_hex(6)
 
 
-def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None):
+def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None, view_port=None):
     """Run a scenario on the processes engine; return its :class:`RunResult`.
 
     Parameters
@@ -52,6 +52,8 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         Default: a fresh random id.
     zenoh_config : str, optional
         A Zenoh configuration file for the router and every child (TLS, authentication...).
+    view_port : int, optional
+        Serve the live view (:mod:`agents.view.live`) on this port of 127.0.0.1 (0: a free one).
 
     Raises
     ------
@@ -77,10 +79,18 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
     except (zenoh.ZError, RuntimeError) as exc:
         where = connect or "an embedded router on 127.0.0.1"
         return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
+    view, result = None, None
     try:
+        if view_port is not None:  # the live view: an extra, listening client of the router
+            from agents.view.live import open_view
+
+            view = open_view(scenario, run_id, endpoint, port=view_port, zenoh_config=zenoh_config)
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
-            return _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
+            result = _launch(scenario, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
+        return result
     finally:
+        if view is not None:
+            view.close(result)
         session.close()
 
 

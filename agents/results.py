@@ -29,7 +29,7 @@ from agents.summary import build_summary, consensus_errors, timeseries_rows
 from agents.tracking_results import write_tracking_files
 from scenarios.loader import dump_toml
 
-__all__ = ["default_out_dir", "print_summary", "write_results"]
+__all__ = ["default_out_dir", "format_summary", "print_summary", "write_results"]
 
 
 def default_out_dir(scenario, *, root="runs"):
@@ -141,7 +141,11 @@ def _fmt(value, spec=".3g"):
 
 def print_summary(result, out, file=None):
     """Print a short human summary of a run and where its results are."""
-    s = build_summary(result)
+    print(format_summary(build_summary(result), out), file=file or sys.stdout)
+
+
+def format_summary(s, out):
+    """Return the lines of :func:`print_summary` for a summary dict ``s`` (as in summary.json)."""
     final, base = s["final"] or {}, s["baseline"]
     mode = "all-to-all" if s["network"] is None else (
         f"{s['network']['graph']} graph, {s['network']['rounds_per_step']} round(s)/step")
@@ -163,4 +167,4 @@ def print_summary(result, out, file=None):
         f" {s['steps']} steps in {_fmt(s['timing'].get('wall_s'), '.2f')} s",
         f"  results: {out}",
     ]
-    print("\n".join(lines), file=file or sys.stdout)
+    return "\n".join(lines)

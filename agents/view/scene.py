@@ -1,0 +1,147 @@
+"""One frame of ``swarm animate``: the artists of a run's figure, updated step by step."""
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+__all__ = ["Scene"]
+
+#: Opacity of the paths so far.
+TRAIL_ALPHA = 0.55
+
+
+class Scene:
+    """The figure of an animation and :meth:`draw` for one step.
+
+    Parameters
+    ----------
+    run : agents.view.folder.RunFolder
+    positions : ndarray, shape (K + 1, n, d)
+    alive : ndarray of bool, shape (K + 1, n)
+    """
+
+    dpi = 90
+
+    def __init__(self, run, positions, alive):
+        s = run.summary
+        self.positions, self.alive = positions, alive
+        self.K, self.n, self.d = positions.shape[0] - 1, positions.shape[1], positions.shape[2]
+        self.target = np.asarray(s.get("target") or np.zeros(self.d), dtype=float)
+        self.edges = [tuple(e) for e in ((s.get("network") or {}).get("edges") or [])]
+        self.tracking = _tracking(run, s)
+        self.fig = Figure(figsize=(6.6, 5.4), dpi=self.dpi, layout="constrained")
+        FigureCanvasAgg(self.fig)
+        three = self.d == 3
+        self.ax = ax = self.fig.add_subplot(projection="3d") if three else self.fig.add_subplot()
+        self._limits(run)
+        self._static(run, s)
+        colors = [f"C{i % 10}" for i in range(self.n)]
+        line = self._line
+        self.edge_lines = [line(color="0.55", linewidth=0.8, zorder=1)[0] for _ in self.edges]
+        self.bearings = [line(color=colors[i], linestyle=":", linewidth=0.8)[0] for i in range(self.n)]
+        self.trails = [line(color=colors[i], linewidth=1.3, alpha=TRAIL_ALPHA)[0] for i in range(self.n)]
+        self.dots = [line(marker="o", color=colors[i], markersize=7, linestyle="none",
+                          label="sensors" if i == 0 else None)[0] for i in range(self.n)]
+        self.target_dot = line(marker="*", color="red", markersize=14, linestyle="none", label="target")[0]
+        self.estimate_dot = None
+        if self.tracking is not None:
+            self.estimate_dot = line(marker="D", color="C3", markerfacecolor="none", markersize=8,
+                                     linestyle="none", label="estimate")[0]
+        title = f"{s.get('scenario')} ({s.get('engine')}, {(s.get('network') or {}).get('graph', 'all-to-all')})"
+        if s.get("status") != "completed":
+            title += f" — {s.get('status')}"
+        self.fig.suptitle(title, fontsize=9)
+        self.clock = self.fig.text(0.01, 0.01, "", fontsize=9, family="monospace")
+        ax.legend(loc="upper right", fontsize=7)
+
+    def _line(self, **style):
+        return self.ax.plot(*([[]] * self.d), **style)
+
+    def _limits(self, run):
+        pts = [self.positions.reshape(-1, self.d), self.target[None, :]]
+        if self.tracking is not None:
+            pts.append(self.tracking[0])
+        pts = np.vstack(pts)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = 0.08 * max(float(np.max(hi - lo)), 1e-3)
+        lo, hi = lo - pad, hi + pad
+        ax = self.ax
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        if self.d == 3:
+            ax.set_zlim(lo[2], hi[2])
+            ax.set_zlabel("z (m)")
+            ax.set_box_aspect(np.maximum(hi - lo, 1e-3 * float(np.max(hi - lo))))
+        else:
+            ax.set_aspect("equal", adjustable="box")
+            ax.grid(True, alpha=0.3)
+        self.lo, self.hi = lo, hi
+
+    def _static(self, run, s):
+        """Draw what does not move: the ellipse or the altitude planes' outlines."""
+        try:
+            con = run.scenario()["constraint"]
+            altitudes = run.scenario()["sensors"].get("altitudes")
+        except Exception:  # noqa: BLE001 - an animation without its constraint is still one
+            return
+        if con["kind"] == "ellipse" and self.d == 2:
+            t = np.linspace(0.0, 2.0 * np.pi, 241)
+            (cx, cy), (a, b) = con["center"], con["semi_axes"]
+            self.ax.plot(cx + a * np.cos(t), cy + b * np.sin(t), color="0.6", linewidth=1.0, label="ellipse")
+        elif con["kind"] == "altitude" and self.d == 3 and altitudes:
+            (x0, y0), (x1, y1) = self.lo[:2], self.hi[:2]
+            for z in sorted(set(altitudes)):
+                self.ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], [z] * 5, color="0.75",
+                             linewidth=0.6, zorder=0)
+
+    def draw(self, k):
+        """Update every artist to step ``k``; return them."""
+        s, alive = self.positions[k], self.alive[k]
+        target = self.target if self.tracking is None else self._truth(k)
+        for i in range(self.n):
+            path = self.positions[:k + 1, i]
+            if not alive[i]:
+                path = path[: int(np.argmin(self.alive[:k + 1, i])) or None]
+            self._set(self.trails[i], path)
+            self._set(self.dots[i], s[i][None, :])
+            self.dots[i].set_markerfacecolor(self.dots[i].get_color() if alive[i] else "white")
+            self._set(self.bearings[i], np.stack([target, s[i]]) if alive[i] else np.empty((0, self.d)))
+        for line, (u, v) in zip(self.edge_lines, self.edges):
+            both = alive[u] and alive[v]
+            self._set(line, np.stack([s[u], s[v]]) if both else np.empty((0, self.d)))
+        self._set(self.target_dot, target[None, :])
+        text = f"step {k:>5d} / {self.K}"
+        if self.tracking is not None:
+            truth, estimate, dt, gsu = self.tracking
+            j = min(k // gsu, len(truth) - 1)
+            self._set(self.estimate_dot, estimate[j][None, :])
+            text += f"   t = {j * dt:6.1f} s"
+        text += f"   sensors in the run: {int(alive.sum())}/{self.n}"
+        self.clock.set_text(text)
+        return []
+
+    def _truth(self, k):
+        truth, _, _, gsu = self.tracking
+        return truth[min(k // gsu, len(truth) - 1)]
+
+    def _set(self, line, pts):
+        pts = np.asarray(pts, dtype=float).reshape(-1, self.d)
+        if self.d == 3:
+            line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        else:
+            line.set_data(pts[:, 0], pts[:, 1])
+
+
+def _tracking(run, summary):
+    """Return ``(truth, estimate, dt, gradient steps per update)`` of a tracking run, or None."""
+    block = summary.get("tracking")
+    if not block:
+        return None
+    found = run.tracking_truth()
+    if found is None or len(found[0]) == 0:
+        return None
+    truth, estimate = found
+    return truth, estimate, float(block.get("dt") or 1.0), int(block.get("gradient_steps_per_update") or 1)
