@@ -11,11 +11,15 @@ import numpy as np
 
 from agents.view.folder import BadRunDir, load_run
 
-__all__ = ["DEFAULT_FPS", "MAX_FRAMES", "animate", "frame_steps"]
+__all__ = ["DEFAULT_FPS", "MAX_FRAMES", "NothingToDraw", "animate", "frame_steps"]
 
 DEFAULT_FPS = 20
 #: The most frames an animation gets (12 s at the default rate).
 MAX_FRAMES = 240
+
+
+class NothingToDraw(RuntimeError):
+    """A results folder whose run recorded no placement at all (it ended before step 0)."""
 
 
 def frame_steps(steps, max_frames=MAX_FRAMES):
@@ -68,8 +72,6 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
     """
     from pathlib import Path
 
-    from matplotlib.animation import FuncAnimation
-
     from agents.view.scene import Scene
 
     run = load_run(run_dir)
@@ -81,10 +83,15 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
         raise BadRunDir(f"--out {out}: the folder {out.parent} does not exist")
     traj = run.trajectory()
     positions = np.asarray(traj["positions"], dtype=float)
+    if len(positions) == 0 or not np.isfinite(positions[0]).all():
+        raise NothingToDraw(f"{run_dir}: the run recorded no placement to animate ({run.status})")
     steps = len(positions) - 1
     frames = frame_steps(steps, max_frames)
     scene = Scene(run, positions, _alive(run.summary, positions.shape[1], steps))
-    anim = FuncAnimation(scene.fig, scene.draw, frames=frames, init_func=lambda: [], blit=False,
-                         repeat=False, cache_frame_data=False)
-    anim.save(str(out), writer=writer, dpi=scene.dpi)
+    scene.fig.canvas.draw()  # lay the figure out once, then keep that layout for every frame
+    scene.fig.set_layout_engine("none")
+    with writer.saving(scene.fig, str(out), scene.dpi):
+        for k in frames:  # one draw per frame (FuncAnimation.save would draw each twice)
+            scene.draw(int(k))
+            writer.grab_frame()
     return out, len(frames)

@@ -115,7 +115,7 @@ def _cmd_compare(args):
 
 
 def _cmd_animate(args):
-    from agents.view.animate import DEFAULT_FPS, MAX_FRAMES, animate
+    from agents.view.animate import DEFAULT_FPS, MAX_FRAMES, NothingToDraw, animate
     from agents.view.folder import BadRunDir, load_run
 
     fps = DEFAULT_FPS if args.fps is None else args.fps
@@ -124,12 +124,15 @@ def _cmd_animate(args):
         return _bad(f"--frames {frames}: expected at least 1")
     try:
         run = load_run(args.run_dir)
-        if run.status != "completed":
-            print(f"swarm animate: the run {run.status}: {run.summary.get('reason') or 'no reason given'}; "
-                  f"animating the {run.summary.get('steps', 0)} step(s) it recorded", file=sys.stderr)
+        if run.status != "completed" and run.summary.get("final") is not None:
+            print(f"swarm animate: the run's status is {run.status} ({run.summary.get('reason') or 'no reason'});"
+                  f" animating the {run.summary.get('steps', 0)} step(s) it recorded", file=sys.stderr)
         path, count = animate(args.run_dir, args.out, fps=fps, max_frames=frames)
     except BadRunDir as exc:
         return _bad(str(exc))
+    except NothingToDraw as exc:
+        print(f"swarm animate: {exc}", file=sys.stderr)
+        return 1
     print(f"wrote {path} ({count} frames at {fps:g} fps)")
     return 0
 

@@ -27,6 +27,8 @@ SHOWN = (("run", "run"), ("engine", "engine"), ("graph", "graph"), ("estimator",
          ("wall_s", "wall s"))
 #: Errors at or below this are drawn at this value on the log axes.
 FLOOR = 1e-16
+#: Optimality errors below this many ulps of a run's bound are round-off (as agents.plots draws them).
+ROUND_OFF_ULPS = 4.0
 
 
 def compare_rows(runs):
@@ -47,7 +49,7 @@ def compare_rows(runs):
             "final_optimality_error": final.get("optimality_error"),
             "final_consensus_error": final.get("consensus_error"),
             "wall_s": timing.get("wall_s"), "rounds_per_s": timing.get("rounds_per_s"),
-            "path": str(run.path),
+            "path": str(run.path), "lower_bound": s.get("lower_bound"),
         })
     return rows
 
@@ -92,10 +94,14 @@ def plot_compare(series, rows, path):
     axes = [fig.add_subplot(panels, 1, k + 1) for k in range(panels)]
     for k, (ts, row) in enumerate(zip(series, rows)):
         label = _label(row)
-        color, style = f"C{k % 10}", ("-", "--", "-.", ":")[(k // 10) % 4]
-        _semilog(axes[0], ts["step"], ts["optimality_error"], label, color, style)
+        # Styles cycle too, so that runs with identical curves (two engines) stay visible.
+        color, style = f"C{k % 10}", ("-", "--", "-.", ":")[k % 4]
+        floor = ROUND_OFF_ULPS * np.finfo(float).eps * max(row["lower_bound"] or 1.0, 1.0)
+        _semilog(axes[0], ts["step"], ts["optimality_error"], label, color, style, floor)
         if with_consensus:
             _semilog(axes[1], ts["step"], ts.get("consensus_error"), label, color, style)
+    axes[0].text(0.99, 0.01, "errors below round-off (4 ulps of each bound) drawn at that level",
+                 transform=axes[0].transAxes, ha="right", va="bottom", fontsize=6, color="0.4")
     axes[0].set_ylabel("optimality error ‖G‖² − bound (m⁻⁴)")
     scenarios = sorted({str(r["scenario"]) for r in rows})
     axes[0].set_title("compare: " + (", ".join(scenarios) if len(scenarios) <= 3 else f"{len(scenarios)} scenarios"),
@@ -118,14 +124,14 @@ def _label(row):
     return text if row["status"] == "completed" else f"{text} [{row['status']}]"
 
 
-def _semilog(ax, steps, values, label, color, style):
+def _semilog(ax, steps, values, label, color, style, floor=FLOOR):
     if values is None:
         return
     values = np.asarray(values, dtype=float)
     ok = np.isfinite(values)
     if not ok.any():
         return
-    ax.semilogy(np.asarray(steps)[ok], np.maximum(values[ok], FLOOR), color=color, linestyle=style,
+    ax.semilogy(np.asarray(steps)[ok], np.maximum(values[ok], floor), color=color, linestyle=style,
                 linewidth=1.3, label=label)
 
 
@@ -155,7 +161,7 @@ def compare(run_dirs, *, out=".", plots=True, file=None):
         os.replace(tmp, out / "compare.png")
         written.append(out / "compare.png")
     print(format_table(rows), file=file)
-    print("wrote " + ", ".join(str(p) for p in written), file=file)
+    print("wrote " + ", ".join(str(p.resolve()) for p in written), file=file)
     return written
 
 

@@ -61,8 +61,10 @@ class RunFolder:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, ValueError) as exc:
             raise BadRunDir(f"{self.path}: cannot read trajectory.npz ({exc})") from None
-        if "positions" not in arrays or arrays["positions"].ndim != 3:
-            raise BadRunDir(f"{self.path}: trajectory.npz has no positions array (K+1, n, d)")
+        if "positions" not in arrays:
+            arrays["positions"] = np.empty((0, self.summary.get("n") or 0, self.summary.get("dim") or 2))
+        if arrays["positions"].ndim != 3:
+            raise BadRunDir(f"{self.path}: trajectory.npz: positions is not an array (K+1, n, d)")
         return arrays
 
     def scenario(self):
@@ -82,13 +84,16 @@ class RunFolder:
         path = self.path / "tracking.csv"
         if not path.is_file():
             return None
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
-        header = rows[0]
-        idx = [k for k, h in enumerate(header) if h.startswith("true_")]
-        est = [k for k, h in enumerate(header) if h in ("moving_x", "moving_y", "moving_z")]
-        truth = np.array([[float(r[k]) for k in idx] for r in rows[1:]], dtype=float)
-        estimate = np.array([[float(r[k]) if r[k] else np.nan for k in est] for r in rows[1:]], dtype=float)
+        try:
+            with open(path, newline="") as fh:
+                rows = list(csv.reader(fh))
+            header = rows[0]
+            idx = [k for k, h in enumerate(header) if h.startswith("true_")]
+            est = [k for k, h in enumerate(header) if h in ("moving_x", "moving_y", "moving_z")]
+            truth = np.array([[float(r[k]) for k in idx] for r in rows[1:]], dtype=float)
+            estimate = np.array([[float(r[k]) if r[k] else np.nan for k in est] for r in rows[1:]], dtype=float)
+        except (OSError, IndexError, ValueError):
+            raise BadRunDir(f"{self.path}: tracking.csv is not the table a tracking run writes") from None
         return truth, estimate
 
 

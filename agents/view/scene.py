@@ -29,15 +29,24 @@ class Scene:
         self.target = np.asarray(s.get("target") or np.zeros(self.d), dtype=float)
         self.edges = [tuple(e) for e in ((s.get("network") or {}).get("edges") or [])]
         self.tracking = _tracking(run, s)
-        self.fig = Figure(figsize=(6.6, 5.4), dpi=self.dpi, layout="constrained")
+        self.constraint, self.altitudes = _constraint(run)
+        fixed = self._fixed_points()
+        lo, hi = self._bounds(fixed)
+        aspect = 1.0 if self.d == 3 else float(np.clip((hi[1] - lo[1]) / (hi[0] - lo[0]), 0.4, 1.4))
+        self.fig = Figure(figsize=(6.6, 1.2 + 5.4 * aspect if self.d == 2 else 5.4), dpi=self.dpi,
+                          layout="constrained")
         FigureCanvasAgg(self.fig)
         three = self.d == 3
         self.ax = ax = self.fig.add_subplot(projection="3d") if three else self.fig.add_subplot()
-        self._limits(run)
-        self._static(run, s)
+        self._limits(lo, hi)
+        self._static(fixed)
         colors = [f"C{i % 10}" for i in range(self.n)]
         line = self._line
-        self.edge_lines = [line(color="0.55", linewidth=0.8, zorder=1)[0] for _ in self.edges]
+        self.truth_line = None
+        if self.tracking is not None:
+            self.truth_line = line(color="k", linewidth=1.0, alpha=0.6, label="target path")[0]
+        self.edge_lines = [line(color="0.3", linewidth=0.9, zorder=1, label="links" if k == 0 else None)[0]
+                           for k in range(len(self.edges))]
         self.bearings = [line(color=colors[i], linestyle=":", linewidth=0.8)[0] for i in range(self.n)]
         self.trails = [line(color=colors[i], linewidth=1.3, alpha=TRAIL_ALPHA)[0] for i in range(self.n)]
         self.dots = [line(marker="o", color=colors[i], markersize=7, linestyle="none",
@@ -51,21 +60,32 @@ class Scene:
         if s.get("status") != "completed":
             title += f" — {s.get('status')}"
         self.fig.suptitle(title, fontsize=9)
-        self.clock = self.fig.text(0.01, 0.01, "", fontsize=9, family="monospace")
+        put = ax.text2D if three else ax.text
+        self.clock = put(0.01, 0.99, "", transform=ax.transAxes, fontsize=8, family="monospace", va="top",
+                         bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "none"})
         ax.legend(loc="upper right", fontsize=7)
 
     def _line(self, **style):
         return self.ax.plot(*([[]] * self.d), **style)
 
-    def _limits(self, run):
+    def _fixed_points(self):
+        """Return the outline of the constraint (the ellipse), shape (m, d), or None."""
+        if self.constraint is not None and self.constraint["kind"] == "ellipse" and self.d == 2:
+            t = np.linspace(0.0, 2.0 * np.pi, 241)
+            (cx, cy), (a, b) = self.constraint["center"], self.constraint["semi_axes"]
+            return np.column_stack([cx + a * np.cos(t), cy + b * np.sin(t)])
+        return None
+
+    def _bounds(self, fixed):
         pts = [self.positions.reshape(-1, self.d), self.target[None, :]]
-        if self.tracking is not None:
-            pts.append(self.tracking[0])
+        pts += [a for a in (fixed, None if self.tracking is None else self.tracking[0]) if a is not None]
         pts = np.vstack(pts)
         pts = pts[np.isfinite(pts).all(axis=1)]
         lo, hi = pts.min(axis=0), pts.max(axis=0)
-        pad = 0.08 * max(float(np.max(hi - lo)), 1e-3)
-        lo, hi = lo - pad, hi + pad
+        pad = 0.06 * max(float(np.max(hi - lo)), 1e-3)
+        return lo - pad, hi + pad
+
+    def _limits(self, lo, hi):
         ax = self.ax
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
@@ -74,28 +94,21 @@ class Scene:
         if self.d == 3:
             ax.set_zlim(lo[2], hi[2])
             ax.set_zlabel("z (m)")
-            ax.set_box_aspect(np.maximum(hi - lo, 1e-3 * float(np.max(hi - lo))))
+            ax.set_box_aspect(np.maximum(hi - lo, 0.25 * float(np.max(hi - lo))))
         else:
             ax.set_aspect("equal", adjustable="box")
             ax.grid(True, alpha=0.3)
         self.lo, self.hi = lo, hi
 
-    def _static(self, run, s):
-        """Draw what does not move: the ellipse or the altitude planes' outlines."""
-        try:
-            con = run.scenario()["constraint"]
-            altitudes = run.scenario()["sensors"].get("altitudes")
-        except Exception:  # noqa: BLE001 - an animation without its constraint is still one
-            return
-        if con["kind"] == "ellipse" and self.d == 2:
-            t = np.linspace(0.0, 2.0 * np.pi, 241)
-            (cx, cy), (a, b) = con["center"], con["semi_axes"]
-            self.ax.plot(cx + a * np.cos(t), cy + b * np.sin(t), color="0.6", linewidth=1.0, label="ellipse")
-        elif con["kind"] == "altitude" and self.d == 3 and altitudes:
+    def _static(self, fixed):
+        """Draw what does not move: the ellipse, or the outline of each altitude plane."""
+        if fixed is not None:
+            self.ax.plot(*fixed.T, color="0.6", linewidth=1.0, linestyle="--", label="ellipse")
+        elif self.altitudes and self.d == 3:
             (x0, y0), (x1, y1) = self.lo[:2], self.hi[:2]
-            for z in sorted(set(altitudes)):
+            for k, z in enumerate(sorted(set(self.altitudes))):
                 self.ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], [z] * 5, color="0.75",
-                             linewidth=0.6, zorder=0)
+                             linewidth=0.6, zorder=0, label="altitude planes" if k == 0 else None)
 
     def draw(self, k):
         """Update every artist to step ``k``; return them."""
@@ -118,6 +131,7 @@ class Scene:
             truth, estimate, dt, gsu = self.tracking
             j = min(k // gsu, len(truth) - 1)
             self._set(self.estimate_dot, estimate[j][None, :])
+            self._set(self.truth_line, truth[:j + 1])
             text += f"   t = {j * dt:6.1f} s"
         text += f"   sensors in the run: {int(alive.sum())}/{self.n}"
         self.clock.set_text(text)
@@ -133,6 +147,15 @@ class Scene:
             line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
         else:
             line.set_data(pts[:, 0], pts[:, 1])
+
+
+def _constraint(run):
+    """Return ``(constraint table, altitudes)`` of the run's scenario (None, None if unreadable)."""
+    try:
+        sc = run.scenario()
+    except Exception:  # noqa: BLE001 - an animation without its constraint is still one
+        return None, None
+    return sc["constraint"], sc["sensors"].get("altitudes")
 
 
 def _tracking(run, summary):
