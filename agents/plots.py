@@ -29,8 +29,12 @@ def _new_figure(size):
 
 def _title(result):
     sc = result.scenario
-    mode = "all-to-all" if sc.all_to_all else f"{sc['network']['graph']} graph"
-    text = f"{sc.name} ({result.engine}, {mode})"
+    if sc.all_to_all:
+        mode = "all-to-all"
+    else:
+        net = sc["network"]
+        mode = f"{net['graph']} graph, {net['rounds_per_step']} round(s)/step, {net['estimator']}"
+    text = f"{sc.name}: {sc.n} sensors in {sc.dim}D\n{result.engine} engine, {mode}"
     if result.status != "completed":
         text += f"\n{result.status}: {result.reason}"
     return text
@@ -50,19 +54,21 @@ def plot_trajectories(result, path):
         baseline = None
     if swarm is None:  # nothing was recorded: show where the sensors were to start
         swarm = sc.positions[None, :, :]
-    fig = _new_figure((7.6, 5.6))
+    fig = _new_figure((8.4, 6.0) if sc.dim == 3 else (7.6, 5.6))
     if sc.dim == 3:
         ax = fig.add_subplot(projection="3d")
-        _draw_altitude_planes(ax, sc, swarm)
+        ax.view_init(elev=22, azim=-60)
     else:
         ax = fig.add_subplot()
         _draw_ellipse(ax, sc)
+    _draw_links(ax, sc, swarm)
     _draw_paths(ax, sc, swarm, baseline)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     if sc.dim == 3:
-        ax.set_zlabel("z")
+        ax.set_zlabel("z (m)")
         _equal_3d(ax, swarm, sc.target)
+        _draw_altitude_planes(ax, sc, swarm)
     else:
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, alpha=0.3)
@@ -73,22 +79,41 @@ def plot_trajectories(result, path):
 
 def _draw_paths(ax, sc, swarm, baseline):
     p = sc.target
-    ax.plot(*p, marker="*", color="red", markersize=14, linestyle="none", label="target")
+    ax.plot(*p, marker="*", color="red", markersize=14, linestyle="none", label="target", zorder=5)
     if swarm is None:
         return
     colors = [f"C{i % 10}" for i in range(sc.n)]
     for i in range(sc.n):
-        if baseline is not None:
-            ax.plot(*baseline[:, i].T, color=colors[i], linestyle="--", linewidth=0.8, alpha=0.5,
-                    label="baseline (all-to-all)" if i == 0 else None)
         label = f"sensor {i}" if sc.n <= MAX_LEGEND_SENSORS else ("sensors" if i == 0 else None)
-        ax.plot(*swarm[:, i].T, color=colors[i], linewidth=1.5, label=label)
+        ax.plot(*swarm[:, i].T, color=colors[i], linewidth=1.8, label=label)
         ax.plot(*swarm[0, i], marker="o", markerfacecolor="white", color=colors[i], linestyle="none",
                 label="start" if i == 0 else None)
         ax.plot(*swarm[-1, i], marker="s", color=colors[i], linestyle="none",
                 label="end" if i == 0 else None)
         if np.isfinite(swarm[-1, i]).all():
-            ax.plot(*np.stack([p, swarm[-1, i]]).T, color=colors[i], linestyle=":", linewidth=0.8)
+            ax.plot(*np.stack([p, swarm[-1, i]]).T, color=colors[i], linestyle=(0, (4, 2)), linewidth=1.0,
+                    label="final bearing" if i == 0 else None)
+    if baseline is not None:  # on top, thin and black, so that it shows where it differs
+        for i in range(sc.n):
+            ax.plot(*baseline[:, i].T, color="k", linestyle=(0, (2, 2)), linewidth=0.9,
+                    label="baseline (all-to-all)" if i == 0 else None)
+
+
+def _draw_links(ax, sc, swarm):
+    """Draw the communication graph's edges at the start and at the end placement."""
+    if sc.all_to_all or swarm is None:
+        return
+    edges = sorted(tuple(sorted(e)) for e in sc.graph().edges)
+    for k, (placement, style, label) in enumerate(((swarm[0], dict(color="0.6", linestyle=":", linewidth=0.9),
+                                                    "links at start"),
+                                                   (swarm[-1], dict(color="0.35", linestyle="-", linewidth=0.7),
+                                                    "links at end"))):
+        if k == 1 and len(swarm) == 1:
+            return
+        for m, (u, v) in enumerate(edges):
+            pts = np.stack([placement[u], placement[v]])
+            if np.isfinite(pts).all():
+                ax.plot(*pts.T, zorder=0.5, label=label if m == 0 else None, **style)
 
 
 def _draw_ellipse(ax, sc):
@@ -101,21 +126,35 @@ def _draw_ellipse(ax, sc):
 
 
 def _draw_altitude_planes(ax, sc, swarm):
+    """Outline each altitude plane at the axes' extent, coloured as the sensors it holds.
+
+    Outlines (and one faint fill for the lowest plane) keep a stack of planes readable;
+    each is labelled with its altitude.
+    """
     if sc["constraint"]["kind"] != "altitude" or swarm is None:
         return
-    finite = swarm[np.isfinite(swarm).all(axis=2)]
-    if finite.size == 0:
-        return
-    lo, hi = finite.min(axis=0), finite.max(axis=0)
-    xx, yy = np.meshgrid([lo[0], hi[0]], [lo[1], hi[1]])
-    for level in sorted(set(sc["sensors"]["altitudes"])):
-        ax.plot_surface(xx, yy, np.full_like(xx, level), color="0.6", alpha=0.12, linewidth=0)
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    altitudes = list(sc["sensors"]["altitudes"])
+    levels = sorted(set(altitudes))
+    for k, z in enumerate(levels):
+        holders = [i for i, a in enumerate(altitudes) if a == z]
+        color = f"C{holders[0] % 10}" if len(holders) == 1 else "0.45"
+        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], [z] * 5, color=color, linewidth=0.7,
+                alpha=0.8, zorder=0, label="altitude planes" if k == 0 else None)
+        ax.text(x0, y1, z, f"z = {z:g} m ", color=color, fontsize=6.5, va="center", ha="right")
+    xx, yy = np.meshgrid([x0, x1], [y0, y1])
+    ax.plot_surface(xx, yy, np.full_like(xx, levels[0]), color="0.5", alpha=0.06, linewidth=0)
 
 
 def _equal_3d(ax, swarm, p):
     pts = np.vstack([p[None, :]] + ([] if swarm is None else [swarm.reshape(-1, 3)]))
     pts = pts[np.isfinite(pts).all(axis=1)]
     lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.05 * max(float(np.max(hi - lo)), 1e-3)
+    lo, hi = lo - pad, hi + pad
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_zlim(lo[2], hi[2])
     ax.set_box_aspect(np.maximum(hi - lo, 1e-3 * max(float(np.max(hi - lo)), 1.0)))
 
 
@@ -137,14 +176,18 @@ def plot_errors(result, path, consensus=None):
     if result.swarm is not None:
         _semilog(ax, result.swarm.optimality_error, swarm_label, "C0-", floor)
     ax.axhline(floor, color="0.6", linestyle=":", linewidth=1.0, label="round-off level")
-    ax.set_ylabel("optimality error  ||G||² − bound")
+    ax.set_ylabel("optimality error ‖G‖² − bound (m⁻⁴)")
     ax.set_title(_title(result), fontsize=9)
     if consensus is not None:
-        _semilog(axes[1], consensus, "max_i ||Ĝ_i − G|| / ||G||", "C3-")
-        axes[1].set_ylabel("consensus error")
+        _semilog(axes[1], consensus, "swarm: max_i ‖Ĝ_i − G‖_F / ‖G‖_F", "C3-")
+        axes[1].set_ylabel("consensus error (relative)")
+    for k, gone in enumerate((result.extra.get("faults") or {}).get("departed") or []):
+        for a in axes:  # where an agent left the run
+            a.axvline(gone["step"], color="0.4", linestyle="-.", linewidth=0.9,
+                      label=f"agent {gone['agent']} left" if k < 3 else None)
     for a in axes:
         a.xaxis.set_major_locator(MaxNLocator(integer=True))
-        a.set_xlabel("step k")
+        a.set_xlabel("gradient step k")
         a.grid(True, which="both", alpha=0.3)
         a.legend(loc="best", fontsize=8)
     fig.savefig(path)

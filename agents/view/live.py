@@ -28,6 +28,8 @@ class LiveView:
         reason = "" if result is None else result.reason
         self.feed.close(status, reason)
         self.server.close()
+        if self.feed.error:
+            print(f"swarm: warning: the live view stopped updating ({self.feed.error})", file=sys.stderr)
 
 
 def open_view(scenario, run_id, endpoint, *, port=0, zenoh_config=None, announce=True):
@@ -74,7 +76,10 @@ def run_view(scenario, run_id, connect, *, port=0, zenoh_config=None):
 
     from agents.zconfig import check_endpoint
 
+    from agents.wire import check_run_id
+
     check_endpoint(connect)
+    check_run_id(run_id)
     try:
         view = open_view(scenario, run_id, connect, port=port, zenoh_config=zenoh_config)
     except zenoh.ZError as exc:

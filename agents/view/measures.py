@@ -11,14 +11,17 @@ import math
 
 import numpy as np
 
-from consensus.faults import consensus_errors, survivor_measures
-from consensus.placement import PlacementError
+from consensus.faults import survivor_bound
+from consensus.placement import PlacementError, bearings, fisher_G
 
-__all__ = ["step_measures"]
+__all__ = ["as_list", "step_measures"]
 
 
-def step_measures(law, s, G_hat, alive, *, law_for_consensus=None):
+def step_measures(law, s, G_hat, alive, *, law_for_consensus=None, bounds=None):
     """Return ``(optimality error, consensus error)`` of one step (None where undefined).
+
+    Vectorised over the sensors (the results folder's :func:`consensus.faults.survivor_measures`
+    loops over them on plain floats; the two agree to round-off, tested).
 
     Parameters
     ----------
@@ -31,21 +34,30 @@ def step_measures(law, s, G_hat, alive, *, law_for_consensus=None):
     alive : ndarray of bool, shape (n,)
         The sensors in the run at that step.
     law_for_consensus : consensus.law.Law, optional
-        The law whose G the estimates are compared with (default ``law``; None-valued
-        estimates skip it).
+        The law whose G the estimates are compared with (default ``law``).
+    bounds : dict, optional
+        A cache of the survivors' lower bounds, keyed by the alive mask's bytes.
     """
+    idx = np.flatnonzero(alive)
+    if idx.size == 0:
+        return None, None
+    key = np.asarray(alive, dtype=bool).tobytes()
+    bound = None if bounds is None else bounds.get(key)
+    if bound is None:
+        bound = survivor_bound(law.c[idx], len(law.p))[1]
+        if bounds is not None:
+            bounds[key] = bound
     try:
-        _, err, _, G = survivor_measures(law, s, alive)
+        G = fisher_G(bearings(s[idx], law.p), law.c[idx])
+        err = float(np.sum(G * G)) - bound
+        consensus = None
+        if G_hat is not None:
+            if law_for_consensus is not None and law_for_consensus is not law:
+                G = fisher_G(bearings(s[idx], law_for_consensus.p), law.c[idx])
+            diff = np.linalg.norm(np.asarray(G_hat)[idx] - G, axis=(1, 2))
+            consensus = float(diff.max() / np.linalg.norm(G))
     except (PlacementError, ValueError, FloatingPointError):
         return None, None
-    consensus = None
-    if G_hat is not None:
-        try:
-            if law_for_consensus is not None and law_for_consensus is not law:
-                _, _, _, G = survivor_measures(law_for_consensus, s, alive)
-            consensus = consensus_errors(G_hat, G, alive)
-        except (PlacementError, ValueError, FloatingPointError):
-            consensus = None
     return _finite(err), _finite(consensus)
 
 

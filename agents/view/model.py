@@ -60,8 +60,7 @@ class LiveModel:
         self.stride = max(1, math.ceil(self.steps / max_points))
         self.law = scenario.law()
         self.spec = tracking_spec(scenario)
-        self.edges = [] if scenario.all_to_all else sorted(
-            sorted((int(u), int(v))) for u, v in scenario.graph().edges)
+        self.edges = _edges(scenario)
         self.phase, self.reason = "waiting", ""
         self.alive, self.done, self.silent, self.departed = set(), set(), set(), set()
         self.token_gone = {}
@@ -72,6 +71,7 @@ class LiveModel:
         self.estimates = {}
         self._emitted, self._estimates_emitted = -1, 0
         self._meta_sent = False
+        self._bounds = {}
         self._status_key = None
 
     # -- samples (the feed's thread) ------------------------------------------------
@@ -213,11 +213,11 @@ class LiveModel:
     def _measures(self, k, s, alive):
         G_hat = None if self.scenario.all_to_all else self.collector.G_hat[k]
         if self.spec is None:
-            return step_measures(self.law, s, G_hat, alive)
+            return step_measures(self.law, s, G_hat, alive, bounds=self._bounds)
         j = min(k // self.spec.gradient_steps, self.spec.steps - 1)
         truth = self.scenario.law(p=self.spec.motion.position(j * self.spec.dt))
         used = self.estimates.get(j)
-        return step_measures(truth, s, G_hat if used is not None else None, alive,
+        return step_measures(truth, s, G_hat if used is not None else None, alive, bounds=self._bounds,
                              law_for_consensus=None if used is None else self.scenario.law(p=used))
 
     def agent_state(self, i, now):
@@ -248,6 +248,15 @@ class LiveModel:
                 "stopped_at": c.converged_at, "agents": agents, "drops": totals,
                 "view_drops": [self.drops[r] for r in wire.DROP_REASONS],
                 "edges": [e for e in self.edges if e[0] not in gone and e[1] not in gone]}
+
+
+def _edges(scenario):
+    """Return the graph's edges ``[i, j]``, i < j (as the agents build it: no networkx import)."""
+    if scenario.all_to_all:
+        return []
+    from agents.agent import plan_for
+
+    return [[i, j] for i in range(scenario.n) for j in plan_for(scenario, i)[0] if i < j]
 
 
 def _constraint(scenario):

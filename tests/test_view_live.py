@@ -1,0 +1,84 @@
+"""swarm view on a run's router: it follows what agents publish, then exits when the run ends.
+
+The "agents" here are this test's own Zenoh session publishing what real agents publish (tokens,
+TELEMETRY batches of a reference run, DONE, the monitor's START and END): one subprocess only.
+"""
+
+import json
+import re
+import time
+import urllib.request
+
+import numpy as np
+import zenoh
+
+from agents import wire
+from agents.reference import run_reference
+from agents.zconfig import client_config, open_router
+from scenarios import load_scenario
+from swarm_util import start_swarm
+
+SETS = ["control.steps=20"]
+
+
+def _state(url):
+    with urllib.request.urlopen(url + "state", timeout=10) as resp:
+        return json.loads(resp.read())
+
+
+def _wait(what, timeout_s=60.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = what()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError("timed out")
+
+
+def test_swarm_view_follows_a_run_and_ends_with_it():
+    scenario = load_scenario("swarm-ellipse-path-2d", SETS)
+    result = run_reference(scenario)
+    router, endpoint = open_router()
+    session = zenoh.open(client_config(endpoint))
+    keys = wire.Keys("view-live-test")
+    proc = start_swarm("view", "swarm-ellipse-path-2d", "--set", SETS[0], "--connect", endpoint,
+                       "--run-id", "view-live-test")
+    try:
+        line = proc.stderr.readline()
+        url = re.search(r"live view at (http://127\.0\.0\.1:\d+/)", line).group(1)
+        meta = _wait(lambda: _state(url)["meta"])
+        assert meta["scenario"] == "swarm-ellipse-path-2d" and meta["n"] == 6 and meta["steps"] == 20
+        time.sleep(0.5)  # the view's subscriptions reach the router
+        tokens = [session.liveliness().declare_token(keys.alive(i)) for i in range(6)]
+        session.put(keys.control, wire.encode(wire.START, keys.run, wire.MONITOR, -1, -1, 0))
+        P, G = np.asarray(result.swarm.positions), np.asarray(result.swarm.G_hat)
+        width = 2 + 4 + len(wire.DROP_REASONS)
+        for first in range(0, 21, 16):
+            last = min(first + 16, 21)
+            for i in range(6):
+                rows = np.zeros((last - first, width))
+                rows[:, :2], rows[:, 2:6] = P[first:last, i], G[first:last, i].reshape(-1, 4)
+                rows[:, 6 + wire.DROP_REASONS.index("stale")] = i  # agent i reports i stale drops
+                session.put(keys.telemetry(i), wire.encode(wire.TELEMETRY, keys.run, i, first, last - first, 2,
+                                                           rows.ravel()))
+        state = _wait(lambda: (s := _state(url))["status"] and s["status"]["complete"] == 20 and s)
+        steps = [p for event in state["points"] for p in event["steps"]]
+        assert [p[0] for p in steps] == list(range(21))
+        assert np.allclose([p[1] for p in steps], result.swarm.optimality_error, rtol=1e-9, atol=1e-12)
+        status = state["status"]
+        assert status["phase"] == "running" and [a["state"] for a in status["agents"]] == ["running"] * 6
+        assert status["drops"][wire.DROP_REASONS.index("stale")] == 0 + 1 + 2 + 3 + 4 + 5
+        for i in range(6):
+            session.put(keys.telemetry(i), wire.encode(wire.DONE, keys.run, i, 20, -1, 2))
+        session.put(keys.control, wire.encode(wire.END, keys.run, wire.MONITOR, -1, -1, 0))
+        for token in tokens:
+            token.undeclare()
+        assert proc.wait(30) == 0
+        assert "the run ended (ended)" in proc.stderr.read()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        session.close()
+        router.close()
