@@ -4,8 +4,10 @@ For each scenario the same run is made alternately without and with ``--view`` (
 client reading the server-sent event stream the whole time, as a browser would), ``--repeat``
 times; rounds/s is the monitor's ``timing.rounds_per_s``. Reported: the median of each, the
 median of the per-pair ratios (with / without), which compares runs made under the same
-load, and the CPU seconds of the whole run (every process, from ``RUSAGE_CHILDREN``) with the
-median extra CPU that ``--view`` costs, a figure much less sensitive to other load. Scenarios: the default swarm scenario and a cycle of 20 (``engine.py``'s generator).
+load, the CPU seconds of the whole run (every process, from ``RUSAGE_CHILDREN``) with the
+median extra CPU that ``--view`` costs, and the CPU of the view's own process
+(``timing.view_cpu_s``, every thread, imports included), the figure least sensitive to other
+load, with its share of one core over the run. Scenarios: the default swarm scenario and a cycle of 20 (``engine.py``'s generator).
 
 Usage::
 
@@ -80,7 +82,9 @@ def run_once(scenario, out, *, view, timeout_s=600):
     figures = {"rounds_per_s": summary["timing"]["rounds_per_s"], "wall_s": summary["timing"]["wall_s"],
                "cpu_s": cpu}
     if view:
-        figures.update(page_events=counts["events"], page_bytes=counts["bytes"])
+        figures.update(page_events=counts["events"], page_bytes=counts["bytes"],
+                       view_cpu_s=summary["timing"]["view_cpu_s"],
+                       launch_to_end_s=summary["timing"]["launch_to_end_s"])
     return figures
 
 
@@ -103,7 +107,10 @@ def measure(label, scenario, repeat):
             "median_with": statistics.median(view),
             "median_ratio": statistics.median(v / p for v, p in zip(view, plain)),
             "median_cpu_without_s": statistics.median(p["plain"]["cpu_s"] for p in pairs),
-            "median_extra_cpu_s": statistics.median(cpu)}
+            "median_extra_cpu_s": statistics.median(cpu),
+            "median_view_cpu_s": statistics.median(p["view"]["view_cpu_s"] for p in pairs),
+            "median_view_core_share": statistics.median(p["view"]["view_cpu_s"] / p["view"]["launch_to_end_s"]
+                                                        for p in pairs)}
 
 
 def main(argv=None):
@@ -121,12 +128,15 @@ def main(argv=None):
                                 ("cycle of 20", cycle)):
             results.append(measure(label, scenario, args.repeat))
     print(f"{'scenario':34s} {'without --view':>15s} {'with --view':>12s} {'ratio':>7s} "
-          f"{'CPU of a run':>13s} {'extra CPU':>10s}")
+          f"{'CPU of a run':>13s} {'extra CPU':>10s} {'view CPU':>9s} {'of a core':>10s}")
     for res in results:
         print(f"{res['scenario']:34s} {res['median_without']:13.0f}/s {res['median_with']:10.0f}/s "
-              f"{res['median_ratio']:7.3f} {res['median_cpu_without_s']:11.1f} s {res['median_extra_cpu_s']:8.2f} s")
-    print(f"(rounds/s and CPU seconds of the whole run, medians of {args.repeat}; ratio: median of the per-pair "
-          f"ratios with/without; {time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f})")
+              f"{res['median_ratio']:7.3f} {res['median_cpu_without_s']:11.1f} s {res['median_extra_cpu_s']:8.2f} s "
+              f"{res['median_view_cpu_s']:7.2f} s {100 * res['median_view_core_share']:9.1f} %")
+    print(f"(medians of {args.repeat}: rounds/s; ratio of the per-pair rounds/s with/without; CPU seconds of "
+          f"every process of the run and the extra with --view; the view process's CPU "
+          f"(timing.view_cpu_s) and its share of one core over launch to end; "
+          f"{time.strftime('%Y-%m-%d %H:%M')}, load average {os.getloadavg()[0]:.1f})")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)

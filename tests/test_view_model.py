@@ -155,3 +155,28 @@ def test_tracking_meta_has_the_true_path():
     model.on_estimate(wire.encode(wire.ESTIMATE, model.run, wire.MONITOR, 2, -1, 0, [1.0, 2.0, 3.0]))
     points = [data for kind, data in model.tick(0.0) if kind == "points"]
     assert points[0]["estimates"] == [[0, 1.0, 2.0, 3.0]]  # step 2 waits for step 1
+
+
+@pytest.mark.parametrize("name", ["swarm-uav-ugv-ring-3d", "swarm-rgg-3d-n30", "swarm-grid-3d-n12",
+                                  "swarm-star-ellipse-2d-n7", "fig4b-ellipse-2d-n3"])
+def test_the_page_gets_the_scenarios_graph(name):
+    scenario = load_scenario(name)
+    edges = LiveModel(scenario, 1).edges  # what meta()["edges"] sends
+    expected = [] if scenario.all_to_all else sorted(sorted(map(int, e)) for e in scenario.graph().edges)
+    assert edges == expected  # networkx's graph (scenario.graph), built independently of graph_edges
+
+
+def test_a_view_that_joins_late_draws_from_where_it_joined(ring):
+    scenario, result = ring
+    keys = wire.Keys("view-test")
+    model = LiveModel(scenario, keys.run)
+    P, G = np.asarray(result.swarm.positions), np.asarray(result.swarm.G_hat)
+    for i in range(6):  # each agent's first batch seen starts elsewhere, as batches are not aligned
+        first = 40 + i
+        model.on_telemetry(keys.telemetry(i), _telemetry(keys.run, i, first, P[first:81, i], G[first:81, i]), 0.0)
+    points = _points(model.tick(0.0))
+    assert [p[0] for p in points] == list(range(81))
+    assert all(p[1] is None and p[2] is None for p in points[:45])  # before the last agent joined
+    assert all(v is None for v in points[44][3][5]) and points[44][3][4] == list(np.round(P[44, 4], 6))
+    got = np.array([p[1] for p in points[45:]])
+    assert np.allclose(got, result.swarm.optimality_error[45:81], rtol=1e-9, atol=1e-12)

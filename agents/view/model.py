@@ -14,7 +14,9 @@
   among the sensors still in the run.
 
 Steps complete as the monitor's do (:class:`agents.collector.Collector`): when every
-agent still in the run has reported them.
+agent still in the run has reported them. A view that joins a run already going counts the
+steps before each agent's first report as reported, without numbers (the page draws from
+there on).
 """
 
 import math
@@ -33,8 +35,6 @@ __all__ = ["MAX_POINTS", "LiveModel"]
 
 #: The most steps of a run the page gets (every stride-th one).
 MAX_POINTS = 1000
-#: Phases of a run, as the page shows them.
-PHASES = ("waiting", "running", "stopping", "ended", "failed", "interrupted", "completed")
 _DROPS = len(wire.DROP_REASONS)
 #: Optimality errors below this many ulps of the bound are round-off (agents.plots.ROUND_OFF_ULPS,
 #: not imported: that would load matplotlib into the launcher while the agents start).
@@ -86,6 +86,8 @@ class LiveModel:
         i = msg.sender
         self.last_heard[i] = now
         if msg.kind == wire.TELEMETRY:
+            if self.last_step[i] < 0 and msg.step > 0:
+                self._joined_late(i, msg.step)
             dropped = self.collector.add(msg)
             if dropped is not None:
                 self.drops[dropped] += 1
@@ -97,6 +99,17 @@ class LiveModel:
             self.done.add(i)
         elif msg.kind == wire.SILENT and len(msg.payload) == 1 and 0 <= msg.payload[0] < self.n:
             self.silent.add(int(msg.payload[0]))
+
+    def _joined_late(self, i, first):
+        """The view joined a run that was going: agent i's steps before ``first`` never come.
+
+        They count as reported (with no numbers), so that later steps complete.
+        """
+        c = self.collector
+        first = min(first, c.steps + 1)
+        missing = ~c.seen[:first, i]
+        c.seen[:first, i] = True
+        c.count[:first] += missing
 
     def on_done(self, key, buf):
         """Take one sample of ``agent/<i>/done`` (the end-of-run announcement)."""
@@ -254,9 +267,12 @@ def _edges(scenario):
     """Return the graph's edges ``[i, j]``, i < j (as the agents build it: no networkx import)."""
     if scenario.all_to_all:
         return []
-    from agents.agent import plan_for
+    from consensus.graphs import graph_edges
+    from scenarios.schema import GRAPH_PARAMS
 
-    return [[i, j] for i in range(scenario.n) for j in plan_for(scenario, i)[0] if i < j]
+    net = scenario["network"]
+    params = {k: net[k] for k in GRAPH_PARAMS if k in net}
+    return [[int(u), int(v)] for u, v in graph_edges(net["graph"], scenario.n, seed=scenario.seed, **params)]
 
 
 def _constraint(scenario):

@@ -90,7 +90,7 @@ class Hub:
                 if self.status_version != sent_status and self.status is not None:
                     sent_status = self.status_version
                     chunks.append(_event("status", self.status))
-            if self.closed and meta_sent and sent_points == len(self.points):
+            if self.closed and (meta_sent or self.meta is None) and sent_points == len(self.points):
                 chunks.append(_event("end", "{}"))
             if chunks:
                 idle = 0.0
