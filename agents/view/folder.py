@@ -33,6 +33,7 @@ class RunFolder:
 
     @property
     def status(self):
+        """Return how the run ended (``completed``, ``failed``, ``interrupted``)."""
         return self.summary.get("status", "?")
 
     def timeseries(self):
