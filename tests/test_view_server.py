@@ -73,6 +73,7 @@ def test_a_taken_port_is_a_one_line_error():
 @pytest.mark.parametrize("args, words", [
     (["run", "--view", "--engine", "reference"], "--view: the live view watches the processes engine"),
     (["run", "--view", "--view-port", "70000"], "--view-port 70000: expected a port in 0..65535"),
+    (["run", "--view-port", "8000", "--engine", "reference"], "--view-port: only with --view"),
     (["view", "--connect", "nonsense", "--run-id", "r"], "'nonsense' is not a Zenoh endpoint"),
     (["view", "--connect", "tcp/127.0.0.1:7447", "--run-id", "bad id!"], "--run-id: 'bad id!'"),
     (["view", "--run-id", "r"], "the following arguments are required: --connect"),

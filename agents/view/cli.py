@@ -28,7 +28,7 @@ def add_run_flags(run):
 def check_run_view(args):
     """Return None if ``swarm run``'s ``--view`` flags can be honoured, else the exit code 2."""
     if not args.view:
-        return None
+        return _bad("--view-port: only with --view") if args.view_port else None
     from agents.view import ViewUnavailable, require_web
 
     if args.engine != "processes":
