@@ -81,7 +81,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         return _failed(scenario, f"cannot connect to {where}: {exc}", t0)
     view, result = None, None
     try:
-        if view_port is not None:  # the live view: an extra, listening client of the router
+        if view_port is not None:  # the live view: its own process, a listening client of the router
             from agents.view.live import open_view
 
             view = open_view(scenario, run_id, endpoint, port=view_port, zenoh_config=zenoh_config)
