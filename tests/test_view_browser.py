@@ -71,7 +71,7 @@ def _not_blank(png, path):
     pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=float)
     assert pixels.shape[0] >= 600 and pixels.shape[1] >= 1000, pixels.shape
     assert pixels.std() > 15, f"screenshot {path} looks blank (std {pixels.std():.1f})"
-    colours = np.unique((pixels // 16).reshape(-1, 3), axis=0)
+    colours = np.unique((pixels // 16).reshape(-1, 3) @ np.array([256.0, 16.0, 1.0]))  # 4 bits a channel
     assert len(colours) > 40, f"screenshot {path} has only {len(colours)} colours"
 
 
