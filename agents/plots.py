@@ -61,8 +61,8 @@ def plot_trajectories(result, path):
     else:
         ax = fig.add_subplot()
         _draw_ellipse(ax, sc)
-    _draw_links(ax, sc, swarm)
-    _draw_paths(ax, sc, swarm, baseline)
+    _draw_links(ax, sc, swarm, _departed(result))
+    _draw_paths(ax, sc, swarm, baseline, _departed(result))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if sc.dim == 3:
@@ -77,7 +77,7 @@ def plot_trajectories(result, path):
     fig.savefig(path)
 
 
-def _draw_paths(ax, sc, swarm, baseline):
+def _draw_paths(ax, sc, swarm, baseline, departed=frozenset()):
     p = sc.target
     ax.plot(*p, marker="*", color="red", markersize=14, linestyle="none", label="target", zorder=5)
     if swarm is None:
@@ -90,7 +90,7 @@ def _draw_paths(ax, sc, swarm, baseline):
                 label="start" if i == 0 else None)
         ax.plot(*swarm[-1, i], marker="s", color=colors[i], linestyle="none",
                 label="end" if i == 0 else None)
-        if np.isfinite(swarm[-1, i]).all():
+        if np.isfinite(swarm[-1, i]).all() and i not in departed:
             ax.plot(*np.stack([p, swarm[-1, i]]).T, color=colors[i], linestyle=(0, (4, 2)), linewidth=1.0,
                     label="final bearing" if i == 0 else None)
     if baseline is not None:  # on top, thin and black, so that it shows where it differs
@@ -99,8 +99,16 @@ def _draw_paths(ax, sc, swarm, baseline):
                     label="baseline (all-to-all)" if i == 0 else None)
 
 
-def _draw_links(ax, sc, swarm):
-    """Draw the communication graph's edges at the start and at the end placement."""
+def _departed(result):
+    """Return the sensors that left the run (``faults.departed``), as a set of ids."""
+    return {gone["agent"] for gone in (result.extra.get("faults") or {}).get("departed") or []}
+
+
+def _draw_links(ax, sc, swarm, departed=frozenset()):
+    """Draw the communication graph's edges at the start and at the end placement.
+
+    At the end, only the links among the sensors still in the run.
+    """
     if sc.all_to_all or swarm is None:
         return
     edges = sorted(tuple(sorted(e)) for e in sc.graph().edges)
@@ -110,7 +118,7 @@ def _draw_links(ax, sc, swarm):
                                                     "links at end"))):
         if k == 1 and len(swarm) == 1:
             return
-        for m, (u, v) in enumerate(edges):
+        for m, (u, v) in enumerate(e for e in edges if k == 0 or not departed & set(e)):
             pts = np.stack([placement[u], placement[v]])
             if np.isfinite(pts).all():
                 ax.plot(*pts.T, zorder=0.5, label=label if m == 0 else None, **style)
