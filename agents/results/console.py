@@ -10,7 +10,7 @@ import sys
 
 from agents.results.summary import build_summary
 
-__all__ = ["ROUND_OFF", "format_error", "print_summary", "summary_lines"]
+__all__ = ["ROUND_OFF", "format_error", "format_summary", "print_summary", "summary_lines"]
 
 #: An optimality error within this many times the lower bound of zero is round-off.
 ROUND_OFF = 1e-12
@@ -106,4 +106,9 @@ def print_summary(result, out, file=None, *, summary=None):
     ``summary`` may pass in the run's summary dict when it is already built.
     """
     s = summary if summary is not None else build_summary(result)
-    print("\n".join(summary_lines(s, out)), file=file or sys.stdout)
+    print(format_summary(s, out), file=file or sys.stdout)
+
+
+def format_summary(s, out):
+    """Return the text :func:`print_summary` prints for a summary dict ``s`` (as in summary.json)."""
+    return "\n".join(summary_lines(s, out))
