@@ -174,7 +174,7 @@ class RobustSensor(Sensor):
                 est.send(k, r, x)
                 x = est.update(k, r, x, phi, phi)
             k += 1
-            check_finite(i, k, s, n_alive * x)
+            check_finite(i, k, s, np.ravel(n_alive * x))  # x: the (d, d) numpy state
             link.report(k, s, n_alive * x)
         return k
 
