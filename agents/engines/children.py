@@ -27,6 +27,8 @@ class Children:
         self.procs = {}
         #: Child name -> when it was first seen ended (time.monotonic()), by :meth:`note_exits`.
         self.exited_at = {}
+        #: Children still running when :meth:`stop_all` removed them.
+        self.stopped = set()
 
     def __enter__(self):
         return self
@@ -58,6 +60,7 @@ class Children:
     def stop_all(self):
         """Remove every child: SIGTERM to each live group, then SIGKILL after a grace period."""
         live = [p for p in self.procs.values() if p.poll() is None]
+        self.stopped.update(name for name, p in self.procs.items() if p in live)
         for proc in live:
             _signal_group(proc, signal.SIGTERM)
             _signal_group(proc, signal.SIGCONT)  # a frozen (SIGSTOP) child can then end at once
@@ -104,12 +107,15 @@ class Children:
 
         The first to end come first: they usually explain the others.
 
-        Exit codes in ``expected`` (done, or ended on request) and the children named in
-        ``skip`` (whose own report is elsewhere) are left out.
+        Exit codes in ``expected`` (done, or ended on request), the children named in
+        ``skip`` (whose own report is elsewhere) and those that :meth:`stop_all` ended are
+        left out.
         """
         self.note_exits()
+        ours = (-signal.SIGTERM, -signal.SIGKILL)  # the clean-up's own signals explain nothing
         bad = [(name, p.returncode) for name, p in self.procs.items()
-               if p.returncode not in (None, *expected) and name not in skip]
+               if p.returncode not in (None, *expected) and name not in skip
+               and not (name in self.stopped and p.returncode in ours)]
         bad.sort(key=lambda item: self.exited_at.get(item[0], float("inf")))  # the first to end first
         parts = [_account(name, code, self.last_error(name)) for name, code in bad[:limit]]
         if len(bad) > limit:
