@@ -1,7 +1,8 @@
 """The frame every ``swarm`` command runs in: exit codes, one-line errors, SIGTERM as Ctrl-C.
 
 Exit codes: 0 done; 1 the run failed (a process died, a wait timed out); 2 bad input
-(scenario, flags) with a one-line message and no traceback; 130 interrupted.
+(scenario, flags) with one line per error (``swarm: error: <key>: <message>``) and no
+traceback; 130 interrupted.
 """
 
 import argparse
@@ -25,15 +26,16 @@ class Parser(argparse.ArgumentParser):
 
 
 def bad_input(message):
-    """Print ``swarm: error: <message>`` on stderr; return exit code 2."""
-    print(f"swarm: error: {message}", file=sys.stderr)
+    """Print ``swarm: error: <line>`` on stderr for each line of ``message``; return exit code 2."""
+    for line in str(message).splitlines() or [""]:
+        print(f"swarm: error: {line}", file=sys.stderr)
     return EXIT_BAD_INPUT
 
 
 def run_command(command, args):
     """Run ``command(args)`` in the frame; return its exit code.
 
-    A :class:`~scenarios.ScenarioError` is bad input (exit 2, one line); Ctrl-C, and
+    A :class:`~scenarios.ScenarioError` is bad input (exit 2, one line per error); Ctrl-C, and
     SIGTERM while the command runs, end it as an interrupt (exit 130) after its own
     clean-up has run; a reader of stdout that went away (``swarm list | head``) ends it
     quietly with exit 0.

@@ -9,7 +9,7 @@ delay_s = 0.0                                        # up to this much extra lat
 ```
 """
 
-from scenarios.fields import ScenarioError, check_keys, read_choice, read_float, read_int
+from scenarios.fields import Errors, ScenarioError, check_keys, read_choice, read_float, read_int
 from scenarios.tracking_schema import check_faults
 
 __all__ = ["FAULT_KEYS", "check_network", "read_faults"]
@@ -22,12 +22,14 @@ def read_faults(t, sc):
     n = len(sc["sensors"]["positions"])
     check_faults(sc)
     steps = _gradient_steps(sc)
+    errors = Errors()
     out = {
-        "crashes": _events(t, "crashes", n, steps, modes=("kill", "exit")),
-        "stalls": _events(t, "stalls", n, steps),
-        "loss": read_float(t, "faults", "loss", default=0.0, low=0.0, high=0.9),
-        "delay_s": read_float(t, "faults", "delay_s", default=0.0, low=0.0, high=1.0),
+        "crashes": errors.read(_events, t, "crashes", n, steps, modes=("kill", "exit")),
+        "stalls": errors.read(_events, t, "stalls", n, steps),
+        "loss": errors.read(read_float, t, "faults", "loss", default=0.0, low=0.0, high=0.9),
+        "delay_s": errors.read(read_float, t, "faults", "delay_s", default=0.0, low=0.0, high=1.0),
     }
+    errors.check()
     seen = {}
     for kind in ("crashes", "stalls"):
         for k, event in enumerate(out[kind]):
@@ -71,16 +73,19 @@ def _events(t, key, n, steps, modes=None):
     events = t[key]
     if not isinstance(events, list):
         raise ScenarioError(f"faults.{key}: expected a list of tables like {{agent = 1, step = 10}}")
-    out = []
+    out, errors = [], Errors()
     for k, event in enumerate(events):
         prefix = f"faults.{key}[{k}]"
         allowed = ("agent", "step", "mode") if modes else ("agent", "step")
-        check_keys(event, prefix, allowed)
+        errors.read(check_keys, event, prefix, allowed)
+        if not isinstance(event, dict):
+            continue
         item = {
-            "agent": read_int(event, prefix, "agent", required=True, low=0, high=n - 1),
-            "step": read_int(event, prefix, "step", required=True, low=1, high=max(steps, 1)),
+            "agent": errors.read(read_int, event, prefix, "agent", required=True, low=0, high=n - 1),
+            "step": errors.read(read_int, event, prefix, "step", required=True, low=1, high=max(steps, 1)),
         }
         if modes:
-            item["mode"] = read_choice(event, prefix, "mode", modes, default="kill")
+            item["mode"] = errors.read(read_choice, event, prefix, "mode", modes, default="kill")
         out.append(item)
+    errors.check()
     return out

@@ -3,11 +3,18 @@
 A reader takes the table, the dotted prefix of the table and the key, and returns the
 value converted to plain Python (float, int, str, tuples), or raises
 :class:`ScenarioError` with a one-line message that starts with the key.
+
+A table's validator reads its independent keys through an :class:`Errors` collector, so
+that one pass reports every mistake of a file (one line each); checks that need a value
+that failed are skipped (:meth:`Errors.check` before them), so no error is a
+consequence of another.
 """
 
 import math
 
 __all__ = [
+    "MAX_LINES",
+    "Errors",
     "ScenarioError",
     "check_keys",
     "describe",
@@ -21,8 +28,66 @@ __all__ = [
 ]
 
 
+#: The most error lines ``str(ScenarioError)`` shows (then "... and N more").
+MAX_LINES = 20
+
+
 class ScenarioError(ValueError):
-    """A scenario that is malformed or impossible; the message names the key."""
+    """A scenario that is malformed or impossible: one line per mistake, each naming its key.
+
+    ``ScenarioError("a: ...")`` is one error; ``ScenarioError(["a: ...", "b: ..."])`` several.
+    ``lines`` holds every line; ``str()`` joins them with newlines, at most
+    :data:`MAX_LINES` of them followed by ``... and N more``.
+    """
+
+    def __init__(self, message):
+        lines = [str(m) for m in message] if isinstance(message, (list, tuple)) else [str(message)]
+        self.lines = tuple(lines)
+        shown = lines[:MAX_LINES]
+        if len(lines) > MAX_LINES:
+            shown.append(f"... and {len(lines) - MAX_LINES} more")
+        super().__init__("\n".join(shown))
+
+    def one_line(self):
+        """Return every error on one line, joined by ``"; "`` (for a table cell or a log row)."""
+        return "; ".join(self.lines)
+
+
+class Errors:
+    """The errors of a validator's independent checks, collected instead of raised at the first.
+
+    Examples
+    --------
+    >>> errors = Errors()
+    >>> errors.read(read_int, {"a": "x"}, "t", "a")
+    >>> errors.read(read_int, {"b": 2}, "t", "b")
+    2
+    >>> errors.lines
+    ["t.a: expected an integer, got the string 'x'"]
+    """
+
+    def __init__(self):
+        self.lines = []
+
+    def read(self, reader, *args, **kwargs):
+        """Return ``reader(*args, **kwargs)``, or None after recording its :class:`ScenarioError`."""
+        try:
+            return reader(*args, **kwargs)
+        except ScenarioError as exc:
+            self.lines.extend(exc.lines)
+            return None
+
+    def add(self, exc):
+        """Record the lines of a :class:`ScenarioError`."""
+        self.lines.extend(exc.lines)
+
+    def __bool__(self):
+        return bool(self.lines)
+
+    def check(self):
+        """Raise every error recorded so far as one :class:`ScenarioError` (nothing if none)."""
+        if self.lines:
+            raise ScenarioError(list(self.lines))
 
 
 def _name(prefix, key):
@@ -30,14 +95,13 @@ def _name(prefix, key):
 
 
 def check_keys(table, prefix, allowed):
-    """Raise on the first key of ``table`` not in ``allowed`` (typos are errors)."""
+    """Raise on the keys of ``table`` not in ``allowed`` (typos are errors), one line each."""
     if not isinstance(table, dict):
         raise ScenarioError(f"{prefix}: expected a table, got {describe(table)}")
-    for key in table:
-        if key not in allowed:
-            raise ScenarioError(
-                f"{_name(prefix, key)}: unknown key (expected one of: {', '.join(allowed)})"
-            )
+    unknown = [f"{_name(prefix, key)}: unknown key (expected one of: {', '.join(allowed)})"
+               for key in table if key not in allowed]
+    if unknown:
+        raise ScenarioError(unknown)
 
 
 def describe(value):
@@ -164,4 +228,7 @@ def read_matrix(table, prefix, key, cols, *, required=False, default=None, min_r
         raise ScenarioError(f"{name}: expected a list of rows, got {describe(value)}")
     if len(value) < min_rows:
         raise ScenarioError(f"{name}: expected at least {min_rows} rows, got {len(value)}")
-    return tuple(_vector(row, f"{name}[{k}]", cols, False) for k, row in enumerate(value))
+    errors = Errors()
+    rows = tuple(errors.read(_vector, row, f"{name}[{k}]", cols, False) for k, row in enumerate(value))
+    errors.check()
+    return rows

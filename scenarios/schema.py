@@ -8,14 +8,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.graphs import GRAPH_KINDS, WEIGHT_KINDS, GraphError, build_graph, graph_edges
+from consensus.graphs import GraphError, build_graph, graph_edges
 from consensus.law import Law
 from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
-from scenarios.estimator_schema import FAST_ESTIMATORS, read_momentum, resolve_estimator
+from scenarios.estimator_schema import FAST_ESTIMATORS, resolve_estimator
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
+from scenarios.network_schema import NETWORK_KEYS, graph_params, read_network
 from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
+    Errors,
     ScenarioError,
     describe,
     check_keys,
@@ -42,106 +44,49 @@ def _sensors(t, sc):
     n = len(positions)
     if n < dim:
         raise ScenarioError(f"sensors.positions: expected at least dim = {dim} sensors, got {n}")
+    errors = Errors()
     out = {
         "positions": positions,
-        "sigmas": read_vector(t, "sensors", "sigmas", n, default=(1.0,) * n, positive=True),
+        "sigmas": errors.read(read_vector, t, "sensors", "sigmas", n, default=(1.0,) * n, positive=True),
     }
-    altitudes = read_vector(t, "sensors", "altitudes", n)
+    altitudes = errors.read(read_vector, t, "sensors", "altitudes", n)
     if altitudes is not None:
         out["altitudes"] = altitudes
+    errors.check()
     return out
 
 
 def _constraint(t, sc):
     kind = read_choice(t, "constraint", "kind", ("none", "ellipse", "altitude"), default="none")
     allowed = {"none": ("kind",), "ellipse": ("kind", "center", "semi_axes"), "altitude": ("kind",)}
-    check_keys(t, "constraint", allowed[kind])
+    errors = Errors()
+    errors.read(check_keys, t, "constraint", allowed[kind])
     out = {"kind": kind}
-    if kind == "ellipse":
-        if sc["dim"] != 2:
-            raise ScenarioError(f"constraint.kind: 'ellipse' needs dim = 2, got dim = {sc['dim']}")
-        out["center"] = read_vector(t, "constraint", "center", 2, default=(0.0, 0.0))
-        out["semi_axes"] = read_vector(t, "constraint", "semi_axes", 2, required=True, positive=True)
+    if kind == "ellipse" and sc["dim"] != 2:
+        errors.add(ScenarioError(f"constraint.kind: 'ellipse' needs dim = 2, got dim = {sc['dim']}"))
+    elif kind == "ellipse":
+        out["center"] = errors.read(read_vector, t, "constraint", "center", 2, default=(0.0, 0.0))
+        out["semi_axes"] = errors.read(read_vector, t, "constraint", "semi_axes", 2, required=True,
+                                       positive=True)
     if kind == "altitude" and sc["dim"] != 3:
-        raise ScenarioError(f"constraint.kind: 'altitude' needs dim = 3, got dim = {sc['dim']}")
+        errors.add(ScenarioError(f"constraint.kind: 'altitude' needs dim = 3, got dim = {sc['dim']}"))
+    errors.check()
     return out
 
 
 def _control(t, sc):
-    p = "control"
-    return {
-        "k_I": read_float(t, p, "k_I", default=1.0, low=0.0, low_open=True),
-        "k_E": read_float(t, p, "k_E", default=1.0, low=0.0, low_open=True),
-        "step": read_float(t, p, "step", default=0.1, low=0.0, low_open=True),
-        "steps": read_int(t, p, "steps", default=1500, low=0, high=10_000_000),
-        "integrator": read_choice(t, p, "integrator", ("euler", "rk4"), default="euler"),
-        "tolerance": read_float(t, p, "tolerance", default=0.0, low=0.0),
-    }
-
-
-def _network(t, sc):
-    p = "network"
-    estimator = read_choice(t, p, "estimator", ESTIMATORS, default="dac")
+    p, errors = "control", Errors()
     out = {
-        "graph": read_choice(t, p, "graph", GRAPH_KINDS, default="complete"),
-        "weights": read_choice(t, p, "weights", WEIGHT_KINDS, default="metropolis"),
-        # finite_time: None until the graph sets it (scenarios.estimator_schema)
-        "rounds_per_step": read_int(t, p, "rounds_per_step", default=None if estimator == "finite_time" else 1,
-                                    low=1, high=10_000),
-        "estimator": estimator,
-        "timeout_s": read_float(t, p, "timeout_s", default=10.0, low=0.0, low_open=True),
+        "k_I": errors.read(read_float, t, p, "k_I", default=1.0, low=0.0, low_open=True),
+        "k_E": errors.read(read_float, t, p, "k_E", default=1.0, low=0.0, low_open=True),
+        "step": errors.read(read_float, t, p, "step", default=0.1, low=0.0, low_open=True),
+        "steps": errors.read(read_int, t, p, "steps", default=1500, low=0, high=10_000_000),
+        "integrator": errors.read(read_choice, t, p, "integrator", ("euler", "rk4"), default="euler"),
+        "tolerance": errors.read(read_float, t, p, "tolerance", default=0.0, low=0.0),
     }
-    momentum = read_momentum(t, estimator)
-    if momentum is not None:
-        out["momentum"] = momentum
-    for key, reader, kw in (
-        ("radius", read_float, {"low": 0.0, "low_open": True}),
-        ("p", read_float, {"low": 0.0, "high": 1.0, "low_open": True}),
-        ("k", read_int, {"low": 2}),
-        ("rows", read_int, {"low": 1}),
-        ("cols", read_int, {"low": 1}),
-    ):
-        value = reader(t, p, key, **kw)
-        if value is not None:
-            out[key] = value
-    if "edges" in t:
-        out["edges"] = _edges(t["edges"])
-    if out["graph"] == "edges" and "edges" not in out:
-        raise ScenarioError("network.edges: required when network.graph = 'edges'")
-    for key in GRAPH_PARAMS:
-        if key in out and key not in GRAPH_PARAMS_OF.get(out["graph"], ()):
-            raise ScenarioError(
-                f"network.{key}: not a parameter of network.graph = {out['graph']!r}"
-                f" (its parameters: {', '.join(GRAPH_PARAMS_OF.get(out['graph'], ())) or 'none'})"
-            )
+    errors.check()
     return out
 
-
-GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
-#: The parameters each graph kind reads (any other one is a mistake).
-GRAPH_PARAMS_OF = {
-    "edges": ("edges",),
-    "random_geometric": ("radius",),
-    "erdos_renyi": ("p",),
-    "watts_strogatz": ("k", "p"),
-    "grid": ("rows", "cols"),
-}
-
-
-def _edges(value):
-    if not isinstance(value, list):
-        raise ScenarioError("network.edges: expected a list of [i, j] pairs")
-    out = []
-    for e, pair in enumerate(value):
-        if (not isinstance(pair, list) or len(pair) != 2
-                or not all(isinstance(v, int) and not isinstance(v, bool) for v in pair)):
-            raise ScenarioError(f"network.edges[{e}]: expected a pair of integers [i, j], got {pair!r}")
-        out.append((pair[0], pair[1]))
-    return tuple(out)
-
-
-#: Estimators of G_hat known to the engines ("dac" is the default of DESIGN.md).
-ESTIMATORS = ["dac", "flow", *FAST_ESTIMATORS]
 
 #: Table name -> (validator, allowed keys or None to let the validator check).
 SECTIONS = {
@@ -149,8 +94,7 @@ SECTIONS = {
     "sensors": (_sensors, ("positions", "sigmas", "altitudes")),
     "constraint": (_constraint, None),
     "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance")),
-    "network": (_network, ("graph", "edges", "radius", "p", "k", "rows", "cols", "weights",
-                           "rounds_per_step", "estimator", "momentum", "timeout_s")),
+    "network": (read_network, NETWORK_KEYS),
 }
 REQUIRED = ("target", "sensors")
 #: Tables whose absence means something (no [network]: all-to-all communication).
@@ -159,34 +103,66 @@ SECTIONS["tracking"] = (tracking_section, None)
 SECTIONS["faults"] = (read_faults, FAULT_KEYS)  # after [tracking]: its steps bound the fault steps
 
 
+#: The tables a table's reader needs: a table whose need failed is not read (its errors
+#: would be consequences of the first).
+NEEDS = {"tracking": ("target", "sensors", "network"),
+         "faults": ("sensors", "control", "network", "tracking")}
+
+
 def validate(raw):
-    """Return the :class:`Scenario` of a parsed TOML table, or raise :class:`ScenarioError`."""
-    check_keys(raw, "", TOP_KEYS + tuple(SECTIONS))
+    """Return the :class:`Scenario` of a parsed TOML table, or raise :class:`ScenarioError`.
+
+    The error lists every independent mistake found in one pass, one line each.
+    """
+    errors = Errors()
+    errors.read(check_keys, raw, "", TOP_KEYS + tuple(SECTIONS))
     sc = {
-        "name": read_str(raw, "", "name", required=True),
-        "description": read_str(raw, "", "description", default="", allow_empty=True),
-        "dim": read_int(raw, "", "dim", required=True),
-        "seed": read_int(raw, "", "seed", default=0, low=0),
+        "name": errors.read(read_str, raw, "", "name", required=True),
+        "description": errors.read(read_str, raw, "", "description", default="", allow_empty=True),
+        "dim": errors.read(read_int, raw, "", "dim", required=True),
+        "seed": errors.read(read_int, raw, "", "seed", default=0, low=0),
     }
     if sc["dim"] not in (2, 3):
-        raise ScenarioError(f"dim: expected 2 or 3, got {sc['dim']}")
-    for section, (reader, allowed) in SECTIONS.items():
-        if section not in raw and section in REQUIRED:
-            raise ScenarioError(f"{section}: required table is missing")
-        if section not in raw and section in OPTIONAL_ABSENT:
-            continue
-        table = raw.get(section, {})
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{section}: expected a table [{section}], got {describe(table)}")
-        if allowed is not None:
-            check_keys(table, section, allowed)
-        sc[section] = reader(table, sc)
-    _cross_checks(sc)
+        if sc["dim"] is not None:
+            errors.add(ScenarioError(f"dim: expected 2 or 3, got {sc['dim']}"))
+        errors.check()  # every table is read in dim dimensions
+    failed = {key for key in TOP_KEYS if sc[key] is None}
+    for section in SECTIONS:
+        errors.read(_read_section, raw, section, sc, failed)
+    for needs, check in CROSS_CHECKS:
+        if not failed.intersection(needs):
+            errors.read(check, sc)
+    errors.check()
     return Scenario(sc)
 
 
-def _cross_checks(sc):
-    n = len(sc["sensors"]["positions"])
+def _read_section(raw, section, sc, failed):
+    """Read one table into ``sc``; on an error, add ``section`` to ``failed`` and raise it."""
+    reader, allowed = SECTIONS[section]
+    if section not in raw and (section in REQUIRED or section in OPTIONAL_ABSENT):
+        if section in REQUIRED:
+            failed.add(section)
+            raise ScenarioError(f"{section}: required table is missing")
+        return
+    if failed.intersection(NEEDS.get(section, ())):
+        failed.add(section)
+        return
+    table = raw.get(section, {})
+    if not isinstance(table, dict):
+        failed.add(section)
+        raise ScenarioError(f"{section}: expected a table [{section}], got {describe(table)}")
+    errors = Errors()
+    if allowed is not None:
+        errors.read(check_keys, table, section, allowed)
+    value = errors.read(reader, table, sc)
+    if errors:
+        failed.add(section)
+    else:
+        sc[section] = value
+    errors.check()
+
+
+def _altitudes(sc):
     kind = sc["constraint"]["kind"]
     if kind == "altitude" and "altitudes" not in sc["sensors"]:
         raise ScenarioError("sensors.altitudes: required when constraint.kind = 'altitude'")
@@ -194,26 +170,40 @@ def _cross_checks(sc):
         raise ScenarioError(
             f"sensors.altitudes: only allowed with constraint.kind = 'altitude' (kind is {kind!r})"
         )
+
+
+def _off_target(sc):
     p = np.array(sc["target"]["position"])
     for i, row in enumerate(sc["sensors"]["positions"]):
         if np.linalg.norm(np.array(row) - p) < MIN_RANGE:
             raise ScenarioError(f"sensors.positions[{i}]: the sensor is at the target; its bearing is undefined")
+
+
+def _integrator(sc):
     if sc["control"]["integrator"] == "rk4" and "network" in sc:
         raise ScenarioError(
             "control.integrator: 'rk4' runs the all-to-all law only; use 'euler' with a [network]"
         )
-    net = sc.get("network", {"graph": "complete"})
+
+
+def _graph(sc):
+    n = len(sc["sensors"]["positions"])
     try:
-        edges = graph_edges(net["graph"], n, seed=sc["seed"], **_graph_params(net))
+        edges = graph_edges(n=n, **graph_params(sc))
     except GraphError as exc:
         raise ScenarioError(str(exc)) from None
     check_network(sc)
-    if net.get("estimator") in FAST_ESTIMATORS:
+    if sc.get("network", {}).get("estimator") in FAST_ESTIMATORS:
         resolve_estimator(sc, edges)
 
 
-def _graph_params(net):
-    return {k: net[k] for k in GRAPH_PARAMS if k in net}
+#: (tables a check reads, the check): a check runs only when none of its tables failed.
+CROSS_CHECKS = (
+    (("sensors", "constraint"), _altitudes),
+    (("sensors", "target"), _off_target),
+    (("control", "network"), _integrator),
+    (("seed", "sensors", "network", "faults", "tracking"), _graph),
+)
 
 
 @dataclass(frozen=True)
@@ -289,5 +279,8 @@ class Scenario:
 
     def graph(self):
         """Return the communication graph of ``[network]`` (complete if absent), nodes 0..n-1."""
-        net = self.resolved.get("network", {"graph": "complete"})
-        return build_graph(net["graph"], self.n, seed=self.seed, **_graph_params(net))
+        return build_graph(n=self.n, **graph_params(self.resolved))
+
+    def graph_edges(self):
+        """Return the edges ``(i, j)``, ``i < j``, sorted, of :meth:`graph`, without networkx."""
+        return graph_edges(n=self.n, **graph_params(self.resolved))

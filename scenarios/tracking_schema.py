@@ -19,6 +19,7 @@ import numpy as np
 from consensus.motion import MOTIONS, make_motion
 from consensus.placement import MIN_RANGE
 from scenarios.fields import (
+    Errors,
     ScenarioError,
     check_keys,
     read_bool,
@@ -42,22 +43,28 @@ MAX_STEPS = 10_000_000
 
 def tracking_section(t, sc):
     """Return the resolved ``[tracking]`` table, or raise :class:`ScenarioError` naming the key."""
-    motion = read_choice(t, P, "motion", tuple(MOTIONS), required=True)
-    _check_motion_keys(t, motion)
-    dim = sc["dim"]
-    if motion == "paper" and dim != 3:
-        raise ScenarioError(f"{P}.motion: 'paper' is the paper's 3D path and needs dim = 3, got dim = {dim}")
-    out = {"motion": motion, **_motion_params(t, motion, sc)}
-    out["dt"] = read_float(t, P, "dt", required=True, low=0.0, low_open=True)
-    out.update(_horizon(t, out["dt"]))
-    out["initial_estimate"] = _initial_estimate(t, sc)
-    out["initial_covariance"] = _covariance(t, dim)
-    out["process_noise"] = read_float(t, P, "process_noise", default=1.0, low=0.0)
-    out["gradient_steps_per_update"] = read_int(t, P, "gradient_steps_per_update", default=1,
-                                                low=1, high=100_000)
-    out["compare_stationary"] = read_bool(t, P, "compare_stationary", default=False)
-    out["fusion"] = read_choice(t, P, "fusion", FUSIONS, default=FUSIONS[0])
-    _check_network(sc, out["fusion"])
+    errors, dim = Errors(), sc["dim"]
+    motion = errors.read(read_choice, t, P, "motion", tuple(MOTIONS), required=True)
+    out = {"motion": motion}
+    if motion is not None:
+        errors.read(_check_motion_keys, t, motion)
+        if motion == "paper" and dim != 3:
+            errors.add(ScenarioError(f"{P}.motion: 'paper' is the paper's 3D path and needs dim = 3, "
+                                     f"got dim = {dim}"))
+        out.update(errors.read(_motion_params, t, motion, sc) or {})
+    out["dt"] = errors.read(read_float, t, P, "dt", required=True, low=0.0, low_open=True)
+    if out["dt"] is not None:
+        out.update(errors.read(_horizon, t, out["dt"]) or {})
+    out["initial_estimate"] = errors.read(_initial_estimate, t, sc)
+    out["initial_covariance"] = errors.read(_covariance, t, dim)
+    out["process_noise"] = errors.read(read_float, t, P, "process_noise", default=1.0, low=0.0)
+    out["gradient_steps_per_update"] = errors.read(read_int, t, P, "gradient_steps_per_update", default=1,
+                                                   low=1, high=100_000)
+    out["compare_stationary"] = errors.read(read_bool, t, P, "compare_stationary", default=False)
+    out["fusion"] = errors.read(read_choice, t, P, "fusion", FUSIONS, default=FUSIONS[0])
+    if out["fusion"] is not None:
+        errors.read(_check_network, sc, out["fusion"])
+    errors.check()
     if out["steps"] * out["gradient_steps_per_update"] > MAX_STEPS:
         raise ScenarioError(f"{P}.steps: steps x gradient_steps_per_update exceeds {MAX_STEPS}")
     return out
@@ -98,14 +105,16 @@ def check_faults(sc):
 
 
 def _check_motion_keys(t, motion):
-    own = MOTIONS[motion][1]
+    own, errors = MOTIONS[motion][1], Errors()
     for key in t:
         if key in COMMON_KEYS or key in own:
             continue
         owners = [m for m, (_, names) in MOTIONS.items() if key in names]
         if owners:
-            raise ScenarioError(f"{P}.{key}: only allowed with motion = {owners[0]!r} (motion is {motion!r})")
-        check_keys({key: None}, P, COMMON_KEYS + own)
+            errors.add(ScenarioError(f"{P}.{key}: only allowed with motion = {owners[0]!r} (motion is {motion!r})"))
+        else:
+            errors.read(check_keys, {key: None}, P, COMMON_KEYS + own)
+    errors.check()
 
 
 def _motion_params(t, motion, sc):
@@ -114,8 +123,10 @@ def _motion_params(t, motion, sc):
         return {"velocity": read_vector(t, P, "velocity", dim, required=True)}
     if motion != "circular":
         return {}
-    center = read_vector(t, P, "center", dim, required=True)
-    omega = read_float(t, P, "omega", required=True)
+    errors = Errors()
+    center = errors.read(read_vector, t, P, "center", dim, required=True)
+    omega = errors.read(read_float, t, P, "omega", required=True)
+    errors.check()
     p0 = sc["target"]["position"]
     if np.hypot(p0[0] - center[0], p0[1] - center[1]) < MIN_RANGE:
         raise ScenarioError(
@@ -126,8 +137,10 @@ def _motion_params(t, motion, sc):
 
 
 def _horizon(t, dt):
-    steps = read_int(t, P, "steps", low=1, high=MAX_STEPS)
-    duration = read_float(t, P, "duration", low=0.0, low_open=True)
+    errors = Errors()
+    steps = errors.read(read_int, t, P, "steps", low=1, high=MAX_STEPS)
+    duration = errors.read(read_float, t, P, "duration", low=0.0, low_open=True)
+    errors.check()
     if steps is None and duration is None:
         raise ScenarioError(f"{P}.duration: required key is missing (give duration or steps)")
     if steps is None:

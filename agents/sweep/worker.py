@@ -47,7 +47,8 @@ def run_combination(scenario_ref, overrides, engine, run_dir):
         scenario = load_scenario(scenario_ref, overrides)
         result = run_scenario(scenario, engine, quiet=True)
     except (ScenarioError, ValueError) as exc:
-        row.update(status="invalid", reason=str(exc), wall_s=time.perf_counter() - t0)
+        reason = exc.one_line() if isinstance(exc, ScenarioError) else str(exc)
+        row.update(status="invalid", reason=reason, wall_s=time.perf_counter() - t0)
         return row
     write_results(result, run_dir, plots=False)
     with open(Path(run_dir) / "summary.json") as fh:
