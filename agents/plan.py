@@ -12,7 +12,7 @@ which compute it from the same resolved scenario file, all get the same one.
 
 from dataclasses import dataclass
 
-from consensus.graphs import graph_edges, neighbour_lists
+from consensus.graphs import neighbour_lists
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
@@ -20,7 +20,6 @@ __all__ = ["ENGINE_ESTIMATORS", "RunPlan", "check_supported", "faults_of", "plan
 
 #: Estimators the processes engine runs.
 ENGINE_ESTIMATORS = ("dac", "flow", "accelerated", "finite_time")
-GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
 #: The resolved ``[faults]`` table of a scenario without one.
 NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
 
@@ -115,10 +114,8 @@ def plan_run(scenario):
         lists = [tuple(j for j in range(n) if j != i) for i in range(n)]
         estimator = None
     else:
-        net = scenario["network"]
-        params = {k: net[k] for k in GRAPH_PARAMS if k in net}
-        lists = [tuple(nb) for nb in neighbour_lists(graph_edges(net["graph"], n, seed=scenario.seed, **params), n)]
-        estimator = net["estimator"]
+        lists = [tuple(nb) for nb in neighbour_lists(scenario.graph_edges(), n)]
+        estimator = scenario["network"]["estimator"]
     return RunPlan(
         n=n, dim=scenario.dim, neighbours=tuple(lists), degrees=tuple(len(nb) for nb in lists),
         estimator=estimator, tracking="tracking" in scenario.resolved,

@@ -35,7 +35,7 @@ WEIGHT_KINDS = ("metropolis", "max_degree", "optimal")
 
 GRAPH_KINDS = (
     "cycle", "path", "star", "complete", "grid",
-    "random_geometric", "erdos_renyi", "watts_strogatz", "edges",
+    "random_geometric", "erdos_renyi", "watts_strogatz", "edges", "proximity",
 )
 
 
@@ -43,7 +43,8 @@ class GraphError(ValueError):
     """A communication graph that cannot be built or cannot reach consensus."""
 
 
-def build_graph(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=None, cols=None):
+def build_graph(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=None, cols=None,
+                positions=None):
     """Return the undirected connected communication graph on nodes ``0..n-1``.
 
     Parameters
@@ -59,7 +60,11 @@ def build_graph(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=
         For ``kind="edges"``.
     radius, p, k, rows, cols : optional
         Parameters of ``random_geometric`` (radius), ``erdos_renyi`` (p),
-        ``watts_strogatz`` (k, p) and ``grid`` (rows, cols).
+        ``watts_strogatz`` (k, p) and ``grid`` (rows, cols); ``proximity`` takes
+        ``radius`` in the units of ``positions``.
+    positions : array_like, shape (n, d), optional
+        For ``kind="proximity"``: the sensors' initial positions (an edge between two
+        sensors within ``radius``, :func:`consensus.proximity.proximity_edges`).
 
     Returns
     -------
@@ -75,11 +80,12 @@ def build_graph(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=
     graph = nx.Graph()
     graph.add_nodes_from(range(n))
     graph.add_edges_from(graph_edges(kind, n, seed=seed, edges=edges, radius=radius, p=p, k=k,
-                                     rows=rows, cols=cols))
+                                     rows=rows, cols=cols, positions=positions))
     return graph
 
 
-def graph_edges(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=None, cols=None):
+def graph_edges(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=None, cols=None,
+                positions=None):
     """Return the edges ``(u, v)``, ``u < v``, sorted, of the connected graph of :func:`build_graph`.
 
     Same parameters and errors as :func:`build_graph`; networkx is imported only for
@@ -90,10 +96,21 @@ def graph_edges(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=
     >>> graph_edges("cycle", 4, seed=0)
     ((0, 1), (0, 3), (1, 2), (2, 3))
     """
-    pairs = _make(kind, n, seed, edges, radius, p, k, rows, cols)
+    if kind == "proximity":
+        pairs = _proximity(n, radius, positions)
+    else:
+        pairs = _make(kind, n, seed, edges, radius, p, k, rows, cols)
     out = tuple(sorted({(min(u, v), max(u, v)) for u, v in pairs}))
     if n > 1:
         parts = _components(neighbour_lists(out, n))
+        if parts > 1 and kind == "proximity":
+            from consensus.proximity import connect_radius, rounded_up
+
+            raise GraphError(
+                f"network.radius: the proximity graph at radius {radius:g} has {parts} components and "
+                f"consensus cannot converge; increase network.radius (the smallest radius that "
+                f"connects it is {rounded_up(connect_radius(positions))})"
+            )
         if parts > 1:
             raise GraphError(
                 f"network: the {kind} graph is disconnected ({parts} components) and consensus "
@@ -146,6 +163,16 @@ def _make(kind, n, seed, edges, radius, p, k, rows, cols):
     if kind in ("random_geometric", "erdos_renyi", "watts_strogatz"):
         return _random(kind, n, seed, radius, p, k)
     raise GraphError(f"network.graph: unknown graph {kind!r}; expected one of {', '.join(GRAPH_KINDS)}")
+
+
+def _proximity(n, radius, positions):
+    from consensus.proximity import proximity_edges
+
+    if positions is None or radius is None:
+        raise GraphError("network.radius: the proximity graph needs radius and the sensors' positions")
+    if np.shape(positions)[0] != n:
+        raise GraphError(f"positions: expected {n} rows (one per sensor), got {np.shape(positions)[0]}")
+    return proximity_edges(positions, radius)
 
 
 def _explicit(edges, n):

@@ -99,7 +99,8 @@ def test_unknown_kind():
 
 def test_every_kind_is_buildable():
     params = {"edges": {"edges": [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5)]},
-              "random_geometric": {"radius": 0.9}, "erdos_renyi": {"p": 0.9}}
+              "random_geometric": {"radius": 0.9}, "erdos_renyi": {"p": 0.9},
+              "proximity": {"radius": 1.5, "positions": [[float(i), 0.0] for i in range(6)]}}
     for kind in GRAPH_KINDS:
         graph = build_graph(kind, 6, seed=1, **params.get(kind, {}))
         assert sorted(graph.nodes) == list(range(6))
