@@ -97,20 +97,11 @@ def graph_edges(kind, n, *, seed, edges=None, radius=None, p=None, k=None, rows=
     ((0, 1), (0, 3), (1, 2), (2, 3))
     """
     if kind == "proximity":
-        pairs = _proximity(n, radius, positions)
-    else:
-        pairs = _make(kind, n, seed, edges, radius, p, k, rows, cols)
+        return _proximity(n, radius, positions)
+    pairs = _make(kind, n, seed, edges, radius, p, k, rows, cols)
     out = tuple(sorted({(min(u, v), max(u, v)) for u, v in pairs}))
     if n > 1:
         parts = _components(neighbour_lists(out, n))
-        if parts > 1 and kind == "proximity":
-            from consensus.proximity import connect_radius, rounded_up
-
-            raise GraphError(
-                f"network.radius: the proximity graph at radius {radius:g} has {parts} components and "
-                f"consensus cannot converge; increase network.radius (the smallest radius that "
-                f"connects it is {rounded_up(connect_radius(positions))})"
-            )
         if parts > 1:
             raise GraphError(
                 f"network: the {kind} graph is disconnected ({parts} components) and consensus "
@@ -166,13 +157,26 @@ def _make(kind, n, seed, edges, radius, p, k, rows, cols):
 
 
 def _proximity(n, radius, positions):
-    from consensus.proximity import proximity_edges
+    """The edges of the proximity graph (already sorted, i < j); connected or a GraphError."""
+    from consensus import proximity
 
     if positions is None or radius is None:
         raise GraphError("network.radius: the proximity graph needs radius and the sensors' positions")
     if np.shape(positions)[0] != n:
         raise GraphError(f"positions: expected {n} rows (one per sensor), got {np.shape(positions)[0]}")
-    return proximity_edges(positions, radius)
+    pairs = proximity.proximity_pairs(positions, radius)
+    out = tuple(map(tuple, pairs.tolist()))
+    if n <= proximity.BRUTE_FORCE_MAX:  # no scipy in a small swarm's agent processes
+        parts = _components(neighbour_lists(out, n)) if n > 1 else 1
+    else:
+        parts = proximity.components(pairs, n)
+    if parts > 1:
+        raise GraphError(
+            f"network.radius: the proximity graph at radius {radius:g} has {parts} components and "
+            f"consensus cannot converge; increase network.radius (the smallest radius that "
+            f"connects it is {proximity.rounded_up(proximity.connect_radius(positions))})"
+        )
+    return out
 
 
 def _explicit(edges, n):

@@ -13,7 +13,8 @@ its neighbours cheaply.
 
 import numpy as np
 
-__all__ = ["BRUTE_FORCE_MAX", "connect_radius", "proximity_edges", "rounded_up"]
+__all__ = ["BRUTE_FORCE_MAX", "components", "connect_radius", "proximity_edges", "proximity_pairs",
+           "rounded_up"]
 
 #: Up to this many sensors the pairs are found by numpy (blocks of rows), beyond by a k-d tree.
 BRUTE_FORCE_MAX = 2000
@@ -31,8 +32,10 @@ def _points(positions, radius):
     return x
 
 
-def proximity_edges(positions, radius: float) -> list:
-    """Return the pairs ``(i, j)``, ``i < j``, sorted, with ``||x_i - x_j|| <= radius``.
+def proximity_pairs(positions, radius: float) -> np.ndarray:
+    """Return the pairs ``(i, j)``, ``i < j``, with ``||x_i - x_j|| <= radius``: an (m, 2) int array.
+
+    Sorted by ``i``, then ``j``.
 
     Parameters
     ----------
@@ -40,15 +43,6 @@ def proximity_edges(positions, radius: float) -> list:
         The sensors' initial positions.
     radius : float
         The radio range, in the positions' units (> 0).
-
-    Returns
-    -------
-    list of (int, int)
-
-    Examples
-    --------
-    >>> proximity_edges([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]], 2.0)
-    [(0, 1), (1, 2)]
     """
     x = _points(positions, radius)
     n = x.shape[0]
@@ -58,19 +52,37 @@ def proximity_edges(positions, radius: float) -> list:
         except ImportError:  # pragma: no cover - scipy comes with cvxpy and filterpy
             cKDTree = None
         if cKDTree is not None:
-            pairs = cKDTree(x).query_pairs(radius, output_type="ndarray")
-            pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-            return [(int(i), int(j)) for i, j in pairs]
-    out = []
-    r2 = radius * radius
+            pairs = cKDTree(x).query_pairs(radius, output_type="ndarray").astype(np.int64).reshape(-1, 2)
+            return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    blocks, r2 = [np.zeros((0, 2), dtype=np.int64)], radius * radius
     for start in range(0, n, _BLOCK):
         rows = x[start:start + _BLOCK]
         d2 = np.sum((rows[:, None, :] - x[None, :, :]) ** 2, axis=2)
-        for k, j in zip(*np.nonzero(d2 <= r2)):
-            i = start + int(k)
-            if i < j:
-                out.append((i, int(j)))
-    return out
+        k, j = np.nonzero(d2 <= r2)  # row-major: sorted by i, then j
+        keep = start + k < j
+        blocks.append(np.column_stack([start + k[keep], j[keep]]).astype(np.int64))
+    return np.concatenate(blocks)
+
+
+def proximity_edges(positions, radius: float) -> list:
+    """Return :func:`proximity_pairs` as a list of ``(i, j)`` tuples of ints.
+
+    Examples
+    --------
+    >>> proximity_edges([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]], 2.0)
+    [(0, 1), (1, 2)]
+    """
+    return list(map(tuple, proximity_pairs(positions, radius).tolist()))
+
+
+def components(pairs, n: int) -> int:
+    """Return the number of connected components of the graph of ``pairs`` on nodes ``0..n-1`` (scipy)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    adjacency = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return int(connected_components(adjacency, directed=False)[0])
 
 
 def connect_radius(positions) -> float:
