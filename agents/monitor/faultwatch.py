@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from agents.plan import faults_of
+from agents.transport.watchdog import tick_s
 from consensus.faults import survivor_components
 
 __all__ = ["FaultWatch"]
@@ -95,9 +96,9 @@ class FaultWatch:
 
         An agent blocked behind a silent neighbour stops sending too, so its own
         neighbours may time out on it; but it started waiting earlier, so its report
-        follows within one watchdog tick (see :class:`agents.transport.watchdog.Watchdog`).
+        follows within two watchdog ticks (:func:`agents.transport.watchdog.tick_s`).
         """
-        return min(max(self.timeout_s / 4.0, 0.01), 1.0) + 0.3
+        return 2.0 * tick_s(self.timeout_s) + 0.3
 
     def silence_reason(self):
         """Return the failure reason naming the silent agents: reported, not reporting themselves."""

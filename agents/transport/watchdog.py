@@ -30,9 +30,26 @@ import zenoh
 
 from agents.transport import wire
 
-__all__ = ["Watchdog"]
+__all__ = ["TICKS_PER_TIMEOUT", "Watchdog", "tick_s"]
 
 TIMEOUT, NUDGE = 1.0, 2.0
+#: The thread looks at the clock this many times per ``timeout_s`` (so a timeout wake
+#: comes within ``[timeout_s, 1.2 timeout_s]``, see :func:`tick_s`), ...
+TICKS_PER_TIMEOUT = 10
+#: ... but never more often than every ``MIN_TICK_S`` nor less often than every ``MAX_TICK_S``.
+MIN_TICK_S, MAX_TICK_S = 0.01, 1.0
+
+
+def tick_s(timeout_s):
+    """Return how often (s) a watchdog of ``timeout_s`` looks at the clock.
+
+    The wait's clock starts at the first tick that sees the wait (or the last progress),
+    at most one tick late, and the timeout wake is sent at the first tick at least
+    ``timeout_s`` after that, at most one tick late again (a nudge may shift the ticks):
+    so the wake comes ``timeout_s`` to ``timeout_s + 2 tick_s`` after the wait began,
+    plus whatever the scheduler adds on a loaded machine.
+    """
+    return min(max(timeout_s / TICKS_PER_TIMEOUT, MIN_TICK_S), MAX_TICK_S)
 
 
 class Watchdog:
@@ -110,7 +127,7 @@ class Watchdog:
             pass
 
     def _loop(self):
-        tick = min(max(self.timeout_s / 4.0, 0.01), 1.0)
+        tick = tick_s(self.timeout_s)
         seen, seen_key, since = self.progress, None, time.monotonic()
         while not self._closed:
             ready, _, _ = select.select([self._read_fd], [], [], tick)
