@@ -21,7 +21,10 @@ class Watched:
         self.router, self.endpoint = open_router()
         self.session = zenoh.open(client_config(self.endpoint))
         self.step, self.run_id = -1, None
+        #: When (time.monotonic) the monitor's first ABORT was seen, or None.
+        self.aborted_at = None
         self._sub = self.session.declare_subscriber("swarm/*/progress", self._on_progress)
+        self._control = self.session.declare_subscriber("swarm/*/control", self._on_control)
         time.sleep(0.2)
         self.proc = start_swarm("run", write_scenario(scenario, tmp_path), "--connect", self.endpoint,
                                 "--out", tmp_path / "out", "--no-plots", "--quiet")
@@ -30,6 +33,15 @@ class Watched:
         self.run_id = str(sample.key_expr).split("/")[1]
         msg = wire.decode(sample.payload.to_bytes(), wire.run_hash(self.run_id))
         self.step = max(self.step, msg.step)
+
+    def _on_control(self, sample):
+        run_id = str(sample.key_expr).split("/")[1]
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), wire.run_hash(run_id))
+        except wire.Dropped:
+            return
+        if msg.kind == wire.ABORT and msg.sender == wire.MONITOR and self.aborted_at is None:
+            self.aborted_at = time.monotonic()
 
     def wait_step(self, k, timeout_s=90.0):
         """Wait until every agent has reported step ``k``; return the agents' pids by id."""
@@ -46,5 +58,6 @@ class Watched:
             os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait()
         self._sub.undeclare()
+        self._control.undeclare()
         self.session.close()
         self.router.close()

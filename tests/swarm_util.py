@@ -12,6 +12,13 @@ import numpy as np
 
 from scenarios import validate
 
+#: What a loaded machine (2 cores, load 20+) may add to the bounds a run derives from its own
+#: constants (timeouts, grace periods): interpreters starting and exiting, results written,
+#: threads waiting for a core. Bounds in the process tests are the code's plus this.
+LOAD_SLACK_S = 10.0
+
+#: How much of a failed run's stderr an assertion message shows (its last characters).
+STDERR_TAIL = 3000
 
 
 def swarm_script():
@@ -84,6 +91,43 @@ def read_summary(folder):
     """Return the parsed summary.json of a results folder."""
     with open(os.path.join(folder, "summary.json")) as fh:
         return json.load(fh)
+
+
+def explain(run=None, folder=None):
+    """Return what it takes to diagnose a process run that went wrong, for an assertion message.
+
+    Parameters
+    ----------
+    run : RunResult, subprocess.CompletedProcess or subprocess.Popen, optional
+        A result of :func:`agents.engines.launcher.run_processes` (its status and reason,
+        which name the children that failed), or a ``swarm`` command that has ended (its
+        exit code and the tail of its stderr; a Popen's stderr is read here).
+    folder : path, optional
+        A results folder: the status and reason of its summary.json.
+    """
+    parts = []
+    if hasattr(run, "status") and hasattr(run, "reason"):
+        parts.append(f"run: status {run.status!r}, reason {run.reason!r}, timing {run.timing}")
+    elif run is not None:
+        err = run.stderr
+        if hasattr(err, "read"):
+            err = err.read() if run.poll() is not None else "(still running)"
+        parts.append(f"exit code {run.returncode}; stderr: ...{(err or '')[-STDERR_TAIL:]}")
+    if folder is not None:
+        try:
+            s = read_summary(folder)
+            parts.append(f"summary.json: status {s.get('status')!r}, reason {s.get('reason')!r}, "
+                         f"steps {s.get('steps')}, timing {s.get('timing')}")
+        except (OSError, ValueError) as exc:
+            parts.append(f"summary.json: none ({exc})")
+    return "\n".join(parts) or "(nothing to explain)"
+
+
+def completed(result, engine="processes"):
+    """Return ``result`` after asserting that it completed on ``engine`` (explained if not)."""
+    assert result.status == "completed", explain(result)
+    assert result.engine == engine
+    return result
 
 
 def write_scenario(scenario, folder):

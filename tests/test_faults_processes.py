@@ -2,6 +2,7 @@
 external kills and Ctrl-C; the reference simulator as the yardstick and for plain dac's bias."""
 
 import csv
+import math
 import os
 import signal
 import time
@@ -11,12 +12,15 @@ import numpy as np
 import pytest
 
 from agents.engines.launcher import run_processes
+from agents.engines.children import TERM_GRACE_S
 from agents.engines.reference import DISTRIBUTED, run_reference
+from agents.monitor.faultwatch import FaultWatch
+from agents.plan import plan_run
 from conftest import swarm_processes
 from consensus.faults import run_with_faults
 from fault_util import Watched
 from scenarios import dump_toml, load_scenario, validate
-from swarm_util import make_scenario, random_positions, read_summary, rel_error, swarm, write_scenario
+from swarm_util import LOAD_SLACK_S, explain, make_scenario, random_positions, read_summary, rel_error, swarm, write_scenario
 
 
 def _ring(name, n=6, steps=80, m=2, estimator="flow", faults=None, timeout_s=20.0, seed=5):
@@ -31,7 +35,7 @@ def _ring(name, n=6, steps=80, m=2, estimator="flow", faults=None, timeout_s=20.
 
 
 def _completed(result):
-    assert result.status == "completed", result.reason
+    assert result.status == "completed", explain(result)
     return result
 
 
@@ -39,8 +43,8 @@ def test_flow_on_processes_reproduces_the_fault_simulator():
     sc = _ring("flow-exact")
     sim = run_with_faults(sc.law(), sc.positions, sc.graph(), 80, rounds_per_step=2, estimator="flow")
     got = _completed(run_processes(sc, quiet=True))
-    assert rel_error(sim.positions, got.swarm.positions) <= 1e-9
-    assert rel_error(sim.G_hat, got.swarm.G_hat) <= 1e-9
+    assert np.array_equal(sim.positions, got.swarm.positions)              # bit for bit (README)
+    assert np.array_equal(sim.G_hat, got.swarm.G_hat)
     assert got.extra["messages"]["dropped_total"] == 0
     assert rel_error(sim.positions[0], sim.positions[-1]) > 1e-3           # it did move
     ref = run_reference(sc)                                                  # registered as "flow"
@@ -53,8 +57,8 @@ def test_message_loss_processes_equal_the_simulator_and_converge_dac_does_not():
     assert sc["faults"]["loss"] == 0.1 and sc["network"]["estimator"] == "flow"
     got = _completed(run_processes(sc, quiet=True))
     ref = run_reference(sc)
-    assert rel_error(ref.swarm.positions, got.swarm.positions) <= 1e-9
-    assert rel_error(ref.swarm.G_hat, got.swarm.G_hat) <= 1e-9
+    assert np.array_equal(ref.swarm.positions, got.swarm.positions)        # lost messages included
+    assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat)
     assert got.swarm.consensus_error[-1] < 1e-6
     assert got.swarm.optimality_error[-1] < 1e-8
     lost = got.extra["messages"]["dropped"]["lost"]
@@ -65,12 +69,15 @@ def test_message_loss_processes_equal_the_simulator_and_converge_dac_does_not():
 
 
 def test_a_delay_changes_the_timing_and_never_the_numbers():
-    faults = {"loss": 0.1, "delay_s": 0.004}
-    sc = _ring("delayed", n=4, steps=25, faults=faults)
-    t0 = time.perf_counter()
+    delay_s, steps, m = 0.01, 50, 2
+    sc = _ring("delayed", n=4, steps=steps, m=m, faults={"loss": 0.1, "delay_s": delay_s})
     got = _completed(run_processes(sc, quiet=True))
-    assert time.perf_counter() - t0 > 25 * 2 * 0.002 * 0.5                  # the sleeps happened
-    plain = _ring("delayed", n=4, steps=25, faults={"loss": 0.1})
+    # Each agent sleeps a uniform [0, delay_s] before each of its steps * m round messages, in
+    # its own loop, after START: the rounds take at least the sum of 100 such draws (mean
+    # 0.5 s, sd 0.029 s; 5 sd below the mean is 0.36 s, and a run without delays ~0.05 s idle).
+    rounds = steps * m
+    assert got.timing["wall_s"] >= rounds * delay_s / 2 - 5 * delay_s * math.sqrt(rounds / 12), got.timing
+    plain = _ring("delayed", n=4, steps=steps, m=m, faults={"loss": 0.1})
     ref = run_reference(plain)
     assert np.array_equal(ref.swarm.positions, got.swarm.positions)
     assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat)
@@ -86,7 +93,7 @@ def _run_cli(tmp_path, scenario, *extra, timeout=120):
 @pytest.mark.slow
 def test_killing_one_agent_of_a_cycle_of_ten_the_survivors_reconverge(tmp_path):
     done, out, _ = _run_cli(tmp_path, "faults-cycle10-kill")
-    assert done.returncode == 0, done.stderr
+    assert done.returncode == 0, explain(done, out)
     s = read_summary(out)
     faults = s["faults"]
     (gone,) = faults["departed"]
@@ -112,16 +119,18 @@ def test_killing_one_agent_of_a_cycle_of_ten_the_survivors_reconverge(tmp_path):
 
 
 def test_killing_the_hub_of_a_star_fails_cleanly_within_timeout(tmp_path):
-    done, out, elapsed = _run_cli(tmp_path, "swarm-star-ellipse-2d-n7", "--set", "network.estimator=flow",
-                                  "--set", "network.timeout_s=5.0", "--set", "faults.crashes=[{agent=0, step=40}]")
-    assert done.returncode == 1, done.stderr
+    sets = ["network.estimator=flow", "network.timeout_s=5.0", "faults.crashes=[{agent=0, step=40}]"]
+    done, out, elapsed = _run_cli(tmp_path, "swarm-star-ellipse-2d-n7", *[a for o in sets for a in ("--set", o)])
+    assert done.returncode == 1, explain(done, out)
     s = read_summary(out)
-    assert s["status"] == "failed"
+    assert s["status"] == "failed", explain(done, out)
     assert "agent 0 left the run" in s["reason"] and "disconnected" in s["reason"]
     assert "[[1], [2], [3], [4], [5], [6]]" in s["reason"]
     assert [d["agent"] for d in s["faults"]["departed"]] == [0]
     assert s["steps"] >= 40
-    assert elapsed < 60.0
+    # The departure fails the run at once: start-up, the steps, the clean-up, never a timeout.
+    plan = plan_run(load_scenario("swarm-star-ellipse-2d-n7", sets))
+    assert elapsed < plan.startup_s + TERM_GRACE_S + LOAD_SLACK_S, explain(done, out)
     assert swarm_processes() == {}
 
 
@@ -136,6 +145,11 @@ def watched(tmp_path):
     yield start
     for run in runs:
         run.close()
+
+
+def _silence_window(sc):
+    """The monitor's window for SILENT reports (two watchdog ticks and a little)."""
+    return FaultWatch(sc, plan_run(sc)).silence_window()
 
 
 def _long_flow(n=6, steps=200000, **faults):
@@ -157,7 +171,7 @@ def _survivors_keep_the_sum(out, alive, rtol=1e-9):
 def test_an_agent_killed_from_outside_is_a_departure_of_a_flow_run(tmp_path, watched):
     run = watched(_ring("outside-kill", n=6, steps=300, m=4, timeout_s=5.0))
     os.kill(run.wait_step(60)[2], signal.SIGKILL)
-    assert run.proc.wait(timeout=120) == 0, run.proc.stderr.read()
+    assert run.proc.wait(timeout=120) == 0, explain(run.proc, tmp_path / "out")
     s = read_summary(tmp_path / "out")
     assert s["status"] == "completed" and s["steps"] == 300
     (gone,) = s["faults"]["departed"]
@@ -173,24 +187,30 @@ def test_an_agent_killed_from_outside_is_a_departure_of_a_flow_run(tmp_path, wat
 def test_a_stalled_agent_fails_the_run_within_timeout_naming_it(tmp_path):
     sc = _ring("stall", n=5, steps=100000, m=2, timeout_s=2.0, faults={"stalls": [{"agent": 2, "step": 40}]})
     done, out, elapsed = _run_cli(tmp_path, write_scenario(sc, tmp_path))
-    assert done.returncode == 1, done.stderr
+    assert done.returncode == 1, explain(done, out)
     s = read_summary(out)
-    assert s["status"] == "failed" and "agent 2 is silent" in s["reason"]
+    assert s["status"] == "failed" and "agent 2 is silent" in s["reason"], explain(done, out)
     assert 0 < s["steps"] <= 40    # complete steps: telemetry still queued in blocked agents is not counted
-    # From START: the steps up to 40 take well under a second, then one timeout_s and a little.
-    assert s["timing"]["wall_s"] < 2.0 * 1.25 + 2.0
+    # From START: the steps up to 40, then the neighbours' timeout (at most 1.2 timeout_s, see
+    # watchdog.tick_s) and the monitor's window for their reports.
+    assert s["timing"]["wall_s"] < 1.2 * sc.timeout_s + _silence_window(sc) + LOAD_SLACK_S, explain(done, out)
 
 
 @pytest.mark.parametrize("estimator", ["flow", "dac"])
 def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched, estimator):
     # "dac" without [faults] runs the plain loop: its timeouts name the silent neighbour too.
-    run = watched(_ring("frozen", n=5, steps=200000, m=2, timeout_s=3.0, estimator=estimator))
+    sc = _ring("frozen", n=5, steps=200000, m=2, timeout_s=3.0, estimator=estimator)
+    run = watched(sc)
     os.kill(run.wait_step(50)[3], signal.SIGSTOP)
     t0 = time.monotonic()
-    assert run.proc.wait(timeout=60) == 1, run.proc.stderr.read()
-    assert time.monotonic() - t0 < 3.0 * 1.25 + 5.0      # the timeout, then the launcher's clean-up
+    assert run.proc.wait(timeout=60) == 1, explain(run.proc, tmp_path / "out")
     s = read_summary(tmp_path / "out")
-    assert s["status"] == "failed" and "agent 3 is silent" in s["reason"]
+    assert s["status"] == "failed" and "agent 3 is silent" in s["reason"], explain(run.proc, tmp_path / "out")
+    # The monitor aborts the run after the neighbours' timeout (at most 1.2 timeout_s, see
+    # watchdog.tick_s) and its window for their reports. (What follows, the processes' exits
+    # and the results folder, is CPU work that a loaded machine stretches: 2.4-30 s seen.)
+    limit = 1.2 * sc.timeout_s + _silence_window(sc) + LOAD_SLACK_S
+    assert run.aborted_at is not None and run.aborted_at - t0 < limit, (run.aborted_at - t0, limit)
 
 
 @pytest.mark.parametrize("target, sig", [("group", signal.SIGINT), ("launcher", signal.SIGINT),
@@ -210,9 +230,9 @@ def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tm
         time.sleep(0.02)
     assert not set(swarm_processes()) & children
     assert time.monotonic() - t0 < 5.0                                     # every child is gone
-    assert run.proc.wait(timeout=30) == 130, run.proc.stderr.read()
+    assert run.proc.wait(timeout=30) == 130, explain(run.proc, tmp_path / "out")
     s = read_summary(tmp_path / "out")
-    assert s["status"] == "interrupted" and s["steps"] >= 50
+    assert s["status"] == "interrupted" and s["steps"] >= 50, explain(folder=tmp_path / "out")
     assert s["faults"]["dropped"]["lost"] > 0
 
 
@@ -220,7 +240,7 @@ def test_an_agent_that_exits_as_scheduled_and_plain_dac_keeps_its_bias(tmp_path)
     # Plain dac under [faults] runs the fault-surviving loop too: it goes on, biased.
     sc = _ring("exit-dac", n=6, steps=200, m=3, estimator="dac", faults={"crashes": [{"agent": 1, "step": 30, "mode": "exit"}]})
     done, out, _ = _run_cli(tmp_path, write_scenario(sc, tmp_path))
-    assert done.returncode == 0, done.stderr
+    assert done.returncode == 0, explain(done, out)
     s = read_summary(out)
     (gone,) = s["faults"]["departed"]
     assert gone["agent"] == 1 and gone["cause"] == "exit" and gone["last_step"] == 30

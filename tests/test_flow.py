@@ -26,9 +26,12 @@ def test_flow_without_faults_is_dac(m):
     law, s0, g = _ring(8)
     dac = run_distributed(law, s0, g, 200, rounds_per_step=m)
     flow = run_with_faults(law, s0, g, 200, rounds_per_step=m, estimator="flow")
-    scale = np.abs(dac.G_hat).max()
-    assert np.abs(flow.positions - dac.positions).max() < 1e-9
-    assert np.abs(flow.G_hat - dac.G_hat).max() < 1e-9 * scale
+    # Round-off only: x_i = phi_i - sum_j f_ij cancels running sums of all the rounds so far,
+    # so the difference may grow by an ulp a round: R eps relative (measured 1.3e-14 and
+    # 3.3e-14 for G_hat, R eps = 4.4e-14 and 1.3e-13).
+    tol = 200 * m * np.finfo(float).eps
+    assert np.abs(flow.positions - dac.positions).max() <= tol * np.abs(dac.positions).max()
+    assert np.abs(flow.G_hat - dac.G_hat).max() <= tol * np.abs(dac.G_hat).max()
 
 
 def test_fault_simulator_dac_is_bit_identical_to_run_distributed():

@@ -18,7 +18,7 @@ import zenoh
 from agents.transport import wire
 from agents.engines.reference import run_reference
 from fault_util import Watched
-from swarm_util import make_scenario, random_positions, read_summary, rel_error
+from swarm_util import explain, make_scenario, random_positions, read_summary
 
 N, D = 4, 3
 NEIGHBOURS = {i: [(i - 1) % N, (i + 1) % N] for i in range(N)}
@@ -161,14 +161,14 @@ def test_a_thousand_bad_messages_change_nothing_and_are_all_counted(tmp_path):
         fuzzer.tokens()
         at_end = run.step
         assert at_end < sc["control"]["steps"] - 200, "the run was too short for the fuzzing window"
-        assert run.proc.wait(timeout=300) == 0, run.proc.stderr.read()
+        assert run.proc.wait(timeout=300) == 0, explain(run.proc, tmp_path / "out")
     finally:
         run.close()
     s = read_summary(tmp_path / "out")
-    assert s["status"] == "completed" and s["steps"] == sc["control"]["steps"]
+    assert s["status"] == "completed" and s["steps"] == sc["control"]["steps"], explain(folder=tmp_path / "out")
     clean = run_reference(sc)     # bit for bit the clean processes run (tests/test_faults_processes.py)
-    assert rel_error(clean.swarm.positions[-1], s["final"]["positions"]) <= 1e-12
-    assert abs(s["final"]["consensus_error"] - clean.swarm.consensus_error[-1]) <= 1e-12
+    assert np.array_equal(clean.swarm.positions[-1], s["final"]["positions"])   # summary.json floats are exact
+    assert s["final"]["consensus_error"] == clean.swarm.consensus_error[-1]
     dropped = s["messages"]["dropped"]
     assert fuzzer.sent >= 1000
     assert s["messages"]["dropped_total"] == fuzzer.expected, (dropped, fuzzer.expected)

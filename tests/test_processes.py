@@ -9,12 +9,10 @@ from agents.results.summary import consensus_errors, steps_to
 from consensus.graphs import rho, weight_matrix
 from consensus.law import run_all_to_all
 from scenarios import load_scenario
-from swarm_util import make_scenario, random_positions, rel_error
+from swarm_util import completed as _completed
+from swarm_util import explain, make_scenario, random_positions, rel_error
 
-def _completed(result):
-    assert result.status == "completed", result.reason
-    assert result.engine == "processes"
-    return result
+EPS = np.finfo(float).eps
 
 
 GRAPHS = [
@@ -37,6 +35,7 @@ def test_static_average_consensus_contracts_by_rho_and_keeps_the_average(graph, 
     hist = result.swarm
     assert hist.steps == steps
     assert np.array_equal(hist.positions[-1], hist.positions[0])
+    assert np.array_equal(hist.G_hat, run_reference(sc).swarm.G_hat)      # bit for bit (README)
     X = hist.G_hat.reshape(steps + 1, n, -1) / n
     mean = X.mean(axis=1)
     assert np.max(np.abs(mean - mean[0])) <= 1e-12 * np.max(np.abs(mean[0]))
@@ -72,10 +71,11 @@ def test_processes_reproduce_the_reference_distributed_run(graph, params, m, dim
     sc = _case_scenario(graph, params, m, dim, constraint)
     ref = run_reference(sc)
     got = _completed(run_processes(sc, quiet=True))
-    assert got.swarm.positions.shape == ref.swarm.positions.shape
-    assert rel_error(ref.swarm.positions, got.swarm.positions) <= 1e-9
-    assert rel_error(ref.swarm.G_hat, got.swarm.G_hat) <= 1e-9
-    assert rel_error(ref.baseline.positions, got.baseline.positions) <= 1e-12
+    # Bit for bit (README): positions and every G_hat_i; the baseline is the same code in the monitor.
+    assert np.array_equal(ref.swarm.positions, got.swarm.positions), explain(got)
+    assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat), explain(got)
+    assert np.array_equal(ref.baseline.positions, got.baseline.positions)
+    assert np.array_equal(ref.swarm.optimality_error, got.swarm.optimality_error)
     assert got.extra["messages"]["dropped_total"] == 0
     # the run did move: the comparison is not of two initial placements
     assert rel_error(ref.swarm.positions[0], ref.swarm.positions[-1]) > 1e-3
@@ -87,8 +87,11 @@ def test_all_to_all_processes_reproduce_run_all_to_all():
     got = _completed(run_processes(sc, quiet=True))
     base = run_all_to_all(sc.law(), sc.positions, 400)
     assert got.swarm.G_hat is None
-    assert rel_error(base.positions, got.swarm.positions) <= 1e-9
-    assert rel_error(base.positions, got.baseline.positions) == 0.0
+    # Round-off only (README): the agents sum G term by term and take the one-sensor force,
+    # euler_step is vectorised. At most one ulp per step, never contracted: 400 eps
+    # (measured 1.5e-15, about 7 eps).
+    assert rel_error(base.positions, got.swarm.positions) <= 400 * EPS, explain(got)
+    assert np.array_equal(base.positions, got.baseline.positions)  # the monitor runs run_all_to_all
     assert got.swarm.optimality_error[-1] < 1e-3 * got.swarm.optimality_error[0]
 
 
@@ -105,11 +108,15 @@ def test_complete_graph_with_two_rounds_is_the_all_to_all_run_one_step_behind():
                        control={"k_I": 1.0, "step": 0.05, "steps": steps},
                        network={"graph": "complete", "rounds_per_step": 2, "timeout_s": 20.0})
     base = run_all_to_all(sc.law(), sc.positions, steps - 1)
-    for result in (run_reference(sc), _completed(run_processes(sc, quiet=True))):
-        s = result.swarm.positions
-        assert np.array_equal(s[1], s[0])
-        assert rel_error(base.positions, s[1:]) <= 1e-9
-        assert base.optimality_error[-1] < 0.1 * base.optimality_error[0]
+    ref, got = run_reference(sc), _completed(run_processes(sc, quiet=True))
+    assert np.array_equal(ref.swarm.positions, got.swarm.positions), explain(got)
+    assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat)
+    s = got.swarm.positions
+    assert np.array_equal(s[1], s[0])
+    # Two rounds of 1/n weights average exactly up to round-off (other sums than G's):
+    # at most one ulp per step (measured 1.6e-15).
+    assert rel_error(base.positions, s[1:]) <= steps * EPS
+    assert base.optimality_error[-1] < 0.1 * base.optimality_error[0]
 
 
 def test_tolerance_stops_at_the_same_step_as_the_reference():
@@ -117,8 +124,9 @@ def test_tolerance_stops_at_the_same_step_as_the_reference():
     ref = run_reference(sc)
     got = _completed(run_processes(sc, quiet=True))
     assert 0 < ref.swarm.steps < sc["control"]["steps"]
-    assert got.swarm.steps == ref.swarm.steps
-    assert rel_error(ref.swarm.positions, got.swarm.positions) <= 1e-9
+    assert got.swarm.steps == ref.swarm.steps, explain(got)
+    assert np.array_equal(ref.swarm.positions, got.swarm.positions)
+    assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat)
 
 
 SHIPPED = ["swarm-uav-ugv-ring-3d", "swarm-ellipse-path-2d", "swarm-grid-3d-n12",

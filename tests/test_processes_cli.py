@@ -15,7 +15,10 @@ from agents.cli import main
 from agents.engines.reference import run_reference
 from agents.transport.zconfig import client_config, open_router
 from conftest import swarm_processes
-from swarm_util import free_port, make_scenario, random_positions, read_summary, rel_error, start_swarm, swarm, write_scenario
+from agents.engines.children import TERM_GRACE_S
+from agents.monitor.monitor import DONE_GRACE_S
+from swarm_util import (LOAD_SLACK_S, explain, free_port, make_scenario, random_positions, read_summary, start_swarm,
+                        swarm, write_scenario)
 
 PATH = "swarm-ellipse-path-2d"
 
@@ -53,13 +56,19 @@ def _small(name, n, seed, steps=150, graph="cycle"):
                          network={"graph": graph, "rounds_per_step": 2, "timeout_s": 20.0})
 
 
+#: Seconds between two rounds of the fuzzer's garbage. A flood faster than an agent drains its
+#: channels stalls its link and fails the run by timeout (README, "Hostile or broken
+#: messages"); on a loaded machine agents drain slowly, so the garbage comes at 50 rounds/s.
+FUZZ_PERIOD_S = 0.02
+
+
 def _fuzz(session, stop):
     junk_state = wire.encode(wire.STATE, wire.run_hash("not-a-run"), 0, 0, 0, 2, np.ones(9))
     while not stop.is_set():
         session.put("swarm/*/agent/*/state", b"garbage")
         session.put("swarm/*/agent/*/state", junk_state)
         session.put("swarm/*/agent/*/telemetry", b"garbage")
-        time.sleep(0.005)
+        time.sleep(FUZZ_PERIOD_S)
 
 
 def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
@@ -78,14 +87,15 @@ def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
         thread.join()
         fuzzer.close()
         router.close()
-    assert codes == [0, 0], [p.stderr.read() for p in runs]
+    assert codes == [0, 0], "\n".join(explain(p, tmp_path / sc.name) for p, sc in zip(runs, scenarios))
     for sc in scenarios:
         summary = read_summary(tmp_path / sc.name)
         assert summary["status"] == "completed" and summary["n"] == sc.n
         dropped = summary["messages"]["dropped"]
         assert dropped["malformed"] > 0 and dropped["foreign"] > 0
         ref = run_reference(sc)
-        assert rel_error(ref.swarm.positions[-1], summary["final"]["positions"]) <= 1e-9
+        # Bit for bit (summary.json writes floats by repr, which reads back exactly).
+        assert np.array_equal(ref.swarm.positions[-1], summary["final"]["positions"])
 
 
 def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
@@ -101,8 +111,8 @@ def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
     routers = [start_swarm("router", "--listen", first),
                start_swarm("router", "--listen", second, "--connect", first)]
     try:
-        assert monitor.wait(timeout=120) == 0, monitor.stderr.read()
-        assert [a.wait(timeout=30) for a in agents] == [0] * sc.n
+        assert monitor.wait(timeout=120) == 0, explain(monitor, tmp_path / "out")
+        assert [a.wait(timeout=30) for a in agents] == [0] * sc.n, "\n".join(explain(a) for a in agents)
     finally:
         for router in routers:
             router.send_signal(signal.SIGINT)
@@ -114,7 +124,7 @@ def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
     assert router_codes == [0, 0]
     summary = read_summary(tmp_path / "out")
     assert summary["status"] == "completed" and summary["engine"] == "processes"
-    assert rel_error(run_reference(sc).swarm.positions[-1], summary["final"]["positions"]) <= 1e-9
+    assert np.array_equal(run_reference(sc).swarm.positions[-1], summary["final"]["positions"])
 
 
 def _wait_for_agents(count, timeout_s=60.0):
@@ -167,7 +177,7 @@ def test_ctrl_c_ends_the_run_with_130_and_removes_every_process(running, tmp_pat
     launcher, wait_for_step = running
     wait_for_step(50)
     launcher.send_signal(signal.SIGINT)
-    assert launcher.wait(timeout=30) == 130, launcher.stderr.read()
+    assert launcher.wait(timeout=30) == 130, explain(launcher, tmp_path / "out")
     summary = read_summary(tmp_path / "out")
     assert summary["status"] == "interrupted" and summary["steps"] >= 50
 
@@ -179,8 +189,9 @@ def test_a_killed_agent_fails_the_run_quickly(running, tmp_path):
     victim = next(pid for pid, cmd in agents.items() if "--id 1 " in cmd + " ")
     os.kill(victim, signal.SIGKILL)
     t0 = time.monotonic()
-    assert launcher.wait(timeout=60) == 1, launcher.stderr.read()
-    assert time.monotonic() - t0 < 15.0
+    assert launcher.wait(timeout=60) == 1, explain(launcher, tmp_path / "out")
+    # A vanished token waits DONE_GRACE_S for a DONE, then the run fails and is cleaned up.
+    assert time.monotonic() - t0 < DONE_GRACE_S + TERM_GRACE_S + LOAD_SLACK_S, explain(folder=tmp_path / "out")
     summary = read_summary(tmp_path / "out")
-    assert summary["status"] == "failed" and "[1]" in summary["reason"]
+    assert summary["status"] == "failed" and "[1]" in summary["reason"], summary["reason"]
     assert summary["steps"] >= 50

@@ -21,15 +21,26 @@ from agents.engines.reference import run_reference
 from agents.results.folder import write_results
 from agents.transport.zconfig import client_config, open_router
 from scenarios import load_scenario
-from swarm_util import read_summary, rel_error, swarm
+from swarm_util import completed as _completed
+from swarm_util import explain, read_summary, rel_error, swarm
 
-TOL = 1e-9
+
+def _all_to_all_tolerance(sc):
+    """How far the all-to-all engines may differ: one ulp per gradient step, never contracted.
+
+    The agents sum G term by term and use the one-sensor force, ``euler_step`` is vectorised
+    (README: about 2e-14 m in 400 steps, 9e-16 relative). With ``[network]`` (dac) the two
+    engines agree bit for bit: tolerance 0.
+    """
+    if not sc.all_to_all:
+        return 0.0
+    t = sc["tracking"]
+    return t["steps"] * t["gradient_steps_per_update"] * np.finfo(float).eps
 
 
-def _completed(result):
-    assert result.status == "completed", result.reason
-    assert result.engine == "processes"
-    return result
+def _same(a, b, tol):
+    """Equal bit for bit when ``tol`` is 0, else within ``tol`` relative."""
+    return np.array_equal(a, b) if tol == 0 else rel_error(a, b) <= tol
 
 
 def _block_difference(a, b, path="tracking"):
@@ -46,33 +57,41 @@ def _block_difference(a, b, path="tracking"):
     return 0.0
 
 
-def _assert_same_runs(ref, got):
-    """Every tracking run of the two results: same estimates, covariances and positions to TOL."""
+def _assert_same_runs(ref, got, tol):
+    """Every tracking run of the two results: same estimates, covariances and positions.
+
+    Bit for bit when ``tol`` is 0; the stationary run is the same code in the monitor, always
+    bit for bit.
+    """
     assert set(ref.records) == set(got.records)
     for label, a in ref.records.items():
         b = got.records[label]
+        tol_run = 0.0 if label == "stationary" else tol
         assert len(a.t) == len(b.t) and a.positions.shape == b.positions.shape, label
         assert np.array_equal(a.t, b.t) and np.array_equal(a.truth, b.truth), label
         for name in ("estimate", "P", "measured_from", "positions", "steering"):
-            assert rel_error(getattr(a, name), getattr(b, name)) <= TOL, (label, name)
+            assert _same(getattr(a, name), getattr(b, name), tol_run), (label, name, explain(got))
         assert (a.G_hat is None) == (b.G_hat is None), label
         if a.G_hat is not None:
-            assert rel_error(a.G_hat, b.G_hat) <= TOL, label
-    assert rel_error(ref.swarm.positions, got.swarm.positions) <= TOL
-    assert rel_error(ref.baseline.positions, got.baseline.positions) <= TOL
-    assert _block_difference(ref.extra["tracking"], got.extra["tracking"]) <= TOL
+            assert _same(a.G_hat, b.G_hat, tol_run), label
+    assert _same(ref.swarm.positions, got.swarm.positions, tol)
+    assert _same(ref.baseline.positions, got.baseline.positions, tol)
+    assert _block_difference(ref.extra["tracking"], got.extra["tracking"]) <= tol
 
 
 def test_swarm_run_paper_tracking_on_processes_matches_the_reference(tmp_path):
     # The default engine, from the command line; the reference written by the same writer.
     proc = swarm("run", "paper-tracking", "--out", tmp_path / "p", "--no-plots", "--quiet", timeout=180)
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 0, explain(proc, tmp_path / "p")
     summary = read_summary(tmp_path / "p")
     assert summary["engine"] == "processes" and summary["status"] == "completed"
-    ref = run_reference(load_scenario("paper-tracking"))
+    sc = load_scenario("paper-tracking")
+    assert sc.all_to_all
+    tol = _all_to_all_tolerance(sc)
+    ref = run_reference(sc)
     write_results(ref, tmp_path / "r", plots=False)
     expected = read_summary(tmp_path / "r")["tracking"]
-    assert _block_difference(expected, summary["tracking"]) <= TOL
+    assert _block_difference(expected, summary["tracking"]) <= tol
     block = summary["tracking"]
     assert block["time_steps"] == 400 and block["moving"]["time_steps"] == 400
     assert block["moving"]["rmse"] < 0.7 * block["stationary"]["rmse"]
@@ -80,9 +99,9 @@ def test_swarm_run_paper_tracking_on_processes_matches_the_reference(tmp_path):
     with open(tmp_path / "p" / "tracking.csv") as fh:
         rows = list(csv.DictReader(fh))
     estimate = np.array([[float(r[f"moving_{a}"]) for a in "xyz"] for r in rows])
-    assert rel_error(ref.records["moving"].estimate, estimate) <= TOL
+    assert rel_error(ref.records["moving"].estimate, estimate) <= tol
     positions = np.load(tmp_path / "p" / "trajectory.npz")["positions"]
-    assert rel_error(ref.records["moving"].positions, positions) <= TOL
+    assert rel_error(ref.records["moving"].positions, positions) <= tol
     # the sensors did move: this is not a comparison of two initial placements
     assert rel_error(positions[0], positions[-1]) > 0.1
 
@@ -106,7 +125,7 @@ def test_dac_tracking_on_processes_matches_the_reference(case):
     assert not sc.all_to_all
     ref = run_reference(sc)
     got = _completed(run_processes(sc, quiet=True))
-    _assert_same_runs(ref, got)
+    _assert_same_runs(ref, got, _all_to_all_tolerance(sc))      # 0: bit for bit
     assert got.swarm.G_hat is not None and got.baseline.G_hat is None
     assert got.extra["messages"]["dropped_total"] == 0
     assert got.extra["tracking"]["all_to_all"] is not None
@@ -149,11 +168,20 @@ def test_bad_estimate_and_range_messages_are_dropped_counted_and_change_nothing(
         router.close()
     _completed(got)
     assert counts[0] > 10
-    _assert_same_runs(run_reference(sc), got)
+    _assert_same_runs(run_reference(sc), got, _all_to_all_tolerance(sc))
     dropped = got.extra["messages"]["dropped"]
-    for reason in ("malformed", "foreign", "stale", "wrong_shape", "unknown_sender"):
-        assert dropped[reason] > 0, (reason, dropped)
-    assert got.extra["messages"]["dropped_total"] == sum(dropped.values())
+    # Each round of the flood reaches the n agents (5 estimate messages: one each of malformed,
+    # foreign, stale, wrong_shape, unknown_sender) and the fusion (2 range messages: malformed,
+    # foreign); at most counts + 1 rounds (the last one may be partial), and only they are dropped.
+    rounds, n = counts[0] + 1, sc.n
+    per_round = {"malformed": n + 1, "foreign": n + 1, "stale": n, "wrong_shape": n, "unknown_sender": n}
+    for reason, most in per_round.items():
+        assert 0 < dropped[reason] <= most * rounds, (reason, dropped, rounds)
+    assert {r for r, v in dropped.items() if v} <= set(per_round), dropped
+    # Each agent reads the estimate junk in the order sent: its counts differ by at most a round.
+    estimate_only = [dropped[r] for r in ("stale", "wrong_shape", "unknown_sender")]
+    assert max(estimate_only) - min(estimate_only) <= n, dropped
+    assert got.extra["messages"]["dropped_total"] == sum(dropped[r] for r in per_round)
     json.dumps(got.extra["messages"])  # plain numbers for summary.json
 
 
@@ -214,7 +242,7 @@ def test_a_killed_agent_fails_the_tracking_run_and_keeps_what_ran():
         watcher.close()
         router.close()
     assert killed.is_set()
-    assert got.status == "failed" and "agent 1" in got.reason, got.reason
+    assert got.status == "failed" and "agent 1" in got.reason, explain(got)
     moving = got.records["moving"]
     steps = len(moving.t)
     assert 10 <= steps < 200 and moving.failure.startswith(f"time step {steps}: ")
@@ -222,9 +250,9 @@ def test_a_killed_agent_fails_the_tracking_run_and_keeps_what_ran():
     # what ran is the reference's run up to there; the in-process runs cover the same time steps
     ref = run_reference(sc)
     last = moving.positions.shape[0]
-    assert rel_error(ref.records["moving"].estimate[:steps], moving.estimate) <= TOL
-    assert rel_error(ref.records["moving"].positions[:last], moving.positions) <= TOL
-    assert rel_error(ref.records["moving"].G_hat[:last], moving.G_hat) <= TOL
+    assert np.array_equal(ref.records["moving"].estimate[:steps], moving.estimate)    # dac: bit for bit
+    assert np.array_equal(ref.records["moving"].positions[:last], moving.positions)
+    assert np.array_equal(ref.records["moving"].G_hat[:last], moving.G_hat)
     for label in ("stationary", "all_to_all"):
         assert len(got.records[label].t) == steps
-        assert rel_error(ref.records[label].estimate[:steps], got.records[label].estimate) <= TOL
+        assert np.array_equal(ref.records[label].estimate[:steps], got.records[label].estimate)

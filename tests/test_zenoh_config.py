@@ -10,7 +10,7 @@ import zenoh
 
 from agents.cli import main
 from agents.transport.zconfig import LEASE_MS, client_config, router_config
-from swarm_util import free_port, make_scenario, random_positions, read_summary, start_swarm, swarm, write_scenario
+from swarm_util import explain, free_port, make_scenario, random_positions, read_summary, start_swarm, swarm, write_scenario
 
 
 def _write(path, text):
@@ -101,7 +101,7 @@ def test_a_router_with_password_authentication_admits_only_the_right_password(au
                            control={"steps": 30}, network={"graph": "cycle", "timeout_s": 10.0})
         done = swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint, "--out", tmp_path / "out",
                      "--no-plots", "--quiet", "--zenoh-config", auth_files("right-password"))
-        assert done.returncode == 0, done.stderr
+        assert done.returncode == 0, explain(done, tmp_path / "out")
         assert read_summary(tmp_path / "out")["status"] == "completed"
     finally:
         _stop_router(router)
@@ -152,7 +152,7 @@ def test_a_whole_run_over_tls(tmp_path):
                            control={"steps": 30}, network={"graph": "cycle", "estimator": "flow"})
         done = swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint, "--out", tmp_path / "out",
                      "--no-plots", "--quiet", "--zenoh-config", client_file)
-        assert done.returncode == 0, done.stderr
+        assert done.returncode == 0, explain(done, tmp_path / "out")
         assert read_summary(tmp_path / "out")["status"] == "completed"
     finally:
         _stop_router(router)
