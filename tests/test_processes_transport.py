@@ -10,7 +10,7 @@ import zenoh
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.link import SensorLink
-from agents.transport.watchdog import Watchdog
+from agents.transport.watchdog import MAX_TICK_S, MIN_TICK_S, TICKS_PER_TIMEOUT, Watchdog, tick_s
 from agents.transport.zconfig import client_config, open_router
 
 
@@ -52,24 +52,70 @@ def test_session_local_put_reaches_only_its_own_session(clients):
     assert got_b == [b"remote"]
 
 
+#: What a loaded machine (load 20+ on 2 cores) may add to a wake: the watchdog thread, the
+#: zenoh thread that delivers the wake and this test's thread each wait their turn for a
+#: core. Two ticks of the watchdog, and never less than 0.3 s.
+def _load_allowance(timeout_s):
+    return max(2.0 * tick_s(timeout_s), 0.3)
+
+
+def test_the_watchdog_tick_keeps_every_timeout_within_a_fifth():
+    # A wake comes at most two ticks after the timeout (watchdog.tick_s): 1.2 x timeout_s.
+    for timeout_s in (0.1, 0.4, 2.0, 3.0, 10.0, 30.0, 600.0):
+        assert 0 < 2.0 * tick_s(timeout_s) <= 0.2 * timeout_s, timeout_s
+    assert tick_s(1e-3) == MIN_TICK_S and tick_s(1e4) == MAX_TICK_S
+    assert tick_s(2.0) == 2.0 / TICKS_PER_TIMEOUT
+
+
+def _timed_wake(dog, sub, keys, key):
+    """Start a wait on ``key``; return (seconds to the wake, the wake)."""
+    t0 = time.monotonic()
+    dog.waiting_key = key
+    msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
+    return time.monotonic() - t0, msg
+
+
 @pytest.mark.parametrize("startup_s", [0.0, 1.2])
-def test_watchdog_ends_a_blocking_recv_after_the_timeout(clients, startup_s):
+def test_watchdog_ends_a_blocking_recv_within_timeout_and_a_fifth(clients, startup_s):
     # The clock starts with the wait: a start-up longer than timeout_s (100 agents on 2 cores)
-    # must not time out the first wait at once.
+    # must not time out the first wait at once, nor make it late.
+    timeout_s = 0.5
     session = clients()
     keys = wire.Keys("wd1")
     sub = session.declare_subscriber(keys.state(1))
-    dog = Watchdog(session, 0.4, keys.run, 0)
+    dog = Watchdog(session, timeout_s, keys.run, 0)
+    late = 1.2 * timeout_s + _load_allowance(timeout_s)
     try:
         time.sleep(startup_s)
-        dog.waiting_key = keys.state(1)
+        elapsed, msg = _timed_wake(dog, sub, keys, keys.state(1))
+        assert msg.kind == wire.WAKE and dog.classify(msg) == "timeout"
+        assert timeout_s <= elapsed <= late, elapsed
+        # The same wait goes on: the next wake comes one timeout later, not at once.
         t0 = time.monotonic()
         msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
-        elapsed = time.monotonic() - t0
-        assert msg.kind == wire.WAKE and dog.classify(msg) == "timeout"
-        assert 0.4 <= elapsed < 1.2
+        assert dog.classify(msg) == "timeout"
+        assert timeout_s - tick_s(timeout_s) <= time.monotonic() - t0 <= late
         dog.progress += 1
         assert dog.classify(msg) == "stale"
+    finally:
+        dog.close()
+
+
+def test_progress_restarts_the_watchdog_clock(clients):
+    # Progress at half the timeout: the wake comes a whole timeout after the progress.
+    timeout_s = 0.6
+    session = clients()
+    keys = wire.Keys("wd3")
+    sub = session.declare_subscriber(keys.state(2))
+    dog = Watchdog(session, timeout_s, keys.run, 0)
+    try:
+        t0 = time.monotonic()
+        dog.waiting_key = keys.state(2)
+        threading.Timer(0.5 * timeout_s, lambda: setattr(dog, "progress", dog.progress + 1)).start()
+        msg = wire.decode(sub.recv().payload.to_bytes(), keys.run)
+        elapsed = time.monotonic() - t0
+        assert dog.classify(msg) == "timeout"
+        assert 1.5 * timeout_s <= elapsed <= 1.5 * timeout_s + 2.0 * tick_s(timeout_s) + _load_allowance(timeout_s)
     finally:
         dog.close()
 
@@ -134,7 +180,7 @@ def test_sensor_link_times_out_on_a_silent_neighbour(clients):
         t0 = time.monotonic()
         with pytest.raises(WaitTimeout, match="neighbour 1 for step 0 round 0"):
             link.receive(1, 0, 0)
-        assert 0.5 <= time.monotonic() - t0 < 1.5
+        assert 0.5 <= time.monotonic() - t0 <= 1.2 * 0.5 + _load_allowance(0.5)
     finally:
         link.close()
 
