@@ -12,7 +12,8 @@ from agents.plan import plan_run
 from agents.engines.reference import run_reference
 from agents.transport.robust_link import pack_flow, pick_flow
 from agents.results.summary import build_summary, timeseries_rows
-from consensus.bounds import lower_bound
+from consensus.law import Law
+from consensus.potentials import NoPotential
 from consensus.faults import survivor_bound, survivor_measures
 from scenarios import ScenarioError, load_scenario
 from swarm_util import make_scenario, random_positions
@@ -37,12 +38,20 @@ def test_flow_payload_round_trip_and_refusals():
 
 
 def test_survivor_bound_is_the_frame_bound_or_orthogonal_bearings():
+    # c^2 = (1, 4, 0.25, 2.25), sorted (4, 2.25, 1, 0.25), d = 3: 4 * 3 > 7.5 and 2.25 * 2 > 3.5,
+    # but 1 * 1 <= 1.25, so k0 = 2 and the bound is 4^2 + 2.25^2 + (1 + 0.25)^2 / 1 = 22.625.
     c = np.array([1.0, 2.0, 0.5, 1.5])
-    assert survivor_bound(c, 3) == (survivor_bound(c, 3)[0], lower_bound(c, 3))
+    assert survivor_bound(c, 3) == (2, 22.625)
     k0, bound = survivor_bound(c[:2], 3)                            # fewer sensors than dimensions
-    assert k0 == 2 and bound == pytest.approx(1.0 + 16.0)
-    G = np.diag([1.0, 4.0, 0.0])                                    # orthogonal bearings reach it
-    assert float(np.sum(G * G)) == pytest.approx(bound)
+    assert (k0, bound) == (2, 17.0)                                 # c^4 summed: 1 + 16
+    law = Law(p=np.zeros(3), c=c[:2], potential=NoPotential(), k_I=1.0, k_E=1.0, h=0.1)
+    both = np.ones(2, dtype=bool)
+    _, err, _, G = survivor_measures(law, np.array([[3.0, 0.0, 0.0], [0.0, -2.0, 0.0]]), both)
+    np.testing.assert_array_equal(G, np.diag([1.0, 4.0, 0.0]))      # orthogonal bearings reach it
+    assert err == 0.0
+    # At 45 degrees: ||G||^2 = 1 + 16 + 2 * 1 * 4 * cos^2(45) = 21, four above the bound.
+    _, err, _, _ = survivor_measures(law, np.array([[3.0, 0.0, 0.0], [2.0, 2.0, 0.0]]), both)
+    assert err == pytest.approx(4.0, abs=1e-13)
 
 
 def test_survivor_measures_drop_the_departed():
@@ -55,7 +64,9 @@ def test_survivor_measures_drop_the_departed():
     G_true = sum(np.outer(g, g) * sub.c[i] ** 2 for i, g in
                  ((i, (s[i] - law.p) / np.linalg.norm(s[i] - law.p)) for i in range(sc.n) if i != 4))
     np.testing.assert_allclose(G, G_true, rtol=1e-13)
-    assert err == pytest.approx(float(np.sum(G * G)) - lower_bound(np.delete(sc.c, 4), 3))
+    # nine equal weights in 3D (Theorem 1): (sum c^2)^2 / d = 81 / 3 = 27
+    assert np.array_equal(np.delete(sc.c, 4), np.ones(9))
+    assert err == pytest.approx(float(np.sum(G_true * G_true)) - 27.0, rel=1e-12)
 
 
 def test_recovered_step():

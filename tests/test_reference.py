@@ -1,8 +1,10 @@
 """The reference engine: which law runs as the swarm, the baseline, tolerance and timing."""
 
-import numpy as np
-import pytest
+import time
 
+import numpy as np
+
+from agents.engines import reference
 from agents.engines.reference import run_reference
 from consensus.dac import run_distributed
 from consensus.law import run_all_to_all
@@ -11,14 +13,29 @@ from scenarios import load_scenario
 CYCLE = ['network.graph="cycle"']
 
 
-def test_without_network_the_swarm_is_the_all_to_all_run():
+def _slowed(run, seconds):
+    """Return ``run`` made to take at least ``seconds`` longer (a known share of the wall time)."""
+    def slow(*args, **kw):
+        out = run(*args, **kw)
+        time.sleep(seconds)
+        return out
+    return slow
+
+
+def test_without_network_the_swarm_is_the_all_to_all_run(monkeypatch):
     sc = load_scenario("fig4a-ellipse-2d-n2", ["control.steps=200"])
+    monkeypatch.setattr(reference, "run_all_to_all", _slowed(run_all_to_all, 0.3))
+    t0 = time.perf_counter()
     result = run_reference(sc)
+    outer = time.perf_counter() - t0
     assert result.engine == "reference" and result.status == "completed"
     assert result.baseline is result.swarm and result.swarm.G_hat is None
     expected = run_all_to_all(sc.law(), sc.positions, 200)
     np.testing.assert_array_equal(result.swarm.positions, expected.positions)
-    assert result.timing["rounds_per_s"] == pytest.approx(200 / result.timing["wall_s"])
+    # wall_s is the swarm's run: at least its 0.3 s, at most the whole call; 200 steps in it.
+    wall = result.timing["wall_s"]
+    assert 0.3 <= wall <= outer
+    assert 200 / outer <= result.timing["rounds_per_s"] <= 200 / 0.3
 
 
 def test_rk4_scenario_runs_rk4():
@@ -27,16 +44,24 @@ def test_rk4_scenario_runs_rk4():
     np.testing.assert_array_equal(run_reference(sc).swarm.positions, expected.positions)
 
 
-def test_with_network_the_swarm_is_distributed_and_the_baseline_all_to_all():
+def test_with_network_the_swarm_is_distributed_and_the_baseline_all_to_all(monkeypatch):
     sc = load_scenario("fig4c-ellipse-2d-n4", CYCLE + ["network.rounds_per_step=2", "control.steps=300"])
+    monkeypatch.setitem(reference.DISTRIBUTED, "dac", _slowed(run_distributed, 0.5))
+    monkeypatch.setattr(reference, "run_all_to_all", _slowed(run_all_to_all, 0.3))
+    t0 = time.perf_counter()
     result = run_reference(sc)
+    outer = time.perf_counter() - t0
     assert result.status == "completed"
     expected = run_distributed(sc.law(), sc.positions, sc.graph(), 300, rounds_per_step=2)
     np.testing.assert_array_equal(result.swarm.positions, expected.positions)
     np.testing.assert_array_equal(result.swarm.G_hat, expected.G_hat)
     np.testing.assert_array_equal(result.baseline.positions,
                                   run_all_to_all(sc.law(), sc.positions, 300).positions)
-    assert result.timing["rounds_per_s"] == pytest.approx(600 / result.timing["wall_s"])
+    # wall_s is the swarm's run (its 0.5 s at least), not the baseline's (its 0.3 s are outside);
+    # a round is one of 300 steps x 2 consensus rounds.
+    wall, timing = result.timing["wall_s"], result.timing
+    assert 0.5 <= wall <= outer - 0.3 and 0.3 <= timing["baseline_wall_s"] <= outer - wall
+    assert 600 / (outer - 0.3) <= timing["rounds_per_s"] <= 600 / 0.5
 
 
 def test_complete_graph_with_two_rounds_is_the_baseline_one_step_behind():
