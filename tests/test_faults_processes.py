@@ -39,6 +39,7 @@ def _completed(result):
     return result
 
 
+@pytest.mark.slow
 def test_flow_on_processes_reproduces_the_fault_simulator():
     sc = _ring("flow-exact")
     sim = run_with_faults(sc.law(), sc.positions, sc.graph(), 80, rounds_per_step=2, estimator="flow")
@@ -52,6 +53,7 @@ def test_flow_on_processes_reproduces_the_fault_simulator():
     assert np.array_equal(ref.swarm.positions, sim.positions)
 
 
+@pytest.mark.slow
 def test_message_loss_processes_equal_the_simulator_and_converge_dac_does_not():
     sc = load_scenario("faults-cycle8-loss")
     assert sc["faults"]["loss"] == 0.1 and sc["network"]["estimator"] == "flow"
@@ -68,6 +70,7 @@ def test_message_loss_processes_equal_the_simulator_and_converge_dac_does_not():
     assert dac.swarm.consensus_error[-1] > 1e-3                              # why "flow" exists
 
 
+@pytest.mark.slow
 def test_a_delay_changes_the_timing_and_never_the_numbers():
     delay_s, steps, m = 0.01, 50, 2
     sc = _ring("delayed", n=4, steps=steps, m=m, faults={"loss": 0.1, "delay_s": delay_s})
@@ -118,6 +121,7 @@ def test_killing_one_agent_of_a_cycle_of_ten_the_survivors_reconverge(tmp_path):
     assert dac.swarm.optimality_error[-1] > 1e-2
 
 
+@pytest.mark.slow
 def test_killing_the_hub_of_a_star_fails_cleanly_within_timeout(tmp_path):
     sets = ["network.estimator=flow", "network.timeout_s=5.0", "faults.crashes=[{agent=0, step=40}]"]
     done, out, elapsed = _run_cli(tmp_path, "swarm-star-ellipse-2d-n7", *[a for o in sets for a in ("--set", o)])
@@ -168,6 +172,7 @@ def _survivors_keep_the_sum(out, alive, rtol=1e-9):
     assert np.abs(mean - G).max() <= rtol * np.abs(G).max()
 
 
+@pytest.mark.slow
 def test_an_agent_killed_from_outside_is_a_departure_of_a_flow_run(tmp_path, watched):
     run = watched(_ring("outside-kill", n=6, steps=300, m=4, timeout_s=5.0))
     os.kill(run.wait_step(60)[2], signal.SIGKILL)
@@ -184,6 +189,7 @@ def test_an_agent_killed_from_outside_is_a_departure_of_a_flow_run(tmp_path, wat
     _survivors_keep_the_sum(tmp_path / "out", [0, 1, 3, 4, 5])
 
 
+@pytest.mark.slow
 def test_a_stalled_agent_fails_the_run_within_timeout_naming_it(tmp_path):
     sc = _ring("stall", n=5, steps=100000, m=2, timeout_s=2.0, faults={"stalls": [{"agent": 2, "step": 40}]})
     done, out, elapsed = _run_cli(tmp_path, write_scenario(sc, tmp_path))
@@ -196,6 +202,7 @@ def test_a_stalled_agent_fails_the_run_within_timeout_naming_it(tmp_path):
     assert s["timing"]["wall_s"] < 1.2 * sc.timeout_s + _silence_window(sc) + LOAD_SLACK_S, explain(done, out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("estimator", ["flow", "dac"])
 def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched, estimator):
     # "dac" without [faults] runs the plain loop: its timeouts name the silent neighbour too.
@@ -213,6 +220,7 @@ def test_a_frozen_agent_sigstop_fails_the_run_naming_it(tmp_path, watched, estim
     assert run.aborted_at is not None and run.aborted_at - t0 < limit, (run.aborted_at - t0, limit)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target, sig", [("group", signal.SIGINT), ("launcher", signal.SIGINT),
                                          ("launcher", signal.SIGTERM)])
 def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tmp_path, watched, target, sig):
@@ -236,6 +244,7 @@ def test_ctrl_c_stops_every_child_within_5_s_and_writes_an_interrupted_folder(tm
     assert s["faults"]["dropped"]["lost"] > 0
 
 
+@pytest.mark.slow
 def test_an_agent_that_exits_as_scheduled_and_plain_dac_keeps_its_bias(tmp_path):
     # Plain dac under [faults] runs the fault-surviving loop too: it goes on, biased.
     sc = _ring("exit-dac", n=6, steps=200, m=3, estimator="dac", faults={"crashes": [{"agent": 1, "step": 30, "mode": "exit"}]})

@@ -54,6 +54,7 @@ def test_flow_keeps_the_survivors_mass_after_a_departure():
     assert not h.alive[-1][4] and h.alive[-1].sum() == 9
 
 
+@pytest.mark.slow
 def test_departure_biases_dac_but_not_flow():
     law, s0, g = _ring(10)
     kw = dict(rounds_per_step=5, departures={3: 100})
@@ -64,6 +65,7 @@ def test_departure_biases_dac_but_not_flow():
     assert dac.consensus_error[-1] > 1e-2      # the permanent bias of first-order dac
 
 
+@pytest.mark.slow
 def test_flow_converges_under_message_loss_where_dac_does_not():
     law, s0, g = _ring(8)
     kw = dict(rounds_per_step=5, loss=0.1, seed=3)

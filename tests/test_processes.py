@@ -15,6 +15,7 @@ from swarm_util import explain, make_scenario, random_positions, rel_error
 EPS = np.finfo(float).eps
 
 
+SLOW = pytest.mark.slow
 GRAPHS = [
     ("cycle", {}),
     ("path", {}),
@@ -24,6 +25,7 @@ GRAPHS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("graph, params", GRAPHS, ids=[g for g, _ in GRAPHS])
 def test_static_average_consensus_contracts_by_rho_and_keeps_the_average(graph, params):
     # k_I so small that no sensor moves: the rounds are plain average consensus of phi_i.
@@ -45,11 +47,12 @@ def test_static_average_consensus_contracts_by_rho_and_keeps_the_average(graph, 
     assert e[-1] < 0.5 * e[0]
 
 
+#: The cycle stays in the quick suite (-m "not slow"), the one processes-engine run there.
 CASES = [
     # (graph, params, rounds_per_step, dim, constraint)
-    ("cycle", {}, 1, 3, "altitude"),
-    ("grid", {"rows": 2, "cols": 3}, 2, 2, "ellipse"),
-    ("random_geometric", {"radius": 0.7}, 3, 3, "none"),
+    pytest.param("cycle", {}, 1, 3, "altitude", id="cycle"),
+    pytest.param("grid", {"rows": 2, "cols": 3}, 2, 2, "ellipse", id="grid", marks=SLOW),
+    pytest.param("random_geometric", {"radius": 0.7}, 3, 3, "none", id="random_geometric", marks=SLOW),
 ]
 
 
@@ -66,7 +69,7 @@ def _case_scenario(graph, params, m, dim, constraint, steps=120):
                          network={"graph": graph, **params, "rounds_per_step": m, "timeout_s": 20.0}, **kw)
 
 
-@pytest.mark.parametrize("graph, params, m, dim, constraint", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("graph, params, m, dim, constraint", CASES)
 def test_processes_reproduce_the_reference_distributed_run(graph, params, m, dim, constraint):
     sc = _case_scenario(graph, params, m, dim, constraint)
     ref = run_reference(sc)
@@ -81,6 +84,7 @@ def test_processes_reproduce_the_reference_distributed_run(graph, params, m, dim
     assert rel_error(ref.swarm.positions[0], ref.swarm.positions[-1]) > 1e-3
 
 
+@pytest.mark.slow
 def test_all_to_all_processes_reproduce_run_all_to_all():
     sc = load_scenario("fig5b-altitude-3d-n4", ["control.steps=400"])
     assert sc.all_to_all
@@ -101,6 +105,7 @@ def test_rk4_on_the_processes_engine_is_refused_naming_the_key():
         run_processes(sc, quiet=True)
 
 
+@pytest.mark.slow
 def test_complete_graph_with_two_rounds_is_the_all_to_all_run_one_step_behind():
     # No constraint: step 0 (only the own term in G_hat) does not move anyone.
     n, steps = 5, 60
@@ -119,6 +124,7 @@ def test_complete_graph_with_two_rounds_is_the_all_to_all_run_one_step_behind():
     assert base.optimality_error[-1] < 0.1 * base.optimality_error[0]
 
 
+@pytest.mark.slow
 def test_tolerance_stops_at_the_same_step_as_the_reference():
     sc = load_scenario("swarm-ellipse-path-2d", ["control.tolerance=1e-7"])
     ref = run_reference(sc)
@@ -141,6 +147,8 @@ def test_shipped_swarm_scenario_converges_on_the_processes_engine(name):
     result = _completed(run_processes(sc, quiet=True))
     hist = result.swarm
     assert hist.steps == sc["control"]["steps"]
+    ref = run_reference(sc)
+    assert np.array_equal(ref.swarm.positions, hist.positions) and np.array_equal(ref.swarm.G_hat, hist.G_hat)
     assert hist.optimality_error[-1] < 1e-8
     assert consensus_errors(hist, sc.law())[-1] < 1e-8
     ours, theirs = steps_to(hist), steps_to(result.baseline)

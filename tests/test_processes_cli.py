@@ -71,6 +71,7 @@ def _fuzz(session, stop):
         time.sleep(FUZZ_PERIOD_S)
 
 
+@pytest.mark.slow
 def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
     router, endpoint = open_router()
     fuzzer = zenoh.open(client_config(endpoint))
@@ -98,6 +99,7 @@ def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
         assert np.array_equal(ref.swarm.positions[-1], summary["final"]["positions"])
 
 
+@pytest.mark.slow
 def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
     # Two linked routers (as on two hosts): the monitor and agent 0 on one, the rest on the other.
     sc = _small("multi", 3, seed=4, steps=100)
@@ -173,6 +175,7 @@ def running(tmp_path):
         router.close()
 
 
+@pytest.mark.slow
 def test_ctrl_c_ends_the_run_with_130_and_removes_every_process(running, tmp_path):
     launcher, wait_for_step = running
     wait_for_step(50)
@@ -182,6 +185,7 @@ def test_ctrl_c_ends_the_run_with_130_and_removes_every_process(running, tmp_pat
     assert summary["status"] == "interrupted" and summary["steps"] >= 50
 
 
+@pytest.mark.slow
 def test_a_killed_agent_fails_the_run_quickly(running, tmp_path):
     launcher, wait_for_step = running
     wait_for_step(50)

@@ -31,6 +31,7 @@ def _fisher(s, p, c):
     return np.einsum("...i,...ia,...ib->...ab", c ** 2, g, g)
 
 
+@pytest.mark.slow
 def test_the_monitor_measures_theorem_2s_bound_for_unequal_noise():
     # c^2 = (4, 1, 1) in 2D: c_1^2 = 4 > (4 + 1 + 1) / 2, c_2^2 = 1 <= (1 + 1) / 1, so k0 = 1 and
     # the bound is (eq. 6) c_1^4 + (c_2^2 + c_3^2)^2 / (d - k0) = 16 + 4 = 20; Theorem 1's
@@ -113,6 +114,7 @@ SKEWS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(SKEWS))
 def test_early_stop_with_a_slow_agent_cuts_where_the_reference_does(case):
     overrides, freeze = SKEWS[case]

@@ -79,6 +79,7 @@ def _assert_same_runs(ref, got, tol):
     assert _block_difference(ref.extra["tracking"], got.extra["tracking"]) <= tol
 
 
+@pytest.mark.slow
 def test_swarm_run_paper_tracking_on_processes_matches_the_reference(tmp_path):
     # The default engine, from the command line; the reference written by the same writer.
     proc = swarm("run", "paper-tracking", "--out", tmp_path / "p", "--no-plots", "--quiet", timeout=180)
@@ -118,6 +119,7 @@ DAC = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(DAC))
 def test_dac_tracking_on_processes_matches_the_reference(case):
     name, overrides = DAC[case]
@@ -151,6 +153,7 @@ def _flood(session, keys, stop, counts):
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_bad_estimate_and_range_messages_are_dropped_counted_and_change_nothing():
     sc = load_scenario("paper-tracking", ["tracking.duration=20.0", "tracking.compare_stationary=false"])
     run_id = "tracking-flood"
@@ -220,6 +223,7 @@ def _child_agent(i):
     return None
 
 
+@pytest.mark.slow
 def test_a_killed_agent_fails_the_tracking_run_and_keeps_what_ran():
     sc = load_scenario("paper-tracking", ["network.graph=path", "tracking.gradient_steps_per_update=5",
                                           "tracking.duration=20.0"])

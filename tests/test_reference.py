@@ -3,6 +3,7 @@
 import time
 
 import numpy as np
+import pytest
 
 from agents.engines import reference
 from agents.engines.reference import run_reference
@@ -44,6 +45,7 @@ def test_rk4_scenario_runs_rk4():
     np.testing.assert_array_equal(run_reference(sc).swarm.positions, expected.positions)
 
 
+@pytest.mark.slow
 def test_with_network_the_swarm_is_distributed_and_the_baseline_all_to_all(monkeypatch):
     sc = load_scenario("fig4c-ellipse-2d-n4", CYCLE + ["network.rounds_per_step=2", "control.steps=300"])
     monkeypatch.setitem(reference.DISTRIBUTED, "dac", _slowed(run_distributed, 0.5))
@@ -84,6 +86,7 @@ def test_max_degree_weights_are_used_when_asked():
     assert not np.array_equal(expected.G_hat, metropolis.G_hat)
 
 
+@pytest.mark.slow
 def test_distributed_tolerance_stops_at_the_first_converged_step_without_changing_steps():
     tol = 1e-9
     sc = load_scenario("fig4b-ellipse-2d-n3", CYCLE + [f"control.tolerance={tol}"])

@@ -112,6 +112,7 @@ def test_plots_are_pngs_and_listed(distributed):
     assert not list(out.glob(".*tmp*")), "temporary files left behind"
 
 
+@pytest.mark.slow
 def test_3d_run_plots(tmp_path):
     result = run_reference(load_scenario("fig5a-altitude-3d-n3", ["control.steps=100"]))
     out = write_results(result, tmp_path, plots=True)
@@ -127,6 +128,7 @@ def _short_result(steps, status, reason, baseline="same"):
     return RunResult(sc, "processes", swarm, base, status, reason, {"wall_s": 0.5})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("steps, baseline", [(0, "same"), (3, "none"), (-1, "none")])
 def test_an_interrupted_run_with_few_or_no_steps_still_gives_a_readable_folder(tmp_path, steps, baseline):
     result = _short_result(steps, "interrupted", "interrupted by the user", baseline)

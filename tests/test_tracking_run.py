@@ -87,6 +87,7 @@ def test_results_folder_has_the_tracking_csv(tmp_path, paper_runs):
     assert np.sqrt(np.mean(errors ** 2)) == pytest.approx(summary["tracking"]["moving"]["rmse"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_swarm_run_paper_tracking_end_to_end(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run([swarm_script(), "run", "paper-tracking", "--engine", "reference", "--out", str(out)],

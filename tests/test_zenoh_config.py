@@ -89,6 +89,7 @@ def _open(endpoint, zenoh_config, timeout_s):
         return False
 
 
+@pytest.mark.slow
 def test_a_router_with_password_authentication_admits_only_the_right_password(auth_files, tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_swarm("router", "--listen", endpoint, "--zenoh-config", auth_files("right-password", True))
@@ -136,6 +137,7 @@ def _certificates(folder):
     return folder / "ca.pem", folder / "cert.pem", folder / "key.pem"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(__import__("shutil").which("openssl") is None, reason="needs openssl to make certificates")
 def test_a_whole_run_over_tls(tmp_path):
     ca, cert, key = _certificates(tmp_path)
