@@ -201,6 +201,7 @@ def _double_counting(x, P, info, n):
     return fuse_i(x, np.asarray(P) / n, info, n)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("graph, s0, rounds", [("cycle", RING, 3), ("cycle", RING, 1), ("path", TETRA, 3)],
                          ids=["ring8-cycle-3", "ring8-cycle-1", "tetra-path-3"])
 def test_every_sensors_filter_is_consistent_on_a_static_target(graph, s0, rounds):

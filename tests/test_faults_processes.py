@@ -20,7 +20,8 @@ from conftest import swarm_processes
 from consensus.faults import run_with_faults
 from fault_util import Watched
 from scenarios import dump_toml, load_scenario, validate
-from swarm_util import LOAD_SLACK_S, explain, make_scenario, random_positions, read_summary, rel_error, swarm, write_scenario
+from swarm_util import (LOAD_SLACK_S, explain, make_scenario, random_positions, read_summary, rel_error, swarm,
+                        write_scenario)
 
 
 def _ring(name, n=6, steps=80, m=2, estimator="flow", faults=None, timeout_s=20.0, seed=5):

@@ -50,10 +50,10 @@ def test_bad_scenario_from_a_fresh_process_is_exit_2_and_starts_nothing(tmp_path
     assert swarm_processes() == {}
 
 
-def _small(name, n, seed, steps=150, graph="cycle"):
+def _small(name, n, seed, steps=150, graph="cycle", timeout_s=20.0):
     return make_scenario(name, random_positions(n, 3, seed=seed), [0.0, 0.0, 0.0],
                          control={"k_I": 1.0, "step": 0.05, "steps": steps},
-                         network={"graph": graph, "rounds_per_step": 2, "timeout_s": 20.0})
+                         network={"graph": graph, "rounds_per_step": 2, "timeout_s": timeout_s})
 
 
 #: Seconds between two rounds of the fuzzer's garbage. A flood faster than an agent drains its
@@ -77,12 +77,16 @@ def test_two_swarms_share_a_router_without_seeing_each_other(tmp_path):
     fuzzer = zenoh.open(client_config(endpoint))
     stop = threading.Event()
     thread = threading.Thread(target=_fuzz, args=(fuzzer, stop), daemon=True)
-    scenarios = [_small("swarm-a", 4, seed=1), _small("swarm-b", 5, seed=2, graph="path")]
+    # Two swarms start at once (11 interpreters): on a loaded machine (load 100+ seen) their
+    # start-up outlasts the allowance of timeout_s + 30 s + 0.6 s n (agents.plan), so the
+    # timeout is long; it bounds only a failure, never a run that goes well.
+    scenarios = [_small("swarm-a", 4, seed=1, timeout_s=60.0),
+                 _small("swarm-b", 5, seed=2, graph="path", timeout_s=60.0)]
     try:
         thread.start()
         runs = [start_swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint,
                             "--out", tmp_path / sc.name, "--no-plots", "--quiet") for sc in scenarios]
-        codes = [p.wait(timeout=180) for p in runs]
+        codes = [p.wait(timeout=300) for p in runs]
     finally:
         stop.set()
         thread.join()

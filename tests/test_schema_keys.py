@@ -19,7 +19,8 @@ def _raw(name="swarm-ellipse-path-2d"):
 #: For each table, a scenario (raw TOML) that has it, and where the table sits in it.
 def _tables():
     path = _raw()
-    faults = {**_raw(), "faults": {"loss": 0.1, "crashes": [{"agent": 1, "step": 5}], "stalls": [{"agent": 2, "step": 5}]}}
+    faults = {**_raw(), "faults": {"loss": 0.1, "crashes": [{"agent": 1, "step": 5}],
+                                   "stalls": [{"agent": 2, "step": 5}]}}
     altitude = _raw("fig5a-altitude-3d-n3")
     plain = {**_raw("fig4b-ellipse-2d-n3"), "constraint": {"kind": "none"}}
     tables = {

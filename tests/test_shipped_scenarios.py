@@ -89,6 +89,7 @@ def test_shipped_scenario_converges_on_the_reference_engine(name):
 IRREGULAR = {"irregular-ellipse-2d-n3": (1, 20.0), "irregular-altitude-3d-n4": (1, 20.5)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(IRREGULAR))
 def test_irregular_scenarios_reach_the_theorem_2_bound(name):
     sc = load_scenario(name)

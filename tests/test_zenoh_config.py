@@ -10,7 +10,8 @@ import zenoh
 
 from agents.cli import main
 from agents.transport.zconfig import LEASE_MS, client_config, router_config
-from swarm_util import explain, free_port, make_scenario, random_positions, read_summary, start_swarm, swarm, write_scenario
+from swarm_util import (explain, free_port, make_scenario, random_positions, read_summary,
+                        start_swarm, swarm, write_scenario)
 
 
 def _write(path, text):
