@@ -174,8 +174,9 @@ class RobustSensor(Sensor):
                 est.send(k, r, x)
                 x = est.update(k, r, x, phi, phi)
             k += 1
-            check_finite(i, k, s, n_alive * x)
-            link.report(k, s, n_alive * x)
+            G_hat = n_alive * x
+            check_finite(i, k, s, G_hat.ravel())   # x is a (d, d) array here: check its d * d floats
+            link.report(k, s, G_hat)
         return k
 
     def scheduled_fault(self, k):
