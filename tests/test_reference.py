@@ -25,7 +25,7 @@ def _slowed(run, seconds):
 
 def test_without_network_the_swarm_is_the_all_to_all_run(monkeypatch):
     sc = load_scenario("fig4a-ellipse-2d-n2", ["control.steps=200"])
-    monkeypatch.setattr(reference, "run_all_to_all", _slowed(run_all_to_all, 0.3))
+    monkeypatch.setattr(reference, "_run_swarm", _slowed(reference._run_swarm, 0.3))
     t0 = time.perf_counter()
     result = run_reference(sc)
     outer = time.perf_counter() - t0
@@ -48,8 +48,8 @@ def test_rk4_scenario_runs_rk4():
 @pytest.mark.slow
 def test_with_network_the_swarm_is_distributed_and_the_baseline_all_to_all(monkeypatch):
     sc = load_scenario("fig4c-ellipse-2d-n4", CYCLE + ["network.rounds_per_step=2", "control.steps=300"])
-    monkeypatch.setitem(reference.DISTRIBUTED, "dac", _slowed(run_distributed, 0.5))
-    monkeypatch.setattr(reference, "run_all_to_all", _slowed(run_all_to_all, 0.3))
+    monkeypatch.setattr(reference, "_run_swarm", _slowed(reference._run_swarm, 0.5))
+    monkeypatch.setattr(reference, "_run_baseline", _slowed(reference._run_baseline, 0.3))
     t0 = time.perf_counter()
     result = run_reference(sc)
     outer = time.perf_counter() - t0
