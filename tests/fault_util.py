@@ -2,6 +2,7 @@
 
 import os
 import signal
+import subprocess
 import time
 
 import zenoh
@@ -12,6 +13,10 @@ from conftest import swarm_processes
 from swarm_util import start_swarm, write_scenario
 
 __all__ = ["Watched"]
+
+#: How long a launcher gets to remove its children after SIGINT (ABORT, then its 2 s TERM
+#: grace, plus a loaded machine) before the test kills it.
+CLOSE_GRACE_S = 15.0
 
 
 class Watched:
@@ -54,9 +59,15 @@ class Watched:
                 if "agents.agent" in cmd}
 
     def close(self):
+        """End the run if it still goes: SIGINT first, so the launcher removes its children
+        (each in a process group of its own), SIGKILL after its clean-up time."""
         if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=CLOSE_GRACE_S)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
         self._sub.undeclare()
         self._control.undeclare()
         self.session.close()

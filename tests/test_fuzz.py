@@ -146,11 +146,15 @@ def test_a_thousand_bad_messages_change_nothing_and_are_all_counted(tmp_path):
         run.wait_step(0)
         fuzzer = Fuzzer(run.session, run.run_id)
         subs = fuzzer.capture()
-        run.wait_step(10)
+        # The capture's subscribers take a while to reach the router (longer under load): wait
+        # for a message of every agent rather than for a step count.
+        deadline = time.monotonic() + 30.0
+        while (len(fuzzer.old_state) < N or len(fuzzer.old_telemetry) < N) and time.monotonic() < deadline:
+            time.sleep(0.01)
         for sub in subs:
             sub.undeclare()
         assert set(fuzzer.old_state) == set(range(N)) and set(fuzzer.old_telemetry) == set(range(N))
-        run.wait_step(20)
+        run.wait_step(run.step + 10)
         while fuzzer.sent < 1000:
             for j in range(N):
                 fuzzer.state_round(j)
