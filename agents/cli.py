@@ -206,12 +206,16 @@ def _cmd_router(args):
 
 
 def _cmd_agent(args):
-    from agents.agent.process import run_agent
+    from agents.agent.process import check_agent_flags, run_agent
 
     bad = _check_zenoh_config(args)
     if bad is not None:
         return bad
     scenario = load_scenario(args.scenario)
+    try:
+        check_agent_flags(scenario, args.id, args.run_id, args.connect)
+    except ValueError as exc:  # --id, --run-id or --connect, before the start line
+        return bad_input(str(exc))
     if not args.quiet:
         print(f"swarm agent {args.id}: starting: scenario {scenario.name} (n = {scenario.n}), run {args.run_id}, "
               f"router {args.connect}", file=sys.stderr, flush=True)

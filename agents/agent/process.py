@@ -42,11 +42,19 @@ from agents.fingerprint import fingerprint
 from agents.plan import check_supported, plan_run
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout, zenoh_message
-from agents.transport.zconfig import client_config
+from agents.transport.zconfig import check_endpoint, client_config
 from consensus.local import PlacementError
 from scenarios.fields import ScenarioError
 
-__all__ = ["run_agent"]
+__all__ = ["check_agent_flags", "run_agent"]
+
+
+def check_agent_flags(scenario, i, run_id, connect):
+    """Raise ValueError naming the flag for a bad ``--id``, ``--run-id`` or ``--connect``."""
+    if not 0 <= i < scenario.n:
+        raise ValueError(f"--id: {i} is not a sensor of this scenario (0..{scenario.n - 1})")
+    wire.check_run_id(run_id)
+    check_endpoint(connect)
 
 
 def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
@@ -59,8 +67,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     ValueError
         For a bad id, run id or endpoint (the command line turns it into exit 2).
     """
-    if not 0 <= i < scenario.n:
-        raise ValueError(f"--id: {i} is not a sensor of this scenario (0..{scenario.n - 1})")
+    check_agent_flags(scenario, i, run_id, connect)
     check_supported(scenario)
     plan = plan_run(scenario)
     keys = wire.Keys(run_id)
