@@ -10,7 +10,8 @@ import zenoh
 
 from agents.cli import main
 from agents.transport.zconfig import LEASE_MS, client_config, router_config
-from swarm_util import free_port, make_scenario, random_positions, read_summary, start_swarm, swarm, write_scenario
+from swarm_util import (explain, free_port, make_scenario, random_positions, read_summary,
+                        start_swarm, swarm, write_scenario)
 
 
 def _write(path, text):
@@ -89,6 +90,7 @@ def _open(endpoint, zenoh_config, timeout_s):
         return False
 
 
+@pytest.mark.slow
 def test_a_router_with_password_authentication_admits_only_the_right_password(auth_files, tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     router = start_swarm("router", "--listen", endpoint, "--zenoh-config", auth_files("right-password", True))
@@ -101,7 +103,7 @@ def test_a_router_with_password_authentication_admits_only_the_right_password(au
                            control={"steps": 30}, network={"graph": "cycle", "timeout_s": 10.0})
         done = swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint, "--out", tmp_path / "out",
                      "--no-plots", "--quiet", "--zenoh-config", auth_files("right-password"))
-        assert done.returncode == 0, done.stderr
+        assert done.returncode == 0, explain(done, tmp_path / "out")
         assert read_summary(tmp_path / "out")["status"] == "completed"
     finally:
         _stop_router(router)
@@ -136,6 +138,7 @@ def _certificates(folder):
     return folder / "ca.pem", folder / "cert.pem", folder / "key.pem"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(__import__("shutil").which("openssl") is None, reason="needs openssl to make certificates")
 def test_a_whole_run_over_tls(tmp_path):
     ca, cert, key = _certificates(tmp_path)
@@ -152,7 +155,7 @@ def test_a_whole_run_over_tls(tmp_path):
                            control={"steps": 30}, network={"graph": "cycle", "estimator": "flow"})
         done = swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint, "--out", tmp_path / "out",
                      "--no-plots", "--quiet", "--zenoh-config", client_file)
-        assert done.returncode == 0, done.stderr
+        assert done.returncode == 0, explain(done, tmp_path / "out")
         assert read_summary(tmp_path / "out")["status"] == "completed"
     finally:
         _stop_router(router)
