@@ -22,6 +22,8 @@ up to round-off.
 
 import numpy as np
 
+from consensus.metropolis import metropolis_weight
+
 __all__ = [
     "flow_receive",
     "flow_send",
@@ -61,7 +63,7 @@ def loss_draw(seed, receiver, sender, step, round_):
 
 def flow_weights(deg_i, degrees):
     """Return Metropolis weights ``{j: 1 / (1 + max(deg_i, deg_j))}`` for the known degrees."""
-    return {j: 1.0 / (1.0 + max(deg_i, degrees[j])) for j in sorted(degrees)}
+    return {j: metropolis_weight(deg_i, degrees[j]) for j in sorted(degrees)}
 
 
 def flow_send(sent, weights, x_i):

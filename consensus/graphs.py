@@ -11,6 +11,7 @@ and for :func:`build_graph`, which returns a ``networkx.Graph``.
 
 import numpy as np
 
+from consensus.metropolis import metropolis_weight
 from consensus.optimal_weights import optimal_weights
 from consensus.spectrum import rho
 
@@ -243,7 +244,7 @@ def local_weights(i, degrees, neighbours, *, kind="metropolis", max_degree=None)
     w = {}
     for j in sorted(neighbours):
         if kind == "metropolis":
-            w[j] = 1.0 / (1.0 + max(degrees[i], degrees[j]))
+            w[j] = metropolis_weight(degrees[i], degrees[j])
         else:
             w[j] = 1.0 / (1.0 + max_degree)
     w_ii = 1.0

@@ -31,6 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from consensus.metropolis import metropolis_weight
 from consensus.spectrum import canonical, fingerprint
 
 __all__ = ["FALLBACK_EIG_MAX_NODES", "OptimalWeights", "SDP_MAX_NODES", "SOLVER",
@@ -211,7 +212,7 @@ def _fallback(edges, n, why):
     for u, v in edges:
         degrees[u] += 1
         degrees[v] += 1
-    metropolis = OptimalWeights(n, edges, tuple(1.0 / (1.0 + max(degrees[u], degrees[v])) for u, v in edges),
+    metropolis = OptimalWeights(n, edges, tuple(metropolis_weight(degrees[u], degrees[v]) for u, v in edges),
                                 "fallback (metropolis)", f"network.weights: {why}; used Metropolis weights")
     if n > FALLBACK_EIG_MAX_NODES:
         return metropolis
