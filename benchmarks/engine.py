@@ -67,6 +67,8 @@ steps = {steps}
 graph = "{graph}"
 rounds_per_step = {rounds_per_step}
 timeout_s = {timeout_s!r}
+# The paper's plain iteration, as measured in the README's tables (the default is "flow").
+estimator = "dac"
 """
 
 

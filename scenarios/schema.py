@@ -79,12 +79,24 @@ def _control(t, sc):
     }
 
 
-def _network(t, sc):
+def default_estimator(weights, tracking):
+    """Return the default ``network.estimator``: "flow", or "dac" where "flow" cannot run.
+
+    "flow" survives departures and lost messages and equals "dac" to round-off without
+    faults, so a scenario that says nothing is crash-tolerant. "dac" (the paper's plain
+    iteration) stays the default where "flow" is not available: weights other than
+    Metropolis, and ``[tracking]`` runs.
+    """
+    return "flow" if weights == "metropolis" and not tracking else "dac"
+
+
+def _network(t, sc, tracking=False):
     p = "network"
-    estimator = read_choice(t, p, "estimator", ESTIMATORS, default="dac")
+    weights = read_choice(t, p, "weights", WEIGHT_KINDS, default="metropolis")
+    estimator = read_choice(t, p, "estimator", ESTIMATORS, default=default_estimator(weights, tracking))
     out = {
         "graph": read_choice(t, p, "graph", GRAPH_KINDS, default="complete"),
-        "weights": read_choice(t, p, "weights", WEIGHT_KINDS, default="metropolis"),
+        "weights": weights,
         # finite_time: None until the graph sets it (scenarios.estimator_schema)
         "rounds_per_step": read_int(t, p, "rounds_per_step", default=None if estimator == "finite_time" else 1,
                                     low=1, high=10_000),
@@ -140,7 +152,7 @@ def _edges(value):
     return tuple(out)
 
 
-#: Estimators of G_hat known to the engines ("dac" is the default of DESIGN.md).
+#: Estimators of G_hat known to the engines (the default: :func:`default_estimator`).
 ESTIMATORS = ["dac", "flow", *FAST_ESTIMATORS]
 
 #: Table name -> (validator, allowed keys or None to let the validator check).
@@ -180,7 +192,7 @@ def validate(raw):
             raise ScenarioError(f"{section}: expected a table [{section}], got {describe(table)}")
         if allowed is not None:
             check_keys(table, section, allowed)
-        sc[section] = reader(table, sc)
+        sc[section] = reader(table, sc, tracking="tracking" in raw) if section == "network" else reader(table, sc)
     _cross_checks(sc)
     return Scenario(sc)
 

@@ -98,7 +98,7 @@ def test_monitor_verdicts_on_departures():
     assert history.alive[-1].all()                                  # both had reported every step kept
     assert watch.laggards(collector, {1}) == "; furthest behind: agents [2, 4] at step 5"
     plain = make_scenario("plain", random_positions(4, 2, seed=3), [0.0, 0.0], control={"steps": 20},
-                          network={"graph": "cycle"})
+                          network={"graph": "cycle", "estimator": "dac"})
     plain_plan = plan_run(plain)
     assert not plain_plan.survives_departures
     assert FaultWatch(plain, plain_plan).depart([2], Collector(plain, plain_plan)).startswith("agents [2] left the run")

@@ -32,7 +32,7 @@ def test_static_average_consensus_contracts_by_rho_and_keeps_the_average(graph, 
     n, steps = 6, 25
     sc = make_scenario(f"static-{graph}", random_positions(n, 3, seed=11), [0.0, 0.0, 0.0],
                        control={"k_I": 1e-300, "steps": steps},
-                       network={"graph": graph, **params, "timeout_s": 20.0})
+                       network={"graph": graph, **params, "timeout_s": 20.0, "estimator": "dac"})
     result = _completed(run_processes(sc, quiet=True))
     hist = result.swarm
     assert hist.steps == steps
@@ -64,7 +64,8 @@ def _case_scenario(graph, params, m, dim, constraint, steps=120):
         kw = {"constraint": {"kind": "ellipse", "center": [0.0, 0.0], "semi_axes": [5.0, 4.0]}}
     return make_scenario(f"exact-{graph}", s0, [0.3, -0.2, 0.1][:dim],
                          control={"k_I": 2.0, "step": 0.05, "steps": steps},
-                         network={"graph": graph, **params, "rounds_per_step": m, "timeout_s": 20.0}, **kw)
+                         network={"graph": graph, **params, "rounds_per_step": m, "timeout_s": 20.0,
+                                  "estimator": "dac"}, **kw)
 
 
 @pytest.mark.parametrize("graph, params, m, dim, constraint", CASES, ids=[c[0] for c in CASES])
@@ -103,7 +104,8 @@ def test_complete_graph_with_two_rounds_is_the_all_to_all_run_one_step_behind():
     n, steps = 5, 60
     sc = make_scenario("complete-m2", random_positions(n, 3, seed=3), [0.0, 0.0, 0.0],
                        control={"k_I": 1.0, "step": 0.05, "steps": steps},
-                       network={"graph": "complete", "rounds_per_step": 2, "timeout_s": 20.0})
+                       network={"graph": "complete", "rounds_per_step": 2, "timeout_s": 20.0,
+                                "estimator": "dac"})
     base = run_all_to_all(sc.law(), sc.positions, steps - 1)
     for result in (run_reference(sc), _completed(run_processes(sc, quiet=True))):
         s = result.swarm.positions

@@ -50,7 +50,8 @@ def test_bad_scenario_from_a_fresh_process_is_exit_2_and_starts_nothing(tmp_path
 def _small(name, n, seed, steps=150, graph="cycle"):
     return make_scenario(name, random_positions(n, 3, seed=seed), [0.0, 0.0, 0.0],
                          control={"k_I": 1.0, "step": 0.05, "steps": steps},
-                         network={"graph": graph, "rounds_per_step": 2, "timeout_s": 20.0})
+                         network={"graph": graph, "rounds_per_step": 2, "timeout_s": 20.0,
+                                  "estimator": "dac"})
 
 
 def _fuzz(session, stop):

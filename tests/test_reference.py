@@ -8,7 +8,7 @@ from consensus.dac import run_distributed
 from consensus.law import run_all_to_all
 from scenarios import load_scenario
 
-CYCLE = ['network.graph="cycle"']
+CYCLE = ['network.graph="cycle"', 'network.estimator="dac"']
 
 
 def test_without_network_the_swarm_is_the_all_to_all_run():
@@ -40,7 +40,7 @@ def test_with_network_the_swarm_is_distributed_and_the_baseline_all_to_all():
 
 
 def test_complete_graph_with_two_rounds_is_the_baseline_one_step_behind():
-    sc = load_scenario("fig5a-altitude-3d-n3", ['network.graph="complete"', "network.rounds_per_step=2",
+    sc = load_scenario("fig5a-altitude-3d-n3", ['network.graph="complete"', "network.rounds_per_step=2", 'network.estimator="dac"',
                                                  "control.steps=200"])
     result = run_reference(sc)
     # Step 0 has no inter-sensor force: each G_hat_i holds only its own term.

@@ -14,7 +14,7 @@ from agents.results.runresult import RunResult
 from consensus.placement import bearings, fisher_G
 from scenarios import load_scenario
 
-PATH4 = ['network.graph="path"', "control.steps=400"]
+PATH4 = ['network.graph="path"', 'network.estimator="dac"', "control.steps=400"]
 
 
 def _strict_json(path):

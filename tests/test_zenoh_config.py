@@ -98,7 +98,7 @@ def test_a_router_with_password_authentication_admits_only_the_right_password(au
         assert not _open(endpoint, None, timeout_s=1.5)
         # A whole run through that router: the launcher passes the file to every child.
         sc = make_scenario("auth-run", random_positions(3, 3, seed=8), [0.0, 0.0, 0.0],
-                           control={"steps": 30}, network={"graph": "cycle", "timeout_s": 10.0})
+                           control={"steps": 30}, network={"graph": "cycle", "timeout_s": 10.0, "estimator": "dac"})
         done = swarm("run", write_scenario(sc, tmp_path), "--connect", endpoint, "--out", tmp_path / "out",
                      "--no-plots", "--quiet", "--zenoh-config", auth_files("right-password"))
         assert done.returncode == 0, done.stderr
