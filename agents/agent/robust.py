@@ -52,10 +52,19 @@ class _Rounds:
                 got[j] = value
         return got
 
+    def sync(self):
+        """Forget the neighbours the link no longer has (the run started without them)."""
+        for j in [j for j in self.degs if j not in self.link.neighbours]:
+            self.forget(j)
+        self._check_isolated(sorted(self.degs))
+
     def leave(self, j):
         gone = list(self.link.neighbours)
         self.link.remove_neighbour(j)
         self.forget(j)
+        self._check_isolated(gone)
+
+    def _check_isolated(self, gone):
         if not self.link.neighbours and self.n_alive() > 1:
             raise Isolated(f"sensor {self.link.i}: its neighbours {gone} left the run; the survivors' "
                            "graph is disconnected")
@@ -155,6 +164,7 @@ class RobustSensor(Sensor):
 
     def _run(self):
         link, i, est = self.link, self.i, self.rounds_of
+        est.sync()
         law = self.wait_for_law(0)
         s = np.array(self.s0, dtype=float)
         phi = local_term(s, law.p, law.c[i])

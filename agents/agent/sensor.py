@@ -42,7 +42,8 @@ class Sensor:
         self.s0 = scenario.positions[i]
         self.steps = scenario["control"]["steps"]
         self.all_to_all = scenario.all_to_all
-        neighbours, degrees = plan.neighbours[i], plan.degrees
+        # The neighbours that shook hands (a fault-surviving run may start without some).
+        neighbours, degrees = tuple(link.neighbours), plan.degrees
         for j in neighbours:
             if heard_degrees.get(j) != degrees[j]:
                 raise ScenarioError(f"sensor {i}: neighbour {j} reports degree {heard_degrees.get(j)} but "

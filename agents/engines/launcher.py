@@ -26,6 +26,7 @@ from agents.agent.failures import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.killer import Killer
 from agents.engines.progress import ProgressBar
+from agents.engines.supervisor import Supervisor
 from agents.plan import check_supported, plan_run
 from agents.results.runresult import RunResult
 from agents.transport import wire
@@ -96,19 +97,25 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
         common += ["--zenoh-config", os.path.abspath(zenoh_config)]
     bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())
     bar.phase(f"starting {scenario.n} agents")
-    progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:
+        monitor_argv = [sys.executable, "-m", "agents.monitor", path, *common,
+                        "--result-file", result_file, "--launched-at", repr(t0)]
+
+        def start_monitor(recover):
+            return children.start("monitor", monitor_argv + (["--recover"] if recover else []))
+
+        supervisor = Supervisor(session, keys, plan, children, start_monitor)
+        progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar, supervisor))
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
         try:
-            monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
-                                                 "--result-file", result_file, "--launched-at", repr(t0)])
+            monitor = start_monitor(False)
             for i in range(scenario.n):
                 children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
                                               "--quiet", *common])
-            failure = _wait(children, monitor, plan)
+            failure = supervisor.wait(monitor)
         except KeyboardInterrupt:
             _abort(session, keys)
-            children.wait_for(monitor, 5.0)
+            children.wait_for(children.procs["monitor"], 5.0)
             failure = "interrupted by the user"
         finally:
             progress.undeclare()
@@ -116,6 +123,8 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             bar.close()
     result = _collect(scenario, result_file, failure, t0, children)
     killer.annotate(result)
+    if "faults" in result.extra:
+        result.extra["faults"]["monitor_restarts"] = supervisor.monitor_restarts
     return result
 
 
@@ -124,7 +133,7 @@ def _pid(children, name):
     return None if proc is None or proc.poll() is not None else proc.pid
 
 
-def _on_progress(sample, keys, bar):
+def _on_progress(sample, keys, bar, supervisor):
     try:
         msg = wire.decode(sample.payload.to_bytes(), keys.run)
     except wire.Dropped:
@@ -133,20 +142,7 @@ def _on_progress(sample, keys, bar):
         bar.phase(f"starting {msg.degree} agents: {msg.round} ready")
     elif msg.kind == wire.PROGRESS:
         bar.update(msg.step)
-
-
-def _wait(children, monitor, plan):
-    """Wait for the monitor; return None, or what went wrong with the children."""
-    limit = plan.startup_s + 60.0 + plan.steps * plan.timeout_s
-    deadline = time.monotonic() + limit
-    while monitor.poll() is None:
-        children.note_exits()
-        if time.monotonic() > deadline:
-            return f"the monitor did not finish within {limit:.0f} s"
-        time.sleep(0.05)
-    if monitor.returncode not in (0, 1, 130):
-        return f"the monitor exited with code {monitor.returncode}: {children.last_error('monitor')}"
-    return None
+        supervisor.on_progress(msg.step)
 
 
 def _abort(session, keys):

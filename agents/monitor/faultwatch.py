@@ -58,7 +58,7 @@ class FaultWatch:
             lost_at, heard_at = self._token_lost.get(i), self._heard.get(i)
             self.departed[i] = {
                 "agent": i, "cause": self.scheduled.get(i, "external"), "last_step": last, "step": last + 1,
-                "token_lost_at": lost_at, "detection_s": None,
+                "token_lost_at": lost_at, "detection_s": None, "never_started": last < 0,
                 "silence_s": None if lost_at is None or heard_at is None else max(lost_at - heard_at, 0.0),
             }
             alive = [j not in self.departed for j in range(self.n)]

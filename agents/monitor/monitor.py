@@ -74,6 +74,8 @@ class Monitor:
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
         self.stop_sent = False
+        #: START was sent; the agents the run started without.
+        self.started, self.absent = False, []
         block = zenoh.CongestionControl.BLOCK
         self._telemetry = session.declare_subscriber(keys.all_telemetry, zenoh.handlers.FifoChannel(1 << 16))
         self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
@@ -122,6 +124,11 @@ class Monitor:
         if msg.kind == wire.ABORT and msg.sender == wire.LAUNCHER:
             self.interrupted = True
             self.watchdog.post()
+        elif msg.kind == wire.GONE and msg.sender == wire.LAUNCHER:
+            for j in {int(v) for v in msg.payload if 0 <= v < self.n} - self.left:
+                self.faults.token_lost(j)  # died before it could hold a token
+                self.left.add(j)
+            self.watchdog.post()
         elif msg.sender not in (wire.MONITOR, wire.LAUNCHER):
             self.drops["unknown_sender"] += 1
         elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END):
@@ -129,14 +136,25 @@ class Monitor:
 
     # -- phases --------------------------------------------------------------------
     def wait_ready(self, deadline):
-        """Wait until every agent's token is alive and its READY arrived."""
+        """Wait until every agent is alive and READY, or gone; decide the set of starters.
+
+        In a run that survives departures an agent that died during the start-up (its
+        token went, or the launcher saw it die before it had one) is a departure before
+        step 0: the run starts without it if the others stay connected, and START names it.
+        """
         everyone = set(range(self.n))
-        while not (self.ready >= everyone and self.alive >= everyone):
+        while not (self.ready & self.alive) | (self.left - self.done) >= everyone:
             self._check_flags()
             if time.monotonic() > deadline:
-                raise WaitTimeout(startup_failure(self.n, self.alive, self.ready, self.hello))
+                gone = self.left - self.done  # those that died are no part of the start-up's failure
+                raise WaitTimeout(startup_failure(self.n, self.alive | gone, self.ready | gone, self.hello))
             self._poll(0.02)
             self._startup_progress()
+        absent = sorted(self.left - self.done)
+        failure = self.faults.depart(absent, self.collector) if absent else None
+        if failure:
+            raise RunFailed(failure)
+        self.absent = absent
 
     def _startup_progress(self):
         """Publish how many agents are ready (PROGRESS with step -1; round: ready, degree: n)."""
@@ -147,14 +165,18 @@ class Monitor:
             self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, -1, ready, self.n))
 
     def start(self, deadline):
-        """Publish START until every agent's step-0 telemetry arrived; return the START time."""
+        """Publish START until every starter's step-0 telemetry arrived; return the START time.
+
+        START's payload lists the agents the run starts without.
+        """
         self._stop_watching_hellos()
         t_start = time.monotonic()
+        self.started = True
         while self.collector.complete < 0:
             self._check_flags()
             if time.monotonic() > deadline:
                 raise WaitTimeout("monitor: not every agent acknowledged START within the start-up time")
-            self._send(wire.START)
+            self._send(wire.START, [float(j) for j in self.absent])
             self._poll(START_PERIOD_S)
         return t_start
 
@@ -267,6 +289,12 @@ class Monitor:
         if self.fusion is not None and self.fusion.failure:
             raise RunFailed(self.fusion.failure)
         if self.left - self.done - set(self.faults.departed) and not self._silence_started:
+            if self.collector.complete < 0 and self.faults.tolerant:
+                if self.started:  # after START, before step 0: nobody is done yet
+                    failure = self.faults.depart(sorted(self.left - set(self.faults.departed)), self.collector)
+                    if failure:
+                        raise RunFailed(failure)
+                return  # before START: wait_ready decides the set of starters
             # A DONE may trail the token's removal, by more on a crowded machine.
             end = time.monotonic() + DONE_GRACE_S
             while self.left - self.done - set(self.faults.departed) and time.monotonic() < end:
@@ -279,8 +307,8 @@ class Monitor:
                 raise RunFailed(failure)
 
 
-    def _send(self, kind):
-        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0))
+    def _send(self, kind, payload=()):
+        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0, payload))
 
     def abort(self):
         """Tell every agent to end now."""

@@ -127,6 +127,8 @@ def main(argv=None):
     parser.add_argument("--launched-at", type=float,
                         help="time.monotonic() of the launch, so that startup_s counts from there")
     parser.add_argument("--zenoh-config")
+    parser.add_argument("--recover", action="store_true",
+                        help="replace a monitor that died: recover the steps it missed")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
                        plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config,

@@ -60,7 +60,8 @@ class Departures:
         self._gone = {}
         self._finished = set()
         self._departed = set()
-        self._tokens = session.liveliness().declare_subscriber(keys.all_alive, self._on_token)
+        # With history: a token declared before this subscriber still reports its removal.
+        self._tokens = session.liveliness().declare_subscriber(keys.all_alive, self._on_token, history=True)
         self._done_sub = session.declare_subscriber(all_done_key(keys), self._on_done)
         self._done_pub = session.declare_publisher(done_key(keys, me),
                                                    congestion_control=zenoh.CongestionControl.BLOCK)
@@ -104,6 +105,11 @@ class Departures:
                 if j not in self._finished and now - since >= GRACE_S:
                     self._departed.add(j)
         return self._departed
+
+    def mark(self, j):
+        """Count ``j`` as departed now (it died during the start-up, or the run started without it)."""
+        self._gone.setdefault(j, time.monotonic() - GRACE_S)
+        self._departed.add(j)
 
     def settle(self, j):
         """Wait out the grace of ``j``'s vanished token; return True if ``j`` departed."""

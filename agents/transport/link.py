@@ -66,6 +66,9 @@ class SensorLink(StartupMixin, TelemetryMixin):
         self._news = threading.Event()
         #: The step after which this sensor stops (agreed through the headers), or None.
         self.stop_at = None
+        #: The agents the run starts without (START's payload), and those the launcher saw
+        #: die before they could hold a token (GONE notices).
+        self.absent, self.gone_notices = set(), set()
         self._keys = keys
         self._session = session
         self._state_keys = {j: keys.state(j) for j in self.neighbours}
@@ -224,8 +227,12 @@ class SensorLink(StartupMixin, TelemetryMixin):
         if msg.sender != wire.MONITOR and msg.sender != wire.LAUNCHER:
             self.drops["unknown_sender"] += 1
         elif msg.kind == wire.START:
+            if not self.started:
+                self.absent = {int(v) for v in msg.payload if 0 <= v < self.n}
             self.started = True
             self._news.set()
+        elif msg.kind == wire.GONE and msg.sender == wire.LAUNCHER:
+            self.gone_notices.update(int(v) for v in msg.payload if 0 <= v < self.n)
         elif msg.kind == wire.STOP:
             self.stop_requested = True
         elif msg.kind == wire.ABORT:

@@ -110,6 +110,30 @@ class RobustLink(SensorLink):
         self.heard = {}
         self._delays = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_DELAY_STREAM, i)))
         self.departures = Departures(session, keys, i, n, self.drops, self.watchdog.post)
+        # The token comes before the handshake: a death during the start-up is then a
+        # departure that the neighbours' handshakes and the monitor see.
+        self._token = session.liveliness().declare_token(keys.alive(i))
+
+    # -- the start-up --------------------------------------------------------------
+    def absent_neighbours(self):
+        """Return the neighbours that died during the start-up (token gone, or the launcher's notice)."""
+        return {j for j in self.neighbours if self.departures.gone(j) or j in self.gone_notices}
+
+    def handshake(self, deadline):
+        """Shake hands with every neighbour still alive; forget those that died meanwhile."""
+        degrees = super().handshake(deadline)
+        for j in sorted(self.absent_neighbours()):
+            self.departures.mark(j)
+            self.remove_neighbour(j)
+        return degrees
+
+    def announce(self, deadline, period_s=0.1):
+        """READY until START; then forget the agents the run starts without (START's payload)."""
+        super().announce(deadline, period_s)
+        for j in sorted(self.absent | self.gone_notices):
+            self.departures.mark(j)
+            if j in self._subs:
+                self.remove_neighbour(j)
 
     # -- sending -------------------------------------------------------------------
     def send(self, step, rnd, x):
@@ -220,7 +244,7 @@ class RobustLink(SensorLink):
     def _control_message(self, msg):
         # From the zenoh callback: count what the base class ignores, then let it act.
         if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END))
-                or (msg.sender == wire.LAUNCHER and msg.kind != wire.ABORT)):
+                or (msg.sender == wire.LAUNCHER and msg.kind not in (wire.ABORT, wire.GONE))):
             self.drops["unexpected"] += 1
             return
         super()._control_message(msg)

@@ -50,7 +50,8 @@ class StartupMixin:
         last_sent, told = 0.0, None
         news_s = HANDSHAKE_PERIOD_S * max(1.0, len(wanted) / HELLO_FANOUT)
         repeat_s = max(HELLO_REPEAT_S, 4.0 * news_s)
-        while heard != wanted or acked != wanted:
+        while not wanted <= (heard & acked):
+            wanted = set(self.neighbours) - self.absent_neighbours()
             now = time.monotonic()
             if now > deadline:
                 missing = sorted(wanted - (heard & acked))
@@ -63,6 +64,10 @@ class StartupMixin:
                 self._poll(j, heard, acked, degrees)
         self._hello(heard)
         return degrees
+
+    def absent_neighbours(self):
+        """Return the neighbours known to have died before the start (none on a fixed graph)."""
+        return set()
 
     def _hello(self, heard):
         self._state.put(wire.encode(wire.HELLO, self.run, self.i, -1, -1, self.degree,
@@ -106,7 +111,8 @@ class StartupMixin:
         WaitTimeout
             If no START comes before ``deadline``.
         """
-        self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
+        if self._token is None:
+            self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
         # The payload: the fingerprint of this agent's scenario (agents.fingerprint), if set.
         ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree, getattr(self, "fingerprint", ()))
         self.repeat_until(lambda: self.started, lambda: self._telemetry.put(ready), period_s, deadline,

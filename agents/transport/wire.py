@@ -64,6 +64,10 @@ DIVERGED = 13
 KINDS[DIVERGED] = "diverged"
 #: What stopped being finite, by the code a DIVERGED message carries.
 DIVERGED_WHAT = ("the positions stopped being finite", "the estimates G_hat stopped being finite")
+#: GONE (launcher, on ``control``): the agents in the payload died before they could hold a
+#: token (a START's payload, from the monitor, lists the agents the run starts without).
+GONE = 14
+KINDS[GONE] = "gone"
 
 #: Why a received message was dropped; telemetry reports the counts in this order.
 #: "unexpected": a well-formed message of a kind that has no place there (a READY once

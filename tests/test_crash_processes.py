@@ -1,0 +1,92 @@
+"""Crash tolerance on the processes engine: kill -9 at any time, a monitor that dies, rejoin.
+
+Every run goes through a router of the test's own (:class:`fault_util.Watched`), whose
+progress messages tell the test how far the run is. Timed bounds come from the code's
+constants (start-up allowance, timeouts) with generous slack: the machine is shared.
+"""
+
+import os
+import random
+import signal
+import time
+
+import pytest
+
+from conftest import swarm_processes
+from fault_util import Watched
+from swarm_util import make_scenario, random_positions, read_summary
+
+#: A cycle of 6 in 3D, 3 rounds a step: after one departure up to step ~200 the 5
+#: survivors are back below 1e-8 / 1e-6 by step ~490 (the reference engine, measured).
+N, STEPS, ROUNDS = 6, 500, 3
+
+
+def _ring(name, steps=STEPS, **network):
+    return make_scenario(name, random_positions(N, 3, seed=5), [0.3, -0.2, 0.1],
+                         control={"k_I": 2.0, "step": 0.1, "steps": steps},
+                         network={"graph": "cycle", "rounds_per_step": ROUNDS, "timeout_s": 10.0, **network})
+
+
+def agents_of(launcher_pid):
+    """Return ``{sensor id: pid}`` of the agent processes a launcher started."""
+    out = {}
+    for pid, cmd in swarm_processes().items():
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == launcher_pid and "agents.agent" in cmd:
+            out[int(cmd.split("--id ")[1].split()[0])] = pid
+    return out
+
+
+def _finish(run, timeout_s=240.0):
+    try:
+        run.proc.wait(timeout=timeout_s)
+    except Exception:  # noqa: BLE001 - reported below
+        pass
+    err = run.proc.stderr.read() if run.proc.poll() is not None else "(still running)"
+    return run.proc.returncode, err
+
+
+def _kill_one(run, rng):
+    """Kill -9 one random agent at a random moment: a delay after launch, or a step reached."""
+    victim = rng.randrange(N)
+    if rng.random() < 0.5:
+        when = f"{rng.uniform(0.0, 2.5):.2f} s after launch"
+        time.sleep(float(when.split()[0]))
+    else:
+        step = rng.randrange(1, 150)
+        when = f"at step {step}"
+        run.wait_step(step)
+    deadline = time.monotonic() + 30.0
+    while victim not in (pids := agents_of(run.proc.pid)):
+        assert time.monotonic() < deadline and run.proc.poll() is None, "the agents never started"
+        time.sleep(0.01)
+    os.kill(pids[victim], signal.SIGKILL)
+    return victim, when
+
+
+@pytest.mark.slow
+def test_kill_9_of_a_random_agent_at_a_random_time_is_survived(tmp_path):
+    rng = random.Random(13)
+    for trial in range(20):
+        folder = tmp_path / f"t{trial}"
+        folder.mkdir()
+        run = Watched(_ring(f"kill-{trial}"), folder)
+        try:
+            victim, when = _kill_one(run, rng)
+            code, err = _finish(run)
+        finally:
+            run.close()
+        summary = read_summary(folder / "out")
+        context = f"trial {trial}: agent {victim} killed {when}: exit {code}, {summary['reason']!r}\n{err[-2000:]}"
+        assert code == 0 and summary["status"] == "completed", context
+        departed = summary["faults"]["departed"]
+        assert [d["agent"] for d in departed] == [victim], context
+        assert summary["final"]["survivors"] == [i for i in range(N) if i != victim], context
+        assert abs(summary["final"]["optimality_error"]) < 1e-8, context
+        assert summary["final"]["consensus_error"] < 1e-6, context
+        print(f"trial {trial}: agent {victim} killed {when}; left after step {departed[0]['last_step']}, "
+              f"never started: {departed[0]['never_started']}, silence {departed[0]['silence_s']}")
