@@ -90,3 +90,57 @@ def test_kill_9_of_a_random_agent_at_a_random_time_is_survived(tmp_path):
         assert summary["final"]["consensus_error"] < 1e-6, context
         print(f"trial {trial}: agent {victim} killed {when}; left after step {departed[0]['last_step']}, "
               f"never started: {departed[0]['never_started']}, silence {departed[0]['silence_s']}")
+
+
+def _child(launcher_pid, word):
+    for pid, cmd in swarm_processes().items():
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == launcher_pid and word in cmd:
+            return pid
+    return None
+
+
+def _trajectory(folder):
+    import numpy as np
+
+    with np.load(folder / "trajectory.npz") as data:
+        return data["positions"], data["G_hat"]
+
+
+@pytest.mark.slow
+def test_kill_9_of_the_monitor_mid_run_gives_the_results_of_an_uninterrupted_run(tmp_path):
+    import numpy as np
+
+    sc = _ring("monitor-kill", steps=2000)
+    runs = {}
+    for label in ("whole", "monitor-killed"):
+        folder = tmp_path / label
+        folder.mkdir()
+        run = Watched(sc, folder)
+        try:
+            if label != "whole":
+                run.wait_step(100)
+                os.kill(_child(run.proc.pid, "agents.monitor"), signal.SIGKILL)
+                killed_at, t_kill = run.step, time.monotonic()
+                while run.step <= killed_at + 1 and run.proc.poll() is None:
+                    time.sleep(0.01)
+                caught_up_s = time.monotonic() - t_kill
+            code, err = _finish(run)
+        finally:
+            run.close()
+        summary = read_summary(folder / "out")
+        assert code == 0 and summary["status"] == "completed", f"{label}: {summary['reason']}\n{err[-2000:]}"
+        runs[label] = (summary, *_trajectory(folder / "out"))
+    summary, positions, G_hat = runs["monitor-killed"]
+    assert summary["faults"]["monitor_restarts"] == 1 and summary["faults"]["departed"] == []
+    assert summary["steps"] == runs["whole"][0]["steps"] == 2000
+    assert np.array_equal(positions, runs["whole"][1]) and np.array_equal(G_hat, runs["whole"][2])
+    for key in ("final", "initial", "steps_to_1e-6"):
+        assert summary[key] == runs["whole"][0][key], key
+    print(f"monitor killed at step {killed_at}; the new one reported step {run.step} after {caught_up_s:.2f} s; "
+          f"{summary['steps']} steps, "
+          f"wall {summary['timing']['wall_s']:.2f} s against {runs['whole'][0]['timing']['wall_s']:.2f} s")

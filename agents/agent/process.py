@@ -19,9 +19,11 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.trans
 5. Early stop (``control.tolerance``): the monitor publishes STOP; the sensors agree on
    a common last step through the ``stop`` header field
    (:meth:`agents.transport.link.SensorLink.agree_stop`).
-6. After DONE the agent waits (at most ``network.timeout_s``) for the monitor's END,
-   sent once every DONE has arrived: its teardown then takes no CPU from the sensors
-   still running.
+6. After DONE the agent waits for the monitor's END, sent once every DONE has arrived:
+   its teardown then takes no CPU from the sensors still running. The wait is bounded
+   by ``network.timeout_s`` plus the start-up allowance, time for a monitor that died to
+   be replaced: a new monitor publishes REPLAY and every agent publishes again all the
+   telemetry it has sent (:meth:`agents.transport.telemetry.TelemetryMixin.replay`).
 
 Every wait is bounded (``network.timeout_s``, and the plan's start-up allowance);
 ABORT on ``control`` ends the agent at once.
@@ -79,7 +81,8 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         link.announce(deadline)
         last = sensor.run()
         link.done(last)
-        link.linger(plan.timeout_s)
+        # Long enough for a monitor that died to be replaced and to ask for a replay.
+        link.linger(plan.timeout_s + plan.startup_s)
         return 0
     except failures.ScheduledExit as exc:
         print(f"swarm agent {i}: {exc}", file=sys.stderr)

@@ -123,8 +123,9 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             bar.close()
     result = _collect(scenario, result_file, failure, t0, children)
     killer.annotate(result)
-    if "faults" in result.extra:
-        result.extra["faults"]["monitor_restarts"] = supervisor.monitor_restarts
+    for block in ("transport", "faults"):
+        if block in result.extra:
+            result.extra[block]["monitor_restarts"] = supervisor.monitor_restarts
     return result
 
 

@@ -62,7 +62,7 @@ class Supervisor:
             if code in MONITOR_VERDICTS:
                 return None
             if code is not None:
-                if self.monitor_restarts >= MONITOR_RESTARTS:
+                if self.monitor_restarts >= MONITOR_RESTARTS or plan.tracking:  # the fusion died with it
                     return (f"the monitor exited with code {code}: {self._children.last_error('monitor')} "
                             f"(replaced {self.monitor_restarts} times)")
                 self.monitor_restarts += 1

@@ -31,6 +31,7 @@ import zenoh
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
 from agents.fingerprint import fingerprint, mismatch_reason
+from agents.monitor.recovery import Recovery
 from agents.monitor.startup import startup_failure
 from agents.results.ids import agent_ids
 from agents.transport import wire
@@ -61,8 +62,10 @@ class Monitor:
     keys : agents.transport.wire.Keys
     """
 
-    def __init__(self, session, scenario, plan, keys):
+    def __init__(self, session, scenario, plan, keys, *, recover=False):
         self.scenario, self.plan, self.keys, self.n = scenario, plan, keys, plan.n
+        #: This monitor replaces one that died (:mod:`agents.monitor.recovery`).
+        self.recovery = Recovery(self) if recover else None
         self._put = zenoh.SampleKind.PUT
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
@@ -144,6 +147,8 @@ class Monitor:
         """
         everyone = set(range(self.n))
         while not (self.ready & self.alive) | (self.left - self.done) >= everyone:
+            if self.recovery is not None:
+                self.recovery.tick()
             self._check_flags()
             if time.monotonic() > deadline:
                 gone = self.left - self.done  # those that died are no part of the start-up's failure
@@ -212,7 +217,8 @@ class Monitor:
             self.drops["foreign"] += 1  # a sender on a key not its own
         elif msg.kind == wire.TELEMETRY:
             self.faults.heard(msg.sender)
-            self._on_telemetry(msg)
+            if self.recovery is None or self.recovery.new(msg):
+                self._on_telemetry(msg)
         elif msg.kind == wire.READY and not self.collector.seen[0, msg.sender]:
             self._check_scenario(msg)
             self.ready.add(msg.sender)
@@ -307,8 +313,8 @@ class Monitor:
                 raise RunFailed(failure)
 
 
-    def _send(self, kind, payload=()):
-        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0, payload))
+    def _send(self, kind, payload=(), step=-1):
+        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, step, -1, 0, payload))
 
     def abort(self):
         """Tell every agent to end now."""

@@ -25,12 +25,15 @@ from consensus.law import run_all_to_all
 __all__ = ["main", "monitor_run", "run_monitor"]
 
 
-def monitor_run(session, scenario, keys, *, t0=None):
-    """Run the monitor's part of a run; return the :class:`RunResult` (any status)."""
+def monitor_run(session, scenario, keys, *, t0=None, recover=False):
+    """Run the monitor's part of a run; return the :class:`RunResult` (any status).
+
+    ``recover``: this monitor replaces one that died (:mod:`agents.monitor.recovery`).
+    """
     t0 = time.monotonic() if t0 is None else t0
     plan = plan_run(scenario)
     deadline = time.monotonic() + plan.startup_s
-    monitor = Monitor(session, scenario, plan, keys)
+    monitor = Monitor(session, scenario, plan, keys, recover=recover)
     status, reason, t_start, t_end = "completed", "", None, None
     try:
         monitor.wait_ready(deadline)
@@ -87,7 +90,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
 
 
 def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
-                zenoh_config=None):
+                zenoh_config=None, recover=False):
     """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code."""
     t0 = time.monotonic() if t0 is None else t0
     check_supported(scenario)
@@ -100,7 +103,7 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
         print(f"swarm monitor: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
     with session:
-        result = monitor_run(session, scenario, keys, t0=t0)
+        result = monitor_run(session, scenario, keys, t0=t0, recover=recover)
     if result_file is not None:
         with open(result_file, "wb") as fh:
             pickle.dump(result, fh)
@@ -132,4 +135,4 @@ def main(argv=None):
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
                        plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config,
-                       t0=args.launched_at)
+                       t0=args.launched_at, recover=args.recover)

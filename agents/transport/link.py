@@ -82,6 +82,9 @@ class SensorLink(StartupMixin, TelemetryMixin):
         self._control = session.declare_subscriber(keys.control, self._on_control)
         self._rows = []
         self._batched, self._batch_step, self._batch_t = 0, 0, 0.0
+        #: Every report sent, for a monitor that replaces a dead one; the last REPLAY nonce
+        #: asked for and the last one served.
+        self._kept, self.replay_nonce, self._replayed = [], None, None
         self.watchdog = Watchdog(session, timeout_s, self.run, i)
         self._token = None
 
@@ -230,6 +233,9 @@ class SensorLink(StartupMixin, TelemetryMixin):
             if not self.started:
                 self.absent = {int(v) for v in msg.payload if 0 <= v < self.n}
             self.started = True
+            self._news.set()
+        elif msg.kind == wire.REPLAY and msg.sender == wire.MONITOR:
+            self.replay_nonce = msg.step
             self._news.set()
         elif msg.kind == wire.GONE and msg.sender == wire.LAUNCHER:
             self.gone_notices.update(int(v) for v in msg.payload if 0 <= v < self.n)

@@ -243,7 +243,8 @@ class RobustLink(SensorLink):
     # -- control -------------------------------------------------------------------
     def _control_message(self, msg):
         # From the zenoh callback: count what the base class ignores, then let it act.
-        if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END))
+        if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END,
+                                                             wire.REPLAY))
                 or (msg.sender == wire.LAUNCHER and msg.kind not in (wire.ABORT, wire.GONE))):
             self.drops["unexpected"] += 1
             return

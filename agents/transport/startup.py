@@ -157,4 +157,6 @@ class StartupMixin:
                 return False
             self._news.wait(left)
             self._news.clear()
+            if self.replay_nonce != self._replayed:
+                self.replay()
         return self.ended

@@ -17,6 +17,9 @@ __all__ = ["TELEMETRY_BATCH", "TELEMETRY_BYTES", "TELEMETRY_PERIOD_S", "Telemetr
 TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
 #: The most payload bytes of one batch (the wider rows of a consensus-fusion run get fewer steps).
 TELEMETRY_BYTES = 2900
+#: The most telemetry messages an agent keeps for a monitor that replaces a dead one
+#: (at 16 steps a batch, over a million steps; about 3 KB each in 3D).
+REPLAY_LIMIT = 65536
 
 
 def telemetry_batch(row_numbers):
@@ -50,6 +53,8 @@ class TelemetryMixin:
         if (step == 0 or self._batched >= self.batch_steps
                 or time.monotonic() - self._batch_t >= TELEMETRY_PERIOD_S):
             self.flush()
+        if self.replay_nonce != self._replayed:
+            self.replay()
 
     def flush(self):
         """Send the queued telemetry now."""
@@ -61,20 +66,31 @@ class TelemetryMixin:
             # The counts only grow: the batch's last row is what the monitor keeps.
             batch[:, width:] = tuple(self.drops.values())
             stop = -1 if self.stop_at is None else self.stop_at
-            self._telemetry.put(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, k,
-                                            self.degree, batch, stop))
+            self._put_kept(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, k,
+                                       self.degree, batch, stop))
             self._rows.clear()
             self._batched = 0
 
     def done(self, last_step):
         """Send the queued telemetry, then DONE with the last step."""
         self.flush()
-        self._telemetry.put(wire.encode(wire.DONE, self.run, self.i, last_step, -1, self.degree))
+        self._put_kept(wire.encode(wire.DONE, self.run, self.i, last_step, -1, self.degree))
 
+    def _put_kept(self, message):
+        """Publish a report and keep it for a monitor that may replace a dead one."""
+        if len(self._kept) < REPLAY_LIMIT:
+            self._kept.append(message)
+        self._telemetry.put(message)
+
+    def replay(self):
+        """Publish again every report kept (a new monitor asked, :data:`agents.transport.wire.REPLAY`)."""
+        self._replayed = self.replay_nonce
+        for message in self._kept:
+            self._telemetry.put(message)
 
     def diverged(self, step, what):
         """Tell the monitor that this sensor's ``step`` is not finite (``what``: 0 position, 1 estimate)."""
-        self._telemetry.put(wire.encode(wire.DIVERGED, self.run, self.i, step, -1, self.degree, [float(what)]))
+        self._put_kept(wire.encode(wire.DIVERGED, self.run, self.i, step, -1, self.degree, [float(what)]))
 
     def silent(self, neighbour, step, rnd):
         """Tell the monitor that a wait for ``neighbour``'s message of (step, round) timed out."""

@@ -67,7 +67,10 @@ DIVERGED_WHAT = ("the positions stopped being finite", "the estimates G_hat stop
 #: GONE (launcher, on ``control``): the agents in the payload died before they could hold a
 #: token (a START's payload, from the monitor, lists the agents the run starts without).
 GONE = 14
-KINDS[GONE] = "gone"
+#: REPLAY (a monitor that replaced a dead one, on ``control``; ``step`` is its nonce): every
+#: agent publishes again all the telemetry it has sent, once per nonce.
+REPLAY = 15
+KINDS.update({GONE: "gone", REPLAY: "replay"})
 
 #: Why a received message was dropped; telemetry reports the counts in this order.
 #: "unexpected": a well-formed message of a kind that has no place there (a READY once
