@@ -126,15 +126,24 @@ def _cmd_run(args):
     bad_out = _check_out(args.out, scenario, args.force) or _check_zenoh_config(args)
     if bad_out is not None:
         return bad_out
-    try:
-        result = run_scenario(scenario, args.engine, connect=args.connect, quiet=args.quiet,
-                              zenoh_config=args.zenoh_config)
-    except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
-        return bad_input(str(exc))
     from agents.results.console import print_summary
     from agents.results.folder import default_out_dir
 
+    if args.engine == "processes":
+        from agents.engines.launcher import check_processes
+
+        try:
+            check_processes(scenario, connect=args.connect)
+        except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
+            return bad_input(str(exc))
+    # Known before the run: the processes engine's monitor keeps timeseries.csv and status.json
+    # there up to date as steps complete.
     out = args.out or default_out_dir(scenario)
+    try:
+        result = run_scenario(scenario, args.engine, connect=args.connect, quiet=args.quiet,
+                              zenoh_config=args.zenoh_config, out=out)
+    except ValueError as exc:  # a flag the processes engine refuses (bad endpoint...)
+        return bad_input(str(exc))
     talk = not args.quiet and sys.stderr.isatty()
     if talk:
         print(f"swarm: writing the results to {out} ...", end="\r", file=sys.stderr, flush=True)

@@ -144,3 +144,58 @@ def test_kill_9_of_the_monitor_mid_run_gives_the_results_of_an_uninterrupted_run
     print(f"monitor killed at step {killed_at}; the new one reported step {run.step} after {caught_up_s:.2f} s; "
           f"{summary['steps']} steps, "
           f"wall {summary['timing']['wall_s']:.2f} s against {runs['whole'][0]['timing']['wall_s']:.2f} s")
+
+
+def _wait_gone(pids, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while any(os.path.exists(f"/proc/{pid}") and _state(pid) != "Z" for pid in pids):
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _state(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+@pytest.mark.slow
+def test_a_launcher_killed_with_kill_9_leaves_a_readable_folder_marked_interrupted(tmp_path):
+    import csv
+    import json
+
+    sc = _ring("launcher-kill", steps=100000)
+    run = Watched(sc, tmp_path)
+    try:
+        run.wait_step(200)
+        time.sleep(0.6)  # one live period
+        live_status = json.loads((tmp_path / "out" / "status.json").read_text())
+        with open(tmp_path / "out" / "timeseries.csv") as fh:
+            live = list(csv.DictReader(fh))
+        children = [pid for pid, _ in swarm_processes().items() if pid != run.proc.pid]
+        os.kill(run.proc.pid, signal.SIGKILL)
+        run.proc.wait()
+        # The monitor notices within a progress period, aborts, writes the folder; the agents end on ABORT.
+        assert _wait_gone(children, 30.0), swarm_processes()
+    finally:
+        run.close()
+    out = tmp_path / "out"
+    status = json.loads((out / "status.json").read_text())
+    summary = read_summary(out)
+    assert status["status"] == summary["status"] == "interrupted", status
+    assert summary["reason"] == "the launcher died"
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == summary["steps"] + 1 >= 201
+    assert [int(r["step"]) for r in rows] == list(range(len(rows)))
+    # While it ran: "running", and the rows written so far are those of the final file.
+    assert live_status["status"] == "running" and live_status["steps_complete"] >= 200
+    assert len(live) == live_status["steps_complete"] + 1
+    for got, final in zip(live, rows):
+        assert {k: v for k, v in got.items() if k != "baseline_optimality_error"} == \
+            {k: v for k, v in final.items() if k != "baseline_optimality_error"}
+    print(f"launcher killed after step {run.step}; the folder has {len(rows) - 1} steps")

@@ -35,7 +35,7 @@ from agents.transport.zconfig import check_endpoint, client_config, open_router
 from consensus.law import history_from_positions
 from scenarios import dump_toml
 
-__all__ = ["new_run_id", "run_processes"]
+__all__ = ["check_processes", "new_run_id", "run_processes"]
 
 
 def new_run_id():
@@ -43,7 +43,7 @@ def new_run_id():
     return secrets.token_hex(6)
 
 
-def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None):
+def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None, out=None):
     """Run a scenario on the processes engine; return its :class:`RunResult`.
 
     Parameters
@@ -57,17 +57,19 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         Default: a fresh random id.
     zenoh_config : str, optional
         A Zenoh configuration file for the router and every child (TLS, authentication...).
+    out : str, optional
+        The results folder: the monitor keeps ``timeseries.csv`` and ``status.json`` there
+        up to date as steps complete, and writes the whole folder itself if this launcher
+        dies (:mod:`agents.results.live`). The caller writes the final folder.
 
     Raises
     ------
     ScenarioError, ValueError
         For what the processes engine cannot run, before any process is started.
     """
-    check_supported(scenario)
+    check_processes(scenario, connect=connect)
     plan = plan_run(scenario)
     run_id = wire.check_run_id(run_id or new_run_id())
-    if connect is not None:
-        check_endpoint(connect)
     keys = wire.Keys(run_id)
     t0 = time.monotonic()
     try:
@@ -81,12 +83,19 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         return _failed(scenario, f"cannot connect to {where}: {zenoh_message(exc)}", t0)
     try:
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
-            return _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
+            return _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config, out)
     finally:
         session.close()
 
 
-def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None):
+def check_processes(scenario, *, connect=None):
+    """Raise ScenarioError or ValueError for what the processes engine cannot run (nothing started)."""
+    check_supported(scenario)
+    if connect is not None:
+        check_endpoint(connect)
+
+
+def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None, out=None):
     path = os.path.join(tmp, "scenario.toml")
     with open(path, "w") as fh:
         fh.write(dump_toml(scenario.resolved))
@@ -99,7 +108,9 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
     bar.phase(f"starting {scenario.n} agents")
     with Children(tmp) as children:
         monitor_argv = [sys.executable, "-m", "agents.monitor", path, *common,
-                        "--result-file", result_file, "--launched-at", repr(t0)]
+                        "--result-file", result_file, "--launched-at", repr(t0), "--launcher-pid", str(os.getpid())]
+        if out is not None:
+            monitor_argv += ["--out", os.path.abspath(out)]
 
         def start_monitor(recover):
             return children.start("monitor", monitor_argv + (["--recover"] if recover else []))

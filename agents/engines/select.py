@@ -6,7 +6,7 @@ __all__ = ["ENGINES", "run_scenario"]
 ENGINES = ("processes", "reference")
 
 
-def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=None):
+def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=None, out=None):
     """Return the :class:`~agents.results.runresult.RunResult` of ``scenario`` on ``engine``.
 
     Parameters
@@ -14,7 +14,7 @@ def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=Non
     scenario : scenarios.Scenario
     engine : str
         One of :data:`ENGINES`.
-    connect, quiet, zenoh_config
+    connect, quiet, zenoh_config, out
         Passed to the processes engine (see :func:`agents.engines.launcher.run_processes`).
 
     Raises
@@ -32,5 +32,5 @@ def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=Non
     if engine == "processes":
         from agents.engines.launcher import run_processes
 
-        return run_processes(scenario, connect=connect, quiet=quiet, zenoh_config=zenoh_config)
+        return run_processes(scenario, connect=connect, quiet=quiet, zenoh_config=zenoh_config, out=out)
     raise ValueError(f"--engine: {engine!r} is not an engine (expected one of: {', '.join(ENGINES)})")

@@ -24,6 +24,7 @@ An agent that reports a silent neighbour (SILENT), or silence for a little over
 The process around it is :mod:`agents.monitor.run`.
 """
 
+import os
 import time
 
 import zenoh
@@ -62,7 +63,7 @@ class Monitor:
     keys : agents.transport.wire.Keys
     """
 
-    def __init__(self, session, scenario, plan, keys, *, recover=False):
+    def __init__(self, session, scenario, plan, keys, *, recover=False, launcher_pid=None):
         self.scenario, self.plan, self.keys, self.n = scenario, plan, keys, plan.n
         #: This monitor replaces one that died (:mod:`agents.monitor.recovery`).
         self.recovery = Recovery(self) if recover else None
@@ -77,6 +78,10 @@ class Monitor:
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
         self.stop_sent = False
+        #: The launcher that started this monitor (None: started by hand); set when it died.
+        self.launcher_pid, self.launcher_gone = launcher_pid, False
+        #: The results folder written as steps complete (:mod:`agents.results.live`), or None.
+        self.live = None
         #: START was sent; the agents the run started without.
         self.started, self.absent = False, []
         block = zenoh.CongestionControl.BLOCK
@@ -275,6 +280,9 @@ class Monitor:
         if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps:
             self._last_progress = now
             self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, complete, -1, 0))
+            self._check_launcher()
+        if self.live is not None:
+            self.live.update(force=complete == self.collector.steps)
         if self.collector.converged_at is not None and not self.stop_sent:
             self.stop_sent = True
             self._send(wire.STOP)
@@ -289,7 +297,14 @@ class Monitor:
         else:
             self._check_flags()
 
+    def _check_launcher(self):
+        """A launcher killed outright (kill -9) cannot stop the run: end it here, as interrupted."""
+        if self.launcher_pid is not None and os.getppid() != self.launcher_pid:
+            self.launcher_gone = True
+            raise KeyboardInterrupt
+
     def _check_flags(self):
+        self._check_launcher()
         if self.interrupted:
             raise KeyboardInterrupt
         if self.fusion is not None and self.fusion.failure:

@@ -15,6 +15,7 @@ from agents.monitor.monitor import Monitor, RunFailed
 from agents.plan import check_supported, plan_run
 from agents.results.folder import default_out_dir, write_results
 from agents.results.console import print_summary
+from agents.results.live import LiveFolder
 from agents.results.runresult import RunResult
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout, zenoh_message
@@ -25,15 +26,20 @@ from consensus.law import run_all_to_all
 __all__ = ["main", "monitor_run", "run_monitor"]
 
 
-def monitor_run(session, scenario, keys, *, t0=None, recover=False):
+def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=None, launcher_pid=None):
     """Run the monitor's part of a run; return the :class:`RunResult` (any status).
 
-    ``recover``: this monitor replaces one that died (:mod:`agents.monitor.recovery`).
+    ``recover``: this monitor replaces one that died (:mod:`agents.monitor.recovery`);
+    ``live_out``: the results folder to keep up to date as steps complete
+    (:mod:`agents.results.live`); ``launcher_pid``: the launcher that started it, whose
+    death interrupts the run.
     """
     t0 = time.monotonic() if t0 is None else t0
     plan = plan_run(scenario)
     deadline = time.monotonic() + plan.startup_s
-    monitor = Monitor(session, scenario, plan, keys, recover=recover)
+    monitor = Monitor(session, scenario, plan, keys, recover=recover, launcher_pid=launcher_pid)
+    if live_out is not None and not plan.tracking:
+        monitor.live = LiveFolder(live_out, scenario, monitor.collector)
     status, reason, t_start, t_end = "completed", "", None, None
     try:
         monitor.wait_ready(deadline)
@@ -45,10 +51,13 @@ def monitor_run(session, scenario, keys, *, t0=None, recover=False):
         status, reason = "failed", str(exc)
         monitor.abort()
     except KeyboardInterrupt:
-        status, reason = "interrupted", "interrupted by the user"
+        status, reason = "interrupted", "the launcher died" if monitor.launcher_gone else "interrupted by the user"
         monitor.abort()
     finally:
         monitor.close()
+        if monitor.live is not None:
+            monitor.live.update(force=True)
+            monitor.live.close()
     t_end = t_end or time.monotonic()
     return _result(scenario, monitor, status, reason, t0, t_start, t_end)
 
@@ -90,7 +99,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
 
 
 def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
-                zenoh_config=None, recover=False):
+                zenoh_config=None, recover=False, launcher_pid=None):
     """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code."""
     t0 = time.monotonic() if t0 is None else t0
     check_supported(scenario)
@@ -102,11 +111,17 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
     except zenoh.ZError as exc:
         print(f"swarm monitor: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
+    if out is None and result_file is None:
+        out = default_out_dir(scenario)
     with session:
-        result = monitor_run(session, scenario, keys, t0=t0, recover=recover)
-    if result_file is not None:
+        result = monitor_run(session, scenario, keys, t0=t0, recover=recover, live_out=out,
+                             launcher_pid=launcher_pid)
+    orphaned = result.reason == "the launcher died" and out is not None
+    if result_file is not None and not orphaned:
         with open(result_file, "wb") as fh:
             pickle.dump(result, fh)
+    elif result_file is not None:  # nobody is left to write the folder
+        write_results(result, out, plots=False)
     else:
         out = out or default_out_dir(scenario)
         write_results(result, out, plots=plots)
@@ -130,9 +145,10 @@ def main(argv=None):
     parser.add_argument("--launched-at", type=float,
                         help="time.monotonic() of the launch, so that startup_s counts from there")
     parser.add_argument("--zenoh-config")
+    parser.add_argument("--launcher-pid", type=int, help="the launcher: its death interrupts the run")
     parser.add_argument("--recover", action="store_true",
                         help="replace a monitor that died: recover the steps it missed")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
                        plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config,
-                       t0=args.launched_at, recover=args.recover)
+                       t0=args.launched_at, recover=args.recover, launcher_pid=args.launcher_pid)

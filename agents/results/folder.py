@@ -8,6 +8,7 @@
     trajectory.npz    positions (and G_hat) at every step, swarm and baseline; the final
                       angles at the target (angles_deg, baseline_angles_deg) up to
                       1,000 sensors; the edges when summary.json does not list them
+    status.json       how the run ended (while it runs, the monitor keeps it at "running")
     logs/             each process's stderr (agent-<i>.log, monitor.log), failed runs only
     trajectories.png  sensor paths around the target
     optimality_error.png
@@ -30,6 +31,7 @@ import numpy as np
 
 from agents.results.atomic import write_atomic
 from agents.results.angles import full_angles
+from agents.results.live import write_status
 from agents.results.previous import previous_files, remove_stale
 from agents.results.summary import build_summary, consensus_errors, sorted_edges, timeseries_rows
 from agents.results.tracking import write_tracking_files
@@ -86,11 +88,12 @@ def write_results(result, out, plots=True):
     write_atomic(out / "scenario.toml", dump_toml(result.scenario.resolved))
     write_atomic(out / "timeseries.csv", _csv_text(*timeseries_rows(result, consensus=consensus)))
     write_atomic(out / "trajectory.npz", _npz_bytes(result, summary))
-    summary["files"] = ["scenario.toml", "summary.json", "timeseries.csv", "trajectory.npz"]
+    summary["files"] = ["scenario.toml", "summary.json", "timeseries.csv", "trajectory.npz", "status.json"]
     if plots:
         summary["files"] += _write_plots(result, out, consensus, summary)
     summary["files"] += write_tracking_files(result, out, plots=plots)
     summary["files"] += _write_logs(result, out)
+    write_status(out, result.status, summary["steps"] if result.swarm is not None else -1, reason=result.reason)
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     remove_stale(out, old_files, summary["files"])
     return out

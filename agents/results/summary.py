@@ -18,6 +18,7 @@ from consensus.spectral import graph_rho
 
 __all__ = [
     "CONVERGED",
+    "TIMESERIES_HEADER",
     "build_summary",
     "consensus_errors",
     "jsonable",
@@ -186,14 +187,18 @@ def build_summary(result, *, consensus=_UNSET):
     return jsonable(summary)
 
 
+#: The columns of ``timeseries.csv`` (a run with faults adds ``n_alive``).
+TIMESERIES_HEADER = ["step", "objective", "optimality_error", "constraint_residual",
+                     "consensus_error", "baseline_optimality_error"]
+
+
 def timeseries_rows(result, *, consensus=_UNSET):
     """Return the header and the per-step rows of ``timeseries.csv``.
 
     One row per step of the swarm; a cell is None where the value does not apply
     (no estimates in an all-to-all run, a baseline shorter than the swarm).
     """
-    header = ["step", "objective", "optimality_error", "constraint_residual",
-              "consensus_error", "baseline_optimality_error"]
+    header = list(TIMESERIES_HEADER)
     swarm, baseline = result.swarm, result.baseline
     alive = getattr(swarm, "alive", None)  # a run with faults: how many sensors each step had
     if alive is not None:
