@@ -27,11 +27,12 @@ def run_router(listen, *, connect=(), ready=None, zenoh_config=None):
     """
     import zenoh
 
-    from agents.transport.zconfig import check_endpoint, router_config
+    from agents.transport.zconfig import ROUTER_LEASE_MS, check_endpoint, router_config
 
     check_endpoint(listen, "--listen")
     try:
-        session = zenoh.open(router_config(listen, connect=connect, zenoh_config=zenoh_config))
+        session = zenoh.open(router_config(listen, connect=connect, zenoh_config=zenoh_config,
+                                           lease_ms=ROUTER_LEASE_MS))
     except zenoh.ZError as exc:
         print(f"swarm router: cannot listen on {listen}: {exc}", file=sys.stderr)
         return 1

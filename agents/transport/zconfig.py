@@ -17,6 +17,7 @@ import re
 
 __all__ = [
     "LEASE_MS",
+    "ROUTER_LEASE_MS",
     "check_endpoint",
     "check_zenoh_config",
     "client_config",
@@ -27,6 +28,11 @@ __all__ = [
 
 #: Link lease: a peer that sends nothing for this long is declared gone.
 LEASE_MS = 1000
+#: The link lease of a stand-alone router (``swarm router``): a link between two hosts' routers
+#: outlives a network partition of up to this long, so a cut is never mistaken for the
+#: departure of every agent behind it (a cut longer than ``network.timeout_s`` fails the run
+#: cleanly, by the agents' timeouts, first).
+ROUTER_LEASE_MS = 60_000
 _ENDPOINT = re.compile(r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+")
 
 
@@ -99,12 +105,12 @@ def peer_config(listen, connect, *, timeout_s=10.0, zenoh_config=None):
     return _base("peer", list(connect), [listen], timeout_s, zenoh_config)
 
 
-def router_config(listen, *, connect=(), admin=False, zenoh_config=None):
+def router_config(listen, *, connect=(), admin=False, zenoh_config=None, lease_ms=LEASE_MS):
     """Return the config of a router listening on ``listen`` and joining the routers ``connect``.
 
     The admin space is enabled only if asked (to read back a kernel-chosen port).
     """
-    conf = _base("router", list(connect), [listen], 10.0, zenoh_config)
+    conf = _base("router", list(connect), [listen], 10.0, zenoh_config, lease_ms)
     conf.insert_json5("connect/timeout_ms", "-1")  # keep trying to join the other routers
     conf.insert_json5("listen/exit_on_failure", "true")
     if admin:
