@@ -174,7 +174,7 @@ def test_scenario_resolves_the_momentum_from_the_spectrum_and_reloads(tmp_path):
     assert optimal_weights(sc.graph().edges, 10).optimal
 
 
-@pytest.mark.parametrize("sets", [[], ["network.weights=optimal"],
+@pytest.mark.parametrize("sets", [["network.estimator=dac"], ["network.weights=optimal"],
                                   ["network.estimator=accelerated", "network.weights=optimal"],
                                   ["network.estimator=finite_time", "network.rounds_per_step=5"]])
 def test_the_registry_runs_each_estimator_from_its_resolved_table(sets):
