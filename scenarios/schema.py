@@ -79,21 +79,22 @@ def _control(t, sc):
     }
 
 
-def default_estimator(weights, tracking):
+def default_estimator(weights, fusion=None):
     """Return the default ``network.estimator``: "flow", or "dac" where "flow" cannot run.
 
     "flow" survives departures and lost messages and equals "dac" to round-off without
     faults, so a scenario that says nothing is crash-tolerant. "dac" (the paper's plain
     iteration) stays the default where "flow" is not available: weights other than
-    Metropolis, and ``[tracking]`` runs.
+    Metropolis, and a ``[tracking]`` run with the central fusion (``fusion``: the raw
+    ``tracking.fusion``, "central" when a ``[tracking]`` table does not say, None without one).
     """
-    return "flow" if weights == "metropolis" and not tracking else "dac"
+    return "flow" if weights == "metropolis" and fusion in (None, "consensus") else "dac"
 
 
-def _network(t, sc, tracking=False):
+def _network(t, sc, fusion=None):
     p = "network"
     weights = read_choice(t, p, "weights", WEIGHT_KINDS, default="metropolis")
-    estimator = read_choice(t, p, "estimator", ESTIMATORS, default=default_estimator(weights, tracking))
+    estimator = read_choice(t, p, "estimator", ESTIMATORS, default=default_estimator(weights, fusion))
     out = {
         "graph": read_choice(t, p, "graph", GRAPH_KINDS, default="complete"),
         "weights": weights,
@@ -192,9 +193,17 @@ def validate(raw):
             raise ScenarioError(f"{section}: expected a table [{section}], got {describe(table)}")
         if allowed is not None:
             check_keys(table, section, allowed)
-        sc[section] = reader(table, sc, tracking="tracking" in raw) if section == "network" else reader(table, sc)
+        sc[section] = reader(table, sc, fusion=_fusion(raw)) if section == "network" else reader(table, sc)
     _cross_checks(sc)
     return Scenario(sc)
+
+
+def _fusion(raw):
+    """Return the raw ``tracking.fusion`` ("central" if unsaid), or None without ``[tracking]``."""
+    tracking = raw.get("tracking")
+    if not isinstance(tracking, dict):
+        return None
+    return tracking.get("fusion", "central")
 
 
 def _cross_checks(sc):

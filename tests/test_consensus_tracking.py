@@ -276,5 +276,5 @@ def test_a_crash_on_the_cycle_of_8_leaves_the_survivors_tracking():
     before = np.linalg.norm(free.sensor_estimate[200:] - free.truth[200:, None], axis=2)
     assert np.sqrt(np.mean(after ** 2)) <= 1.5 * np.sqrt(np.mean(before ** 2))
     # the dac estimator keeps the mass of the sensor that left: it is what flow is for
-    biased, _, _ = _runs("consensus-tracking-cycle8", [], 0, departures={3: 200})
+    biased, _, _ = _runs("consensus-tracking-cycle8", ["network.estimator=dac"], 0, departures={3: 200})
     assert tracking_metrics(biased)["rmse"] > 1.5 * tracking_metrics(free)["rmse"]

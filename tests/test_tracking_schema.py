@@ -158,7 +158,7 @@ FUSION_BAD = [
      "network.estimator: a tracking run supports 'dac' only with tracking.fusion = 'central', got 'flow'"),
     ({}, {"faults": {"crashes": [{"agent": 1, "step": 10}]}, "network": {"graph": "path"}},
      "tracking: a tracking run with [faults] needs tracking.fusion = 'consensus'"),
-    ({"fusion": "consensus"}, {"faults": {"loss": 0.1}, "network": {"graph": "cycle"}},
+    ({"fusion": "consensus"}, {"faults": {"loss": 0.1}, "network": {"graph": "cycle", "estimator": "dac"}},
      "network.estimator: a consensus-tracking run with [faults] needs 'flow'"),
     ({"fusion": "consensus"}, {"faults": {"crashes": [{"agent": 1, "step": 401}]},
                                "network": {"graph": "cycle", "estimator": "flow"}},
