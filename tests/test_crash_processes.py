@@ -16,9 +16,11 @@ from conftest import swarm_processes
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary
 
-#: A cycle of 6 in 3D, 3 rounds a step: after one departure up to step ~200 the 5
-#: survivors are back below 1e-8 / 1e-6 by step ~490 (the reference engine, measured).
-N, STEPS, ROUNDS = 6, 500, 3
+#: A cycle of 6 in 3D, 3 rounds a step: after one departure at step k the 5 survivors are
+#: back below 1e-8 / 1e-6 by step k + 290 (the reference engine, measured for k = 0, 100,
+#: 200). A kill at step < 150 takes effect up to ~100 steps later on a loaded machine
+#: (telemetry batches, the launcher's reaction), hence 800 steps.
+N, STEPS, ROUNDS = 6, 800, 3
 
 
 def _ring(name, steps=STEPS, **network):
@@ -81,7 +83,9 @@ def test_kill_9_of_a_random_agent_at_a_random_time_is_survived(tmp_path):
         finally:
             run.close()
         summary = read_summary(folder / "out")
-        context = f"trial {trial}: agent {victim} killed {when}: exit {code}, {summary['reason']!r}\n{err[-2000:]}"
+        left = summary.get("faults", {}).get("departed")
+        context = (f"trial {trial}: agent {victim} killed {when}: exit {code}, {summary['reason']!r}, "
+                   f"departed {left}, final {summary['final']}\n{err[-2000:]}")
         assert code == 0 and summary["status"] == "completed", context
         departed = summary["faults"]["departed"]
         assert [d["agent"] for d in departed] == [victim], context
