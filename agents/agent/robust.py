@@ -184,7 +184,7 @@ class RobustSensor(Sensor):
                 est.send(k, r, x)
                 x = est.update(k, r, x, phi, phi)
             k += 1
-            check_finite(i, k, s, n_alive * x)
+            check_finite(i, k, s, (n_alive * x).ravel())  # a d x d array: its numbers
             link.report(k, s, n_alive * x)
         return k
 
