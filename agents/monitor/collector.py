@@ -173,7 +173,10 @@ class Collector:
         if not self.survivors_only:
             return history_from_positions(self.law, positions, G_hat)
         for i, gone in self.gone_after.items():  # the departed stay where they last reported
-            if not 0 <= gone < last:
+            if gone < 0:  # it never started: its initial position, no estimate (zeros)
+                positions[:, i], G_hat[:, i] = self.s0[i], 0.0
+                continue
+            if not gone < last:
                 continue
             positions[gone + 1:, i] = positions[gone, i]
             G_hat[gone + 1:, i] = G_hat[gone, i]
