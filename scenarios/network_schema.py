@@ -10,9 +10,10 @@ from consensus.graphs import GRAPH_KINDS, WEIGHT_KINDS
 from scenarios.estimator_schema import FAST_ESTIMATORS, read_momentum
 from scenarios.fields import Errors, ScenarioError, read_choice, read_float, read_int
 
-__all__ = ["ESTIMATORS", "GRAPH_PARAMS", "GRAPH_PARAMS_OF", "NETWORK_KEYS", "graph_params", "read_network"]
+__all__ = ["ESTIMATORS", "GRAPH_PARAMS", "GRAPH_PARAMS_OF", "NETWORK_KEYS", "default_estimator", "graph_params",
+           "read_network"]
 
-#: Estimators of G_hat known to the engines ("dac" is the default of DESIGN.md).
+#: Estimators of G_hat known to the engines (the default: :func:`default_estimator`).
 ESTIMATORS = ["dac", "flow", *FAST_ESTIMATORS]
 GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
 #: The parameters each graph kind reads (any other one is a mistake).
@@ -37,13 +38,30 @@ _NUMBERS = (
 )
 
 
-def read_network(t, sc):
-    """Return the resolved ``[network]`` table; every independent key's error in one pass."""
+def default_estimator(weights, fusion=None):
+    """Return the default ``network.estimator``: "flow", or "dac" where "flow" cannot run.
+
+    "flow" survives departures and lost messages and equals "dac" to round-off without
+    faults, so a scenario that says nothing is crash-tolerant. "dac" (the paper's plain
+    iteration) stays the default where "flow" is not available: weights other than
+    Metropolis, and a ``[tracking]`` run with the central fusion (``fusion``: the raw
+    ``tracking.fusion``, "central" when a ``[tracking]`` table does not say, None without one).
+    """
+    return "flow" if weights == "metropolis" and fusion in (None, "consensus") else "dac"
+
+
+def read_network(t, sc, fusion=None):
+    """Return the resolved ``[network]`` table; every independent key's error in one pass.
+
+    ``fusion`` is the raw ``tracking.fusion`` (see :func:`default_estimator`).
+    """
     p, errors = "network", Errors()
-    estimator = errors.read(read_choice, t, p, "estimator", ESTIMATORS, default="dac")
+    weights = errors.read(read_choice, t, p, "weights", WEIGHT_KINDS, default="metropolis")
+    estimator = errors.read(read_choice, t, p, "estimator", ESTIMATORS,
+                            default=default_estimator(weights, fusion))
     out = {
         "graph": errors.read(read_choice, t, p, "graph", GRAPH_KINDS, default="complete"),
-        "weights": errors.read(read_choice, t, p, "weights", WEIGHT_KINDS, default="metropolis"),
+        "weights": weights,
         # finite_time: None until the graph sets it (scenarios.estimator_schema)
         "rounds_per_step": errors.read(read_int, t, p, "rounds_per_step", low=1, high=10_000,
                                        default=None if estimator == "finite_time" else 1),
