@@ -154,12 +154,21 @@ def _read_section(raw, section, sc, failed):
     errors = Errors()
     if allowed is not None:
         errors.read(check_keys, table, section, allowed)
-    value = errors.read(reader, table, sc)
+    extra = {"fusion": _fusion(raw)} if section == "network" else {}
+    value = errors.read(reader, table, sc, **extra)
     if errors:
         failed.add(section)
     else:
         sc[section] = value
     errors.check()
+
+
+def _fusion(raw):
+    """Return the raw ``tracking.fusion`` ("central" if unsaid), or None without ``[tracking]``."""
+    tracking = raw.get("tracking")
+    if not isinstance(tracking, dict):
+        return None
+    return tracking.get("fusion", "central")
 
 
 def _altitudes(sc):

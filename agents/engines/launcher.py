@@ -26,6 +26,7 @@ from agents.agent.failures import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.killer import Killer
 from agents.engines.progress import ProgressBar
+from agents.engines.supervisor import Supervisor
 from agents.plan import check_supported, plan_run
 from agents.results.runresult import RunResult
 from agents.transport import wire
@@ -34,7 +35,7 @@ from agents.transport.zconfig import check_endpoint, client_config, open_router
 from consensus.law import history_from_positions
 from scenarios import dump_toml
 
-__all__ = ["new_run_id", "run_processes"]
+__all__ = ["check_processes", "new_run_id", "run_processes"]
 
 
 def new_run_id():
@@ -42,7 +43,8 @@ def new_run_id():
     return secrets.token_hex(6)
 
 
-def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None, view_port=None):
+def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_config=None, out=None,
+                  view_port=None):
     """Run a scenario on the processes engine; return its :class:`RunResult`.
 
     Parameters
@@ -56,6 +58,10 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         Default: a fresh random id.
     zenoh_config : str, optional
         A Zenoh configuration file for the router and every child (TLS, authentication...).
+    out : str, optional
+        The results folder: the monitor keeps ``timeseries.csv`` and ``status.json`` there
+        up to date as steps complete, and writes the whole folder itself if this launcher
+        dies (:mod:`agents.results.live`). The caller writes the final folder.
     view_port : int, optional
         Serve the live view (:mod:`agents.view.live`) on this port of 127.0.0.1 (0: a free one).
 
@@ -64,11 +70,9 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
     ScenarioError, ValueError
         For what the processes engine cannot run, before any process is started.
     """
-    check_supported(scenario)
+    check_processes(scenario, connect=connect)
     plan = plan_run(scenario)
     run_id = wire.check_run_id(run_id or new_run_id())
-    if connect is not None:
-        check_endpoint(connect)
     keys = wire.Keys(run_id)
     t0 = time.monotonic()
     try:
@@ -87,7 +91,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
 
             view = open_view(scenario, run_id, endpoint, port=view_port, zenoh_config=zenoh_config)
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
-            result = _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config)
+            result = _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config, out)
         return result
     finally:
         if view is not None:
@@ -95,7 +99,14 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         session.close()
 
 
-def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None):
+def check_processes(scenario, *, connect=None):
+    """Raise ScenarioError or ValueError for what the processes engine cannot run (nothing started)."""
+    check_supported(scenario)
+    if connect is not None:
+        check_endpoint(connect)
+
+
+def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None, out=None):
     path = os.path.join(tmp, "scenario.toml")
     with open(path, "w") as fh:
         fh.write(dump_toml(scenario.resolved))
@@ -106,19 +117,27 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
         common += ["--zenoh-config", os.path.abspath(zenoh_config)]
     bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())
     bar.phase(f"starting {scenario.n} agents")
-    progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar))
     with Children(tmp) as children:
+        monitor_argv = [sys.executable, "-m", "agents.monitor", path, *common,
+                        "--result-file", result_file, "--launched-at", repr(t0), "--launcher-pid", str(os.getpid())]
+        if out is not None:
+            monitor_argv += ["--out", os.path.abspath(out)]
+
+        def start_monitor(recover):
+            return children.start("monitor", monitor_argv + (["--recover"] if recover else []))
+
+        supervisor = Supervisor(session, keys, plan, children, start_monitor)
+        progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar, supervisor))
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
         try:
-            monitor = children.start("monitor", [sys.executable, "-m", "agents.monitor", path, *common,
-                                                 "--result-file", result_file, "--launched-at", repr(t0)])
+            monitor = start_monitor(False)
             for i in range(scenario.n):
                 children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
                                               "--quiet", *common])
-            failure = _wait(children, monitor, plan)
+            failure = supervisor.wait(monitor)
         except KeyboardInterrupt:
             _abort(session, keys)
-            children.wait_for(monitor, 5.0)
+            children.wait_for(children.procs["monitor"], 5.0)
             failure = "interrupted by the user"
         finally:
             progress.undeclare()
@@ -126,6 +145,9 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             bar.close()
     result = _collect(scenario, result_file, failure, t0, children)
     killer.annotate(result)
+    for block in ("transport", "faults"):
+        if block in result.extra:
+            result.extra[block]["monitor_restarts"] = supervisor.monitor_restarts
     return result
 
 
@@ -134,7 +156,7 @@ def _pid(children, name):
     return None if proc is None or proc.poll() is not None else proc.pid
 
 
-def _on_progress(sample, keys, bar):
+def _on_progress(sample, keys, bar, supervisor):
     try:
         msg = wire.decode(sample.payload.to_bytes(), keys.run)
     except wire.Dropped:
@@ -143,20 +165,7 @@ def _on_progress(sample, keys, bar):
         bar.phase(f"starting {msg.degree} agents: {msg.round} ready")
     elif msg.kind == wire.PROGRESS:
         bar.update(msg.step)
-
-
-def _wait(children, monitor, plan):
-    """Wait for the monitor; return None, or what went wrong with the children."""
-    limit = plan.startup_s + 60.0 + plan.steps * plan.timeout_s
-    deadline = time.monotonic() + limit
-    while monitor.poll() is None:
-        children.note_exits()
-        if time.monotonic() > deadline:
-            return f"the monitor did not finish within {limit:.0f} s"
-        time.sleep(0.05)
-    if monitor.returncode not in (0, 1, 130):
-        return f"the monitor exited with code {monitor.returncode}: {children.last_error('monitor')}"
-    return None
+        supervisor.on_progress(msg.step)
 
 
 def _abort(session, keys):

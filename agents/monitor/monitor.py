@@ -24,6 +24,7 @@ An agent that reports a silent neighbour (SILENT), or silence for a little over
 The process around it is :mod:`agents.monitor.run`.
 """
 
+import os
 import time
 
 import zenoh
@@ -31,6 +32,7 @@ import zenoh
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
 from agents.fingerprint import fingerprint, mismatch_reason
+from agents.monitor.recovery import Recovery
 from agents.monitor.startup import startup_failure
 from agents.results.ids import agent_ids
 from agents.transport import wire
@@ -61,8 +63,10 @@ class Monitor:
     keys : agents.transport.wire.Keys
     """
 
-    def __init__(self, session, scenario, plan, keys):
+    def __init__(self, session, scenario, plan, keys, *, recover=False, launcher_pid=None):
         self.scenario, self.plan, self.keys, self.n = scenario, plan, keys, plan.n
+        #: This monitor replaces one that died (:mod:`agents.monitor.recovery`).
+        self.recovery = Recovery(self) if recover else None
         self._put = zenoh.SampleKind.PUT
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
@@ -74,6 +78,12 @@ class Monitor:
         self.interrupted = False
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
         self.stop_sent = False
+        #: The launcher that started this monitor (None: started by hand); set when it died.
+        self.launcher_pid, self.launcher_gone = launcher_pid, False
+        #: The results folder written as steps complete (:mod:`agents.results.live`), or None.
+        self.live = None
+        #: START was sent; the agents the run started without.
+        self.started, self.absent = False, []
         block = zenoh.CongestionControl.BLOCK
         self._telemetry = session.declare_subscriber(keys.all_telemetry, zenoh.handlers.FifoChannel(1 << 16))
         self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
@@ -122,6 +132,11 @@ class Monitor:
         if msg.kind == wire.ABORT and msg.sender == wire.LAUNCHER:
             self.interrupted = True
             self.watchdog.post()
+        elif msg.kind == wire.GONE and msg.sender == wire.LAUNCHER:
+            for j in {int(v) for v in msg.payload if 0 <= v < self.n} - self.left:
+                self.faults.token_lost(j)  # died before it could hold a token
+                self.left.add(j)
+            self.watchdog.post()
         elif msg.sender not in (wire.MONITOR, wire.LAUNCHER):
             self.drops["unknown_sender"] += 1
         elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END):
@@ -129,14 +144,27 @@ class Monitor:
 
     # -- phases --------------------------------------------------------------------
     def wait_ready(self, deadline):
-        """Wait until every agent's token is alive and its READY arrived."""
+        """Wait until every agent is alive and READY, or gone; decide the set of starters.
+
+        In a run that survives departures an agent that died during the start-up (its
+        token went, or the launcher saw it die before it had one) is a departure before
+        step 0: the run starts without it if the others stay connected, and START names it.
+        """
         everyone = set(range(self.n))
-        while not (self.ready >= everyone and self.alive >= everyone):
+        while not (self.ready & self.alive) | (self.left - self.done) >= everyone:
+            if self.recovery is not None:
+                self.recovery.tick()
             self._check_flags()
             if time.monotonic() > deadline:
-                raise WaitTimeout(startup_failure(self.n, self.alive, self.ready, self.hello))
+                gone = self.left - self.done  # those that died are no part of the start-up's failure
+                raise WaitTimeout(startup_failure(self.n, self.alive | gone, self.ready | gone, self.hello))
             self._poll(0.02)
             self._startup_progress()
+        absent = sorted(self.left - self.done)
+        failure = self.faults.depart(absent, self.collector) if absent else None
+        if failure:
+            raise RunFailed(failure)
+        self.absent = absent
 
     def _startup_progress(self):
         """Publish how many agents are ready (PROGRESS with step -1; round: ready, degree: n)."""
@@ -147,14 +175,18 @@ class Monitor:
             self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, -1, ready, self.n))
 
     def start(self, deadline):
-        """Publish START until every agent's step-0 telemetry arrived; return the START time."""
+        """Publish START until every starter's step-0 telemetry arrived; return the START time.
+
+        START's payload lists the agents the run starts without.
+        """
         self._stop_watching_hellos()
         t_start = time.monotonic()
+        self.started = True
         while self.collector.complete < 0:
             self._check_flags()
             if time.monotonic() > deadline:
                 raise WaitTimeout("monitor: not every agent acknowledged START within the start-up time")
-            self._send(wire.START)
+            self._send(wire.START, [float(j) for j in self.absent])
             self._poll(START_PERIOD_S)
         return t_start
 
@@ -190,7 +222,8 @@ class Monitor:
             self.drops["foreign"] += 1  # a sender on a key not its own
         elif msg.kind == wire.TELEMETRY:
             self.faults.heard(msg.sender)
-            self._on_telemetry(msg)
+            if self.recovery is None or self.recovery.new(msg):
+                self._on_telemetry(msg)
         elif msg.kind == wire.READY and not self.collector.seen[0, msg.sender]:
             self._check_scenario(msg)
             self.ready.add(msg.sender)
@@ -247,6 +280,9 @@ class Monitor:
         if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps:
             self._last_progress = now
             self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, complete, -1, 0))
+            self._check_launcher()
+        if self.live is not None:
+            self.live.update(force=complete == self.collector.steps)
         if self.collector.converged_at is not None and not self.stop_sent:
             self.stop_sent = True
             self._send(wire.STOP)
@@ -261,12 +297,25 @@ class Monitor:
         else:
             self._check_flags()
 
+    def _check_launcher(self):
+        """A launcher killed outright (kill -9) cannot stop the run: end it here, as interrupted."""
+        if self.launcher_pid is not None and os.getppid() != self.launcher_pid:
+            self.launcher_gone = True
+            raise KeyboardInterrupt
+
     def _check_flags(self):
+        self._check_launcher()
         if self.interrupted:
             raise KeyboardInterrupt
         if self.fusion is not None and self.fusion.failure:
             raise RunFailed(self.fusion.failure)
         if self.left - self.done - set(self.faults.departed) and not self._silence_started:
+            if self.collector.complete < 0 and self.faults.tolerant:
+                if self.started:  # after START, before step 0: nobody is done yet
+                    failure = self.faults.depart(sorted(self.left - set(self.faults.departed)), self.collector)
+                    if failure:
+                        raise RunFailed(failure)
+                return  # before START: wait_ready decides the set of starters
             # A DONE may trail the token's removal, by more on a crowded machine.
             end = time.monotonic() + DONE_GRACE_S
             while self.left - self.done - set(self.faults.departed) and time.monotonic() < end:
@@ -279,8 +328,8 @@ class Monitor:
                 raise RunFailed(failure)
 
 
-    def _send(self, kind):
-        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, -1, -1, 0))
+    def _send(self, kind, payload=(), step=-1):
+        self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, step, -1, 0, payload))
 
     def abort(self):
         """Tell every agent to end now."""
