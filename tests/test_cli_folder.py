@@ -49,7 +49,7 @@ def test_a_new_result_of_the_same_scenario_leaves_no_stale_file(tmp_path):
     assert _run(tmp_path, "--no-plots") == 0
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == sorted(read_summary(tmp_path)["files"]) == [
-        "scenario.toml", "summary.json", "timeseries.csv", "trajectory.npz"]
+        "scenario.toml", "status.json", "summary.json", "timeseries.csv", "trajectory.npz"]
 
 
 def test_a_closed_pipe_is_no_error():
