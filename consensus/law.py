@@ -95,9 +95,17 @@ class History:
     Attributes
     ----------
     positions : ndarray, shape (K + 1, n, d)
+        Every step's placement; with ``stored_steps`` set, only those steps' (S rows).
     objective, optimality_error, constraint_residual : ndarray, shape (K + 1,)
+        Always every step.
     G_hat : ndarray, shape (K + 1, n, d, d) or None
-        Every sensor's estimate of G (None for the all-to-all law).
+        Every sensor's estimate of G (None for the all-to-all law), rows as ``positions``.
+    stored_steps : ndarray of int, shape (S,), or None
+        The steps the rows of ``positions`` and ``G_hat`` are, increasing, always the
+        last one included; None means every step (S = K + 1).
+    consensus_error : ndarray, shape (K + 1,), or None
+        ``max_i ||G_hat_i - G||_F / ||G||_F`` of every step when the engine measured it
+        (None: compute it from ``positions`` and ``G_hat``).
     """
 
     positions: np.ndarray
@@ -105,11 +113,19 @@ class History:
     optimality_error: np.ndarray
     constraint_residual: np.ndarray
     G_hat: np.ndarray | None = None
+    stored_steps: np.ndarray | None = None
+    consensus_error: np.ndarray | None = None
 
     @property
     def steps(self):
         """Return the number of steps run."""
-        return len(self.positions) - 1
+        return len(self.objective) - 1
+
+    def stored(self):
+        """Return the steps of the rows of ``positions`` (every step when ``stored_steps`` is None)."""
+        if self.stored_steps is None:
+            return np.arange(len(self.positions))
+        return np.asarray(self.stored_steps)
 
 
 def history_from_positions(law, positions, G_hat=None):

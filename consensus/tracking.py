@@ -156,6 +156,13 @@ class TrackingRecord:
     G_hat : ndarray, shape (K * gradient_steps + 1, n, d, d) or None
     failure : str
         Why the run stopped early ("" if it ran all K steps).
+    stored_steps : ndarray of int or None
+        The gradient steps the rows of ``positions`` and ``G_hat`` are (None: every one).
+    stored_times : ndarray of int or None
+        The time steps the rows of ``measured_from`` are (None: every one).
+    measures : ndarray, shape (K * gradient_steps + 1, 3), or None
+        (objective, optimality error, V_E) of every gradient step about the estimate
+        that steered it, when the engine measured them (None: computed from ``positions``).
     """
 
     t: np.ndarray
@@ -168,6 +175,9 @@ class TrackingRecord:
     steering: np.ndarray
     G_hat: np.ndarray | None
     failure: str = ""
+    stored_steps: np.ndarray | None = None
+    stored_times: np.ndarray | None = None
+    measures: np.ndarray | None = None
 
 
 def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1, mover=AllToAll()):
@@ -236,8 +246,13 @@ def tracking_history(law, record):
     """Return the swarm :class:`~consensus.law.History` of a tracking run.
 
     Row k is the placement after k gradient steps; its objective and optimality error
-    are measured about ``record.steering[k]``, the estimate that steered it.
+    are measured about ``record.steering[k]``, the estimate that steered it. A record
+    with ``measures`` (every step) and ``stored_steps`` gives a history with the same.
     """
+    if record.measures is not None:
+        rows = np.asarray(record.measures, dtype=float).reshape(-1, 3)
+        return History(record.positions, rows[:, 0], rows[:, 1], rows[:, 2], record.G_hat,
+                       stored_steps=record.stored_steps)
     rows = np.array([replace(law, p=p).measures(s)
                      for s, p in zip(record.positions, record.steering)]).reshape(-1, 3)
     return History(record.positions, rows[:, 0], rows[:, 1], rows[:, 2], record.G_hat)

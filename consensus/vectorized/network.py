@@ -1,0 +1,128 @@
+"""The communication graph as arrays, and consensus matrices that sum in the agents' order.
+
+A sensor adds its own term first and then its neighbours' in increasing id order
+(:func:`consensus.dac.mix`). ``scipy.sparse`` computes row ``i`` of ``A @ X`` as
+``0 + A[i, j1] X[j1] + A[i, j2] X[j2] + ...`` in the order the entries are *stored*, so a
+CSR matrix whose row ``i`` stores the diagonal first and then the neighbours in increasing
+order gives the same bits as the per-sensor loop. scipy keeps that order as long as
+nobody calls ``sort_indices`` (``has_sorted_indices`` is then False; the matrices built
+here are never sorted).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = ["Edges", "consensus_matrix", "diagonal_first", "edges_of", "weights_of"]
+
+
+@dataclass(frozen=True)
+class Edges:
+    """Directed edges ``e = (row[e], col[e])`` of an undirected graph, sorted by (row, col).
+
+    Attributes
+    ----------
+    n : int
+    row, col : ndarray of int, shape (E,)
+        Edge ``e`` is sensor ``row[e]``'s link to its neighbour ``col[e]``; each undirected
+        edge appears twice.
+    indptr : ndarray of int, shape (n + 1,)
+        Sensor ``i``'s edges are ``indptr[i]:indptr[i + 1]``, neighbours increasing.
+    reverse : ndarray of int, shape (E,)
+        The index of ``(col[e], row[e])``.
+    """
+
+    n: int
+    row: np.ndarray
+    col: np.ndarray
+    indptr: np.ndarray
+    reverse: np.ndarray
+
+    @property
+    def degree(self):
+        """Return every sensor's degree, shape (n,)."""
+        return np.diff(self.indptr)
+
+
+def edges_of(graph, n=None):
+    """Return the :class:`Edges` of a networkx graph on nodes ``0..n-1`` or of an (m, 2) edge array."""
+    if hasattr(graph, "edges") and hasattr(graph, "number_of_nodes"):
+        n = graph.number_of_nodes() if n is None else n
+        pairs = np.array([(int(u), int(v)) for u, v in graph.edges], dtype=np.int64).reshape(-1, 2)
+    else:
+        pairs = np.asarray(graph, dtype=np.int64).reshape(-1, 2)
+        if n is None:
+            raise ValueError("edges_of: n is required with an edge array")
+    if pairs.size and (pairs.min() < 0 or pairs.max() >= n or np.any(pairs[:, 0] == pairs[:, 1])):
+        raise ValueError(f"edges_of: every edge must join two different nodes of 0..{n - 1}")
+    both = np.unique(np.concatenate([pairs, pairs[:, ::-1]]), axis=0).reshape(-1, 2)
+    row, col = both[:, 0], both[:, 1]
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(row, minlength=n))])
+    key = row * n + col
+    reverse = np.searchsorted(key, col * n + row)
+    return Edges(n, row, col, indptr, reverse)
+
+
+def weights_of(edges, kind="metropolis", degree=None, live=None):
+    """Return ``(w_ii, w_e)`` of :func:`consensus.graphs.local_weights`, for every sensor and edge.
+
+    Parameters
+    ----------
+    edges : Edges
+    kind : {"metropolis", "max_degree"}
+    degree : ndarray of int, shape (n,), optional
+        The degrees to use (default: those of ``edges``).
+    live : ndarray of bool, shape (E,), optional
+        The edges that count (default: all); the others get weight 0 and are skipped.
+
+    ``w_ii = 1 - w_e1 - w_e2 - ...`` subtracted in increasing neighbour order, like
+    the per-sensor function.
+    """
+    degree = edges.degree if degree is None else np.asarray(degree)
+    if kind == "metropolis":
+        w = 1.0 / (1.0 + np.maximum(degree[edges.row], degree[edges.col]))
+    elif kind == "max_degree":
+        w = np.full(len(edges.row), 1.0 / (1.0 + int(degree.max(initial=0))))
+    else:
+        raise ValueError(f"weights: expected 'metropolis' or 'max_degree', got {kind!r}")
+    if live is not None:
+        w = np.where(live, w, 0.0)          # a left neighbour: subtracting 0.0 changes no bit
+    w_ii = np.ones(edges.n)
+    full = edges.degree
+    by_degree = np.argsort(-full, kind="stable")
+    for k in range(int(full.max(initial=0))):
+        rows = by_degree[:np.count_nonzero(full > k)]
+        w_ii[rows] = w_ii[rows] - w[edges.indptr[rows] + k]
+    return w_ii, w
+
+
+def diagonal_first(first, edges, coefficients, live=None, *, offset=None):
+    """Return the CSR matrix whose row ``i`` is ``first[i]`` at column ``i``, then ``coefficients[e]``.
+
+    The edge terms of row ``i`` sit at column ``col[e]`` (``offset`` None: an n x n
+    consensus matrix) or at column ``offset + e`` (a matrix acting on the stack of an
+    (n, ...) array and an (E, ...) array of per-edge terms), in increasing neighbour
+    order; edges not ``live`` are left out.
+    """
+    n, E = edges.n, len(edges.row)
+    keep = np.ones(E, dtype=bool) if live is None else np.asarray(live, dtype=bool)
+    counts = np.bincount(edges.row[keep], minlength=n) + 1
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    data = np.empty(indptr[-1])
+    indices[indptr[:-1]] = np.arange(n)
+    data[indptr[:-1]] = first
+    kept = np.flatnonzero(keep)
+    rank = np.arange(len(kept)) - np.searchsorted(edges.row[kept], edges.row[kept])
+    at = indptr[edges.row[kept]] + 1 + rank
+    indices[at] = edges.col[kept] if offset is None else offset + kept
+    data[at] = coefficients[kept]
+    shape = (n, n if offset is None else offset + E)
+    return sp.csr_matrix((data, indices, indptr), shape=shape)
+
+
+def consensus_matrix(edges, kind="metropolis"):
+    """Return ``W`` as a CSR matrix with the diagonal stored first in each row (see the module)."""
+    w_ii, w = weights_of(edges, kind)
+    return diagonal_first(w_ii, edges, w)

@@ -1,0 +1,106 @@
+"""What a vectorized run keeps: every per-step measure, and the placements of every k-th step.
+
+A run of K steps measures every step (objective, optimality error, V_E, consensus error)
+but stores positions and ``G_hat`` only at the steps ``0, k, 2k, ...`` and at the last
+step, so that its memory is bounded by ``n (K / k + 2)`` rows whatever K is. The
+``stored_steps`` of the returned history say which steps the rows are.
+"""
+
+import numpy as np
+
+from consensus.bounds import lower_bound
+from consensus.law import History
+from consensus.placement import V_I
+
+__all__ = ["Recorder", "check_every", "consensus_error", "measures", "run_bound"]
+
+
+def check_every(every):
+    """Return ``every`` as an int >= 1, or raise ValueError."""
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        raise ValueError(f"every: expected an integer >= 1, got {every!r}")
+    return int(every)
+
+
+def measures(law, s, bound):
+    """Return (objective, optimality error, V_E) and G of ``s``, as :meth:`Law.measures` does.
+
+    ``bound`` is ``lower_bound(law.c, d)``, computed once per run.
+    """
+    G = law.G(s)
+    return (V_I(G), float(np.sum(G * G)) - bound, law.potential.value(s)), G
+
+
+def consensus_error(G_hat, G):
+    """Return ``max_i ||G_hat_i - G||_F / ||G||_F``; ``G_hat`` has shape (n, d * d)."""
+    diff = G_hat - G.reshape(-1)
+    return float(np.sqrt(np.max(np.einsum("ij,ij->i", diff, diff)))) / float(np.linalg.norm(G))
+
+
+class Recorder:
+    """Collects one run: measures of every step, rows of every ``every``-th step and the last.
+
+    Parameters
+    ----------
+    steps : int
+        The most steps the run may take (to size the buffers).
+    every : int
+    shape : tuple
+        Shape of one placement, (n, d).
+    with_G_hat : bool
+        Whether the run has estimates ``G_hat`` (n, d, d).
+    """
+
+    def __init__(self, steps, every, shape, with_G_hat):
+        self.every = check_every(every)
+        rows = steps // self.every + 2
+        n, d = shape
+        self.positions = np.empty((rows, n, d))
+        self.G_hat = np.empty((rows, n, d, d)) if with_G_hat else None
+        self.stored, self.rows = [], []
+        self.last = None
+
+    def add(self, k, s, G_hat, row):
+        """Record step ``k``: its measures ``row`` (a tuple), and its arrays if ``k`` is due.
+
+        The arrays are copied when stored; otherwise only a reference to them is kept, so
+        the caller must not change them in place afterwards.
+        """
+        self.rows.append(row)
+        self.last = (k, s, G_hat)
+        if k % self.every == 0:
+            self._store(k, s, G_hat)
+
+    def _store(self, k, s, G_hat):
+        j = len(self.stored)
+        self.positions[j] = s
+        if self.G_hat is not None:
+            self.G_hat[j] = G_hat.reshape(self.G_hat.shape[1:])
+        self.stored.append(k)
+
+    def columns(self):
+        """Return the per-step measures as arrays, one per measure."""
+        table = np.array(self.rows, dtype=float).reshape(len(self.rows), -1)
+        return [table[:, j] for j in range(table.shape[1])]
+
+    def arrays(self):
+        """Store the last step if it is not yet; return (positions, G_hat, stored_steps)."""
+        k, s, G_hat = self.last
+        if not self.stored or self.stored[-1] != k:
+            self._store(k, s, G_hat)
+        count = len(self.stored)
+        G_hat = None if self.G_hat is None else self.G_hat[:count]
+        return self.positions[:count], G_hat, np.array(self.stored, dtype=np.int64)
+
+    def history(self):
+        """Return the :class:`~consensus.law.History` (objective, optimality error, V_E[, consensus])."""
+        positions, G_hat, stored = self.arrays()
+        cols = self.columns()
+        consensus = cols[3] if len(cols) > 3 else None
+        return History(positions, cols[0], cols[1], cols[2], G_hat, stored_steps=stored,
+                       consensus_error=consensus)
+
+
+def run_bound(law):
+    """Return the lower bound of ``||G||^2`` of the law's weights (once per run)."""
+    return lower_bound(law.c, len(law.p))

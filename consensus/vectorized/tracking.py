@@ -1,0 +1,152 @@
+"""Algorithm 1 on arrays: :func:`consensus.tracking.run_tracking`, every sensor at once.
+
+The same time steps in the same order (truth, ranges, EKF, ``gradient_steps`` steps of
+the law about the estimate) with the movers of :mod:`consensus.tracking`
+(:class:`~consensus.tracking.AllToAll`, :class:`~consensus.tracking.Dac`,
+:class:`~consensus.tracking.Still`). The ranges are measured all at once and the EKF
+update is its information form (:func:`ekf_update_information`): the same estimate as
+filterpy's Kalman-gain form up to round-off, in O(n d^2) instead of an n x n inverse.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+
+from consensus.ekf import ekf_predict, range_jacobian, ranges
+from consensus.law import INTEGRATORS
+from consensus.placement import PlacementError, bearings, fisher_G
+from consensus.tracking import AllToAll, Dac, Still, TrackingRecord
+from consensus.vectorized.arith import LawArrays
+from consensus.vectorized.network import consensus_matrix, edges_of
+from consensus.vectorized.record import Recorder, check_every, measures, run_bound
+from consensus.vectorized.runs import _placement, dac_start, dac_step
+
+__all__ = ["ekf_update_information", "run_tracking"]
+
+
+def ekf_update_information(x, P, s, m, sigmas):
+    """Return the posterior ``(x, P)`` of :func:`consensus.ekf.ekf_update`, in information form.
+
+    ``P+ = (P^-1 + H^T R^-1 H)^-1`` and ``x+ = x + P+ H^T R^-1 (m - h(x))`` with
+    ``R = diag(sigmas^2)`` and ``H`` the range Jacobian at ``x``: equal to the gain form
+    ``K = P H^T (H P H^T + R)^-1`` with the Joseph update in exact arithmetic.
+
+    Parameters
+    ----------
+    x : ndarray, shape (d,)
+    P : ndarray, shape (d, d)
+    s : ndarray, shape (n, d)
+    m : ndarray, shape (n,)
+    sigmas : ndarray, shape (n,)
+
+    Raises
+    ------
+    consensus.placement.PlacementError
+        If the estimate sits on a sensor.
+    """
+    x, P, s = np.asarray(x, dtype=float), np.asarray(P, dtype=float), np.asarray(s, dtype=float)
+    m, sigmas = np.asarray(m, dtype=float), np.asarray(sigmas, dtype=float)
+    d = len(x)
+    if P.shape != (d, d) or s.ndim != 2 or s.shape[1] != d or m.shape != (len(s),) \
+            or sigmas.shape != (len(s),):
+        raise ValueError(f"ekf_update_information: shapes x {x.shape}, P {P.shape}, s {s.shape}, "
+                         f"m {m.shape}, sigmas {sigmas.shape} do not fit")
+    H = range_jacobian(x, s)
+    r_inv = 1.0 / (sigmas * sigmas)
+    information = np.linalg.inv(P) + H.T @ (r_inv[:, None] * H)
+    P_new = np.linalg.inv(information)
+    x_new = x + P_new @ (H.T @ (r_inv * (m - ranges(x, s))))
+    return x_new, P_new
+
+
+def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1, mover=None, every=1):
+    """Return the :class:`~consensus.tracking.TrackingRecord` of :func:`consensus.tracking.run_tracking`.
+
+    Same arguments (``mover``: an ``AllToAll``, ``Dac`` or ``Still`` of
+    :mod:`consensus.tracking`, default ``AllToAll()``; ``z[k]`` is the row of the n draws
+    of time step k), plus ``every``: ``positions`` and ``G_hat`` are kept every
+    ``every``-th gradient step and at the last (``stored_steps``), ``measured_from``
+    every ``every``-th time step and at the last (``stored_times``). ``measures`` holds
+    (objective, optimality error, V_E) of every gradient step about the estimate that
+    steered it, what :func:`consensus.tracking.tracking_history` computes.
+    """
+    mover = AllToAll() if mover is None else mover
+    s0, sigmas = _placement(s0, law), np.asarray(sigmas, dtype=float)
+    x, P = np.array(x0, dtype=float), np.array(P0, dtype=float)
+    K, every = len(z), check_every(every)
+    move = _mover(mover, law, s0, x)
+    traj = Recorder(K * gradient_steps, every, s0.shape, move.G_hat() is not None)
+    seen = Recorder(max(K - 1, 0), every, s0.shape, False)
+    bound, rows, steering, failure = run_bound(law), [], [x], ""
+    traj.add(0, move.s, move.G_hat(), measures(replace(law, p=x), move.s, bound)[0])
+    try:
+        for k in range(K):
+            t, s = k * dt, move.s
+            p = motion.position(t)
+            diff = p - s
+            m = np.sqrt(np.einsum("ij,ij->i", diff, diff)) + sigmas * np.asarray(z[k], dtype=float)
+            x, P = ekf_predict(x, P, dt=dt if k else 0.0, q=q)
+            x, P = ekf_update_information(x, P, s, m, sigmas)
+            G = fisher_G(bearings(s, p), law.c)
+            rows.append((t, p, x, P, float(np.sum(G * G)) - bound))
+            seen.add(k, s, None, ())
+            steer = replace(law, p=x)
+            for _ in range(gradient_steps):
+                move.step(steer)
+                steering.append(x)
+                traj.add(len(steering) - 1, move.s, move.G_hat(), measures(steer, move.s, bound)[0])
+    except PlacementError as exc:
+        failure = f"time step {len(rows)}: {exc}"
+    return _record(rows, traj, seen, steering, s0.shape, failure)
+
+
+class _mover:
+    """The array state of one of :mod:`consensus.tracking`'s movers, stepped in place."""
+
+    def __init__(self, mover, law, s0, x0):
+        self.still = isinstance(mover, Still)
+        self.s, self.state = s0, None
+        if isinstance(mover, Dac):
+            self.W = consensus_matrix(edges_of(mover.graph, len(s0)), mover.weights)
+            self.m = int(mover.rounds_per_step)
+            self.state = dac_start(LawArrays.of(law, p=x0), s0)
+        elif not self.still:
+            self.integrator = INTEGRATORS[mover.integrator]
+
+    def step(self, steer):
+        if self.state is not None:
+            self.state = dac_step(LawArrays.of(steer), self.state, self.W, self.m)
+            self.s = self.state.s
+        elif not self.still:
+            self.s = self.integrator(steer, self.s)
+
+    def G_hat(self):
+        if self.state is None:
+            return None
+        return len(self.s) * self.state.x
+
+
+def _record(rows, traj, seen, steering, shape, failure):
+    n, d = shape
+    cols = list(zip(*rows)) if rows else [[] for _ in range(5)]
+    positions, G_hat, stored = traj.arrays()
+    if seen.rows:
+        measured_from, _, stored_times = seen.arrays()
+    else:
+        measured_from, stored_times = np.empty((0, n, d)), np.empty(0, dtype=np.int64)
+    table = np.array(traj.rows, dtype=float).reshape(-1, 3)
+    return TrackingRecord(
+        t=np.array(cols[0], dtype=float),
+        truth=np.array(cols[1], dtype=float).reshape(-1, d),
+        estimate=np.array(cols[2], dtype=float).reshape(-1, d),
+        P=np.array(cols[3], dtype=float).reshape(-1, d, d),
+        measured_from=measured_from,
+        optimality_error=np.array(cols[4], dtype=float),
+        positions=positions,
+        steering=np.array(steering, dtype=float).reshape(-1, d),
+        G_hat=None if G_hat is None else G_hat.reshape(-1, n, d, d),
+        failure=failure,
+        stored_steps=stored,
+        stored_times=stored_times,
+        measures=table,
+    )
