@@ -13,6 +13,8 @@ from consensus.law import Law
 from consensus.placement import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
+from scenarios.output import OUTPUT_KEYS, read_output
+from scenarios.sensors_schema import SENSOR_KEYS, read_sensors
 from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
     ScenarioError,
@@ -21,7 +23,6 @@ from scenarios.fields import (
     read_choice,
     read_float,
     read_int,
-    read_matrix,
     read_str,
     read_vector,
 )
@@ -33,22 +34,6 @@ TOP_KEYS = ("name", "description", "dim", "seed")
 
 def _target(t, sc):
     return {"position": read_vector(t, "target", "position", sc["dim"], required=True)}
-
-
-def _sensors(t, sc):
-    dim = sc["dim"]
-    positions = read_matrix(t, "sensors", "positions", dim, required=True)
-    n = len(positions)
-    if n < dim:
-        raise ScenarioError(f"sensors.positions: expected at least dim = {dim} sensors, got {n}")
-    out = {
-        "positions": positions,
-        "sigmas": read_vector(t, "sensors", "sigmas", n, default=(1.0,) * n, positive=True),
-    }
-    altitudes = read_vector(t, "sensors", "altitudes", n)
-    if altitudes is not None:
-        out["altitudes"] = altitudes
-    return out
 
 
 def _constraint(t, sc):
@@ -139,7 +124,7 @@ ESTIMATORS = ["dac", "flow"]
 #: Table name -> (validator, allowed keys or None to let the validator check).
 SECTIONS = {
     "target": (_target, ("position",)),
-    "sensors": (_sensors, ("positions", "sigmas", "altitudes")),
+    "sensors": (read_sensors, SENSOR_KEYS),
     "constraint": (_constraint, None),
     "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance")),
     "network": (_network, ("graph", "edges", "radius", "p", "k", "rows", "cols", "weights",
@@ -150,6 +135,11 @@ REQUIRED = ("target", "sensors")
 OPTIONAL_ABSENT = ["network", "faults", "tracking"]
 SECTIONS["faults"] = (read_faults, FAULT_KEYS)
 SECTIONS["tracking"] = (tracking_section, None)
+SECTIONS["output"] = (read_output, OUTPUT_KEYS)
+OPTIONAL_ABSENT.append("output")
+#: The order the tables are read in (``[sensors]`` may draw positions on the constraint);
+#: the resolved scenario keeps the order of :data:`SECTIONS`.
+READ_ORDER = ("target", "constraint", "sensors")
 
 
 def validate(raw):
@@ -163,7 +153,8 @@ def validate(raw):
     }
     if sc["dim"] not in (2, 3):
         raise ScenarioError(f"dim: expected 2 or 3, got {sc['dim']}")
-    for section, (reader, allowed) in SECTIONS.items():
+    for section in READ_ORDER + tuple(s for s in SECTIONS if s not in READ_ORDER):
+        reader, allowed = SECTIONS[section]
         if section not in raw and section in REQUIRED:
             raise ScenarioError(f"{section}: required table is missing")
         if section not in raw and section in OPTIONAL_ABSENT:
@@ -175,7 +166,7 @@ def validate(raw):
             check_keys(table, section, allowed)
         sc[section] = reader(table, sc)
     _cross_checks(sc)
-    return Scenario(sc)
+    return Scenario({key: sc[key] for key in TOP_KEYS + tuple(SECTIONS) if key in sc})
 
 
 def _cross_checks(sc):
@@ -187,10 +178,9 @@ def _cross_checks(sc):
         raise ScenarioError(
             f"sensors.altitudes: only allowed with constraint.kind = 'altitude' (kind is {kind!r})"
         )
-    p = np.array(sc["target"]["position"])
-    for i, row in enumerate(sc["sensors"]["positions"]):
-        if np.linalg.norm(np.array(row) - p) < MIN_RANGE:
-            raise ScenarioError(f"sensors.positions[{i}]: the sensor is at the target; its bearing is undefined")
+    ranges = np.linalg.norm(np.array(sc["sensors"]["positions"]) - np.array(sc["target"]["position"]), axis=1)
+    for i in np.flatnonzero(ranges < MIN_RANGE)[:1]:
+        raise ScenarioError(f"sensors.positions[{i}]: the sensor is at the target; its bearing is undefined")
     if sc["control"]["integrator"] == "rk4" and "network" in sc:
         raise ScenarioError(
             "control.integrator: 'rk4' runs the all-to-all law only; use 'euler' with a [network]"

@@ -16,7 +16,7 @@ import numpy as np
 from consensus.local import MIN_RANGE, PlacementError
 from consensus.potentials import Altitude, Ellipse, NoPotential
 
-__all__ = ["LawArrays", "local_bearings", "local_force", "local_grad_E", "local_grad_V_I", "local_move",
+__all__ = ["BLOCK", "LawArrays", "blocks", "local_bearings", "local_force", "local_grad_E", "local_grad_V_I", "local_move",
            "local_phi", "ordered_sum"]
 
 
@@ -28,8 +28,10 @@ def ordered_sum(columns):
     return out
 
 
-def local_bearings(s, p):
+def local_bearings(s, p, g=None, rn=None):
     """Return the bearings ``g`` (n, d) and ranges ``rn`` (n,) of :func:`consensus.local.bearing`.
+
+    ``g`` and ``rn`` may pass in arrays to write the results to.
 
     Raises
     ------
@@ -37,31 +39,24 @@ def local_bearings(s, p):
         If some sensor is within ``MIN_RANGE`` of ``p`` (or not finite), with the message
         the first such sensor gets from :func:`consensus.local.bearing`.
     """
-    r = [s[:, a] - p[a] for a in range(s.shape[1])]
-    rn = np.sqrt(ordered_sum([v * v for v in r]))
-    bad = ~(rn >= MIN_RANGE)
-    if bad.any():
-        first = float(rn[np.flatnonzero(bad)[0]])
+    r = s - p
+    rr = r * r
+    rn = np.sqrt(ordered_sum([rr[:, a] for a in range(s.shape[1])]), out=rn)
+    if not (rn >= MIN_RANGE).all():
+        first = float(rn[np.flatnonzero(~(rn >= MIN_RANGE))[0]])
         raise PlacementError(f"a sensor is at the target (range {first:.3g}); its bearing is undefined")
-    g = np.empty_like(s)
-    for a, v in enumerate(r):
-        g[:, a] = v / rn
-    return g, rn
+    return np.divide(r, rn[:, None], out=g), rn
 
 
-def local_phi(g, c2):
+def local_phi(g, c2, out=None):
     """Return every ``phi_i = c_i^2 g_i g_i^T`` (n, d * d) as :func:`consensus.local.phi`.
 
-    ``c2`` is ``c * c`` (n,). The products ``g_a g_b`` and ``g_b g_a`` are the same bits.
+    ``c2`` is ``c * c`` (n,); ``out`` may pass in an (n, d * d) array to write to.
     """
     n, d = g.shape
-    out = np.empty((n, d * d))
-    for a in range(d):
-        for b in range(a, d):
-            out[:, a * d + b] = c2 * (g[:, a] * g[:, b])
-            if b != a:
-                out[:, b * d + a] = out[:, a * d + b]
-    return out
+    outer = g[:, :, None] * g[:, None, :]
+    target = None if out is None else out.reshape(n, d, d)
+    return np.multiply(c2[:, None, None], outer, out=target).reshape(n, d * d)
 
 
 def local_grad_V_I(g, rn, kc, G):
@@ -101,11 +96,21 @@ def local_grad_E(potential, s):
     raise ValueError(f"no vectorized force for the potential {type(potential).__name__}")
 
 
+#: Rows per block of the blocked passes: the temporaries of a block stay in the L2 cache.
+BLOCK = 4096
+
+
+def blocks(n, size=BLOCK):
+    """Return the slices ``[0, size), [size, 2 size), ...`` that cover ``range(n)``."""
+    return [slice(a, min(a + size, n)) for a in range(0, n, size)] or [slice(0, 0)]
+
+
 @dataclass(frozen=True)
 class LawArrays:
     """The constants of a :class:`~consensus.law.Law` as the per-sensor arithmetic uses them.
 
-    Build it with :meth:`of`; ``p`` is the target the bearings are taken about.
+    Build it with :meth:`of`; ``p`` is the target the bearings are taken about;
+    :meth:`rows` gives the same constants for a block of sensors.
     """
 
     p: np.ndarray
@@ -121,8 +126,23 @@ class LawArrays:
         """Return the arrays of ``law`` (about ``p`` if given, else ``law.p``)."""
         c = np.asarray(law.c, dtype=float)
         target = np.asarray(law.p if p is None else p, dtype=float)
+        potential = law.potential
+        if isinstance(potential, Altitude):   # the altitudes as an array, converted once
+            potential = Altitude(np.asarray(potential.altitudes, dtype=float))
         return cls(target, c * c, (4.0 * c) * c, float(law.h), float(law.k_I), float(law.k_E),
-                   law.potential)
+                   potential)
+
+    def rows(self, index):
+        """Return the constants of the sensors ``index`` (a slice or an index array)."""
+        potential = self.potential
+        if isinstance(potential, Altitude):
+            potential = Altitude(np.asarray(potential.altitudes, dtype=float)[index])
+        return LawArrays(self.p, self.c2[index], self.kc[index], self.h, self.k_I, self.k_E, potential)
+
+    def about(self, p):
+        """Return the same constants with the bearings taken about ``p``."""
+        return LawArrays(np.asarray(p, dtype=float), self.c2, self.kc, self.h, self.k_I, self.k_E,
+                         self.potential)
 
 
 def local_force(arrays, s, g, rn, G):
@@ -137,10 +157,11 @@ def local_force(arrays, s, g, rn, G):
     return f + arrays.k_E * f_E
 
 
-def local_move(arrays, s, G):
+def local_move(arrays, s, G, bearings=None):
     """Return every sensor's position after one Euler step with its own ``G_i``, shape (n, d).
 
-    The arithmetic is :meth:`consensus.local.LocalLaw.move`'s, row by row.
+    The arithmetic is :meth:`consensus.local.LocalLaw.move`'s, row by row. ``bearings``
+    may pass in ``local_bearings(s, arrays.p)`` when it is already known.
     """
-    g, rn = local_bearings(s, arrays.p)
+    g, rn = local_bearings(s, arrays.p) if bearings is None else bearings
     return s - arrays.h * local_force(arrays, s, g, rn, G)

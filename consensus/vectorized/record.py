@@ -12,7 +12,7 @@ from consensus.bounds import lower_bound
 from consensus.law import History
 from consensus.placement import V_I
 
-__all__ = ["Recorder", "check_every", "consensus_error", "measures", "run_bound"]
+__all__ = ["Recorder", "check_every", "measures", "run_bound"]
 
 
 def check_every(every):
@@ -29,12 +29,6 @@ def measures(law, s, bound):
     """
     G = law.G(s)
     return (V_I(G), float(np.sum(G * G)) - bound, law.potential.value(s)), G
-
-
-def consensus_error(G_hat, G):
-    """Return ``max_i ||G_hat_i - G||_F / ||G||_F``; ``G_hat`` has shape (n, d * d)."""
-    diff = G_hat - G.reshape(-1)
-    return float(np.sqrt(np.max(np.einsum("ij,ij->i", diff, diff)))) / float(np.linalg.norm(G))
 
 
 class Recorder:
@@ -64,7 +58,8 @@ class Recorder:
         """Record step ``k``: its measures ``row`` (a tuple), and its arrays if ``k`` is due.
 
         The arrays are copied when stored; otherwise only a reference to them is kept, so
-        the caller must not change them in place afterwards.
+        the caller must not change them in place afterwards. ``G_hat`` may be a function
+        that returns the array, called only when the step is stored.
         """
         self.rows.append(row)
         self.last = (k, s, G_hat)
@@ -75,6 +70,7 @@ class Recorder:
         j = len(self.stored)
         self.positions[j] = s
         if self.G_hat is not None:
+            G_hat = G_hat() if callable(G_hat) else G_hat
             self.G_hat[j] = G_hat.reshape(self.G_hat.shape[1:])
         self.stored.append(k)
 
@@ -92,11 +88,10 @@ class Recorder:
         G_hat = None if self.G_hat is None else self.G_hat[:count]
         return self.positions[:count], G_hat, np.array(self.stored, dtype=np.int64)
 
-    def history(self):
-        """Return the :class:`~consensus.law.History` (objective, optimality error, V_E[, consensus])."""
+    def history(self, consensus=None):
+        """Return the :class:`~consensus.law.History` of rows (objective, optimality error, V_E)."""
         positions, G_hat, stored = self.arrays()
         cols = self.columns()
-        consensus = cols[3] if len(cols) > 3 else None
         return History(positions, cols[0], cols[1], cols[2], G_hat, stored_steps=stored,
                        consensus_error=consensus)
 

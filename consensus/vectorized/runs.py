@@ -4,19 +4,21 @@
 :func:`consensus.law.run_all_to_all` and :func:`consensus.dac.run_distributed` (plus
 ``every``) and run the same steps in the same order. The all-to-all law is already
 written on arrays (it calls the same :data:`consensus.law.INTEGRATORS`); the dac law
-uses the per-sensor arithmetic of :mod:`consensus.vectorized.arith` and the consensus
-matrix of :mod:`consensus.vectorized.network`, so its positions and ``G_hat`` are the
-reference's bits. The measures of every step are the reference's (:meth:`Law.measures`).
+runs :mod:`consensus.vectorized.dac` (the per-sensor arithmetic of
+:mod:`consensus.vectorized.arith`, the consensus matrix of :mod:`consensus.vectorized.network`),
+so its positions and ``G_hat`` are the reference's bits.
 """
 
 import numpy as np
 
 from consensus.law import INTEGRATORS
-from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
+from consensus.placement import V_I
+from consensus.vectorized.arith import LawArrays
+from consensus.vectorized.dac import DacPlan, consensus_error_of, dac_start, dac_step
 from consensus.vectorized.network import consensus_matrix, edges_of
-from consensus.vectorized.record import Recorder, check_every, consensus_error, measures, run_bound
+from consensus.vectorized.record import Recorder, check_every, measures, run_bound
 
-__all__ = ["DacArrays", "dac_start", "dac_step", "run_all_to_all", "run_distributed"]
+__all__ = ["run_all_to_all", "run_distributed"]
 
 
 def _placement(s0, law):
@@ -65,50 +67,15 @@ def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0, every=1
     return rec.history()
 
 
-class DacArrays:
-    """The dac state of every sensor: positions ``s``, consensus variables ``x``, local terms ``phi``.
-
-    ``x`` and ``phi`` have shape (n, d * d) (row-major matrices); ``G_hat = n x``.
-    """
-
-    __slots__ = ("s", "x", "phi")
-
-    def __init__(self, s, x, phi):
-        self.s, self.x, self.phi = s, x, phi
-
-
-def dac_start(arrays, s0):
-    """Return the initial :class:`DacArrays`: ``x_i(0) = phi_i(s_i(0))`` about ``arrays.p``."""
-    g, _ = local_bearings(s0, arrays.p)
-    phi = local_phi(g, arrays.c2)
-    return DacArrays(s0, phi, phi)
-
-
-def dac_step(arrays, state, W, rounds_per_step):
-    """Return the state after one move and ``rounds_per_step`` rounds (the steps of :mod:`consensus.dac`).
-
-    1. every sensor moves with its own ``G_hat_i = n x_i``;
-    2. ``x <- W x + phi(new) - phi(old)``;
-    3. ``m - 1`` rounds ``x <- W x``.
-    """
-    n = len(state.s)
-    s = local_move(arrays, state.s, n * state.x)
-    g, _ = local_bearings(s, arrays.p)
-    phi = local_phi(g, arrays.c2)
-    x = W @ state.x + phi - state.phi
-    for _ in range(rounds_per_step - 1):
-        x = W @ x
-    return DacArrays(s, x, phi)
-
-
 def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0,
                     every=1):
     """Return the :class:`~consensus.law.History` of :func:`consensus.dac.run_distributed`.
 
     Same arguments, plus ``every`` (see :func:`run_all_to_all`); ``graph`` is a
     networkx graph on nodes ``0..n-1`` (or an :class:`~consensus.vectorized.network.Edges`).
-    The history also holds ``consensus_error`` of every step. Positions and ``G_hat``
-    are the reference's bits.
+    Positions and ``G_hat`` are the reference's bits. The measures of every step are
+    taken from G = ``sum_i phi_i`` (the reference: from the bearings of the placement,
+    the same G up to round-off); the history also holds ``consensus_error`` of every step.
 
     Raises
     ------
@@ -119,24 +86,23 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     if isinstance(rounds_per_step, bool) or not isinstance(rounds_per_step, (int, np.integer)) \
             or rounds_per_step < 1:
         raise ValueError(f"rounds_per_step: expected an integer >= 1, got {rounds_per_step!r}")
-    n = len(s)
-    edges = graph if hasattr(graph, "reverse") else edges_of(graph, n)
-    W = consensus_matrix(edges, weights)
-    arrays, bound = LawArrays.of(law), run_bound(law)
-    rec = Recorder(steps, check_every(every), s.shape, True)
-    state = dac_start(arrays, s)
-    row = _dac_record(rec, 0, law, state, bound)
+    edges = graph if hasattr(graph, "reverse") else edges_of(graph, len(s))
+    plan = DacPlan(LawArrays.of(law), consensus_matrix(edges, weights), rounds_per_step)
+    rec, bound = Recorder(steps, check_every(every), s.shape, True), run_bound(law)
+    state, errors = dac_start(plan, s), []
+    row = _dac_record(rec, 0, plan, state, bound)
     for k in range(1, steps + 1):
         if tolerance > 0 and row[1] < tolerance and row[2] < tolerance:
             break
-        state = dac_step(arrays, state, W, int(rounds_per_step))
-        row = _dac_record(rec, k, law, state, bound)
-    return rec.history()
+        state, error = dac_step(plan, state)
+        errors.append(error)
+        row = _dac_record(rec, k, plan, state, bound)
+    errors.append(consensus_error_of(plan, state))
+    return rec.history(consensus=np.array(errors))
 
 
-def _dac_record(rec, k, law, state, bound):
-    G_hat = len(state.s) * state.x
-    row, G = measures(law, state.s, bound)
-    row = row + (consensus_error(G_hat, G),)
-    rec.add(k, state.s, G_hat, row)
+def _dac_record(rec, k, plan, state, bound):
+    G = state.G
+    row = (V_I(G), float(np.sum(G * G)) - bound, state.V_E)
+    rec.add(k, state.s, lambda: state.G_hat(plan), row)
     return row

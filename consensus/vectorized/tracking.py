@@ -19,7 +19,8 @@ from consensus.tracking import AllToAll, Dac, Still, TrackingRecord
 from consensus.vectorized.arith import LawArrays
 from consensus.vectorized.network import consensus_matrix, edges_of
 from consensus.vectorized.record import Recorder, check_every, measures, run_bound
-from consensus.vectorized.runs import _placement, dac_start, dac_step
+from consensus.vectorized.dac import DacPlan, dac_start, dac_step
+from consensus.vectorized.runs import _placement
 
 __all__ = ["ekf_update_information", "run_tracking"]
 
@@ -107,15 +108,15 @@ class _mover:
         self.still = isinstance(mover, Still)
         self.s, self.state = s0, None
         if isinstance(mover, Dac):
-            self.W = consensus_matrix(edges_of(mover.graph, len(s0)), mover.weights)
-            self.m = int(mover.rounds_per_step)
-            self.state = dac_start(LawArrays.of(law, p=x0), s0)
+            W = consensus_matrix(edges_of(mover.graph, len(s0)), mover.weights)
+            self.plan = DacPlan(LawArrays.of(law).about(x0), W, mover.rounds_per_step)
+            self.state = dac_start(self.plan, s0)
         elif not self.still:
             self.integrator = INTEGRATORS[mover.integrator]
 
     def step(self, steer):
         if self.state is not None:
-            self.state = dac_step(LawArrays.of(steer), self.state, self.W, self.m)
+            self.state, _ = dac_step(self.plan.about(steer.p), self.state)
             self.s = self.state.s
         elif not self.still:
             self.s = self.integrator(steer, self.s)
@@ -123,7 +124,8 @@ class _mover:
     def G_hat(self):
         if self.state is None:
             return None
-        return len(self.s) * self.state.x
+        state, plan = self.state, self.plan
+        return lambda: state.G_hat(plan)
 
 
 def _record(rows, traj, seen, steering, shape, failure):

@@ -1,0 +1,182 @@
+"""One step of the dac law for every sensor, in one pass over blocks of sensors.
+
+The state keeps each symmetric ``x_i`` as its ``d (d + 1) / 2`` upper-triangle entries:
+the reference computes entry (a, b) and entry (b, a) by the same operations on the same
+numbers (``phi_i`` is symmetric bit for bit, and so is every ``W`` round), so they are
+the same bits and one is enough. The full matrices are rebuilt only where they are
+needed (the move, the stored rows).
+
+Block ``B`` of sensors does everything of a step while its rows stay in the cache:
+``G_hat_B = n x_B``, the move with the bearings of the previous step, the new bearings
+and ``phi_B``, its share of ``G = sum_i phi_i`` and of V_E, and the first round
+``x_B <- W_B x + phi_B(new) - phi_B(old)`` (``W_B`` the rows of ``W``; ``x`` the whole
+old state). The consensus error of a step needs the whole new G, so it is taken in the
+next step's pass (or by :func:`consensus_error_of` for the last step).
+"""
+
+import numpy as np
+import scipy.sparse as sp
+
+from consensus.potentials import Altitude
+from consensus.vectorized.arith import blocks, local_bearings, local_grad_E, ordered_sum
+
+__all__ = ["DacPlan", "DacState", "consensus_error_of", "dac_start", "dac_step"]
+
+
+def _triangle(d):
+    """Return (rows, cols) of the upper triangle, the gather index to d * d, and the norm weights."""
+    pairs = [(a, b) for a in range(d) for b in range(a, d)]
+    full = np.array([pairs.index((min(a, b), max(a, b))) for a in range(d) for b in range(d)])
+    weight = np.array([1.0 if a == b else 2.0 for a, b in pairs])
+    return np.array([a for a, _ in pairs]), np.array([b for _, b in pairs]), full, weight
+
+
+class DacPlan:
+    """What every dac step of a run reuses: the constants, blocks, rows of ``W`` and m.
+
+    Parameters
+    ----------
+    arrays : consensus.vectorized.arith.LawArrays
+    W : scipy.sparse.csr_matrix
+        From :func:`consensus.vectorized.network.consensus_matrix` (diagonal first).
+    rounds_per_step : int
+    """
+
+    def __init__(self, arrays, W, rounds_per_step):
+        n, d = len(arrays.c2), len(arrays.p)
+        self.arrays, self.W, self.m, self.n, self.d = arrays, W, int(rounds_per_step), n, d
+        self.upper, self.lower, self.full, self.weight = _triangle(d)
+        self.triangle = self.upper * d + self.lower
+        self.unit_c = bool(np.all(arrays.c2 == 1.0))
+        self.blocks = [(sl, arrays.rows(sl), _rows_of(W, sl)) for sl in blocks(n)]
+
+    def about(self, p):
+        """Return the same plan with the bearings taken about ``p``."""
+        plan = object.__new__(DacPlan)
+        plan.__dict__.update(self.__dict__)
+        plan.arrays = self.arrays.about(p)
+        plan.blocks = [(sl, a.about(p), W_B) for sl, a, W_B in self.blocks]
+        return plan
+
+    def phi(self, g, c2, out=None):
+        """Return the upper triangles of ``c_i^2 g_i g_i^T``: ``c2 * (g_a * g_b)`` as the agents.
+
+        The product with ``c2`` is skipped when every ``c2`` is exactly 1.0 (no bit changes).
+        """
+        out = np.empty((len(g), len(self.upper))) if out is None else out
+        for j, (a, b) in enumerate(zip(self.upper, self.lower)):
+            np.multiply(g[:, a], g[:, b], out=out[:, j])
+        if not self.unit_c:
+            np.multiply(out, c2[:, None], out=out)
+        return out
+
+    def expand(self, x):
+        """Return the full row-major matrices (rows, d * d), C-ordered, of upper triangles ``x``."""
+        return np.take(x, self.full, axis=1, out=np.empty((len(x), len(self.full))))
+
+    def G_of(self, total):
+        """Return the (d, d) matrix of an upper triangle (d (d + 1) / 2,)."""
+        return total[self.full].reshape(self.d, self.d)
+
+
+def _rows_of(W, sl):
+    """Return rows ``sl`` of ``W`` as a CSR matrix, every row's entries in their stored order."""
+    a, b = W.indptr[sl.start], W.indptr[sl.stop]
+    return sp.csr_matrix((W.data[a:b], W.indices[a:b], W.indptr[sl.start:sl.stop + 1] - a),
+                         shape=(sl.stop - sl.start, W.shape[1]))
+
+
+class DacState:
+    """Every sensor's dac state after some step (arrays over sensors, never changed in place).
+
+    ``s`` (n, d); ``x``, ``phi`` upper triangles (n, d (d + 1) / 2); ``g``, ``rn`` the
+    bearings of ``s`` about ``p``; ``G`` = sum_i phi_i (d, d) and ``V_E`` of ``s``.
+    """
+
+    __slots__ = ("s", "x", "phi", "g", "rn", "p", "G", "V_E")
+
+    def __init__(self, s, x, phi, g, rn, p, G, V_E):
+        self.s, self.x, self.phi, self.g, self.rn, self.p, self.G, self.V_E = s, x, phi, g, rn, p, G, V_E
+
+    def G_hat(self, plan):
+        """Return ``G_hat_i = n x_i`` of every sensor, shape (n, d, d)."""
+        n, d = self.s.shape
+        return plan.expand(n * self.x).reshape(n, d, d)
+
+
+def dac_start(plan, s0):
+    """Return the initial :class:`DacState`: ``x_i(0) = phi_i(s_i(0))`` about ``plan.arrays.p``."""
+    p = plan.arrays.p
+    g, rn = local_bearings(s0, p)
+    phi = plan.phi(g, plan.arrays.c2)
+    G = plan.G_of(np.ones(len(phi)) @ phi)
+    return DacState(s0, phi, phi, g, rn, p, G, plan.arrays.potential.value(s0))
+
+
+def dac_step(plan, state):
+    """Return the next :class:`DacState` and the consensus error of ``state`` (the steps of :mod:`consensus.dac`).
+
+    1. every sensor moves with its own ``G_hat_i = n x_i``;
+    2. ``x <- W x + phi(new) - phi(old)``;
+    3. ``m - 1`` rounds ``x <- W x``.
+    """
+    n, p = plan.n, plan.arrays.p
+    g_old, rn_old = (state.g, state.rn) if np.array_equal(p, state.p) else local_bearings(state.s, p)
+    s, g, rn = np.empty(state.s.shape), np.empty(state.s.shape), np.empty(n)
+    phi, x = np.empty(state.phi.shape), np.empty(state.x.shape)
+    G_parts, V_parts, worst, old = [], [], 0.0, state.G.reshape(-1)[plan.triangle]
+    for sl, arrays, W_B in plan.blocks:
+        G_hat = np.multiply(state.x[sl], n)
+        worst = max(worst, _worst(plan, G_hat, old))
+        _move(plan, arrays, state.s[sl], G_hat, g_old[sl], rn_old[sl], s[sl])
+        local_bearings(s[sl], p, g[sl], rn[sl])
+        plan.phi(g[sl], arrays.c2, phi[sl])
+        G_parts.append(np.ones(sl.stop - sl.start) @ phi[sl])
+        V_parts.append(arrays.potential.value(s[sl]))
+        np.subtract(np.add(W_B @ state.x, phi[sl], out=x[sl]), state.phi[sl], out=x[sl])
+    for _ in range(plan.m - 1):
+        x = plan.W @ x
+    G, V_E = plan.G_of(ordered_sum(G_parts)), float(ordered_sum(V_parts))
+    error = float(np.sqrt(worst)) / float(np.linalg.norm(state.G))
+    return DacState(s, x, phi, g, rn, p, G, V_E), error
+
+
+def _move(plan, arrays, s, G_hat, g, rn, out):
+    """Write ``s - h (k_I grad V_I + k_E grad V_E)`` of a block to ``out``, as :meth:`LocalLaw.move`.
+
+    The operations of :func:`consensus.vectorized.arith.local_grad_V_I` and
+    :func:`~consensus.vectorized.arith.local_force`, done in place; a product with a
+    gain of exactly 1.0 is skipped (it changes no bit).
+    """
+    B, d = g.shape
+    P = plan.expand(G_hat).reshape(B, d, d)
+    np.multiply(P, g[:, None, :], out=P)
+    Gg = ordered_sum([P[:, :, b] for b in range(d)])
+    radial = g * Gg
+    q = ordered_sum([radial[:, a] for a in range(d)])
+    np.multiply(g, q[:, None], out=radial)
+    np.subtract(Gg, radial, out=Gg)
+    np.multiply(Gg, (arrays.kc / rn)[:, None], out=Gg)
+    if arrays.k_I != 1.0:
+        np.multiply(Gg, arrays.k_I, out=Gg)
+    f_E = local_grad_E(arrays.potential, s)
+    if f_E is not None:
+        cols = [2] if isinstance(arrays.potential, Altitude) else range(d)   # the others add k_E * 0.0
+        for a in cols:
+            Gg[:, a] += arrays.k_E * f_E[:, a]
+    np.multiply(Gg, arrays.h, out=Gg)
+    return np.subtract(s, Gg, out=out)
+
+
+def _worst(plan, G_hat, G_triangle):
+    """Return ``max_i ||G_hat_i - G||_F^2`` of a block of upper triangles (off-diagonals twice)."""
+    diff = G_hat - G_triangle
+    return float(np.max((diff * diff) @ plan.weight, initial=0.0))
+
+
+def consensus_error_of(plan, state):
+    """Return ``max_i ||n x_i - G||_F / ||G||_F`` of a state (block by block)."""
+    G_triangle, worst = state.G.reshape(-1)[plan.triangle], 0.0
+    for sl, _, _ in plan.blocks:
+        worst = max(worst, _worst(plan, plan.n * state.x[sl], G_triangle))
+    return float(np.sqrt(worst)) / float(np.linalg.norm(state.G))
