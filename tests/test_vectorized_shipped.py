@@ -1,0 +1,74 @@
+"""Every shipped scenario ends on the vectorized engine as on the reference runners."""
+
+import numpy as np
+import pytest
+
+from consensus import faults, law as law_module, vectorized
+from consensus.dac import run_distributed
+from consensus.tracking import AllToAll, Dac, noise_draws, run_tracking, tracking_history
+from scenarios import list_shipped, load_scenario
+from scenarios.tracking_schema import tracking_spec
+
+SHIPPED = [name for name, _ in list_shipped()]
+
+
+def _swarm(sc, engine):
+    """Run the scenario's swarm as the reference engine does, on ``engine`` (a module of runners)."""
+    ctl, law = sc["control"], sc.law()
+    if sc.all_to_all:
+        return engine.run_all_to_all(law, sc.positions, ctl["steps"], integrator=ctl["integrator"],
+                                     tolerance=ctl["tolerance"])
+    net = sc["network"]
+    if "faults" in sc.resolved:
+        departures = {c["agent"]: c["step"] for c in sc["faults"]["crashes"]}
+        return engine.run_with_faults(law, sc.positions, sc.graph(), ctl["steps"],
+                                      rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
+                                      departures=departures, loss=sc["faults"]["loss"], seed=sc.seed,
+                                      tolerance=ctl["tolerance"])
+    run = engine.run_distributed if net["estimator"] == "dac" else engine.run_flow
+    return run(law, sc.positions, sc.graph(), ctl["steps"], rounds_per_step=net["rounds_per_step"],
+               weights=net["weights"], tolerance=ctl["tolerance"])
+
+
+class _Reference:
+    run_all_to_all = staticmethod(law_module.run_all_to_all)
+    run_distributed = staticmethod(run_distributed)
+    run_with_faults = staticmethod(faults.run_with_faults)
+
+    @staticmethod
+    def run_flow(law, s0, graph, steps, *, rounds_per_step, weights, tolerance):
+        return faults.run_with_faults(law, s0, graph, steps, rounds_per_step=rounds_per_step,
+                                      estimator="flow", tolerance=tolerance)
+
+
+def _tracking(sc, run):
+    spec = tracking_spec(sc)
+    law = sc.law(p=spec.initial_estimate)
+    mover = AllToAll(sc["control"]["integrator"]) if sc.all_to_all else Dac(
+        sc.graph(), sc["network"]["rounds_per_step"], sc["network"]["weights"])
+    record = run(law, sc.positions, spec.motion, noise_draws(sc.seed, sc.n, spec.steps),
+                 np.array(sc["sensors"]["sigmas"], dtype=float), spec.initial_estimate,
+                 spec.initial_covariance, dt=spec.dt, q=spec.process_noise,
+                 gradient_steps=spec.gradient_steps, mover=mover)
+    return tracking_history(law, record)
+
+
+def _steps_to(history, threshold=1e-6):
+    below = np.flatnonzero(np.asarray(history.optimality_error) < threshold)
+    return int(below[0]) if below.size else None
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_scenario_ends_as_on_the_reference(name):
+    sc = load_scenario(name)
+    if "tracking" in sc.resolved:
+        theirs, ours = _tracking(sc, run_tracking), _tracking(sc, vectorized.run_tracking)
+    else:
+        theirs, ours = _swarm(sc, _Reference), _swarm(sc, vectorized)
+    assert ours.steps == theirs.steps
+    scale = max(1.0, abs(float(theirs.objective[-1])))
+    assert abs(ours.optimality_error[-1] - theirs.optimality_error[-1]) <= 1e-9 * scale
+    assert abs(ours.constraint_residual[-1] - theirs.constraint_residual[-1]) <= 1e-9 * scale
+    mine, ref = _steps_to(ours), _steps_to(theirs)
+    assert (mine is None) == (ref is None) and (ref is None or abs(mine - ref) <= 1)
+    np.testing.assert_allclose(ours.positions[-1], theirs.positions[-1], rtol=1e-9, atol=1e-9)
