@@ -42,20 +42,20 @@ def test_array_terms_are_the_plain_float_terms_bit_for_bit(d, potential):
     G = _rng(9).normal(size=(n, d, d))
     G = G + G.transpose(0, 2, 1)
     arrays = LawArrays.of(law)
-    g, rn = local_bearings(s, law.p)
+    g, rn = local_bearings(s.T, law.p)
     phi = local_phi(g, arrays.c2)
-    moved = local_move(arrays, s, G.reshape(n, d * d))
+    moved = local_move(arrays, s.T, G.reshape(n, d * d))
     for i in range(n):
         g_i, rn_i = local.bearing(s[i].tolist(), law.p.tolist())
-        assert np.array_equal(g[i], g_i) and rn[i] == rn_i
+        assert np.array_equal(g[:, i], g_i) and rn[i] == rn_i
         assert np.array_equal(phi[i], local.phi(s[i].tolist(), law.p.tolist(), float(law.c[i])))
-        assert np.array_equal(moved[i], law.local(i).move(s[i].tolist(), G[i].ravel().tolist()))
+        assert np.array_equal(moved[:, i], law.local(i).move(s[i].tolist(), G[i].ravel().tolist()))
 
 
 def test_a_sensor_on_the_target_fails_as_in_the_plain_float_twin():
     s = np.array([[1.0, 2.0], [0.5, 0.5], [3.0, -1.0]])
     with pytest.raises(PlacementError) as ours:
-        local_bearings(s, np.array([0.5, 0.5]))
+        local_bearings(s.T, np.array([0.5, 0.5]))
     with pytest.raises(PlacementError) as theirs:
         local.bearing([0.5, 0.5], [0.5, 0.5])
     assert str(ours.value) == str(theirs.value)

@@ -1,12 +1,16 @@
 """Every sensor's local terms at once: the arithmetic of :mod:`consensus.local` on arrays.
 
-Each function does, column by column, the floating-point operations of its plain-float
-twin in :mod:`consensus.local` (or of the potentials' ``grad_one_floats``) in the same
-order, so that sensor ``i``'s row is the twin's result for sensor ``i`` to the last bit
-(up to the sign of a zero, which no later operation can turn into a different value).
+Each function does, component by component, the floating-point operations of its
+plain-float twin in :mod:`consensus.local` (or of the potentials' ``grad_one_floats``)
+in the same order, so that sensor ``i``'s row is the twin's result for sensor ``i`` to
+the last bit (up to the sign of a zero, which no later operation can turn into a
+different value). Every operation runs over one component of all the sensors given (a
+long inner loop; numpy is slow on rows of 2 or 3 numbers broadcast against columns).
 
-Shapes: positions ``s`` (n, d), bearings ``g`` (n, d), ranges ``rn`` (n,), matrices
-row-major ``(n, d * d)``.
+Shapes: positions ``s`` and bearings ``g`` are component-major, (d, n) (pass ``s.T`` for
+an (n, d) array: any strides will do), ranges ``rn`` (n,). Matrices are rows of entries,
+(n, k): ``index[a][b]`` is the column of entry (a, b) (row-major d * d by default, or the
+upper triangle of a symmetric matrix).
 """
 
 from dataclasses import dataclass
@@ -16,22 +20,62 @@ import numpy as np
 from consensus.local import MIN_RANGE, PlacementError
 from consensus.potentials import Altitude, Ellipse, NoPotential
 
-__all__ = ["BLOCK", "LawArrays", "blocks", "local_bearings", "local_force", "local_grad_E", "local_grad_V_I", "local_move",
+__all__ = ["BLOCK", "LawArrays", "Scratch", "blocks", "full_index", "local_bearings", "local_grad_E", "local_move",
            "local_phi", "ordered_sum"]
 
+#: Rows per block of the blocked passes: the temporaries of a block stay in the cache.
+BLOCK = 16384
 
-def ordered_sum(columns):
-    """Return ``columns[0] + columns[1] + ...`` added left to right (one array per term)."""
-    out = columns[0]
-    for column in columns[1:]:
-        out = out + column
+
+def blocks(n, size=None):
+    """Return the slices ``[0, size), [size, 2 size), ...`` (default :data:`BLOCK`) that cover ``range(n)``."""
+    size = BLOCK if size is None else size
+    return [slice(a, min(a + size, n)) for a in range(0, n, size)] or [slice(0, 0)]
+
+
+def full_index(d):
+    """Return the columns of row-major d x d matrices: ``index[a][b] = a d + b``."""
+    return [[a * d + b for b in range(d)] for a in range(d)]
+
+
+class Scratch:
+    """Preallocated rows of scratch space, handed out in turn (fresh big arrays cost page faults).
+
+    ``Scratch(count, size)(n)`` returns the next free row's first n entries; :meth:`reset`
+    makes every row free again. ``None`` in its place means: allocate.
+    """
+
+    def __init__(self, count, size):
+        self.rows, self.next = np.empty((count, size)), 0
+
+    def __call__(self, n):
+        row = self.rows[self.next, :n]
+        self.next += 1
+        return row
+
+    def reset(self):
+        """Make every row free again."""
+        self.next = 0
+        return self
+
+
+def _take(scratch, n):
+    return np.empty(n) if scratch is None else scratch(n)
+
+
+def ordered_sum(terms):
+    """Return ``terms[0] + terms[1] + ...`` added left to right."""
+    out = terms[0]
+    for term in terms[1:]:
+        out = out + term
     return out
 
 
-def local_bearings(s, p, g=None, rn=None):
-    """Return the bearings ``g`` (n, d) and ranges ``rn`` (n,) of :func:`consensus.local.bearing`.
+def local_bearings(s, p, g=None, rn=None, scratch=None):
+    """Return the bearings ``g`` (d, n) and ranges ``rn`` (n,) of :func:`consensus.local.bearing`.
 
-    ``g`` and ``rn`` may pass in arrays to write the results to.
+    ``s`` is (d, n); ``g`` and ``rn`` may pass in arrays to write the results to, and
+    ``scratch`` a :class:`Scratch` for the temporaries.
 
     Raises
     ------
@@ -39,70 +83,56 @@ def local_bearings(s, p, g=None, rn=None):
         If some sensor is within ``MIN_RANGE`` of ``p`` (or not finite), with the message
         the first such sensor gets from :func:`consensus.local.bearing`.
     """
-    r = s - p
-    rr = r * r
-    rn = np.sqrt(ordered_sum([rr[:, a] for a in range(s.shape[1])]), out=rn)
+    d, n = s.shape
+    r = [np.subtract(s[a], p[a], out=_take(scratch, n)) for a in range(d)]
+    total, term = np.multiply(r[0], r[0], out=_take(scratch, n)), _take(scratch, n)
+    for a in range(1, d):
+        np.add(total, np.multiply(r[a], r[a], out=term), out=total)
+    rn = np.sqrt(total, out=rn)
     if not (rn >= MIN_RANGE).all():
         first = float(rn[np.flatnonzero(~(rn >= MIN_RANGE))[0]])
         raise PlacementError(f"a sensor is at the target (range {first:.3g}); its bearing is undefined")
-    return np.divide(r, rn[:, None], out=g), rn
+    g = np.empty((d, n)) if g is None else g
+    for a in range(d):
+        np.divide(r[a], rn, out=g[a])
+    return g, rn
 
 
-def local_phi(g, c2, out=None):
-    """Return every ``phi_i = c_i^2 g_i g_i^T`` (n, d * d) as :func:`consensus.local.phi`.
+def local_phi(g, c2, pairs=None, out=None, unit_c=False):
+    """Return every ``phi_i = c_i^2 g_i g_i^T`` (n, k) as :func:`consensus.local.phi`: ``c2 (g_a g_b)``.
 
-    ``c2`` is ``c * c`` (n,); ``out`` may pass in an (n, d * d) array to write to.
+    ``g`` is (d, n); ``pairs`` lists the entries (a, b) to compute, one column each
+    (default: all d * d, row-major; ``g_a g_b`` and ``g_b g_a`` are the same bits). With
+    ``unit_c`` (every ``c2`` exactly 1.0) the product with ``c2`` is skipped: it would
+    change no bit.
     """
-    n, d = g.shape
-    outer = g[:, :, None] * g[:, None, :]
-    target = None if out is None else out.reshape(n, d, d)
-    return np.multiply(c2[:, None, None], outer, out=target).reshape(n, d * d)
-
-
-def local_grad_V_I(g, rn, kc, G):
-    """Return every sensor's force (eq. 11) with its own ``G_i`` as :func:`consensus.local.grad_V_I`.
-
-    Parameters
-    ----------
-    g, rn : ndarray, shapes (n, d), (n,)
-    kc : ndarray, shape (n,)
-        ``(4.0 * c) * c``.
-    G : ndarray, shape (n, d * d)
-        Each sensor's (estimate of) G, row-major.
-    """
-    n, d = g.shape
-    products = G.reshape(n, d, d) * g[:, None, :]
-    Gg = ordered_sum([products[:, :, b] for b in range(d)])
-    radial = g * Gg
-    q = ordered_sum([radial[:, a] for a in range(d)])
-    k = kc / rn
-    return k[:, None] * (Gg - g * q[:, None])
+    d, n = g.shape
+    pairs = [(a, b) for a in range(d) for b in range(d)] if pairs is None else pairs
+    out = np.empty((n, len(pairs))) if out is None else out
+    for j, (a, b) in enumerate(pairs):
+        column = np.multiply(g[a], g[b], out=out[:, j])
+        if not unit_c:
+            np.multiply(c2, column, out=column)
+    return out
 
 
 def local_grad_E(potential, s):
-    """Return every sensor's ``grad_one_floats`` of the potential, shape (n, d), or None for no force."""
+    """Return every sensor's ``grad_one_floats`` of the potential as {axis: (n,) array}; {} for none.
+
+    ``s`` is (d, n). Axes missing from the result have the force 0.0 (adding
+    ``k_E * 0.0`` changes no bit).
+    """
     if isinstance(potential, NoPotential):
-        return None
+        return {}
     if isinstance(potential, Ellipse):
         (c0, c1), (a, b) = potential.center, potential.semi_axes
-        e0, e1 = s[:, 0] - c0, s[:, 1] - c1
+        e0, e1 = s[0] - c0, s[1] - c1
         eq0, eq1 = e0 * (1.0 / (a * a)), e1 * (1.0 / (b * b))
         res4 = 4.0 * ((e0 * eq0 + e1 * eq1) - 1.0)
-        return np.stack([res4 * eq0, res4 * eq1], axis=1)
+        return {0: res4 * eq0, 1: res4 * eq1}
     if isinstance(potential, Altitude):
-        out = np.zeros_like(s)
-        out[:, 2] = 2.0 * (s[:, 2] - np.asarray(potential.altitudes, dtype=float))
-        return out
+        return {2: 2.0 * (s[2] - np.asarray(potential.altitudes, dtype=float))}
     raise ValueError(f"no vectorized force for the potential {type(potential).__name__}")
-
-
-#: Rows per block of the blocked passes: the temporaries of a block stay in the L2 cache.
-BLOCK = 4096
-
-
-def blocks(n, size=BLOCK):
-    """Return the slices ``[0, size), [size, 2 size), ...`` that cover ``range(n)``."""
-    return [slice(a, min(a + size, n)) for a in range(0, n, size)] or [slice(0, 0)]
 
 
 @dataclass(frozen=True)
@@ -145,23 +175,37 @@ class LawArrays:
                          self.potential)
 
 
-def local_force(arrays, s, g, rn, G):
-    """Return ``k_I grad V_I + k_E grad V_E`` of every sensor, as :meth:`LocalLaw.force`."""
-    f = arrays.k_I * local_grad_V_I(g, rn, arrays.kc, G)
-    f_E = local_grad_E(arrays.potential, s)
-    if f_E is None:
-        return f
-    if isinstance(arrays.potential, Altitude):
-        f[:, 2] = f[:, 2] + arrays.k_E * f_E[:, 2]     # the other terms add k_E * 0.0
-        return f
-    return f + arrays.k_E * f_E
+def local_move(arrays, s, G, bearings=None, index=None, out=None, scratch=None):
+    """Return every sensor's position after one Euler step with its own ``G_i``, shape (d, n).
 
-
-def local_move(arrays, s, G, bearings=None):
-    """Return every sensor's position after one Euler step with its own ``G_i``, shape (n, d).
-
-    The arithmetic is :meth:`consensus.local.LocalLaw.move`'s, row by row. ``bearings``
-    may pass in ``local_bearings(s, arrays.p)`` when it is already known.
+    The arithmetic of :meth:`consensus.local.LocalLaw.move` (force of
+    :func:`consensus.local.grad_V_I`, then ``k_I f_I + k_E f_E`` and ``s - h f``):
+    ``Gg_a = sum_b G_ab g_b``, ``q = sum_a g_a Gg_a``, ``f_a = (4 c^2 / ||r||) (Gg_a - g_a q)``.
+    ``s`` is (d, n); ``G`` (n, k) holds each sensor's (estimate of) G as columns ``index``
+    (default row-major d * d); ``bearings`` may pass in ``local_bearings(s, arrays.p)``,
+    ``scratch`` a :class:`Scratch` for the temporaries. A gain of exactly 1.0 is not
+    multiplied (no bit would change).
     """
+    d, n = s.shape
     g, rn = local_bearings(s, arrays.p) if bearings is None else bearings
-    return s - arrays.h * local_force(arrays, s, g, rn, G)
+    index = full_index(d) if index is None else index
+    Gg, term = [], _take(scratch, n)
+    for a in range(d):
+        acc = np.multiply(G[:, index[a][0]], g[0], out=_take(scratch, n))
+        for b in range(1, d):
+            np.add(acc, np.multiply(G[:, index[a][b]], g[b], out=term), out=acc)
+        Gg.append(acc)
+    q = np.multiply(g[0], Gg[0], out=_take(scratch, n))
+    for a in range(1, d):
+        np.add(q, np.multiply(g[a], Gg[a], out=term), out=q)
+    k = np.divide(arrays.kc, rn, out=term)
+    f_E = local_grad_E(arrays.potential, s)
+    out, q_a = (np.empty((d, n)) if out is None else out), _take(scratch, n)
+    for a in range(d):
+        f = np.multiply(k, np.subtract(Gg[a], np.multiply(g[a], q, out=q_a), out=Gg[a]), out=Gg[a])
+        if arrays.k_I != 1.0:
+            np.multiply(arrays.k_I, f, out=f)
+        if a in f_E:
+            np.add(f, arrays.k_E * f_E[a], out=f)
+        np.subtract(s[a], np.multiply(arrays.h, f, out=f), out=out[a])
+    return out

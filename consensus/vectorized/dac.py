@@ -17,8 +17,7 @@ next step's pass (or by :func:`consensus_error_of` for the last step).
 import numpy as np
 import scipy.sparse as sp
 
-from consensus.potentials import Altitude
-from consensus.vectorized.arith import blocks, local_bearings, local_grad_E, ordered_sum
+from consensus.vectorized.arith import Scratch, blocks, local_bearings, local_move, local_phi, ordered_sum
 
 __all__ = ["DacPlan", "DacState", "consensus_error_of", "dac_start", "dac_step"]
 
@@ -47,8 +46,13 @@ class DacPlan:
         self.arrays, self.W, self.m, self.n, self.d = arrays, W, int(rounds_per_step), n, d
         self.upper, self.lower, self.full, self.weight = _triangle(d)
         self.triangle = self.upper * d + self.lower
+        self.pairs = list(zip(self.upper.tolist(), self.lower.tolist()))
+        self.index = self.full.reshape(d, d).tolist()
         self.unit_c = bool(np.all(arrays.c2 == 1.0))
         self.blocks = [(sl, arrays.rows(sl), _rows_of(W, sl)) for sl in blocks(n)]
+        size = self.blocks[0][0].stop
+        self.scratch = Scratch(24, size)
+        self.wide = np.empty((2, size * len(self.upper)))   # G_hat and its difference to G
 
     def about(self, p):
         """Return the same plan with the bearings taken about ``p``."""
@@ -59,16 +63,8 @@ class DacPlan:
         return plan
 
     def phi(self, g, c2, out=None):
-        """Return the upper triangles of ``c_i^2 g_i g_i^T``: ``c2 * (g_a * g_b)`` as the agents.
-
-        The product with ``c2`` is skipped when every ``c2`` is exactly 1.0 (no bit changes).
-        """
-        out = np.empty((len(g), len(self.upper))) if out is None else out
-        for j, (a, b) in enumerate(zip(self.upper, self.lower)):
-            np.multiply(g[:, a], g[:, b], out=out[:, j])
-        if not self.unit_c:
-            np.multiply(out, c2[:, None], out=out)
-        return out
+        """Return the upper triangles of ``c_i^2 g_i g_i^T`` (:func:`~consensus.vectorized.arith.local_phi`)."""
+        return local_phi(g, c2, self.pairs, out, self.unit_c)
 
     def expand(self, x):
         """Return the full row-major matrices (rows, d * d), C-ordered, of upper triangles ``x``."""
@@ -87,10 +83,12 @@ def _rows_of(W, sl):
 
 
 class DacState:
-    """Every sensor's dac state after some step (arrays over sensors, never changed in place).
+    """Every sensor's dac state after some step (arrays over sensors).
 
-    ``s`` (n, d); ``x``, ``phi`` upper triangles (n, d (d + 1) / 2); ``g``, ``rn`` the
-    bearings of ``s`` about ``p``; ``G`` = sum_i phi_i (d, d) and ``V_E`` of ``s``.
+    ``s`` positions and ``g`` their bearings about ``p``, component-major (d, n);
+    ``rn`` the ranges (n,); ``x``, ``phi`` upper triangles (n, d (d + 1) / 2);
+    ``G`` = sum_i phi_i (d, d) and ``V_E`` of the placement. A state is never changed
+    in place, except when it is handed back to :func:`dac_step` as ``spare``.
     """
 
     __slots__ = ("s", "x", "phi", "g", "rn", "p", "G", "V_E")
@@ -98,41 +96,51 @@ class DacState:
     def __init__(self, s, x, phi, g, rn, p, G, V_E):
         self.s, self.x, self.phi, self.g, self.rn, self.p, self.G, self.V_E = s, x, phi, g, rn, p, G, V_E
 
+    @property
+    def positions(self):
+        """Return the placement, shape (n, d) (a view)."""
+        return self.s.T
+
     def G_hat(self, plan):
         """Return ``G_hat_i = n x_i`` of every sensor, shape (n, d, d)."""
-        n, d = self.s.shape
+        d, n = self.s.shape
         return plan.expand(n * self.x).reshape(n, d, d)
 
 
 def dac_start(plan, s0):
     """Return the initial :class:`DacState`: ``x_i(0) = phi_i(s_i(0))`` about ``plan.arrays.p``."""
-    p = plan.arrays.p
-    g, rn = local_bearings(s0, p)
+    p, s = plan.arrays.p, np.ascontiguousarray(np.asarray(s0, dtype=float).T)
+    g, rn = local_bearings(s, p)
     phi = plan.phi(g, plan.arrays.c2)
     G = plan.G_of(np.ones(len(phi)) @ phi)
-    return DacState(s0, phi, phi, g, rn, p, G, plan.arrays.potential.value(s0))
+    return DacState(s, phi, phi, g, rn, p, G, plan.arrays.potential.value(s.T))
 
 
-def dac_step(plan, state):
+def dac_step(plan, state, spare=None):
     """Return the next :class:`DacState` and the consensus error of ``state`` (the steps of :mod:`consensus.dac`).
 
     1. every sensor moves with its own ``G_hat_i = n x_i``;
     2. ``x <- W x + phi(new) - phi(old)``;
     3. ``m - 1`` rounds ``x <- W x``.
+
+    ``spare`` may pass in a state nobody needs any more (the one before ``state``): its
+    arrays are written over instead of new ones (fresh memory costs a page fault per page).
     """
     n, p = plan.n, plan.arrays.p
     g_old, rn_old = (state.g, state.rn) if np.array_equal(p, state.p) else local_bearings(state.s, p)
-    s, g, rn = np.empty(state.s.shape), np.empty(state.s.shape), np.empty(n)
-    phi, x = np.empty(state.phi.shape), np.empty(state.x.shape)
-    G_parts, V_parts, worst, old = [], [], 0.0, state.G.reshape(-1)[plan.triangle]
+    s, g, rn, phi, x = _buffers(state, spare)
+    G_parts, V_parts, worst = [], [], 0.0
+    old = np.tile(state.G.reshape(-1)[plan.triangle], plan.blocks[0][0].stop)
     for sl, arrays, W_B in plan.blocks:
-        G_hat = np.multiply(state.x[sl], n)
-        worst = max(worst, _worst(plan, G_hat, old))
-        _move(plan, arrays, state.s[sl], G_hat, g_old[sl], rn_old[sl], s[sl])
-        local_bearings(s[sl], p, g[sl], rn[sl])
-        plan.phi(g[sl], arrays.c2, phi[sl])
+        rows = sl.stop - sl.start
+        G_hat = np.multiply(n, state.x[sl], out=plan.wide[0, :rows * len(plan.upper)].reshape(rows, -1))
+        worst = max(worst, _worst(plan, G_hat, old, plan.wide[1]))
+        local_move(arrays, state.s[:, sl], G_hat, (g_old[:, sl], rn_old[sl]), plan.index, s[:, sl],
+                   plan.scratch.reset())
+        local_bearings(s[:, sl], p, g[:, sl], rn[sl], plan.scratch.reset())
+        plan.phi(g[:, sl], arrays.c2, phi[sl])
         G_parts.append(np.ones(sl.stop - sl.start) @ phi[sl])
-        V_parts.append(arrays.potential.value(s[sl]))
+        V_parts.append(arrays.potential.value(s[:, sl].T))
         np.subtract(np.add(W_B @ state.x, phi[sl], out=x[sl]), state.phi[sl], out=x[sl])
     for _ in range(plan.m - 1):
         x = plan.W @ x
@@ -141,42 +149,30 @@ def dac_step(plan, state):
     return DacState(s, x, phi, g, rn, p, G, V_E), error
 
 
-def _move(plan, arrays, s, G_hat, g, rn, out):
-    """Write ``s - h (k_I grad V_I + k_E grad V_E)`` of a block to ``out``, as :meth:`LocalLaw.move`.
+def _buffers(state, spare):
+    """Return arrays (s, g, rn, phi, x) shaped as ``state``'s: ``spare``'s where it has them."""
+    arrays = [None] * 5 if spare is None else [spare.s, spare.g, spare.rn, spare.phi, spare.x]
+    if spare is not None and (spare.x is spare.phi or spare.s is state.s):
+        arrays[4] = None                   # the first state's x is its phi: not two buffers
+    shapes = (state.s.shape, state.s.shape, state.rn.shape, state.phi.shape, state.x.shape)
+    return [a if a is not None and a.shape == shape and a is not b else np.empty(shape)
+            for a, shape, b in zip(arrays, shapes, (state.s, state.g, state.rn, state.phi, state.x))]
 
-    The operations of :func:`consensus.vectorized.arith.local_grad_V_I` and
-    :func:`~consensus.vectorized.arith.local_force`, done in place; a product with a
-    gain of exactly 1.0 is skipped (it changes no bit).
+
+def _worst(plan, G_hat, G_tiled, out=None):
+    """Return ``max_i ||G_hat_i - G||_F^2`` of a block of upper triangles (off-diagonals twice).
+
+    ``G_tiled`` is the upper triangle of G repeated for every row of a full block; ``out``
+    may pass in space for the differences.
     """
-    B, d = g.shape
-    P = plan.expand(G_hat).reshape(B, d, d)
-    np.multiply(P, g[:, None, :], out=P)
-    Gg = ordered_sum([P[:, :, b] for b in range(d)])
-    radial = g * Gg
-    q = ordered_sum([radial[:, a] for a in range(d)])
-    np.multiply(g, q[:, None], out=radial)
-    np.subtract(Gg, radial, out=Gg)
-    np.multiply(Gg, (arrays.kc / rn)[:, None], out=Gg)
-    if arrays.k_I != 1.0:
-        np.multiply(Gg, arrays.k_I, out=Gg)
-    f_E = local_grad_E(arrays.potential, s)
-    if f_E is not None:
-        cols = [2] if isinstance(arrays.potential, Altitude) else range(d)   # the others add k_E * 0.0
-        for a in cols:
-            Gg[:, a] += arrays.k_E * f_E[:, a]
-    np.multiply(Gg, arrays.h, out=Gg)
-    return np.subtract(s, Gg, out=out)
-
-
-def _worst(plan, G_hat, G_triangle):
-    """Return ``max_i ||G_hat_i - G||_F^2`` of a block of upper triangles (off-diagonals twice)."""
-    diff = G_hat - G_triangle
-    return float(np.max((diff * diff) @ plan.weight, initial=0.0))
+    diff = np.subtract(G_hat.reshape(-1), G_tiled[:G_hat.size], out=None if out is None else out[:G_hat.size])
+    np.multiply(diff, diff, out=diff)
+    return float(np.max(diff.reshape(G_hat.shape) @ plan.weight, initial=0.0))
 
 
 def consensus_error_of(plan, state):
     """Return ``max_i ||n x_i - G||_F / ||G||_F`` of a state (block by block)."""
-    G_triangle, worst = state.G.reshape(-1)[plan.triangle], 0.0
+    G_tiled, worst = np.tile(state.G.reshape(-1)[plan.triangle], plan.blocks[0][0].stop), 0.0
     for sl, _, _ in plan.blocks:
-        worst = max(worst, _worst(plan, plan.n * state.x[sl], G_triangle))
+        worst = max(worst, _worst(plan, np.multiply(plan.n, state.x[sl]), G_tiled))
     return float(np.sqrt(worst)) / float(np.linalg.norm(state.G))

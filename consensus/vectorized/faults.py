@@ -79,7 +79,7 @@ class _Swarm:
         self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, n)
         E = len(self.edges.row)
         self.s, self.alive, self.live = s, np.ones(n, dtype=bool), np.ones(E, dtype=bool)
-        g, _ = local_bearings(s, self.arrays.p)
+        g, _ = local_bearings(s.T, self.arrays.p)
         self.phi = local_phi(g, self.arrays.c2)
         self.x = self.phi
         self.link = np.zeros((E, d * d))        # dac: last x_j received; flow: A_ij sent
@@ -124,8 +124,8 @@ class _Swarm:
     def step(self, k, m):
         idx = self.idx
         s = self.s.copy()
-        s[idx] = local_move(self.own, self.s[idx], len(idx) * self.x[idx])
-        g, _ = local_bearings(s[idx], self.own.p)
+        s[idx] = local_move(self.own, self.s[idx].T, len(idx) * self.x[idx]).T
+        g, _ = local_bearings(s[idx].T, self.own.p)
         phi_new = self.phi.copy()
         phi_new[idx] = local_phi(g, self.own.c2)
         self.s = s

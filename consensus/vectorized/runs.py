@@ -89,12 +89,12 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     edges = graph if hasattr(graph, "reverse") else edges_of(graph, len(s))
     plan = DacPlan(LawArrays.of(law), consensus_matrix(edges, weights), rounds_per_step)
     rec, bound = Recorder(steps, check_every(every), s.shape, True), run_bound(law)
-    state, errors = dac_start(plan, s), []
+    state, errors, spare = dac_start(plan, s), [], None
     row = _dac_record(rec, 0, plan, state, bound)
     for k in range(1, steps + 1):
         if tolerance > 0 and row[1] < tolerance and row[2] < tolerance:
             break
-        state, error = dac_step(plan, state)
+        spare, (state, error) = state, dac_step(plan, state, spare)
         errors.append(error)
         row = _dac_record(rec, k, plan, state, bound)
     errors.append(consensus_error_of(plan, state))
@@ -104,5 +104,5 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
 def _dac_record(rec, k, plan, state, bound):
     G = state.G
     row = (V_I(G), float(np.sum(G * G)) - bound, state.V_E)
-    rec.add(k, state.s, lambda: state.G_hat(plan), row)
+    rec.add(k, state.positions, lambda: state.G_hat(plan), row)
     return row

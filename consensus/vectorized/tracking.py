@@ -117,7 +117,7 @@ class _mover:
     def step(self, steer):
         if self.state is not None:
             self.state, _ = dac_step(self.plan.about(steer.p), self.state)
-            self.s = self.state.s
+            self.s = self.state.positions
         elif not self.still:
             self.s = self.integrator(steer, self.s)
 
