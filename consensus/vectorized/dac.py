@@ -127,7 +127,8 @@ def dac_step(plan, state, spare=None):
     arrays are written over instead of new ones (fresh memory costs a page fault per page).
     """
     n, p = plan.n, plan.arrays.p
-    g_old, rn_old = (state.g, state.rn) if np.array_equal(p, state.p) else local_bearings(state.s, p)
+    same = p is state.p or np.array_equal(p, state.p)
+    g_old, rn_old = (state.g, state.rn) if same else local_bearings(state.s, p)
     s, g, rn, phi, x = _buffers(state, spare)
     G_parts, V_parts, worst = [], [], 0.0
     old = np.tile(state.G.reshape(-1)[plan.triangle], plan.blocks[0][0].stop)
