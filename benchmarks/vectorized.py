@@ -9,8 +9,10 @@ connected). Each figure is measured in its own child process (so its peak RSS is
 - ``vectorized``: :func:`consensus.vectorized.run_distributed` with the default ``every``;
 - ``bare``: ``X <- W X`` with the same CSR ``W`` on an (n, 9) array: what numpy/scipy can do.
 
-rounds/s is consensus rounds (= steps, m = 1) over the wall time of the loop alone (setup
-excluded); "cpu" is the same over the process's CPU time, steadier on a loaded machine.
+rounds/s is consensus rounds (= steps, m = 1) per second of a run, its one-off set-up left
+out (a run of 0 steps is timed too and taken off); "cpu" is the same over the process's CPU
+time, steadier on a loaded machine. The vectorized engine keeps placements with the
+``[output] every`` default of a 1,000-step run of its size.
 
 Usage::
 
@@ -74,12 +76,17 @@ def steps_for(engine, n, quick):
     if engine == "reference":
         return max(3, min(300, int(scale * 20_000 / n)))
     if engine == "vectorized":
-        return max(20, min(3000, int(scale * 3_000_000 / n)))
+        return max(100, min(3000, int(scale * 3_000_000 / n)))
     return max(50, min(20_000, int(scale * 30_000_000 / n)))
 
 
 def worker(engine, graph, n, steps):
-    """Run one measurement in this process; return its figures (a dict)."""
+    """Run one measurement in this process; return its figures (a dict).
+
+    The engines' rates are per step of a run: (time of a run of ``steps`` steps - time of
+    a run of 0 steps) / steps, so the one-off set-up (weights, blocks, buffers) is left
+    out as the bare loop's building of W is; ``run_wall_s`` is the whole run.
+    """
     from consensus.vectorized.network import consensus_matrix, edges_of
     from scenarios.output import default_every
 
@@ -91,17 +98,17 @@ def worker(engine, graph, n, steps):
         W = consensus_matrix(E)
         X0 = np.repeat(np.eye(3).reshape(1, 9), n, axis=0) * np.arange(1.0, n + 1.0)[:, None]
 
-        def loop():
+        def loop(count):
             X = X0
-            for _ in range(steps):
+            for _ in range(count):
                 X = W @ X
             return X
     elif engine == "vectorized":
         from consensus.vectorized import run_distributed
 
-        every = default_every(n, steps)
+        every = default_every(n, 1000)          # what a 1,000-step run of this size keeps
         extra["every"] = every
-        loop = lambda: run_distributed(law, s0, E, steps, every=every)  # noqa: E731
+        loop = lambda count: run_distributed(law, s0, E, count, every=every)  # noqa: E731
     else:
         import networkx as nx
         from consensus.dac import run_distributed
@@ -109,14 +116,20 @@ def worker(engine, graph, n, steps):
         g = nx.Graph()
         g.add_nodes_from(range(n))
         g.add_edges_from(pairs.tolist())
-        loop = lambda: run_distributed(law, s0, g, steps)  # noqa: E731
-    cpu0, wall0 = time.process_time(), time.perf_counter()
-    loop()
-    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        loop = lambda count: run_distributed(law, s0, g, count)  # noqa: E731
+    setup = _timed(loop, 0) if engine != "bare" else (0.0, 0.0)
+    wall, cpu = _timed(loop, steps)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"engine": engine, "graph": graph, "n": n, "steps": steps, "wall_s": wall, "cpu_s": cpu,
-            "rounds_per_s": steps / wall, "cpu_rounds_per_s": steps / cpu, "peak_rss_mb": peak,
+    return {"engine": engine, "graph": graph, "n": n, "steps": steps, "run_wall_s": wall, "run_cpu_s": cpu,
+            "setup_wall_s": setup[0], "rounds_per_s": steps / max(wall - setup[0], 1e-9),
+            "cpu_rounds_per_s": steps / max(cpu - setup[1], 1e-9), "peak_rss_mb": peak,
             "edges": int(len(pairs)), **extra}
+
+
+def _timed(loop, count):
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    loop(count)
+    return time.perf_counter() - wall0, time.process_time() - cpu0
 
 
 def measure(engine, graph, n, quick):

@@ -197,3 +197,25 @@ def test_bad_arguments_are_refused():
 def test_a_history_without_stored_steps_stores_every_step():
     h = History(np.zeros((3, 2, 2)), np.zeros(3), np.zeros(3), np.zeros(3))
     assert h.stored().tolist() == [0, 1, 2] and h.steps == 2
+
+
+@pytest.mark.parametrize("kind, params", GRAPHS + [("star", {})])
+@pytest.mark.parametrize("weights", ["metropolis", "max_degree"])
+def test_the_sparse_rho_is_the_dense_one(kind, params, weights):
+    from consensus.graphs import rho
+    from consensus.vectorized.network import spectral_rho
+
+    graph = build_graph(kind, 60, seed=1, **params)
+    dense = rho(weight_matrix(graph, kind=weights))
+    assert spectral_rho(consensus_matrix(edges_of(graph), weights), dense_up_to=0) == pytest.approx(
+        dense, rel=0, abs=1e-12)
+
+
+def test_the_sparse_rho_of_a_long_cycle_is_its_second_eigenvalue():
+    from consensus.vectorized.network import spectral_rho
+
+    n = 20_000                       # Metropolis on a cycle: lambda_k = 1/3 + 2/3 cos(2 pi k / n)
+    i = np.arange(n)
+    W = consensus_matrix(edges_of(np.stack([i, (i + 1) % n], axis=1), n))
+    gap = (2.0 / 3.0) * 2.0 * np.sin(np.pi / n) ** 2
+    assert 1.0 - spectral_rho(W) == pytest.approx(gap, rel=1e-5)

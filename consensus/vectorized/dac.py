@@ -101,10 +101,14 @@ class DacState:
         """Return the placement, shape (n, d) (a view)."""
         return self.s.T
 
-    def G_hat(self, plan):
-        """Return ``G_hat_i = n x_i`` of every sensor, shape (n, d, d)."""
+    def G_hat(self, plan, out=None):
+        """Return ``G_hat_i = n x_i`` of every sensor, shape (n, d, d) (written to ``out`` if given)."""
         d, n = self.s.shape
-        return plan.expand(n * self.x).reshape(n, d, d)
+        full = np.multiply(n, self.x)[:, plan.full]
+        if out is None:
+            return np.ascontiguousarray(full).reshape(n, d, d)
+        out.reshape(n, d * d)[...] = full
+        return out
 
 
 def dac_start(plan, s0):

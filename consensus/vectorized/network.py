@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Edges", "consensus_matrix", "diagonal_first", "edges_of", "weights_of"]
+__all__ = ["Edges", "consensus_matrix", "diagonal_first", "edges_of", "spectral_rho", "weights_of"]
 
 
 @dataclass(frozen=True)
@@ -126,3 +126,44 @@ def consensus_matrix(edges, kind="metropolis"):
     """Return ``W`` as a CSR matrix with the diagonal stored first in each row (see the module)."""
     w_ii, w = weights_of(edges, kind)
     return diagonal_first(w_ii, edges, w)
+
+
+def spectral_rho(W, *, dense_up_to=2000):
+    """Return ``rho = ||W - 11^T / n||_2`` of a symmetric consensus matrix given as CSR.
+
+    Up to ``dense_up_to`` sensors: :func:`consensus.graphs.rho` of the dense matrix (the
+    reference's number). Above: W is symmetric with the simple eigenvalue 1 on the ones
+    vector, so rho is ``max(lambda_2, |lambda_min|)``. ``lambda_2`` comes from ARPACK in
+    shift-invert mode about ``1 + 1e-12`` on the complement of the ones vector (a large
+    graph's spectrum crowds near 1, where plain iteration would crawl); by Gershgorin
+    ``|lambda_min| <= 1 - 2 min_i w_ii``, so ``lambda_min`` is computed only when that
+    bound exceeds ``lambda_2``.
+
+    Raises
+    ------
+    ValueError
+        If W is not square and symmetric.
+    """
+    from scipy.sparse.linalg import LinearOperator, eigsh, splu
+
+    n = W.shape[0]
+    if W.shape != (n, n) or (n and abs(W - W.T).max() > 1e-12):
+        raise ValueError(f"spectral_rho: expected a square symmetric matrix, got shape {W.shape}")
+    if n <= dense_up_to:
+        from consensus.graphs import rho
+
+        return rho(W.toarray())
+    sigma = 1.0 + 1e-12
+    lu = splu(sp.csc_matrix(W - sigma * sp.identity(n)))
+
+    def solve(v):
+        v = np.ravel(v) - np.mean(v)
+        y = lu.solve(v)
+        return y - np.mean(y)
+
+    op = LinearOperator((n, n), matvec=solve, dtype=float)
+    second = float(eigsh(W, k=1, sigma=sigma, OPinv=op, which="LM", return_eigenvectors=False)[0])
+    if 1.0 - 2.0 * float(W.diagonal().min()) <= second:
+        return second
+    lowest = float(eigsh(W, k=1, which="SA", return_eigenvectors=False)[0])
+    return max(second, abs(lowest))

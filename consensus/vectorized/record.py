@@ -59,7 +59,8 @@ class Recorder:
 
         The arrays are copied when stored; otherwise only a reference to them is kept, so
         the caller must not change them in place afterwards. ``G_hat`` may be a function
-        that returns the array, called only when the step is stored.
+        that writes the (n, d, d) array to the one it is given, called only when the step
+        is stored.
         """
         self.rows.append(row)
         self.last = (k, s, G_hat)
@@ -69,8 +70,9 @@ class Recorder:
     def _store(self, k, s, G_hat):
         j = len(self.stored)
         self.positions[j] = s
-        if self.G_hat is not None:
-            G_hat = G_hat() if callable(G_hat) else G_hat
+        if self.G_hat is not None and callable(G_hat):
+            G_hat(self.G_hat[j])
+        elif self.G_hat is not None:
             self.G_hat[j] = G_hat.reshape(self.G_hat.shape[1:])
         self.stored.append(k)
 

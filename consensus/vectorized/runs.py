@@ -102,7 +102,7 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
 
 
 def _dac_record(rec, k, plan, state, bound):
-    G = state.G
-    row = (V_I(G), float(np.sum(G * G)) - bound, state.V_E)
-    rec.add(k, state.positions, lambda: state.G_hat(plan), row)
+    objective = V_I(state.G)          # float(np.sum(G * G)), as the reference takes both numbers
+    row = (objective, objective - bound, state.V_E)
+    rec.add(k, state.positions, lambda out: state.G_hat(plan, out), row)
     return row

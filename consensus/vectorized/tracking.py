@@ -125,7 +125,7 @@ class _mover:
         if self.state is None:
             return None
         state, plan = self.state, self.plan
-        return lambda: state.G_hat(plan)
+        return lambda out: state.G_hat(plan, out)
 
 
 def _record(rows, traj, seen, steering, shape, failure):
