@@ -15,6 +15,8 @@ from consensus.potentials import Altitude, Ellipse, NoPotential
 from scenarios.estimator_schema import FAST_ESTIMATORS, resolve_estimator
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
 from scenarios.network_schema import NETWORK_KEYS, graph_params, read_network
+from scenarios.output import OUTPUT_KEYS, read_output
+from scenarios.sensors_schema import SENSOR_KEYS, read_sensors
 from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
     Errors,
@@ -24,7 +26,6 @@ from scenarios.fields import (
     read_choice,
     read_float,
     read_int,
-    read_matrix,
     read_str,
     read_vector,
 )
@@ -36,24 +37,6 @@ TOP_KEYS = ("name", "description", "dim", "seed")
 
 def _target(t, sc):
     return {"position": read_vector(t, "target", "position", sc["dim"], required=True)}
-
-
-def _sensors(t, sc):
-    dim = sc["dim"]
-    positions = read_matrix(t, "sensors", "positions", dim, required=True)
-    n = len(positions)
-    if n < dim:
-        raise ScenarioError(f"sensors.positions: expected at least dim = {dim} sensors, got {n}")
-    errors = Errors()
-    out = {
-        "positions": positions,
-        "sigmas": errors.read(read_vector, t, "sensors", "sigmas", n, default=(1.0,) * n, positive=True),
-    }
-    altitudes = errors.read(read_vector, t, "sensors", "altitudes", n)
-    if altitudes is not None:
-        out["altitudes"] = altitudes
-    errors.check()
-    return out
 
 
 def _constraint(t, sc):
@@ -91,7 +74,7 @@ def _control(t, sc):
 #: Table name -> (validator, allowed keys or None to let the validator check).
 SECTIONS = {
     "target": (_target, ("position",)),
-    "sensors": (_sensors, ("positions", "sigmas", "altitudes")),
+    "sensors": (read_sensors, SENSOR_KEYS),
     "constraint": (_constraint, None),
     "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance")),
     "network": (read_network, NETWORK_KEYS),
@@ -105,8 +88,14 @@ SECTIONS["faults"] = (read_faults, FAULT_KEYS)  # after [tracking]: its steps bo
 
 #: The tables a table's reader needs: a table whose need failed is not read (its errors
 #: would be consequences of the first).
-NEEDS = {"tracking": ("target", "sensors", "network"),
+NEEDS = {"sensors": ("target", "constraint"),  # a generated swarm (sensors.n) only
+         "tracking": ("target", "sensors", "network"),
          "faults": ("sensors", "control", "network", "tracking")}
+SECTIONS["output"] = (read_output, OUTPUT_KEYS)
+OPTIONAL_ABSENT.append("output")
+#: The order the tables are read in (``[sensors]`` may draw positions on the constraint);
+#: the resolved scenario keeps the order of :data:`SECTIONS`.
+READ_ORDER = ("target", "constraint", "sensors")
 
 
 def validate(raw):
@@ -127,13 +116,13 @@ def validate(raw):
             errors.add(ScenarioError(f"dim: expected 2 or 3, got {sc['dim']}"))
         errors.check()  # every table is read in dim dimensions
     failed = {key for key in TOP_KEYS if sc[key] is None}
-    for section in SECTIONS:
+    for section in READ_ORDER + tuple(s for s in SECTIONS if s not in READ_ORDER):
         errors.read(_read_section, raw, section, sc, failed)
     for needs, check in CROSS_CHECKS:
         if not failed.intersection(needs):
             errors.read(check, sc)
     errors.check()
-    return Scenario(sc)
+    return Scenario({key: sc[key] for key in TOP_KEYS + tuple(SECTIONS) if key in sc})
 
 
 def _read_section(raw, section, sc, failed):
@@ -144,7 +133,10 @@ def _read_section(raw, section, sc, failed):
             failed.add(section)
             raise ScenarioError(f"{section}: required table is missing")
         return
-    if failed.intersection(NEEDS.get(section, ())):
+    needs = NEEDS.get(section, ())
+    if section == "sensors" and not (isinstance(raw.get(section), dict) and "n" in raw[section]):
+        needs = ()  # written positions read neither the target nor the constraint
+    if failed.intersection(needs):
         failed.add(section)
         return
     table = raw.get(section, {})
@@ -182,10 +174,9 @@ def _altitudes(sc):
 
 
 def _off_target(sc):
-    p = np.array(sc["target"]["position"])
-    for i, row in enumerate(sc["sensors"]["positions"]):
-        if np.linalg.norm(np.array(row) - p) < MIN_RANGE:
-            raise ScenarioError(f"sensors.positions[{i}]: the sensor is at the target; its bearing is undefined")
+    ranges = np.linalg.norm(np.array(sc["sensors"]["positions"]) - np.array(sc["target"]["position"]), axis=1)
+    for i in np.flatnonzero(ranges < MIN_RANGE)[:1]:
+        raise ScenarioError(f"sensors.positions[{i}]: the sensor is at the target; its bearing is undefined")
 
 
 def _integrator(sc):

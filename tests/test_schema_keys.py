@@ -35,6 +35,7 @@ def _tables():
         "faults": (faults, ("faults",)),
         "faults.crashes[0]": (faults, ("faults", "crashes", 0)),
         "faults.stalls[0]": (faults, ("faults", "stalls", 0)),
+        "output": ({**_raw(), "output": {"every": 2}}, ("output",)),
     }
     for motion in MOTIONS:
         raw = _raw("paper-tracking")
