@@ -60,17 +60,21 @@ def first_divergence(history, c, dim: int):
     if refused is not None:
         found.append((int(refused), history.diverged_what or "the positions stopped being finite"))
     positions = np.asarray(history.positions, dtype=float)
-    bad = np.flatnonzero(~np.isfinite(positions).reshape(len(positions), -1).all(axis=1))
+    stored = getattr(history, "stored_steps", None)  # the steps of the rows kept ([output] every)
+    step_of = np.arange(len(positions)) if stored is None else np.asarray(stored, dtype=int)
+    finite_rows = np.isfinite(positions).reshape(len(positions), -1).all(axis=1)
+    bad = np.flatnonzero(~finite_rows)
     if bad.size:
-        found.append((int(bad[0]), "the positions stopped being finite"))
+        found.append((int(step_of[bad[0]]), "the positions stopped being finite"))
     if history.G_hat is not None:
         G_hat = np.asarray(history.G_hat, dtype=float)
         bad = np.flatnonzero(~np.isfinite(G_hat).reshape(len(G_hat), -1).all(axis=1))
         if bad.size:
-            found.append((int(bad[0]), "the estimates G_hat stopped being finite"))
+            found.append((int(step_of[bad[0]]), "the estimates G_hat stopped being finite"))
     err = np.asarray(history.optimality_error, dtype=float)
     floor = -SANE_MARGIN * lower_bound(c, dim)
-    bad = np.flatnonzero(~(err >= floor) & np.isfinite(positions).reshape(len(positions), -1).all(axis=1))
+    finite_steps = finite_rows if stored is None else np.isfinite(err)
+    bad = np.flatnonzero(~(err >= floor) & finite_steps)
     if bad.size:
         k = int(bad[0])
         found.append((k, f"the optimality error fell to {err[k]:.3g}, below the lower bound"))
@@ -82,12 +86,23 @@ def first_divergence(history, c, dim: int):
 
 
 def cut(history, last: int):
-    """Return ``history`` keeping steps ``0..last`` (every per-step array sliced)."""
-    length = len(history.positions)
+    """Return ``history`` keeping steps ``0..last`` (every per-step array sliced).
+
+    With ``stored_steps`` (rows kept every k-th step) the stored rows up to ``last`` are
+    kept and the per-step measures are cut at ``last``.
+    """
+    length = len(history.optimality_error)
+    rows = len(history.positions)
+    stored = getattr(history, "stored_steps", None)
+    keep = None if stored is None else np.asarray(stored) <= last
     changes = {}
     for f in dataclasses.fields(history):
         value = getattr(history, f.name)
-        if isinstance(value, np.ndarray) and value.ndim >= 1 and len(value) == length:
+        if not isinstance(value, np.ndarray) or value.ndim < 1:
+            continue
+        if keep is not None and len(value) == rows:
+            changes[f.name] = value[keep]
+        elif len(value) == length:
             changes[f.name] = value[:last + 1]
     return dataclasses.replace(history, **changes)
 

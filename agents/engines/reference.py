@@ -7,6 +7,8 @@ number.
 """
 
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -19,7 +21,8 @@ from consensus.graphs import GraphError
 from consensus.law import history_from_positions, run_all_to_all
 from consensus.placement import PlacementError
 
-__all__ = ["DISTRIBUTED", "WITH_FAULTS", "cut_divergence", "run_reference"]
+__all__ = ["DISTRIBUTED", "REFERENCE", "Runners", "WITH_FAULTS", "cut_divergence", "distributed_runner",
+           "run_in_process", "run_reference"]
 
 #: ``network.estimator`` -> the function that runs that distributed law in one process
 #: (the signature of :func:`consensus.dac.run_distributed`).
@@ -29,7 +32,59 @@ DISTRIBUTED = {**RUNNERS, "flow": run_flow}
 WITH_FAULTS = {"dac": run_faulty, "flow": run_faulty}
 
 
+@dataclass(frozen=True)
+class Runners:
+    """The functions an in-process engine runs a scenario with.
+
+    Attributes
+    ----------
+    engine : str
+        The engine's name in the summary.
+    all_to_all : callable
+        ``(law, s0, steps, *, integrator, tolerance) -> History``.
+    distributed : dict
+        ``network.estimator`` -> ``(scenario, law) -> History`` of that distributed law.
+    with_faults : callable
+        ``(scenario, law) -> FaultHistory`` under ``[faults]``.
+    tracking : callable
+        ``(scenario) -> TrackingRunResult`` for a ``[tracking]`` scenario.
+    """
+
+    engine: str
+    all_to_all: Callable
+    distributed: dict
+    with_faults: Callable
+    tracking: Callable
+
+
+def _run_estimator(scenario, law):
+    ctl = scenario["control"]
+    return run_estimator(law, scenario.positions, scenario.graph(), ctl["steps"], scenario["network"],
+                         tolerance=ctl["tolerance"])
+
+
+def distributed_runner(run, **extra):
+    """Return ``(scenario, law) -> History`` calling ``run`` with the signature of
+    :func:`consensus.dac.run_distributed` (and ``extra`` keywords)."""
+    def run_scenario(scenario, law):
+        ctl, net = scenario["control"], scenario["network"]
+        return run(law, scenario.positions, scenario.graph(), ctl["steps"], rounds_per_step=net["rounds_per_step"],
+                   weights=net["weights"], tolerance=ctl["tolerance"], **extra)
+    return run_scenario
+
+
+#: The reference engine: :mod:`consensus`'s one-sensor-at-a-time runners.
+REFERENCE = Runners("reference", run_all_to_all,
+                    {**dict.fromkeys(RUNNERS, _run_estimator), "flow": distributed_runner(run_flow)},
+                    run_faulty, run_tracking_reference)
+
+
 def run_reference(scenario):
+    """Return the :class:`~agents.results.runresult.RunResult` of ``scenario`` on the reference engine."""
+    return run_in_process(scenario, REFERENCE)
+
+
+def run_in_process(scenario, runners):
     """Return the :class:`~agents.results.runresult.RunResult` of a scenario run in this process.
 
     Without ``[network]`` the swarm is the paper's all-to-all law (with the scenario's
@@ -46,13 +101,15 @@ def run_reference(scenario):
     Parameters
     ----------
     scenario : scenarios.Scenario
+    runners : Runners
+        The engine's functions (:data:`REFERENCE`, or the vectorized engine's).
 
     Returns
     -------
     RunResult
     """
     if "tracking" in scenario.resolved:
-        return run_tracking_reference(scenario)
+        return runners.tracking(scenario)
     law = scenario.law()
     start = time.perf_counter()
     empty = history_from_positions(law, scenario.positions[None, :, :])
@@ -60,22 +117,22 @@ def run_reference(scenario):
     timing, failure = {}, ""
     try:
         with np.errstate(over="ignore", invalid="ignore"):
-            swarm, failure = cut_divergence(scenario, _run_swarm(scenario, law))
+            swarm, failure = cut_divergence(scenario, _run_swarm(scenario, law, runners))
             timing = rate_timing(scenario, swarm.steps, time.perf_counter() - start)
             if scenario.all_to_all:
                 baseline = swarm
             else:
                 t0 = time.perf_counter()
-                baseline, base_failure = cut_divergence(scenario, _run_baseline(scenario, law, swarm, failure),
+                baseline, base_failure = cut_divergence(scenario, _run_baseline(scenario, law, swarm, failure, runners),
                                                         "the baseline ")
                 failure = failure or base_failure
                 timing["baseline_wall_s"] = time.perf_counter() - t0
     except (PlacementError, NotImplementedError, GraphError) as exc:
-        return _ended(scenario, swarm, baseline, "failed", f"the run stopped: {exc}", start)
+        return _ended(scenario, runners.engine, swarm, baseline, "failed", f"the run stopped: {exc}", start)
     except KeyboardInterrupt:
-        return _ended(scenario, swarm, baseline, "interrupted", "interrupted by the user", start)
+        return _ended(scenario, runners.engine, swarm, baseline, "interrupted", "interrupted by the user", start)
     extra = {"faults": reference_faults_block(scenario, swarm)} if "faults" in scenario.resolved else {}
-    return RunResult(scenario, "reference", swarm, baseline, "failed" if failure else "completed",
+    return RunResult(scenario, runners.engine, swarm, baseline, "failed" if failure else "completed",
                      failure, timing, extra)
 
 
@@ -84,32 +141,27 @@ def cut_divergence(scenario, history, label=""):
     return cut_at_divergence(history, scenario.c, scenario.dim, scenario["control"]["step"], label)
 
 
-def _run_swarm(scenario, law):
+def _run_swarm(scenario, law, runners):
     ctl = scenario["control"]
     if scenario.all_to_all:
-        return run_all_to_all(law, scenario.positions, ctl["steps"],
-                              integrator=ctl["integrator"], tolerance=ctl["tolerance"])
+        return runners.all_to_all(law, scenario.positions, ctl["steps"],
+                                  integrator=ctl["integrator"], tolerance=ctl["tolerance"])
     net = scenario["network"]
     if "faults" in scenario.resolved:
-        return WITH_FAULTS[net["estimator"]](scenario, law)
-    if net["estimator"] in RUNNERS:
-        return run_estimator(law, scenario.positions, scenario.graph(), ctl["steps"], net,
-                             tolerance=ctl["tolerance"])
-    run = DISTRIBUTED.get(net["estimator"])
+        return runners.with_faults(scenario, law)
+    run = runners.distributed.get(net["estimator"])
     if run is None:
-        raise NotImplementedError(f"network.estimator = {net['estimator']!r} has no reference implementation")
-    return run(law, scenario.positions, scenario.graph(), ctl["steps"],
-               rounds_per_step=net["rounds_per_step"], weights=net["weights"],
-               tolerance=ctl["tolerance"])
+        raise NotImplementedError(f"network.estimator = {net['estimator']!r} has no {runners.engine} implementation")
+    return run(scenario, law)
 
 
-def _run_baseline(scenario, law, swarm, failure):
+def _run_baseline(scenario, law, swarm, failure, runners):
     """The all-to-all law from the same start: over the steps the swarm made when it failed."""
     ctl = scenario["control"]
     steps = swarm.steps if failure else ctl["steps"]
-    return run_all_to_all(law, scenario.positions, steps, tolerance=ctl["tolerance"])
+    return runners.all_to_all(law, scenario.positions, steps, integrator="euler", tolerance=ctl["tolerance"])
 
 
-def _ended(scenario, swarm, baseline, status, reason, start):
+def _ended(scenario, engine, swarm, baseline, status, reason, start):
     timing = {"wall_s": time.perf_counter() - start, "rounds_per_s": None}
-    return RunResult(scenario, "reference", swarm, baseline, status, reason, timing)
+    return RunResult(scenario, engine, swarm, baseline, status, reason, timing)

@@ -19,18 +19,21 @@ def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", 
                            tolerance=tolerance)
 
 
-def run_faulty(scenario, law):
+def run_faulty(scenario, law, *, run=run_with_faults, **extra):
     """Run the scenario's ``[faults]`` in one process: crashes are departures at their step.
+
+    ``run`` has the signature of :func:`consensus.faults.run_with_faults` (the vectorized
+    engine passes its own, with ``extra`` keywords).
 
     Stalls have no meaning in one process (nobody waits); a scenario with stalls is run
     as if they were not there, and the ``faults`` block says so.
     """
     net, ctl, faults = scenario["network"], scenario["control"], faults_of(scenario)
     departures = {c["agent"]: c["step"] for c in faults["crashes"]}
-    return run_with_faults(law, scenario.positions, scenario.graph(), ctl["steps"],
-                           rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
-                           departures=departures, loss=faults["loss"], seed=scenario.seed,
-                           tolerance=ctl["tolerance"])
+    return run(law, scenario.positions, scenario.graph(), ctl["steps"],
+               rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
+               departures=departures, loss=faults["loss"], seed=scenario.seed,
+               tolerance=ctl["tolerance"], **extra)
 
 
 def reference_faults_block(scenario, history):

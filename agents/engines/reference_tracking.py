@@ -35,10 +35,11 @@ from scenarios.tracking_schema import tracking_spec
 __all__ = ["run_consensus_moving", "run_tracking_reference"]
 
 
-def run_tracking_reference(scenario):
+def run_tracking_reference(scenario, *, run=run_tracking, engine="reference"):
     """Return the :class:`TrackingRunResult` of a ``[tracking]`` scenario run in this process.
 
-    A run stops early (status ``"failed"``) if the estimate or the true target reaches a
+    ``run`` is the runner of :func:`consensus.tracking.run_tracking`'s signature (the
+    vectorized engine passes its own) and ``engine`` the name in the result. A run stops early (status ``"failed"``) if the estimate or the true target reaches a
     sensor (no bearing, no range derivative); Ctrl-C gives ``"interrupted"``.
     """
     spec = tracking_spec(scenario)
@@ -56,7 +57,7 @@ def run_tracking_reference(scenario):
                 status, reason = "failed", f"the moving run stopped at {records['moving'].failure}"
         for label, mover in tracking_movers(scenario).items():
             t0 = time.perf_counter()
-            records[label] = run_tracking(
+            records[label] = run(
                 law, scenario.positions, spec.motion, z, sigmas, spec.initial_estimate,
                 spec.initial_covariance, dt=spec.dt, q=spec.process_noise,
                 gradient_steps=spec.gradient_steps, mover=mover)
@@ -73,7 +74,7 @@ def run_tracking_reference(scenario):
     extra = {"tracking": tracking_block(scenario, spec, records)}
     if "faults" in scenario.resolved and records.get("moving") is not None:
         extra["faults"] = _faults_block(scenario, records["moving"])
-    return TrackingRunResult(scenario, "reference", swarm, baseline, status, reason, timing,
+    return TrackingRunResult(scenario, engine, swarm, baseline, status, reason, timing,
                              extra, records=records)
 
 

@@ -3,7 +3,7 @@
 __all__ = ["ENGINES", "run_scenario"]
 
 #: The engines of ``swarm run --engine`` (and ``swarm sweep --engine``); the first is the default.
-ENGINES = ("processes", "reference")
+ENGINES = ("processes", "reference", "vectorized")
 
 
 def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=None, out=None,
@@ -30,6 +30,10 @@ def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=Non
         from agents.engines.reference import run_reference
 
         return run_reference(scenario)
+    if engine == "vectorized":
+        from agents.engines.vectorized import run_vectorized
+
+        return run_vectorized(scenario)
     if engine == "processes":
         from agents.engines.launcher import run_processes
 

@@ -126,6 +126,8 @@ def _npz_bytes(result, summary):
         if history is not None:
             arrays[f"{label}positions"] = np.asarray(history.positions, dtype=float)
             arrays[f"{label}optimality_error"] = np.asarray(history.optimality_error, dtype=float)
+            if getattr(history, "stored_steps", None) is not None:  # [output] every: which rows are kept
+                arrays[f"{label}stored_steps"] = np.asarray(history.stored_steps, dtype=int)
             angles = full_angles(history.positions[-1], sc.target) if len(history.positions) else None
             if angles is not None:
                 arrays[f"{label}angles_deg"] = angles

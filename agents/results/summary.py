@@ -43,7 +43,7 @@ STANDARD_KEYS = (
 
 
 def _length(history):
-    return 0 if history is None else len(history.positions)
+    return 0 if history is None else len(history.objective)  # every step, whatever rows are stored
 
 
 def steps_to(history, threshold=CONVERGED):
