@@ -17,6 +17,7 @@ time, steadier on a loaded machine. The vectorized engine keeps placements with 
 Usage::
 
     python benchmarks/vectorized.py [--quick] [--sizes 10,100] [--graphs cycle] [--json out.json]
+    python benchmarks/vectorized.py --tables-from out.json
 """
 
 import argparse
@@ -151,16 +152,20 @@ def _table(rows):
 
 def _ratios(rows):
     by = {(r["graph"], r["n"], r["engine"]): r for r in rows}
-    lines = ["| graph | n | vectorized / reference | vectorized / bare | (cpu) vectorized / bare |",
-             "| --- | ---: | ---: | ---: | ---: |"]
+    lines = ["| graph | n | vectorized / reference | (cpu) | vectorized / bare | (cpu) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+
+    def ratio(a, b, key, fmt):
+        return "n/a" if a is None or b is None else format(a[key] / b[key], fmt)
+
     for graph, n in sorted({(r["graph"], r["n"]) for r in rows}):
         vec, ref, bare = (by.get((graph, n, e)) for e in ("vectorized", "reference", "bare"))
         if vec is None:
             continue
-        vr = f"{vec['rounds_per_s'] / ref['rounds_per_s']:,.0f} x" if ref else "n/a"
-        vb = f"{vec['rounds_per_s'] / bare['rounds_per_s']:.0%}" if bare else "n/a"
-        cb = f"{vec['cpu_rounds_per_s'] / bare['cpu_rounds_per_s']:.0%}" if bare else "n/a"
-        lines.append(f"| {graph} | {n:,} | {vr} | {vb} | {cb} |")
+        cells = [ratio(vec, ref, "rounds_per_s", ",.0f"), ratio(vec, ref, "cpu_rounds_per_s", ",.0f"),
+                 ratio(vec, bare, "rounds_per_s", ".0%"), ratio(vec, bare, "cpu_rounds_per_s", ".0%")]
+        cells = [c + " x" if i < 2 and c != "n/a" else c for i, c in enumerate(cells)]
+        lines.append(f"| {graph} | {n:,} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -170,11 +175,17 @@ def main(argv=None):
     parser.add_argument("--sizes", help="comma-separated n (default 10,100,1000,10000,100000)")
     parser.add_argument("--graphs", default="cycle,random_geometric")
     parser.add_argument("--json", help="write every figure to this file")
+    parser.add_argument("--tables-from", metavar="JSON", help="print the tables of a --json file and exit")
     parser.add_argument("--worker", nargs=4, metavar=("ENGINE", "GRAPH", "N", "STEPS"), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
         engine, graph, n, steps = args.worker
         print(json.dumps(worker(engine, graph, int(n), int(steps))))
+        return 0
+    if args.tables_from:
+        with open(args.tables_from) as fh:
+            saved = json.load(fh)
+        print(_table(saved["rows"]) + "\n\n" + _ratios(saved["rows"]) + "\n\nmachine: " + json.dumps(saved["machine"]))
         return 0
     sizes = [int(v) for v in args.sizes.split(",")] if args.sizes else (
         [10, 100, 1000, 10_000] if args.quick else [10, 100, 1000, 10_000, 100_000])
