@@ -18,6 +18,7 @@ from scipy.sparse.csgraph import connected_components
 from consensus.faults import FaultHistory, consensus_errors, survivor_bound
 from consensus.flow import loss_draw
 from consensus.graphs import GraphError
+from consensus.law import Law
 from consensus.placement import V_I
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.network import diagonal_first, edges_of, weights_of
@@ -27,8 +28,9 @@ from consensus.vectorized.runs import _placement, _steps
 __all__ = ["run_flow", "run_with_faults"]
 
 
-def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow", departures=None,
-                    loss=0.0, seed=0, tolerance=0.0, every=1):
+def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
+                    estimator: str = "flow", departures: dict | None = None, loss: float = 0.0,
+                    seed: int = 0, tolerance: float = 0.0, every: int = 1) -> FaultHistory:
     """Return the :class:`~consensus.faults.FaultHistory` of :func:`consensus.faults.run_with_faults`.
 
     Same arguments (``departures``: sensor -> the step from which it takes no part;
@@ -63,7 +65,8 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
                         consensus_error=cons, lost=swarm.lost)
 
 
-def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0, every=1):
+def run_flow(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
+             weights: str = "metropolis", tolerance: float = 0.0, every: int = 1) -> FaultHistory:
     """Run estimator "flow" without faults (the signature of :func:`run_distributed`, as ``agents.fault_summary.run_flow``)."""
     return run_with_faults(law, s0, graph, steps, rounds_per_step=rounds_per_step, estimator="flow",
                            tolerance=tolerance, every=every)

@@ -45,7 +45,7 @@ class Edges:
         return np.diff(self.indptr)
 
 
-def edges_of(graph, n=None):
+def edges_of(graph, n: int | None = None) -> Edges:
     """Return the :class:`Edges` of a networkx graph on nodes ``0..n-1`` or of an (m, 2) edge array."""
     if hasattr(graph, "edges") and hasattr(graph, "number_of_nodes"):
         n = graph.number_of_nodes() if n is None else n
@@ -122,13 +122,13 @@ def diagonal_first(first, edges, coefficients, live=None, *, offset=None):
     return sp.csr_matrix((data, indices, indptr), shape=shape)
 
 
-def consensus_matrix(edges, kind="metropolis"):
+def consensus_matrix(edges: Edges, kind: str = "metropolis") -> sp.csr_matrix:
     """Return ``W`` as a CSR matrix with the diagonal stored first in each row (see the module)."""
     w_ii, w = weights_of(edges, kind)
     return diagonal_first(w_ii, edges, w)
 
 
-def spectral_rho(W, *, dense_up_to=2000):
+def spectral_rho(W: sp.spmatrix, *, dense_up_to: int = 2000) -> float:
     """Return ``rho = ||W - 11^T / n||_2`` of a symmetric consensus matrix given as CSR.
 
     Up to ``dense_up_to`` sensors: :func:`consensus.graphs.rho` of the dense matrix (the

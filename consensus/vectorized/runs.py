@@ -11,7 +11,7 @@ so its positions and ``G_hat`` are the reference's bits.
 
 import numpy as np
 
-from consensus.law import INTEGRATORS
+from consensus.law import INTEGRATORS, History, Law
 from consensus.placement import V_I
 from consensus.vectorized.arith import LawArrays
 from consensus.vectorized.dac import DacPlan, consensus_error_of, dac_start, dac_step
@@ -36,7 +36,8 @@ def _steps(steps):
     return int(steps)
 
 
-def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0, every=1):
+def run_all_to_all(law: Law, s0: np.ndarray, steps: int, *, integrator: str = "euler",
+                   tolerance: float = 0.0, every: int = 1) -> History:
     """Return the :class:`~consensus.law.History` of :func:`consensus.law.run_all_to_all`.
 
     The same steps as the reference (the same integrator functions), with the placement
@@ -67,8 +68,8 @@ def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0, every=1
     return rec.history()
 
 
-def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0,
-                    every=1):
+def run_distributed(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
+                    weights: str = "metropolis", tolerance: float = 0.0, every: int = 1) -> History:
     """Return the :class:`~consensus.law.History` of :func:`consensus.dac.run_distributed`.
 
     Same arguments, plus ``every`` (see :func:`run_all_to_all`); ``graph`` is a

@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 
 from consensus.ekf import ekf_predict, range_jacobian, ranges
-from consensus.law import INTEGRATORS
+from consensus.law import INTEGRATORS, Law
 from consensus.placement import PlacementError, bearings, fisher_G
 from consensus.tracking import AllToAll, Dac, Still, TrackingRecord
 from consensus.vectorized.arith import LawArrays
@@ -25,7 +25,8 @@ from consensus.vectorized.runs import _placement
 __all__ = ["ekf_update_information", "run_tracking"]
 
 
-def ekf_update_information(x, P, s, m, sigmas):
+def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.ndarray,
+                           sigmas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return the posterior ``(x, P)`` of :func:`consensus.ekf.ekf_update`, in information form.
 
     ``P+ = (P^-1 + H^T R^-1 H)^-1`` and ``x+ = x + P+ H^T R^-1 (m - h(x))`` with
@@ -60,7 +61,8 @@ def ekf_update_information(x, P, s, m, sigmas):
     return x_new, P_new
 
 
-def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1, mover=None, every=1):
+def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np.ndarray, P0: np.ndarray,
+                 *, dt: float, q: float, gradient_steps: int = 1, mover=None, every: int = 1) -> TrackingRecord:
     """Return the :class:`~consensus.tracking.TrackingRecord` of :func:`consensus.tracking.run_tracking`.
 
     Same arguments (``mover``: an ``AllToAll``, ``Dac`` or ``Still`` of
