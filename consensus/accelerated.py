@@ -33,7 +33,7 @@ from collections.abc import Iterable, Sequence
 
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.law import History
-from consensus.local import mix
+from consensus.local import mix_floats
 from consensus.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import canonical, rho
 
@@ -115,7 +115,7 @@ def accelerated_round(x_i: Sequence[float], prev_i: Sequence[float], w_ii: float
     ([3.0], [1.0])
     """
     gain = 1.0 + momentum
-    return [gain * m - momentum * p for m, p in zip(mix(x_i, w_ii, weighted), prev_i)], list(x_i)
+    return [gain * m - momentum * p for m, p in zip(mix_floats(x_i, w_ii, weighted), prev_i)], list(x_i)
 
 
 def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, weights: str = "metropolis",

@@ -38,7 +38,7 @@ import numpy as np
 
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.law import History
-from consensus.local import mix
+from consensus.local import mix_floats
 from consensus.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.spectrum import distinct_eigenvalues, fingerprint
 
@@ -165,7 +165,7 @@ def finite_time_round(x_i: Sequence[float], w_ii: float, weighted: Iterable, roo
     >>> finite_time_round([1.0], 0.5, [(0.5, [3.0])], 0.0, 1.0)
     [2.0]
     """
-    return [(m - root * v) / divisor for m, v in zip(mix(x_i, w_ii, weighted), x_i)]
+    return [(m - root * v) / divisor for m, v in zip(mix_floats(x_i, w_ii, weighted), x_i)]
 
 
 def run_finite_time(law, s0, graph, steps: int, *, rounds_per_step: int | None = None,

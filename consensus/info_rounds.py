@@ -57,7 +57,7 @@ def first_round_stacked(z_i, w_ii: float, weights, received, phi_new, phi_old) -
     phi_new, phi_old : ndarray, shape (d, d)
         The local term after the move and the one injected last.
 
-    The arithmetic of :func:`consensus.local.first_round_stacked`, element for element.
+    The arithmetic of :func:`consensus.local.first_round_stacked_floats`, element for element.
     """
     g = np.size(phi_new)
     if np.size(phi_old) != g or np.size(z_i) <= g:

@@ -13,8 +13,8 @@ Notation of the paper: ``r_i = s_i - p``, ``g_i = r_i / ||r_i||``,
 
 import math
 
-__all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "bearing", "first_round", "first_round_stacked",
-           "grad_V_I", "mix", "phi"]
+__all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "bearing", "first_round_floats", "first_round_stacked_floats",
+           "grad_V_I_floats", "mix_floats", "phi"]
 
 #: A sensor closer than this to the target has no defined bearing.
 MIN_RANGE = 1e-9
@@ -52,7 +52,7 @@ def phi(s_i, p, c_i):
     return tuple([c2 * (a * b) for a in g for b in g])
 
 
-def grad_V_I(s_i, p, c_i, G):
+def grad_V_I_floats(s_i, p, c_i, G):
     """Return sensor ``i``'s inter-sensor force (eq. 11) for ``G`` (row-major), d floats.
 
     ``G`` is the true G (all-to-all) or the sensor's own estimate ``G_hat_i``.
@@ -72,7 +72,7 @@ def grad_V_I(s_i, p, c_i, G):
     return tuple(k * (u - v * q) for u, v in zip(Gg, g))
 
 
-def mix(x_i, w_ii, weighted):
+def mix_floats(x_i, w_ii, weighted):
     """Return ``w_ii x_i + sum_j w_ij x_j`` elementwise, the terms added in the given order.
 
     Parameters
@@ -91,20 +91,20 @@ def mix(x_i, w_ii, weighted):
     return out
 
 
-def first_round(x_i, w_ii, weighted, phi_new, phi_old):
-    """Return ``mix(...) + phi_new - phi_old`` (a list): the round that follows a move."""
-    return [m + a - b for m, a, b in zip(mix(x_i, w_ii, weighted), phi_new, phi_old)]
+def first_round_floats(x_i, w_ii, weighted, phi_new, phi_old):
+    """Return ``mix_floats(...) + phi_new - phi_old`` (a list): the round that follows a move."""
+    return [m + a - b for m, a, b in zip(mix_floats(x_i, w_ii, weighted), phi_new, phi_old)]
 
 
-def first_round_stacked(x_i, w_ii, weighted, phi_new, phi_old):
+def first_round_stacked_floats(x_i, w_ii, weighted, phi_new, phi_old):
     """Return the round after a move on a stacked state ``[x_G | x_info]`` (a list).
 
     Every element is mixed; only the first ``len(phi_new)`` (the G block) also get
     ``phi_new - phi_old``: the rest (the information block of consensus tracking, injected
-    when the sensor measured) is a plain :func:`mix` round. The twin of
+    when the sensor measured) is a plain :func:`mix_floats` round. The twin of
     :func:`consensus.info_rounds.first_round_stacked`.
     """
-    m = mix(x_i, w_ii, weighted)
+    m = mix_floats(x_i, w_ii, weighted)
     g = len(phi_new)
     return [v + a - b for v, a, b in zip(m[:g], phi_new, phi_old)] + m[g:]
 
@@ -129,7 +129,7 @@ class LocalLaw:
 
     def force(self, s_i, G):
         """Return ``k_I grad V_I + k_E grad V_E`` of this sensor at ``s_i`` with ``G``, d floats."""
-        f_I = grad_V_I(s_i, self.p, self.c_i, G)
+        f_I = grad_V_I_floats(s_i, self.p, self.c_i, G)
         f_E = self._grad_E(self.i, s_i)
         k_I, k_E = self.k_I, self.k_E
         return tuple([k_I * a + k_E * b for a, b in zip(f_I, f_E)])

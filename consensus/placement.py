@@ -109,7 +109,7 @@ def V_I(G) -> float:
 def grad_V_I_one(s_i, p, c_i: float, G) -> np.ndarray:
     """Return one sensor's inter-sensor force (eq. 11) for a given (estimate of) G.
 
-    The arithmetic is :func:`consensus.local.grad_V_I`'s (the agent loop's), bit for bit:
+    The arithmetic is :func:`consensus.local.grad_V_I_floats`'s (the agent loop's), bit for bit:
     ``grad_{s_i} V_I = (4 c_i^2 / ||r_i||) (I - g_i g_i^T) G g_i``.
 
     Parameters
@@ -124,7 +124,7 @@ def grad_V_I_one(s_i, p, c_i: float, G) -> np.ndarray:
     -------
     ndarray, shape (d,)
     """
-    return np.array(local.grad_V_I(_floats(s_i), _floats(p), float(c_i), _floats(G)))
+    return np.array(local.grad_V_I_floats(_floats(s_i), _floats(p), float(c_i), _floats(G)))
 
 
 def grad_V_I(s, p, c, G=None) -> np.ndarray:

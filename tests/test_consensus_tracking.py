@@ -87,8 +87,8 @@ def _agent_loop(law, s0, graph, motion, z, sigmas, x0, P0, dt, q, g_steps, m):
                 for i in range(n):
                     w_ii, w = weights[i]
                     weighted = [(w[j], sent[j]) for j in sorted(w)]
-                    zst[i] = (local.first_round_stacked(sent[i], w_ii, weighted, new_phi[i], phi[i])
-                              if r == 0 else local.mix(sent[i], w_ii, weighted))
+                    zst[i] = (local.first_round_stacked_floats(sent[i], w_ii, weighted, new_phi[i], phi[i])
+                              if r == 0 else local.mix_floats(sent[i], w_ii, weighted))
             phi = new_phi
         for i in range(n):
             x[i], P[i] = fuse_i(x[i], P[i], zst[i][gd:], n)

@@ -30,3 +30,17 @@ def test_the_package_front_exports_every_name_it_lists():
     assert consensus.run_distributed is importlib.import_module("consensus.dac").run_distributed
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         consensus.nothing  # noqa: B018
+
+
+def test_no_two_public_functions_share_a_name_with_different_signatures():
+    import inspect
+
+    seen = {}
+    for name in (m for m in MODULES if m.startswith("consensus.")):
+        module = importlib.import_module(name)
+        for attr in getattr(module, "__all__", ()):
+            obj = getattr(module, attr, None)
+            if inspect.isfunction(obj) and obj.__module__ == module.__name__:
+                seen.setdefault(attr, set()).add(str(inspect.signature(obj)))
+    clashes = {name: sigs for name, sigs in seen.items() if len(sigs) > 1}
+    assert not clashes, clashes

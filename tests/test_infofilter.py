@@ -102,7 +102,7 @@ def test_stacked_first_round_is_first_round_on_G_and_mix_on_the_information():
                     phi_new, phi_old)
     assert np.array_equal(out[:g], G.ravel())
     assert np.array_equal(out[g:], mix(z[0][g:], w_ii, w, {j: v[g:] for j, v in z.items()}))
-    plain = local.first_round_stacked(z[0].tolist(), w_ii, [(w[j], z[j].tolist()) for j in sorted(w)],
+    plain = local.first_round_stacked_floats(z[0].tolist(), w_ii, [(w[j], z[j].tolist()) for j in sorted(w)],
                                       phi_new.ravel().tolist(), phi_old.ravel().tolist())
     assert np.array_equal(out, plain)
 

@@ -33,7 +33,7 @@ def test_phi_and_force_match_the_paper_formulas(d, k):
     for i in range(len(s)):
         phi = np.array(local.phi(s[i].tolist(), p.tolist(), float(c[i]))).reshape(d, d)
         np.testing.assert_allclose(phi, c[i] ** 2 * np.outer(g[i], g[i]), rtol=1e-14, atol=1e-16)
-        f = local.grad_V_I(s[i].tolist(), p.tolist(), float(c[i]), G.ravel().tolist())
+        f = local.grad_V_I_floats(s[i].tolist(), p.tolist(), float(c[i]), G.ravel().tolist())
         np.testing.assert_allclose(f, forces[i], rtol=1e-12, atol=1e-14)
         r = np.linalg.norm(s[i] - p)
         expected = 4 * c[i] ** 2 / r * (np.eye(d) - np.outer(g[i], g[i])) @ G @ g[i]
@@ -73,8 +73,8 @@ def test_mix_and_first_round_are_bit_identical_to_the_array_versions():
     w = {2: 0.25, 5: 1 / 3, 9: 0.2}
     w_ii = 1.0 - 0.25 - 1 / 3 - 0.2
     pairs = [(w[j], received[j].tolist()) for j in sorted(w)]
-    assert local.mix(x.tolist(), w_ii, pairs) == dac.mix(x, w_ii, w, received).tolist()
-    assert list(local.first_round(x.tolist(), w_ii, pairs, phi_new.tolist(), phi_old.tolist())) == \
+    assert local.mix_floats(x.tolist(), w_ii, pairs) == dac.mix(x, w_ii, w, received).tolist()
+    assert list(local.first_round_floats(x.tolist(), w_ii, pairs, phi_new.tolist(), phi_old.tolist())) == \
         dac.first_round(x, w_ii, w, received, phi_new, phi_old).tolist()
 
 
@@ -84,7 +84,7 @@ def test_a_sensor_on_the_target_or_not_finite_has_no_bearing(s_i):
     with pytest.raises(local.PlacementError, match="at the target"):
         local.phi(s_i, p, 1.0)
     with pytest.raises(local.PlacementError):
-        local.grad_V_I(s_i, p, 1.0, (1.0,) * len(s_i) ** 2)
+        local.grad_V_I_floats(s_i, p, 1.0, (1.0,) * len(s_i) ** 2)
 
 
 def test_a_replaced_law_gets_its_own_local_terms():

@@ -14,7 +14,7 @@ vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.info_rounds`,
 3. ``gradient_steps_per_update`` times: send ``z_i``, move with
    ``replace(law, p=x_i).local(i).move(s_i, n_alive x_G)``, ``phi_new`` its phi there,
    then the rounds on the whole stacked vector: dac round 0
-   :func:`consensus.local.first_round_stacked`, later rounds :func:`consensus.local.mix`
+   :func:`consensus.local.first_round_stacked_floats`, later rounds :func:`consensus.local.mix_floats`
    (plain floats, neighbours in increasing id order); flow ``flow_send`` /
    ``flow_receive`` / ``flow_state`` with the local term ``[phi_new | c]``;
 4. ``(x_i, P_i) <- fuse_i(x_i, P_i, x_info, n_alive)``.
@@ -34,7 +34,7 @@ import numpy as np
 from agents.agent.robust import FlowRounds, RobustSensor
 from consensus.flow import flow_state
 from consensus.infofilter import contribution_i, fuse_i, info_size, inject, predict_i
-from consensus.local import first_round_stacked, mix
+from consensus.local import first_round_stacked_floats, mix_floats
 from consensus.ranging import measure_range, noise_stream
 from scenarios.tracking_schema import tracking_spec
 
@@ -134,8 +134,8 @@ class ConsensusTrackingSensor(RobustSensor):
             return self.rounds_of.update(step, r, z, np.array(list(phi_new) + c), None)
         weighted = zip(self._weights, self.link.gather(step, r))
         if r == 0:
-            return first_round_stacked(z, self.w_ii, weighted, phi_new, phi_old)
-        return mix(z, self.w_ii, weighted)
+            return first_round_stacked_floats(z, self.w_ii, weighted, phi_new, phi_old)
+        return mix_floats(z, self.w_ii, weighted)
 
     @property
     def _weights(self):

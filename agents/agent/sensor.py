@@ -17,7 +17,7 @@ is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent
 from agents.agent.failures import check_finite
 from agents.agent.fingerprint import check_fingerprints
 from consensus.graphs import local_weight_table
-from consensus.local import first_round, mix
+from consensus.local import first_round_floats, mix_floats
 from scenarios.fields import ScenarioError
 
 __all__ = ["Sensor"]
@@ -87,11 +87,11 @@ class Sensor:
             s = local.move(s, G_hat)
             check_finite(i, k + 1, s)
             phi_new = local.phi(s)
-            x = first_round(x, w_ii, zip(weights, link.gather(k, 0)), phi_new, phi)
+            x = first_round_floats(x, w_ii, zip(weights, link.gather(k, 0)), phi_new, phi)
             phi = phi_new
             for r in range(1, self.rounds):
                 link.send(k, r, x)
-                x = mix(x, w_ii, zip(weights, link.gather(k, r)))
+                x = mix_floats(x, w_ii, zip(weights, link.gather(k, r)))
             k += 1
             G_hat = [n * v for v in x]
             check_finite(i, k, s, G_hat)

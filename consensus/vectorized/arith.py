@@ -179,7 +179,7 @@ def local_move(arrays, s, G, bearings=None, index=None, out=None, scratch=None):
     """Return every sensor's position after one Euler step with its own ``G_i``, shape (d, n).
 
     The arithmetic of :meth:`consensus.local.LocalLaw.move` (force of
-    :func:`consensus.local.grad_V_I`, then ``k_I f_I + k_E f_E`` and ``s - h f``):
+    :func:`consensus.local.grad_V_I_floats`, then ``k_I f_I + k_E f_E`` and ``s - h f``):
     ``Gg_a = sum_b G_ab g_b``, ``q = sum_a g_a Gg_a``, ``f_a = (4 c^2 / ||r||) (Gg_a - g_a q)``.
     ``s`` is (d, n); ``G`` (n, k) holds each sensor's (estimate of) G as columns ``index``
     (default row-major d * d); ``bearings`` may pass in ``local_bearings(s, arrays.p)``,
