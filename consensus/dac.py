@@ -19,7 +19,7 @@ from consensus.graphs import sensor_weights
 from consensus.law import converged, history_from_positions
 from consensus.placement import local_term
 
-__all__ = ["first_round", "mix", "move", "run_distributed"]
+__all__ = ["dac_step", "first_round", "mix", "move", "run_distributed"]
 
 
 def move(law, i, s_i, G_hat_i):
@@ -52,6 +52,40 @@ def mix(x_i, w_ii, weights, received):
 def first_round(x_i, w_ii, weights, received, phi_new, phi_old):
     """Return ``sum_j w_ij x_j + phi_i(new) - phi_i(old)``: the round that follows a move."""
     return mix(x_i, w_ii, weights, received) + phi_new - phi_old
+
+
+def dac_step(law, s, x, phi, local, rounds_per_step):
+    """Return ``(s, x, phi)`` after one gradient step of the dac law, every sensor in turn.
+
+    Every sensor moves with its own ``G_hat_i = n x_i`` (:func:`move`); then
+    :func:`first_round` with its new local term and ``rounds_per_step - 1`` rounds of
+    :func:`mix`, the ``x_j`` of each round being those of the round before. The one
+    orchestration of a dac step: the reference runner and the tracking mover call it.
+
+    Parameters
+    ----------
+    law : Law
+    s, x, phi : list of ndarray
+        Positions (d,), consensus states (d, d) and the local terms injected last (d, d).
+    local : list of (float, dict)
+        ``(w_ii, {j: w_ij})`` of every sensor.
+    rounds_per_step : int
+
+    Returns
+    -------
+    tuple
+        ``(s, x, phi)``; ``x`` and ``phi`` are None when a new position is not finite
+        (the local terms of such a step are undefined).
+    """
+    n = len(s)
+    s = [move(law, i, s[i], n * x[i]) for i in range(n)]
+    if not finite_step(s):
+        return s, None, None
+    phi_new = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
+    x = [first_round(x[i], *local[i], x, phi_new[i], phi[i]) for i in range(n)]
+    for _ in range(rounds_per_step - 1):
+        x = [mix(x[i], *local[i], x) for i in range(n)]
+    return s, x, phi_new
 
 
 def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis",
@@ -88,15 +122,11 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
         for _ in range(steps):
             if tolerance > 0 and converged(law, positions[-1], tolerance):
                 break
-            s = [move(law, i, s[i], n * x[i]) for i in range(n)]
-            if not finite_step(s):
+            s, x_new, phi_new = dac_step(law, s, x, phi, local, rounds_per_step)
+            if x_new is None:
                 diverged = (len(positions), "the positions stopped being finite")
                 break
-            phi_new = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
-            x = [first_round(x[i], *local[i], x, phi_new[i], phi[i]) for i in range(n)]
-            phi = phi_new
-            for _ in range(rounds_per_step - 1):
-                x = [mix(x[i], *local[i], x) for i in range(n)]
+            x, phi = x_new, phi_new
             if not finite_step(x, n * np.array(x)):
                 diverged = (len(positions), "the estimates G_hat stopped being finite")
                 break

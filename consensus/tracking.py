@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from consensus.bounds import optimality_error
-from consensus.dac import first_round, mix, move
+from consensus.dac import dac_step
 from consensus.ekf import ekf_step
 from consensus.graphs import sensor_weights
 from consensus.law import INTEGRATORS, History
@@ -115,13 +115,9 @@ class Dac:
 
     def step(self, state, law):
         """Return the state after one move and ``rounds_per_step`` consensus rounds."""
-        n = len(state.s)
-        x = state.x
-        s = [move(law, i, state.s[i], n * x[i]) for i in range(n)]
-        phi = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
-        x = [first_round(x[i], *self.local[i], x, phi[i], state.phi[i]) for i in range(n)]
-        for _ in range(self.rounds_per_step - 1):
-            x = [mix(x[i], *self.local[i], x) for i in range(n)]
+        s, x, phi = dac_step(law, state.s, state.x, state.phi, self.local, self.rounds_per_step)
+        if x is None:
+            raise PlacementError("the positions stopped being finite; their bearings are undefined")
         return DacState(s, x, phi)
 
     def positions(self, state):
