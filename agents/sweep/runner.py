@@ -76,10 +76,12 @@ def _on_pool(tasks, jobs, _scheduler):
     try:
         for key, row in pool.imap_unordered(_run_task, tasks):
             yield key, row
-        pool.close()
-    finally:
+    except BaseException:
         pool.terminate()  # Ctrl-C: SIGTERM to the workers, whose engines remove their children
         pool.join()
+        raise
+    pool.close()  # every task done: the idle workers leave by themselves
+    pool.join()
 
 
 def _run_task(task):
