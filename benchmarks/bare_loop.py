@@ -58,8 +58,13 @@ def open_router(port=0):
     return open_router(free_ports(1)[0])
 
 
-def graph_spec(kind, n, *, seed=0):
-    """Return ``[(neighbours, degrees)]`` per agent of the ``kind`` graph on n nodes."""
+def graph_spec(kind, n, *, seed=0, dim=3):
+    """Return ``[{neighbours, degrees, x0}]`` per agent of the ``kind`` graph on n nodes.
+
+    ``x0`` is the agent's x_i(0) (:func:`bare_worker.initial_state`), row-major, so that the
+    worker needs no numpy.
+    """
+    from bare_worker import initial_state
     from consensus.graphs import build_graph
 
     graph = build_graph(kind, n, seed=seed)
@@ -68,12 +73,13 @@ def graph_spec(kind, n, *, seed=0):
     for i in range(n):
         neighbours = sorted(int(j) for j in graph.neighbors(i))
         specs.append({"neighbours": neighbours,
-                      "degrees": {str(j): degrees[j] for j in [i, *neighbours]}})
+                      "degrees": {str(j): degrees[j] for j in [i, *neighbours]},
+                      "x0": initial_state(seed, i, dim).ravel().tolist()})
     return specs
 
 
 def _worker_argv(i, spec, run_id, args, endpoint, ports):
-    argv = [sys.executable, WORKER, "--id", str(i), "--run-id", run_id, "--spec", json.dumps(spec),
+    argv = [sys.executable, args["worker"], "--id", str(i), "--run-id", run_id, "--spec", json.dumps(spec),
             "--layout", args["layout"], "--rounds", str(args["rounds"]), "--dim", str(args["dim"]),
             "--seed", str(args["seed"]), "--timeout", str(args["timeout_s"]),
             "--startup-timeout", str(args["startup_timeout_s"]), "--t-spawn", repr(time.time())]
@@ -90,8 +96,11 @@ def _worker_argv(i, spec, run_id, args, endpoint, ports):
 
 
 def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, timeout_s=10.0,
-             startup_timeout_s=None, report_state=False, lease_ms=None):
+             startup_timeout_s=None, report_state=False, lease_ms=None, worker=WORKER):
     """Run the bare loop once and return its aggregated report (see :func:`summarize`).
+
+    ``worker`` is the agent script (default ``bare_worker.py``); another script that speaks
+    the same protocol and command line can be compared with it in the same run.
 
     Raises
     ------
@@ -102,8 +111,9 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
         raise ValueError(f"layout: expected 'router' or 'peer', got {layout!r}")
     startup_timeout_s = startup_timeout_s or 30.0 + 0.6 * n
     args = dict(layout=layout, rounds=rounds, dim=dim, seed=seed, timeout_s=timeout_s,
-                startup_timeout_s=startup_timeout_s, report_state=report_state, lease_ms=lease_ms)
-    specs = graph_spec(graph, n, seed=seed)
+                startup_timeout_s=startup_timeout_s, report_state=report_state, lease_ms=lease_ms,
+                worker=worker)
+    specs = graph_spec(graph, n, seed=seed, dim=dim)
     run_id = uuid.uuid4().hex[:12]
     router, endpoint = open_router() if layout == "router" else (None, None)
     ports = free_ports(n) if layout == "peer" else None
@@ -115,7 +125,9 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
                     group.start(_worker_argv(i, spec, run_id, args, endpoint, ports),
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, text=True)
             t_go = _start_barrier(group, t_launch + startup_timeout_s + 10.0, tmp)
+            cpu_go = time.process_time()
             failed = group.wait_all(t_go + rounds * timeout_s + 30.0)
+            cpu_rounds = time.process_time() - cpu_go
             if failed:
                 raise RuntimeError(_failure(group, group.children.index(failed[0]), tmp))
             workers = [json.loads(p.stdout.read().strip().splitlines()[-1]) for p in group.children]
@@ -127,6 +139,11 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
     report = summarize(workers, n=n, graph=graph, layout=layout, t_launch=t_launch, t_go=t_go,
                        router_memory=router_memory)
     report["launcher_cpu_s"] = router_cpu_s
+    # The launcher from the go to the last agent's exit: the router's share of the rounds.
+    report["router_cpu_rounds_s"] = cpu_rounds
+    agents_us = 1e6 * report["cpu_s_per_agent"] * n / rounds
+    report["cpu_us_per_round"] = {"agent": agents_us, "launcher": 1e6 * cpu_rounds / rounds,
+                                  "total": agents_us + 1e6 * cpu_rounds / rounds}
     return report
 
 
@@ -209,12 +226,13 @@ def main(argv=None):
     parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one message, s")
     parser.add_argument("--report-state", action="store_true", help="keep each agent's final x_i")
     parser.add_argument("--lease-ms", type=int, help="zenoh link lease of the agents (default: zenoh's)")
+    parser.add_argument("--worker", default=WORKER, help="agent script (default: bare_worker.py)")
     parser.add_argument("--json", action="store_true", help="print the whole report as JSON")
     args = parser.parse_args(argv)
     try:
         report = run_bare(args.n, args.graph, rounds=args.rounds, layout=args.layout, dim=args.dim,
                           seed=args.seed, timeout_s=args.timeout, report_state=args.report_state,
-                          lease_ms=args.lease_ms)
+                          lease_ms=args.lease_ms, worker=args.worker)
     except (RuntimeError, TimeoutError, ValueError) as exc:
         print(f"bare_loop: {exc}", file=sys.stderr)
         return 1

@@ -1,15 +1,21 @@
-"""One agent of the bare Zenoh consensus loop: the yardstick of the processes engine.
+"""One agent of the bare Zenoh consensus loop: the lean yardstick of the processes engine.
 
 Nothing but a publisher, one FIFO subscriber per neighbour and the weighted sum
-x_i <- w_ii x_i + sum_j w_ij x_j (Metropolis weights, a d x d float64 payload as little-endian
-bytes), R synchronous rounds, blocking ``recv()`` in the main thread. Started by
-``bare_loop.py`` as a fresh interpreter. After the hello handshake with its neighbours it
-prints ``ready`` and waits for ``go`` on stdin, so all agents start round 0 together; at the
-end it prints one JSON line.
+x_i <- w_ii x_i + sum_j w_ij x_j (Metropolis weights, d x d float64 numbers), R synchronous
+rounds, blocking ``recv()`` in the main thread. Started by ``bare_loop.py`` as a fresh
+interpreter. After the hello handshake with its neighbours it prints ``ready`` and waits for
+``go`` on stdin, so all agents start round 0 together; at the end it prints one JSON line.
 
-Wire format: a 12-byte header ``<iii`` (kind, sender, round) and then the payload.
-kind 0 = hello (payload: int32 ids of the neighbours heard so far), 1 = round data
-(payload: x_i as ``<f8``), 2 = done.
+Lean on purpose (the engine/bare ratio is then what the engine's own per-step work costs):
+no numpy (x_i is a tuple of plain floats, given by the launcher), one ``struct`` call to
+pack a round message and one to unpack it, no system call per message besides zenoh's own:
+timeouts come from a watchdog thread that, when no round has completed for ``timeout_s``,
+puts a WAKE on this agent's own subscriber keys (session-local), which the blocked ``recv()``
+then returns.
+
+Wire format: ``<iii`` (kind, sender, round), then for a round message the d * d numbers as
+``<f8``, for a hello the ``<i4`` ids of the neighbours heard so far.
+kind 0 = hello, 1 = round data, 2 = done, 3 = wake (session-local, from the watchdog).
 """
 
 import time
@@ -19,11 +25,10 @@ T_INTERPRETER = time.time()
 import argparse  # noqa: E402
 import json  # noqa: E402
 import select  # noqa: E402
-import signal  # noqa: E402
 import struct  # noqa: E402
 import sys  # noqa: E402
+import threading  # noqa: E402
 
-import numpy as np  # noqa: E402
 import zenoh  # noqa: E402
 
 from procs import memory_of  # noqa: E402
@@ -31,7 +36,7 @@ from procs import memory_of  # noqa: E402
 T_IMPORTED = time.time()
 
 HEADER = struct.Struct("<iii")
-HELLO, DATA, DONE = 0, 1, 2
+HELLO, DATA, DONE, WAKE = 0, 1, 2, 3
 HELLO_PERIOD_S = 0.5  # resend even when nothing changed: early hellos may be lost
 HELLO_THROTTLE_S = 0.05  # at most one changed hello per this interval
 NAP_MIN_S, NAP_MAX_S = 0.0005, 0.02  # polling back-off while nothing arrives
@@ -39,10 +44,6 @@ NAP_MIN_S, NAP_MAX_S = 0.0005, 0.02  # polling back-off while nothing arrives
 
 class WaitTimeout(Exception):
     """A wait for a neighbour's message took longer than its timeout."""
-
-
-def _on_alarm(signum, frame):
-    raise WaitTimeout("timed out")
 
 
 def make_config(args):
@@ -64,7 +65,12 @@ def make_config(args):
 
 
 def initial_state(seed, i, d):
-    """Return agent ``i``'s x_i(0): a seeded random symmetric d x d matrix."""
+    """Return agent ``i``'s x_i(0): a seeded random symmetric d x d matrix (numpy array).
+
+    Computed by the launcher (the worker itself never imports numpy).
+    """
+    import numpy as np
+
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(i,)))
     a = rng.standard_normal((d, d))
     return a @ a.T
@@ -79,10 +85,42 @@ def metropolis(i, neighbours, degrees):
     return w_ii, w
 
 
+class Watchdog:
+    """Wake the main thread out of a blocking ``recv()`` when no round completed for ``timeout_s``.
+
+    The main thread only bumps :attr:`beat` once per round (and sets :attr:`armed`); this
+    thread looks every quarter timeout and, on a stall, puts a WAKE on every key this agent
+    subscribes to, delivered to this session only (never to another process).
+    """
+
+    def __init__(self, session, keys, timeout_s):
+        self.beat, self.armed = 0, False
+        self._session, self._keys, self.timeout_s = session, list(keys), timeout_s
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self):
+        seen, since = self.beat, time.monotonic()
+        while not self._stop.wait(min(max(self.timeout_s / 4.0, 0.01), 1.0)):
+            now = time.monotonic()
+            if self.beat != seen or not self.armed:
+                seen, since = self.beat, now
+            elif now - since >= self.timeout_s:
+                for key in self._keys:
+                    self._session.put(key, HEADER.pack(WAKE, -1, -1),
+                                      allowed_destination=zenoh.Locality.SESSION_LOCAL)
+                since = now
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+
 def handshake(i, pub, subs, timeout_s):
     """Exchange hellos until every neighbour is heard and has heard us; return early data.
 
-    Returns a dict ``{j: sample}`` of round messages that arrived before we were done (a
+    Returns a dict ``{j: raw}`` of round messages that arrived before we were done (a
     neighbour that finished first may already have sent round 0).
     """
     heard, acked, early = set(), set(), {}
@@ -106,7 +144,7 @@ def handshake(i, pub, subs, timeout_s):
             raw = sample.payload.to_bytes()
             kind = HEADER.unpack_from(raw)[0]
             if kind == HELLO:
-                ids = np.frombuffer(raw, dtype="<i4", offset=HEADER.size)
+                ids = struct.unpack_from(f"<{(len(raw) - HEADER.size) // 4}i", raw, HEADER.size)
                 changed |= j not in heard
                 heard.add(j)
                 if i in ids:
@@ -123,37 +161,43 @@ def handshake(i, pub, subs, timeout_s):
 
 
 def _hello(i, heard):
-    return HEADER.pack(HELLO, i, -1) + np.array(sorted(heard), dtype="<i4").tobytes()
+    return HEADER.pack(HELLO, i, -1) + struct.pack(f"<{len(heard)}i", *sorted(heard))
 
 
-def next_data(sub, round_no, timeout_s):
-    """Return the payload bytes of the next round message on ``sub`` (hellos are skipped)."""
-    signal.setitimer(signal.ITIMER_REAL, timeout_s)
-    try:
-        while True:
-            raw = sub.recv().payload.to_bytes()
-            kind, sender, r = HEADER.unpack_from(raw)
-            if kind == DATA:
-                if r != round_no:
-                    raise RuntimeError(f"agent {sender}: round {r} while expecting {round_no}")
-                return raw
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
+def _skip(raw, j, r):
+    """A message that is not a round message: a late hello is skipped, a wake raises."""
+    kind = HEADER.unpack_from(raw)[0]
+    if kind == WAKE:
+        raise WaitTimeout(f"no round {r} message from neighbour {j}")
+    if kind != HELLO:
+        raise RuntimeError(f"neighbour {j}: message kind {kind} while expecting round {r}")
 
 
-def run_rounds(i, x, pub, subs, early, w_ii, w, rounds, timeout_s):
-    """Run the synchronous rounds and return the final x_i."""
-    neighbours = sorted(subs)
-    header = HEADER.pack
+def run_rounds(i, x, pub, subs, early, w_ii, w, rounds, dog):
+    """Run the synchronous rounds and return the final x_i (a tuple of d * d floats).
+
+    Per round: one ``pack``, one ``put``, and per neighbour one ``recv``, one ``to_bytes``,
+    one ``unpack`` and one list comprehension (neighbours in increasing order, each term
+    added as ``out + w_ij * x_j``, like ``consensus.dac.mix``).
+    """
+    data = struct.Struct(f"<iii{len(x)}d")
+    pack, unpack, size, put = data.pack, data.unpack, data.size, pub.put
+    links = [(j, subs[j].recv, w_ij) for j, w_ij in zip(sorted(subs), w)]
     for r in range(rounds):
-        pub.put(header(DATA, i, r) + np.ascontiguousarray(x, dtype="<f8").tobytes())
-        out = w_ii * x
-        for j, w_ij in zip(neighbours, w):
-            raw = early.pop(j) if j in early else next_data(subs[j], r, timeout_s)
-            x_j = np.frombuffer(raw, dtype="<f8", offset=HEADER.size).reshape(x.shape)
-            out = out + w_ij * x_j
+        put(pack(DATA, i, r, *x))
+        out = [w_ii * a for a in x]
+        for j, recv, w_ij in links:
+            raw = early.pop(j) if early and j in early else recv().payload.to_bytes()
+            while len(raw) != size or raw[0] != DATA:
+                _skip(raw, j, r)
+                raw = recv().payload.to_bytes()
+            f = unpack(raw)
+            if f[2] != r:
+                raise RuntimeError(f"agent {f[1]}: round {f[2]} while expecting {r}")
+            out = [o + w_ij * b for o, b in zip(out, f[3:])]
         x = out
-    return x
+        dog.beat = r
+    return tuple(x)
 
 
 def wait_for_go(subs, early, timeout_s):
@@ -181,19 +225,22 @@ def wait_for_go(subs, early, timeout_s):
     raise WaitTimeout("no go from the launcher")
 
 
-def finish(i, pub, subs, timeout_s):
-    """Say done and wait for the neighbours' done (so our last round reached them)."""
+def finish(i, pub, subs, dog):
+    """Say done and wait for each neighbour's done (so our last round reached it).
+
+    Returns the neighbours whose done did not come before the watchdog's wake.
+    """
     pub.put(HEADER.pack(DONE, i, -1))
     missing = []
-    signal.setitimer(signal.ITIMER_REAL, timeout_s)
-    try:
-        for j, sub in sorted(subs.items()):
-            while HEADER.unpack_from(sub.recv().payload.to_bytes())[0] != DONE:
-                pass
-    except WaitTimeout:
-        missing.append(j)
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
+    for j, sub in sorted(subs.items()):
+        while True:
+            kind = HEADER.unpack_from(sub.recv().payload.to_bytes())[0]
+            if kind == DONE:
+                break
+            if kind == WAKE:
+                missing.append(j)
+                break
+        dog.beat += 1
     time.sleep(0.05)
     return missing
 
@@ -201,11 +248,10 @@ def finish(i, pub, subs, timeout_s):
 def main(argv=None):
     """Run one bare agent and print its report; return the exit code."""
     args = parse_args(argv)
-    signal.signal(signal.SIGALRM, _on_alarm)
     spec = json.loads(args.spec)
     neighbours, degrees = sorted(spec["neighbours"]), {int(k): v for k, v in spec["degrees"].items()}
     w_ii, w = metropolis(args.id, neighbours, degrees)
-    x = initial_state(args.seed, args.id, args.dim)
+    x = tuple(float(v) for v in spec["x0"])
     base = f"bench/{args.run_id}"
     with zenoh.open(make_config(args)) as session:
         t_session = time.time()
@@ -214,11 +260,14 @@ def main(argv=None):
         early = handshake(args.id, pub, subs, args.startup_timeout)
         t_ready = time.time()
         wait_for_go(subs, early, args.startup_timeout)
+        dog = Watchdog(session, [f"{base}/{j}" for j in neighbours], args.timeout)
+        dog.armed = True
         t_go, cpu0 = time.time(), time.process_time()
-        x = run_rounds(args.id, x, pub, subs, early, w_ii, w, args.rounds, args.timeout)
+        x = run_rounds(args.id, x, pub, subs, early, w_ii, w, args.rounds, dog)
         t_end, cpu1 = time.time(), time.process_time()
         memory = memory_of()
-        missing = finish(args.id, pub, subs, args.timeout)
+        missing = finish(args.id, pub, subs, dog)
+        dog.close()
     report = {
         "id": args.id, "rounds": args.rounds, "t_spawn": args.t_spawn,
         "t_interpreter": T_INTERPRETER, "t_imported": T_IMPORTED, "t_session": t_session,
@@ -227,7 +276,8 @@ def main(argv=None):
         "done_missing": missing, **memory,
     }
     if args.report_state:
-        report["x"] = x.tolist()
+        d = args.dim
+        report["x"] = [list(x[row * d:(row + 1) * d]) for row in range(d)]
     print(json.dumps(report), flush=True)
     return 0
 
@@ -236,7 +286,8 @@ def parse_args(argv):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--id", type=int, required=True)
     parser.add_argument("--run-id", required=True)
-    parser.add_argument("--spec", required=True, help='JSON {"neighbours": [...], "degrees": {id: deg}}')
+    parser.add_argument("--spec", required=True,
+                        help='JSON {"neighbours": [...], "degrees": {id: deg}, "x0": [d * d floats]}')
     parser.add_argument("--layout", choices=("router", "peer"), default="router")
     parser.add_argument("--connect", help="router endpoint (router layout)")
     parser.add_argument("--port", type=int, help="own listen port (peer layout)")
@@ -245,7 +296,7 @@ def parse_args(argv):
     parser.add_argument("--dim", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--t-spawn", type=float, required=True, help="wall clock when launched")
-    parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one message")
+    parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one round")
     parser.add_argument("--startup-timeout", type=float, default=60.0)
     parser.add_argument("--lease-ms", type=int, help="zenoh link lease (default: zenoh's)")
     parser.add_argument("--report-state", action="store_true", help="include the final x_i")
