@@ -26,13 +26,11 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
-from procs import memory_of  # noqa: E402
+from sampler import RunSampler, launched_at  # noqa: E402
 
 __all__ = ["scenario_toml", "run_engine"]
 
-AGENT_MARKERS = ("agents.agent", "swarm agent")
 SAMPLE_PERIOD_S = 0.25
-TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def scenario_toml(graph, n, *, steps, rounds_per_step=1, seed=0, timeout_s=10.0):
@@ -70,111 +68,6 @@ timeout_s = {timeout_s!r}
 """
 
 
-def _stat_fields(pid):
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-
-
-def _ppid(pid):
-    fields = _stat_fields(pid)
-    return int(fields[1]) if fields else None
-
-
-def start_time(pid):
-    """Return the start time of a process in clock ticks since boot (None if gone)."""
-    fields = _stat_fields(pid)
-    return int(fields[19]) if fields else None
-
-
-def cpu_seconds(pid):
-    """Return the user + system CPU time of a process so far, in seconds (None if gone)."""
-    fields = _stat_fields(pid)
-    return (int(fields[11]) + int(fields[12])) / TICKS if fields else None
-
-
-def _cmdline(pid):
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as fh:
-            return fh.read().replace(b"\0", b" ").decode(errors="replace")
-    except OSError:
-        return ""
-
-
-def descendants(root):
-    """Return the pids of every live descendant of ``root``."""
-    parent = {}
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            ppid = _ppid(int(entry))
-            if ppid is not None:
-                parent[int(entry)] = ppid
-    found = []
-    for pid in parent:
-        p = parent.get(pid)
-        while p is not None and p > 1:
-            if p == root:
-                found.append(pid)
-                break
-            p = parent.get(p)
-    return found
-
-
-def _role(pid):
-    cmd = _cmdline(pid)
-    if "agents.monitor" in cmd or "swarm monitor" in cmd:
-        return "monitor"
-    return "agent" if any(marker in cmd for marker in AGENT_MARKERS) else "other"
-
-
-class MemorySampler:
-    """Peak VmRSS / private memory of each agent, and the CPU time of every process, of a run.
-
-    The CPU times are the last sampled ones (a process's last quarter second is missed).
-    """
-
-    def __init__(self, root):
-        self.root = root
-        self.peak = {}
-        self.seen = set()
-        self.started = {}
-        self.cpu = {}
-
-    def still_ours(self, pid):
-        """Return whether ``pid`` is still the process seen (not a reused pid)."""
-        return pid in self.started and self.started[pid] is not None and start_time(pid) == self.started[pid]
-
-    def sample(self):
-        for pid in [self.root, *descendants(self.root)]:
-            if pid not in self.seen:
-                self.seen.add(pid)
-                self.started[pid] = start_time(pid)
-                self.cpu[pid] = ["launcher" if pid == self.root else _role(pid), 0.0]
-            cpu = cpu_seconds(pid)
-            if cpu is not None:
-                self.cpu[pid][1] = cpu
-            if self.cpu[pid][0] != "agent":
-                continue
-            mem = memory_of(pid)
-            if mem["rss_mb"] is None:
-                continue
-            old = self.peak.get(pid)
-            if old is None or mem["rss_mb"] >= old["rss_mb"]:
-                self.peak[pid] = mem
-
-    def means(self):
-        """Return the mean over agents of each peak figure (MB), and the agent count."""
-        out = {"agents_sampled": len(self.peak)}
-        for key in ("rss_mb", "private_mb", "pss_mb", "hwm_mb"):
-            values = [m[key] for m in self.peak.values() if m[key] is not None]
-            out[key] = float(np.mean(values)) if values else None
-        for role in ("launcher", "monitor", "agent"):
-            out[f"cpu_s_{role}"] = sum(c for r, c in self.cpu.values() if r == role)
-        return out
-
-
 def _stop(proc, sampler):
     """Interrupt the run, give it time to clean up, then kill whatever of it is left.
 
@@ -189,7 +82,7 @@ def _stop(proc, sampler):
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    for pid in sorted(sampler.seen - {proc.pid}):
+    for pid in sorted(set(sampler.role) - {proc.pid}):
         if sampler.still_ours(pid):
             try:
                 os.kill(pid, signal.SIGKILL)
@@ -218,7 +111,7 @@ def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes"
         with open(os.path.join(tmp, "stderr"), "w+") as err:
             t0 = time.time()
             proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
-            sampler = MemorySampler(proc.pid)
+            sampler = RunSampler(proc.pid)
             try:
                 while proc.poll() is None:
                     if time.time() - t0 > run_timeout_s:
@@ -249,12 +142,14 @@ def _read_summary(out):
 
 
 def _figures(summary, sampler, *, graph, n, steps, m, engine, wall):
-    """Return the figures of one run from its summary.json and the memory samples.
+    """Return the figures of one run from its summary.json and the /proc samples.
 
     ``startup_s`` is launch to start: the launcher's ``launch_to_end_s`` less the rounds
     (``wall_s``) and the baseline computed after them, so it also holds the few tenths of
     a second of shutdown and result hand-over; ``monitor_startup_s`` is summary.json's own
-    ``timing.startup_s`` (counted by the monitor from its own start, after its imports).
+    ``timing.startup_s``: from the launch (the launcher's clock, ``--launched-at``) to START.
+    ``cpu_us_per_round`` is the CPU time of each role during the rounds (START to the last
+    step, located by ``--launched-at`` on the monitor's command line), per round.
     """
     timing = summary.get("timing", {})
     startup = timing.get("startup_s")
@@ -265,10 +160,24 @@ def _figures(summary, sampler, *, graph, n, steps, m, engine, wall):
         "rounds": steps * m, "rounds_per_s": timing.get("rounds_per_s"),
         "wall_s": timing.get("wall_s"), "startup_s": startup,
         "monitor_startup_s": timing.get("startup_s"), "command_wall_s": wall,
-        "timing": timing, **sampler.means(),
+        "timing": timing, **sampler.means(), "cpu_us_per_round": _round_cpu(timing, sampler),
         "optimality_error": summary.get("final", {}).get("optimality_error"),
         "consensus_error": summary.get("final", {}).get("consensus_error"),
     }
+
+
+def _round_cpu(timing, sampler):
+    """Return ``{role: CPU microseconds per round during the rounds}`` (None if not located)."""
+    t0 = launched_at(sampler.monitor_cmdline())
+    start, wall, rate = timing.get("startup_s"), timing.get("wall_s"), timing.get("rounds_per_s")
+    if t0 is None or start is None or not wall or not rate:
+        return None
+    t_start = t0 + start
+    rounds = rate * wall
+    out = {role: 1e6 * sampler.cpu_s(role, t_start, t_start + wall) / rounds
+           for role in ("agent", "monitor", "launcher")}
+    out["total"] = sum(out.values())
+    return out
 
 
 def main(argv=None):

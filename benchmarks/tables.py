@@ -24,6 +24,43 @@ def _ratio(reps, m):
     return statistics.median(values) if values else None
 
 
+def _cpu(run, role="total"):
+    cpu = (run or {}).get("cpu_us_per_round") if run and "error" not in run else None
+    return None if not cpu else cpu.get(role)
+
+
+def _cpu_ratio(reps, m):
+    """Median over repeats of bare CPU per round over engine CPU per round (same repeat)."""
+    values = []
+    for rep in reps:
+        bare, eng = _cpu(rep.get("router")), _cpu((rep.get("engine") or {}).get(m))
+        if bare and eng:
+            values.append(bare / eng)
+    return statistics.median(values) if values else None
+
+
+def _median_cpu(runs, role):
+    values = [_cpu(r, role) for r in runs]
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else None
+
+
+def cpu_table(results, opts):
+    """Return the CPU-per-round table lines: every process of each run, during the rounds only."""
+    lines = ["| graph | n | m | bare: agents | bare: router | bare: total | engine: agents | "
+             "engine: monitor | engine: router | engine: total | bare/engine | engine PSS total MB |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for (graph, n), reps in results.items():
+        bare = [rep.get("router") for rep in reps]
+        for m in opts.m:
+            eng = [(rep.get("engine") or {}).get(m) for rep in reps]
+            cells = [_median_cpu(bare, r) for r in ("agent", "launcher", "total")]
+            cells += [_median_cpu(eng, r) for r in ("agent", "monitor", "launcher", "total")]
+            lines.append(f"| {graph} | {n} | {m} | " + " | ".join(_fmt(c) for c in cells) +
+                         f" | {_fmt(_cpu_ratio(reps, m), '.2f')} | {_fmt(median_of(eng, 'pss_total_mb'))} |")
+    return lines
+
+
 def _fmt(value, spec=".0f"):
     return "—" if value is None else format(value, spec)
 
@@ -83,7 +120,8 @@ def target_lines(results, opts):
             ratio = _ratio(reps, 1)
             verdict = "not measured" if ratio is None else ("met" if ratio >= RATIO_TARGET else "NOT met")
             lines.append(f"- engine/bare ≥ {RATIO_TARGET:.2f} on {graph}, n = {n}: "
-                         f"{_fmt(ratio, '.2f')} — {verdict}")
+                         f"{_fmt(ratio, '.2f')} — {verdict} (CPU per round, bare/engine: "
+                         f"{_fmt(_cpu_ratio(reps, 1), '.2f')})")
         if n == COMPLETE_N:
             eng = [(rep.get("engine") or {}).get(1) for rep in reps]
             done = sum(1 for e in eng if e and "error" not in e)
@@ -136,6 +174,8 @@ def render(results, opts, machine):
     if not opts.no_engine:
         out += [f"### Processes engine ({opts.engine}) vs the bare loop (router layout)", "",
                 *engine_table(results, opts), ""]
+        out += ["CPU per round (µs, all processes, START to the last step; the router is the "
+                "launcher's embedded router):", "", *cpu_table(results, opts), ""]
         targets = target_lines(results, opts)
         if targets:
             out += ["Targets (ratios within this run):", "", *targets, ""]
