@@ -44,6 +44,8 @@ def open_router(port=0):
     conf.insert_json5("mode", '"router"')
     conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/delay", "0")  # no scouting to wait for: opens in ~25 ms, not 500
+    conf.insert_json5("transport/shared_memory/enabled", "false")  # see bare_worker.make_config
     conf.insert_json5("adminspace/enabled", "true")
     session = zenoh.open(conf)
     if port:

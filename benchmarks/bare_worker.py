@@ -39,7 +39,9 @@ HEADER = struct.Struct("<iii")
 HELLO, DATA, DONE, WAKE = 0, 1, 2, 3
 HELLO_PERIOD_S = 0.5  # resend even when nothing changed: early hellos may be lost
 HELLO_THROTTLE_S = 0.05  # at most one changed hello per this interval
-NAP_MIN_S, NAP_MAX_S = 0.0005, 0.02  # polling back-off while nothing arrives
+# Polling back-off while nothing arrives, and the pause between looks while waiting for go:
+# long enough that hundreds of waiting agents do not crowd out the ones still starting.
+NAP_MIN_S, NAP_MAX_S, GO_POLL_S = 0.0005, 0.1, 0.25
 
 
 class WaitTimeout(Exception):
@@ -50,11 +52,18 @@ def make_config(args):
     """Return the zenoh Config of this agent for the router or the peer layout."""
     conf = zenoh.Config()
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # With shared memory on (zenoh's default) a router here accepted only ~350 sessions; the
+    # messages are far below its threshold anyway.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     if args.lease_ms:
         conf.insert_json5("transport/link/tx/lease", str(args.lease_ms))
     if args.layout == "router":
         conf.insert_json5("mode", '"client"')
         conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+        # Keep trying for the whole start-up time: hundreds of clients connecting at once
+        # can overrun the router's accept time-out, and the default gives up after one try.
+        conf.insert_json5("connect/timeout_ms", str(int(args.startup_timeout * 1000)))
+        conf.insert_json5("connect/retry", '{period_init_ms: 50, period_max_ms: 1000, period_increase_factor: 2}')
     else:
         conf.insert_json5("mode", '"peer"')
         conf.insert_json5("scouting/gossip/enabled", "false")
@@ -209,7 +218,7 @@ def wait_for_go(subs, early, timeout_s):
     print("ready", flush=True)
     deadline = time.time() + timeout_s
     while time.time() < deadline:
-        readable, _, _ = select.select([sys.stdin], [], [], 0.01)
+        readable, _, _ = select.select([sys.stdin], [], [], GO_POLL_S)
         if readable:
             if sys.stdin.readline().strip() != "go":
                 raise WaitTimeout("the launcher closed stdin without go")
