@@ -81,10 +81,12 @@ class RunSampler:
         now = time.monotonic()
         for pid in self._descendants(table):
             ppid, start, cpu = table[pid]
-            if pid not in self.role:
+            if self.role.get(pid, "other") == "other":
+                # Seen between fork and exec, a child still shows its parent's command line:
+                # an unclassified process is looked at again at the next sample.
                 self.cmd[pid] = cmdline(pid)
                 self.role[pid] = "launcher" if pid == self.root else self._classify(pid, ppid)
-                self.started[pid] = start
+                self.started.setdefault(pid, start)
             if self.started[pid] == start:
                 self.cpu.setdefault(pid, []).append((now, cpu))
         if now - self._last_memory >= self.memory_period_s:
