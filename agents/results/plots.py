@@ -62,7 +62,7 @@ def plot_trajectories(result, path):
         ax = fig.add_subplot()
         _draw_ellipse(ax, sc)
     _draw_links(ax, sc, swarm, _departed(result))
-    _draw_paths(ax, sc, swarm, baseline, _departed(result))
+    _draw_paths(ax, sc, swarm, baseline, _departed(result), _true_target(result))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if sc.dim == 3:
@@ -77,9 +77,19 @@ def plot_trajectories(result, path):
     fig.savefig(path)
 
 
-def _draw_paths(ax, sc, swarm, baseline, departed=frozenset()):
-    p = sc.target
-    ax.plot(*p, marker="*", color="red", markersize=14, linestyle="none", label="target", zorder=5)
+def _true_target(result):
+    """Return the true target's path of a tracking run, shape (K, d), or None (a static target)."""
+    moving = getattr(result, "records", {}).get("moving")
+    truth = None if moving is None else getattr(moving, "truth", None)
+    return None if truth is None or len(truth) == 0 else np.asarray(truth, dtype=float)
+
+
+def _draw_paths(ax, sc, swarm, baseline, departed=frozenset(), truth=None):
+    p = sc.target if truth is None else truth[-1]  # a moving target: bearings to where it ended
+    if truth is not None:
+        ax.plot(*truth.T, color="k", linewidth=1.2, label="target path (true)")
+    ax.plot(*p, marker="*", color="red", markersize=14, linestyle="none",
+            label="target" if truth is None else "target at the end", zorder=5)
     if swarm is None:
         return
     colors = [f"C{i % 10}" for i in range(sc.n)]
@@ -205,5 +215,6 @@ def _semilog(ax, values, label, style, floor=ERROR_FLOOR):
     values = np.asarray(values, dtype=float)
     if values.size == 0:
         return
+    marker = "o" if values.size == 1 else None  # a run of 0 steps: its one point, not an empty line
     ax.semilogy(np.arange(values.size), np.maximum(values, floor), style, label=label,
-                linewidth=1.3)
+                linewidth=1.3, marker=marker)

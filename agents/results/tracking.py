@@ -234,7 +234,7 @@ def plot_tracking_paths(result, runs, path):
     else:
         ax.set_aspect("equal", adjustable="datalim")
     fig.suptitle(f"{sc.name}: target tracking ({result.engine})", fontsize=9)
-    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=7)
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3, fontsize=7)
     fig.savefig(path)
 
 
