@@ -15,6 +15,7 @@ import argparse
 import json
 import os
 import selectors
+import shutil
 import statistics
 import subprocess
 import sys
@@ -81,7 +82,7 @@ def graph_spec(kind, n, *, seed=0, dim=3):
 
 
 def _worker_argv(i, spec, run_id, args, endpoint, ports):
-    argv = [sys.executable, args["worker"], "--id", str(i), "--run-id", run_id, "--spec", json.dumps(spec),
+    argv = [*args.get("prefix", ()), sys.executable, args["worker"], "--id", str(i), "--run-id", run_id, "--spec", json.dumps(spec),
             "--layout", args["layout"], "--rounds", str(args["rounds"]), "--dim", str(args["dim"]),
             "--seed", str(args["seed"]), "--timeout", str(args["timeout_s"]),
             "--startup-timeout", str(args["startup_timeout_s"]), "--t-spawn", repr(time.time())]
@@ -98,11 +99,15 @@ def _worker_argv(i, spec, run_id, args, endpoint, ports):
 
 
 def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, timeout_s=10.0,
-             startup_timeout_s=None, report_state=False, lease_ms=None, worker=WORKER):
+             startup_timeout_s=None, report_state=False, lease_ms=None, worker=WORKER,
+             same_layout=True):
     """Run the bare loop once and return its aggregated report (see :func:`summarize`).
 
     ``worker`` is the agent script (default ``bare_worker.py``); another script that speaks
-    the same protocol and command line can be compared with it in the same run.
+    the same protocol and command line can be compared with it in the same run. With
+    ``same_layout`` (and ``setarch`` installed) every worker starts with address-space
+    randomisation off, so all have the same memory layout: n processes taking turns on
+    2 cores then cost 15-30 % less CPU per round here (benchmarks/README.md).
 
     Raises
     ------
@@ -114,7 +119,7 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
     startup_timeout_s = startup_timeout_s or 30.0 + 0.6 * n
     args = dict(layout=layout, rounds=rounds, dim=dim, seed=seed, timeout_s=timeout_s,
                 startup_timeout_s=startup_timeout_s, report_state=report_state, lease_ms=lease_ms,
-                worker=worker)
+                worker=worker, prefix=layout_prefix(same_layout))
     specs = graph_spec(graph, n, seed=seed, dim=dim)
     run_id = uuid.uuid4().hex[:12]
     router, endpoint = open_router() if layout == "router" else (None, None)
@@ -141,12 +146,19 @@ def run_bare(n, graph="cycle", *, rounds=200, layout="router", dim=3, seed=0, ti
     report = summarize(workers, n=n, graph=graph, layout=layout, t_launch=t_launch, t_go=t_go,
                        router_memory=router_memory)
     report["launcher_cpu_s"] = router_cpu_s
+    report["same_layout"] = bool(layout_prefix(same_layout))
     # The launcher from the go to the last agent's exit: the router's share of the rounds.
     report["router_cpu_rounds_s"] = cpu_rounds
     agents_us = 1e6 * report["cpu_s_per_agent"] * n / rounds
     report["cpu_us_per_round"] = {"agent": agents_us, "launcher": 1e6 * cpu_rounds / rounds,
                                   "total": agents_us + 1e6 * cpu_rounds / rounds}
     return report
+
+
+def layout_prefix(same_layout):
+    """Return the command prefix that starts a worker without address-space randomisation."""
+    setarch = shutil.which("setarch") if same_layout else None
+    return [setarch, "-R"] if setarch else []
 
 
 def _failure(group, i, tmp):
@@ -229,12 +241,14 @@ def main(argv=None):
     parser.add_argument("--report-state", action="store_true", help="keep each agent's final x_i")
     parser.add_argument("--lease-ms", type=int, help="zenoh link lease of the agents (default: zenoh's)")
     parser.add_argument("--worker", default=WORKER, help="agent script (default: bare_worker.py)")
+    parser.add_argument("--aslr", action="store_true",
+                        help="keep address-space randomisation (default: off, one layout for all workers)")
     parser.add_argument("--json", action="store_true", help="print the whole report as JSON")
     args = parser.parse_args(argv)
     try:
         report = run_bare(args.n, args.graph, rounds=args.rounds, layout=args.layout, dim=args.dim,
                           seed=args.seed, timeout_s=args.timeout, report_state=args.report_state,
-                          lease_ms=args.lease_ms, worker=args.worker)
+                          lease_ms=args.lease_ms, worker=args.worker, same_layout=not args.aslr)
     except (RuntimeError, TimeoutError, ValueError) as exc:
         print(f"bare_loop: {exc}", file=sys.stderr)
         return 1

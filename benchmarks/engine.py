@@ -26,6 +26,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
+from bare_loop import layout_prefix  # noqa: E402
 from sampler import RunSampler, launched_at  # noqa: E402
 
 __all__ = ["scenario_toml", "run_engine"]
@@ -91,8 +92,12 @@ def _stop(proc, sampler):
 
 
 def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes",
-               timeout_s=10.0, run_timeout_s=None, swarm=None):
+               timeout_s=10.0, run_timeout_s=None, swarm=None, same_layout=False):
     """Run ``swarm run`` once on the benchmark scenario; return its timing and memory figures.
+
+    With ``same_layout`` the run is started under ``setarch -R``: the launcher and every
+    process it starts (the personality is inherited) have address-space randomisation off,
+    so all agents share one memory layout, as the bare loop's workers do by default.
 
     Raises
     ------
@@ -107,7 +112,8 @@ def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes"
             fh.write(scenario_toml(graph, n, steps=steps, rounds_per_step=rounds_per_step,
                                    seed=seed, timeout_s=timeout_s))
         out = os.path.join(tmp, "out")
-        argv = [swarm, "run", path, "--engine", engine, "--out", out, "--no-plots", "--quiet"]
+        argv = [*layout_prefix(same_layout), swarm, "run", path, "--engine", engine, "--out", out,
+                "--no-plots", "--quiet"]
         with open(os.path.join(tmp, "stderr"), "w+") as err:
             t0 = time.time()
             proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
@@ -129,8 +135,10 @@ def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes"
             raise RuntimeError(f"swarm run exited {proc.returncode}: {reason}")
         if summary is None:
             raise RuntimeError("swarm run wrote no summary.json")
-    return _figures(summary, sampler, graph=graph, n=n, steps=steps, m=rounds_per_step,
-                    engine=engine, wall=wall)
+    figures = _figures(summary, sampler, graph=graph, n=n, steps=steps, m=rounds_per_step,
+                       engine=engine, wall=wall)
+    figures["same_layout"] = bool(layout_prefix(same_layout))
+    return figures
 
 
 def _read_summary(out):

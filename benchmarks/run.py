@@ -76,18 +76,18 @@ def measure_one(graph, n, opts):
     out = {"rounds": rounds}
     if opts.layout in ("router", "both"):
         out["router"] = _attempt(f"bare router {graph} n={n}", run_bare, n, graph, rounds=rounds,
-                                 layout="router", timeout_s=opts.timeout)
+                                 layout="router", timeout_s=opts.timeout, same_layout=not opts.aslr)
     peer_max = QUICK_PEER_MAX_N if opts.quick else PEER_MAX_N
     if opts.layout == "peer" or (opts.layout == "both" and n <= peer_max):
         out["peer"] = _attempt(f"bare peer {graph} n={n}", run_bare, n, graph, rounds=rounds,
-                               layout="peer", timeout_s=opts.timeout)
+                               layout="peer", timeout_s=opts.timeout, same_layout=not opts.aslr)
     if not opts.no_engine:
         out["engine"] = {}
         for m in opts.m:
             steps = max(1, rounds // m)
             out["engine"][m] = _attempt(f"engine m={m} {graph} n={n}", run_engine, graph, n,
                                         steps=steps, rounds_per_step=m, engine=opts.engine,
-                                        timeout_s=opts.timeout)
+                                        timeout_s=opts.timeout, same_layout=opts.engine_same_layout)
     return out
 
 
@@ -115,6 +115,10 @@ def parse_args(argv):
     parser.add_argument("--engine", default="processes", choices=("processes", "reference"))
     parser.add_argument("--no-engine", action="store_true", help="bare loop only")
     parser.add_argument("--timeout", type=float, default=10.0, help="longest wait for one message, s")
+    parser.add_argument("--aslr", action="store_true",
+                        help="bare-loop workers keep address-space randomisation (default: one layout)")
+    parser.add_argument("--engine-same-layout", action="store_true",
+                        help="run swarm under setarch -R: every agent with one memory layout")
     parser.add_argument("--json", metavar="PATH", help="also write every figure as JSON")
     opts = parser.parse_args(argv)
     opts.sizes = opts.sizes or list(QUICK_SIZES if opts.quick else FULL_SIZES)

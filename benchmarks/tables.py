@@ -168,9 +168,17 @@ def machine_line(machine):
             f"{machine['loadavg_end'][0]} at the end.")
 
 
+def layout_line(opts):
+    """Return the line saying how the processes were laid out in memory."""
+    bare = "address-space randomisation on" if getattr(opts, "aslr", False) else "one memory layout (setarch -R)"
+    engine = ("under setarch -R (one layout)" if getattr(opts, "engine_same_layout", False)
+              else "as `swarm run` starts them (randomised layouts)")
+    return f"Process layout: bare-loop workers with {bare}; engine agents {engine}."
+
+
 def render(results, opts, machine):
     """Return the whole markdown report."""
-    out = [f"Command: `{machine['command']}`", "", machine_line(machine), ""]
+    out = [f"Command: `{machine['command']}`", "", machine_line(machine), "", layout_line(opts), ""]
     if not opts.no_engine:
         out += [f"### Processes engine ({opts.engine}) vs the bare loop (router layout)", "",
                 *engine_table(results, opts), ""]
