@@ -1,0 +1,50 @@
+"""The /proc sampler of benchmarks/engine.py: roles, CPU interpolation, the launch time (no processes)."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+
+from sampler import RunSampler, _interpolate, launched_at  # noqa: E402
+
+
+def test_interpolate_is_linear_between_samples_and_clamped_outside():
+    series = [(10.0, 1.0), (12.0, 2.0), (13.0, 5.0)]
+    assert _interpolate(series, 11.0) == pytest.approx(1.5)  # half-way from 1.0 to 2.0
+    assert _interpolate(series, 12.5) == pytest.approx(3.5)  # half-way from 2.0 to 5.0
+    assert _interpolate(series, 9.0) == 1.0 and _interpolate(series, 20.0) == 5.0
+
+
+def test_cpu_over_a_window_sums_the_processes_of_one_role():
+    sampler = RunSampler(root=1)
+    sampler.role = {1: "launcher", 2: "agent", 3: "agent", 4: "monitor"}
+    sampler.cpu = {1: [(0.0, 0.0), (4.0, 4.0)], 2: [(0.0, 0.0), (4.0, 2.0)],
+                   3: [(1.0, 1.0), (3.0, 3.0)], 4: [(0.0, 0.0), (4.0, 8.0)]}
+    # agents between t = 1 and 3: pid 2 grows 0.5/s (1.0), pid 3 grows 1/s (2.0)
+    assert sampler.cpu_s("agent", 1.0, 3.0) == pytest.approx(3.0)
+    assert sampler.cpu_s("monitor", 1.0, 3.0) == pytest.approx(4.0)
+    assert sampler.cpu_s("agent") == pytest.approx(5.0)  # the last samples: 2.0 + 3.0
+
+
+def test_roles_from_command_lines_including_fork_server_children():
+    sampler = RunSampler(root=1)
+    sampler.cmd = {
+        1: "python swarm run s.toml",
+        2: "python -m agents.monitor s.toml --run-id r --launched-at 12.5",
+        3: "python -m agents.agent s.toml --id 0",
+        4: "python -m agents.spawner s.toml",
+        5: "python -m agents.spawner s.toml",  # forked by 4: an agent
+        6: "python -m pytest",
+    }
+    assert sampler._classify(2, 1) == "monitor"
+    assert sampler._classify(3, 1) == "agent"
+    assert sampler._classify(4, 1) == "forkserver"
+    assert sampler._classify(5, 4) == "agent"
+    assert sampler._classify(6, 1) == "other"
+
+
+def test_launched_at_reads_the_monitors_flag():
+    assert launched_at("python -m agents.monitor s.toml --launched-at 1388.743561408 --x") == 1388.743561408
+    assert launched_at("python -m agents.monitor s.toml") is None
