@@ -136,6 +136,26 @@ def test_watchdog_nudge_and_forged_wake(clients):
         dog.close()
 
 
+def test_a_nudge_posted_between_two_waits_reaches_the_next_wait(clients):
+    # The main thread looked at its flags, a callback posts, then the wait begins: the
+    # nudge must not be lost, or a departure noticed just then would wait for a timeout.
+    timeout_s = 30.0
+    session = clients()
+    keys = wire.Keys("wd4")
+    sub = session.declare_subscriber(keys.state(1))
+    dog = Watchdog(session, timeout_s, keys.run, 0)
+    try:
+        dog.post()  # no wait is going on
+        time.sleep(3 * tick_s(timeout_s))
+        assert sub.try_recv() is None
+        elapsed, msg = _timed_wake(dog, sub, keys, keys.state(1))
+        assert dog.classify(msg) == "nudge"
+        # It comes at the wait's first tick, long before the timeout.
+        assert elapsed <= tick_s(timeout_s) + _load_allowance(timeout_s), elapsed
+    finally:
+        dog.close()
+
+
 def _link(session, run_id, i, n, neighbours, timeout_s=5.0, d=2):
     return SensorLink(session, wire.Keys(run_id), i, n, neighbours, len(neighbours), (d, d), timeout_s)
 

@@ -186,6 +186,7 @@ class Monitor(MessagesMixin):
     def collect(self):
         """Read telemetry until every agent sent DONE (or the run fails)."""
         watchdog = self.watchdog
+        self._check_flags()  # a token that went after start()'s last look
         while len(self.done) + len(self.faults.departed) < self.n:
             watchdog.waiting_key = self._wake_key
             self._handle(self._telemetry.recv())

@@ -10,7 +10,10 @@ subscriber, never another process. Reasons to wake:
   message it uses, a plain integer increment: the fast path costs nothing else), counted
   from the last progress or from when the wait began, whichever is later;
 - :meth:`Watchdog.post` (from a zenoh callback, e.g. a control message or a
-  liveliness token that disappeared: callbacks must not call zenoh themselves);
+  liveliness token that disappeared: callbacks must not call zenoh themselves). A
+  nudge posted while the main thread is not blocked in a wait is kept and sent at
+  the first tick of the next wait: the main thread may have looked at its flags
+  just before the callback set one;
 - a signal (Ctrl-C, SIGTERM): ``signal.set_wakeup_fd`` makes the C-level handler
   write to a pipe this thread selects on, so the Python handler can run.
 
@@ -129,6 +132,7 @@ class Watchdog:
     def _loop(self):
         tick = tick_s(self.timeout_s)
         seen, seen_key, since = self.progress, None, time.monotonic()
+        pending = False  # a nudge posted while no wait was going on
         while not self._closed:
             ready, _, _ = select.select([self._read_fd], [], [], tick)
             nudged = bool(ready) and self._drain()
@@ -139,8 +143,8 @@ class Watchdog:
             # key): a start-up longer than timeout_s must not time out the first wait.
             if self.progress != seen or self.waiting_key != seen_key:
                 seen, seen_key, since = self.progress, self.waiting_key, now
-            if nudged:
-                self._wake(NUDGE)
+            if nudged or pending:
+                pending = not self._wake(NUDGE)
             if self.waiting_key is not None and now - since >= self.timeout_s:
                 self._wake(TIMEOUT)
                 since = now
@@ -152,12 +156,14 @@ class Watchdog:
             return False
 
     def _wake(self, cause):
+        """Put a wake on the awaited key; return False if no wait is going on."""
         key = self.waiting_key
         if key is None:
-            return
+            return False
         payload = (self._token, cause, float(self.progress))
         try:
             self._session.put(key, wire.encode(wire.WAKE, self._run, self._sender, -1, -1, 0, payload),
                               allowed_destination=zenoh.Locality.SESSION_LOCAL)
         except zenoh.ZError:
             pass
+        return True
