@@ -3,9 +3,12 @@
 The launcher opens an embedded Zenoh router (a session in router mode) on a free
 loopback port (port 0, read back), multicast scouting off, unless ``connect`` names an
 existing router. It writes the resolved scenario to a private folder, starts the
-monitor and every agent with ``subprocess.Popen([sys.executable, "-m", ...])`` in their
-own sessions (process groups) -- never ``fork`` after zenoh is opened -- shows the
-monitor's progress on stderr, and waits. Every child is removed on exit, on failure
+monitor with ``subprocess.Popen([sys.executable, "-m", ...])`` and the agents from a
+fork server (:mod:`agents.engines.forkserver`: a fresh interpreter that imported the
+agent's code and loaded the scenario once; without it, ``SWARM_FORK_SERVER=0``, each
+agent is its own ``python -m agents.agent``), every child in its own session (process
+group) -- never ``fork`` after zenoh is opened -- shows the monitor's progress on
+stderr, and waits. Every child is removed on exit, on failure
 and on Ctrl-C (ABORT on ``control``, then SIGTERM, then SIGKILL to each group).
 
 Layout: every agent is a client of the router. Peer-to-peer links that mirror the
@@ -24,6 +27,7 @@ import zenoh
 
 from agents.agent.failures import EXIT_DIVERGED
 from agents.engines.children import Children
+from agents.engines.forked import fork_server_wanted
 from agents.engines.killer import Killer
 from agents.engines.progress import ProgressBar
 from agents.engines.supervisor import Supervisor
@@ -77,7 +81,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
     t0 = time.monotonic()
     try:
         if connect is None:
-            session, endpoint = open_router(zenoh_config=zenoh_config)
+            session, endpoint = open_router(zenoh_config=zenoh_config, lease_ms=plan.lease_ms)
         else:
             conf = client_config(connect, timeout_s=plan.timeout_s, zenoh_config=zenoh_config)
             session, endpoint = zenoh.open(conf), connect
@@ -131,9 +135,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
         try:
             monitor = start_monitor(False)
-            for i in range(scenario.n):
-                children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
-                                              "--quiet", *common])
+            _start_agents(children, scenario.n, path, common, run_id, endpoint, zenoh_config)
             failure = supervisor.wait(monitor)
         except KeyboardInterrupt:
             _abort(session, keys)
@@ -149,6 +151,18 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
         if block in result.extra:
             result.extra[block]["monitor_restarts"] = supervisor.monitor_restarts
     return result
+
+
+def _start_agents(children, n, path, common, run_id, endpoint, zenoh_config):
+    """Start the n agents: forked by the fork server, or (without one) each its own interpreter."""
+    server = children.start_fork_server(path) if fork_server_wanted() else None
+    for i in range(n):
+        if server is not None:
+            children.start_forked(f"agent {i}", scenario=path, id=i, run_id=run_id, connect=endpoint,
+                                  zenoh_config=None if zenoh_config is None else os.path.abspath(zenoh_config))
+        else:
+            children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
+                                          "--quiet", *common])
 
 
 def _pid(children, name):

@@ -1,9 +1,12 @@
 """The one place that builds every ``zenoh.Config`` of the product.
 
 Every session has multicast and gossip scouting off (endpoints are always explicit),
-a short link lease so that a frozen process is noticed within about a second, and
-connection retries on: a client started before its router keeps trying for
-``timeout_s`` seconds before it gives up.
+a short link lease so that a frozen process is noticed within about a second,
+connection retries on (a client started before its router keeps trying for
+``timeout_s`` seconds before it gives up) and shared memory off: every message of a run
+is small (a round message is 112 bytes in 3D, a telemetry batch about 11 KB), and a
+router with shared memory on accepted only about 350 client sessions on a 2-core
+machine before new ones failed.
 
 A user's Zenoh configuration file (``--zenoh-config FILE``, JSON5 as zenoh reads it) is
 the starting point of every config when given: its settings (TLS, user/password
@@ -72,6 +75,7 @@ def _base(mode, connect, listen, timeout_s, zenoh_config=None, lease_ms=LEASE_MS
         conf.insert_json5(key, json.dumps(merged))
     setdefault("scouting/multicast/enabled", "false")
     setdefault("scouting/gossip/enabled", "false")
+    setdefault("transport/shared_memory/enabled", "false")
     setdefault("transport/link/tx/lease", str(int(lease_ms)))
     setdefault("connect/timeout_ms", str(int(timeout_s * 1000)))
     setdefault("connect/retry", json.dumps(
@@ -109,20 +113,26 @@ def router_config(listen, *, connect=(), admin=False, zenoh_config=None, lease_m
     """Return the config of a router listening on ``listen`` and joining the routers ``connect``.
 
     The admin space is enabled only if asked (to read back a kernel-chosen port).
+    ``lease_ms`` is the lease the router announces on its links (how long a client may
+    go without hearing from it).
     """
     conf = _base("router", list(connect), [listen], 10.0, zenoh_config, lease_ms)
     conf.insert_json5("connect/timeout_ms", "-1")  # keep trying to join the other routers
     conf.insert_json5("listen/exit_on_failure", "true")
+    conf.insert_json5("scouting/delay", "0")  # scouting is off: nothing to wait for on opening
     if admin:
         conf.insert_json5("adminspace/enabled", "true")
     return conf
 
 
-def open_router(host="127.0.0.1", port=0, *, zenoh_config=None):
+def open_router(host="127.0.0.1", port=0, *, zenoh_config=None, lease_ms=LEASE_MS):
     """Open a router session on ``tcp/host:port``; return ``(session, endpoint)``.
 
     With ``port=0`` the kernel picks a free port (never one in use by an outgoing
-    connection), read back from the router's own admin space.
+    connection), read back from the router's own admin space. The launcher's embedded
+    router announces the agents' own lease (:attr:`agents.plan.RunPlan.lease_ms`): with
+    1 s it kept n links alive with a keep-alive every 250 ms each, work that grew with n
+    while the agents were starting.
 
     Raises
     ------
@@ -131,7 +141,8 @@ def open_router(host="127.0.0.1", port=0, *, zenoh_config=None):
     """
     import zenoh
 
-    session = zenoh.open(router_config(f"tcp/{host}:{port}", admin=port == 0, zenoh_config=zenoh_config))
+    session = zenoh.open(router_config(f"tcp/{host}:{port}", admin=port == 0, zenoh_config=zenoh_config,
+                                       lease_ms=lease_ms))
     if port:
         return session, f"tcp/{host}:{port}"
     for reply in session.get(f"@/{session.zid()}/router", timeout=5.0):
