@@ -8,14 +8,26 @@ silently, so round 0 only starts once both directions of every link are proven b
 hello handshake, and nobody computes before the monitor's START.
 """
 
+import gc
 import time
 
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 
-__all__ = ["HANDSHAKE_PERIOD_S", "HELLO_FANOUT", "HELLO_REPEAT_S", "StartupMixin"]
+__all__ = ["DRAIN_S", "HANDSHAKE_PERIOD_S", "HELLO_FANOUT", "HELLO_REPEAT_S", "HELLO_SLOW_S", "POLL_MAX_S",
+           "READY_SLOW_S", "StartupMixin"]
 
 HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
+#: Hellos repeat every HELLO_REPEAT_S for the first HELLO_FAST, then ever more slowly, down
+#: to one every HELLO_SLOW_S (a link whose subscription takes long to propagate).
+HELLO_FAST, HELLO_SLOW_S = 4, 1.0
+#: The handshake's pause between two looks at the channels: from POLL_MIN_S, doubling
+#: while nothing comes, up to POLL_MAX_S.
+POLL_MIN_S, POLL_MAX_S = 0.001, 0.05
+#: READY repeats ever more slowly, down to once every READY_SLOW_S.
+READY_SLOW_S = 1.0
+#: The longest pause of a wait before START without a look at the neighbours' channels.
+DRAIN_S = 0.5
 #: Above this many neighbours the hello periods grow with the degree: every hello goes
 #: to every neighbour, and n sensors of degree n - 1 would otherwise flood the router.
 HELLO_FANOUT = 8
@@ -40,14 +52,18 @@ class StartupMixin:
 
         A hello lists the neighbours its sender has heard. Messages published before a
         subscription has propagated are lost silently, so hellos repeat (at once when there
-        is news, else every :data:`HELLO_REPEAT_S`) until both directions of every link are
-        proven; one last hello then tells the neighbours. Both periods grow with the degree
-        above :data:`HELLO_FANOUT` neighbours.
+        is news, else every :data:`HELLO_REPEAT_S`, that period doubling after
+        :data:`HELLO_FAST` hellos up to :data:`HELLO_SLOW_S`) until both directions of every
+        link are proven; one last hello then tells the neighbours. Both periods grow with
+        the degree above :data:`HELLO_FANOUT` neighbours. Between two looks at the
+        neighbours' channels the agent sleeps :data:`POLL_MIN_S`, doubling while nothing
+        comes up to :data:`POLL_MAX_S`: n agents polling every 10 ms kept 2 cores busy
+        while they were still starting.
         """
         heard, acked, degrees = set(), set(), {}
         self.heard_tags = {}
         wanted = set(self.neighbours)
-        last_sent, told = 0.0, None
+        last_sent, told, sent, nap = 0.0, None, 0, POLL_MIN_S
         news_s = HANDSHAKE_PERIOD_S * max(1.0, len(wanted) / HELLO_FANOUT)
         repeat_s = max(HELLO_REPEAT_S, 4.0 * news_s)
         while not wanted <= (heard & acked):
@@ -56,12 +72,15 @@ class StartupMixin:
             if now > deadline:
                 missing = sorted(wanted - (heard & acked))
                 raise WaitTimeout(f"sensor {self.i}: no handshake with neighbours {missing} within the start-up time")
-            if (told != len(heard) and now - last_sent >= news_s) or now - last_sent >= repeat_s:
+            every = max(repeat_s, min(HELLO_REPEAT_S * 2.0 ** max(sent - HELLO_FAST, 0), HELLO_SLOW_S))
+            if (told != len(heard) and now - last_sent >= news_s) or now - last_sent >= every:
                 self._hello(heard)
-                last_sent, told = now, len(heard)
-            time.sleep(HANDSHAKE_PERIOD_S / 2)
+                last_sent, told, sent = now, len(heard), sent + 1
+            time.sleep(nap)
+            got = False
             for j in self.neighbours:
-                self._poll(j, heard, acked, degrees)
+                got |= self._poll(j, heard, acked, degrees)
+            nap = POLL_MIN_S if got else min(2.0 * nap, POLL_MAX_S)
         self._hello(heard)
         return degrees
 
@@ -77,9 +96,11 @@ class StartupMixin:
         """Empty neighbour ``j``'s channel without waiting (a full channel stalls the session).
 
         Hellos update ``heard``/``acked``/``degrees`` when given; round messages are kept
-        for round 0 on.
+        for round 0 on. Return True if anything came.
         """
+        got = False
         while (sample := self._subs[j].try_recv()) is not None:
+            got = True
             msg = wire.decode_counted(sample.payload.to_bytes(), self.run, self.drops)
             if msg is None:
                 continue
@@ -94,6 +115,7 @@ class StartupMixin:
                 self._file(j, msg, 0, 0)
             else:
                 self._other(j, msg, -1, -1)
+        return got
 
     def drain(self):
         """Empty every neighbour's channel without waiting (in any wait before START)."""
@@ -103,8 +125,13 @@ class StartupMixin:
     def announce(self, deadline, period_s=0.1):
         """Declare the liveliness token and repeat READY until the monitor's START.
 
+        READY repeats every ``period_s`` at first, the period doubling up to
+        :data:`READY_SLOW_S` (a READY sent before the monitor's subscription reached this
+        session is lost; 500 agents repeating it every 0.1 s sent the monitor 5,000 a second).
         The neighbours' channels are emptied meanwhile: late hellos of neighbours still
-        shaking hands would otherwise fill them.
+        shaking hands would otherwise fill them. The objects made so far are then left out
+        of every later garbage collection (:func:`gc.freeze`): a full collection during the
+        rounds would otherwise walk all of them.
 
         Raises
         ------
@@ -116,12 +143,16 @@ class StartupMixin:
         # The payload: the fingerprint of this agent's scenario (agents.fingerprint), if set.
         ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree, getattr(self, "fingerprint", ()))
         self.repeat_until(lambda: self.started, lambda: self._telemetry.put(ready), period_s, deadline,
-                          "no start from the monitor")
+                          "no start from the monitor", slowest_s=READY_SLOW_S)
+        gc.freeze()
 
-    def repeat_until(self, done, send, period_s, deadline, waiting_for):
-        """Call ``send()`` every ``period_s`` until ``done()``; empty the neighbours' channels meanwhile.
+    def repeat_until(self, done, send, period_s, deadline, waiting_for, *, slowest_s=None):
+        """Call ``send()`` until ``done()``; empty the neighbours' channels meanwhile.
 
-        A control message (START, ABORT, END) ends the pause between two looks at once.
+        The first call is at once, the next after ``period_s``; with ``slowest_s`` the
+        period doubles after each call up to ``slowest_s``. Between calls the agent sleeps
+        until a control message (START, ABORT, END) ends the pause, or at most
+        :data:`DRAIN_S` (it then empties the channels and looks at ``done()`` again).
 
         Raises
         ------
@@ -130,17 +161,19 @@ class StartupMixin:
         Aborted
             If the run is aborted meanwhile.
         """
-        last = 0.0
+        due, period = 0.0, period_s
         while not done():
             if self.aborted:
                 raise Aborted(f"sensor {self.i}: the run was aborted before it started")
             now = time.monotonic()
             if now > deadline:
                 raise WaitTimeout(f"sensor {self.i}: {waiting_for} within the start-up time")
-            if now - last >= period_s:
+            if now >= due:
                 send()
-                last = now
-            self._news.wait(HANDSHAKE_PERIOD_S)
+                due = now + period
+                if slowest_s is not None:
+                    period = min(2.0 * period, slowest_s)
+            self._news.wait(min(max(due - now, 0.001), DRAIN_S))
             self._news.clear()
             self.drain()
 
