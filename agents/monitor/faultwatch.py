@@ -28,7 +28,7 @@ class FaultWatch:
     def __init__(self, scenario, plan):
         self.n = plan.n
         self.tolerant = plan.survives_departures
-        self.graph = None if scenario.all_to_all else scenario.graph()
+        self._scenario, self._graph = scenario, None
         faults = faults_of(scenario)
         self.faults = faults
         self.scheduled = {c["agent"]: c["mode"] for c in faults.get("crashes", ())}
@@ -39,6 +39,16 @@ class FaultWatch:
         #: Silent agent -> [(reporter, step, round)], from the SILENT reports.
         self.silences = {}
         self._reporters = set()
+
+    @property
+    def graph(self):
+        """The communication graph (a ``networkx.Graph``; None for the all-to-all law).
+
+        Built at the first departure: networkx is then not imported at the monitor's start.
+        """
+        if self._graph is None and not self._scenario.all_to_all:
+            self._graph = self._scenario.graph()
+        return self._graph
 
     def token_lost(self, i):
         """Note when agent ``i``'s token disappeared (called from a zenoh callback)."""

@@ -105,6 +105,7 @@ class Monitor(MessagesMixin):
             return
         if sample.kind == self._put:
             self.alive.add(i)
+            self.left.discard(i)  # its token is back (a session that reconnected)
         elif i not in self.done:
             self.faults.token_lost(i)
             self.left.add(i)
