@@ -15,7 +15,7 @@ import pytest
 MARKER = "SWARM_TEST_SESSION"
 os.environ.setdefault(MARKER, uuid.uuid4().hex)
 _TAG = f"{MARKER}={os.environ[MARKER]}".encode()
-_PATTERNS = (b"agents.agent", b"agents.monitor", b"agents.cli", b"bin/swarm", b"bare_worker")
+_PATTERNS = (b"agents.agent", b"agents.monitor", b"agents.cli", b"bin/swarm", b"bare_worker", b"forkserver")
 GRACE_S = 5.0
 
 
@@ -37,6 +37,53 @@ def swarm_processes():
             continue
         found[int(entry)] = cmdline.replace(b"\0", b" ").decode(errors="replace").strip()
     return found
+
+
+def _parent(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _agent_id(pid, cmd):
+    """Return the sensor id of an agent process, or None if ``pid`` is no agent.
+
+    A ``python -m agents.agent ... --id I`` names it on its command line; an agent forked
+    by the fork server (agents.engines.forkserver) keeps the server's command line and is
+    named ``agent I`` in /proc/PID/comm.
+    """
+    if "agents.agent" in cmd and "--id " in cmd:
+        return int(cmd.split("--id ")[1].split()[0])
+    if "forkserver" in cmd:
+        try:
+            with open(f"/proc/{pid}/comm") as fh:
+                comm = fh.read().split()
+        except OSError:
+            return None
+        if len(comm) == 2 and comm[0] == "agent" and comm[1].isdigit():
+            return int(comm[1])
+    return None
+
+
+def agent_processes(launcher_pid=None):
+    """Return ``{sensor id: pid}`` of this session's live agent processes.
+
+    With ``launcher_pid``, only the agents that launcher started: its children, or the
+    children of its fork server.
+    """
+    out = {}
+    for pid, cmd in swarm_processes().items():
+        i = _agent_id(pid, cmd)
+        if i is None:
+            continue
+        if launcher_pid is not None:
+            parent = _parent(pid)
+            if parent != launcher_pid and (parent is None or _parent(parent) != launcher_pid):
+                continue
+        out[i] = pid
+    return out
 
 
 @pytest.fixture(autouse=True)

@@ -9,7 +9,7 @@ import zenoh
 
 from agents.transport import wire
 from agents.transport.zconfig import client_config, open_router
-from conftest import swarm_processes
+from conftest import agent_processes
 from swarm_util import start_swarm, write_scenario
 
 __all__ = ["Watched"]
@@ -55,8 +55,7 @@ class Watched:
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 raise AssertionError(f"the run never reached step {k}: {self.proc.stderr.read()[-1500:]}")
             time.sleep(0.02)
-        return {int(cmd.split("--id ")[1].split()[0]): pid for pid, cmd in swarm_processes().items()
-                if "agents.agent" in cmd}
+        return agent_processes()
 
     def close(self):
         """End the run if it still goes: SIGINT first, so the launcher removes its children

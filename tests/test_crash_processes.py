@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from conftest import swarm_processes
+from conftest import agent_processes, swarm_processes
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary
 
@@ -31,16 +31,7 @@ def _ring(name, steps=STEPS, **network):
 
 def agents_of(launcher_pid):
     """Return ``{sensor id: pid}`` of the agent processes a launcher started."""
-    out = {}
-    for pid, cmd in swarm_processes().items():
-        try:
-            with open(f"/proc/{pid}/stat") as fh:
-                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
-        except (OSError, IndexError, ValueError):
-            continue
-        if ppid == launcher_pid and "agents.agent" in cmd:
-            out[int(cmd.split("--id ")[1].split()[0])] = pid
-    return out
+    return agent_processes(launcher_pid)
 
 
 def _finish(run, timeout_s=240.0):

@@ -14,7 +14,7 @@ from agents.transport import wire
 from agents.cli import main
 from agents.engines.reference import run_reference
 from agents.transport.zconfig import client_config, open_router
-from conftest import swarm_processes
+from conftest import agent_processes, swarm_processes
 from agents.engines.children import TERM_GRACE_S
 from agents.monitor.monitor import DONE_GRACE_S
 from swarm_util import (LOAD_SLACK_S, explain, free_port, make_scenario, random_positions, read_summary, start_swarm,
@@ -137,7 +137,7 @@ def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
 def _wait_for_agents(count, timeout_s=60.0):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        agents = {pid: cmd for pid, cmd in swarm_processes().items() if "agents.agent" in cmd}
+        agents = agent_processes()  # {sensor id: pid}
         if len(agents) >= count:
             return agents
         time.sleep(0.1)
@@ -195,7 +195,7 @@ def test_a_killed_agent_fails_the_run_quickly(running, tmp_path):
     launcher, wait_for_step = running
     wait_for_step(50)
     agents = _wait_for_agents(3)
-    victim = next(pid for pid, cmd in agents.items() if "--id 1 " in cmd + " ")
+    victim = agents[1]
     os.kill(victim, signal.SIGKILL)
     t0 = time.monotonic()
     assert launcher.wait(timeout=60) == 1, explain(launcher, tmp_path / "out")

@@ -17,7 +17,7 @@ from agents.engines.reference import run_reference
 from agents.results.summary import build_summary
 from agents.transport import wire
 from agents.transport.zconfig import client_config, open_router
-from conftest import swarm_processes
+from conftest import agent_processes
 from scenarios import dump_toml, load_scenario, validate
 from swarm_util import completed, explain
 
@@ -82,8 +82,7 @@ def _skew(agent, stop, stopped_s=0.02, running_s=0.02):
     """Freeze and thaw agent ``agent`` of this session's run until ``stop``: a slow agent."""
     pid = None
     while pid is None and not stop.is_set():
-        pid = next((p for p, cmd in swarm_processes().items()
-                    if "agents.agent" in cmd and f"--id {agent} " in cmd + " "), None)
+        pid = agent_processes().get(agent)
         time.sleep(0.01)
     frozen = 0
     try:

@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 import zenoh
 
+from conftest import agent_processes
+
 from agents.transport import wire
 from agents.engines.launcher import run_processes
 from agents.engines.reference import run_reference
@@ -207,20 +209,8 @@ def test_unsupported_tracking_combinations_exit_2_naming_the_key(tmp_path, overr
 
 
 def _child_agent(i):
-    """Return the pid of this process's child ``python -m agents.agent ... --id i``, or None."""
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as fh:
-                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as fh:
-                argv = fh.read().split(b"\0")
-        except OSError:
-            continue
-        if ppid == os.getpid() and b"agents.agent" in argv and argv[argv.index(b"--id") + 1] == str(i).encode():
-            return int(entry)
-    return None
+    """Return the pid of agent ``i`` started by this process (the launcher runs in it), or None."""
+    return agent_processes(os.getpid()).get(i)
 
 
 @pytest.mark.slow

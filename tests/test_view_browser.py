@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from browser_util import Browser, find_chromium
+from conftest import agent_processes
 from swarm_util import read_summary, start_swarm
 
 pytestmark = pytest.mark.slow  # start-up, a kill and an interrupt: ~15-40 s on 2 busy cores
@@ -47,20 +48,11 @@ class _Stderr:
 
 
 def _agent_pid(launcher_pid, i):
-    """Return the pid of agent ``i`` among the launcher's children."""
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as fh:
-                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as fh:
-                cmd = fh.read().split(b"\0")
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid == launcher_pid and b"agents.agent" in cmd and cmd[cmd.index(b"--id") + 1] == str(i).encode():
-            return int(entry)
-    raise AssertionError(f"agent {i} of launcher {launcher_pid} not found")
+    """Return the pid of agent ``i`` of the launcher (its child, or its fork server's)."""
+    pid = agent_processes(launcher_pid).get(i)
+    if pid is None:
+        raise AssertionError(f"agent {i} of launcher {launcher_pid} not found")
+    return pid
 
 
 def _not_blank(png, path):

@@ -1,4 +1,8 @@
-"""The launcher's child processes: each in its own session, all removed on exit."""
+"""The launcher's child processes: each in its own session, all removed on exit.
+
+A child is a ``subprocess.Popen``, or an agent forked by the fork server
+(:class:`agents.engines.forked.ForkedChild`, the same face).
+"""
 
 import os
 import signal
@@ -29,6 +33,8 @@ class Children:
         self.exited_at = {}
         #: Children still running when :meth:`stop_all` removed them.
         self.stopped = set()
+        #: The fork server (:class:`agents.engines.forked.ForkServer`) once started, or None.
+        self.fork_server = None
 
     def __enter__(self):
         return self
@@ -50,6 +56,25 @@ class Children:
         self.procs[name] = proc
         return proc
 
+    def start_fork_server(self, scenario_path):
+        """Start the fork server of the run's agents; return it, or None if it does not come up.
+
+        Its log is kept as ``fork-server.err`` (in :meth:`logs` when it wrote anything).
+        """
+        from agents.engines.forked import ForkServer
+
+        try:
+            self.fork_server = ForkServer(scenario_path, self._err_path("fork server"))
+        except (RuntimeError, OSError):
+            self.fork_server = None
+        return self.fork_server
+
+    def start_forked(self, name, **agent):
+        """Fork child ``name`` from the fork server (``agent``: its request); return its ForkedChild."""
+        proc = self.fork_server.start(name, self._err_path(name), **agent)
+        self.procs[name] = proc
+        return proc
+
     def wait_for(self, proc, timeout_s):
         """Wait up to ``timeout_s`` for one child; return its exit code or None."""
         try:
@@ -58,7 +83,20 @@ class Children:
             return None
 
     def stop_all(self):
-        """Remove every child: SIGTERM to each live group, then SIGKILL after a grace period."""
+        """Remove every child: SIGTERM to each live group, then SIGKILL after a grace period.
+
+        The fork server is told first that no more agents come (so every agent it forks
+        has a pid to signal), and waited for last.
+        """
+        if self.fork_server is not None:
+            self.fork_server.close()
+        try:
+            self._stop_children()
+        finally:
+            if self.fork_server is not None:
+                self.fork_server.stop()
+
+    def _stop_children(self):
         live = [p for p in self.procs.values() if p.poll() is None]
         self.stopped.update(name for name, p in self.procs.items() if p in live)
         for proc in live:
@@ -83,7 +121,7 @@ class Children:
     def logs(self):
         """Return ``{file name: stderr text}`` of every child that wrote anything (``agent-3.log``...)."""
         out = {}
-        for name in self.procs:
+        for name in [*self.procs, *(["fork server"] if self.fork_server is not None else [])]:
             try:
                 with open(self._err_path(name), "rb") as fh:
                     text = fh.read().decode(errors="replace")
@@ -133,6 +171,8 @@ def _account(name, code, last_line):
 
 
 def _signal_group(proc, sig):
+    if proc.pid is None:  # a forked child not forked yet
+        return
     try:
         os.killpg(proc.pid, sig)
     except (ProcessLookupError, PermissionError):
