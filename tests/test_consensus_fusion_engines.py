@@ -134,12 +134,12 @@ def test_the_plan_gives_the_stacked_round_size_and_the_wider_telemetry_row():
     assert not central.consensus_fusion and central.round_size == 9 and central.telemetry_extra == 0
 
 
-def test_telemetry_batches_stay_under_3_kb():
+def test_telemetry_batches_stay_under_the_byte_cap():
     drops = len(wire.DROP_REASONS)
-    assert telemetry_batch(3 + 9 + drops) == 16                     # 176 bytes a row: unchanged
+    assert telemetry_batch(3 + 9 + drops) == 64                     # 176 bytes a row: 64 rows
     wide = 3 + 9 + 3 + 9 + drops                                    # with x_i and P_i
-    assert telemetry_batch(wide) == TELEMETRY_BYTES // (8 * wide) < 16
-    assert 8 * wide * telemetry_batch(wide) + wire.HEADER.size < 3072
+    assert telemetry_batch(wide) == TELEMETRY_BYTES // (8 * wide) == 41
+    assert 8 * wide * telemetry_batch(wide) <= TELEMETRY_BYTES
     assert telemetry_batch(10_000) == 1
 
 

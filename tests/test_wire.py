@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from agents.transport import wire
+from agents.transport.telemetry import TelemetryMixin
 
 
 RUN = wire.run_hash("run-a")
@@ -113,12 +114,45 @@ def test_state_codec_packs_the_bytes_of_encode_and_refuses_what_it_cannot_use():
     assert wire.decode(big, RUN).payload.tolist() == [1e308, 1e308, 0.0, 0.0]
 
 
-def test_a_telemetry_batch_stays_under_3_kb_in_3d():
-    # Larger messages made zenoh map its shared-memory pool: +25 MB RSS per agent (measured).
-    from agents.transport.telemetry import TELEMETRY_BATCH
+def test_a_telemetry_batch_fits_one_zenoh_batch_and_never_uses_shared_memory():
+    # With shared memory on, messages over ~3 KB made zenoh map its pool: +25 MB RSS per agent.
+    from agents.transport.telemetry import TELEMETRY_BATCH, TELEMETRY_BYTES, telemetry_batch
+    from agents.transport.zconfig import client_config, router_config
 
     row = 3 + 9 + len(wire.DROP_REASONS)
-    assert wire.HEADER.size + 8 * row * TELEMETRY_BATCH <= 3072
+    assert telemetry_batch(row) == TELEMETRY_BATCH == 64
+    assert wire.HEADER.size + TELEMETRY_BYTES < 65535  # zenoh's default batch size
+    for conf in (client_config("tcp/127.0.0.1:9"), router_config("tcp/127.0.0.1:9")):
+        assert conf.get_json("transport/shared_memory/enabled") == "false"
+
+
+class _Reporter(TelemetryMixin):
+    """The fields of a SensorLink that TelemetryMixin uses, and a publisher that keeps what it gets."""
+
+    def __init__(self, row_numbers, drops):
+        self.run, self.i, self.degree, self.stop_at = RUN, 5, 2, None
+        self.row_numbers, self.batch_steps = row_numbers, 64
+        self.drops = dict(zip(wire.DROP_REASONS, drops))
+        self._rows, self._batched, self._batch_step, self._batch_t = [], 0, 0, 0.0
+        self._kept, self.replay_nonce, self._replayed = [], None, None
+        self.sent = []
+        self._telemetry = type("Pub", (), {"put": lambda _, m: self.sent.append(m)})()
+
+
+def test_a_telemetry_flush_packs_the_bytes_that_encode_makes_of_the_same_rows():
+    rng = np.random.default_rng(3)
+    drops = [0, 3, 0, 1, 0, 0, 7, 0, 0, 2]
+    link = _Reporter(12, drops)
+    rows = rng.standard_normal((5, 12))
+    rows[2, 4], rows[3, 0], rows[4, 1] = np.nan, -np.inf, -0.0
+    for k, row in enumerate(rows):
+        link.report(k + 1, tuple(row[:3]), list(row[3:]))  # steps 1..5: no flush on its own
+    link.stop_at = 40
+    link.flush()
+    batch = np.hstack([rows, np.tile(np.array(drops, dtype=float), (5, 1))])  # numpy, independently
+    assert link.sent == [wire.encode(wire.TELEMETRY, RUN, 5, 1, 5, 2, batch, 40)]
+    msg = wire.decode(link.sent[0], RUN)
+    assert msg.step == 1 and msg.round == 5 and np.array_equal(msg.payload.reshape(5, 22), batch, equal_nan=True)
 
 
 def test_decode_counted_counts_the_reason_and_returns_none():

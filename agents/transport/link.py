@@ -12,6 +12,7 @@ the reports to the monitor :mod:`agents.transport.telemetry`.
 """
 
 import threading
+from math import isfinite
 
 import numpy as np
 import zenoh
@@ -76,6 +77,8 @@ class SensorLink(StartupMixin, TelemetryMixin):
         #: Messages of later rounds per neighbour: (step, round) -> payload (a tuple).
         self._early = {j: {} for j in self.neighbours}
         self._codec = wire.StateCodec(self.run, self.size)
+        #: What :meth:`receive` checks the awaited message against first.
+        self._fast = (self._codec.nbytes, self._codec.prefix, self._codec.body.unpack_from, 8 * self.size)
         block = zenoh.CongestionControl.BLOCK
         self._state = session.declare_publisher(keys.state(i), congestion_control=block)
         self._telemetry = session.declare_publisher(keys.telemetry(i), congestion_control=block)
@@ -108,8 +111,11 @@ class SensorLink(StartupMixin, TelemetryMixin):
     def receive(self, j, step, rnd):
         """Return neighbour ``j``'s payload of (step, round), a tuple of d * d floats.
 
-        Waits for it if needed. A well-formed STATE message takes one ``struct`` call
-        (:class:`agents.transport.wire.StateCodec`); anything else goes through :func:`agents.transport.wire.decode`.
+        Waits for it if needed. The awaited message -- this run's STATE of (step, round)
+        from ``j``, the right length, finite -- is recognised by a 16-byte prefix compare
+        and one ``struct`` call (:attr:`agents.transport.wire.StateCodec.body`); any
+        other well-formed STATE message takes :meth:`~agents.transport.wire.StateCodec.unpack`,
+        anything else :func:`agents.transport.wire.decode`.
 
         Raises
         ------
@@ -124,9 +130,19 @@ class SensorLink(StartupMixin, TelemetryMixin):
             if hit is not None:
                 return hit
         sub, watchdog, unpack = self._subs[j], self.watchdog, self._codec.unpack
+        nbytes, prefix, body, length = self._fast
         watchdog.waiting_key = self._state_keys[j]
         while True:
             raw = sub.recv().payload.to_bytes()
+            if len(raw) == nbytes and raw.startswith(prefix):
+                f = body(raw, 16)  # sender, step, round, degree, stop, length, *x
+                x = f[6:]
+                if f[0] == j and f[1] == step and f[2] == rnd and f[5] == length and isfinite(sum(x)):
+                    watchdog.progress += 1
+                    stop = f[4]
+                    if stop >= 0 and (self.stop_at is None or stop < self.stop_at):
+                        self.stop_at = stop
+                    return x
             fast = unpack(raw)
             if fast is None:
                 fast = self._slow(j, raw, step, rnd)

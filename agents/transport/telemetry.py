@@ -3,6 +3,7 @@
 :class:`TelemetryMixin` is part of :class:`agents.transport.link.SensorLink`.
 """
 
+import struct
 import time
 
 import numpy as np
@@ -11,14 +12,17 @@ from agents.transport import wire
 
 __all__ = ["TELEMETRY_BATCH", "TELEMETRY_BYTES", "TELEMETRY_PERIOD_S", "TelemetryMixin", "telemetry_batch"]
 
-#: Telemetry goes out in batches of at most this many steps, at least this often. A batch
-#: stays under 3 KB: larger messages raised every agent's RSS from 48 to 73 MB here (zenoh
-#: maps its shared-memory pool for them).
-TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 16, 0.05
-#: The most payload bytes of one batch (the wider rows of a consensus-fusion run get fewer steps).
-TELEMETRY_BYTES = 2900
+#: Telemetry goes out in batches of at most this many steps, at least this often. With
+#: shared memory on (zenoh's default), messages over about 3 KB raised every agent's RSS
+#: from 48 to 73 MB here (zenoh mapped its shared-memory pool for them) and batches were
+#: kept to 16 steps; the product's configs turn it off (:mod:`agents.transport.zconfig`),
+#: and 64 steps take a quarter of the messages (to the router and the monitor).
+TELEMETRY_BATCH, TELEMETRY_PERIOD_S = 64, 0.05
+#: The most payload bytes of one batch: 64 rows of a plain 3D run (22 numbers each: s_i,
+#: G_hat_i, the drop counts); the wider rows of a consensus-fusion run get fewer steps.
+TELEMETRY_BYTES = 64 * 8 * 22
 #: The most telemetry messages an agent keeps for a monitor that replaces a dead one
-#: (at 16 steps a batch, over a million steps; about 3 KB each in 3D).
+#: (at 64 steps a batch, over four million steps; about 11 KB each in 3D).
 REPLAY_LIMIT = 65536
 
 
@@ -57,18 +61,25 @@ class TelemetryMixin:
             self.replay()
 
     def flush(self):
-        """Send the queued telemetry now."""
+        """Send the queued telemetry now: the header and every row packed by one ``struct`` call.
+
+        Each row is ``row_numbers`` floats then the drop counts (which only grow: the
+        batch's last row is what the monitor keeps), as float64 little-endian, the bytes
+        :func:`agents.transport.wire.encode` makes of the same numbers.
+        """
         k = self._batched
         if k:
-            width = self.row_numbers
-            batch = np.empty((k, width + len(wire.DROP_REASONS)))
-            batch[:, :width] = np.reshape(np.array(self._rows, dtype=float), (k, -1))
-            # The counts only grow: the batch's last row is what the monitor keeps.
-            batch[:, width:] = tuple(self.drops.values())
+            rows, width = self._rows, self.row_numbers
+            counts = list(self.drops.values())
+            flat = []
+            for r in range(0, k * width, width):
+                flat += rows[r:r + width]
+                flat += counts
             stop = -1 if self.stop_at is None else self.stop_at
-            self._put_kept(wire.encode(wire.TELEMETRY, self.run, self.i, self._batch_step, k,
-                                       self.degree, batch, stop))
-            self._rows.clear()
+            self._put_kept(struct.pack(f"{wire.HEADER.format}{len(flat)}d", wire.MAGIC, wire.VERSION,
+                                       wire.TELEMETRY, 0, self.run, self.i, self._batch_step, k, self.degree,
+                                       stop, 8 * len(flat), *flat))
+            rows.clear()
             self._batched = 0
 
     def done(self, last_step):

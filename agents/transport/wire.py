@@ -198,6 +198,11 @@ class StateCodec:
         self.run, self.size = run, size
         self._struct = struct.Struct(HEADER.format + f"{size}d")
         self.nbytes = self._struct.size
+        #: Bytes 0-15 of every STATE message of this run with flags 0: magic, version, kind,
+        #: flags, run tag (a receiver compares them in one go).
+        self.prefix = struct.pack("<4sBBHQ", MAGIC, VERSION, STATE, 0, run)
+        #: The rest from byte 16: sender, step, round, degree, stop, length, the payload.
+        self.body = struct.Struct(f"<iiiiiI{size}d")
 
     def pack(self, sender, step, rnd, degree, x, stop=-1):
         """Return the bytes of the STATE message with payload ``x`` (``size`` floats)."""
