@@ -12,7 +12,7 @@ which compute it from the same resolved scenario file, all get the same one.
 
 from dataclasses import dataclass
 
-from consensus.graphs import neighbour_lists
+from consensus.graphs import local_weight_table, local_weights, neighbour_lists
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
@@ -101,6 +101,17 @@ class RunPlan:
     def degree_map(self):
         """Return ``{j: degree of j}`` for every sensor."""
         return dict(enumerate(self.degrees))
+
+    def weights_of(self, i, kind):
+        """Return sensor ``i``'s ``(w_ii, {j: w_ij})`` of weight ``kind``, what
+        :func:`consensus.graphs.local_weight_table` gives it, from the plan's own lists.
+
+        Metropolis and max-degree weights need only ``i``'s neighbours and the degrees (no
+        table of all n sensors in every agent); optimal weights need the whole graph.
+        """
+        if kind == "optimal":
+            return local_weight_table(self.edges(), self.n, kind)[i]
+        return local_weights(i, self.degree_map(), self.neighbours[i], kind=kind, max_degree=self.max_degree)
 
     def edges(self):
         """Return the graph's edges ``(i, j)``, ``i < j``, sorted (what the weight tables take)."""

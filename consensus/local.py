@@ -92,7 +92,15 @@ def mix_floats(x_i, w_ii, weighted):
 
 
 def first_round_floats(x_i, w_ii, weighted, phi_new, phi_old):
-    """Return ``mix_floats(...) + phi_new - phi_old`` (a list): the round that follows a move."""
+    """Return ``mix_floats(...) + phi_new - phi_old`` (a list): the round that follows a move.
+
+    Two neighbours (a cycle) take one fused comprehension with the same operations in
+    the same order, ``(((w_ii x_i + w_1 x_1) + w_2 x_2) + phi_new) - phi_old``: the same bits.
+    """
+    weighted = list(weighted)
+    if len(weighted) == 2:
+        (w1, x1), (w2, x2) = weighted
+        return [w_ii * v + w1 * a + w2 * b + p - q for v, a, b, p, q in zip(x_i, x1, x2, phi_new, phi_old)]
     return [m + a - b for m, a, b in zip(mix_floats(x_i, w_ii, weighted), phi_new, phi_old)]
 
 

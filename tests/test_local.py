@@ -66,16 +66,20 @@ def test_array_wrappers_compute_the_same_bits():
         assert dac.move(law, i, s[i], G_hat).tolist() == list(floats)
 
 
-def test_mix_and_first_round_are_bit_identical_to_the_array_versions():
+@pytest.mark.parametrize("ids", [(2, 5, 9), (2, 5), (7,)])  # (2, 5): a cycle's fused first round
+def test_mix_and_first_round_are_bit_identical_to_the_array_versions(ids):
     rng = _rng(5)
     x, phi_new, phi_old = (rng.normal(size=9) * 10.0 ** rng.integers(-5, 5, size=9) for _ in range(3))
-    received = {j: rng.normal(size=9) for j in (2, 5, 9)}
-    w = {2: 0.25, 5: 1 / 3, 9: 0.2}
-    w_ii = 1.0 - 0.25 - 1 / 3 - 0.2
+    received = {j: rng.normal(size=9) * 10.0 ** rng.integers(-5, 5, size=9) for j in ids}
+    w = dict(zip(ids, (0.25, 1 / 3, 0.2)))
+    w_ii = 1.0 - sum(w[j] for j in ids)
     pairs = [(w[j], received[j].tolist()) for j in sorted(w)]
     assert local.mix_floats(x.tolist(), w_ii, pairs) == dac.mix(x, w_ii, w, received).tolist()
-    assert list(local.first_round_floats(x.tolist(), w_ii, pairs, phi_new.tolist(), phi_old.tolist())) == \
-        dac.first_round(x, w_ii, w, received, phi_new, phi_old).tolist()
+    expected = dac.first_round(x, w_ii, w, received, phi_new, phi_old).tolist()
+    assert list(local.first_round_floats(x.tolist(), w_ii, pairs, phi_new.tolist(), phi_old.tolist())) == expected
+    # as an agent calls it: the pairs as an iterator over tuples
+    weighted = zip([w[j] for j in sorted(w)], [tuple(received[j].tolist()) for j in sorted(w)])
+    assert local.first_round_floats(tuple(x.tolist()), w_ii, weighted, phi_new.tolist(), phi_old.tolist()) == expected
 
 
 @pytest.mark.parametrize("s_i", [(1.0, 2.0, 3.0), (1.0, 2.0), (math.nan, 2.0, 3.0), (1.0 + 1e-12, 2.0)])

@@ -16,7 +16,6 @@ is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent
 
 from agents.agent.failures import check_finite
 from agents.agent.fingerprint import check_fingerprints
-from consensus.graphs import local_weight_table
 from consensus.local import first_round_floats, mix_floats
 from scenarios.fields import ScenarioError
 
@@ -54,7 +53,7 @@ class Sensor:
             # Every weight kind from the whole graph (the degrees were checked above); the
             # optimal weights and finite-time plans were compared in the handshake.
             check_fingerprints(i, link)
-            self.w_ii, self.w = local_weight_table(plan.edges(), self.n, net["weights"])[i]
+            self.w_ii, self.w = plan.weights_of(i, net["weights"])
 
     def wait_for_law(self, step, s_i=None):
         """Return the law of gradient step ``step``, taken from position ``s_i``.
