@@ -93,14 +93,17 @@ def _child(request, scenarios, wake_fds):
         _set_name(f"agent {request['id']}")
         gc.enable()
         from agents.agent.process import run_agent
-        from agents.command import run_command
+        from agents.command import bad_input, run_command
         from scenarios import load_scenario
 
         def agent(_):
             path = request["scenario"]
             scenario = scenarios[path] if path in scenarios else load_scenario(path)
-            return run_agent(scenario, int(request["id"]), request["run_id"], request["connect"],
-                             zenoh_config=request.get("zenoh_config"))
+            try:
+                return run_agent(scenario, int(request["id"]), request["run_id"], request["connect"],
+                                 zenoh_config=request.get("zenoh_config"))
+            except ValueError as exc:  # --id, --run-id, --connect, --zenoh-config: as `swarm agent`
+                return bad_input(str(exc))
 
         code = run_command(agent, None)
     except SystemExit as exc:

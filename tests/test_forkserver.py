@@ -1,0 +1,68 @@
+"""The agents' fork server (agents.engines.forkserver) and its launcher side (agents.engines.forked)."""
+
+import os
+import signal
+import time
+
+import pytest
+
+from agents.engines.children import Children
+from agents.engines.forked import ForkedChild
+from agents.transport.zconfig import open_router
+from swarm_util import free_port, make_scenario, random_positions, write_scenario
+
+
+def _scenario_file(tmp_path):
+    sc = make_scenario("fork", random_positions(4, 2, seed=2), [0.0, 0.0],
+                       network={"graph": "cycle", "estimator": "dac", "timeout_s": 5.0})
+    return write_scenario(sc, tmp_path)
+
+
+def _comm(pid):
+    with open(f"/proc/{pid}/comm") as fh:
+        return fh.read().strip()
+
+
+def test_forked_agents_report_exit_codes_run_in_their_own_group_and_are_named(tmp_path):
+    path = _scenario_file(tmp_path)
+    router, endpoint = open_router()  # agent 1 connects, then waits for neighbours that never come
+    nobody = f"tcp/127.0.0.1:{free_port()}"
+    with router, Children(str(tmp_path)) as children:
+        assert children.start_fork_server(path) is not None
+        bad = children.start_forked("agent 9", scenario=path, id=9, run_id="r", connect=nobody, zenoh_config=None)
+        waiting = children.start_forked("agent 1", scenario=path, id=1, run_id="r", connect=endpoint,
+                                        zenoh_config=None)
+        assert isinstance(waiting, ForkedChild)
+        assert bad.wait(timeout=30) == 2  # --id 9 of 4 sensors: bad input, as `swarm agent` says
+        assert "--id: 9 is not a sensor" in children.last_error("agent 9")
+        deadline = time.monotonic() + 30
+        while waiting.pid is None or _comm(waiting.pid) != "agent 1":
+            assert time.monotonic() < deadline, "the forked agent never named itself"
+            time.sleep(0.02)
+        assert os.getpgid(waiting.pid) == waiting.pid and waiting.poll() is None
+        with pytest.raises(Exception):
+            waiting.wait(timeout=0.1)
+        time.sleep(1.0)  # into its handshake (a signal during zenoh.open is handled once open returns)
+        os.killpg(waiting.pid, signal.SIGTERM)  # SIGTERM ends an agent as Ctrl-C does
+        assert waiting.wait(timeout=30) == 130
+        server = children.fork_server
+    assert server._proc.returncode == 0  # it ended once its stdin closed and its children were reaped
+
+
+def test_a_kill_9_is_reported_as_a_negative_code_and_the_fallback_is_popen(tmp_path, monkeypatch):
+    path = _scenario_file(tmp_path)
+    nobody = f"tcp/127.0.0.1:{free_port()}"
+    with Children(str(tmp_path)) as children:
+        children.start_fork_server(path)
+        child = children.start_forked("agent 0", scenario=path, id=0, run_id="r", connect=nobody, zenoh_config=None)
+        deadline = time.monotonic() + 30
+        while child.pid is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(child.pid, signal.SIGKILL)
+        assert child.wait(timeout=30) == -signal.SIGKILL
+        assert children.failures() == "agent 0 was killed by SIGKILL"
+    from agents.engines import forked
+
+    monkeypatch.setenv("SWARM_FORK_SERVER", "0")
+    assert not forked.fork_server_wanted()
