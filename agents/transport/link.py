@@ -77,8 +77,11 @@ class SensorLink(StartupMixin, TelemetryMixin):
         #: Messages of later rounds per neighbour: (step, round) -> payload (a tuple).
         self._early = {j: {} for j in self.neighbours}
         self._codec = wire.StateCodec(self.run, self.size)
-        #: What :meth:`receive` checks the awaited message against first.
+        #: What :meth:`gather` checks the awaited message against; a message it took from a
+        #: channel and left to :meth:`receive`; whether a subclass receives its own way.
         self._fast = (self._codec.nbytes, self._codec.prefix, self._codec.body.unpack_from, 8 * self.size)
+        self._unread = None
+        self._own_receive = type(self).receive is not SensorLink.receive
         block = zenoh.CongestionControl.BLOCK
         self._state = session.declare_publisher(keys.state(i), congestion_control=block)
         self._telemetry = session.declare_publisher(keys.telemetry(i), congestion_control=block)
@@ -105,17 +108,43 @@ class SensorLink(StartupMixin, TelemetryMixin):
 
     # -- receiving -----------------------------------------------------------------
     def gather(self, step, rnd):
-        """Return the neighbours' payloads of (step, round), in :attr:`neighbours` order."""
-        return [self.receive(j, step, rnd) for j in self.neighbours]
+        """Return the neighbours' payloads of (step, round), in :attr:`neighbours` order.
+
+        The usual case is taken here: nothing of a later round kept for a neighbour, and
+        its next message is the awaited one -- this run's STATE of (step, round) from it,
+        the right length, finite -- recognised by a 16-byte prefix compare and one
+        ``struct`` call (:attr:`agents.transport.wire.StateCodec.body`). Anything else is
+        :meth:`receive`'s, with that message. A subclass with its own :meth:`receive`
+        (losses, departures) gets it for every neighbour.
+        """
+        if self._own_receive:
+            return [self.receive(j, step, rnd) for j in self.neighbours]
+        nbytes, prefix, body, length = self._fast
+        watchdog, early, out = self.watchdog, self._early, []
+        for j in self.neighbours:
+            if not early[j]:
+                watchdog.waiting_key = self._state_keys[j]
+                raw = self._subs[j].recv().payload.to_bytes()
+                if len(raw) == nbytes and raw.startswith(prefix):
+                    f = body(raw, 16)  # sender, step, round, degree, stop, length, *x
+                    x = f[6:]
+                    if f[0] == j and f[1] == step and f[2] == rnd and f[5] == length and isfinite(sum(x)):
+                        watchdog.progress += 1
+                        if f[4] >= 0 and (self.stop_at is None or f[4] < self.stop_at):
+                            self.stop_at = f[4]
+                        out.append(x)
+                        continue
+                self._unread = raw
+            out.append(self.receive(j, step, rnd))
+        return out
 
     def receive(self, j, step, rnd):
         """Return neighbour ``j``'s payload of (step, round), a tuple of d * d floats.
 
-        Waits for it if needed. The awaited message -- this run's STATE of (step, round)
-        from ``j``, the right length, finite -- is recognised by a 16-byte prefix compare
-        and one ``struct`` call (:attr:`agents.transport.wire.StateCodec.body`); any
-        other well-formed STATE message takes :meth:`~agents.transport.wire.StateCodec.unpack`,
-        anything else :func:`agents.transport.wire.decode`.
+        Waits for it if needed (a message :meth:`gather` already took from the channel
+        comes first). A well-formed STATE message takes one ``struct`` call
+        (:class:`agents.transport.wire.StateCodec`); anything else goes through
+        :func:`agents.transport.wire.decode`.
 
         Raises
         ------
@@ -130,19 +159,11 @@ class SensorLink(StartupMixin, TelemetryMixin):
             if hit is not None:
                 return hit
         sub, watchdog, unpack = self._subs[j], self.watchdog, self._codec.unpack
-        nbytes, prefix, body, length = self._fast
         watchdog.waiting_key = self._state_keys[j]
         while True:
-            raw = sub.recv().payload.to_bytes()
-            if len(raw) == nbytes and raw.startswith(prefix):
-                f = body(raw, 16)  # sender, step, round, degree, stop, length, *x
-                x = f[6:]
-                if f[0] == j and f[1] == step and f[2] == rnd and f[5] == length and isfinite(sum(x)):
-                    watchdog.progress += 1
-                    stop = f[4]
-                    if stop >= 0 and (self.stop_at is None or stop < self.stop_at):
-                        self.stop_at = stop
-                    return x
+            raw, self._unread = self._unread, None
+            if raw is None:
+                raw = sub.recv().payload.to_bytes()
             fast = unpack(raw)
             if fast is None:
                 fast = self._slow(j, raw, step, rnd)
