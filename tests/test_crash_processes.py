@@ -21,6 +21,8 @@ from swarm_util import make_scenario, random_positions, read_summary
 #: 200). A kill at step < 150 takes effect up to ~100 steps later on a loaded machine
 #: (telemetry batches, the launcher's reaction), hence 800 steps.
 N, STEPS, ROUNDS = 6, 800, 3
+#: The latest step a kill is aimed at (a kill takes effect up to ~100 steps later, see above).
+LATEST_KILL = 150
 
 
 def _ring(name, steps=STEPS, **network):
@@ -47,10 +49,15 @@ def _kill_one(run, rng):
     """Kill -9 one random agent at a random moment: a delay after launch, or a step reached."""
     victim = rng.randrange(N)
     if rng.random() < 0.5:
-        when = f"{rng.uniform(0.0, 2.5):.2f} s after launch"
-        time.sleep(float(when.split()[0]))
+        # Any moment of the start-up (imports, handshakes, READY/START) or of the first steps;
+        # the start-up may take well under a second, so never later than step LATEST_KILL.
+        delay = rng.uniform(0.0, 2.5)
+        end = time.monotonic() + delay
+        while time.monotonic() < end and run.step < LATEST_KILL:
+            time.sleep(0.005)
+        when = f"{delay:.2f} s after launch" if time.monotonic() >= end else f"at step {run.step} (before {delay:.2f} s)"
     else:
-        step = rng.randrange(1, 150)
+        step = rng.randrange(1, LATEST_KILL)
         when = f"at step {step}"
         run.wait_step(step)
     deadline = time.monotonic() + 30.0
