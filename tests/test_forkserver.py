@@ -66,3 +66,21 @@ def test_a_kill_9_is_reported_as_a_negative_code_and_the_fallback_is_popen(tmp_p
 
     monkeypatch.setenv("SWARM_FORK_SERVER", "0")
     assert not forked.fork_server_wanted()
+
+
+def test_an_agent_outliving_a_killed_fork_server_is_watched_through_proc(tmp_path):
+    path = _scenario_file(tmp_path)
+    router, endpoint = open_router()
+    with router, Children(str(tmp_path)) as children:
+        server = children.start_fork_server(path)
+        child = children.start_forked("agent 2", scenario=path, id=2, run_id="r", connect=endpoint, zenoh_config=None)
+        deadline = time.monotonic() + 30
+        while child.pid is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        os.kill(server._proc.pid, signal.SIGKILL)
+        server._proc.wait(timeout=30)
+        server._reader.join(timeout=30)
+        assert child.poll() is None  # still running, no longer the server's to report
+        os.killpg(child.pid, signal.SIGKILL)
+        assert child.wait(timeout=30) == 1  # its exit code is unknown: 1

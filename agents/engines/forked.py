@@ -62,10 +62,10 @@ class ForkedChild:
 
     def wait(self, timeout=None):
         """Wait for the agent to end; return its exit code (``subprocess.TimeoutExpired`` past ``timeout``)."""
-        if self._orphaned:
-            return self._wait_orphan(timeout)
         if not self._ended.wait(timeout):
             raise subprocess.TimeoutExpired(self.args, timeout)
+        if self.returncode is None:  # the server died before it could report this child
+            return self._wait_orphan(timeout)
         return self.returncode
 
     def _wait_orphan(self, timeout):
