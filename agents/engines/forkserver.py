@@ -120,7 +120,10 @@ def _child(request, scenarios, wake_fds):
 
 
 def _say(line):
-    os.write(1, (line + "\n").encode())
+    try:
+        os.write(1, (line + "\n").encode())
+    except BrokenPipeError:  # the launcher is gone (kill -9): keep reaping the children anyway
+        pass
 
 
 def _reap(names):
