@@ -84,3 +84,11 @@ def test_an_agent_outliving_a_killed_fork_server_is_watched_through_proc(tmp_pat
         assert child.poll() is None  # still running, no longer the server's to report
         os.killpg(child.pid, signal.SIGKILL)
         assert child.wait(timeout=30) == 1  # its exit code is unknown: 1
+
+
+def test_a_fork_server_that_cannot_start_leaves_the_launcher_its_popen_path(tmp_path):
+    t0 = time.monotonic()
+    with Children(str(tmp_path)) as children:
+        assert children.start_fork_server(str(tmp_path / "no-such-scenario.toml")) is None
+    assert time.monotonic() - t0 < 30  # it says so as soon as the server ends, not after a time-out
+    assert "no-such-scenario" in (tmp_path / "fork-server.err").read_text()

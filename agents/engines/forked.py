@@ -126,11 +126,12 @@ class ForkServer:
             self._proc = subprocess.Popen([sys.executable, "-m", "agents.engines.forkserver", scenario_path],
                                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err,
                                           start_new_session=True)
-        ready = threading.Event()
+        ready = threading.Event()  # set on "ready", or when the server's stdout ends
+        self._up = False
         self._reader = threading.Thread(target=self._read, args=(ready,), name="fork-server", daemon=True)
         self._reader.start()
         try:
-            up = ready.wait(READY_TIMEOUT_S) and self._proc.poll() is None
+            up = ready.wait(READY_TIMEOUT_S) and self._up
         except BaseException:  # Ctrl-C meanwhile: no server left behind
             self.stop()
             raise
@@ -154,6 +155,7 @@ class ForkServer:
         for raw in self._proc.stdout:
             what, _, rest = raw.decode(errors="replace").rstrip("\n").partition(" ")
             if what == "ready":
+                self._up = True
                 ready.set()
             elif what == "closed":
                 self._closed.set()
@@ -162,7 +164,8 @@ class ForkServer:
                 child = self.children.get(name)
                 if child is not None:
                     (child._set_pid if what == "pid" else child._set_exit)(int(value))
-        # The server is gone: a child it forked and did not report ended may still run.
+        ready.set()  # the server is gone (before "ready": it did not come up)
+        # A child it forked and did not report ended may still run.
         for child in self.children.values():
             if child.returncode is None:
                 if child.pid is None:
