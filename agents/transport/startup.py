@@ -14,8 +14,8 @@ import time
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 
-__all__ = ["DRAIN_S", "HANDSHAKE_PERIOD_S", "HELLO_FANOUT", "HELLO_REPEAT_S", "HELLO_SLOW_S", "POLL_MAX_S",
-           "READY_SLOW_S", "StartupMixin"]
+__all__ = ["DRAIN_S", "HANDSHAKE_PERIOD_S", "HELLO_FANOUT", "HELLO_FAST", "HELLO_REPEAT_S", "HELLO_SLOW_S",
+           "POLL_MAX_S", "POLL_MIN_S", "READY_SLOW_S", "StartupMixin"]
 
 HANDSHAKE_PERIOD_S, HELLO_REPEAT_S = 0.02, 0.25
 #: Hellos repeat every HELLO_REPEAT_S for the first HELLO_FAST, then ever more slowly, down
@@ -57,8 +57,8 @@ class StartupMixin:
         link are proven; one last hello then tells the neighbours. Both periods grow with
         the degree above :data:`HELLO_FANOUT` neighbours. Between two looks at the
         neighbours' channels the agent sleeps :data:`POLL_MIN_S`, doubling while nothing
-        comes up to :data:`POLL_MAX_S`: n agents polling every 10 ms kept 2 cores busy
-        while they were still starting.
+        comes up to :data:`POLL_MAX_S`: n agents polling every 10 ms took the CPU that the
+        agents still starting needed.
         """
         heard, acked, degrees = set(), set(), {}
         self.heard_tags = {}
