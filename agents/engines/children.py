@@ -59,7 +59,8 @@ class Children:
     def start_fork_server(self, scenario_path):
         """Start the fork server of the run's agents; return it, or None if it does not come up.
 
-        Its log is kept as ``fork-server.err`` (in :meth:`logs` when it wrote anything).
+        Its log is kept as ``fork-server.err`` (in :meth:`logs` when it wrote anything, also
+        when it did not come up and the agents were started without it).
         """
         from agents.engines.forked import ForkServer
 
@@ -121,7 +122,7 @@ class Children:
     def logs(self):
         """Return ``{file name: stderr text}`` of every child that wrote anything (``agent-3.log``...)."""
         out = {}
-        for name in [*self.procs, *(["fork server"] if self.fork_server is not None else [])]:
+        for name in [*self.procs, "fork server"]:  # the server's log, if it was started and wrote anything
             try:
                 with open(self._err_path(name), "rb") as fh:
                     text = fh.read().decode(errors="replace")
