@@ -89,7 +89,7 @@ def local_bearings(s, p, g=None, rn=None, scratch=None):
     for a in range(1, d):
         np.add(total, np.multiply(r[a], r[a], out=term), out=total)
     rn = np.sqrt(total, out=rn)
-    if not (rn >= MIN_RANGE).all():
+    if not rn.min(initial=np.inf) >= MIN_RANGE:          # one pass; a NaN fails too
         first = float(rn[np.flatnonzero(~(rn >= MIN_RANGE))[0]])
         raise PlacementError(f"a sensor is at the target (range {first:.3g}); its bearing is undefined")
     g = np.empty((d, n)) if g is None else g

@@ -7,7 +7,8 @@ the same bits and one is enough. The full matrices are rebuilt only where they a
 needed (the move, the stored rows).
 
 Block ``B`` of sensors does everything of a step while its rows stay in the cache:
-``G_hat_B = n x_B``, the move with the bearings of the previous step, the new bearings
+``G_hat_B = n x_B`` (written component-major, (k, B): the move and the distance to G then
+read contiguous rows), the move with the bearings of the previous step, the new bearings
 and ``phi_B``, its share of ``G = sum_i phi_i`` and of V_E, and the first round
 ``x_B <- W_B x + phi_B(new) - phi_B(old)`` (``W_B`` the rows of ``W``; ``x`` the whole
 old state). The consensus error of a step needs the whole new G, so it is taken in the
@@ -52,7 +53,7 @@ class DacPlan:
         self.blocks = [(sl, arrays.rows(sl), _rows_of(W, sl)) for sl in blocks(n)]
         size = self.blocks[0][0].stop
         self.scratch = Scratch(24, size)
-        self.wide = np.empty((2, size * len(self.upper)))   # G_hat and its difference to G
+        self.wide = np.empty((2, len(self.upper), size + 8))   # G_hat and its difference to G, by entry
 
     def about(self, p):
         """Return the same plan with the bearings taken about ``p``."""
@@ -135,12 +136,12 @@ def dac_step(plan, state, spare=None):
     g_old, rn_old = (state.g, state.rn) if same else local_bearings(state.s, p)
     s, g, rn, phi, x = _buffers(state, spare)
     G_parts, V_parts, worst = [], [], 0.0
-    old = np.tile(state.G.reshape(-1)[plan.triangle], plan.blocks[0][0].stop)
+    old = state.G.reshape(-1)[plan.triangle][:, None]
     for sl, arrays, W_B in plan.blocks:
         rows = sl.stop - sl.start
-        G_hat = np.multiply(n, state.x[sl], out=plan.wide[0, :rows * len(plan.upper)].reshape(rows, -1))
-        worst = max(worst, _worst(plan, G_hat, old, plan.wide[1]))
-        local_move(arrays, state.s[:, sl], G_hat, (g_old[:, sl], rn_old[sl]), plan.index, s[:, sl],
+        G_hat = np.multiply(n, state.x[sl].T, out=plan.wide[0, :, :rows])     # component-major (k, rows)
+        worst = max(worst, _worst(plan, G_hat, old, plan.wide[1, :, :rows]))
+        local_move(arrays, state.s[:, sl], G_hat.T, (g_old[:, sl], rn_old[sl]), plan.index, s[:, sl],
                    plan.scratch.reset())
         local_bearings(s[:, sl], p, g[:, sl], rn[sl], plan.scratch.reset())
         plan.phi(g[:, sl], arrays.c2, phi[sl])
@@ -164,20 +165,20 @@ def _buffers(state, spare):
             for a, shape, b in zip(arrays, shapes, (state.s, state.g, state.rn, state.phi, state.x))]
 
 
-def _worst(plan, G_hat, G_tiled, out=None):
-    """Return ``max_i ||G_hat_i - G||_F^2`` of a block of upper triangles (off-diagonals twice).
+def _worst(plan, G_hat, G, out=None):
+    """Return ``max_i ||G_hat_i - G||_F^2`` of a block of upper triangles, component-major (k, rows).
 
-    ``G_tiled`` is the upper triangle of G repeated for every row of a full block; ``out``
-    may pass in space for the differences.
+    ``G`` is the upper triangle of G as a column (k, 1) (off-diagonals count twice);
+    ``out`` may pass in (k, rows) space for the differences.
     """
-    diff = np.subtract(G_hat.reshape(-1), G_tiled[:G_hat.size], out=None if out is None else out[:G_hat.size])
+    diff = np.subtract(G_hat, G, out=out)
     np.multiply(diff, diff, out=diff)
-    return float(np.max(diff.reshape(G_hat.shape) @ plan.weight, initial=0.0))
+    return float(np.max(plan.weight @ diff, initial=0.0))
 
 
 def consensus_error_of(plan, state):
     """Return ``max_i ||n x_i - G||_F / ||G||_F`` of a state (block by block)."""
-    G_tiled, worst = np.tile(state.G.reshape(-1)[plan.triangle], plan.blocks[0][0].stop), 0.0
+    G, worst = state.G.reshape(-1)[plan.triangle][:, None], 0.0
     for sl, _, _ in plan.blocks:
-        worst = max(worst, _worst(plan, np.multiply(plan.n, state.x[sl]), G_tiled))
+        worst = max(worst, _worst(plan, np.multiply(plan.n, state.x[sl].T), G))
     return float(np.sqrt(worst)) / float(np.linalg.norm(state.G))
