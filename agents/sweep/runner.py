@@ -1,7 +1,9 @@
 """Run a sweep: every combination not yet done, on local worker processes or a Dask cluster.
 
 Local workers are fresh interpreters (``spawn``: a worker may open Zenoh sessions, and
-nothing is ever forked after that); each runs one combination at a time. ``sweep.csv`` is
+nothing is ever forked after that); each runs one combination at a time. What a worker
+runs lives in :mod:`agents.sweep.worker`, so that a worker imports neither this module
+nor the figures' matplotlib. ``sweep.csv`` is
 rewritten as each row completes, so a sweep that is killed halfway resumes where it was.
 """
 
@@ -14,7 +16,7 @@ from agents.engines.progress import ProgressBar
 from agents.sweep.grid import combinations
 from agents.sweep.plots import draw_sweep
 from agents.sweep.table import check_command, read_rows, write_rows
-from agents.sweep.worker import RESULT_COLUMNS, init_worker, run_combination
+from agents.sweep.worker import init_worker, run_combination, run_task
 
 __all__ = ["run_sweep"]
 
@@ -74,7 +76,7 @@ def _on_pool(tasks, jobs, _scheduler):
     ctx = multiprocessing.get_context("spawn")
     pool = ctx.Pool(min(jobs, len(tasks)), initializer=init_worker)
     try:
-        for key, row in pool.imap_unordered(_run_task, tasks):
+        for key, row in pool.imap_unordered(run_task, tasks):
             yield key, row
     except BaseException:
         pool.terminate()  # Ctrl-C: SIGTERM to the workers, whose engines remove their children
@@ -82,20 +84,6 @@ def _on_pool(tasks, jobs, _scheduler):
         raise
     pool.close()  # every task done: the idle workers leave by themselves
     pool.join()
-
-
-def _run_task(task):
-    key, args = task
-    try:
-        return key, run_combination(*args)
-    except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
-        return key, _broken(exc)
-
-
-def _broken(exc):
-    row = dict.fromkeys(RESULT_COLUMNS)
-    row.update(status="failed", reason=f"{type(exc).__name__}: {exc}")
-    return row
 
 
 def _on_dask(tasks, _jobs, scheduler):

@@ -9,7 +9,7 @@ from agents.engines.select import run_scenario
 from agents.results.folder import write_results
 from scenarios import ScenarioError, load_scenario
 
-__all__ = ["RESULT_COLUMNS", "init_worker", "run_combination"]
+__all__ = ["RESULT_COLUMNS", "init_worker", "run_combination", "run_task"]
 
 #: The columns of ``sweep.csv`` after the varied keys.
 RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "rho",
@@ -23,6 +23,17 @@ def _sigterm(signum, frame):
 def init_worker():
     """Make SIGTERM end a worker like Ctrl-C, so an engine it runs cleans up its children."""
     signal.signal(signal.SIGTERM, _sigterm)
+
+
+def run_task(task):
+    """Run one task ``(key, args)`` of a local pool: return ``(key, row)``, a row "failed" if the run raised."""
+    key, args = task
+    try:
+        return key, run_combination(*args)
+    except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
+        row = dict.fromkeys(RESULT_COLUMNS)
+        row.update(status="failed", reason=f"{type(exc).__name__}: {exc}")
+        return key, row
 
 
 def run_combination(scenario_ref, overrides, engine, run_dir):
