@@ -12,11 +12,13 @@ connected). Each figure is measured in its own child process (so its peak RSS is
 rounds/s is consensus rounds (= steps, m = 1) per second of a run, its one-off set-up left
 out (a run of 0 steps is timed too and taken off); "cpu" is the same over the process's CPU
 time, steadier on a loaded machine. The vectorized engine keeps placements with the
-``[output] every`` default of a 1,000-step run of its size.
+``[output] every`` default of a 1,000-step run of its size. Each figure is the median of
+``--repeats`` measurements (default 5), the engines of one (graph, n) taking turns so that a
+change of load hits them alike; the rows keep every repeat's rates.
 
 Usage::
 
-    python benchmarks/vectorized.py [--quick] [--sizes 10,100] [--graphs cycle] [--json out.json]
+    python benchmarks/vectorized.py [--quick] [--sizes 10,100] [--graphs cycle] [--repeats 5] [--json out.json]
     python benchmarks/vectorized.py --tables-from out.json
 """
 
@@ -141,6 +143,16 @@ def measure(engine, graph, n, quick):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def median_row(runs):
+    """Return one row of several measurements of the same figure: the median rates, the largest RSS."""
+    row = dict(runs[len(runs) // 2])
+    for key in ("rounds_per_s", "cpu_rounds_per_s", "run_wall_s", "run_cpu_s", "setup_wall_s"):
+        row[key] = float(np.median([r[key] for r in runs]))
+    row["peak_rss_mb"] = max(r["peak_rss_mb"] for r in runs)
+    row["repeats"] = [{"rounds_per_s": r["rounds_per_s"], "cpu_rounds_per_s": r["cpu_rounds_per_s"]} for r in runs]
+    return row
+
+
 def _table(rows):
     lines = ["| graph | n | engine | steps | rounds/s | rounds/s (cpu) | peak RSS MB |",
              "| --- | ---: | --- | ---: | ---: | ---: | ---: |"]
@@ -174,6 +186,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="n up to 10,000 and shorter loops")
     parser.add_argument("--sizes", help="comma-separated n (default 10,100,1000,10000,100000)")
     parser.add_argument("--graphs", default="cycle,random_geometric")
+    parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is kept")
     parser.add_argument("--json", help="write every figure to this file")
     parser.add_argument("--tables-from", metavar="JSON", help="print the tables of a --json file and exit")
     parser.add_argument("--worker", nargs=4, metavar=("ENGINE", "GRAPH", "N", "STEPS"), help=argparse.SUPPRESS)
@@ -193,9 +206,13 @@ def main(argv=None):
     for graph in args.graphs.split(","):
         for n in sizes:
             engines = ["bare", "vectorized"] + (["reference"] if n <= REFERENCE_MAX[graph] else [])
-            for engine in engines:
-                rows.append(measure(engine, graph, n, args.quick))
-                print(f"{graph} n={n} {engine}: {rows[-1]['rounds_per_s']:,.1f} rounds/s", file=sys.stderr)
+            runs = {engine: [] for engine in engines}
+            for _ in range(max(1, args.repeats)):
+                for engine in engines:
+                    runs[engine].append(measure(engine, graph, n, args.quick))
+                    print(f"{graph} n={n} {engine}: {runs[engine][-1]['rounds_per_s']:,.1f} rounds/s "
+                          f"(load {os.getloadavg()[0]:.2f})", file=sys.stderr)
+            rows.extend(median_row(runs[engine]) for engine in engines)
     info = {**machine_info(), "load_before": load0, "load_after": os.getloadavg()}
     print(_table(rows) + "\n\n" + _ratios(rows) + "\n\nmachine: " + json.dumps(info))
     if args.json:
