@@ -1,6 +1,7 @@
 """One combination of a sweep, run in a worker process and turned into one row of ``sweep.csv``."""
 
 import json
+import os
 import signal
 import time
 from pathlib import Path
@@ -21,7 +22,21 @@ def _sigterm(signum, frame):
 
 
 def init_worker():
-    """Make SIGTERM end a worker like Ctrl-C, so an engine it runs cleans up its children."""
+    """Set up a local worker: its own session, and SIGTERM ending it like Ctrl-C.
+
+    Linux with autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``, on by
+    default on desktops and on the shared test machine) shares the CPU equally between
+    sessions: workers left in the sweep's session would share one session's part of a busy
+    machine, so two of them went no faster than one (measured: a CPU-bound loop took 6.3 s
+    per copy with two copies in one session, 2.3 s with each in its own, at load 7). In its
+    own session each worker is scheduled as the separate job it is. The sweep still ends
+    them: Ctrl-C reaches the parent, which terminates the pool (SIGTERM), and SIGTERM makes
+    the engine a worker runs clean up its children.
+    """
+    try:
+        os.setsid()
+    except OSError:                 # already a session leader
+        pass
     signal.signal(signal.SIGTERM, _sigterm)
 
 
