@@ -76,14 +76,29 @@ def _on_pool(tasks, jobs, _scheduler):
     ctx = multiprocessing.get_context("spawn")
     pool = ctx.Pool(min(jobs, len(tasks)), initializer=init_worker)
     try:
-        for key, row in pool.imap_unordered(run_task, tasks):
-            yield key, row
+        results = pool.imap_unordered(run_task, tasks)
+        for _ in tasks:
+            yield _next(results)
     except BaseException:
         pool.terminate()  # Ctrl-C: SIGTERM to the workers, whose engines remove their children
         pool.join()
         raise
     pool.close()  # every task done: the idle workers leave by themselves
     pool.join()
+
+
+def _next(results, poll_s=0.25):
+    """Return the next result, waking every ``poll_s`` so that Ctrl-C reaches this thread.
+
+    A wait without a timeout may never see SIGINT (the kernel can hand the signal to one
+    of the pool's threads), and the workers, each in its own session, do not get the
+    terminal's Ctrl-C themselves.
+    """
+    while True:
+        try:
+            return results.next(timeout=poll_s)
+        except multiprocessing.TimeoutError:
+            continue
 
 
 def _on_dask(tasks, _jobs, scheduler):

@@ -17,7 +17,12 @@ RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_s
                   "final_optimality_error", "final_consensus_error", "wall_s", "rounds_per_s", "run")
 
 
+#: Set once SIGTERM arrived: the worker ends after the run it was doing (see :func:`run_task`).
+_TERMINATED = []
+
+
 def _sigterm(signum, frame):
+    _TERMINATED.append(signum)
     raise KeyboardInterrupt
 
 
@@ -41,7 +46,11 @@ def init_worker():
 
 
 def run_task(task):
-    """Run one task ``(key, args)`` of a local pool: return ``(key, row)``, a row "failed" if the run raised."""
+    """Run one task ``(key, args)`` of a local pool: return ``(key, row)``, a row "failed" if the run raised.
+
+    A worker that got SIGTERM during the run (the sweep was interrupted: the engine has
+    cleaned up) exits instead of returning, as no further task will come.
+    """
     key, args = task
     try:
         return key, run_combination(*args)
@@ -49,6 +58,9 @@ def run_task(task):
         row = dict.fromkeys(RESULT_COLUMNS)
         row.update(status="failed", reason=f"{type(exc).__name__}: {exc}")
         return key, row
+    finally:
+        if _TERMINATED:       # the pool is being terminated: leave rather than wait for a task
+            raise SystemExit(1)
 
 
 def run_combination(scenario_ref, overrides, engine, run_dir):
