@@ -1,6 +1,7 @@
 """One combination of a sweep, run in a worker process and turned into one row of ``sweep.csv``."""
 
 import json
+import os
 import signal
 import time
 from pathlib import Path
@@ -9,20 +10,57 @@ from agents.engines.select import run_scenario
 from agents.results.folder import write_results
 from scenarios import ScenarioError, load_scenario
 
-__all__ = ["RESULT_COLUMNS", "init_worker", "run_combination"]
+__all__ = ["RESULT_COLUMNS", "init_worker", "run_combination", "run_task"]
 
 #: The columns of ``sweep.csv`` after the varied keys.
 RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "rho",
                   "final_optimality_error", "final_consensus_error", "wall_s", "rounds_per_s", "run")
 
 
+#: Set once SIGTERM arrived: the worker ends after the run it was doing (see :func:`run_task`).
+_TERMINATED = []
+
+
 def _sigterm(signum, frame):
+    _TERMINATED.append(signum)
     raise KeyboardInterrupt
 
 
 def init_worker():
-    """Make SIGTERM end a worker like Ctrl-C, so an engine it runs cleans up its children."""
+    """Set up a local worker: its own session, and SIGTERM ending it like Ctrl-C.
+
+    Linux with autogroup scheduling (``/proc/sys/kernel/sched_autogroup_enabled``, on by
+    default on desktops and on the shared test machine) shares the CPU equally between
+    sessions: workers left in the sweep's session would share one session's part of a busy
+    machine, so two of them went no faster than one (measured: a CPU-bound loop took 6.3 s
+    per copy with two copies in one session, 2.3 s with each in its own, at load 7). In its
+    own session each worker is scheduled as the separate job it is. The sweep still ends
+    them: Ctrl-C reaches the parent, which terminates the pool (SIGTERM), and SIGTERM makes
+    the engine a worker runs clean up its children.
+    """
+    try:
+        os.setsid()
+    except OSError:                 # already a session leader
+        pass
     signal.signal(signal.SIGTERM, _sigterm)
+
+
+def run_task(task):
+    """Run one task ``(key, args)`` of a local pool: return ``(key, row)``, a row "failed" if the run raised.
+
+    A worker that got SIGTERM during the run (the sweep was interrupted: the engine has
+    cleaned up) exits instead of returning, as no further task will come.
+    """
+    key, args = task
+    try:
+        return key, run_combination(*args)
+    except Exception as exc:  # noqa: BLE001 - one broken run must not end the sweep
+        row = dict.fromkeys(RESULT_COLUMNS)
+        row.update(status="failed", reason=f"{type(exc).__name__}: {exc}")
+        return key, row
+    finally:
+        if _TERMINATED:       # the pool is being terminated: leave rather than wait for a task
+            raise SystemExit(1)
 
 
 def run_combination(scenario_ref, overrides, engine, run_dir):
