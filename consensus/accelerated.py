@@ -19,6 +19,14 @@ per-round contraction is :func:`accelerated_rate`, smallest for the momentum
 Frankel 1950 and Golub & Varga 1961; for consensus e.g. Muthukrishnan, Ghosh & Schultz
 1998, Liu & Morse 2011). Any ``0 <= beta < 1`` converges (Jury's test).
 
+``beta*`` is the optimum for a *fixed* sum. The default momentum (:func:`momentum_for`)
+is the one for a *moving* sum: :func:`consensus.momentum.tracking_momentum` minimises the
+worst eigenmode's tracking error for a slowly varying ``phi`` (its lag ``H(lambda)`` per
+unit of change), held to ``beta <= rho^2`` (contraction ``sqrt(beta) <= rho``). At m = 1
+``beta = t / (2 - t)``, ``t = (lambda_2 + lambda_min - 2 lambda_2 lambda_min) /
+(2 - lambda_2 - lambda_min)``: larger than ``beta*`` (0.62 against 0.34 on the
+Metropolis ring of 10), since each mode's lag falls with ``beta``.
+
 Mixing the shifted ``x_j`` (step 2 before 3) rather than adding ``dphi_i`` after the mix
 matters in closed loop: a sensor sees its own change weighted by ``w_ii`` like everyone
 else's instead of ``n`` times over; with the fastest-mixing weights (``w_ii`` small,
@@ -31,11 +39,14 @@ neighbour; ``x'_i`` stays local.
 import math
 from collections.abc import Iterable, Sequence
 
+import numpy as np
+
 from consensus.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
 from consensus.law import History
 from consensus.local import mix_floats
+from consensus.momentum import tracking_momentum
 from consensus.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
-from consensus.spectrum import canonical, rho
+from consensus.spectrum import canonical
 
 __all__ = ["accelerated_rate", "accelerated_round", "accelerated_shift", "check_momentum",
            "momentum_for", "optimal_momentum", "run_accelerated"]
@@ -125,13 +136,13 @@ def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, wei
     Same parameters as :func:`consensus.dac.run_distributed`, and
 
     momentum : float, optional
-        ``beta`` in [0, 1); None: :func:`optimal_momentum` of ``rho`` of the weights.
+        ``beta`` in [0, 1); None: :func:`momentum_for` the graph, weights and rounds.
     """
     if not isinstance(rounds_per_step, int) or rounds_per_step < 1:
         raise ValueError(f"rounds_per_step: expected an integer >= 1, got {rounds_per_step!r}")
     hoods = neighbourhoods(sensor_weights(graph, weights))
     if momentum is None:
-        beta = momentum_for(edges_of(graph), graph.number_of_nodes(), weights)
+        beta = momentum_for(edges_of(graph), graph.number_of_nodes(), weights, rounds_per_step)
     else:
         beta = check_momentum(momentum)
     laws, s, phi = start(law, s0)
@@ -161,6 +172,12 @@ def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, wei
     return history(law, positions, xs)
 
 
-def momentum_for(edges, n, weights="metropolis") -> float:
-    """Return :func:`optimal_momentum` of ``rho`` of the consensus matrix of the graph ``(edges, n)``."""
-    return optimal_momentum(rho(table_matrix(local_weight_table(edges, n, weights))))
+def momentum_for(edges, n, weights="metropolis", rounds_per_step: int = 1) -> float:
+    """Return the default momentum of the graph ``(edges, n)``: its tracking momentum.
+
+    :func:`consensus.momentum.tracking_momentum` of the eigenvalues of the consensus matrix
+    other than its 1, for ``rounds_per_step`` rounds a step. Computed once per run (the
+    scenario resolves ``network.momentum`` to it) and rounded to 2^-30.
+    """
+    lam = np.linalg.eigvalsh(table_matrix(local_weight_table(edges, n, weights)))
+    return tracking_momentum(lam[:-1], rounds_per_step)

@@ -1,7 +1,7 @@
 """``[network]`` keys of the faster estimators: ``momentum``, and what the graph resolves.
 
 * ``estimator = "accelerated"``: ``momentum`` (a number in [0, 1)) is resolved, when
-  absent, to the optimal momentum of ``rho`` of the scenario's weights
+  absent, to the tracking momentum of the scenario's weights and rounds a step
   (:func:`consensus.accelerated.momentum_for`); ``momentum`` with any other estimator is
   an error.
 * ``estimator = "finite_time"``: the graph sets the rounds a step takes (distinct
@@ -54,7 +54,7 @@ def resolve_estimator(sc, edges):
                             "(it needs every message of a fixed graph); use 'flow' or 'dac', or remove [faults]")
     if net["estimator"] == "accelerated":
         if net.get("momentum") is None:
-            net["momentum"] = momentum_for(edges, n, net["weights"])
+            net["momentum"] = momentum_for(edges, n, net["weights"], net["rounds_per_step"])
         return
     try:
         rounds = plan_for(edges, n, net["weights"]).rounds

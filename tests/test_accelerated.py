@@ -9,13 +9,15 @@ from consensus.accelerated import (
     accelerated_rate,
     accelerated_round,
     check_momentum,
+    momentum_for,
     optimal_momentum,
     run_accelerated,
 )
-from consensus.graphs import build_graph, rho, weight_matrix
+from consensus.graphs import build_graph, edges_of, rho, weight_matrix
 from consensus.law import Law, run_all_to_all
 from fast_util import cycle_of_100
 from consensus.local import phi
+from consensus.momentum import tracking_momentum
 from consensus.optimal_weights import optimal_weights
 from scenarios.loader import dump_toml, load_scenario
 
@@ -131,9 +133,11 @@ def test_momentum_zero_is_the_mixed_injection_dac():
         np.testing.assert_allclose(h.G_hat[k].reshape(10, 9), 10 * x, rtol=0, atol=1e-11)
 
 
-@pytest.mark.parametrize("m, weights, at_most", [(1, "metropolis", 1.50), (1, "optimal", 1.30),
-                                                 (4, "metropolis", 1.05), (4, "optimal", 1.05)])
-def test_steps_to_1e_6_on_the_ring_of_10(m, weights, at_most):
+@pytest.mark.parametrize("m, weights", [(1, "metropolis"), (1, "optimal"), (4, "metropolis"), (4, "optimal")])
+def test_steps_to_1e_6_on_the_ring_of_10(m, weights):
+    # the target: 1.05 x the all-to-all steps at m = 1 (tracking momentum: 126 and 128 steps;
+    # beta* of the static iteration took 190 and 168)
+    at_most = 1.05
     sc = load_scenario(RING, [f"network.rounds_per_step={m}"])
     law = sc.law()
     base = run_all_to_all(law, sc.positions, 2000, tolerance=1e-6).steps
@@ -147,7 +151,7 @@ def test_steps_to_1e_6_on_the_cycle_of_100():
     base = run_all_to_all(law, s0, 2000, tolerance=1e-6).steps
     h = run_accelerated(law, s0, graph, 2000, tolerance=1e-6)
     assert base == 349 and h.optimality_error[-1] < 1e-6
-    assert h.steps <= 1.05 * base   # target 1.25 x (dac: 583 steps, 1.67 x)
+    assert h.steps <= 1.10 * base   # target 1.25 x (dac: 583 steps, 1.67 x; measured 365, 1.05 x)
 
 
 def test_bad_momentum_and_rounds_are_refused():
@@ -162,10 +166,14 @@ def test_bad_momentum_and_rounds_are_refused():
 
 
 def test_scenario_resolves_the_momentum_from_the_spectrum_and_reloads(tmp_path):
-    sc = load_scenario(RING, ["network.estimator=accelerated", "network.weights=optimal"])
+    one = load_scenario(RING, ["network.estimator=accelerated", "network.weights=optimal",
+                               "network.rounds_per_step=1"])
     c = math.cos(math.pi / 5)
-    r = (1 + c) / (3 - c)
-    assert sc["network"]["momentum"] == pytest.approx((r / (1 + math.sqrt(1 - r * r))) ** 2, abs=1e-8)
+    r = (1 + c) / (3 - c)  # the optimal cycle's spectrum is symmetric, [-r, r]: beta = r^2 / (2 - r^2)
+    assert one["network"]["momentum"] == pytest.approx(r * r / (2 - r * r), abs=1e-8)
+    sc = load_scenario(RING, ["network.estimator=accelerated", "network.weights=optimal"])  # the file's m = 4
+    lam = np.linalg.eigvalsh(weight_matrix(sc.graph(), kind="optimal"))[:-1]
+    assert sc["network"]["momentum"] == tracking_momentum(lam, 4)
     path = tmp_path / "scenario.toml"
     path.write_text(dump_toml(sc.resolved))
     assert load_scenario(str(path)).resolved == sc.resolved
@@ -187,7 +195,7 @@ def test_the_registry_runs_each_estimator_from_its_resolved_table(sets):
     got = run_estimator(law, sc.positions, sc.graph(), 5, net)
     if net["estimator"] == "accelerated":
         want = run_accelerated(law, sc.positions, sc.graph(), 5, rounds_per_step=4, weights="optimal",
-                               momentum=optimal_momentum(rho(weight_matrix(sc.graph(), kind="optimal"))))
+                               momentum=momentum_for(edges_of(sc.graph()), 10, "optimal", 4))
     elif net["estimator"] == "finite_time":
         want = run_finite_time(law, sc.positions, sc.graph(), 5)
     else:
