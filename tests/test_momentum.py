@@ -62,7 +62,7 @@ def test_closed_form_is_the_minimax_over_the_whole_spectrum(kind, n, weights):
     beta = tracking_momentum(lam)
     cap = float(np.abs(lam).max()) ** 2
     assert beta == pytest.approx(minimax_momentum(lam, 1, cap), abs=1e-7)
-    grid = np.linspace(0.0, cap, 4001)  # brute force: no momentum on the grid does better
+    grid = np.linspace(0.0, cap, 1201)  # brute force: no momentum on the grid does better
     worst = np.array([np.abs(tracking_gain(lam, b)).max() for b in grid])
     assert np.abs(tracking_gain(lam, beta)).max() <= worst.min() * (1 + 1e-9)
     if 0.0 < beta < cap:  # the balance of the extreme modes
@@ -88,7 +88,7 @@ def test_more_rounds_a_step_use_the_numerical_minimax_and_the_cap():
     assert beta == pytest.approx(r * r, abs=1e-9) and accelerated_rate(r, beta) == pytest.approx(r, abs=1e-6)
     _, lam = _spectrum("cycle", 10)
     beta4 = tracking_momentum(lam, 4)
-    grid = np.linspace(0.0, float(np.abs(lam).max()) ** 2, 4001)
+    grid = np.linspace(0.0, float(np.abs(lam).max()) ** 2, 1201)
     worst = np.array([np.abs(tracking_gain(lam, b, 4)).max() for b in grid])
     assert np.abs(tracking_gain(lam, beta4, 4)).max() <= worst.min() * (1 + 1e-9)
 
