@@ -26,6 +26,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
+from matplotlib.ticker import NullFormatter, NullLocator
 
 GRAPHS = ("cycle", "path", "grid", "random_geometric")
 #: (label, estimator, weights) of the estimators compared, in the order drawn.
@@ -95,51 +96,66 @@ def markdown(rows):
     for n in sorted({r["n"] for r in rows if r["n"]}):
         for g in GRAPHS:
             found = [find(rows, n, g, e, w) for _, e, w in SERIES]
-            first = next((r for r in found if r is not None), None)
-            if first is None:
+            if not any(found):
                 continue
-            lines.append(f"| {n:,} | {g} | {first['rho']:.5f} | {first['all_to_all_steps']} | "
+            rho = next((f"{r['rho']:.5f}" for r in found
+                        if r and r["rho"] is not None and r["weights"] == "metropolis"), "–")
+            base = next((r["all_to_all_steps"] for r in found if r and r["all_to_all_steps"]), "–")
+            lines.append(f"| {n:,} | {g} | {rho} | {base} | "
                          + " | ".join(_cell(r) for r in found) + " |")
     return "\n".join(lines)
 
 
+def _bars(top, bottom, rows, n):
+    """Draw one n's bars (ratio on ``top``, rounds on ``bottom``); × or – where there is none."""
+    width = 0.8 / len(SERIES)
+    for k, (_, est, w) in enumerate(SERIES):
+        for x, g in enumerate(GRAPHS):
+            r = find(rows, n, g, est, w)
+            pos = x - 0.4 + (k + 0.5) * width
+            if r is None or r["steps_to_1e-6"] is None:
+                mark = "–" if r is None or r["status"] == "invalid" else "×"
+                for ax in (top, bottom):
+                    ax.text(pos, 0.97, mark, ha="center", va="top", color=COLOURS[k], fontsize=12,
+                            fontweight="bold", transform=ax.get_xaxis_transform())
+                continue
+            top.bar(pos, r["ratio"], width, color=COLOURS[k])
+            bottom.bar(pos, r["rounds_to_1e-6"], width, color=COLOURS[k])
+
+
+def _axes(top, bottom, rows, n):
+    """Set one n's scales, limits, ticks and title."""
+    ceiling = max([r["ratio"] for r in rows if r["n"] == n and r["ratio"]] + [2.0]) * 1.6
+    top.axhline(1.0, color="black", lw=0.8, ls="--")
+    top.set_yscale("log")
+    top.set_ylim(0.5, ceiling)
+    ticks = [t for t in (0.5, 0.75, 1, 1.5, 2, 3, 5, 7, 10, 15, 20) if t <= ceiling]
+    top.set_yticks(ticks, [f"{t:g}×" for t in ticks])
+    top.yaxis.set_minor_locator(NullLocator())
+    top.set_title(f"n = {n:,}")
+    bottom.set_yscale("log")
+    bottom.set_ylim(top=max([r["rounds_to_1e-6"] for r in rows if r["n"] == n and r["rounds_to_1e-6"]]
+                            + [10]) * 2.5)
+    bottom.yaxis.set_minor_formatter(NullFormatter())
+    for ax in (top, bottom):
+        ax.set_xlim(-0.5, len(GRAPHS) - 0.5)
+        ax.set_xticks(range(len(GRAPHS)), [g.replace("random_geometric", "random\ngeometric") for g in GRAPHS])
+
+
 def draw(rows, path):
-    """Draw the two-row figure (ratio of steps, rounds to 1e-6) to ``path``."""
+    """Draw the two-row figure (ratio of steps, rounds to 1e-6), one column per n, to ``path``."""
     ns = sorted({r["n"] for r in rows if r["n"]})
     fig = Figure(figsize=(4.6 * len(ns) + 1.0, 7.4), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, len(ns), squeeze=False)
-    width = 0.8 / len(SERIES)
     for col, n in enumerate(ns):
-        top, bottom = axes[0][col], axes[1][col]
-        ceiling = max([r["ratio"] for r in rows if r["n"] == n and r["ratio"]] + [2.0]) * 1.6
-        for k, (label, est, w) in enumerate(SERIES):
-            for x, g in enumerate(GRAPHS):
-                r = find(rows, n, g, est, w)
-                pos = x - 0.4 + (k + 0.5) * width
-                if r is None or r["steps_to_1e-6"] is None:
-                    mark = "–" if r is None or r["status"] == "invalid" else "×"
-                    for ax in (top, bottom):
-                        ax.text(pos, 0.97, mark, ha="center", va="top", color=COLOURS[k], fontsize=12,
-                                fontweight="bold", transform=ax.get_xaxis_transform())
-                    continue
-                top.bar(pos, r["ratio"], width, color=COLOURS[k])
-                bottom.bar(pos, r["rounds_to_1e-6"], width, color=COLOURS[k])
-        top.axhline(1.0, color="black", lw=0.8, ls="--")
-        top.set_yscale("log")
-        top.set_ylim(0.5, ceiling)
-        top.set_title(f"n = {n:,}")
-        bottom.set_yscale("log")
-        bottom.set_ylim(top=max([r["rounds_to_1e-6"] for r in rows if r["n"] == n and r["rounds_to_1e-6"]]
-                                + [10]) * 2.5)
-        for ax in (top, bottom):
-            ax.set_xticks(range(len(GRAPHS)), [g.replace("random_geometric", "random\ngeometric") for g in GRAPHS])
-        if col == 0:
-            top.set_ylabel("steps to 1e-6 / all-to-all steps")
-            bottom.set_ylabel("consensus rounds to 1e-6")
+        _bars(axes[0][col], axes[1][col], rows, n)
+        _axes(axes[0][col], axes[1][col], rows, n)
+    axes[0][0].set_ylabel("steps to 1e-6 / all-to-all steps (log)")
+    axes[1][0].set_ylabel("consensus rounds to 1e-6 (log)")
     handles = [Patch(color=c, label=s[0]) for c, s in zip(COLOURS, SERIES)]
     handles += [Line2D([], [], ls="", marker="x", color="black", label="× not converged"),
-                Line2D([], [], ls="", marker="_", color="black", label="– not run")]
+                Line2D([], [], ls="", marker="_", color="black", label="– not run or refused")]
     fig.legend(handles=handles, loc="outside lower center", ncol=3 if len(ns) < 3 else len(handles),
                frameon=False)
     fig.suptitle("Faster consensus: one round a step (finite_time: the graph's K rounds)", fontsize=11)
