@@ -36,8 +36,6 @@ def test_the_vectorized_engine_ends_as_the_reference_does(name, sets):
 
 
 def test_what_it_does_not_run_is_refused_naming_the_key():
-    with pytest.raises(ScenarioError, match="network.estimator"):
-        run_vectorized(load_scenario("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated"]))
     with pytest.raises(ScenarioError, match="tracking.fusion"):
         run_vectorized(load_scenario("consensus-tracking-cycle8", ["tracking.duration=1"]))
 

@@ -12,6 +12,8 @@ vectorized                  reference                                      retur
 :func:`run_flow`           ``agents.fault_summary.run_flow``               ``FaultHistory``
 :func:`run_with_faults`    :func:`consensus.faults.run_with_faults`        ``FaultHistory``
 :func:`run_tracking`       :func:`consensus.tracking.run_tracking`         ``TrackingRecord``
+:func:`run_accelerated`    :func:`consensus.accelerated.run_accelerated`   ``History``
+:func:`run_finite_time`    :func:`consensus.finite_time.run_finite_time`   ``History``
 =========================  ==============================================  ===================
 
 The distributed laws do the per-sensor arithmetic of :mod:`consensus.local` column by
@@ -20,8 +22,10 @@ their positions and ``G_hat`` are the reference's bits; the tracking filter is t
 information form of the same EKF update (equal up to round-off, O(n) instead of O(n^3)).
 """
 
+from consensus.vectorized.faster import run_accelerated, run_finite_time
 from consensus.vectorized.faults import run_flow, run_with_faults
 from consensus.vectorized.runs import run_all_to_all, run_distributed
 from consensus.vectorized.tracking import run_tracking
 
-__all__ = ["run_all_to_all", "run_distributed", "run_flow", "run_tracking", "run_with_faults"]
+__all__ = ["run_accelerated", "run_all_to_all", "run_distributed", "run_finite_time", "run_flow", "run_tracking",
+           "run_with_faults"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Edges", "consensus_matrix", "diagonal_first", "edges_of", "spectral_rho", "weights_of"]
+__all__ = ["Edges", "consensus_matrix", "diagonal_first", "edges_of", "spectral_rho", "table_weights", "weights_of"]
 
 
 @dataclass(frozen=True)
@@ -123,9 +123,24 @@ def diagonal_first(first, edges, coefficients, live=None, *, offset=None):
 
 
 def consensus_matrix(edges: Edges, kind: str = "metropolis") -> sp.csr_matrix:
-    """Return ``W`` as a CSR matrix with the diagonal stored first in each row (see the module)."""
-    w_ii, w = weights_of(edges, kind)
+    """Return ``W`` as a CSR matrix with the diagonal stored first in each row (see the module).
+
+    ``kind = "optimal"`` takes every weight from
+    :func:`consensus.graphs.local_weight_table` (the reference's table: the same bits).
+    """
+    w_ii, w = table_weights(edges, kind) if kind == "optimal" else weights_of(edges, kind)
     return diagonal_first(w_ii, edges, w)
+
+
+def table_weights(edges: Edges, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(w_ii, w_e)`` of :func:`consensus.graphs.local_weight_table` for every sensor and edge."""
+    from consensus.graphs import local_weight_table
+
+    pairs = zip(edges.row[edges.row < edges.col].tolist(), edges.col[edges.row < edges.col].tolist())
+    table = local_weight_table(tuple(pairs), edges.n, kind)
+    w_ii = np.array([own for own, _ in table], dtype=float)
+    w = np.array([table[i][1][j] for i, j in zip(edges.row.tolist(), edges.col.tolist())], dtype=float)
+    return w_ii, w
 
 
 def spectral_rho(W: sp.spmatrix, *, dense_up_to: int = 2000) -> float:

@@ -1,0 +1,170 @@
+"""The faster estimators on arrays: "accelerated" and "finite_time", every sensor at once.
+
+:func:`run_accelerated` and :func:`run_finite_time` take the arguments of
+:func:`consensus.accelerated.run_accelerated` and :func:`consensus.finite_time.run_finite_time`
+(plus ``every``) and run the same steps in the same order; their parameters come from the
+same functions (:func:`consensus.accelerated.momentum_for`, :func:`consensus.finite_time.plan_for`),
+so both engines use the same bits. Each per-sensor formula is done on whole arrays:
+
+- the move is :meth:`consensus.local.LocalLaw.move` (:func:`~consensus.vectorized.arith.local_move`)
+  with ``G_hat_i = n x_i``; the local terms are :func:`consensus.local.phi`;
+- accelerated: the shift ``x <- x + dphi``, ``x' <- x' + dphi`` (:func:`consensus.accelerated.accelerated_shift`),
+  then rounds ``x <- (1 + beta) (W x) - beta x'``, ``x' <- x`` (:func:`~consensus.accelerated.accelerated_round`);
+- finite time: ``x <- phi(new)``, then for each root ``x <- (W x - mu x) / (1 - mu)``
+  (:func:`~consensus.finite_time.finite_time_round`).
+
+``W x`` is the CSR product of :mod:`consensus.vectorized.network` (own term first, then the
+neighbours increasing: :func:`consensus.local.mix_floats`'s order), and each ``x_i`` is kept as
+the ``d (d + 1) / 2`` entries of its upper triangle (symmetric to the bit), so positions and
+``G_hat`` are the reference's bits. The measures of every step are ``law.measures`` of its
+placement, as :func:`consensus.plain.history` computes them.
+"""
+
+import numpy as np
+
+from consensus.accelerated import check_momentum, momentum_for
+from consensus.finite_time import plan_for
+from consensus.graphs import edges_of as graph_edges_of
+from consensus.law import History, Law
+from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
+from consensus.vectorized.network import consensus_matrix, edges_of
+from consensus.vectorized.record import Recorder, check_every
+from consensus.vectorized.runs import _placement, _steps
+
+__all__ = ["run_accelerated", "run_finite_time"]
+
+
+class _Triangle:
+    """The upper-triangle layout of symmetric d x d matrices: entries, gather index, move index."""
+
+    def __init__(self, d):
+        self.pairs = [(a, b) for a in range(d) for b in range(a, d)]
+        self.full = np.array([self.pairs.index((min(a, b), max(a, b))) for a in range(d) for b in range(d)])
+        self.index = self.full.reshape(d, d).tolist()
+
+
+class _Swarm:
+    """Positions (d, n) and the local terms (n, k) of every sensor, stepped with its own ``x_i``."""
+
+    def __init__(self, law, s0, graph, weights, steps, every):
+        self.law, self.arrays = law, LawArrays.of(law)
+        self.s = np.ascontiguousarray(s0.T)
+        self.d, self.n = self.s.shape
+        self.tri = _Triangle(self.d)
+        self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, self.n)
+        self.W = consensus_matrix(self.edges, weights)
+        self.phi = self._phi()
+        self.rec = Recorder(steps, check_every(every), (self.n, self.d), True)
+        self.errors, self.diverged = [], None
+
+    def _phi(self):
+        g, _ = local_bearings(self.s, self.arrays.p)
+        return local_phi(g, self.arrays.c2, self.tri.pairs)
+
+    def move(self, x):
+        """Move every sensor with ``G_hat_i = n x_i``; return False if a position is not finite."""
+        self.s = local_move(self.arrays, self.s, np.multiply(self.n, x), index=self.tri.index)
+        if not np.isfinite(self.s).all():
+            self.diverged = (len(self.rec.rows), "the positions stopped being finite")
+            return False
+        self.phi = self._phi()
+        return True
+
+    def record(self, k, x):
+        """Record step ``k`` (its estimates ``x``); return (objective, optimality error, V_E)."""
+        positions = np.ascontiguousarray(self.s.T)   # the reference's layout: the same sums
+        row = self.law.measures(positions)
+        G_hat = np.multiply(self.n, x)[:, self.tri.full].reshape(self.n, self.d, self.d)
+        G = self.law.G(positions)
+        self.errors.append(float(np.max(np.linalg.norm(G_hat - G, axis=(1, 2)))) / float(np.linalg.norm(G)))
+        self.rec.add(k, positions, G_hat, row)
+        return row
+
+    def finite(self, x):
+        """Return True if the estimates are finite (else note the divergence)."""
+        if np.isfinite(x).all():
+            return True
+        self.diverged = (len(self.rec.rows), "the estimates G_hat stopped being finite")
+        return False
+
+    def history(self):
+        out = self.rec.history(consensus=np.array(self.errors))
+        if self.diverged is not None:
+            out.diverged_at, out.diverged_what = self.diverged
+        return out
+
+
+def _rounds(value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"rounds_per_step: expected an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _done(row, tolerance):
+    return tolerance > 0 and row[1] < tolerance and row[2] < tolerance
+
+
+def run_accelerated(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
+                    weights: str = "metropolis", momentum: float | None = None, tolerance: float = 0.0,
+                    every: int = 1) -> History:
+    """Return the :class:`~consensus.law.History` of :func:`consensus.accelerated.run_accelerated`.
+
+    Same arguments (``momentum`` None: :func:`consensus.accelerated.momentum_for` of the
+    graph and weights), plus ``every`` (store positions and ``G_hat`` every ``every``-th
+    step and at the last); ``consensus_error`` of every step is in the history.
+    Positions and ``G_hat`` are the reference's bits.
+    """
+    s, steps, m = _placement(s0, law), _steps(steps), _rounds(rounds_per_step)
+    if momentum is None:
+        beta = momentum_for(graph_edges_of(graph), graph.number_of_nodes(), weights)
+    else:
+        beta = check_momentum(momentum)
+    run = _Swarm(law, s, graph, weights, steps, every)
+    x = prev = run.phi
+    gain = 1.0 + beta
+    with np.errstate(over="ignore", invalid="ignore"):
+        row = run.record(0, x)
+        for k in range(1, steps + 1):
+            if _done(row, tolerance):
+                break
+            phi_old = run.phi
+            if not run.move(x):
+                break
+            dphi = run.phi - phi_old
+            x, prev = x + dphi, prev + dphi
+            for _ in range(m):
+                x, prev = gain * (run.W @ x) - beta * prev, x
+            if not run.finite(x):
+                break
+            row = run.record(k, x)
+    return run.history()
+
+
+def run_finite_time(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int | None = None,
+                    weights: str = "metropolis", tolerance: float = 0.0, every: int = 1) -> History:
+    """Return the :class:`~consensus.law.History` of :func:`consensus.finite_time.run_finite_time`.
+
+    Same arguments (the graph sets the rounds: ``rounds_per_step`` must be None or the
+    plan's, :func:`consensus.finite_time.plan_for`), plus ``every``.
+    """
+    s, steps = _placement(s0, law), _steps(steps)
+    plan = plan_for(graph_edges_of(graph), graph.number_of_nodes(), weights)
+    if rounds_per_step is not None and rounds_per_step != plan.rounds:
+        raise ValueError(f"rounds_per_step: 'finite_time' takes {plan.rounds} rounds a step on this graph, "
+                         f"got {rounds_per_step!r}")
+    run = _Swarm(law, s, graph, weights, steps, every)
+    x = run.phi
+    with np.errstate(over="ignore", invalid="ignore"):
+        row = run.record(0, x)
+        for k in range(1, steps + 1):
+            if _done(row, tolerance):
+                break
+            if not run.move(x):
+                break
+            x = run.phi
+            for root, divisor in zip(plan.roots, plan.divisors):
+                x = (run.W @ x - root * x) / divisor
+            if not run.finite(x):
+                break
+            row = run.record(k, x)
+    return run.history()
