@@ -6,7 +6,7 @@ import pytest
 from agents.engines.reference import run_reference
 from agents.engines.vectorized import run_vectorized
 from agents.results.summary import build_summary
-from scenarios import ScenarioError, load_scenario
+from scenarios import load_scenario
 from swarm_util import read_summary, swarm
 
 CASES = [
@@ -33,11 +33,6 @@ def test_the_vectorized_engine_ends_as_the_reference_does(name, sets):
     np.testing.assert_allclose(vec["final"]["positions"], ref["final"]["positions"], rtol=1e-9, atol=1e-9)
     if "tracking" in ref:
         assert vec["tracking"]["moving"]["rmse"] == pytest.approx(ref["tracking"]["moving"]["rmse"], rel=1e-9)
-
-
-def test_what_it_does_not_run_is_refused_naming_the_key():
-    with pytest.raises(ScenarioError, match="tracking.fusion"):
-        run_vectorized(load_scenario("consensus-tracking-cycle8", ["tracking.duration=1"]))
 
 
 def test_stored_steps_reach_the_results_folder(tmp_path):

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
+from agents.engines.reference_tracking import run_consensus_moving
 from consensus import faults, law as law_module, vectorized
+from consensus.consensus_tracking import run_consensus_tracking
 from consensus.dac import run_distributed
 from consensus.tracking import AllToAll, Dac, noise_draws, run_tracking, tracking_history
 from scenarios import list_shipped, load_scenario
@@ -41,16 +43,24 @@ class _Reference:
                                       estimator="flow", tolerance=tolerance)
 
 
-def _tracking(sc, run):
+def _tracking(sc, run, consensus_run):
+    """The ``moving`` run of a tracking scenario (its fusion) and its RMSE."""
     spec = tracking_spec(sc)
     law = sc.law(p=spec.initial_estimate)
+    z, sigmas = noise_draws(sc.seed, sc.n, spec.steps), np.array(sc["sensors"]["sigmas"], dtype=float)
+    if spec.fusion == "consensus":
+        record = run_consensus_moving(sc, spec, law, z, sigmas, run=consensus_run)
+        return tracking_history(law, record), _rmse(record)
     mover = AllToAll(sc["control"]["integrator"]) if sc.all_to_all else Dac(
         sc.graph(), sc["network"]["rounds_per_step"], sc["network"]["weights"])
-    record = run(law, sc.positions, spec.motion, noise_draws(sc.seed, sc.n, spec.steps),
-                 np.array(sc["sensors"]["sigmas"], dtype=float), spec.initial_estimate,
+    record = run(law, sc.positions, spec.motion, z, sigmas, spec.initial_estimate,
                  spec.initial_covariance, dt=spec.dt, q=spec.process_noise,
                  gradient_steps=spec.gradient_steps, mover=mover)
-    return tracking_history(law, record)
+    return tracking_history(law, record), _rmse(record)
+
+
+def _rmse(record):
+    return float(np.sqrt(np.mean(np.sum((record.estimate - record.truth) ** 2, axis=1))))
 
 
 def _steps_to(history, threshold=1e-6):
@@ -62,7 +72,9 @@ def _steps_to(history, threshold=1e-6):
 def test_shipped_scenario_ends_as_on_the_reference(name):
     sc = load_scenario(name)
     if "tracking" in sc.resolved:
-        theirs, ours = _tracking(sc, run_tracking), _tracking(sc, vectorized.run_tracking)
+        (theirs, rmse), (ours, our_rmse) = (_tracking(sc, run_tracking, run_consensus_tracking),
+                                            _tracking(sc, vectorized.run_tracking, vectorized.run_consensus_tracking))
+        assert our_rmse == pytest.approx(rmse, rel=1e-9)
     else:
         theirs, ours = _swarm(sc, _Reference), _swarm(sc, vectorized)
     assert ours.steps == theirs.steps

@@ -35,11 +35,12 @@ from scenarios.tracking_schema import tracking_spec
 __all__ = ["run_consensus_moving", "run_tracking_reference"]
 
 
-def run_tracking_reference(scenario, *, run=run_tracking, engine="reference"):
+def run_tracking_reference(scenario, *, run=run_tracking, engine="reference", consensus_run=run_consensus_tracking):
     """Return the :class:`TrackingRunResult` of a ``[tracking]`` scenario run in this process.
 
-    ``run`` is the runner of :func:`consensus.tracking.run_tracking`'s signature (the
-    vectorized engine passes its own) and ``engine`` the name in the result. A run stops early (status ``"failed"``) if the estimate or the true target reaches a
+    ``run`` is the runner of :func:`consensus.tracking.run_tracking`'s signature and
+    ``consensus_run`` that of :func:`consensus.consensus_tracking.run_consensus_tracking`
+    (the vectorized engine passes its own) and ``engine`` the name in the result. A run stops early (status ``"failed"``) if the estimate or the true target reaches a
     sensor (no bearing, no range derivative); Ctrl-C gives ``"interrupted"``.
     """
     spec = tracking_spec(scenario)
@@ -51,7 +52,7 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference"):
     try:
         if spec.fusion == "consensus":
             t0 = time.perf_counter()
-            records["moving"] = run_consensus_moving(scenario, spec, law, z, sigmas)
+            records["moving"] = run_consensus_moving(scenario, spec, law, z, sigmas, run=consensus_run)
             timing["moving_wall_s"] = time.perf_counter() - t0
             if records["moving"].failure:
                 status, reason = "failed", f"the moving run stopped at {records['moving'].failure}"
@@ -78,10 +79,10 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference"):
                              extra, records=records)
 
 
-def run_consensus_moving(scenario, spec, law, z, sigmas):
-    """Return the :class:`~consensus.consensus_tracking.ConsensusTrackingRecord` of the swarm."""
+def run_consensus_moving(scenario, spec, law, z, sigmas, *, run=run_consensus_tracking):
+    """Return the :class:`~consensus.consensus_tracking.ConsensusTrackingRecord` of the swarm (``run``: the runner)."""
     net, faults = scenario["network"], faults_of(scenario)
-    return run_consensus_tracking(
+    return run(
         law, scenario.positions, scenario.graph(), spec.motion, z, sigmas, spec.initial_estimate,
         spec.initial_covariance, dt=spec.dt, q=spec.process_noise, gradient_steps=spec.gradient_steps,
         rounds_per_step=net["rounds_per_step"], weights=net["weights"], estimator=net["estimator"],

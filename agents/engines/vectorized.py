@@ -32,10 +32,6 @@ def check_vectorized(scenario):
     if net is not None and net["estimator"] not in ESTIMATORS:
         raise ScenarioError(f"network.estimator: {net['estimator']!r} is not available on the vectorized engine "
                             f"(expected one of: {', '.join(ESTIMATORS)}); use --engine reference or processes")
-    tracking = scenario.resolved.get("tracking")
-    if tracking is not None and tracking.get("fusion", "central") != "central":
-        raise ScenarioError("tracking.fusion: 'consensus' is not available on the vectorized engine; "
-                            "use --engine reference or processes")
 
 
 def run_vectorized(scenario):
@@ -56,7 +52,8 @@ def run_vectorized(scenario):
          "accelerated": partial(_faster, run=vectorized.run_accelerated, every=every),
          "finite_time": partial(_faster, run=vectorized.run_finite_time, every=every)},
         partial(run_faulty, run=vectorized.run_with_faults, every=every),
-        partial(run_tracking_reference, run=partial(vectorized.run_tracking, every=every), engine="vectorized"),
+        partial(run_tracking_reference, run=partial(vectorized.run_tracking, every=every), engine="vectorized",
+                consensus_run=vectorized.run_consensus_tracking),
     )
     return run_in_process(scenario, runners)
 

@@ -4,17 +4,18 @@ Each runner takes the arguments of its reference twin, plus ``every`` (store pos
 and ``G_hat`` every ``every``-th step and at the last one; the measures are taken at
 every step), runs the same algorithm in the same order and returns the same type:
 
-=========================  ==============================================  ===================
-vectorized                  reference                                      returns
-=========================  ==============================================  ===================
-:func:`run_all_to_all`     :func:`consensus.law.run_all_to_all`            ``History``
-:func:`run_distributed`    :func:`consensus.dac.run_distributed`           ``History``
-:func:`run_flow`           ``agents.fault_summary.run_flow``               ``FaultHistory``
-:func:`run_with_faults`    :func:`consensus.faults.run_with_faults`        ``FaultHistory``
-:func:`run_tracking`       :func:`consensus.tracking.run_tracking`         ``TrackingRecord``
-:func:`run_accelerated`    :func:`consensus.accelerated.run_accelerated`   ``History``
-:func:`run_finite_time`    :func:`consensus.finite_time.run_finite_time`   ``History``
-=========================  ==============================================  ===================
+==============================  ===========================================================  ===========================
+vectorized                      reference                                                    returns
+==============================  ===========================================================  ===========================
+:func:`run_all_to_all`          :func:`consensus.law.run_all_to_all`                         ``History``
+:func:`run_distributed`         :func:`consensus.dac.run_distributed`                        ``History``
+:func:`run_flow`                ``agents.fault_summary.run_flow``                            ``FaultHistory``
+:func:`run_with_faults`         :func:`consensus.faults.run_with_faults`                     ``FaultHistory``
+:func:`run_tracking`            :func:`consensus.tracking.run_tracking`                      ``TrackingRecord``
+:func:`run_accelerated`         :func:`consensus.accelerated.run_accelerated`                ``History``
+:func:`run_finite_time`         :func:`consensus.finite_time.run_finite_time`                ``History``
+:func:`run_consensus_tracking`  :func:`consensus.consensus_tracking.run_consensus_tracking`  ``ConsensusTrackingRecord``
+==============================  ===========================================================  ===========================
 
 The distributed laws do the per-sensor arithmetic of :mod:`consensus.local` column by
 column and sum neighbours in increasing order (:mod:`consensus.vectorized.network`), so
@@ -22,10 +23,11 @@ their positions and ``G_hat`` are the reference's bits; the tracking filter is t
 information form of the same EKF update (equal up to round-off, O(n) instead of O(n^3)).
 """
 
+from consensus.vectorized.consensus_tracking import run_consensus_tracking
 from consensus.vectorized.faster import run_accelerated, run_finite_time
 from consensus.vectorized.faults import run_flow, run_with_faults
 from consensus.vectorized.runs import run_all_to_all, run_distributed
 from consensus.vectorized.tracking import run_tracking
 
-__all__ = ["run_accelerated", "run_all_to_all", "run_distributed", "run_finite_time", "run_flow", "run_tracking",
+__all__ = ["run_accelerated", "run_all_to_all", "run_consensus_tracking", "run_distributed", "run_finite_time", "run_flow", "run_tracking",
            "run_with_faults"]

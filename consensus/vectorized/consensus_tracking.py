@@ -1,0 +1,134 @@
+"""Tracking with no central filter on arrays: :func:`consensus.consensus_tracking.run_consensus_tracking`, all at once.
+
+The same time steps in the same order as the reference (departures, predict, measure,
+contribute and inject, ``gradient_steps`` moves each with ``rounds_per_step`` rounds on
+the stacked state, fuse), every sensor still taking part at once:
+
+- the filters are :mod:`consensus.vectorized.infofilter` (the per-sensor filter's bits);
+- the move is :meth:`consensus.local.LocalLaw.move` with each sensor's own estimate as its
+  target (:func:`~consensus.vectorized.arith.local_move` with one target per sensor) and
+  ``G_hat_i = n_alive x_G,i``, the local terms :func:`consensus.local.phi` about it;
+- the rounds are :class:`~consensus.vectorized.info_network.InfoArrays`.
+
+It returns the reference's :class:`~consensus.consensus_tracking.ConsensusTrackingRecord`
+(every step kept, as the reference keeps it).
+"""
+
+import numpy as np
+
+from consensus.consensus_tracking import ConsensusTrackingRecord, _checked, survivor_optimality_error
+from consensus.graphs import GraphError
+from consensus.placement import PlacementError
+from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
+from consensus.vectorized.info_network import InfoArrays
+from consensus.vectorized.infofilter import contributions, fuse_all, measure_ranges, predict_all
+from consensus.vectorized.network import edges_of
+
+__all__ = ["run_consensus_tracking"]
+
+
+def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: float, q: float,
+                           gradient_steps: int = 1, rounds_per_step: int = 1, weights: str = "metropolis",
+                           estimator: str = "dac", moving: bool = True, departures=None, loss: float = 0.0,
+                           seed: int = 0) -> ConsensusTrackingRecord:
+    """Return the :class:`ConsensusTrackingRecord` of :func:`consensus.consensus_tracking.run_consensus_tracking`.
+
+    Same arguments (without ``fuse``: the filter is :func:`consensus.infofilter.fuse_i`'s),
+    ``graph`` a networkx graph on nodes ``0..n-1``. Departures and lost messages need
+    ``estimator = "flow"`` here (what the scenarios allow).
+
+    Raises
+    ------
+    ValueError
+        For inconsistent shapes, non-finite numbers or counts below 1 (the reference's
+        checks), and for departures or loss with estimator "dac".
+    consensus.placement.PlacementError
+        If ``x0`` sits on a sensor.
+    """
+    s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step)
+    departures = dict(departures or {})
+    if departures and estimator != "flow":
+        raise ValueError("departures: the vectorized consensus tracking runs them with estimator 'flow' only")
+    arrays = LawArrays.of(law)
+    g0, _ = local_bearings(np.ascontiguousarray(s0.T), x0)
+    net = InfoArrays(edges_of(graph, len(s0)), local_phi(g0, arrays.c2), estimator=estimator, weights=weights,
+                     loss=loss, seed=seed)
+    run = _Run(law, arrays, s0, sigmas, x0, P0, departures, net)
+    try:
+        for k in range(len(z)):
+            run.time_step(k, k * dt, motion.position(k * dt), z[k], dt if k else 0.0, q,
+                          gradient_steps, rounds_per_step, moving)
+    except (PlacementError, GraphError, np.linalg.LinAlgError) as exc:
+        run.failure = f"time step {len(run.rows)}: {exc}"
+    return run.record()
+
+
+class _Run:
+    """The state of every sensor: positions, own filters, the consensus arrays."""
+
+    def __init__(self, law, arrays, s0, sigmas, x0, P0, departures, net):
+        self.law, self.arrays, self.sigmas, self.departures, self.net = law, arrays, sigmas, departures, net
+        self.n, self.d = np.shape(s0)
+        self.s = np.array(s0, dtype=float)
+        self.x = np.tile(np.asarray(x0, dtype=float), (self.n, 1))
+        self.P = np.tile(np.asarray(P0, dtype=float), (self.n, 1, 1))
+        self.rows, self.failure, self.left = [], "", {}
+        self.traj = [self._snapshot()]
+
+    def _snapshot(self):
+        n, d = self.n, self.d
+        return self.s.copy(), self.x.copy(), self.net.G_hat().reshape(n, d, d), self.net.alive.copy()
+
+    def _leave(self, step):
+        for i in sorted(i for i, when in self.departures.items() if when == step):
+            self.left[i] = step
+            self.net.depart(i)
+
+    def time_step(self, k, t, p, z_k, dt, q, gradient_steps, m, moving):
+        self._leave(k * gradient_steps)
+        live = self.net.live()
+        measured_from = self.s.copy()
+        if k:
+            self.P[live] = predict_all(self.P[live], dt=dt, q=q)
+        ranges = measure_ranges(p, self.s[live], self.sigmas[live], z_k[live])
+        self.net.measured(live, contributions(self.x[live], self.s[live], ranges, self.sigmas[live]))
+        opt = survivor_optimality_error(measured_from, p, self.law.c, self.net.alive)
+        for g in range(gradient_steps):
+            if g:
+                self._leave(k * gradient_steps + g)
+            self._gradient_step(k * gradient_steps + g, m, moving)
+        live = self.net.live()
+        n_alive = int(self.net.alive.sum())
+        self.x[live], self.P[live] = fuse_all(self.x[live], self.P[live], self.net.info()[live], n_alive)
+        self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), self.x.copy(), self.P.copy()))
+
+    def _gradient_step(self, step, m, moving):
+        live = self.net.live()
+        own = self.arrays.rows(live).about(np.ascontiguousarray(self.x[live].T))
+        if moving:
+            G_hat = self.net.G_hat()[live]
+            self.s[live] = local_move(own, np.ascontiguousarray(self.s[live].T), G_hat).T
+        g, _ = local_bearings(np.ascontiguousarray(self.s[live].T), own.p)
+        self.net.rounds(step, m, local_phi(g, own.c2))
+        self.traj.append(self._snapshot())
+
+    def record(self):
+        n, d, rows = self.n, self.d, self.rows
+        if rows:
+            t, p, s, opt, alive, x, P = (np.array(col) for col in zip(*rows))
+        else:
+            t, p, s, opt = np.zeros(0), np.zeros((0, d)), np.zeros((0, n, d)), np.zeros(0)
+            alive, x, P = np.zeros((0, n), bool), np.zeros((0, n, d)), np.zeros((0, n, d, d))
+        positions, steer, G_hat, live = (np.array(col) for col in zip(*self.traj))
+        w = alive[..., None] / alive.sum(axis=1)[:, None, None]
+        w_steer = live[..., None] / live.sum(axis=1)[:, None, None]
+        return ConsensusTrackingRecord(
+            t=t.astype(float),
+            truth=p.reshape(-1, d), estimate=(w * x).sum(axis=1),
+            P=(w[..., None] * P).sum(axis=1), measured_from=s.reshape(-1, n, d),
+            optimality_error=opt.astype(float), positions=positions,
+            steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=self.failure,
+            sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
+            sensor_steering=steer, alive=alive.reshape(-1, n),
+            departures=dict(self.left), lost=self.net.lost)
+

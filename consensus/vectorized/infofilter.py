@@ -1,0 +1,80 @@
+"""Every sensor's extended information filter at once: :mod:`consensus.infofilter` on stacks.
+
+Each function does what its per-sensor twin does, for a stack of sensors, with the same
+numpy operations on the same numbers: the same elementwise formulas, ``np.linalg.inv`` /
+``cholesky`` on a stack of d x d matrices (LAPACK runs matrix by matrix, as for one),
+matrix products as stacked ``matmul`` of (d, d) by (d, 1) (the bits of ``A @ v``) and
+dot products as ``np.vecdot`` (the bits of ``a @ b``), so row ``i`` is the twin's result
+for sensor ``i``, bit for bit (tested).
+"""
+
+import numpy as np
+
+from consensus.local import MIN_RANGE, PlacementError
+
+__all__ = ["contributions", "fuse_all", "measure_ranges", "predict_all"]
+
+
+def predict_all(P: np.ndarray, *, dt: float, q: float) -> np.ndarray:
+    """Return every prior covariance ``P_i + (q dt) I`` (:func:`consensus.infofilter.predict_i`), shape (n, d, d)."""
+    return P + (q * dt) * np.eye(P.shape[-1])
+
+
+def measure_ranges(p: np.ndarray, s: np.ndarray, sigmas: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Return every ``||p - s_i|| + sigma_i z_i`` (:func:`consensus.ranging.measure_range`), shape (n,)."""
+    diff = np.asarray(p, dtype=float) - s
+    return np.sqrt(np.vecdot(diff, diff)) + sigmas * z
+
+
+def contributions(x: np.ndarray, s: np.ndarray, m: np.ndarray, sigmas: np.ndarray) -> np.ndarray:
+    """Return every ``[U_i | y_i]`` of :func:`consensus.infofilter.contribution_i`, shape (n, d*d + d).
+
+    ``x`` (n, d) the priors (linearisation points), ``s`` (n, d) where each measured,
+    ``m`` (n,) the ranges, ``sigmas`` (n,).
+
+    Raises
+    ------
+    consensus.placement.PlacementError
+        If an estimate sits on its sensor (the message of the first such sensor's twin).
+    """
+    n, d = x.shape
+    r = s - x
+    rn = np.linalg.norm(r, axis=-1)
+    close = np.flatnonzero(rn < MIN_RANGE)
+    if close.size:
+        raise PlacementError(f"sensor 0 is at the target (range {float(rn[close[0]]):.3g}); "
+                             "its bearing is undefined")
+    H = -r / rn[:, None]
+    inv_R = 1.0 / (sigmas * sigmas)
+    U = (H[:, :, None] * H[:, None, :]) * inv_R[:, None, None]
+    y = H * ((m - np.linalg.norm(x - s, axis=-1) + np.vecdot(H, x)) * inv_R)[:, None]
+    return np.concatenate([U.reshape(n, d * d), y], axis=1)
+
+
+def _apply(A, v):
+    """Return every ``A_i @ v_i`` with the bits of the 2-D by 1-D product."""
+    return np.matmul(A, v[:, :, None])[:, :, 0]
+
+
+def fuse_all(x: np.ndarray, P: np.ndarray, info: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return every posterior ``(x, P)`` of :func:`consensus.infofilter.fuse_i`, shapes (n, d), (n, d, d).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If some ``P_i^-1 + weight U_bar_i`` is not positive definite (the twin's message).
+    """
+    n, d = x.shape
+    U, y = info[:, :d * d].reshape(n, d, d), info[:, d * d:]
+    omega = np.linalg.inv(P)
+    omega = 0.5 * (omega + np.swapaxes(omega, 1, 2))
+    post = omega + weight * U
+    try:
+        L = np.linalg.cholesky(post)
+    except np.linalg.LinAlgError:
+        raise np.linalg.LinAlgError(f"the fused information P^-1 + {weight:g} U_bar is not positive "
+                                    "definite") from None
+    L_inv = np.linalg.inv(L)
+    P_new = np.swapaxes(L_inv, 1, 2) @ L_inv
+    P_new = 0.5 * (P_new + np.swapaxes(P_new, 1, 2))
+    return _apply(P_new, _apply(omega, x) + weight * y), P_new
