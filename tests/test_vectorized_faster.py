@@ -128,3 +128,12 @@ def test_what_the_reference_refuses_stays_refused():
         load_scenario("faults-cycle10-kill", ["network.estimator=accelerated"])
     with pytest.raises(ScenarioError, match="network.weights: 'optimal' is not available with estimator 'flow'"):
         load_scenario("swarm-uav-ugv-ring-3d", ["network.weights=optimal", "network.estimator=flow"])
+
+
+@pytest.mark.parametrize("sets", [["network.estimator=accelerated"],
+                                  ["network.estimator=finite_time", "network.rounds_per_step=5"]])
+def test_a_run_that_diverges_stops_where_the_reference_stops(sets):
+    scenario = load_scenario("swarm-uav-ugv-ring-3d", ["control.step=50", "control.steps=200", *sets])
+    ref, vec = build_summary(run_reference(scenario)), build_summary(run_vectorized(scenario))
+    assert ref["status"] == vec["status"] == "failed" and ref["reason"].startswith("diverged at step")
+    assert (vec["reason"], vec["steps"]) == (ref["reason"], ref["steps"])

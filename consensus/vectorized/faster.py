@@ -76,7 +76,8 @@ class _Swarm:
         row = self.law.measures(positions)
         G_hat = np.multiply(self.n, x)[:, self.tri.full].reshape(self.n, self.d, self.d)
         G = self.law.G(positions)
-        self.errors.append(float(np.max(np.linalg.norm(G_hat - G, axis=(1, 2)))) / float(np.linalg.norm(G)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.errors.append(float(np.max(np.linalg.norm(G_hat - G, axis=(1, 2))) / np.linalg.norm(G)))
         self.rec.add(k, positions, G_hat, row)
         return row
 
