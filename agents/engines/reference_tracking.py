@@ -35,13 +35,15 @@ from scenarios.tracking_schema import tracking_spec
 __all__ = ["run_consensus_moving", "run_tracking_reference"]
 
 
-def run_tracking_reference(scenario, *, run=run_tracking, engine="reference", consensus_run=run_consensus_tracking):
+def run_tracking_reference(scenario, *, run=run_tracking, engine="reference",
+                           consensus_run=run_consensus_tracking):
     """Return the :class:`TrackingRunResult` of a ``[tracking]`` scenario run in this process.
 
     ``run`` is the runner of :func:`consensus.tracking.run_tracking`'s signature and
     ``consensus_run`` that of :func:`consensus.consensus_tracking.run_consensus_tracking`
-    (the vectorized engine passes its own) and ``engine`` the name in the result. A run stops early (status ``"failed"``) if the estimate or the true target reaches a
-    sensor (no bearing, no range derivative); Ctrl-C gives ``"interrupted"``.
+    (the vectorized engine passes its own); ``engine`` is the name in the result. A run
+    stops early (status ``"failed"``) if the estimate or the true target reaches a sensor
+    (no bearing, no range derivative); Ctrl-C gives ``"interrupted"``.
     """
     spec = tracking_spec(scenario)
     law = scenario.law(p=spec.initial_estimate)

@@ -29,5 +29,5 @@ from consensus.vectorized.faults import run_flow, run_with_faults
 from consensus.vectorized.runs import run_all_to_all, run_distributed
 from consensus.vectorized.tracking import run_tracking
 
-__all__ = ["run_accelerated", "run_all_to_all", "run_consensus_tracking", "run_distributed", "run_finite_time", "run_flow", "run_tracking",
-           "run_with_faults"]
+__all__ = ["run_accelerated", "run_all_to_all", "run_consensus_tracking", "run_distributed", "run_finite_time",
+           "run_flow", "run_tracking", "run_with_faults"]
