@@ -104,20 +104,21 @@ def test_the_tolerance_stops_at_the_reference_step():
     np.testing.assert_array_equal(ours.positions[-1], theirs.positions[-1])
 
 
-@pytest.mark.parametrize("sets", [
-    ["network.estimator=accelerated"],
-    ["network.estimator=accelerated", "network.weights=optimal", "network.rounds_per_step=1"],
-    ["network.estimator=finite_time", "network.rounds_per_step=5"],
-    ["network.estimator=dac", "network.weights=optimal"],
+@pytest.mark.parametrize("name, sets", [
+    ("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated"]),
+    ("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated", "network.weights=optimal", "network.rounds_per_step=1"]),
+    ("swarm-uav-ugv-ring-3d", ["network.estimator=finite_time", "network.rounds_per_step=5"]),
+    ("swarm-uav-ugv-ring-3d", ["network.estimator=dac", "network.weights=optimal"]),
+    ("swarm-grid-3d-n12", ["network.estimator=accelerated", "network.rounds_per_step=1"]),
+    ("swarm-star-ellipse-2d-n7", ["network.estimator=finite_time", "network.rounds_per_step=2"]),
+    ("swarm-ellipse-path-2d", ["network.estimator=accelerated", "network.weights=optimal", "network.rounds_per_step=1"]),
 ])
-def test_the_engine_ends_as_the_reference_does(sets):
-    scenario = load_scenario("swarm-uav-ugv-ring-3d", ["control.steps=150", *sets])
+def test_the_engine_ends_as_the_reference_does(name, sets):
+    scenario = load_scenario(name, ["control.steps=250", *sets])
     ref, vec = build_summary(run_reference(scenario)), build_summary(run_vectorized(scenario))
     assert vec["engine"] == "vectorized" and vec["status"] == ref["status"] == "completed"
     assert vec["steps"] == ref["steps"] and vec["network"] == ref["network"]
-    assert (vec["steps_to_1e-6"] is None) == (ref["steps_to_1e-6"] is None)
-    if ref["steps_to_1e-6"] is not None:
-        assert abs(vec["steps_to_1e-6"] - ref["steps_to_1e-6"]) <= 1
+    assert ref["steps_to_1e-6"] is not None and abs(vec["steps_to_1e-6"] - ref["steps_to_1e-6"]) <= 1
     scale = max(abs(ref["lower_bound"]), 1.0)
     assert abs(vec["final"]["optimality_error"] - ref["final"]["optimality_error"]) <= 1e-9 * scale
     np.testing.assert_array_equal(vec["final"]["positions"], ref["final"]["positions"])
