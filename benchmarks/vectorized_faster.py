@@ -4,8 +4,10 @@ The problem of ``benchmarks/vectorized.py`` (3D, no constraint, n sensors 5-10 u
 a target at the origin in seeded random directions, ``h = 0.02 / n``) on a cycle, m = 1:
 
 - ``accelerated``: :func:`consensus.accelerated.run_accelerated` /
-  :func:`consensus.vectorized.run_accelerated` (β from ρ of the Metropolis weights, or
-  ``--momentum`` where the dense ρ is too big to compute);
+  :func:`consensus.vectorized.run_accelerated`, β given to both (computed once, outside the
+  timed runs: :func:`consensus.accelerated.momentum_for` of the Metropolis weights; above
+  2,000 sensors from the cycle's closed-form ρ = 1/3 + (2/3) cos(2π/n), the dense ρ being
+  too big; or ``--momentum``);
 - ``finite_time``: :func:`consensus.finite_time.run_finite_time` / the vectorized twin
   (K = n/2 rounds a step on a cycle of even n; limited to 500 sensors);
 - ``consensus_fusion``: :func:`consensus.consensus_tracking.run_consensus_tracking` / the
@@ -31,9 +33,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from consensus.accelerated import run_accelerated  # noqa: E402
+from consensus.accelerated import momentum_for, optimal_momentum, run_accelerated  # noqa: E402
 from consensus.consensus_tracking import run_consensus_tracking  # noqa: E402
 from consensus.finite_time import run_finite_time  # noqa: E402
+from consensus.graphs import edges_of  # noqa: E402
 from consensus.law import Law  # noqa: E402
 from consensus.motion import Circular  # noqa: E402
 from consensus.potentials import NoPotential  # noqa: E402
@@ -45,11 +48,13 @@ RUNNERS = {
     "consensus_fusion": (run_consensus_tracking, vectorized.run_consensus_tracking),
 }
 #: Steps timed per (case, engine) at n = 1,000 (scaled by 1000 / n, at least 2).
-STEPS = {("accelerated", "reference"): 20, ("accelerated", "vectorized"): 2000,
+STEPS = {("accelerated", "reference"): 60, ("accelerated", "vectorized"): 2000,
          ("finite_time", "reference"): 2, ("finite_time", "vectorized"): 20,
          ("consensus_fusion", "reference"): 10, ("consensus_fusion", "vectorized"): 500}
 
 
+#: Above this n the momentum comes from the cycle's closed-form rho (the reference's dense rho is too big).
+DENSE_RHO_MAX = 2000
 #: Range noise of the consensus-fusion problem.
 SIGMA = 300.0
 
@@ -96,6 +101,11 @@ def _timed(fn):
 def measure(case, engine, n, scale, momentum):
     """Return a result row: steps, steps/s (wall), steps/s (cpu)."""
     run = RUNNERS[case][engine == "vectorized"]
+    if case == "accelerated" and momentum is None:      # computed once, outside the timed runs
+        if n > DENSE_RHO_MAX:   # rho of the cycle's Metropolis weights (all 1/3): 1/3 + (2/3) cos(2 pi / n)
+            momentum = optimal_momentum(1.0 / 3.0 + 2.0 / 3.0 * np.cos(2.0 * np.pi / n))
+        else:
+            momentum = momentum_for(edges_of(_cycle(n)), n)
     steps = max(2, int(scale * STEPS[case, engine] * 1000 / n))
     _timed(_call(case, run, n, 1, momentum))                 # caches (plan, momentum), imports
     wall1, cpu1 = _timed(_call(case, run, n, 1, momentum))

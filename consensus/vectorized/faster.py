@@ -16,8 +16,9 @@ so both engines use the same bits. Each per-sensor formula is done on whole arra
 ``W x`` is the CSR product of :mod:`consensus.vectorized.network` (own term first, then the
 neighbours increasing: :func:`consensus.local.mix_floats`'s order), and each ``x_i`` is kept as
 the ``d (d + 1) / 2`` entries of its upper triangle (symmetric to the bit), so positions and
-``G_hat`` are the reference's bits. The measures of every step are ``law.measures`` of its
-placement, as :func:`consensus.plain.history` computes them.
+``G_hat`` are the reference's bits. The measures of every step are those of ``law.measures``
+of its placement (:func:`consensus.vectorized.record.measures`: the same operations, the
+bound computed once), as :func:`consensus.plain.history` computes them.
 """
 
 import numpy as np
@@ -28,7 +29,7 @@ from consensus.graphs import edges_of as graph_edges_of
 from consensus.law import History, Law
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.network import consensus_matrix, edges_of
-from consensus.vectorized.record import Recorder, check_every
+from consensus.vectorized.record import Recorder, check_every, measures, run_bound
 from consensus.vectorized.runs import _placement, _steps
 
 __all__ = ["run_accelerated", "run_finite_time"]
@@ -54,7 +55,7 @@ class _Swarm:
         self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, self.n)
         self.W = consensus_matrix(self.edges, weights)
         self.phi = self._phi()
-        self.rec = Recorder(steps, check_every(every), (self.n, self.d), True)
+        self.rec, self.bound = Recorder(steps, check_every(every), (self.n, self.d), True), run_bound(law)
         self.errors, self.diverged = [], None
 
     def _phi(self):
@@ -73,9 +74,8 @@ class _Swarm:
     def record(self, k, x):
         """Record step ``k`` (its estimates ``x``); return (objective, optimality error, V_E)."""
         positions = np.ascontiguousarray(self.s.T)   # the reference's layout: the same sums
-        row = self.law.measures(positions)
+        row, G = measures(self.law, positions, self.bound)   # law.measures' numbers, its G kept
         G_hat = np.multiply(self.n, x)[:, self.tri.full].reshape(self.n, self.d, self.d)
-        G = self.law.G(positions)
         with np.errstate(divide="ignore", invalid="ignore"):
             self.errors.append(float(np.max(np.linalg.norm(G_hat - G, axis=(1, 2))) / np.linalg.norm(G)))
         self.rec.add(k, positions, G_hat, row)
