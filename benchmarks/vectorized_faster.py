@@ -5,9 +5,10 @@ a target at the origin in seeded random directions, ``h = 0.02 / n``) on a cycle
 
 - ``accelerated``: :func:`consensus.accelerated.run_accelerated` /
   :func:`consensus.vectorized.run_accelerated`, β given to both (computed once, outside the
-  timed runs: :func:`consensus.accelerated.momentum_for` of the Metropolis weights; above
-  2,000 sensors from the cycle's closed-form ρ = 1/3 + (2/3) cos(2π/n), the dense ρ being
-  too big; or ``--momentum``);
+  timed runs: the default :func:`consensus.accelerated.momentum_for` of the Metropolis
+  weights; above 2,000 sensors, whose dense spectrum is too big, the optimal momentum of
+  the cycle's closed-form ρ = 1/3 + (2/3) cos(2π/n); or ``--momentum``: the rate of a step
+  does not depend on β);
 - ``finite_time``: :func:`consensus.finite_time.run_finite_time` / the vectorized twin
   (K = n/2 rounds a step on a cycle of even n; limited to 500 sensors);
 - ``consensus_fusion``: :func:`consensus.consensus_tracking.run_consensus_tracking` / the

@@ -111,13 +111,13 @@ def run_accelerated(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     """Return the :class:`~consensus.law.History` of :func:`consensus.accelerated.run_accelerated`.
 
     Same arguments (``momentum`` None: :func:`consensus.accelerated.momentum_for` of the
-    graph and weights), plus ``every`` (store positions and ``G_hat`` every ``every``-th
+    graph, weights and rounds a step), plus ``every`` (store positions and ``G_hat`` every ``every``-th
     step and at the last); ``consensus_error`` of every step is in the history.
     Positions and ``G_hat`` are the reference's bits.
     """
     s, steps, m = _placement(s0, law), _steps(steps), _rounds(rounds_per_step)
     if momentum is None:
-        beta = momentum_for(graph_edges_of(graph), graph.number_of_nodes(), weights)
+        beta = momentum_for(graph_edges_of(graph), graph.number_of_nodes(), weights, m)
     else:
         beta = check_momentum(momentum)
     run = _Swarm(law, s, graph, weights, steps, every)
