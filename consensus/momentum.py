@@ -32,7 +32,6 @@ at a fixed placement is ``sqrt(beta) <= rho``: never slower than the memoryless 
 """
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from consensus.spectrum import canonical
 
@@ -132,5 +131,7 @@ def minimax_momentum(eigenvalues, rounds_per_step: int, cap: float) -> float:
     grid = np.linspace(0.0, cap, GRID)
     k = int(np.argmin([worst(b) for b in grid]))
     low, high = grid[max(k - 1, 0)], grid[min(k + 1, GRID - 1)]
+    from scipy.optimize import minimize_scalar  # only for m > 1: keeps scipy out of an agent's start
+
     found = minimize_scalar(worst, bounds=(low, high), method="bounded", options={"xatol": 1e-12})
     return float(min((grid[k], found.x), key=worst))
