@@ -9,6 +9,11 @@ The message from ``j`` to ``i`` of (step, round) is lost when
 that arrived (its own ``x_i`` if none has yet: the edge adds nothing that round),
 ``"flow"`` keeps the last flow and the last degree heard (the next message carries the
 running sum). Every measure is taken over the sensors alive at that step.
+
+A sensor that left may rejoin at a given step (``rejoins``, estimator ``"flow"``): it
+starts afresh from its initial position with ``x = phi`` and no flow, and each of its
+neighbours alive then takes it in with no flow on their edge (:func:`consensus.flow.flow_admit`),
+so ``sum x = sum phi`` over the sensors in the run holds through the re-admission.
 """
 
 from dataclasses import dataclass
@@ -18,7 +23,7 @@ import numpy as np
 from consensus.bounds import irregularity, lower_bound
 from consensus.dac import first_round, mix, move
 from consensus.divergence import finite_step
-from consensus.flow import flow_receive, flow_send, flow_state, flow_weights, loss_draw
+from consensus.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights, loss_draw
 from consensus.graphs import GraphError, local_weights
 from consensus.law import History
 from consensus.placement import V_I, local_term
@@ -117,7 +122,7 @@ def survivor_components(graph, alive):
 
 
 def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow",
-                    departures=None, loss=0.0, seed=0, tolerance=0.0):
+                    departures=None, loss=0.0, seed=0, tolerance=0.0, rejoins=None):
     """Return the :class:`FaultHistory` of the distributed law under faults.
 
     Parameters
@@ -138,6 +143,9 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
     tolerance : float, optional
         Stop before the first step whose placement already has the survivors' optimality
         error and V_E both below it (0: never), as :func:`consensus.dac.run_distributed`.
+    rejoins : mapping int -> int, optional
+        Sensor that left -> the step from which it takes part again (estimator "flow"):
+        it stands at its initial position, ``x = phi``, and the recorded step counts it in.
 
     A step whose positions or estimates are not finite is not kept: the run stops
     before it and the history's ``diverged_at`` says which step it was.
@@ -148,7 +156,12 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
         If the survivors' graph is disconnected.
     """
     sim = _Swarm(law, s0, graph, estimator, loss, seed)
-    departures = dict(departures or {})
+    departures, rejoins = dict(departures or {}), dict(rejoins or {})
+    if rejoins and estimator != "flow":
+        raise ValueError(f"run_with_faults: rejoins need estimator 'flow', got {estimator!r}")
+    for i, when in rejoins.items():
+        if departures.get(i, when) >= when:
+            raise ValueError(f"run_with_faults: sensor {i} rejoins at step {when} but does not leave before")
     diverged = None
     with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
         for k in range(steps):
@@ -156,6 +169,8 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
                 break
             for i in sorted(i for i, when in departures.items() if when == k):
                 sim.depart(i)
+            for i in sorted(i for i, when in rejoins.items() if when == k):
+                sim.rejoin(i)
             diverged = sim.step(k, rounds_per_step)
             if diverged is not None:
                 break
@@ -170,7 +185,7 @@ class _Swarm:
 
     def __init__(self, law, s0, graph, estimator, loss, seed):
         self.law, self.estimator, self.loss, self.seed = law, estimator, loss, seed
-        self.n = len(s0)
+        self.n, self.s0, self.graph = len(s0), np.asarray(s0, dtype=float), graph
         self.s = [np.array(row, dtype=float) for row in s0]
         self.alive = np.ones(self.n, dtype=bool)
         self.nbrs = {i: set(graph.neighbors(i)) for i in range(self.n)}
@@ -198,6 +213,27 @@ class _Swarm:
             parts = sorted(sorted(c) for c in nx.connected_components(sub))
             raise GraphError(f"the survivors' graph is disconnected after sensor {k} left: "
                              f"components {parts}")
+
+    def rejoin(self, k):
+        """Sensor ``k`` takes part again: initial position, ``x = phi``, fresh edges to the alive."""
+        self.alive[k] = True
+        self.s[k] = np.array(self.s0[k], dtype=float)
+        self.phi[k] = local_term(self.s[k], self.law.p, self.law.c[k])
+        self.x[k] = flow_state(self.phi[k], {})
+        self.nbrs[k] = {j for j in self.graph.neighbors(k) if self.alive[j]}
+        self.sent[k], self.flows[k], self.last[k], self.degs[k] = {}, {}, {}, {}
+        for j in sorted(self.nbrs[k]):
+            self.nbrs[j].add(k)
+        for j in sorted(self.nbrs[k]):
+            self.degs[j], self.sent[j], self.flows[j] = flow_admit(self.degs[j], self.sent[j], self.flows[j],
+                                                                   k, len(self.nbrs[k]))
+            self.degs[k], self.sent[k], self.flows[k] = flow_admit(self.degs[k], self.sent[k], self.flows[k],
+                                                                   j, len(self.nbrs[j]))
+        s, G_hat, alive = self.record[-1]  # this step's record counts it in, where it stands
+        n_alive = int(self.alive.sum())
+        s, G_hat, alive = s.copy(), G_hat.copy(), alive.copy()
+        s[k], G_hat[k], alive[k] = self.s[k], n_alive * self.x[k], True
+        self.record[-1] = (s, G_hat, alive)
 
     def live(self):
         return [i for i in range(self.n) if self.alive[i]]

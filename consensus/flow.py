@@ -25,6 +25,7 @@ import numpy as np
 from consensus.metropolis import metropolis_weight
 
 __all__ = [
+    "flow_admit",
     "flow_receive",
     "flow_send",
     "flow_state",
@@ -96,6 +97,24 @@ def loss_draw(seed, receiver, sender, step, round_):
 def flow_weights(deg_i, degrees):
     """Return Metropolis weights ``{j: 1 / (1 + max(deg_i, deg_j))}`` for the known degrees."""
     return {j: metropolis_weight(deg_i, degrees[j]) for j in sorted(degrees)}
+
+
+def flow_admit(degrees, sent, flows, j, degree_j):
+    """Return ``(degrees, sent, flows)`` of sensor i with neighbour ``j`` taken in (again).
+
+    The edge starts afresh on both of its ends at the same round: ``j``'s degree is
+    ``degree_j`` until a message says otherwise, and neither a running sum ``A_ij`` nor a
+    flow ``f_ij`` exists yet (both count as zero). A rejoiner starts with no table at all,
+    so ``x_i = flow_state(phi_i, {}) = phi_i``. Since ``f_ij = f_ji = 0`` on the new edge,
+    ``sum_i x_i = sum_i phi_i`` over the sensors in the run holds through the re-admission.
+
+    Examples
+    --------
+    >>> flow_admit({1: 2}, {1: 0.5, 3: 1.0}, {3: -1.0}, 3, 4)
+    ({1: 2, 3: 4}, {1: 0.5}, {})
+    """
+    degrees = {**degrees, j: int(degree_j)}
+    return degrees, {k: v for k, v in sent.items() if k != j}, {k: v for k, v in flows.items() if k != j}
 
 
 def flow_send(sent, weights, x_i):
