@@ -98,6 +98,11 @@ class RunPlan:
         """Return the largest degree of the graph."""
         return max(self.degrees)
 
+    @property
+    def rejoins(self):
+        """Return True when a departed sensor may rejoin (estimator "flow" without ``[tracking]``)."""
+        return self.survives_departures and self.estimator == "flow" and not self.tracking
+
     def degree_map(self):
         """Return ``{j: degree of j}`` for every sensor."""
         return dict(enumerate(self.degrees))

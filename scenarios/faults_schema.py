@@ -3,6 +3,8 @@
 ```toml
 [faults]
 crashes = [{agent = 3, step = 100, mode = "kill"}]   # "kill": SIGKILL from the launcher; "exit": the agent exits
+# crashes[k].restart_after_s = T (> 0, optional): the launcher starts a fresh process for that
+# sensor T s after it died, and it rejoins the running swarm (estimator "flow", no [tracking])
 stalls = [{agent = 2, step = 50}]                    # the agent stays alive but stops sending
 loss = 0.1                                           # probability that one round message is lost
 delay_s = 0.0                                        # up to this much extra latency per round message
@@ -59,12 +61,26 @@ def check_network(sc):
     the largest degree of a graph nobody knows any more.
     """
     net = sc.get("network")
+    _check_restarts(sc)
     if net is None or (net["estimator"] != "flow" and "faults" not in sc):
         return
     if net["weights"] != "metropolis":
         why = "estimator 'flow'" if net["estimator"] == "flow" else "a [faults] table"
         raise ScenarioError(f"network.weights: {net['weights']!r} is not available with {why}; "
                             "use 'metropolis' (weights from the degrees in the messages)")
+
+
+def _check_restarts(sc):
+    """A rejoin re-admits the sensor into estimator "flow" (no invariant to keep otherwise)."""
+    for k, crash in enumerate(sc.get("faults", {}).get("crashes", ())):
+        if "restart_after_s" not in crash:
+            continue
+        key = f"faults.crashes[{k}].restart_after_s"
+        if "tracking" in sc:
+            raise ScenarioError(f"{key}: a sensor cannot rejoin a [tracking] run")
+        if sc["network"]["estimator"] != "flow":
+            raise ScenarioError(f"{key}: a sensor rejoins only with network.estimator = 'flow', "
+                                f"got {sc['network']['estimator']!r}")
 
 
 def _events(t, key, n, steps, modes=None):
@@ -76,7 +92,7 @@ def _events(t, key, n, steps, modes=None):
     out, errors = [], Errors()
     for k, event in enumerate(events):
         prefix = f"faults.{key}[{k}]"
-        allowed = ("agent", "step", "mode") if modes else ("agent", "step")
+        allowed = ("agent", "step", "mode", "restart_after_s") if modes else ("agent", "step")
         errors.read(check_keys, event, prefix, allowed)
         if not isinstance(event, dict):
             continue
@@ -86,6 +102,10 @@ def _events(t, key, n, steps, modes=None):
         }
         if modes:
             item["mode"] = errors.read(read_choice, event, prefix, "mode", modes, default="kill")
+            restart = errors.read(read_float, event, prefix, "restart_after_s", low=0.0, low_open=True,
+                                  high=3600.0)
+            if restart is not None:
+                item["restart_after_s"] = restart
         out.append(item)
     errors.check()
     return out

@@ -39,11 +39,13 @@ import time
 import zenoh
 
 from agents.agent import failures
+from agents.agent.robust import RobustSensor
 from agents.agent.roles import make_sensor, open_link
 from agents.fingerprint import fingerprint
 from agents.plan import check_supported, plan_run
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout, zenoh_message
+from agents.transport.rejoin import Rejoin
 from agents.transport.zconfig import check_endpoint, client_config
 from consensus.local import PlacementError
 from scenarios.fields import ScenarioError
@@ -57,6 +59,19 @@ def check_agent_flags(scenario, i, run_id, connect):
         raise ValueError(f"--id: {i} is not a sensor of this scenario (0..{scenario.n - 1})")
     wire.check_run_id(run_id)
     check_endpoint(connect)
+
+
+def _rejoin(scenario, plan, i, link, deadline, news):
+    """Re-enter the running swarm (:mod:`agents.transport.rejoin`) and run to the end; return the last step."""
+    if not plan.rejoins:
+        raise WaitTimeout(f"{news}: impossible, a sensor rejoins only a run with network.estimator = 'flow' "
+                          "and no [tracking]")
+    print(f"swarm agent {i}: {news}", file=sys.stderr, flush=True)
+    start, degrees = link.rejoin(deadline, plan.steps)
+    print(f"swarm agent {i}: back in the run from step {start} with neighbours {sorted(degrees)}",
+          file=sys.stderr, flush=True)
+    link.started = True
+    return RobustSensor(scenario, plan, i, link, plan.degree_map()).run(start, degrees)
 
 
 def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
@@ -83,10 +98,15 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     link = None
     try:
         link = open_link(session, keys, scenario, plan, i)
-        sensor = make_sensor(scenario, plan, i, link, link.handshake(deadline), session, keys, deadline)
-        link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
-        link.announce(deadline)
-        last = sensor.run()
+        try:
+            heard = link.handshake(deadline)
+        except Rejoin as news:  # a departed sensor's new process: the swarm already runs
+            last = _rejoin(scenario, plan, i, link, deadline, news)
+        else:
+            sensor = make_sensor(scenario, plan, i, link, heard, session, keys, deadline)
+            link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
+            link.announce(deadline)
+            last = sensor.run()
         link.done(last)
         # Long enough for a monitor that died to be replaced and to ask for a replay.
         link.linger(plan.timeout_s + plan.startup_s)

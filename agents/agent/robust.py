@@ -15,6 +15,12 @@ A neighbour that leaves is forgotten at once (its flow, or its term); the weight
 from the degrees in the messages. ``G_hat_i = n_alive x_i``, ``n_alive`` from the
 liveliness tokens. A sensor left with no neighbour while others live fails
 (the survivors' graph is disconnected).
+
+A departed sensor's new process rejoins (:mod:`agents.transport.rejoin`): at the top of
+each step the link answers JOINs and returns the rejoiners taken back at that step,
+whose edges start with no flow (:func:`consensus.flow.flow_admit`); the rejoiner itself
+runs from the agreed step K (:meth:`RobustSensor.run` with ``start``) at its initial
+position with ``x = phi``.
 """
 
 import sys
@@ -28,7 +34,7 @@ from agents.plan import faults_of
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.robust_link import GONE, LOST, pack_flow
 from consensus.dac import first_round, mix, move
-from consensus.flow import flow_receive, flow_send, flow_state, flow_weights
+from consensus.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
 from consensus.graphs import local_weights
 from consensus.placement import local_term
 
@@ -98,6 +104,10 @@ class FlowRounds(_Rounds):
         for table in (self.degs, self.sent, self.flows, self._next):
             table.pop(j, None)
 
+    def admit(self, j, degree):
+        """Take neighbour ``j`` in again (it rejoined): degree ``degree``, no flow on the edge yet."""
+        self.degs, self.sent, self.flows = flow_admit(self.degs, self.sent, self.flows, j, degree)
+
 
 class DacRounds(_Rounds):
     """Estimator "dac" of one sensor, with the last ``x_j`` standing in for a lost message."""
@@ -157,21 +167,29 @@ class RobustSensor(Sensor):
         """Return how many sensors are in the run, as this sensor knows it."""
         return self.n - len(self.link.departures.departed())
 
-    def run(self):
-        """Run every step; return the last step reported."""
-        with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
-            return self._run()
+    def run(self, start=0, degrees=None):
+        """Run every step from ``start`` on; return the last step reported.
 
-    def _run(self):
+        A rejoiner (``start`` > 0) starts there from its initial position with ``x = phi``
+        and no flow; ``degrees``: its neighbours' degrees from their ADMITs.
+        """
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
+            return self._run(start, degrees or {})
+
+    def _run(self, start, degrees):
         link, i, est = self.link, self.i, self.rounds_of
         est.sync()
-        law = self.wait_for_law(0)
+        for j in sorted(degrees):
+            est.admit(j, degrees[j])
+        law = self.wait_for_law(start)
         s = np.array(self.s0, dtype=float)
         phi = local_term(s, law.p, law.c[i])
-        x = phi
-        link.report(0, s, self.n_alive() * x)
-        k = 0
+        x = flow_state(phi, {}) if start else phi
+        link.report(start, s, self.n_alive() * x)
+        k = start
         while k < self.steps and not link.agree_stop(k):
+            for j, degree in link.rejoin_step(k):
+                est.admit(j, degree)
             self.scheduled_fault(k)
             law, n_alive = self.wait_for_law(k, s), self.n_alive()
             est.send(k, 0, x)

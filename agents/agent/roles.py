@@ -42,7 +42,7 @@ def open_link(session, keys, scenario, plan, i):
         return link
     faults = faults_of(scenario)
     return RobustLink(*args, flow=plan.estimator == "flow", loss=faults["loss"],
-                      delay_s=faults["delay_s"], seed=scenario.seed, **widths)
+                      delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, **widths)
 
 
 def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline):

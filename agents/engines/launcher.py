@@ -31,7 +31,7 @@ from agents.engines.forked import fork_server_wanted
 from agents.engines.killer import Killer
 from agents.engines.progress import ProgressBar
 from agents.engines.supervisor import Supervisor
-from agents.plan import check_supported, plan_run
+from agents.plan import check_supported, faults_of, plan_run
 from agents.results.runresult import RunResult
 from agents.transport import wire
 from agents.transport.errors import zenoh_message
@@ -130,7 +130,12 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
         def start_monitor(recover):
             return children.start("monitor", monitor_argv + (["--recover"] if recover else []))
 
-        supervisor = Supervisor(session, keys, plan, children, start_monitor)
+        def start_agent(i, name=None):
+            return children.start(name or f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
+                                                          "--quiet", *common])
+
+        restarts = {c["agent"]: c["restart_after_s"] for c in faults_of(scenario)["crashes"] if "restart_after_s" in c}
+        supervisor = Supervisor(session, keys, plan, children, start_monitor, restarts, start_agent)
         progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar, supervisor))
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
         try:
@@ -147,6 +152,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             bar.close()
     result = _collect(scenario, result_file, failure, t0, children)
     killer.annotate(result)
+    _annotate_restarts(result, supervisor.restarted)
     for block in ("transport", "faults"):
         if block in result.extra:
             result.extra[block]["monitor_restarts"] = supervisor.monitor_restarts
@@ -163,6 +169,15 @@ def _start_agents(children, n, path, common, run_id, endpoint, zenoh_config):
         else:
             children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
                                           "--quiet", *common])
+
+
+def _annotate_restarts(result, restarted):
+    """``faults.rejoined[]``: the launcher's restart time; ``detection_s`` from it to the re-admission."""
+    for entry in result.extra.get("faults", {}).get("rejoined", ()):
+        when = restarted.get(entry["agent"])
+        if when is not None and entry.get("admitted_at") is not None:
+            entry["restarted_at"] = when
+            entry["detection_s"] = max(entry["admitted_at"] - when, 0.0)
 
 
 def _pid(children, name):

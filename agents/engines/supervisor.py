@@ -8,6 +8,9 @@
 - A monitor that dies (killed, crashed) is started again, at most
   :data:`MONITOR_RESTARTS` times; the new one recovers the steps it missed from the
   agents' telemetry caches (:mod:`agents.monitor.recovery`).
+- An agent with ``faults.crashes[k].restart_after_s = T`` is started again (a fresh
+  process, child ``agent <i> restarted``) T s after the launcher saw it end; it rejoins the
+  running swarm by itself (:mod:`agents.transport.rejoin`).
 """
 
 import time
@@ -35,11 +38,18 @@ class Supervisor:
     children : agents.engines.children.Children
     start_monitor : callable bool -> Popen
         Starts the monitor (``True``: a replacement that recovers a running run).
+    restarts : dict int -> float, optional
+        ``restart_after_s`` by agent.
+    start_agent : callable (int, str) -> Popen, optional
+        Starts agent ``i`` as the child of that name.
     """
 
-    def __init__(self, session, keys, plan, children, start_monitor):
+    def __init__(self, session, keys, plan, children, start_monitor, restarts=None, start_agent=None):
         self._session, self._keys, self._plan = session, keys, plan
         self._children, self._start_monitor = children, start_monitor
+        self._restarts, self._start_agent = dict(restarts or {}), start_agent
+        #: Agent -> Unix time its new process was started; when each was seen ended.
+        self.restarted, self._ended = {}, {}
         #: Set once the monitor reported a complete step (the run has started).
         self.started = False
         #: Agents seen dead before the start; how often the monitor was replaced.
@@ -70,7 +80,20 @@ class Supervisor:
             if time.monotonic() > deadline:
                 return f"the monitor did not finish within {limit:.0f} s"
             self._notice_deaths()
+            self._restart_agents()
             time.sleep(0.05)
+
+    def _restart_agents(self):
+        """Start a fresh process for each agent ``restart_after_s`` after it ended (once)."""
+        now = time.monotonic()
+        for i, after in self._restarts.items():
+            proc = self._children.procs.get(f"agent {i}")
+            if i in self.restarted or proc is None or proc.poll() is None:
+                continue
+            ended = self._ended.setdefault(i, now)
+            if now >= ended + after:
+                self.restarted[i] = time.time()
+                self._start_agent(i, f"agent {i} restarted")
 
     def _notice_deaths(self):
         if self.started or not self._plan.survives_departures:

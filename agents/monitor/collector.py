@@ -8,7 +8,8 @@ counts (one per :data:`agents.transport.wire.DROP_REASONS`) after that step.
 An agent that left the run (:meth:`Collector.depart`) counts up to its last report;
 the history of a run that survives departures is a
 :class:`~consensus.faults.FaultHistory` over the sensors alive at each step, the
-departed ones standing where they last reported.
+departed ones standing where they last reported. An agent that rejoined
+(:meth:`Collector.rejoin`) counts again from its rejoin step: its absence is an interval.
 """
 
 import numpy as np
@@ -48,6 +49,8 @@ class Collector:
         self.needed = np.full(self.steps + 1, n, dtype=int)
         #: Agent that left -> its last reported step.
         self.gone_after = {}
+        #: ``(agent, last step before it left, the step it rejoined at)`` of every absence that ended.
+        self.absences = []
         self.survivors_only = plan.survives_departures
         #: The last step every agent has reported (-1: not even step 0).
         self.complete = -1
@@ -125,7 +128,7 @@ class Collector:
         return self.complete if self.complete != before else None
 
     def _converged(self, k):
-        if not self.gone_after:
+        if not self.gone_after and not self.absences:
             return converged(self.law, self.positions[k], self.tolerance)
         _, err, v_e, _ = survivor_measures(self.law, self.positions[k], self.alive_mask(k + 1)[k])
         return err < self.tolerance and v_e < self.tolerance
@@ -138,9 +141,17 @@ class Collector:
         self.needed[last + 1:] -= 1
         return last
 
+    def rejoin(self, i, step):
+        """Count departed agent ``i`` again from ``step`` on (its new process rejoined the run)."""
+        gone = self.gone_after.pop(i)
+        self.absences.append((i, gone, int(step)))
+        self.needed[step:] += 1
+
     def alive_mask(self, length):
         """Return which agents were in the run at each of the first ``length`` steps."""
         alive = np.ones((length, self.n), dtype=bool)
+        for i, last, back in self.absences:
+            alive[last + 1:back, i] = False
         for i, last in self.gone_after.items():
             alive[last + 1:, i] = False
         return alive
@@ -172,6 +183,9 @@ class Collector:
         positions = self.positions[:last + 1].copy()
         if not self.survivors_only:
             return history_from_positions(self.law, positions, G_hat)
+        for i, gone, back in self.absences:  # where it last reported, or its start, until it came back
+            positions[gone + 1:back, i] = positions[gone, i] if gone >= 0 else self.s0[i]
+            G_hat[gone + 1:back, i] = G_hat[gone, i] if gone >= 0 else 0.0
         for i, gone in self.gone_after.items():  # the departed stay where they last reported
             if gone < 0:  # it never started: its initial position, no estimate (zeros)
                 positions[:, i], G_hat[:, i] = self.s0[i], 0.0

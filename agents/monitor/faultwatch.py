@@ -3,6 +3,8 @@
 A run that survives departures (:attr:`agents.plan.RunPlan.survives_departures`) goes on
 while the survivors' graph stays connected; any other departure fails it. An agent that
 reports a silent neighbour (SILENT) fails the run naming the agent that was silent.
+A departed agent whose new process rejoined (REJOINED, :mod:`agents.transport.rejoin`) is in
+the run again: its departure moves to the record of past ones, and ``rejoined`` says when.
 """
 
 import time
@@ -32,7 +34,10 @@ class FaultWatch:
         faults = faults_of(scenario)
         self.faults = faults
         self.scheduled = {c["agent"]: c["mode"] for c in faults.get("crashes", ())}
-        self.departed = {}
+        #: Agents out of the run now -> their departure; departures of agents that came back.
+        self.departed, self.past = {}, []
+        #: One entry per rejoin (summary ``faults.rejoined``); when each departed token came back.
+        self.rejoins, self._token_back = [], {}
         self._token_lost = {}
         self._heard = {}
         self.timeout_s = plan.timeout_s
@@ -53,6 +58,22 @@ class FaultWatch:
     def token_lost(self, i):
         """Note when agent ``i``'s token disappeared (called from a zenoh callback)."""
         self._token_lost.setdefault(i, time.time())
+
+    def token_back(self, i):
+        """Note when a departed agent's token came back: its new process is up (a zenoh callback)."""
+        self._token_back.setdefault(i, time.time())
+
+    def rejoined(self, i, step, admitted_at):
+        """Record that departed agent ``i`` is in the run again from ``step`` (REJOINED came at ``admitted_at``).
+
+        ``detection_s`` here: from its token's return (the new process is up) to REJOINED
+        (every neighbour admitted it); the launcher measures from the restart instead.
+        """
+        self.past.append(self.departed.pop(i))
+        self._token_lost.pop(i, None)
+        back = self._token_back.pop(i, None)
+        self.rejoins.append({"agent": i, "step": int(step), "token_back_at": back, "admitted_at": admitted_at,
+                             "detection_s": None if back is None else max(admitted_at - back, 0.0)})
 
     def heard(self, i):
         """Note that telemetry of agent ``i`` arrived now."""
@@ -125,11 +146,12 @@ class FaultWatch:
 
     def block(self, survivors, dropped):
         """Return the ``faults`` block of summary.json."""
-        departed = [dict(self.departed[i]) for i in sorted(self.departed, key=lambda i: self.departed[i]["step"])]
+        departed = sorted([dict(e) for e in (*self.past, *self.departed.values())], key=lambda e: e["step"])
         return {
             "survives_departures": self.tolerant,
             "injected": {k: self.faults.get(k) for k in ("crashes", "stalls", "loss", "delay_s")},
             "departed": departed,
+            "rejoined": [dict(e) for e in self.rejoins],
             "survivors": survivors,
             "dropped": dict(dropped),
         }

@@ -38,6 +38,8 @@ class MessagesMixin:
                 time.sleep(0.002)
 
     def _handle(self, sample):
+        if self._rejoin_news:
+            self._take_rejoins()  # before any telemetry of the rejoined agent
         msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
         if msg is None:
             return

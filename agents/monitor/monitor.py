@@ -16,7 +16,9 @@ only observes, and builds the result from the agents' telemetry
 
 An agent whose token disappears before its DONE fails the run (ABORT is published so
 every agent ends), unless the run survives departures (:mod:`agents.monitor.faultwatch`): then the
-departure is recorded and the run goes on while the survivors' graph stays connected.
+departure is recorded and the run goes on while the survivors' graph stays connected;
+a departed agent's new process that rejoins (REJOINED on ``join``) counts again from its
+rejoin step (:mod:`agents.monitor.faultwatch`, :meth:`agents.monitor.collector.Collector.rejoin`).
 An agent whose position or estimate stops being finite (DIVERGED, or a telemetry row
 that is not finite) fails the run as diverged, once the steps before have arrived.
 An agent that reports a silent neighbour (SILENT), or silence for a little over
@@ -82,6 +84,9 @@ class Monitor(MessagesMixin):
         self._alive_sub = session.liveliness().declare_subscriber(keys.all_alive, self._on_alive, history=True)
         self._control_sub = session.declare_subscriber(keys.control, self._on_control)
         self._hello_sub = session.declare_subscriber(f"{keys.root}/agent/*/state", self._on_hello)
+        #: REJOINED news not yet applied: agent -> (its rejoin step, Unix time heard).
+        self._rejoin_news = {}
+        self._join_sub = session.declare_subscriber(keys.join, self._on_join) if plan.rejoins else None
         self._control = session.declare_publisher(keys.control, congestion_control=block)
         self._progress = session.declare_publisher(keys.progress)
         self.watchdog = Watchdog(session, plan.monitor_timeout_s, keys.run, wire.MONITOR)
@@ -105,7 +110,10 @@ class Monitor(MessagesMixin):
             return
         if sample.kind == self._put:
             self.alive.add(i)
-            self.left.discard(i)  # its token is back (a session that reconnected)
+            if i in self.left:
+                self.faults.token_back(i)  # a new process for a departed agent, or a session that reconnected
+            if i not in self.faults.departed:
+                self.left.discard(i)  # its token is back before it counted as departed (a session that reconnected)
         elif i not in self.done:
             self.faults.token_lost(i)
             self.left.add(i)
@@ -118,6 +126,26 @@ class Monitor(MessagesMixin):
             return
         if msg.kind == wire.HELLO and 0 <= msg.sender < self.n:
             self.hello.add(msg.sender)
+
+    def _on_join(self, sample):
+        msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
+        if msg is not None and msg.kind == wire.REJOINED and 0 <= msg.sender < self.n and msg.step >= 0:
+            self._rejoin_news.setdefault(msg.sender, (msg.step, time.time()))
+            self.watchdog.post()
+
+    def _take_rejoins(self):
+        """Count again the departed agents whose new process rejoined (REJOINED heard)."""
+        for i in list(self._rejoin_news):
+            if i not in self.left:
+                continue  # its departure is not seen yet (its token goes first): later
+            step, heard_at = self._rejoin_news.pop(i)
+            if i not in self.faults.departed:  # still in the DONE grace: the old process is gone for good
+                failure = self.faults.depart([i], self.collector)
+                if failure:
+                    raise RunFailed(failure)
+            self.collector.rejoin(i, step)
+            self.faults.rejoined(i, step, heard_at)
+            self.left.discard(i)
 
     def _on_control(self, sample):
         msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
@@ -201,6 +229,8 @@ class Monitor(MessagesMixin):
 
     def _check_flags(self):
         self._check_launcher()
+        if self._rejoin_news:
+            self._take_rejoins()
         if self.interrupted:
             raise KeyboardInterrupt
         if self.fusion is not None and self.fusion.failure:
@@ -243,6 +273,8 @@ class Monitor(MessagesMixin):
     def close(self):
         """Stop the fusion and the watchdog and withdraw the token."""
         self._stop_watching_hellos()
+        if self._join_sub is not None:
+            self._join_sub.undeclare()
         if self.fusion is not None:
             self.fusion.close()
         self.watchdog.close()

@@ -33,7 +33,8 @@ def describe_faults(summary, history, scenario, consensus):
     describe_survivors(summary["final"], history, scenario)
     block = summary.get("faults")
     if block is not None and block.get("departed"):
-        after = max(entry["step"] for entry in block["departed"])
+        # After the last departure or rejoin (a rejoiner disturbs the consensus too).
+        after = max(entry["step"] for entry in [*block["departed"], *block.get("rejoined", ())])
         block["recovered_step"] = recovered_step(consensus, after)
     return summary
 

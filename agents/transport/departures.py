@@ -11,6 +11,13 @@ the grace lets an announcement (or a last round message) that trails the token's
 removal arrive. Zenoh merges tokens of the same key, so a second token on a live
 agent's key can neither hide it nor fake its departure while it lives.
 
+A token that comes back after it went (a fresh process for a departed id, see
+:mod:`agents.transport.rejoin`) makes that sensor *alive again*, not yet in the run: it
+stays departed until this agent re-admits it (:meth:`Departures.rejoin`), so a wait for
+the old process still ends and ``n_alive`` counts it only once it takes part. If the new
+process dies before its re-admission, it simply stays departed; once re-admitted, a
+new removal of its token is a new departure.
+
 Callbacks only record and nudge (:meth:`agents.transport.watchdog.Watchdog.post`); the main
 thread asks :meth:`Departures.departed` and :meth:`Departures.gone`.
 """
@@ -60,6 +67,8 @@ class Departures:
         self._gone = {}
         self._finished = set()
         self._departed = set()
+        #: Departed sensors whose token came back (a new process), not yet re-admitted.
+        self._returned = set()
         # With history: a token declared before this subscriber still reports its removal.
         self._tokens = session.liveliness().declare_subscriber(keys.all_alive, self._on_token, history=True)
         self._done_sub = session.declare_subscriber(all_done_key(keys), self._on_done)
@@ -74,9 +83,16 @@ class Departures:
         if j is None:
             self._drops["unknown_sender"] += 1
             return
-        if sample.kind == self._delete and j != self.me:
-            self._gone.setdefault(j, time.monotonic())
+        if j == self.me:
+            return
+        if sample.kind == self._delete:
+            if j in self._returned:  # the new process died before it was re-admitted
+                self._returned.discard(j)
+            else:
+                self._gone.setdefault(j, time.monotonic())
             self._post()
+        elif j in self._gone:
+            self._returned.add(j)  # alive again: a JOIN may follow
 
     def _on_done(self, sample):
         msg = wire.decode_counted(sample.payload.to_bytes(), self._run, self._drops)
@@ -110,6 +126,20 @@ class Departures:
         """Count ``j`` as departed now (it died during the start-up, or the run started without it)."""
         self._gone.setdefault(j, time.monotonic() - GRACE_S)
         self._departed.add(j)
+
+    def alive_again(self, j):
+        """Return True when departed ``j`` holds a token again (a new process, not yet re-admitted)."""
+        return j in self._returned
+
+    def rejoin(self, j):
+        """Count ``j`` in the run again if its new process is alive; return whether it was."""
+        if j not in self._returned:
+            return False
+        self._returned.discard(j)
+        self._gone.pop(j, None)
+        self._departed.discard(j)
+        self._finished.discard(j)
+        return True
 
     def settle(self, j):
         """Wait out the grace of ``j``'s vanished token; return True if ``j`` departed."""

@@ -30,6 +30,7 @@ from agents.transport import wire
 from agents.transport.departures import Departures
 from agents.transport.errors import WaitTimeout
 from agents.transport.link import EARLY_LIMIT, SensorLink
+from agents.transport.rejoin import Rejoin, RejoinMixin
 from consensus.flow import loss_draw
 
 __all__ = ["GONE", "LOST", "RobustLink", "SilentNeighbour", "pack_flow", "pick_flow"]
@@ -84,7 +85,7 @@ def pick_flow(payload, blocks, i, d, size=None):
     return block.reshape(d, d) if size == d * d else block
 
 
-class RobustLink(SensorLink):
+class RobustLink(RejoinMixin, SensorLink):
     """A :class:`~agents.transport.link.SensorLink` that survives departures and injects faults.
 
     Parameters
@@ -99,10 +100,13 @@ class RobustLink(SensorLink):
         ``faults.loss`` and ``faults.delay_s``.
     seed : int
         The scenario's seed (loss draws and delay streams).
+    rejoins : bool
+        Departed neighbours may rejoin (:mod:`agents.transport.rejoin`; the RobustSensor loop
+        with estimator "flow").
     """
 
     def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *,
-                 flow=False, loss=0.0, delay_s=0.0, seed=0, size=None, row_extra=0):
+                 flow=False, loss=0.0, delay_s=0.0, seed=0, size=None, row_extra=0, rejoins=False):
         super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s, size=size,
                          row_extra=row_extra)
         self.flow, self.loss, self.delay_s, self.seed = flow, float(loss), float(delay_s), seed
@@ -110,13 +114,23 @@ class RobustLink(SensorLink):
         self.heard = {}
         self._delays = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_DELAY_STREAM, i)))
         self.departures = Departures(session, keys, i, n, self.drops, self.watchdog.post)
+        self._init_rejoin(session, keys, neighbours if rejoins else ())
+        # A new process for a departed id declares its token once the old one's is gone
+        # (zenoh merges tokens of one key: the old one's removal would never be seen).
+        self._wait_token_free(session, keys)
         # The token comes before the handshake: a death during the start-up is then a
         # departure that the neighbours' handshakes and the monitor see.
         self._token = session.liveliness().declare_token(keys.alive(i))
 
     # -- the start-up --------------------------------------------------------------
     def absent_neighbours(self):
-        """Return the neighbours that died during the start-up (token gone, or the launcher's notice)."""
+        """Return the neighbours that died during the start-up (token gone, or the launcher's notice).
+
+        The handshake asks at every turn: once round messages showed that the swarm runs
+        without this sensor, it raises :class:`~agents.transport.rejoin.Rejoin` instead.
+        """
+        if self.running_without_me:
+            raise Rejoin(f"sensor {self.i}: the swarm runs without it; rejoining")
         return {j for j in self.neighbours if self.departures.gone(j) or j in self.gone_notices}
 
     def handshake(self, deadline):
@@ -176,6 +190,8 @@ class RobustLink(SensorLink):
         while True:
             if self.departures.gone(j):
                 return self._last_call(j, step, rnd)
+            if self._joins:
+                self.answer_joins(step + 1)
             got = self._take(j, sub.recv(), step, rnd)
             if got is not None:
                 return got
@@ -198,6 +214,8 @@ class RobustLink(SensorLink):
             self._other(j, msg, step, rnd)
             return None
         payload = self._unpack(msg)
+        if payload is None and msg.step < self.edge_from.get(j, 0):
+            return None  # sent before this rejoiner's edge came back: no block for it, no drop
         if payload is not None and msg.step == step and msg.round == rnd:
             self.watchdog.progress += 1
             if msg.stop >= 0 and (self.stop_at is None or msg.stop < self.stop_at):
@@ -224,8 +242,13 @@ class RobustLink(SensorLink):
             self._early[j][(msg.step, msg.round)] = (payload, msg.degree)
 
     def _file(self, j, msg, step, rnd):
-        # Round messages that arrive while the run starts (SensorLink._poll).
-        self._keep(j, msg, self._unpack(msg), step, rnd)
+        # Round messages that arrive while the run starts (SensorLink._poll). One of a step
+        # >= 1 comes from a swarm that runs without this sensor: no neighbour gets past
+        # step 0 without its round-0 message.
+        if msg.step >= 1:
+            self.running_without_me = True
+        else:
+            self._keep(j, msg, self._unpack(msg), step, rnd)
 
     def _other(self, j, msg, step, rnd):
         if msg.kind == wire.HELLO and msg.sender == j and (step, rnd) > (0, 0):
@@ -265,4 +288,5 @@ class RobustLink(SensorLink):
     def close(self):
         """Undeclare the departure subscriptions, then close as a SensorLink."""
         self.departures.close()
+        self.close_rejoin()
         super().close()

@@ -71,6 +71,13 @@ GONE = 14
 #: agent publishes again all the telemetry it has sent, once per nonce.
 REPLAY = 15
 KINDS.update({GONE: "gone", REPLAY: "replay"})
+#: A departed sensor's new process re-enters the running swarm (:mod:`agents.transport.rejoin`),
+#: all on ``join``: JOIN (the rejoiner; payload: the neighbours it waits for), ADMIT (a
+#: neighbour; ``step``: the earliest step it takes it back at, ``degree``: its degree then,
+#: payload [rejoiner]), REJOINED (the rejoiner; ``step``: the step its edges come back at,
+#: ``degree``: its degree, payload: its neighbours).
+JOIN, ADMIT, REJOINED = 16, 17, 18
+KINDS.update({JOIN: "join", ADMIT: "admit", REJOINED: "rejoined"})
 
 #: Why a received message was dropped; telemetry reports the counts in this order.
 #: "unexpected": a well-formed message of a kind that has no place there (a READY once
@@ -234,6 +241,8 @@ class Keys:
         self.all_telemetry = f"{self.root}/agent/*/telemetry"
         self.all_alive = f"{self.root}/alive/*"
         self.monitor_alive = f"{self.root}/alive/{MONITOR_TOKEN}"
+        #: Rejoins: JOIN, ADMIT and REJOINED.
+        self.join = f"{self.root}/join"
         #: The fusion's target estimate of every time step (tracking runs).
         self.estimate = f"{self.root}/estimate"
 
