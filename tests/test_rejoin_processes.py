@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 
+from agents.engines.reference_faults import run_recorded
 from consensus.placement import local_term
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary, start_swarm, write_scenario
@@ -24,9 +25,9 @@ N, ROUNDS, VICTIM, CRASH_STEP = 6, 3, 2, 100
 
 
 def _ring(name, steps, crash):
-    from scenarios import validate
     import tomllib
-    from scenarios import dump_toml
+
+    from scenarios import dump_toml, validate
 
     sc = make_scenario(name, random_positions(N, 3, seed=5), [0.3, -0.2, 0.1],
                        control={"k_I": 2.0, "step": 0.1, "steps": steps},
@@ -64,6 +65,16 @@ def _check_rejoined(sc, folder, context):
     assert np.array_equal(data["G_hat"][K, VICTIM], N * phi)
     # Until then it stands where it last reported.
     assert (positions[left["last_step"] + 1:K, VICTIM] == positions[left["last_step"], VICTIM]).all()
+    # The reference model of the same departure and rejoin: bit for bit up to its last report; after
+    # it, each sensor counts the departure and the rejoin in n_alive at the step it learns of
+    # them (timing), so only the end point is compared: both optimal for all six.
+    ref = run_recorded(sc, {VICTIM: left["last_step"]}, {VICTIM: K})
+    last = left["last_step"]
+    assert np.array_equal(positions[:last + 1], ref.positions[:last + 1])
+    assert np.array_equal(data["G_hat"][:last + 1], ref.G_hat[:last + 1])
+    assert ref.alive[-1].all() and abs(ref.optimality_error[-1]) < 1e-8
+    gap = np.abs(positions[-1] - ref.positions[-1]).max()
+    print(f"final positions: processes vs the reference rejoin model differ by {gap:.2e}")
     return left, back
 
 

@@ -114,3 +114,29 @@ def test_after_a_rejoin_all_n_reach_the_optimum():
                         rejoins={2: 120})
     assert h.alive[-1].all()
     assert abs(h.optimality_error[-1]) < 1e-8 and h.consensus_error[-1] < 1e-6
+
+
+def _crash(**extra):
+    from scenarios import load_scenario
+
+    crash = ", ".join(f"{k} = {v!r}".replace("'", '"') for k, v in {"agent": 4, "step": 150, **extra}.items())
+    return load_scenario("faults-cycle10-kill", [f"faults.crashes=[{{{crash}}}]"])
+
+
+def test_restart_after_s_is_read_and_checked():
+    from scenarios.fields import ScenarioError
+
+    assert _crash(restart_after_s=1.5)["faults"]["crashes"][0]["restart_after_s"] == 1.5
+    assert "restart_after_s" not in _crash()["faults"]["crashes"][0]
+    assert _crash(mode="exit", restart_after_s=2)["faults"]["crashes"][0]["restart_after_s"] == 2.0
+    with pytest.raises(ScenarioError, match=r"^faults.crashes\[0\].restart_after_s: expected a number > 0"):
+        _crash(restart_after_s=0)
+    with pytest.raises(ScenarioError, match=r"^faults.crashes\[0\].restart_after_s: expected a number"):
+        _crash(restart_after_s="soon")
+    from scenarios import load_scenario
+
+    with pytest.raises(ScenarioError, match=r"restart_after_s: a sensor rejoins only with network.estimator"):
+        load_scenario("faults-cycle10-kill", ["network.estimator=dac",
+                                              "faults.crashes=[{agent = 4, step = 150, restart_after_s = 1.0}]"])
+    with pytest.raises(ScenarioError, match=r"faults.stalls\[0\]"):
+        load_scenario("faults-cycle10-kill", ["faults.stalls=[{agent = 1, step = 5, restart_after_s = 1.0}]"])

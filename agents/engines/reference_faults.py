@@ -2,7 +2,10 @@
 
 :func:`consensus.faults.run_with_faults` simulates in one process what the agent
 processes do: crashes are departures at their scheduled step, lost messages are the
-same stateless draws.
+same stateless draws. ``restart_after_s`` (a rejoin after so many seconds) has no meaning
+in one process: the reference engine leaves such a sensor out, and the ``faults`` block
+says so; :func:`run_recorded` replays a processes run's departures and rejoins at the
+steps its monitor recorded.
 """
 
 import numpy as np
@@ -10,7 +13,7 @@ import numpy as np
 from agents.plan import faults_of
 from consensus.faults import run_with_faults
 
-__all__ = ["reference_faults_block", "run_faulty", "run_flow"]
+__all__ = ["reference_faults_block", "run_faulty", "run_flow", "run_recorded"]
 
 
 def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0):
@@ -36,6 +39,19 @@ def run_faulty(scenario, law, *, run=run_with_faults, **extra):
                tolerance=ctl["tolerance"], **extra)
 
 
+def run_recorded(scenario, departures, rejoins):
+    """Run the scenario in one process with departures and rejoins at the given steps.
+
+    ``departures``: sensor -> its last step in the run (``faults.departed[].last_step``: it
+    takes no part in the gradient step that follows); ``rejoins``: sensor -> the step it is
+    back at (``faults.rejoined[].step``).
+    """
+    net, faults = scenario["network"], faults_of(scenario)
+    return run_with_faults(scenario.law(), scenario.positions, scenario.graph(), scenario["control"]["steps"],
+                           rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
+                           departures=departures, rejoins=rejoins, loss=faults["loss"], seed=scenario.seed)
+
+
 def reference_faults_block(scenario, history):
     """Return the ``faults`` block of a reference run (departures at their scheduled step)."""
     faults = faults_of(scenario)
@@ -44,12 +60,16 @@ def reference_faults_block(scenario, history):
                  "detection_s": 0.0, "silence_s": 0.0} for c in sorted(faults["crashes"], key=lambda c: c["step"])
                 if c["step"] < ran]
     survivors = np.flatnonzero(history.alive[-1]).tolist()
+    note = "reference engine: departures take effect at their scheduled step"
+    if faults["stalls"]:
+        note += "; stalls are not simulated"
+    if any("restart_after_s" in c for c in faults["crashes"]):
+        note += "; restart_after_s is carried out on the processes engine only (no rejoin here)"
     return {
         "survives_departures": True,
         "injected": {k: faults.get(k) for k in ("crashes", "stalls", "loss", "delay_s")},
         "departed": departed,
         "survivors": survivors,
         "dropped": {"lost": int(getattr(history, "lost", 0))},
-        "note": "reference engine: departures take effect at their scheduled step; stalls are not simulated"
-                if faults["stalls"] else "reference engine: departures take effect at their scheduled step",
+        "note": note,
     }

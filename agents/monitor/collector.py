@@ -111,7 +111,10 @@ class Collector:
         """Return True when steps ``first .. first + count - 1`` of agent ``i`` are new and in range."""
         if first < 0 or first + count > self.steps + 1 or self.seen[first:first + count, i].any():
             return False
-        return not (i in self.gone_after and first + count - 1 > self.gone_after[i])
+        last = first + count - 1
+        if any(a == i and first < back and last > gone for a, gone, back in self.absences):
+            return False  # the steps it was away
+        return not (i in self.gone_after and last > self.gone_after[i])
 
     def note_diverged(self, step, what):
         """Record that ``step`` of some agent is not finite (the earliest such step is kept)."""

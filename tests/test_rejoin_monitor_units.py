@@ -1,0 +1,100 @@
+"""Rejoin without processes: a liveliness token that comes back (departures), and the
+monitor's record of an agent that left and rejoined (collector, fault watch)."""
+
+import types
+
+import numpy as np
+import zenoh
+
+from agents.monitor.collector import Collector
+from agents.monitor.faultwatch import FaultWatch
+from agents.plan import plan_run
+from agents.transport import wire
+from agents.transport.departures import GRACE_S, Departures
+from swarm_util import make_scenario, random_positions
+
+
+class _Session:
+    """Just what Departures declares; the test calls its token callback itself."""
+
+    def liveliness(self):
+        return types.SimpleNamespace(declare_subscriber=lambda key, cb, history: types.SimpleNamespace())
+
+    def declare_subscriber(self, key, cb):
+        return types.SimpleNamespace()
+
+    def declare_publisher(self, key, **kw):
+        return types.SimpleNamespace()
+
+
+def _token(keys, j, kind):
+    return types.SimpleNamespace(key_expr=keys.alive(j), kind=kind)
+
+
+def test_a_token_that_comes_back_is_alive_again_not_in_the_run_until_readmitted():
+    keys, posts = wire.Keys("t1"), []
+    deps = Departures(_Session(), keys, 0, 4, dict.fromkeys(wire.DROP_REASONS, 0), lambda: posts.append(1))
+    put, delete = zenoh.SampleKind.PUT, zenoh.SampleKind.DELETE
+    deps._on_token(_token(keys, 2, put))
+    assert not deps.gone(2) and not deps.alive_again(2)
+    deps._on_token(_token(keys, 2, delete))
+    deps._gone[2] -= GRACE_S  # as if the grace had passed
+    assert deps.gone(2) and deps.departed() == {2}
+    assert deps.rejoin(2) is False                    # nobody to re-admit: no new process yet
+    deps._on_token(_token(keys, 2, put))              # a new process declared alive/2
+    assert deps.alive_again(2) and deps.gone(2) and deps.departed() == {2}   # a wait for the old one still ends
+    deps._on_token(_token(keys, 2, delete))           # ... and it died before its re-admission
+    assert not deps.alive_again(2) and deps.departed() == {2}
+    deps._on_token(_token(keys, 2, put))              # a third process
+    assert deps.rejoin(2) is True
+    assert not deps.gone(2) and deps.departed() == set() and not deps.alive_again(2)
+    deps._on_token(_token(keys, 2, delete))           # once re-admitted, a removal is a new departure
+    deps._gone[2] -= GRACE_S
+    assert deps.gone(2) and deps.departed() == {2}
+    assert len(posts) == 3                            # every removal nudged the main thread
+
+
+def _ring(n=5):
+    return make_scenario("ring", random_positions(n, 2, seed=3), [0.0, 0.0], control={"steps": 20},
+                         network={"graph": "cycle", "estimator": "flow", "timeout_s": 2.0})
+
+
+def _report(collector, sc, i, first, count, value=0.0):
+    width = sc.dim + sc.dim ** 2 + len(wire.DROP_REASONS)
+    rows = np.full((count, width), value)
+    rows[:, :sc.dim] = sc.positions[i] + value
+    rows[:, sc.dim:sc.dim + sc.dim ** 2] = np.eye(sc.dim).ravel()
+    return collector.add(wire.Message(wire.TELEMETRY, i, first, count, 1, -1, rows.ravel()))
+
+
+def test_the_monitor_counts_a_rejoined_agent_again_from_its_rejoin_step():
+    sc = _ring()
+    plan = plan_run(sc)
+    watch, collector = FaultWatch(sc, plan), Collector(sc, plan)
+    for i in range(sc.n):
+        assert _report(collector, sc, i, 0, 6 if i == 2 else 9, value=0.5) is None
+    watch.token_lost(2)
+    assert watch.depart([2], collector) is None
+    assert collector.complete == 8 and collector.needed[6] == sc.n - 1   # depart() updated it
+    watch.token_back(2)
+    collector.rejoin(2, 12)
+    watch.rejoined(2, 12, watch._token_back[2] + 0.25)
+    assert list(collector.needed[:6]) == [5] * 6 and list(collector.needed[6:12]) == [4] * 6
+    assert list(collector.needed[12:]) == [5] * 9
+    assert _report(collector, sc, 2, 8, 2) == "stale"   # the steps it was away stay empty
+    for i in range(sc.n):
+        if i != 2:
+            assert _report(collector, sc, i, 9, 12) is None
+    assert collector.update() == 11                      # step 12 waits for the rejoiner
+    assert _report(collector, sc, 2, 12, 9) is None
+    assert collector.update() == 20
+    alive = collector.alive_mask(21)
+    assert alive[:6, 2].all() and not alive[6:12, 2].any() and alive[12:, 2].all()
+    history = collector.history()
+    assert np.array_equal(history.positions[6:12, 2], np.repeat(history.positions[5:6, 2], 6, axis=0))
+    block = watch.block([i for i in range(sc.n) if i not in watch.departed], {})
+    (left,), (back,) = block["departed"], block["rejoined"]
+    assert left["agent"] == 2 and left["last_step"] == 5 and back["step"] == 12
+    assert abs(back["detection_s"] - 0.25) < 1e-6 and block["survivors"] == list(range(sc.n))
+    assert watch.depart([2], collector) is None          # it may leave again: a second departure
+    assert [e["last_step"] for e in watch.block([], {})["departed"]] == [5, 20]
