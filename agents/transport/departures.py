@@ -127,6 +127,11 @@ class Departures:
         self._gone.setdefault(j, time.monotonic() - GRACE_S)
         self._departed.add(j)
 
+    def mark_rejoining(self, j):
+        """Count ``j`` out of the run but alive again: it holds a token and is rejoining too."""
+        self.mark(j)
+        self._returned.add(j)
+
     def alive_again(self, j):
         """Return True when departed ``j`` holds a token again (a new process, not yet re-admitted)."""
         return j in self._returned

@@ -9,7 +9,8 @@ messages go on ``swarm/<run>/join`` (:data:`agents.transport.wire.JOIN` and the 
 2. It takes a snapshot of the liveliness tokens (a query, not the subscriber's
    asynchronous history): a sensor without a token has left (it counts it out of
    ``n_alive``); the neighbours it waits for are its graph neighbours that hold a token.
-   It publishes JOIN (payload: those neighbours) every :data:`JOIN_PERIOD_S`.
+   It publishes JOIN (payload: those neighbours) every :data:`JOIN_PERIOD_S`. A neighbour
+   whose own JOIN it hears rejoins too: it stops waiting for it (that edge stays down).
 3. A running neighbour listed in the JOIN, once it has dropped the old process from its
    neighbour set and sees the new token, subscribes to the rejoiner's round messages and
    answers ADMIT with ``K_j`` = its next step boundary + :data:`AHEAD_STEPS` (from the top
@@ -122,11 +123,11 @@ class RejoinMixin:
         for j in range(self.n):
             if j != self.i and j not in holders:
                 self.departures.mark(j)
-        waited = {j for j in self.neighbours if j in holders and j not in self._joins}
-        for j in [j for j in self.neighbours if j not in waited]:
-            self.remove_neighbour(j)
+        waited = {j for j in self.neighbours if j in holders}
         last = 0.0
         while not waited <= set(self._admits):
+            for j in waited & set(self._joins):  # a neighbour that rejoins too: no edge between us for now
+                self.departures.mark_rejoining(j)
             waited = {j for j in waited if not self.departures.gone(j)}
             if not waited:
                 raise WaitTimeout(f"sensor {self.i}: none of its neighbours is in the run; it cannot rejoin")
@@ -167,9 +168,9 @@ class RejoinMixin:
         ``boundary``: the next step whose top this sensor has not passed yet.
         """
         for j in list(self._joins):
-            if j in self.neighbours or not self.departures.alive_again(j):
-                continue  # the old process is not dropped yet, or the new token not seen yet: later
             degree = self._joins.pop(j)
+            if j in self.neighbours or not self.departures.alive_again(j):
+                continue  # the old process is not dropped yet, or the new token not seen yet: its next JOIN
             if j not in self._admitting:
                 sub = self._session.declare_subscriber(self._keys.state(j))
                 self._admitting[j] = (boundary + AHEAD_STEPS, sub, degree)
