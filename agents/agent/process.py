@@ -25,6 +25,10 @@ Protocol of a run (keys under ``swarm/<run_id>``, messages in :mod:`agents.trans
    be replaced: a new monitor publishes REPLAY and every agent publishes again all the
    telemetry it has sent (:meth:`agents.transport.telemetry.TelemetryMixin.replay`).
 
+7. A new process for a departed id (restarted by the launcher, or by hand) finds the
+   swarm running during its handshake and rejoins it instead
+   (:mod:`agents.transport.rejoin`): it runs from the agreed step K, skipping READY/START.
+
 Every wait is bounded (``network.timeout_s``, and the plan's start-up allowance);
 ABORT on ``control`` ends the agent at once.
 
