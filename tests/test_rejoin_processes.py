@@ -14,6 +14,7 @@ import pytest
 
 from agents.engines.reference_faults import run_recorded
 from consensus.placement import local_term
+from conftest import swarm_processes
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary, start_swarm, write_scenario
 
@@ -101,7 +102,11 @@ def test_swarm_agent_by_hand_for_a_departed_id_rejoins_the_running_swarm(tmp_pat
     run = Watched(sc, tmp_path)
     agent = None
     try:
-        run.wait_step(CRASH_STEP + 60)  # the kill takes effect a few steps after CRASH_STEP
+        run.wait_step(CRASH_STEP)
+        deadline = time.monotonic() + 60.0  # the launcher kills it once its telemetry shows the step
+        while any(f"--id {VICTIM} " in cmd + " " for cmd in swarm_processes().values()):
+            assert time.monotonic() < deadline and run.proc.poll() is None, "the victim was never killed"
+            time.sleep(0.05)
         assert run.run_id is not None
         path = write_scenario(sc, tmp_path)
         agent = start_swarm("agent", path, "--id", VICTIM, "--run-id", run.run_id, "--connect", run.endpoint)
