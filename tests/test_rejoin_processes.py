@@ -14,7 +14,6 @@ import pytest
 
 from agents.engines.reference_faults import run_recorded
 from consensus.placement import local_term
-from conftest import swarm_processes
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary, start_swarm, write_scenario
 
@@ -103,11 +102,12 @@ def test_swarm_agent_by_hand_for_a_departed_id_rejoins_the_running_swarm(tmp_pat
     agent = None
     try:
         run.wait_step(CRASH_STEP)
-        deadline = time.monotonic() + 60.0  # the launcher kills it once its telemetry shows the step
-        while any(f"--id {VICTIM} " in cmd + " " for cmd in swarm_processes().values()):
-            assert time.monotonic() < deadline and run.proc.poll() is None, "the victim was never killed"
-            time.sleep(0.05)
         assert run.run_id is not None
+        # The launcher kills it once its telemetry shows the step: wait for its token to go.
+        key, deadline = f"swarm/{run.run_id}/alive/{VICTIM}", time.monotonic() + 60.0
+        while any(True for _ in run.session.liveliness().get(key, timeout=5.0)):
+            assert time.monotonic() < deadline and run.proc.poll() is None, "the victim's token never went"
+            time.sleep(0.05)
         path = write_scenario(sc, tmp_path)
         agent = start_swarm("agent", path, "--id", VICTIM, "--run-id", run.run_id, "--connect", run.endpoint)
         code, err = _finish(run)
