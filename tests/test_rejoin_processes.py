@@ -86,8 +86,9 @@ def test_a_crash_with_restart_after_s_rejoins_and_the_placement_is_optimal_for_a
         code, err = _finish(run)
     finally:
         run.close()
+    out = run.proc.stdout.read()
     left, back = _check_rejoined(sc, tmp_path / "out", f"exit {code}; stderr: ...{err[-3000:]}")
-    assert code == 0
+    assert code == 0 and f"rejoined: agent {VICTIM} from step {back['step']}" in out, out
     # The launcher's restart came restart_after_s after it saw the process end (polled every 50 ms).
     assert back["restarted_at"] - left["token_lost_at"] >= 0.5 - 0.05, (left, back)
     print(f"agent {VICTIM} killed after step {left['last_step']}, back at step {back['step']}: "

@@ -70,6 +70,9 @@ def _faults_lines(block, final, n):
         return ["  faults: nobody left the run"] if block.get("injected", {}).get("crashes") else []
     who = ", ".join(f"agent {d['agent']} ({d.get('cause', 'left')}) at step {d['step']}" for d in departed)
     lines = [f"  faults: {who}; {final.get('n', n)} survivors of {n}"]
+    for r in block.get("rejoined") or []:
+        took = "" if r.get("detection_s") is None else f" ({r['detection_s']:.2f} s to its re-admission)"
+        lines.append(f"  rejoined: agent {r['agent']} from step {r['step']}{took}")
     recovered = block.get("recovered_step")
     lines.append(f"  recovered: consensus error below 1e-6 from step {recovered} on" if recovered is not None
                  else "  not recovered: the survivors' consensus error did not stay below 1e-6")
