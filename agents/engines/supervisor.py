@@ -84,12 +84,12 @@ class Supervisor:
             time.sleep(0.05)
 
     def _restart_agents(self):
-        """Start a fresh process for each agent ``restart_after_s`` after it ended (once)."""
+        """Start a fresh process for each agent ``restart_after_s`` after it died (once; not after a normal end)."""
         now = time.monotonic()
         for i, after in self._restarts.items():
             proc = self._children.procs.get(f"agent {i}")
-            if i in self.restarted or proc is None or proc.poll() is None:
-                continue
+            if i in self.restarted or proc is None or proc.poll() in (None, 0):
+                continue  # running, or it finished the run: nothing to restart
             ended = self._ended.setdefault(i, now)
             if now >= ended + after:
                 self.restarted[i] = time.time()
