@@ -1,6 +1,7 @@
 """Rejoin without processes: a liveliness token that comes back (departures), and the
 monitor's record of an agent that left and rejoined (collector, fault watch)."""
 
+import time
 import types
 
 import numpy as np
@@ -98,3 +99,30 @@ def test_the_monitor_counts_a_rejoined_agent_again_from_its_rejoin_step():
     assert abs(back["detection_s"] - 0.25) < 1e-6 and block["survivors"] == list(range(sc.n))
     assert watch.depart([2], collector) is None          # it may leave again: a second departure
     assert [e["last_step"] for e in watch.block([], {})["departed"]] == [5, 20]
+
+
+class _Proc:
+    def __init__(self, code=None):
+        self.code = code
+
+    def poll(self):
+        return self.code
+
+
+def test_the_supervisor_restarts_a_dead_agent_after_restart_after_s_once_and_never_a_finished_one():
+    from agents.engines.supervisor import Supervisor
+
+    sc = _ring()
+    children = types.SimpleNamespace(procs={"agent 1": _Proc(), "agent 3": _Proc()})
+    started = []
+    sup = Supervisor(None, wire.Keys("t2"), plan_run(sc), children, None, {1: 0.2, 3: 0.2},
+                     lambda i, name: started.append((i, name)) or _Proc())
+    sup._restart_agents()
+    assert started == []                                    # both still run
+    children.procs["agent 1"].code, children.procs["agent 3"].code = -9, 0   # killed; finished the run
+    sup._restart_agents()
+    assert started == []                                    # not before restart_after_s
+    time.sleep(0.25)
+    sup._restart_agents()
+    sup._restart_agents()
+    assert started == [(1, "agent 1 restarted")] and set(sup.restarted) == {1}

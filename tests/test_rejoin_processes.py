@@ -79,8 +79,9 @@ def _check_rejoined(sc, folder, context):
 
 
 @pytest.mark.slow
-def test_a_crash_with_restart_after_s_rejoins_and_the_placement_is_optimal_for_all_n(tmp_path):
-    sc = _ring("rejoin", 5000, {"agent": VICTIM, "step": CRASH_STEP, "mode": "kill", "restart_after_s": 0.5})
+@pytest.mark.parametrize("mode", ["kill", "exit"])
+def test_a_crash_with_restart_after_s_rejoins_and_the_placement_is_optimal_for_all_n(tmp_path, mode):
+    sc = _ring("rejoin", 5000, {"agent": VICTIM, "step": CRASH_STEP, "mode": mode, "restart_after_s": 0.5})
     run = Watched(sc, tmp_path)
     try:
         code, err = _finish(run)
@@ -91,7 +92,7 @@ def test_a_crash_with_restart_after_s_rejoins_and_the_placement_is_optimal_for_a
     assert code == 0 and f"rejoined: agent {VICTIM} from step {back['step']}" in out, out
     # The launcher's restart came restart_after_s after it saw the process end (polled every 50 ms).
     assert back["restarted_at"] - left["token_lost_at"] >= 0.5 - 0.05, (left, back)
-    print(f"agent {VICTIM} killed after step {left['last_step']}, back at step {back['step']}: "
+    print(f"agent {VICTIM} ({mode}) left after step {left['last_step']}, back at step {back['step']}: "
           f"{back['detection_s']:.2f} s from its restart to its re-admission "
           f"({back['admitted_at'] - back['token_back_at']:.2f} s from its token's return)")
 
