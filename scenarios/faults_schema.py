@@ -58,7 +58,8 @@ def check_network(sc):
 
     Estimator "flow", and any run with ``[faults]``, recompute Metropolis weights from
     the degrees in the messages when neighbours leave: max-degree weights would need
-    the largest degree of a graph nobody knows any more.
+    the largest degree of a graph nobody knows any more. A ``restart_after_s`` (a rejoin)
+    needs estimator "flow" and no ``[tracking]``.
     """
     net = sc.get("network")
     _check_restarts(sc)

@@ -56,6 +56,8 @@ def _check_rejoined(sc, folder, context):
     assert faults["survivors"] == final["survivors"] == list(range(N)) and final["n"] == N, final
     assert abs(final["optimality_error"]) < 1e-8 and final["consensus_error"] < 1e-6, final
     assert back["detection_s"] is not None and back["detection_s"] >= 0.0, back
+    # Nothing the rejoiner and its neighbours sent each other lacked a block or had the wrong length.
+    assert summary["messages"]["dropped"]["wrong_shape"] == 0, summary["messages"]
     data = np.load(folder / "trajectory.npz")
     positions, K = data["positions"], back["step"]
     # A fresh process knows nothing of its past: it comes back at its initial position,
