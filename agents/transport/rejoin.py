@@ -15,8 +15,9 @@ messages go on ``swarm/<run>/join`` (:data:`agents.transport.wire.JOIN` and the 
    neighbour set and sees the new token, subscribes to the rejoiner's round messages and
    answers ADMIT with ``K_j`` = its next step boundary + :data:`AHEAD_STEPS` (from the top
    of a step, or from inside a wait: the JOIN's callback nudges a blocked wait). At the
-   top of step ``K_j`` it holds until REJOINED comes (at most ``timeout_s``; if the new
-   process dies meanwhile, it forgets it and goes on).
+   top of step ``K_j`` it holds until REJOINED comes (at most ``timeout_s / 2``, so that its
+   own neighbours do not time out on it; if the new process dies meanwhile, or REJOINED does
+   not come, it forgets it and goes on).
 4. With an ADMIT from every neighbour it waits for (those that left meanwhile are
    dropped), the rejoiner publishes REJOINED with ``K = max K_j``: every neighbour is
    then at or before the top of step K, and takes the rejoiner in at exactly step K,
@@ -41,11 +42,13 @@ import zenoh
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 
-__all__ = ["AHEAD_STEPS", "JOIN_PERIOD_S", "Rejoin", "RejoinMixin"]
+__all__ = ["AHEAD_STEPS", "HOLD_FRACTION", "JOIN_PERIOD_S", "Rejoin", "RejoinMixin", "TOKEN_FREE_S"]
 
 #: A neighbour takes a rejoiner back this many steps after its next step boundary.
 AHEAD_STEPS = 2
 JOIN_PERIOD_S = 0.1
+#: A neighbour holds at most this fraction of ``network.timeout_s`` for a REJOINED.
+HOLD_FRACTION = 0.5
 #: How long a new process waits for the key ``alive/<i>`` to be free (the old process's token).
 TOKEN_FREE_S = 3.0
 _POLL_S = 0.002
@@ -118,12 +121,7 @@ class RejoinMixin:
             No neighbour is in the run, a neighbour did not admit it before ``deadline``,
             or the run ends before step K.
         """
-        holders = {wire.token_owner(reply.ok.key_expr, self.n)
-                   for reply in self._session.liveliness().get(self._keys.all_alive, timeout=2.0) if reply.ok}
-        for j in range(self.n):
-            if j != self.i and j not in holders:
-                self.departures.mark(j)
-        waited = {j for j in self.neighbours if j in holders}
+        waited = self._snapshot()
         last = 0.0
         while not waited <= set(self._admits):
             for j in waited & set(self._joins):  # a neighbour that rejoins too: no edge between us for now
@@ -154,6 +152,15 @@ class RejoinMixin:
         if K >= steps:
             raise WaitTimeout(f"sensor {self.i}: the run ends (step {steps}) before it could rejoin (step {K})")
         return K, {j: self._admits[j][1] for j in self.neighbours}
+
+    def _snapshot(self):
+        """Count the sensors without a token out of the run; return the neighbours that hold one."""
+        holders = {wire.token_owner(reply.ok.key_expr, self.n)
+                   for reply in self._session.liveliness().get(self._keys.all_alive, timeout=2.0) if reply.ok}
+        for j in range(self.n):
+            if j != self.i and j not in holders:
+                self.departures.mark(j)
+        return {j for j in self.neighbours if j in holders}
 
     def _drain_for_rejoin(self):
         """Empty the neighbours' channels while waiting: nothing in them is for the new process yet."""
@@ -205,11 +212,12 @@ class RejoinMixin:
         return taken
 
     def _hold(self, j, k):
-        """Wait at the top of step ``k`` for ``j``'s REJOINED; return False if ``timeout_s`` passed first.
+        """Wait at the top of step ``k`` for ``j``'s REJOINED; return False if it did not come in time.
 
-        Also True when ``j``'s new process died meanwhile (then there is no news).
+        Also True when ``j``'s new process died meanwhile (then there is no news). The bound,
+        half of ``timeout_s``, keeps this sensor's own neighbours from timing out on it.
         """
-        end = time.monotonic() + self.watchdog.timeout_s
+        end = time.monotonic() + HOLD_FRACTION * self.watchdog.timeout_s
         try:
             while j not in self._rejoined and self.departures.alive_again(j):
                 if self.aborted:
