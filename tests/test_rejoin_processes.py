@@ -48,9 +48,11 @@ def _finish(run, timeout_s=400.0):
 def _check_rejoined(sc, folder, context):
     """The summary and trajectory of a run where VICTIM left and came back; return (left, back)."""
     summary = read_summary(folder)
-    context = f"{context}\nsummary: {summary.get('status')!r}, {summary.get('reason')!r}"
+    context = (f"{context}\nsummary: {summary.get('status')!r}, {summary.get('reason')!r}, "
+               f"dropped {summary.get('messages')}")
     assert summary["status"] == "completed", context
     faults, final = summary["faults"], summary["final"]
+    assert len(faults["departed"]) == 1 and len(faults["rejoined"]) == 1, f"{context}\n{faults}"
     (left,), (back,) = faults["departed"], faults["rejoined"]
     assert left["agent"] == back["agent"] == VICTIM and back["step"] > left["last_step"] >= CRASH_STEP, faults
     assert faults["survivors"] == final["survivors"] == list(range(N)) and final["n"] == N, final

@@ -152,7 +152,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             bar.close()
     result = _collect(scenario, result_file, failure, t0, children)
     killer.annotate(result)
-    _annotate_restarts(result, supervisor.restarted)
+    _annotate_restarts(result, supervisor.restarted, children)
     for block in ("transport", "faults"):
         if block in result.extra:
             result.extra[block]["monitor_restarts"] = supervisor.monitor_restarts
@@ -171,9 +171,21 @@ def _start_agents(children, n, path, common, run_id, endpoint, zenoh_config):
                                           "--quiet", *common])
 
 
-def _annotate_restarts(result, restarted):
-    """``faults.rejoined[]``: the launcher's restart time; ``detection_s`` from it to the re-admission."""
-    for entry in result.extra.get("faults", {}).get("rejoined", ()):
+def _annotate_restarts(result, restarted, children):
+    """``faults.rejoined[]``: the launcher's restart time, ``detection_s`` from it to the re-admission;
+    ``faults.restarts[]``: every restart, with the exit code and last error of one that failed."""
+    block = result.extra.get("faults")
+    if block is None or not restarted:
+        return
+    block["restarts"] = []
+    for i, when in sorted(restarted.items()):
+        proc = children.procs.get(f"agent {i} restarted")
+        code = None if proc is None else proc.returncode
+        entry = {"agent": i, "restarted_at": when, "exit_code": code}
+        if code not in (0, None):
+            entry["error"] = children.last_error(f"agent {i} restarted")
+        block["restarts"].append(entry)
+    for entry in block.get("rejoined", ()):
         when = restarted.get(entry["agent"])
         if when is not None and entry.get("admitted_at") is not None:
             entry["restarted_at"] = when

@@ -51,7 +51,22 @@ JOIN_PERIOD_S = 0.1
 HOLD_FRACTION = 0.5
 #: How long a new process waits for the key ``alive/<i>`` to be free (the old process's token).
 TOKEN_FREE_S = 3.0
+#: How long one liveliness query may take before it is asked again.
+QUERY_S = 2.0
 _POLL_S = 0.002
+
+
+def _token_holders(session, key, n, deadline):
+    """Return the ids holding a liveliness token on ``key``, from a query answered in full.
+
+    A query that times out (a loaded machine) yields an error reply, and its answer may be
+    incomplete: it is asked again, until ``deadline`` (then the last answer is taken).
+    """
+    while True:
+        replies = list(session.liveliness().get(key, timeout=QUERY_S))
+        held = {wire.token_owner(r.ok.key_expr, n) for r in replies if r.ok is not None}
+        if all(r.err is None for r in replies) or time.monotonic() > deadline:
+            return held
 
 
 class Rejoin(Exception):
@@ -81,7 +96,7 @@ class RejoinMixin:
     def _wait_token_free(self, session, keys):
         """Wait until no other process holds ``alive/<i>`` (the process this one replaces)."""
         end = time.monotonic() + TOKEN_FREE_S
-        while any(True for _ in session.liveliness().get(keys.alive(self.i), timeout=1.0)):
+        while self.i in _token_holders(session, keys.alive(self.i), self.n, end + QUERY_S):
             if time.monotonic() > end:
                 raise WaitTimeout(f"sensor {self.i}: another process holds {keys.alive(self.i)}: "
                                   "this sensor is still in the run")
@@ -155,8 +170,7 @@ class RejoinMixin:
 
     def _snapshot(self):
         """Count the sensors without a token out of the run; return the neighbours that hold one."""
-        holders = {wire.token_owner(reply.ok.key_expr, self.n)
-                   for reply in self._session.liveliness().get(self._keys.all_alive, timeout=2.0) if reply.ok}
+        holders = _token_holders(self._session, self._keys.all_alive, self.n, time.monotonic() + 5 * QUERY_S)
         for j in range(self.n):
             if j != self.i and j not in holders:
                 self.departures.mark(j)
