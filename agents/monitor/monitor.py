@@ -136,10 +136,8 @@ class Monitor(MessagesMixin):
     def _take_rejoins(self):
         """Count again the departed agents whose new process rejoined (REJOINED heard)."""
         for i in list(self._rejoin_news):
-            if i not in self.left:
-                continue  # its departure is not seen yet (its token goes first): later
             step, heard_at = self._rejoin_news.pop(i)
-            if i not in self.faults.departed:  # still in the DONE grace: the old process is gone for good
+            if i not in self.faults.departed:  # in the DONE grace, or its new token came first: the old process is gone
                 failure = self.faults.depart([i], self.collector)
                 if failure:
                     raise RunFailed(failure)
