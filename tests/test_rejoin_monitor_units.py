@@ -79,7 +79,7 @@ def test_the_monitor_counts_a_rejoined_agent_again_from_its_rejoin_step():
     assert collector.complete == 8 and collector.needed[6] == sc.n - 1   # depart() updated it
     watch.token_back(2)
     collector.rejoin(2, 12)
-    watch.rejoined(2, 12, watch._token_back[2] + 0.25)
+    watch.rejoined(2, 12, watch._token_back[2] + 0.5, 0.25)
     assert list(collector.needed[:6]) == [5] * 6 and list(collector.needed[6:12]) == [4] * 6
     assert list(collector.needed[12:]) == [5] * 9
     assert _report(collector, sc, 2, 8, 2) == "stale"   # the steps it was away stay empty

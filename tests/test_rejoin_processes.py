@@ -97,8 +97,7 @@ def test_a_crash_with_restart_after_s_rejoins_and_the_placement_is_optimal_for_a
     # The launcher's restart came restart_after_s after it saw the process end (polled every 50 ms).
     assert back["restarted_at"] - left["token_lost_at"] >= 0.5 - 0.05, (left, back)
     print(f"agent {VICTIM} ({mode}) left after step {left['last_step']}, back at step {back['step']}: "
-          f"{back['detection_s']:.2f} s from its restart to its re-admission "
-          f"({back['admitted_at'] - back['token_back_at']:.2f} s from its token's return)")
+          f"{back['detection_s']:.2f} s from its restart to its re-admission")
 
 
 @pytest.mark.slow
@@ -130,4 +129,4 @@ def test_swarm_agent_by_hand_for_a_departed_id_rejoins_the_running_swarm(tmp_pat
     assert f"back in the run from step {back['step']}" in agent_err
     assert "restarted_at" not in back  # by hand: measured from its token's return
     print(f"by hand: agent {VICTIM} back at step {back['step']} ({back['detection_s']:.2f} s "
-          "from its token's return to its re-admission)")
+          "from its new token to its re-admission)")

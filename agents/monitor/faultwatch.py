@@ -63,17 +63,19 @@ class FaultWatch:
         """Note when a departed agent's token came back: its new process is up (a zenoh callback)."""
         self._token_back.setdefault(i, time.time())
 
-    def rejoined(self, i, step, admitted_at):
+    def rejoined(self, i, step, admitted_at, took_s):
         """Record that departed agent ``i`` is in the run again from ``step`` (REJOINED came at ``admitted_at``).
 
-        ``detection_s`` here: from its token's return (the new process is up) to REJOINED
-        (every neighbour admitted it); the launcher measures from the restart instead.
+        ``detection_s`` here: ``took_s``, the new process's own measure from its token's
+        declaration to its REJOINED (every neighbour admitted it); the launcher measures from
+        the restart instead. ``token_back_at``: when the token's return reached the monitor
+        (None if it came after the REJOINED).
         """
         self.past.append(self.departed.pop(i))
         self._token_lost.pop(i, None)
         back = self._token_back.pop(i, None)
         self.rejoins.append({"agent": i, "step": int(step), "token_back_at": back, "admitted_at": admitted_at,
-                             "detection_s": None if back is None else max(admitted_at - back, 0.0)})
+                             "detection_s": float(took_s)})
 
     def heard(self, i):
         """Note that telemetry of agent ``i`` arrived now."""

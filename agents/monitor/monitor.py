@@ -130,19 +130,19 @@ class Monitor(MessagesMixin):
     def _on_join(self, sample):
         msg = wire.decode_counted(sample.payload.to_bytes(), self.keys.run, self.drops)
         if msg is not None and msg.kind == wire.REJOINED and 0 <= msg.sender < self.n and msg.step >= 0:
-            self._rejoin_news.setdefault(msg.sender, (msg.step, time.time()))
+            self._rejoin_news.setdefault(msg.sender, (msg.step, time.time(), max(msg.round, 0) / 1000.0))
             self.watchdog.post()
 
     def _take_rejoins(self):
         """Count again the departed agents whose new process rejoined (REJOINED heard)."""
         for i in list(self._rejoin_news):
-            step, heard_at = self._rejoin_news.pop(i)
+            step, heard_at, took_s = self._rejoin_news.pop(i)
             if i not in self.faults.departed:  # in the DONE grace, or its new token came first: the old process is gone
                 failure = self.faults.depart([i], self.collector)
                 if failure:
                     raise RunFailed(failure)
             self.collector.rejoin(i, step)
-            self.faults.rejoined(i, step, heard_at)
+            self.faults.rejoined(i, step, heard_at, took_s)
             self.left.discard(i)
 
     def _on_control(self, sample):

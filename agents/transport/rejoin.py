@@ -162,7 +162,9 @@ class RejoinMixin:
         self.degree = len(self.neighbours)
         # What the neighbours sent before step K has no block for this sensor: not a drop.
         self.edge_from = dict.fromkeys(self.neighbours, K)
-        self._join_pub.put(wire.encode(wire.REJOINED, self.run, self.i, K, -1, self.degree,
+        # Its round field: the milliseconds from this process's token to now (its own measure).
+        took_ms = int(1000 * (time.monotonic() - self.token_declared_at))
+        self._join_pub.put(wire.encode(wire.REJOINED, self.run, self.i, K, took_ms, self.degree,
                                        [float(j) for j in self.neighbours]))
         if K >= steps:
             raise WaitTimeout(f"sensor {self.i}: the run ends (step {steps}) before it could rejoin (step {K})")

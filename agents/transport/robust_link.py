@@ -121,6 +121,7 @@ class RobustLink(RejoinMixin, SensorLink):
         # The token comes before the handshake: a death during the start-up is then a
         # departure that the neighbours' handshakes and the monitor see.
         self._token = session.liveliness().declare_token(keys.alive(i))
+        self.token_declared_at = time.monotonic()
 
     # -- the start-up --------------------------------------------------------------
     def absent_neighbours(self):
