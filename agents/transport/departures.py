@@ -67,8 +67,9 @@ class Departures:
         self._gone = {}
         self._finished = set()
         self._departed = set()
-        #: Departed sensors whose token came back (a new process), not yet re-admitted.
-        self._returned = set()
+        #: Departed sensors whose token came back (a new process), not yet re-admitted;
+        #: every sensor whose token this agent has seen appear.
+        self._returned, self.alive_seen = set(), set()
         # With history: a token declared before this subscriber still reports its removal.
         self._tokens = session.liveliness().declare_subscriber(keys.all_alive, self._on_token, history=True)
         self._done_sub = session.declare_subscriber(all_done_key(keys), self._on_done)
@@ -91,8 +92,10 @@ class Departures:
             else:
                 self._gone.setdefault(j, time.monotonic())
             self._post()
-        elif j in self._gone:
-            self._returned.add(j)  # alive again: a JOIN may follow
+        else:
+            self.alive_seen.add(j)
+            if j in self._gone:
+                self._returned.add(j)  # alive again: a JOIN may follow
 
     def _on_done(self, sample):
         msg = wire.decode_counted(sample.payload.to_bytes(), self._run, self._drops)

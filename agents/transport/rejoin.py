@@ -80,6 +80,8 @@ class RejoinMixin:
         self.graph_neighbours = frozenset(graph_neighbours)
         #: The swarm was seen running without this sensor (during its handshake).
         self.running_without_me = False
+        #: Neighbours whose round messages of a running swarm came during the handshake.
+        self.heard_running = set()
         #: Callbacks' records: JOINs (rejoiner -> its degree), ADMITs for this sensor
         #: (neighbour -> (K_j, degree)), REJOINEDs (rejoiner -> (K, degree, neighbours)).
         self._joins, self._admits, self._rejoined = {}, {}, {}
@@ -136,7 +138,7 @@ class RejoinMixin:
             No neighbour is in the run, a neighbour did not admit it before ``deadline``,
             or the run ends before step K.
         """
-        waited = self._snapshot()
+        waited = self._snapshot(deadline)
         last = 0.0
         while not waited <= set(self._admits):
             for j in waited & set(self._joins):  # a neighbour that rejoins too: no edge between us for now
@@ -156,6 +158,8 @@ class RejoinMixin:
                 last = now
             time.sleep(_POLL_S)
             self._drain_for_rejoin()
+        if not waited:
+            raise WaitTimeout(f"sensor {self.i}: none of its neighbours is in the run; it cannot rejoin")
         for j in [j for j in self.neighbours if j not in waited]:
             self.remove_neighbour(j)
         K = max(self._admits[j][0] for j in waited)
@@ -170,13 +174,24 @@ class RejoinMixin:
             raise WaitTimeout(f"sensor {self.i}: the run ends (step {steps}) before it could rejoin (step {K})")
         return K, {j: self._admits[j][1] for j in self.neighbours}
 
-    def _snapshot(self):
-        """Count the sensors without a token out of the run; return the neighbours that hold one."""
-        holders = _token_holders(self._session, self._keys.all_alive, self.n, time.monotonic() + 5 * QUERY_S)
+    def _snapshot(self, deadline):
+        """Count the sensors without a token out of the run; return the neighbours that hold one.
+
+        A liveliness query may answer in part on a loaded machine, so a sensor counts as
+        holding a token if the query, the token subscriber's history or its round messages
+        (heard during the handshake) say so; asked again until some neighbour is found.
+        """
+        while True:
+            holders = _token_holders(self._session, self._keys.all_alive, self.n, time.monotonic() + 5 * QUERY_S)
+            holders |= self.departures.alive_seen | self.heard_running
+            waited = {j for j in self.neighbours if j in holders and not self.departures.gone(j)}
+            if waited or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
         for j in range(self.n):
             if j != self.i and j not in holders:
                 self.departures.mark(j)
-        return {j for j in self.neighbours if j in holders}
+        return waited
 
     def _drain_for_rejoin(self):
         """Empty the neighbours' channels while waiting: nothing in them is for the new process yet."""

@@ -248,6 +248,7 @@ class RobustLink(RejoinMixin, SensorLink):
         # step 0 without its round-0 message.
         if msg.step >= 1:
             self.running_without_me = True
+            self.heard_running.add(j)
         else:
             self._keep(j, msg, self._unpack(msg), step, rnd)
 
