@@ -139,7 +139,7 @@ def test_watchdog_nudge_and_forged_wake(clients):
 def test_a_nudge_posted_between_two_waits_reaches_the_next_wait(clients):
     # The main thread looked at its flags, a callback posts, then the wait begins: the
     # nudge must not be lost, or a departure noticed just then would wait for a timeout.
-    timeout_s = 30.0
+    timeout_s = 3.0
     session = clients()
     keys = wire.Keys("wd4")
     sub = session.declare_subscriber(keys.state(1))
