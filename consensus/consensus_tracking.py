@@ -39,7 +39,7 @@ from consensus.placement import PlacementError, bearings, fisher_G, local_term
 from consensus.ranging import measure_range
 from consensus.tracking import TrackingRecord
 
-__all__ = ["ConsensusTrackingRecord", "run_consensus_tracking"]
+__all__ = ["ConsensusTrackingRecord", "run_consensus_tracking", "tracking_record"]
 
 
 @dataclass
@@ -212,21 +212,31 @@ class _Run:
         self.traj.append(self._snapshot())
 
     def record(self):
-        n, d, rows = self.n, self.d, self.rows
-        if rows:
-            t, p, s, opt, alive, x, P = (np.array(col) for col in zip(*rows))
-        else:
-            t, p, s, opt = np.zeros(0), np.zeros((0, d)), np.zeros((0, n, d)), np.zeros(0)
-            alive, x, P = np.zeros((0, n), bool), np.zeros((0, n, d)), np.zeros((0, n, d, d))
-        positions, steer, G_hat, live = (np.array(col) for col in zip(*self.traj))
-        w = alive[..., None] / alive.sum(axis=1)[:, None, None]
-        w_steer = live[..., None] / live.sum(axis=1)[:, None, None]
-        return ConsensusTrackingRecord(
-            t=t.astype(float),
-            truth=p.reshape(-1, d), estimate=(w * x).sum(axis=1),
-            P=(w[..., None] * P).sum(axis=1), measured_from=s.reshape(-1, n, d),
-            optimality_error=opt.astype(float), positions=positions,
-            steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=self.failure,
-            sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
-            sensor_steering=steer, alive=alive.reshape(-1, n),
-            departures=dict(self.left), lost=self.net.lost)
+        return tracking_record(self)
+
+
+def tracking_record(run):
+    """Return the :class:`ConsensusTrackingRecord` of a consensus-tracking run's rows and trajectory.
+
+    ``run`` has ``n``, ``d``, ``rows`` (one per measurement: t, truth, measured from, optimality
+    error, alive, every x_i, every P_i), ``traj`` (one per gradient step: positions, steering,
+    G_hat, live), ``failure``, ``left`` and ``net.lost`` (both engines' runners do).
+    """
+    n, d, rows = run.n, run.d, run.rows
+    if rows:
+        t, p, s, opt, alive, x, P = (np.array(col) for col in zip(*rows))
+    else:
+        t, p, s, opt = np.zeros(0), np.zeros((0, d)), np.zeros((0, n, d)), np.zeros(0)
+        alive, x, P = np.zeros((0, n), bool), np.zeros((0, n, d)), np.zeros((0, n, d, d))
+    positions, steer, G_hat, live = (np.array(col) for col in zip(*run.traj))
+    w = alive[..., None] / alive.sum(axis=1)[:, None, None]
+    w_steer = live[..., None] / live.sum(axis=1)[:, None, None]
+    return ConsensusTrackingRecord(
+        t=t.astype(float),
+        truth=p.reshape(-1, d), estimate=(w * x).sum(axis=1),
+        P=(w[..., None] * P).sum(axis=1), measured_from=s.reshape(-1, n, d),
+        optimality_error=opt.astype(float), positions=positions,
+        steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=run.failure,
+        sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
+        sensor_steering=steer, alive=alive.reshape(-1, n),
+        departures=dict(run.left), lost=run.net.lost)

@@ -16,7 +16,7 @@ It returns the reference's :class:`~consensus.consensus_tracking.ConsensusTracki
 
 import numpy as np
 
-from consensus.consensus_tracking import ConsensusTrackingRecord, _checked, survivor_optimality_error
+from consensus.consensus_tracking import ConsensusTrackingRecord, _checked, survivor_optimality_error, tracking_record
 from consensus.graphs import GraphError
 from consensus.placement import PlacementError
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
@@ -113,22 +113,5 @@ class _Run:
         self.traj.append(self._snapshot())
 
     def record(self):
-        n, d, rows = self.n, self.d, self.rows
-        if rows:
-            t, p, s, opt, alive, x, P = (np.array(col) for col in zip(*rows))
-        else:
-            t, p, s, opt = np.zeros(0), np.zeros((0, d)), np.zeros((0, n, d)), np.zeros(0)
-            alive, x, P = np.zeros((0, n), bool), np.zeros((0, n, d)), np.zeros((0, n, d, d))
-        positions, steer, G_hat, live = (np.array(col) for col in zip(*self.traj))
-        w = alive[..., None] / alive.sum(axis=1)[:, None, None]
-        w_steer = live[..., None] / live.sum(axis=1)[:, None, None]
-        return ConsensusTrackingRecord(
-            t=t.astype(float),
-            truth=p.reshape(-1, d), estimate=(w * x).sum(axis=1),
-            P=(w[..., None] * P).sum(axis=1), measured_from=s.reshape(-1, n, d),
-            optimality_error=opt.astype(float), positions=positions,
-            steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=self.failure,
-            sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
-            sensor_steering=steer, alive=alive.reshape(-1, n),
-            departures=dict(self.left), lost=self.net.lost)
+        return tracking_record(self)
 
