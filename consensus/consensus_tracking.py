@@ -39,7 +39,7 @@ from consensus.placement import PlacementError, bearings, fisher_G, local_term
 from consensus.ranging import measure_range
 from consensus.tracking import TrackingRecord
 
-__all__ = ["ConsensusTrackingRecord", "run_consensus_tracking", "tracking_record"]
+__all__ = ["ConsensusTrackingRecord", "TrackingRun", "run_consensus_tracking"]
 
 
 @dataclass
@@ -133,13 +133,7 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     run = _Run(law, s0, sigmas, x0, P0, dict(departures or {}), fuse,
                InfoNetwork(graph, [local_term(s0[i], x0, law.c[i]) for i in range(len(s0))],
                            estimator=estimator, weights=weights, loss=loss, seed=seed))
-    try:
-        for k in range(len(z)):
-            run.time_step(k, k * dt, motion.position(k * dt), z[k], dt if k else 0.0, q,
-                          gradient_steps, rounds_per_step, moving)
-    except (PlacementError, GraphError, np.linalg.LinAlgError) as exc:
-        run.failure = f"time step {len(run.rows)}: {exc}"
-    return run.record()
+    return run.drive(motion, z, dt, q, gradient_steps, rounds_per_step, moving)
 
 
 def _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step):
@@ -160,7 +154,54 @@ def _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step):
     return s0, z, sigmas, x0, P0
 
 
-class _Run:
+class TrackingRun:
+    """What the reference and the vectorized consensus-tracking runners share: the time loop,
+    the departures, the record.
+
+    A subclass sets ``n``, ``d``, ``departures``, ``net`` (with ``depart``, ``lost``) and
+    ``rows``, ``traj``, ``failure``, ``left``, and defines ``time_step``.
+    """
+
+    def drive(self, motion, z, dt, q, gradient_steps, rounds_per_step, moving):
+        """Run every time step of ``z``; stop at the first failure; return the record."""
+        try:
+            for k in range(len(z)):
+                self.time_step(k, k * dt, motion.position(k * dt), z[k], dt if k else 0.0, q,
+                               gradient_steps, rounds_per_step, moving)
+        except (PlacementError, GraphError, np.linalg.LinAlgError) as exc:
+            self.failure = f"time step {len(self.rows)}: {exc}"
+        return self.record()
+
+    def _leave(self, step):
+        for i in sorted(i for i, when in self.departures.items() if when == step):
+            self.left[i] = step
+            self.net.depart(i)
+
+    def record(self):
+        """Return the :class:`ConsensusTrackingRecord` of the rows (one per measurement: t,
+        truth, measured from, optimality error, alive, every x_i, every P_i) and the
+        trajectory (one per gradient step: positions, steering, G_hat, live)."""
+        n, d, rows = self.n, self.d, self.rows
+        if rows:
+            t, p, s, opt, alive, x, P = (np.array(col) for col in zip(*rows))
+        else:
+            t, p, s, opt = np.zeros(0), np.zeros((0, d)), np.zeros((0, n, d)), np.zeros(0)
+            alive, x, P = np.zeros((0, n), bool), np.zeros((0, n, d)), np.zeros((0, n, d, d))
+        positions, steer, G_hat, live = (np.array(col) for col in zip(*self.traj))
+        w = alive[..., None] / alive.sum(axis=1)[:, None, None]
+        w_steer = live[..., None] / live.sum(axis=1)[:, None, None]
+        return ConsensusTrackingRecord(
+            t=t.astype(float),
+            truth=p.reshape(-1, d), estimate=(w * x).sum(axis=1),
+            P=(w[..., None] * P).sum(axis=1), measured_from=s.reshape(-1, n, d),
+            optimality_error=opt.astype(float), positions=positions,
+            steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=self.failure,
+            sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
+            sensor_steering=steer, alive=alive.reshape(-1, n),
+            departures=dict(self.left), lost=self.net.lost)
+
+
+class _Run(TrackingRun):
     """The state of every sensor: positions, own filters, the consensus network."""
 
     def __init__(self, law, s0, sigmas, x0, P0, departures, fuse, net):
@@ -175,11 +216,6 @@ class _Run:
     def _snapshot(self):
         G_hat = np.array([self.net.G_hat(i) for i in range(self.n)])
         return np.array(self.s), np.array(self.x), G_hat, self.net.alive.copy()
-
-    def _leave(self, step):
-        for i in sorted(i for i, when in self.departures.items() if when == step):
-            self.left[i] = step
-            self.net.depart(i)
 
     def time_step(self, k, t, p, z_k, dt, q, gradient_steps, m, moving):
         self._leave(k * gradient_steps)
@@ -210,33 +246,3 @@ class _Run:
             phi_new[i] = local_term(self.s[i], self.x[i], law.c[i])
         self.net.rounds(step, m, phi_new)
         self.traj.append(self._snapshot())
-
-    def record(self):
-        return tracking_record(self)
-
-
-def tracking_record(run):
-    """Return the :class:`ConsensusTrackingRecord` of a consensus-tracking run's rows and trajectory.
-
-    ``run`` has ``n``, ``d``, ``rows`` (one per measurement: t, truth, measured from, optimality
-    error, alive, every x_i, every P_i), ``traj`` (one per gradient step: positions, steering,
-    G_hat, live), ``failure``, ``left`` and ``net.lost`` (both engines' runners do).
-    """
-    n, d, rows = run.n, run.d, run.rows
-    if rows:
-        t, p, s, opt, alive, x, P = (np.array(col) for col in zip(*rows))
-    else:
-        t, p, s, opt = np.zeros(0), np.zeros((0, d)), np.zeros((0, n, d)), np.zeros(0)
-        alive, x, P = np.zeros((0, n), bool), np.zeros((0, n, d)), np.zeros((0, n, d, d))
-    positions, steer, G_hat, live = (np.array(col) for col in zip(*run.traj))
-    w = alive[..., None] / alive.sum(axis=1)[:, None, None]
-    w_steer = live[..., None] / live.sum(axis=1)[:, None, None]
-    return ConsensusTrackingRecord(
-        t=t.astype(float),
-        truth=p.reshape(-1, d), estimate=(w * x).sum(axis=1),
-        P=(w[..., None] * P).sum(axis=1), measured_from=s.reshape(-1, n, d),
-        optimality_error=opt.astype(float), positions=positions,
-        steering=(w_steer * steer).sum(axis=1), G_hat=G_hat, failure=run.failure,
-        sensor_estimate=x.reshape(-1, n, d), sensor_P=P.reshape(-1, n, d, d),
-        sensor_steering=steer, alive=alive.reshape(-1, n),
-        departures=dict(run.left), lost=run.net.lost)

@@ -16,9 +16,7 @@ It returns the reference's :class:`~consensus.consensus_tracking.ConsensusTracki
 
 import numpy as np
 
-from consensus.consensus_tracking import ConsensusTrackingRecord, _checked, survivor_optimality_error, tracking_record
-from consensus.graphs import GraphError
-from consensus.placement import PlacementError
+from consensus.consensus_tracking import ConsensusTrackingRecord, TrackingRun, _checked, survivor_optimality_error
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.info_network import InfoArrays
 from consensus.vectorized.infofilter import contributions, fuse_all, measure_ranges, predict_all
@@ -54,16 +52,10 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     net = InfoArrays(edges_of(graph, len(s0)), local_phi(g0, arrays.c2), estimator=estimator, weights=weights,
                      loss=loss, seed=seed)
     run = _Run(law, arrays, s0, sigmas, x0, P0, departures, net)
-    try:
-        for k in range(len(z)):
-            run.time_step(k, k * dt, motion.position(k * dt), z[k], dt if k else 0.0, q,
-                          gradient_steps, rounds_per_step, moving)
-    except (PlacementError, GraphError, np.linalg.LinAlgError) as exc:
-        run.failure = f"time step {len(run.rows)}: {exc}"
-    return run.record()
+    return run.drive(motion, z, dt, q, gradient_steps, rounds_per_step, moving)
 
 
-class _Run:
+class _Run(TrackingRun):
     """The state of every sensor: positions, own filters, the consensus arrays."""
 
     def __init__(self, law, arrays, s0, sigmas, x0, P0, departures, net):
@@ -78,11 +70,6 @@ class _Run:
     def _snapshot(self):
         n, d = self.n, self.d
         return self.s.copy(), self.x.copy(), self.net.G_hat().reshape(n, d, d), self.net.alive.copy()
-
-    def _leave(self, step):
-        for i in sorted(i for i, when in self.departures.items() if when == step):
-            self.left[i] = step
-            self.net.depart(i)
 
     def time_step(self, k, t, p, z_k, dt, q, gradient_steps, m, moving):
         self._leave(k * gradient_steps)
@@ -111,7 +98,4 @@ class _Run:
         g, _ = local_bearings(np.ascontiguousarray(self.s[live].T), own.p)
         self.net.rounds(step, m, local_phi(g, own.c2))
         self.traj.append(self._snapshot())
-
-    def record(self):
-        return tracking_record(self)
 
