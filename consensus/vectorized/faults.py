@@ -48,7 +48,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     s, steps = _placement(s0, law), _steps(steps)
     swarm = _Swarm(law, s, graph, estimator, float(loss), int(seed))
     rec = Recorder(steps, check_every(every), s.shape, True)
-    alive, lost = [swarm.alive.copy()], 0
+    alive = [swarm.alive.copy()]
     row = swarm.record(rec, 0)
     departures = dict(departures or {})
     for k in range(steps):
