@@ -18,6 +18,8 @@ next step's pass (or by :func:`consensus_error_of` for the last step).
 import numpy as np
 import scipy.sparse as sp
 
+from consensus.local import PlacementError
+from consensus.vectorized import fused
 from consensus.vectorized.arith import Scratch, blocks, local_bearings, local_move, local_phi, ordered_sum
 
 __all__ = ["DacPlan", "DacState", "consensus_error_of", "dac_start", "dac_step"]
@@ -40,20 +42,27 @@ class DacPlan:
     W : scipy.sparse.csr_matrix
         From :func:`consensus.vectorized.network.consensus_matrix` (diagonal first).
     rounds_per_step : int
+    compiled : bool or None
+        Run the step's per-sensor work in the compiled loop of :mod:`consensus.vectorized.fused`
+        (the same bits): ``None`` (default) where :func:`~consensus.vectorized.fused.kernel_for`
+        offers it, ``True`` whenever Numba is there, ``False`` never.
     """
 
-    def __init__(self, arrays, W, rounds_per_step):
+    def __init__(self, arrays, W, rounds_per_step, compiled=None):
         n, d = len(arrays.c2), len(arrays.p)
         self.arrays, self.W, self.m, self.n, self.d = arrays, W, int(rounds_per_step), n, d
         self.upper, self.lower, self.full, self.weight = _triangle(d)
         self.triangle = self.upper * d + self.lower
         self.pairs = list(zip(self.upper.tolist(), self.lower.tolist()))
         self.index = self.full.reshape(d, d).tolist()
+        self.index_array = np.ascontiguousarray(self.full.reshape(d, d))
         self.unit_c = bool(np.all(arrays.c2 == 1.0))
         self.blocks = [(sl, arrays.rows(sl), _rows_of(W, sl)) for sl in blocks(n)]
         size = self.blocks[0][0].stop
         self.scratch = Scratch(24, size)
         self.wide = np.empty((2, len(self.upper), size + 8))   # G_hat and its difference to G, by entry
+        self.kernel = (fused.kernel_for(arrays, n) if compiled is None
+                       else fused.bind(arrays, n) if compiled else None)
 
     def about(self, p):
         """Return the same plan with the bearings taken about ``p``."""
@@ -135,6 +144,8 @@ def dac_step(plan, state, spare=None):
     same = p is state.p or np.array_equal(p, state.p)
     g_old, rn_old = (state.g, state.rn) if same else local_bearings(state.s, p)
     s, g, rn, phi, x = _buffers(state, spare)
+    if plan.kernel is not None:
+        return _compiled_step(plan, state, g_old, rn_old, (s, g, rn, phi, x))
     G_parts, V_parts, worst = [], [], 0.0
     old = state.G.reshape(-1)[plan.triangle][:, None]
     for sl, arrays, W_B in plan.blocks:
@@ -153,6 +164,21 @@ def dac_step(plan, state, spare=None):
     G, V_E = plan.G_of(ordered_sum(G_parts)), float(ordered_sum(V_parts))
     error = float(np.sqrt(worst)) / float(np.linalg.norm(state.G))
     return DacState(s, x, phi, g, rn, p, G, V_E), error
+
+
+def _compiled_step(plan, state, g_old, rn_old, out):
+    """Return :func:`dac_step`'s result with the per-sensor work done by ``plan.kernel``."""
+    s, g, rn, phi, x = out
+    worst, bad = plan.kernel(plan, state, g_old, rn_old, out)
+    if bad >= 0:
+        raise PlacementError(f"a sensor is at the target (range {float(rn[bad]):.3g}); its bearing is undefined")
+    G_parts = [np.ones(sl.stop - sl.start) @ phi[sl] for sl, _, _ in plan.blocks]
+    V_parts = [arrays.potential.value(s[:, sl].T) for sl, arrays, _ in plan.blocks]
+    for _ in range(plan.m - 1):
+        x = plan.W @ x
+    G, V_E = plan.G_of(ordered_sum(G_parts)), float(ordered_sum(V_parts))
+    error = float(np.sqrt(worst)) / float(np.linalg.norm(state.G))
+    return DacState(s, x, phi, g, rn, plan.arrays.p, G, V_E), error
 
 
 def _buffers(state, spare):
