@@ -169,10 +169,9 @@ def dac_step(plan, state, spare=None):
 def _compiled_step(plan, state, g_old, rn_old, out):
     """Return :func:`dac_step`'s result with the per-sensor work done by ``plan.kernel``."""
     s, g, rn, phi, x = out
-    worst, bad = plan.kernel(plan, state, g_old, rn_old, out)
+    worst, bad, G_parts = plan.kernel(plan, state, g_old, rn_old, out)
     if bad >= 0:
         raise PlacementError(f"a sensor is at the target (range {float(rn[bad]):.3g}); its bearing is undefined")
-    G_parts = [np.ones(sl.stop - sl.start) @ phi[sl] for sl, _, _ in plan.blocks]
     V_parts = [arrays.potential.value(s[:, sl].T) for sl, arrays, _ in plan.blocks]
     for _ in range(plan.m - 1):
         x = plan.W @ x

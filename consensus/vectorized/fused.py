@@ -9,16 +9,18 @@ bearings, ``phi_i`` and the first consensus round ``x_i <- (0 + sum_j W_ij x_j) 
 with ``W``'s entries in their stored order (scipy's order). Numba compiles without
 ``fastmath``, so LLVM neither contracts a product and a sum into one fused
 multiply-add nor reorders a sum: positions, bearings, ``phi`` and ``x`` are the numpy
-passes' bits (and so the reference's). The one number that may differ in its last bits
-is the consensus error: numpy takes each sensor's weighted sum of squares as a BLAS
-product, the loop adds the terms left to right.
+passes' bits (and so the reference's). The consensus error may differ in its last bit:
+numpy takes each sensor's weighted sum of squares as a BLAS product, the loop adds the
+terms left to right.
 
 Numba is an optional extra (``pip install -e ".[fast]"``); without it, or with the
 environment variable ``SWARM_FUSED=0``, below :data:`MIN_SENSORS` sensors, or for a law
 it has no pass for, :func:`kernel_for` returns ``None`` and the numpy passes run. The
 compiled loop is cached on disk (``cache=True``): the first run of an installation
-compiles it once (about a second), later runs load it. The sum ``G = sum_i phi_i`` and
-V_E stay numpy's (the same BLAS product block by block), and so do rounds 2..m.
+compiles it once (about a second), later runs load it. The loop also adds up each
+block's share of ``G = sum_i phi_i`` (left to right, where the numpy passes take a BLAS
+product: G, which only the measures read, may differ in its last bit); V_E and rounds
+2..m stay numpy's.
 """
 
 import os
@@ -38,7 +40,7 @@ _compiled = {}          # d -> the jitted pass, once compiled (or loaded from th
 
 
 def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, unit_c, h, k_I, k_E, kind, params,
-                 altitudes, indptr, indices, data, s, g, rn, phi, x):
+                 altitudes, indptr, indices, data, block, parts, s, g, rn, phi, x):
     """Do the per-sensor work of one dac step for every sensor in 3D; return ``(worst, bad)``.
 
     Parameters
@@ -67,6 +69,10 @@ def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
         Altitude: each sensor's altitude.
     indptr, indices, data : ndarray
         ``W`` as CSR, each row's entries in their stored order.
+    block : int
+        Sensors per block of the sum ``G = sum_i phi_i``.
+    parts : ndarray, shape (ceil(n / block), k)
+        Zeros; written: each block's ``sum_i phi_i``, added left to right.
     s, g : ndarray, shape (d, n)
         Written: the new positions and bearings.
     rn : ndarray, shape (n,)
@@ -86,7 +92,10 @@ def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
     worst = 0.0
     T0, T1, T2, T3, T4, T5 = G_tri[0], G_tri[1], G_tri[2], G_tri[3], G_tri[4], G_tri[5]
     p0, p1, p2 = p[0], p[1], p[2]
+    b, edge = 0, block
     for i in range(n):
+        if i == edge:
+            b, edge = b + 1, edge + block
         x0 = n_f * x_old[i, 0]; x1 = n_f * x_old[i, 1]; x2 = n_f * x_old[i, 2]
         x3 = n_f * x_old[i, 3]; x4 = n_f * x_old[i, 4]; x5 = n_f * x_old[i, 5]
         d0 = x0 - T0; d1 = x1 - T1; d2 = x2 - T2; d3 = x3 - T3; d4 = x4 - T4; d5 = x5 - T5
@@ -126,6 +135,8 @@ def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
             c = c2[i]
             q0 = c * q0; q1 = c * q1; q2 = c * q2; q3 = c * q3; q4 = c * q4; q5 = c * q5
         phi[i, 0] = q0; phi[i, 1] = q1; phi[i, 2] = q2; phi[i, 3] = q3; phi[i, 4] = q4; phi[i, 5] = q5
+        parts[b, 0] += q0; parts[b, 1] += q1; parts[b, 2] += q2
+        parts[b, 3] += q3; parts[b, 4] += q4; parts[b, 5] += q5
         y0 = y1 = y2 = y3 = y4 = y5 = 0.0
         for e in range(indptr[i], indptr[i + 1]):
             w = data[e]; j = indices[e]
@@ -138,13 +149,16 @@ def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
 
 
 def step_pass_2d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, unit_c, h, k_I, k_E, kind, params,
-                 altitudes, indptr, indices, data, s, g, rn, phi, x):
+                 altitudes, indptr, indices, data, block, parts, s, g, rn, phi, x):
     """Do what :func:`step_pass_3d` does, in 2D (triangles of 3 entries; no altitude)."""
     n = s_old.shape[1]
     worst = 0.0
     T0, T1, T2 = G_tri[0], G_tri[1], G_tri[2]
     p0, p1 = p[0], p[1]
+    b, edge = 0, block
     for i in range(n):
+        if i == edge:
+            b, edge = b + 1, edge + block
         x0 = n_f * x_old[i, 0]; x1 = n_f * x_old[i, 1]; x2 = n_f * x_old[i, 2]
         d0 = x0 - T0; d1 = x1 - T1; d2 = x2 - T2
         total = ((d0 * d0) + 2.0 * (d1 * d1)) + d2 * d2
@@ -180,6 +194,7 @@ def step_pass_2d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
             c = c2[i]
             q0 = c * q0; q1 = c * q1; q2 = c * q2
         phi[i, 0] = q0; phi[i, 1] = q1; phi[i, 2] = q2
+        parts[b, 0] += q0; parts[b, 1] += q1; parts[b, 2] += q2
         y0 = y1 = y2 = 0.0
         for e in range(indptr[i], indptr[i + 1]):
             w = data[e]; j = indices[e]
@@ -216,13 +231,19 @@ class Kernel:
         self.run = _compiled_pass(len(arrays.p))
 
     def __call__(self, plan, state, g_old, rn_old, out):
-        """Run the pass of one step of ``plan`` from ``state`` into ``out`` = (s, g, rn, phi, x)."""
+        """Run the pass of one step of ``plan`` from ``state`` into ``out`` = (s, g, rn, phi, x).
+
+        Returns ``(worst, bad, parts)``: see :func:`step_pass_3d`.
+        """
         a, W = self.arrays, plan.W
         s, g, rn, phi, x = out
         G_tri = np.ascontiguousarray(state.G.reshape(-1)[plan.triangle])
-        return self.run(float(plan.n), state.s, g_old, rn_old, state.x, state.phi, G_tri, plan.arrays.p,
-                        a.c2, a.kc, plan.unit_c, a.h, a.k_I, a.k_E, self.kind, self.params, self.altitudes,
-                        W.indptr, W.indices, W.data, s, g, rn, phi, x)
+        block = plan.blocks[0][0].stop
+        parts = np.zeros((len(plan.blocks), len(plan.upper)))
+        worst, bad = self.run(float(plan.n), state.s, g_old, rn_old, state.x, state.phi, G_tri, plan.arrays.p,
+                              a.c2, a.kc, plan.unit_c, a.h, a.k_I, a.k_E, self.kind, self.params, self.altitudes,
+                              W.indptr, W.indices, W.data, max(block, 1), parts, s, g, rn, phi, x)
+        return worst, bad, parts
 
 
 def kernel_for(arrays, n):
