@@ -126,8 +126,11 @@ def dac_start(plan, s0):
     p, s = plan.arrays.p, np.ascontiguousarray(np.asarray(s0, dtype=float).T)
     g, rn = local_bearings(s, p)
     phi = plan.phi(g, plan.arrays.c2)
-    G = plan.G_of(np.ones(len(phi)) @ phi)
-    return DacState(s, phi, phi, g, rn, p, G, plan.arrays.potential.value(s.T))
+    if plan.kernel is None:
+        total = np.ones(len(phi)) @ phi
+    else:        # the compiled steps' block sums, left to right (no BLAS threads to wake)
+        total = ordered_sum([phi[sl].sum(axis=0) for sl, _, _ in plan.blocks])
+    return DacState(s, phi, phi, g, rn, p, plan.G_of(total), plan.arrays.potential.value(s.T))
 
 
 def dac_step(plan, state, spare=None):

@@ -139,7 +139,7 @@ def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
         parts[b, 3] += q3; parts[b, 4] += q4; parts[b, 5] += q5
         y0 = y1 = y2 = y3 = y4 = y5 = 0.0
         for e in range(indptr[i], indptr[i + 1]):
-            w = data[e]; j = indices[e]
+            w = data[e]; j = np.uint64(indices[e])    # unsigned: no negative-index check
             y0 += w * x_old[j, 0]; y1 += w * x_old[j, 1]; y2 += w * x_old[j, 2]
             y3 += w * x_old[j, 3]; y4 += w * x_old[j, 4]; y5 += w * x_old[j, 5]
         x[i, 0] = (y0 + q0) - phi_old[i, 0]; x[i, 1] = (y1 + q1) - phi_old[i, 1]
@@ -197,7 +197,7 @@ def step_pass_2d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
         parts[b, 0] += q0; parts[b, 1] += q1; parts[b, 2] += q2
         y0 = y1 = y2 = 0.0
         for e in range(indptr[i], indptr[i + 1]):
-            w = data[e]; j = indices[e]
+            w = data[e]; j = np.uint64(indices[e])    # unsigned: no negative-index check
             y0 += w * x_old[j, 0]; y1 += w * x_old[j, 1]; y2 += w * x_old[j, 2]
         x[i, 0] = (y0 + q0) - phi_old[i, 0]; x[i, 1] = (y1 + q1) - phi_old[i, 1]
         x[i, 2] = (y2 + q2) - phi_old[i, 2]
