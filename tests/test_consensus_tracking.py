@@ -211,11 +211,13 @@ def test_every_sensors_filter_is_consistent_on_a_static_target(graph, s0, rounds
     assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
 
 
+@pytest.mark.slow
 def test_a_double_counting_filter_is_caught_by_the_same_band():
     stats = _static_nees(build_graph("cycle", 8, seed=0), RING, 3, fuse=_double_counting)
     assert (stats.mean(axis=0) > _band(len(stats))[1]).all()
 
 
+@pytest.mark.slow
 def test_survivors_stay_consistent_after_a_departure():
     stats = _static_nees(build_graph("cycle", 8, seed=0), RING, 3, departures={3: 20})
     lo, hi = _band(len(stats))

@@ -23,6 +23,7 @@ def _comm(pid):
         return fh.read().strip()
 
 
+@pytest.mark.slow
 def test_forked_agents_report_exit_codes_run_in_their_own_group_and_are_named(tmp_path):
     path = _scenario_file(tmp_path)
     router, endpoint = open_router()  # agent 1 connects, then waits for neighbours that never come

@@ -75,7 +75,7 @@ def _timed_wake(dog, sub, keys, key):
     return time.monotonic() - t0, msg
 
 
-@pytest.mark.parametrize("startup_s", [0.0, 1.2])
+@pytest.mark.parametrize("startup_s", [0.0, pytest.param(1.2, marks=pytest.mark.slow)])
 def test_watchdog_ends_a_blocking_recv_within_timeout_and_a_fifth(clients, startup_s):
     # The clock starts with the wait: a start-up longer than timeout_s (100 agents on 2 cores)
     # must not time out the first wait at once, nor make it late.

@@ -12,6 +12,8 @@ from consensus.placement import bearings, fisher_G, pairwise_angles
 from scenarios import list_shipped, load_scenario
 
 SHIPPED = [name for name, _ in list_shipped()]
+#: Scenarios whose run takes over a second here: left to the whole suite (marked slow).
+HEAVY = {"study-ellipse-2d", "swarm-rgg-3d-n30"}
 FINAL_ERROR = 1e-9
 FINAL_V_E = 1e-10
 ANGLE_TOL = 1e-4  # degrees
@@ -69,7 +71,8 @@ def test_the_paper_scenarios_are_shipped():
     assert sum(name.startswith("irregular") for name in SHIPPED) >= 2
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name in HEAVY else name
+                                  for name in SHIPPED])
 def test_shipped_scenario_converges_on_the_reference_engine(name):
     sc = load_scenario(name)
     if "tracking" in sc.resolved:

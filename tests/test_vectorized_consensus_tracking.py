@@ -124,6 +124,7 @@ def test_what_the_reference_refuses_stays_refused_with_its_message():
         load_scenario("consensus-tracking-cycle8", ["network.estimator=accelerated"])
 
 
+@pytest.mark.slow
 def test_swarm_run_on_the_vectorized_engine_writes_the_folder(tmp_path):
     proc = swarm("run", "consensus-tracking-cycle8", "--engine", "vectorized", "--no-plots", "--quiet",
                  "--set", "tracking.duration=3", "--out", tmp_path)

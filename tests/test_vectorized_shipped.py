@@ -12,6 +12,8 @@ from scenarios import list_shipped, load_scenario
 from scenarios.tracking_schema import tracking_spec
 
 SHIPPED = [name for name, _ in list_shipped()]
+#: Scenarios whose run takes over a second here: left to the whole suite (marked slow).
+HEAVY = {"study-ellipse-2d", "swarm-rgg-3d-n30"}
 
 
 def _swarm(sc, engine):
@@ -68,7 +70,8 @@ def _steps_to(history, threshold=1e-6):
     return int(below[0]) if below.size else None
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name in HEAVY else name
+                                  for name in SHIPPED])
 def test_shipped_scenario_ends_as_on_the_reference(name):
     sc = load_scenario(name)
     if "tracking" in sc.resolved:

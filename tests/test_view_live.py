@@ -10,6 +10,7 @@ import time
 import urllib.request
 
 import numpy as np
+import pytest
 import zenoh
 
 from agents.transport import wire
@@ -36,6 +37,7 @@ def _wait(what, timeout_s=60.0):
     raise AssertionError("timed out")
 
 
+@pytest.mark.slow
 def test_swarm_view_follows_a_run_and_ends_with_it():
     scenario = load_scenario("swarm-ellipse-path-2d", SETS)
     result = run_reference(scenario)

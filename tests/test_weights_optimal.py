@@ -118,6 +118,7 @@ def test_weights_are_canonical_and_w_ii_is_exact():
         assert w_ii + math.fsum(w.values()) == 1.0 and list(w) == sorted(w)
 
 
+@pytest.mark.slow
 def test_another_process_computes_the_same_bits():
     edges = graph_edges("random_geometric", 14, seed=1, radius=0.5)
     code = ("from consensus.graphs import graph_edges; from consensus.optimal_weights import optimal_weights;"
