@@ -5,8 +5,9 @@ sensors, each one floating-point operation of :mod:`consensus.vectorized.arith` 
 component. :func:`step_pass_3d` (and :func:`step_pass_2d`) does the same operations on the
 same numbers in the same order, sensor after sensor, in one loop compiled by Numba: the
 distance of ``G_hat_i`` to G, the move with the bearings of the previous step, the new
-bearings, ``phi_i`` and the first consensus round ``x_i <- (0 + sum_j W_ij x_j) + phi_i(new) - phi_i(old)``
-with ``W``'s entries in their stored order (scipy's order). Numba compiles without
+bearings, ``phi_i`` and the first consensus round
+``x_i <- (0 + sum_j W_ij x_j) + phi_i(new) - phi_i(old)`` with ``W``'s entries in their
+stored order (scipy's order). Numba compiles without
 ``fastmath``, so LLVM neither contracts a product and a sum into one fused
 multiply-add nor reorders a sum: positions, bearings, ``phi`` and ``x`` are the numpy
 passes' bits (and so the reference's). The consensus error may differ in its last bit:
@@ -32,8 +33,9 @@ from consensus.potentials import Altitude, Ellipse, NoPotential
 
 __all__ = ["MIN_SENSORS", "Kernel", "bind", "kernel_for", "step_pass_2d", "step_pass_3d"]
 
-#: Fewest sensors for which :func:`kernel_for` uses the compiled loop: below it a step is
-#: a few microseconds of numpy either way and loading Numba (about 0.3 s) would dominate.
+#: Fewest sensors for which :func:`kernel_for` uses the compiled loop: below it a step of
+#: the numpy passes costs about 0.1 ms, and importing Numba and loading the cached loop
+#: (about 0.14 s) would take longer than it saves in a run of a few hundred steps.
 MIN_SENSORS = 512
 
 _compiled = {}          # d -> the jitted pass, once compiled (or loaded from the cache)
