@@ -1,4 +1,4 @@
-"""The dac step's compiled pass (Numba) against the numpy passes and the reference: the same bits."""
+"""The compiled dac and flow steps (Numba) against the numpy passes and the reference: the same bits."""
 
 import dataclasses
 import subprocess
@@ -8,13 +8,15 @@ import numpy as np
 import pytest
 
 from consensus.dac import run_distributed as reference_dac
+from consensus.faults import run_with_faults as reference_faults
 from consensus.graphs import build_graph
 from consensus.law import Law
 from consensus.placement import PlacementError
 from consensus.potentials import Altitude, Ellipse, NoPotential
-from consensus.vectorized import fused, run_distributed
+from consensus.vectorized import fused, run_distributed, run_with_faults
 from consensus.vectorized.arith import LawArrays
 from consensus.vectorized.dac import DacPlan, dac_start, dac_step
+from consensus.vectorized.fused_flow import flow_kernel_for
 from consensus.vectorized.network import consensus_matrix, edges_of
 
 pytest.importorskip("numba")
@@ -131,3 +133,70 @@ def test_without_numba_the_numpy_passes_run():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "None"
+
+
+# estimator "flow" (consensus.vectorized.fused_flow)
+
+def _same_fault_runs(ours, theirs):
+    assert np.array_equal(ours.positions, theirs.positions)
+    assert np.array_equal(ours.G_hat, theirs.G_hat)
+    assert np.array_equal(ours.alive, theirs.alive)
+
+
+@pytest.mark.parametrize("kind, params", GRAPHS)
+@pytest.mark.parametrize("m", [1, 3])
+@pytest.mark.parametrize("d, potential", [(2, "ellipse"), (3, "none"), (3, "altitude")])
+def test_the_compiled_flow_run_is_the_reference_bits(always_compiled, kind, params, m, d, potential):
+    n = 14
+    law, s0 = _law(n, d, potential, seed=m + 20 * d, k_I=2.0)
+    graph = build_graph(kind, n, seed=3, **params)
+    theirs = reference_faults(law, s0, graph, 25, rounds_per_step=m, estimator="flow")
+    ours = run_with_faults(law, s0, graph, 25, rounds_per_step=m, estimator="flow")
+    _same_fault_runs(ours, theirs)
+    assert np.array_equal(ours.objective, theirs.objective)
+
+
+def test_compiled_flow_is_the_numpy_passes_bits_on_600_sensors(monkeypatch):
+    monkeypatch.delenv("SWARM_FUSED", raising=False)
+    n = 600
+    law, s0 = _law(n, 3, "altitude", seed=8, h=1.0 / n)
+    graph = build_graph("random_geometric", n, seed=4, radius=0.1)
+    ours = run_with_faults(law, s0, graph, 15, rounds_per_step=2, estimator="flow")
+    monkeypatch.setenv("SWARM_FUSED", "0")
+    theirs = run_with_faults(law, s0, graph, 15, rounds_per_step=2, estimator="flow")
+    _same_fault_runs(ours, theirs)
+    for name in ("objective", "optimality_error", "constraint_residual", "consensus_error"):
+        assert np.array_equal(getattr(ours, name), getattr(theirs, name)), name
+
+
+def test_a_departure_hands_the_flow_run_to_the_numpy_passes_with_the_same_bits(always_compiled):
+    law, s0 = _law(12, 3, "none", seed=9)
+    graph = build_graph("grid", 12, seed=0)
+    theirs = reference_faults(law, s0, graph, 30, rounds_per_step=2, estimator="flow", departures={4: 11})
+    ours = run_with_faults(law, s0, graph, 30, rounds_per_step=2, estimator="flow", departures={4: 11})
+    _same_fault_runs(ours, theirs)
+
+
+def test_lost_messages_keep_the_numpy_passes(always_compiled):
+    law, s0 = _law(10, 2, "ellipse", seed=10)
+    graph = build_graph("cycle", 10, seed=0)
+    theirs = reference_faults(law, s0, graph, 20, estimator="flow", loss=0.2, seed=3)
+    ours = run_with_faults(law, s0, graph, 20, estimator="flow", loss=0.2, seed=3)
+    _same_fault_runs(ours, theirs)
+    assert ours.lost == theirs.lost > 0
+    assert flow_kernel_for(LawArrays.of(law), 10) is not None     # the loop exists, loss keeps it out
+
+
+def test_a_flow_sensor_driven_onto_the_target_fails_as_in_the_numpy_passes(monkeypatch):
+    # sensor 0 sits above the target at altitude 1 with altitude 0 asked: its bearing is an
+    # eigenvector of its G_hat, so V_I pushes it nowhere, and h k_E 2 = 1 moves it onto p
+    law = Law(p=np.zeros(3), c=np.ones(3), potential=Altitude((0.0, 2.0, -1.0)), k_E=1.0, h=0.5)
+    s0 = np.array([[0.0, 0.0, 1.0], [3.0, 0.0, 2.0], [-1.0, 2.0, -1.0]])
+    graph = build_graph("cycle", 3, seed=0)
+    messages = []
+    for minimum in (0, 10 ** 9):
+        monkeypatch.setattr(fused, "MIN_SENSORS", minimum)
+        with pytest.raises(PlacementError) as caught:
+            run_with_faults(law, s0, graph, 3, estimator="flow")
+        messages.append(str(caught.value))
+    assert messages[0] == messages[1] == "a sensor is at the target (range 0); its bearing is undefined"

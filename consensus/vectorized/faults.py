@@ -19,8 +19,10 @@ from consensus.faults import FaultHistory, consensus_errors, survivor_bound
 from consensus.flow import loss_draw
 from consensus.graphs import GraphError
 from consensus.law import Law
+from consensus.local import PlacementError
 from consensus.placement import V_I
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
+from consensus.vectorized.fused_flow import flow_kernel_for
 from consensus.vectorized.network import diagonal_first, edges_of, weights_of
 from consensus.vectorized.record import Recorder, check_every
 from consensus.vectorized.runs import _placement, _steps
@@ -89,6 +91,7 @@ class _Swarm:
         self.flows = np.zeros((E, d * d))       # flow: f_ij
         self.heard = np.zeros(E, dtype=bool)    # dac: some x_j has arrived
         self.deg_heard = self.edges.degree[self.edges.col].copy()
+        self.kernel = flow_kernel_for(self.arrays, n) if estimator == "flow" and loss <= 0.0 else None
         self._rebuild()
 
     def _rebuild(self):
@@ -125,6 +128,8 @@ class _Swarm:
                              f"components {groups}")
 
     def step(self, k, m):
+        if self.kernel is not None and len(self.idx) == self.edges.n:
+            return self._compiled_step(m)
         idx = self.idx
         s = self.s.copy()
         s[idx] = local_move(self.own, self.s[idx].T, len(idx) * self.x[idx]).T
@@ -138,6 +143,17 @@ class _Swarm:
                 self._flow_round(phi_new, arrived)
             else:
                 self._dac_round(phi_new if r == 0 else None, arrived)
+        self.phi = phi_new
+
+    def _compiled_step(self, m):
+        """Do :meth:`step` in the compiled passes (estimator flow, everyone alive, nothing lost)."""
+        s, phi_new, bad, rn = self.kernel.move(self.s, self.x)
+        if bad >= 0:
+            raise PlacementError(f"a sensor is at the target (range {rn:.3g}); its bearing is undefined")
+        self.s = s
+        for _ in range(m):
+            self.x = self.kernel.round(self.edges, self.degree, self.deg_heard, self.link, self.flows, self.x,
+                                       phi_new, self.M)
         self.phi = phi_new
 
     def _arrivals(self, k, r):

@@ -31,7 +31,7 @@ import numpy as np
 from consensus.local import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
 
-__all__ = ["MIN_SENSORS", "Kernel", "bind", "kernel_for", "step_pass_2d", "step_pass_3d"]
+__all__ = ["MIN_SENSORS", "Kernel", "bind", "enabled", "kernel_for", "potential_args", "step_pass_2d", "step_pass_3d"]
 
 #: Fewest sensors for which :func:`kernel_for` uses the compiled loop: below it a step of
 #: the numpy passes costs about 0.1 ms, and importing Numba and loading the cached loop
@@ -248,13 +248,18 @@ class Kernel:
         return worst, bad, parts
 
 
+def enabled():
+    """Return False if the environment says ``SWARM_FUSED=0`` (the numpy passes always)."""
+    return os.environ.get("SWARM_FUSED", "1") != "0"
+
+
 def kernel_for(arrays, n):
     """Return a :class:`Kernel` for a law's arrays, or ``None`` where the numpy passes must run.
 
     ``None`` when there are fewer than :data:`MIN_SENSORS` sensors, Numba is not
     installed, ``SWARM_FUSED=0`` is set, or :func:`bind` has no pass for the law.
     """
-    if n < MIN_SENSORS or os.environ.get("SWARM_FUSED", "1") == "0":
+    if n < MIN_SENSORS or not enabled():
         return None
     try:
         return bind(arrays, n)
@@ -262,21 +267,25 @@ def kernel_for(arrays, n):
         return None
 
 
-def bind(arrays, n):
-    """Return the :class:`Kernel` of ``arrays`` whatever ``n``; ``None`` if there is no pass for it.
+def potential_args(arrays, n):
+    """Return ``(kind, params, altitudes)`` of the law's potential for the passes, ``None`` if they have none.
 
-    There is a pass for d = 2 and 3 with no potential, the ellipse or (3D) the altitude.
+    There are passes for d = 2 and 3 with no potential, the ellipse or (3D) the altitude.
     """
     d, potential, params, altitudes = len(arrays.p), arrays.potential, np.zeros(4), np.zeros(n)
     if d not in _PASSES:
         return None
     if isinstance(potential, NoPotential):
-        kind = 0
-    elif isinstance(potential, Ellipse):
+        return 0, params, altitudes
+    if isinstance(potential, Ellipse):
         (c0, c1), (a, b) = potential.center, potential.semi_axes
-        kind, params = 1, np.array([float(c0), float(c1), 1.0 / (a * a), 1.0 / (b * b)])
-    elif isinstance(potential, Altitude) and d == 3:
-        kind, altitudes = 2, np.ascontiguousarray(np.asarray(potential.altitudes, dtype=float))
-    else:
-        return None
-    return Kernel(arrays, kind, params, altitudes)
+        return 1, np.array([float(c0), float(c1), 1.0 / (a * a), 1.0 / (b * b)]), altitudes
+    if isinstance(potential, Altitude) and d == 3:
+        return 2, params, np.ascontiguousarray(np.asarray(potential.altitudes, dtype=float))
+    return None
+
+
+def bind(arrays, n):
+    """Return the :class:`Kernel` of ``arrays`` whatever ``n``; ``None`` if there is no pass for it."""
+    found = potential_args(arrays, n)
+    return None if found is None else Kernel(arrays, *found)
