@@ -18,7 +18,8 @@ change of load hits them alike; the rows keep every repeat's rates.
 
 Usage::
 
-    python benchmarks/vectorized.py [--quick] [--sizes 10,100] [--graphs cycle] [--repeats 5] [--json out.json]
+    python benchmarks/vectorized.py [--quick] [--sizes 10,100] [--graphs cycle] [--repeats 5] [--estimator flow]
+                                    [--json out.json]
     python benchmarks/vectorized.py --tables-from out.json
 """
 
@@ -83,12 +84,13 @@ def steps_for(engine, n, quick):
     return max(50, min(20_000, int(scale * 30_000_000 / n)))
 
 
-def worker(engine, graph, n, steps):
+def worker(engine, graph, n, steps, estimator="dac"):
     """Run one measurement in this process; return its figures (a dict).
 
     The engines' rates are per step of a run: (time of a run of ``steps`` steps - time of
     a run of 0 steps) / steps, so the one-off set-up (weights, blocks, buffers) is left
-    out as the bare loop's building of W is; ``run_wall_s`` is the whole run.
+    out as the bare loop's building of W is; ``run_wall_s`` is the whole run. ``estimator``
+    "flow" runs :func:`consensus.vectorized.run_flow` and its reference twin instead of dac.
     """
     from consensus.vectorized.network import consensus_matrix, edges_of
     from scenarios.output import default_every
@@ -107,26 +109,31 @@ def worker(engine, graph, n, steps):
                 X = W @ X
             return X
     elif engine == "vectorized":
-        from consensus.vectorized import run_distributed
+        from consensus.vectorized import run_distributed, run_flow
 
         every = default_every(n, 1000)          # what a 1,000-step run of this size keeps
         extra["every"] = every
-        loop = lambda count: run_distributed(law, s0, E, count, every=every)  # noqa: E731
+        runner = run_flow if estimator == "flow" else run_distributed
+        loop = lambda count: runner(law, s0, E, count, every=every)  # noqa: E731
     else:
         import networkx as nx
         from consensus.dac import run_distributed
+        from consensus.faults import run_with_faults
 
         g = nx.Graph()
         g.add_nodes_from(range(n))
         g.add_edges_from(pairs.tolist())
-        loop = lambda count: run_distributed(law, s0, g, count)  # noqa: E731
+        if estimator == "flow":
+            loop = lambda count: run_with_faults(law, s0, g, count, estimator="flow")  # noqa: E731
+        else:
+            loop = lambda count: run_distributed(law, s0, g, count)  # noqa: E731
     setup = _timed(loop, 0) if engine != "bare" else (0.0, 0.0)
     wall, cpu = _timed(loop, steps)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {"engine": engine, "graph": graph, "n": n, "steps": steps, "run_wall_s": wall, "run_cpu_s": cpu,
             "setup_wall_s": setup[0], "rounds_per_s": steps / max(wall - setup[0], 1e-9),
             "cpu_rounds_per_s": steps / max(cpu - setup[1], 1e-9), "peak_rss_mb": peak,
-            "edges": int(len(pairs)), **extra}
+            "edges": int(len(pairs)), "estimator": estimator, **extra}
 
 
 def _timed(loop, count):
@@ -135,10 +142,10 @@ def _timed(loop, count):
     return time.perf_counter() - wall0, time.process_time() - cpu0
 
 
-def measure(engine, graph, n, quick):
+def measure(engine, graph, n, quick, estimator="dac"):
     """Run :func:`worker` in a child process and return its figures."""
     steps = steps_for(engine, n, quick)
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", engine, graph, str(n), str(steps)]
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", engine, graph, str(n), str(steps), estimator]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=1800)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -187,13 +194,16 @@ def main(argv=None):
     parser.add_argument("--sizes", help="comma-separated n (default 10,100,1000,10000,100000)")
     parser.add_argument("--graphs", default="cycle,random_geometric")
     parser.add_argument("--repeats", type=int, default=5, help="measurements per figure; the median is kept")
+    parser.add_argument("--estimator", choices=("dac", "flow"), default="dac",
+                        help="the estimator of the vectorized and reference runs (default dac)")
     parser.add_argument("--json", help="write every figure to this file")
     parser.add_argument("--tables-from", metavar="JSON", help="print the tables of a --json file and exit")
-    parser.add_argument("--worker", nargs=4, metavar=("ENGINE", "GRAPH", "N", "STEPS"), help=argparse.SUPPRESS)
+    parser.add_argument("--worker", nargs=5, metavar=("ENGINE", "GRAPH", "N", "STEPS", "ESTIMATOR"),
+                        help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
-        engine, graph, n, steps = args.worker
-        print(json.dumps(worker(engine, graph, int(n), int(steps))))
+        engine, graph, n, steps, estimator = args.worker
+        print(json.dumps(worker(engine, graph, int(n), int(steps), estimator)))
         return 0
     if args.tables_from:
         with open(args.tables_from) as fh:
@@ -209,11 +219,11 @@ def main(argv=None):
             runs = {engine: [] for engine in engines}
             for _ in range(max(1, args.repeats)):
                 for engine in engines:
-                    runs[engine].append(measure(engine, graph, n, args.quick))
+                    runs[engine].append(measure(engine, graph, n, args.quick, args.estimator))
                     print(f"{graph} n={n} {engine}: {runs[engine][-1]['rounds_per_s']:,.1f} rounds/s "
                           f"(load {os.getloadavg()[0]:.2f})", file=sys.stderr)
             rows.extend(median_row(runs[engine]) for engine in engines)
-    info = {**machine_info(), "load_before": load0, "load_after": os.getloadavg()}
+    info = {**machine_info(), "estimator": args.estimator, "load_before": load0, "load_after": os.getloadavg()}
     print(_table(rows) + "\n\n" + _ratios(rows) + "\n\nmachine: " + json.dumps(info))
     if args.json:
         with open(args.json, "w") as fh:

@@ -78,8 +78,9 @@ def survivor_measures(law, s, alive):
 
 def consensus_errors(G_hat, G, alive):
     """Return ``max_i ||G_hat_i - G||_F / ||G||_F`` over the sensors flagged ``alive``."""
-    idx = np.flatnonzero(alive)
-    diff = np.linalg.norm(G_hat[idx] - G, axis=(1, 2))
+    alive = np.asarray(alive, dtype=bool)
+    mine = G_hat if alive.all() else G_hat[np.flatnonzero(alive)]      # no copy when nobody left
+    diff = np.linalg.norm(mine - G, axis=(1, 2))
     return float(diff.max() / np.linalg.norm(G))
 
 

@@ -191,9 +191,11 @@ class _Swarm:
     def record(self, rec, k):
         """Record step ``k`` (measures over the survivors, as :func:`consensus.faults.fault_history`)."""
         idx, d = self.idx, self.s.shape[1]
-        G = self.phi[idx].sum(axis=0).reshape(d, d)
+        everyone = len(idx) == self.edges.n                  # then views: the same numbers, no copies
+        phi, s = (self.phi, self.s) if everyone else (self.phi[idx], self.s[idx])
+        G = phi.sum(axis=0).reshape(d, d)
         G_hat = (len(idx) * self.x).reshape(-1, d, d)
-        row = (V_I(G), float(np.sum(G * G)) - self.k0_bound, self.potential.value(self.s[idx]),
+        row = (V_I(G), float(np.sum(G * G)) - self.k0_bound, self.potential.value(s),
                consensus_errors(G_hat, G, self.alive))
         rec.add(k, self.s, G_hat, row)
         return row
