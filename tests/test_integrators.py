@@ -25,7 +25,7 @@ def _reference_end(name):
 
 
 @pytest.mark.parametrize("name", ["fig4b-ellipse-2d-n3", "fig5a-altitude-3d-n3"])
-@pytest.mark.parametrize("integrator, ratio", [("euler", 2.0), ("rk4", 16.0)])
+@pytest.mark.parametrize("integrator, ratio", [pytest.param("euler", 2.0, marks=pytest.mark.slow), ("rk4", 16.0)])
 def test_halving_h_divides_the_global_error_by_2_to_the_order(name, integrator, ratio):
     sc = load_scenario(name)
     reference = _reference_end(name)
