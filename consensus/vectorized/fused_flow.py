@@ -188,7 +188,11 @@ class FlowKernel:
 
 
 def flow_kernel_for(arrays, n):
-    """Return a :class:`FlowKernel`, or ``None`` where the numpy passes run (as :func:`~consensus.vectorized.fused.kernel_for`)."""
+    """Return a :class:`FlowKernel`, or ``None`` where the numpy passes must run.
+
+    The conditions of :func:`consensus.vectorized.fused.kernel_for`: at least
+    ``MIN_SENSORS`` sensors, Numba installed, ``SWARM_FUSED`` not 0, a law with a pass.
+    """
     if n < fused.MIN_SENSORS or not fused.enabled():
         return None
     found = fused.potential_args(arrays, n)
