@@ -13,8 +13,8 @@ Notation of the paper: ``r_i = s_i - p``, ``g_i = r_i / ||r_i||``,
 
 import math
 
-__all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "bearing", "first_round_floats", "first_round_stacked_floats",
-           "grad_V_I_floats", "mix_floats", "phi"]
+__all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "at_target", "bearing", "first_round_floats",
+           "first_round_stacked_floats", "grad_V_I_floats", "mix_floats", "phi"]
 
 #: A sensor closer than this to the target has no defined bearing.
 MIN_RANGE = 1e-9
@@ -22,6 +22,11 @@ MIN_RANGE = 1e-9
 
 class PlacementError(ValueError):
     """A placement for which the bearings are undefined (a sensor on the target)."""
+
+
+def at_target(rn):
+    """Return the :class:`PlacementError` of a sensor at range ``rn`` from the target (to raise)."""
+    return PlacementError(f"a sensor is at the target (range {rn:.3g}); its bearing is undefined")
 
 
 def bearing(s_i, p):
@@ -41,7 +46,7 @@ def bearing(s_i, p):
         rn = math.sqrt(sum(v * v for v in r))
         g = None if not rn >= MIN_RANGE else tuple(v / rn for v in r)
     if g is None:
-        raise PlacementError(f"a sensor is at the target (range {rn:.3g}); its bearing is undefined")
+        raise at_target(rn)
     return g, rn
 
 

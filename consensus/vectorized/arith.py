@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.local import MIN_RANGE, PlacementError
+from consensus.local import MIN_RANGE, at_target
 from consensus.potentials import Altitude, Ellipse, NoPotential
 
 __all__ = ["BLOCK", "LawArrays", "Scratch", "blocks", "full_index", "local_bearings", "local_grad_E", "local_move",
@@ -79,7 +79,7 @@ def local_bearings(s, p, g=None, rn=None, scratch=None):
 
     Raises
     ------
-    PlacementError
+    consensus.local.PlacementError
         If some sensor is within ``MIN_RANGE`` of ``p`` (or not finite), with the message
         the first such sensor gets from :func:`consensus.local.bearing`.
     """
@@ -91,7 +91,7 @@ def local_bearings(s, p, g=None, rn=None, scratch=None):
     rn = np.sqrt(total, out=rn)
     if not rn.min(initial=np.inf) >= MIN_RANGE:          # one pass; a NaN fails too
         first = float(rn[np.flatnonzero(~(rn >= MIN_RANGE))[0]])
-        raise PlacementError(f"a sensor is at the target (range {first:.3g}); its bearing is undefined")
+        raise at_target(first)
     g = np.empty((d, n)) if g is None else g
     for a in range(d):
         np.divide(r[a], rn, out=g[a])

@@ -18,7 +18,7 @@ next step's pass (or by :func:`consensus_error_of` for the last step).
 import numpy as np
 import scipy.sparse as sp
 
-from consensus.local import PlacementError
+from consensus.local import at_target
 from consensus.vectorized import fused
 from consensus.vectorized.arith import Scratch, blocks, local_bearings, local_move, local_phi, ordered_sum
 
@@ -55,7 +55,6 @@ class DacPlan:
         self.triangle = self.upper * d + self.lower
         self.pairs = list(zip(self.upper.tolist(), self.lower.tolist()))
         self.index = self.full.reshape(d, d).tolist()
-        self.index_array = np.ascontiguousarray(self.full.reshape(d, d))
         self.unit_c = bool(np.all(arrays.c2 == 1.0))
         self.blocks = [(sl, arrays.rows(sl), _rows_of(W, sl)) for sl in blocks(n)]
         size = self.blocks[0][0].stop
@@ -162,20 +161,27 @@ def dac_step(plan, state, spare=None):
         G_parts.append(np.ones(sl.stop - sl.start) @ phi[sl])
         V_parts.append(arrays.potential.value(s[:, sl].T))
         np.subtract(np.add(W_B @ state.x, phi[sl], out=x[sl]), state.phi[sl], out=x[sl])
-    for _ in range(plan.m - 1):
-        x = plan.W @ x
-    G, V_E = plan.G_of(ordered_sum(G_parts)), float(ordered_sum(V_parts))
-    error = float(np.sqrt(worst)) / float(np.linalg.norm(state.G))
-    return DacState(s, x, phi, g, rn, p, G, V_E), error
+    return _finish(plan, state, (s, g, rn, phi, x), G_parts, V_parts, worst)
 
 
 def _compiled_step(plan, state, g_old, rn_old, out):
     """Return :func:`dac_step`'s result with the per-sensor work done by ``plan.kernel``."""
-    s, g, rn, phi, x = out
+    s, _, rn, _, _ = out
     worst, bad, G_parts = plan.kernel(plan, state, g_old, rn_old, out)
     if bad >= 0:
-        raise PlacementError(f"a sensor is at the target (range {float(rn[bad]):.3g}); its bearing is undefined")
+        raise at_target(float(rn[bad]))
     V_parts = [arrays.potential.value(s[:, sl].T) for sl, arrays, _ in plan.blocks]
+    return _finish(plan, state, out, G_parts, V_parts, worst)
+
+
+def _finish(plan, state, out, G_parts, V_parts, worst):
+    """Return the new state and ``state``'s consensus error once the first round is done.
+
+    ``out`` = (s, g, rn, phi, x) after the first round; the blocks' shares of G and V_E
+    are added up in order, the ``m - 1`` further rounds run, and ``worst`` is the largest
+    ``||n x_i - G||_F^2`` of ``state``.
+    """
+    s, g, rn, phi, x = out
     for _ in range(plan.m - 1):
         x = plan.W @ x
     G, V_E = plan.G_of(ordered_sum(G_parts)), float(ordered_sum(V_parts))

@@ -19,7 +19,7 @@ from consensus.faults import FaultHistory, consensus_errors, survivor_bound
 from consensus.flow import loss_draw
 from consensus.graphs import GraphError
 from consensus.law import Law
-from consensus.local import PlacementError
+from consensus.local import at_target
 from consensus.placement import V_I
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.fused_flow import flow_kernel_for
@@ -149,7 +149,7 @@ class _Swarm:
         """Do :meth:`step` in the compiled passes (estimator flow, everyone alive, nothing lost)."""
         s, phi_new, bad, rn = self.kernel.move(self.s, self.x)
         if bad >= 0:
-            raise PlacementError(f"a sensor is at the target (range {rn:.3g}); its bearing is undefined")
+            raise at_target(rn)
         self.s = s
         for _ in range(m):
             self.x = self.kernel.round(self.edges, self.degree, self.deg_heard, self.link, self.flows, self.x,

@@ -31,14 +31,15 @@ import numpy as np
 from consensus.local import MIN_RANGE
 from consensus.potentials import Altitude, Ellipse, NoPotential
 
-__all__ = ["MIN_SENSORS", "Kernel", "bind", "enabled", "kernel_for", "potential_args", "step_pass_2d", "step_pass_3d"]
+__all__ = ["MIN_SENSORS", "Kernel", "bind", "enabled", "jitted", "kernel_for", "potential_args", "step_pass_2d",
+           "step_pass_3d"]
 
 #: Fewest sensors for which :func:`kernel_for` uses the compiled loop: below it a step of
 #: the numpy passes costs about 0.1 ms, and importing Numba and loading the cached loop
 #: (about 0.14 s) would take longer than it saves in a run of a few hundred steps.
 MIN_SENSORS = 512
 
-_compiled = {}          # d -> the jitted pass, once compiled (or loaded from the cache)
+_compiled = {}          # function -> its jitted twin, once compiled (or loaded from the cache)
 
 
 def step_pass_3d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, unit_c, h, k_I, k_E, kind, params,
@@ -206,12 +207,16 @@ def step_pass_2d(n_f, s_old, g_old, rn_old, x_old, phi_old, G_tri, p, c2, kc, un
     return worst, -1
 
 
-def _compiled_pass(d):
-    """Return the pass for ``d`` dimensions compiled by Numba (loaded from its cache when it is there)."""
-    if d not in _compiled:
+def jitted(function):
+    """Return ``function`` compiled by Numba: cached on disk, no ``fastmath``, numpy's error model.
+
+    Every compiled pass of :mod:`consensus.vectorized` goes through here; the first call
+    imports Numba (``ImportError`` where it is not installed).
+    """
+    if function not in _compiled:
         import numba
-        _compiled[d] = numba.njit(cache=True, nogil=True, error_model="numpy")(_PASSES[d])
-    return _compiled[d]
+        _compiled[function] = numba.njit(cache=True, nogil=True, error_model="numpy")(function)
+    return _compiled[function]
 
 
 _PASSES = {2: step_pass_2d, 3: step_pass_3d}
@@ -230,7 +235,7 @@ class Kernel:
 
     def __init__(self, arrays, kind, params, altitudes):
         self.arrays, self.kind, self.params, self.altitudes = arrays, kind, params, altitudes
-        self.run = _compiled_pass(len(arrays.p))
+        self.run = jitted(_PASSES[len(arrays.p)])
 
     def __call__(self, plan, state, g_old, rn_old, out):
         """Run the pass of one step of ``plan`` from ``state`` into ``out`` = (s, g, rn, phi, x).
@@ -253,16 +258,18 @@ def enabled():
     return os.environ.get("SWARM_FUSED", "1") != "0"
 
 
-def kernel_for(arrays, n):
-    """Return a :class:`Kernel` for a law's arrays, or ``None`` where the numpy passes must run.
+def kernel_for(arrays, n, make=None):
+    """Return a kernel for a law's arrays, or ``None`` where the numpy passes must run.
 
-    ``None`` when there are fewer than :data:`MIN_SENSORS` sensors, Numba is not
-    installed, ``SWARM_FUSED=0`` is set, or :func:`bind` has no pass for the law.
+    ``make`` is the kernel class (default :class:`Kernel`, the dac step;
+    :class:`consensus.vectorized.fused_flow.FlowKernel` for flow). ``None`` when there are
+    fewer than :data:`MIN_SENSORS` sensors, Numba is not installed, ``SWARM_FUSED=0`` is
+    set, or :func:`bind` has no pass for the law.
     """
     if n < MIN_SENSORS or not enabled():
         return None
     try:
-        return bind(arrays, n)
+        return bind(arrays, n, make)
     except ImportError:                 # no Numba here
         return None
 
@@ -285,7 +292,10 @@ def potential_args(arrays, n):
     return None
 
 
-def bind(arrays, n):
-    """Return the :class:`Kernel` of ``arrays`` whatever ``n``; ``None`` if there is no pass for it."""
+def bind(arrays, n, make=None):
+    """Return the kernel (``make``, default :class:`Kernel`) of ``arrays`` whatever ``n``.
+
+    ``None`` if there is no pass for the law (see :func:`potential_args`).
+    """
     found = potential_args(arrays, n)
-    return None if found is None else Kernel(arrays, *found)
+    return None if found is None else (make or Kernel)(arrays, *found)

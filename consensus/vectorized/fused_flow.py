@@ -23,7 +23,6 @@ from consensus.vectorized import fused
 
 __all__ = ["FlowKernel", "flow_kernel_for", "move_pass", "round_pass"]
 
-_compiled = {}
 
 
 def move_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, s, phi):
@@ -163,27 +162,22 @@ class FlowKernel:
     """The compiled move and round passes bound to a law's constants (see :func:`flow_kernel_for`)."""
 
     def __init__(self, arrays, kind, params, altitudes):
-        import numba
-
-        if not _compiled:
-            options = dict(cache=True, nogil=True, error_model="numpy")
-            _compiled["move"] = numba.njit(**options)(move_pass)
-            _compiled["round"] = numba.njit(**options)(round_pass)
+        self.move_pass, self.round_pass = fused.jitted(move_pass), fused.jitted(round_pass)
         self.arrays, self.kind, self.params, self.altitudes = arrays, kind, params, altitudes
 
     def move(self, s_old, x):
         """Return ``(s, phi, bad, range)`` of one move (see :func:`move_pass`)."""
         a, n = self.arrays, len(s_old)
         s, phi = np.empty_like(s_old), np.empty_like(x)
-        bad, rn = _compiled["move"](float(n), s_old, x, a.p, a.c2, a.kc, a.h, a.k_I, a.k_E, self.kind,
-                                    self.params, self.altitudes, s, phi)
+        bad, rn = self.move_pass(float(n), s_old, x, a.p, a.c2, a.kc, a.h, a.k_I, a.k_E, self.kind,
+                                 self.params, self.altitudes, s, phi)
         return s, phi, bad, rn
 
     def round(self, edges, degree, deg_heard, sent, flows, x, phi, M):
         """Return the ``x`` after one round (``deg_heard``, ``sent``, ``flows`` updated in place)."""
         x_new = np.empty_like(x)
-        _compiled["round"](edges.row, edges.col, edges.reverse, degree, deg_heard, sent, flows, x, phi,
-                           M.indptr, M.indices, M.data, edges.n, x_new)
+        self.round_pass(edges.row, edges.col, edges.reverse, degree, deg_heard, sent, flows, x, phi,
+                        M.indptr, M.indices, M.data, edges.n, x_new)
         return x_new
 
 
@@ -193,12 +187,4 @@ def flow_kernel_for(arrays, n):
     The conditions of :func:`consensus.vectorized.fused.kernel_for`: at least
     ``MIN_SENSORS`` sensors, Numba installed, ``SWARM_FUSED`` not 0, a law with a pass.
     """
-    if n < fused.MIN_SENSORS or not fused.enabled():
-        return None
-    found = fused.potential_args(arrays, n)
-    if found is None:
-        return None
-    try:
-        return FlowKernel(arrays, *found)
-    except ImportError:                 # no Numba here
-        return None
+    return fused.kernel_for(arrays, n, FlowKernel)
