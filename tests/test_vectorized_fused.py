@@ -58,6 +58,7 @@ def test_the_compiled_dac_run_is_the_reference_bits(always_compiled, kind, param
     n = 16
     law, s0 = _law(n, d, potential, seed=m + 10 * d)
     graph = build_graph(kind, n, seed=2, **params)
+    assert fused.kernel_for(LawArrays.of(law), n) is not None        # the run below is the compiled one
     theirs = reference_dac(law, s0, graph, 30, rounds_per_step=m)
     ours = run_distributed(law, s0, graph, 30, rounds_per_step=m)
     assert np.array_equal(ours.positions, theirs.positions)
@@ -150,6 +151,7 @@ def test_the_compiled_flow_run_is_the_reference_bits(always_compiled, kind, para
     n = 14
     law, s0 = _law(n, d, potential, seed=m + 20 * d, k_I=2.0)
     graph = build_graph(kind, n, seed=3, **params)
+    assert flow_kernel_for(LawArrays.of(law), n) is not None         # the run below is the compiled one
     theirs = reference_faults(law, s0, graph, 25, rounds_per_step=m, estimator="flow")
     ours = run_with_faults(law, s0, graph, 25, rounds_per_step=m, estimator="flow")
     _same_fault_runs(ours, theirs)
@@ -161,6 +163,7 @@ def test_compiled_flow_is_the_numpy_passes_bits_on_600_sensors(monkeypatch):
     n = 600
     law, s0 = _law(n, 3, "altitude", seed=8, h=1.0 / n)
     graph = build_graph("random_geometric", n, seed=4, radius=0.1)
+    assert n >= fused.MIN_SENSORS and flow_kernel_for(LawArrays.of(law), n) is not None
     ours = run_with_faults(law, s0, graph, 15, rounds_per_step=2, estimator="flow")
     monkeypatch.setenv("SWARM_FUSED", "0")
     theirs = run_with_faults(law, s0, graph, 15, rounds_per_step=2, estimator="flow")
@@ -172,6 +175,7 @@ def test_compiled_flow_is_the_numpy_passes_bits_on_600_sensors(monkeypatch):
 def test_a_departure_hands_the_flow_run_to_the_numpy_passes_with_the_same_bits(always_compiled):
     law, s0 = _law(12, 3, "none", seed=9)
     graph = build_graph("grid", 12, seed=0)
+    assert flow_kernel_for(LawArrays.of(law), 12) is not None         # compiled up to step 11
     theirs = reference_faults(law, s0, graph, 30, rounds_per_step=2, estimator="flow", departures={4: 11})
     ours = run_with_faults(law, s0, graph, 30, rounds_per_step=2, estimator="flow", departures={4: 11})
     _same_fault_runs(ours, theirs)
