@@ -12,7 +12,7 @@ which compute it from the same resolved scenario file, all get the same one.
 
 from dataclasses import dataclass
 
-from consensus.graphs import local_weight_table, local_weights, neighbour_lists
+from consensus.network.graphs import local_weight_table, local_weights, neighbour_lists
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
@@ -82,7 +82,7 @@ class RunPlan:
     @property
     def round_size(self):
         """Return the numbers in one round state: ``d*d`` (G_hat's), ``2 d*d + d`` with the
-        filter information of a consensus-fusion run (:mod:`consensus.info_rounds`)."""
+        filter information of a consensus-fusion run (:mod:`consensus.tracking.info_rounds`)."""
         d = self.dim
         return 2 * d * d + d if self.consensus_fusion else d * d
 
@@ -109,7 +109,7 @@ class RunPlan:
 
     def weights_of(self, i, kind):
         """Return sensor ``i``'s ``(w_ii, {j: w_ij})`` of weight ``kind``, what
-        :func:`consensus.graphs.local_weight_table` gives it, from the plan's own lists.
+        :func:`consensus.network.graphs.local_weight_table` gives it, from the plan's own lists.
 
         Metropolis and max-degree weights need only ``i``'s neighbours and the degrees (no
         table of all n sensors in every agent); optimal weights need the whole graph.

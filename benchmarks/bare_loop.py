@@ -68,7 +68,7 @@ def graph_spec(kind, n, *, seed=0, dim=3):
     worker needs no numpy.
     """
     from bare_worker import initial_state
-    from consensus.graphs import build_graph
+    from consensus.network.graphs import build_graph
 
     graph = build_graph(kind, n, seed=seed)
     degrees = dict(graph.degree())

@@ -187,7 +187,7 @@ def run_rounds(i, x, pub, subs, early, w_ii, w, rounds, dog):
 
     Per round: one ``pack``, one ``put``, and per neighbour one ``recv``, one ``to_bytes``,
     one ``unpack`` and one list comprehension (neighbours in increasing order, each term
-    added as ``out + w_ij * x_j``, like ``consensus.dac.mix``).
+    added as ``out + w_ij * x_j``, like ``consensus.estimators.dac.mix``).
     """
     data = struct.Struct(f"<iii{len(x)}d")
     pack, unpack, size, put = data.pack, data.unpack, data.size, pub.put

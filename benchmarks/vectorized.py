@@ -5,7 +5,7 @@ seeded random directions 5-10 units from a target at the origin, ``h = 0.02 / n`
 on a cycle or a random geometric graph (radius ``sqrt(2 ln n / (pi n))``, grown by 10 % until
 connected). Each figure is measured in its own child process (so its peak RSS is its own):
 
-- ``reference``: :func:`consensus.dac.run_distributed` (Python loops over sensors);
+- ``reference``: :func:`consensus.estimators.dac.run_distributed` (Python loops over sensors);
 - ``vectorized``: :func:`consensus.vectorized.run_distributed` with the default ``every``;
 - ``bare``: ``X <- W X`` with the same CSR ``W`` on an (n, 9) array: what numpy/scipy can do.
 
@@ -46,8 +46,8 @@ REFERENCE_MAX = {"cycle": 10_000, "random_geometric": 1_000}
 
 def problem(n, seed=0):
     """Return (law, s0) of the benchmark problem with n sensors."""
-    from consensus.law import Law
-    from consensus.potentials import NoPotential
+    from consensus.problem.law import Law
+    from consensus.problem.potentials import NoPotential
 
     rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(n,)))
     directions = rng.standard_normal((n, 3))
@@ -117,8 +117,8 @@ def worker(engine, graph, n, steps, estimator="dac"):
         loop = lambda count: runner(law, s0, E, count, every=every)  # noqa: E731
     else:
         import networkx as nx
-        from consensus.dac import run_distributed
-        from consensus.faults import run_with_faults
+        from consensus.estimators.dac import run_distributed
+        from consensus.faults.runs import run_with_faults
 
         g = nx.Graph()
         g.add_nodes_from(range(n))

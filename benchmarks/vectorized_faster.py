@@ -3,15 +3,15 @@
 The problem of ``benchmarks/vectorized.py`` (3D, no constraint, n sensors 5-10 units from
 a target at the origin in seeded random directions, ``h = 0.02 / n``) on a cycle, m = 1:
 
-- ``accelerated``: :func:`consensus.accelerated.run_accelerated` /
+- ``accelerated``: :func:`consensus.estimators.accelerated.run_accelerated` /
   :func:`consensus.vectorized.run_accelerated`, β given to both (computed once, outside the
-  timed runs: the default :func:`consensus.accelerated.momentum_for` of the Metropolis
+  timed runs: the default :func:`consensus.estimators.accelerated.momentum_for` of the Metropolis
   weights; above 2,000 sensors, whose dense spectrum is too big, the optimal momentum of
   the cycle's closed-form ρ = 1/3 + (2/3) cos(2π/n); or ``--momentum``: the rate of a step
   does not depend on β);
-- ``finite_time``: :func:`consensus.finite_time.run_finite_time` / the vectorized twin
+- ``finite_time``: :func:`consensus.estimators.finite_time.run_finite_time` / the vectorized twin
   (K = n/2 rounds a step on a cycle of even n; limited to 500 sensors);
-- ``consensus_fusion``: :func:`consensus.consensus_tracking.run_consensus_tracking` / the
+- ``consensus_fusion``: :func:`consensus.tracking.fusion.run_consensus_tracking` / the
   vectorized twin, estimator dac, a target circling at 0.15 rad/s, sensors 20-30 units
   away, one gradient step per time step; σ = 300, so that the filters stay well posed on
   a cycle of 1,000 with one round a step (with σ = 3 the averages mix so slowly that
@@ -34,13 +34,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from consensus.accelerated import momentum_for, optimal_momentum, run_accelerated  # noqa: E402
-from consensus.consensus_tracking import run_consensus_tracking  # noqa: E402
-from consensus.finite_time import run_finite_time  # noqa: E402
-from consensus.graphs import edges_of  # noqa: E402
-from consensus.law import Law  # noqa: E402
-from consensus.motion import Circular  # noqa: E402
-from consensus.potentials import NoPotential  # noqa: E402
+from consensus.estimators.accelerated import momentum_for, optimal_momentum, run_accelerated  # noqa: E402
+from consensus.tracking.fusion import run_consensus_tracking  # noqa: E402
+from consensus.estimators.finite_time import run_finite_time  # noqa: E402
+from consensus.network.graphs import edges_of  # noqa: E402
+from consensus.problem.law import Law  # noqa: E402
+from consensus.tracking.motion import Circular  # noqa: E402
+from consensus.problem.potentials import NoPotential  # noqa: E402
 from consensus import vectorized  # noqa: E402
 
 RUNNERS = {

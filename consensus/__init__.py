@@ -6,7 +6,7 @@ over Zenoh) calls exactly the same arithmetic and the engines can be compared
 number for number.
 
 The names below are the package's front; each is imported on first use (PEP 562), so
-``import consensus.local`` in an agent process stays light (no networkx, scipy or
+``import consensus.problem.local`` in an agent process stays light (no networkx, scipy or
 filterpy until something asks for them).
 
 >>> import consensus
@@ -21,27 +21,27 @@ import importlib
 #: Public name -> the module that defines it.
 _EXPORTS = {
     # placement and bounds (Section II, Theorems 1 and 2)
-    "PlacementError": "placement", "V_I": "placement", "bearings": "placement", "fisher_G": "placement",
-    "grad_V_I": "placement", "grad_V_I_one": "placement", "local_term": "placement",
-    "pairwise_angles": "placement",
-    "irregularity": "bounds", "lower_bound": "bounds", "optimality_error": "bounds",
+    "PlacementError": "problem.placement", "V_I": "problem.placement", "bearings": "problem.placement", "fisher_G": "problem.placement",
+    "grad_V_I": "problem.placement", "grad_V_I_one": "problem.placement", "local_term": "problem.placement",
+    "pairwise_angles": "problem.placement",
+    "irregularity": "problem.bounds", "lower_bound": "problem.bounds", "optimality_error": "problem.bounds",
     # external potentials (eqs. 12-15)
-    "Altitude": "potentials", "Ellipse": "potentials", "NoPotential": "potentials", "Potential": "potentials",
+    "Altitude": "problem.potentials", "Ellipse": "problem.potentials", "NoPotential": "problem.potentials", "Potential": "problem.potentials",
     # the gradient law (eq. 8) and the all-to-all runner
-    "Law": "law", "History": "law", "euler_step": "law", "rk4_step": "law", "run_all_to_all": "law",
-    "history_from_positions": "law",
+    "Law": "problem.law", "History": "problem.law", "euler_step": "problem.law", "rk4_step": "problem.law", "run_all_to_all": "problem.law",
+    "history_from_positions": "problem.law",
     # graphs and weights
-    "GraphError": "graphs", "build_graph": "graphs", "graph_edges": "graphs", "local_weights": "graphs",
-    "weight_matrix": "graphs", "rho": "graphs",
+    "GraphError": "network.graphs", "build_graph": "network.graphs", "graph_edges": "network.graphs", "local_weights": "network.graphs",
+    "weight_matrix": "network.graphs", "rho": "network.graphs",
     # distributed estimators (Remark 1): dac, flow, faults
-    "run_distributed": "dac", "run_with_faults": "faults", "FaultHistory": "faults",
-    "loss_draw": "flow",
+    "run_distributed": "estimators.dac", "run_with_faults": "faults.runs", "FaultHistory": "faults.runs",
+    "loss_draw": "faults.loss",
     # tracking (Algorithm 1) and the consensus filter
-    "ekf_predict": "ekf", "ekf_update": "ekf", "ekf_step": "ekf", "nees": "ekf",
-    "make_motion": "motion", "measure_range": "ranging", "noise_stream": "ranging",
-    "run_tracking": "tracking", "TrackingRecord": "tracking", "AllToAll": "tracking", "Dac": "tracking",
-    "Still": "tracking",
-    "run_consensus_tracking": "consensus_tracking", "consensus_metrics": "fusion_metrics",
+    "ekf_predict": "tracking.ekf", "ekf_update": "tracking.ekf", "ekf_step": "tracking.ekf", "nees": "tracking.ekf",
+    "make_motion": "tracking.motion", "measure_range": "tracking.ranging", "noise_stream": "tracking.ranging",
+    "run_tracking": "tracking.central", "TrackingRecord": "tracking.central", "AllToAll": "tracking.central", "Dac": "tracking.central",
+    "Still": "tracking.central",
+    "run_consensus_tracking": "tracking.fusion", "consensus_metrics": "tracking.metrics",
 }
 
 __all__ = sorted(_EXPORTS)

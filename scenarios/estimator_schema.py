@@ -2,7 +2,7 @@
 
 * ``estimator = "accelerated"``: ``momentum`` (a number in [0, 1)) is resolved, when
   absent, to the tracking momentum of the scenario's weights and rounds a step
-  (:func:`consensus.accelerated.momentum_for`); ``momentum`` with any other estimator is
+  (:func:`consensus.estimators.accelerated.momentum_for`); ``momentum`` with any other estimator is
   an error.
 * ``estimator = "finite_time"``: the graph sets the rounds a step takes (distinct
   eigenvalues of W minus one); ``rounds_per_step`` is resolved to that number, and a
@@ -12,8 +12,8 @@
   fixed graph; a tracking run takes "dac" only (:mod:`scenarios.tracking_schema`).
 """
 
-from consensus.accelerated import momentum_for
-from consensus.finite_time import plan_for
+from consensus.estimators.accelerated import momentum_for
+from consensus.estimators.finite_time import plan_for
 from scenarios.fields import ScenarioError, read_float
 
 __all__ = ["FAST_ESTIMATORS", "read_momentum", "resolve_estimator"]
@@ -43,7 +43,7 @@ def resolve_estimator(sc, edges):
     sc : dict
         The scenario being validated, every table read.
     edges : tuple of (int, int)
-        Its communication graph's edges (:func:`consensus.graphs.graph_edges`).
+        Its communication graph's edges (:func:`consensus.network.graphs.graph_edges`).
     """
     n = len(sc["sensors"]["positions"])
     net = sc.get("network")

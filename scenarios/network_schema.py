@@ -6,7 +6,7 @@ ignores where the sensors are: its nodes are random points of the unit square (s
 by ``seed``) and ``radius`` is in the square's units.
 """
 
-from consensus.graphs import GRAPH_KINDS, WEIGHT_KINDS
+from consensus.network.graphs import GRAPH_KINDS, WEIGHT_KINDS
 from scenarios.estimator_schema import FAST_ESTIMATORS, read_momentum
 from scenarios.fields import Errors, ScenarioError, read_choice, read_float, read_int
 
@@ -112,7 +112,7 @@ def _edges(value):
 
 
 def graph_params(resolved):
-    """Return the keyword arguments of :func:`consensus.graphs.graph_edges` for a resolved scenario.
+    """Return the keyword arguments of :func:`consensus.network.graphs.graph_edges` for a resolved scenario.
 
     The ``[network]`` graph parameters, and ``positions`` (the initial placement) for
     ``graph = "proximity"``; all-to-all (no ``[network]``) is ``{"kind": "complete"}``.

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.graphs import GraphError, build_graph, graph_edges
-from consensus.law import Law
-from consensus.placement import MIN_RANGE
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.network.graphs import GraphError, build_graph, graph_edges
+from consensus.problem.law import Law
+from consensus.problem.placement import MIN_RANGE
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 from scenarios.estimator_schema import FAST_ESTIMATORS, resolve_estimator
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
 from scenarios.network_schema import NETWORK_KEYS, graph_params, read_network
@@ -256,7 +256,7 @@ class Scenario:
         return NoPotential()
 
     def law(self, p=None):
-        """Return the gradient :class:`~consensus.law.Law` (target ``p`` if given)."""
+        """Return the gradient :class:`~consensus.problem.law.Law` (target ``p`` if given)."""
         ctl = self.resolved["control"]
         return Law(
             p=self.target if p is None else np.asarray(p, dtype=float),

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from consensus.placement import MIN_RANGE
+from consensus.problem.placement import MIN_RANGE
 from scenarios.fields import ScenarioError, read_bool, read_float, read_int, read_matrix, read_vector
 
 __all__ = ["GENERATOR_KEYS", "MAX_GENERATED", "NEAR", "PLACEMENT_STREAM", "SENSOR_KEYS", "draw_positions",

@@ -7,7 +7,7 @@ table means a static, known target (the placement problem alone).
 
 ``fusion``: ``"central"`` (Algorithm 1: one EKF fed by every range) or ``"consensus"``
 (every sensor its own information filter, fused by consensus over ``[network]``:
-:mod:`consensus.consensus_tracking`). Only the consensus fusion with estimator
+:mod:`consensus.tracking.fusion`). Only the consensus fusion with estimator
 ``"flow"`` runs with ``[faults]``: the central filter is a single point of failure, and
 the ``"dac"`` estimator keeps the mass of a sensor that left.
 """
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.motion import MOTIONS, make_motion
-from consensus.placement import MIN_RANGE
+from consensus.tracking.motion import MOTIONS, make_motion
+from consensus.problem.placement import MIN_RANGE
 from scenarios.fields import (
     Errors,
     ScenarioError,

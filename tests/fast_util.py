@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from consensus.graphs import build_graph
-from consensus.law import Law
+from consensus.network.graphs import build_graph
+from consensus.problem.law import Law
 
 
 def cycle_of_100():

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from consensus.accelerated import (
+from consensus.estimators.accelerated import (
     accelerated_rate,
     accelerated_round,
     check_momentum,
@@ -13,12 +13,12 @@ from consensus.accelerated import (
     optimal_momentum,
     run_accelerated,
 )
-from consensus.graphs import build_graph, edges_of, rho, weight_matrix
-from consensus.law import Law, run_all_to_all
+from consensus.network.graphs import build_graph, edges_of, rho, weight_matrix
+from consensus.problem.law import Law, run_all_to_all
 from fast_util import cycle_of_100
-from consensus.local import phi
-from consensus.momentum import tracking_momentum
-from consensus.optimal_weights import optimal_weights
+from consensus.problem.local import phi
+from consensus.estimators.momentum import tracking_momentum
+from consensus.network.optimal_weights import optimal_weights
 from scenarios.loader import dump_toml, load_scenario
 
 RING = "swarm-uav-ugv-ring-3d"
@@ -186,9 +186,9 @@ def test_scenario_resolves_the_momentum_from_the_spectrum_and_reloads(tmp_path):
                                   ["network.estimator=accelerated", "network.weights=optimal"],
                                   ["network.estimator=finite_time", "network.rounds_per_step=5"]])
 def test_the_registry_runs_each_estimator_from_its_resolved_table(sets):
-    from consensus.dac import run_distributed
-    from consensus.estimators import RUNNERS, run_estimator
-    from consensus.finite_time import run_finite_time
+    from consensus.estimators.dac import run_distributed
+    from consensus.estimators.runners import RUNNERS, run_estimator
+    from consensus.estimators.finite_time import run_finite_time
 
     sc = load_scenario(RING, sets)
     net, law = sc["network"], sc.law()

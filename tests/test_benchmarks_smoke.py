@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from consensus.graphs import build_graph, weight_matrix
+from consensus.network.graphs import build_graph, weight_matrix
 
 BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))

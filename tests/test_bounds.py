@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from consensus.bounds import irregularity, lower_bound, optimality_error
-from consensus.placement import V_I, fisher_G, grad_V_I
+from consensus.problem.bounds import irregularity, lower_bound, optimality_error
+from consensus.problem.placement import V_I, fisher_G, grad_V_I
 
 
 def _unit(*v):

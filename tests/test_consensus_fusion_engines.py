@@ -15,9 +15,9 @@ from agents.results.folder import write_results
 from agents.transport import wire
 from agents.transport.robust_link import pack_flow, pick_flow
 from agents.transport.telemetry import TELEMETRY_BYTES, telemetry_batch
-from consensus.consensus_tracking import ConsensusTrackingRecord, run_consensus_tracking
-from consensus.ranging import noise_draws
-from consensus.tracking import Dac, run_tracking
+from consensus.tracking.fusion import ConsensusTrackingRecord, run_consensus_tracking
+from consensus.tracking.ranging import noise_draws
+from consensus.tracking.central import Dac, run_tracking
 from scenarios import load_scenario
 from scenarios.tracking_schema import tracking_spec
 

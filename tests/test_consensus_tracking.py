@@ -6,18 +6,18 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from consensus import local
-from consensus.consensus_tracking import run_consensus_tracking
-from consensus.ekf import nees
-from consensus.fusion_metrics import per_sensor_rmse
-from consensus.graphs import build_graph, local_weights
-from consensus.infofilter import contribution_i, fuse_i, inject, predict_i
-from consensus.law import Law
-from consensus.motion import PaperPath, Static
-from consensus.placement import PlacementError
-from consensus.potentials import Altitude
-from consensus.ranging import measure_range, noise_draws
-from consensus.tracking import Dac, Still, run_tracking, tracking_metrics
+from consensus.problem import local
+from consensus.tracking.fusion import run_consensus_tracking
+from consensus.tracking.ekf import nees
+from consensus.tracking.metrics import per_sensor_rmse
+from consensus.network.graphs import build_graph, local_weights
+from consensus.tracking.infofilter import contribution_i, fuse_i, inject, predict_i
+from consensus.problem.law import Law
+from consensus.tracking.motion import PaperPath, Static
+from consensus.problem.placement import PlacementError
+from consensus.problem.potentials import Altitude
+from consensus.tracking.ranging import measure_range, noise_draws
+from consensus.tracking.central import Dac, Still, run_tracking, tracking_metrics
 from scenarios import load_scenario
 from scenarios.tracking_schema import tracking_spec
 

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from consensus.dac import first_round, mix, move, run_distributed
-from consensus.graphs import build_graph, local_weights, rho, weight_matrix
-from consensus.law import Law, euler_step, run_all_to_all
-from consensus.placement import fisher_G, bearings, local_term
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.estimators.dac import first_round, mix, move, run_distributed
+from consensus.network.graphs import build_graph, local_weights, rho, weight_matrix
+from consensus.problem.law import Law, euler_step, run_all_to_all
+from consensus.problem.placement import fisher_G, bearings, local_term
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 
 
 def _rng(k=0):

@@ -11,8 +11,8 @@ from agents.monitor.collector import Collector
 from agents.plan import plan_run
 from agents.results.summary import build_summary
 from agents.transport import wire
-from consensus.divergence import SANE_MARGIN, cut, first_divergence
-from consensus.law import History, Law, run_all_to_all
+from consensus.problem.divergence import SANE_MARGIN, cut, first_divergence
+from consensus.problem.law import History, Law, run_all_to_all
 from scenarios import load_scenario
 from swarm_util import read_summary, swarm
 

@@ -8,7 +8,10 @@ import pytest
 
 import consensus
 
-MODULES = ["consensus"] + sorted(f"consensus.{m.name}" for m in pkgutil.iter_modules(consensus.__path__)) + [
+#: Every module of consensus/'s rooms (the vectorized engine's modules are tested by their own files).
+MATH = sorted(m.name for m in pkgutil.walk_packages(consensus.__path__, "consensus.")
+              if not m.name.startswith("consensus.vectorized."))
+MODULES = ["consensus"] + MATH + [
     "scenarios.loader", "agents.results.ids", "agents.results.console", "agents.fingerprint",
     "agents.transport.errors"]
 
@@ -27,7 +30,7 @@ def test_there_are_examples_to_run():
 def test_the_package_front_exports_every_name_it_lists():
     missing = [name for name in consensus.__all__ if getattr(consensus, name, None) is None]
     assert not missing and len(consensus.__all__) >= 40
-    assert consensus.run_distributed is importlib.import_module("consensus.dac").run_distributed
+    assert consensus.run_distributed is importlib.import_module("consensus.estimators.dac").run_distributed
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         consensus.nothing  # noqa: B018
 

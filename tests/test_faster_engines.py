@@ -49,7 +49,7 @@ def test_reference_accelerated_summary_has_the_closed_form_rho_and_its_momentum(
     rho_star = (1 + c) / (3 - c)  # Xiao & Boyd's optimum of the even cycle
     assert abs(net["rho"] - rho_star) <= 1e-8
     # m = 1 on a spectrum symmetric about 0 (extremes -rho*, rho*): the tracking momentum is
-    # rho*^2 / (2 - rho*^2), where the extreme modes' lags balance (consensus.momentum)
+    # rho*^2 / (2 - rho*^2), where the extreme modes' lags balance (consensus.estimators.momentum)
     assert abs(net["momentum"] - rho_star ** 2 / (2 - rho_star ** 2)) <= 1e-8
     assert "weights_message" not in net and "rounds_set_by_graph" not in net
 

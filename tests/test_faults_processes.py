@@ -17,7 +17,7 @@ from agents.engines.reference import DISTRIBUTED, run_reference
 from agents.monitor.faultwatch import FaultWatch
 from agents.plan import plan_run
 from conftest import swarm_processes
-from consensus.faults import run_with_faults
+from consensus.faults.runs import run_with_faults
 from fault_util import Watched
 from scenarios import dump_toml, load_scenario, validate
 from swarm_util import (LOAD_SLACK_S, explain, make_scenario, random_positions, read_summary, rel_error, swarm,
@@ -163,7 +163,7 @@ def _long_flow(n=6, steps=200000, **faults):
 
 def _survivors_keep_the_sum(out, alive, rtol=1e-9):
     """The invariant of "flow": the survivors' mean G_hat_i is the survivors' true G."""
-    from consensus.placement import local_term
+    from consensus.problem.placement import local_term
 
     data = np.load(out / "trajectory.npz")
     s, G_hat = data["positions"][-1], data["G_hat"][-1]

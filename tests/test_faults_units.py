@@ -12,9 +12,9 @@ from agents.plan import plan_run
 from agents.engines.reference import run_reference
 from agents.transport.robust_link import pack_flow, pick_flow
 from agents.results.summary import build_summary, timeseries_rows
-from consensus.law import Law
-from consensus.potentials import NoPotential
-from consensus.faults import survivor_bound, survivor_measures
+from consensus.problem.law import Law
+from consensus.problem.potentials import NoPotential
+from consensus.faults.runs import survivor_bound, survivor_measures
 from scenarios import ScenarioError, load_scenario
 from swarm_util import make_scenario, random_positions
 

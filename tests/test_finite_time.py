@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-import consensus.finite_time as ft
-from consensus.finite_time import finite_time_plan, finite_time_round, leja_order, plan_for, run_finite_time
-from consensus.graphs import build_graph, edges_of, sensor_weights, weight_matrix
-from consensus.law import run_all_to_all
+import consensus.estimators.finite_time as ft
+from consensus.estimators.finite_time import finite_time_plan, finite_time_round, leja_order, plan_for, run_finite_time
+from consensus.network.graphs import build_graph, edges_of, sensor_weights, weight_matrix
+from consensus.problem.law import run_all_to_all
 from fast_util import cycle_of_100
 from scenarios.fields import ScenarioError
 from scenarios.loader import dump_toml, load_scenario

@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
-from consensus.dac import run_distributed
-from consensus.faults import run_with_faults
-from consensus.flow import flow_receive, flow_send, flow_state, loss_draw
-from consensus.graphs import GraphError, build_graph
-from consensus.law import Law
-from consensus.placement import local_term
-from consensus.potentials import Altitude
+from consensus.estimators.dac import run_distributed
+from consensus.faults.runs import run_with_faults
+from consensus.estimators.flow import flow_receive, flow_send, flow_state
+from consensus.faults.loss import loss_draw
+from consensus.network.graphs import GraphError, build_graph
+from consensus.problem.law import Law
+from consensus.problem.placement import local_term
+from consensus.problem.potentials import Altitude
 
 
 def _ring(n, seed=1):

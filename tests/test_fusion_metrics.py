@@ -5,7 +5,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from consensus.fusion_metrics import (
+from consensus.tracking.metrics import (
     consensus_metrics,
     disagreement,
     disagreement_series,

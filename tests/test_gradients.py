@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from consensus.law import Law
-from consensus.placement import V_I, bearings, fisher_G, grad_V_I, grad_V_I_one, local_term
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.problem.law import Law
+from consensus.problem.placement import V_I, bearings, fisher_G, grad_V_I, grad_V_I_one, local_term
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 
 SEEDS = [0, 1, 2, 3, 4]
 H = 1e-6

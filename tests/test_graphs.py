@@ -7,7 +7,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from consensus.graphs import (
+from consensus.network.graphs import (
     GRAPH_KINDS,
     GraphError,
     build_graph,
@@ -112,7 +112,7 @@ def test_neighbour_lists_sorted():
 
 
 def test_graph_module_does_not_import_networkx_for_deterministic_kinds():
-    code = ("import sys; from consensus.graphs import graph_edges; "
+    code = ("import sys; from consensus.network.graphs import graph_edges; "
             "graph_edges('grid', 9, seed=0); graph_edges('cycle', 5, seed=0); "
             "print('networkx' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

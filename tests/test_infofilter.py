@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from consensus import local
-from consensus.dac import first_round, mix
-from consensus.ekf import ekf_predict, ekf_update, range_jacobian, ranges
-from consensus.graphs import build_graph, local_weights
-from consensus.info_rounds import InfoNetwork, first_round_stacked, stack
-from consensus.infofilter import contribution_i, fuse_i, info_size, inject, predict_i, split_info
-from consensus.placement import PlacementError, local_term
+from consensus.problem import local
+from consensus.estimators.dac import first_round, mix
+from consensus.tracking.ekf import ekf_predict, ekf_update, range_jacobian, ranges
+from consensus.network.graphs import build_graph, local_weights
+from consensus.tracking.info_rounds import InfoNetwork, first_round_stacked, stack
+from consensus.tracking.infofilter import contribution_i, fuse_i, info_size, inject, predict_i, split_info
+from consensus.problem.placement import PlacementError, local_term
 
 TETRA = np.array([1.0, 2.0, 3.0]) + 10.0 / np.sqrt(3.0) * np.array(
     [[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]])

@@ -6,7 +6,7 @@ import functools
 import numpy as np
 import pytest
 
-from consensus.law import euler_step, rk4_step, run_all_to_all
+from consensus.problem.law import euler_step, rk4_step, run_all_to_all
 from scenarios import load_scenario
 
 T = 2.0

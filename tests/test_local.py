@@ -1,14 +1,15 @@
-"""One sensor's terms on plain floats (consensus.local) against the array formulas and theory."""
+"""One sensor's terms on plain floats (consensus.problem.local) against the array formulas and theory."""
 
 import math
 
 import numpy as np
 import pytest
 
-from consensus import dac, local
-from consensus.law import Law
-from consensus.placement import bearings, fisher_G, grad_V_I
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.estimators import dac
+from consensus.problem import local
+from consensus.problem.law import Law
+from consensus.problem.placement import bearings, fisher_G, grad_V_I
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 
 
 def _rng(k):

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from consensus.accelerated import accelerated_rate, accelerated_round, accelerated_shift, momentum_for
-from consensus.graphs import build_graph, edges_of, rho, weight_matrix
-from consensus.momentum import balanced_momentum, minimax_momentum, tracking_gain, tracking_momentum
+from consensus.estimators.accelerated import accelerated_rate, accelerated_round, accelerated_shift, momentum_for
+from consensus.network.graphs import build_graph, edges_of, rho, weight_matrix
+from consensus.estimators.momentum import balanced_momentum, minimax_momentum, tracking_gain, tracking_momentum
 
 
 def _spectrum(kind, n, weights="metropolis"):

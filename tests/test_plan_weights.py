@@ -3,7 +3,7 @@
 import pytest
 
 from agents.plan import plan_run
-from consensus.graphs import local_weight_table
+from consensus.network.graphs import local_weight_table
 from swarm_util import make_scenario, random_positions
 
 

@@ -6,8 +6,8 @@ import pytest
 from agents.engines.launcher import run_processes
 from agents.engines.reference import run_reference
 from agents.results.summary import consensus_errors, steps_to
-from consensus.graphs import rho, weight_matrix
-from consensus.law import run_all_to_all
+from consensus.network.graphs import rho, weight_matrix
+from consensus.problem.law import run_all_to_all
 from scenarios import load_scenario
 from swarm_util import completed as _completed
 from swarm_util import explain, make_scenario, random_positions, rel_error

@@ -14,7 +14,7 @@ from agents.engines.reference import run_reference
 from agents.results.summary import jsonable
 from agents.transport import wire
 from agents.transport.zconfig import client_config, open_router
-from consensus.fusion_metrics import per_sensor_rmse
+from consensus.tracking.metrics import per_sensor_rmse
 from scenarios import load_scenario
 
 pytestmark = pytest.mark.slow

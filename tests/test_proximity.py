@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from consensus.graphs import GraphError, graph_edges, neighbour_lists
-from consensus.proximity import BRUTE_FORCE_MAX, connect_radius, proximity_edges, rounded_up
+from consensus.network.graphs import GraphError, graph_edges, neighbour_lists
+from consensus.network.proximity import BRUTE_FORCE_MAX, connect_radius, proximity_edges, rounded_up
 from scenarios import ScenarioError
 from swarm_util import make_scenario
 

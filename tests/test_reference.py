@@ -7,8 +7,8 @@ import pytest
 
 from agents.engines import reference
 from agents.engines.reference import run_reference
-from consensus.dac import run_distributed
-from consensus.law import run_all_to_all
+from consensus.estimators.dac import run_distributed
+from consensus.problem.law import run_all_to_all
 from scenarios import load_scenario
 
 CYCLE = ['network.graph="cycle"', 'network.estimator="dac"']

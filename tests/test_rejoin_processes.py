@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from agents.engines.reference_faults import run_recorded
-from consensus.placement import local_term
+from consensus.problem.placement import local_term
 from fault_util import Watched
 from swarm_util import make_scenario, random_positions, read_summary, start_swarm, write_scenario
 

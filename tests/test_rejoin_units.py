@@ -4,12 +4,12 @@ sensors in the run, by hand on a path of three and in the reference model of a r
 import numpy as np
 import pytest
 
-from consensus.faults import run_with_faults
-from consensus.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
-from consensus.graphs import build_graph
-from consensus.law import Law
-from consensus.placement import local_term
-from consensus.potentials import Altitude
+from consensus.faults.runs import run_with_faults
+from consensus.estimators.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
+from consensus.network.graphs import build_graph
+from consensus.problem.law import Law
+from consensus.problem.placement import local_term
+from consensus.problem.potentials import Altitude
 
 
 def _round(state, nbrs, phi):

@@ -11,7 +11,7 @@ from agents.engines.reference import run_reference
 from agents.results.console import print_summary
 from agents.results.folder import default_out_dir, write_results
 from agents.results.runresult import RunResult
-from consensus.placement import bearings, fisher_G
+from consensus.problem.placement import bearings, fisher_G
 from scenarios import load_scenario
 
 PATH4 = ['network.graph="path"', 'network.estimator="dac"', "control.steps=400"]

@@ -10,9 +10,10 @@ import pytest
 from agents.results import angles as result_angles
 from agents.results.folder import write_results
 from agents.engines.reference import run_reference
-from consensus import angles, spectral
-from consensus.graphs import build_graph
-from consensus.placement import pairwise_angles
+from consensus.network import spectral
+from consensus.problem import angles
+from consensus.network.graphs import build_graph
+from consensus.problem.placement import pairwise_angles
 from swarm_util import make_scenario, read_summary, swarm
 
 

@@ -5,7 +5,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from consensus.dac import run_distributed as reference_dac
+from consensus.estimators.dac import run_distributed as reference_dac
 from consensus.vectorized import run_distributed
 from scenarios import sensors_schema
 from scenarios.fields import ScenarioError

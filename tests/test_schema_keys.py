@@ -7,7 +7,7 @@ import tomllib
 import pytest
 
 from agents.engines.reference import run_reference
-from consensus.motion import MOTIONS
+from consensus.tracking.motion import MOTIONS
 from scenarios import ScenarioError, dump_toml, load_scenario, validate
 from scenarios.schema import SECTIONS, TOP_KEYS
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from agents.engines.reference import run_reference
-from consensus.bounds import irregularity
-from consensus.law import run_all_to_all
-from consensus.placement import bearings, fisher_G, pairwise_angles
+from consensus.problem.bounds import irregularity
+from consensus.problem.law import run_all_to_all
+from consensus.problem.placement import bearings, fisher_G, pairwise_angles
 from scenarios import list_shipped, load_scenario
 
 SHIPPED = [name for name, _ in list_shipped()]

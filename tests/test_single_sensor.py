@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from consensus.placement import PlacementError, bearings, grad_V_I, grad_V_I_one, local_term
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.problem.placement import PlacementError, bearings, grad_V_I, grad_V_I_one, local_term
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -7,14 +7,14 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from consensus.dac import run_distributed
-from consensus.ekf import ekf_predict, ekf_step, ekf_update, nees, range_jacobian, ranges
-from consensus.graphs import build_graph
-from consensus.law import Law, run_all_to_all
-from consensus.motion import Circular, Linear, PaperPath, Static, make_motion
-from consensus.placement import PlacementError, local_term
-from consensus.potentials import Altitude
-from consensus.tracking import (
+from consensus.estimators.dac import run_distributed
+from consensus.tracking.ekf import ekf_predict, ekf_step, ekf_update, nees, range_jacobian, ranges
+from consensus.network.graphs import build_graph
+from consensus.problem.law import Law, run_all_to_all
+from consensus.tracking.motion import Circular, Linear, PaperPath, Static, make_motion
+from consensus.problem.placement import PlacementError, local_term
+from consensus.problem.potentials import Altitude
+from consensus.tracking.central import (
     AllToAll,
     Dac,
     Still,

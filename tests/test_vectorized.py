@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from consensus import local
-from consensus.dac import mix, run_distributed as reference_dac
-from consensus.graphs import build_graph, local_weights, weight_matrix
-from consensus.law import History, Law, run_all_to_all as reference_all_to_all
-from consensus.placement import PlacementError, bearings, fisher_G
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.problem import local
+from consensus.estimators.dac import mix, run_distributed as reference_dac
+from consensus.network.graphs import build_graph, local_weights, weight_matrix
+from consensus.problem.law import History, Law, run_all_to_all as reference_all_to_all
+from consensus.problem.placement import PlacementError, bearings, fisher_G
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 from consensus.vectorized import run_all_to_all, run_distributed
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.network import consensus_matrix, edges_of
@@ -202,7 +202,7 @@ def test_a_history_without_stored_steps_stores_every_step():
 @pytest.mark.parametrize("kind, params", GRAPHS + [("star", {})])
 @pytest.mark.parametrize("weights", ["metropolis", "max_degree"])
 def test_the_sparse_rho_is_the_dense_one(kind, params, weights):
-    from consensus.graphs import rho
+    from consensus.network.graphs import rho
     from consensus.vectorized.network import spectral_rho
 
     graph = build_graph(kind, 60, seed=1, **params)

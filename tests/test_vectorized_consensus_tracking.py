@@ -6,11 +6,11 @@ import pytest
 from agents.engines.reference import run_reference
 from agents.engines.vectorized import run_vectorized
 from agents.results.summary import build_summary
-from consensus.consensus_tracking import run_consensus_tracking as reference_run
-from consensus.graphs import build_graph
-from consensus.infofilter import contribution_i, fuse_i, predict_i
-from consensus.ranging import measure_range
-from consensus.tracking import noise_draws
+from consensus.tracking.fusion import run_consensus_tracking as reference_run
+from consensus.network.graphs import build_graph
+from consensus.tracking.infofilter import contribution_i, fuse_i, predict_i
+from consensus.tracking.ranging import measure_range
+from consensus.tracking.central import noise_draws
 from consensus.vectorized import run_consensus_tracking
 from consensus.vectorized.infofilter import contributions, fuse_all, measure_ranges, predict_all
 from scenarios import ScenarioError, load_scenario

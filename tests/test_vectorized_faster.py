@@ -7,10 +7,10 @@ from agents.engines.reference import run_reference
 from agents.engines.vectorized import run_vectorized
 from agents.results.summary import build_summary
 from consensus import vectorized
-from consensus.accelerated import run_accelerated
-from consensus.dac import run_distributed
-from consensus.finite_time import run_finite_time
-from consensus.graphs import build_graph
+from consensus.estimators.accelerated import run_accelerated
+from consensus.estimators.dac import run_distributed
+from consensus.estimators.finite_time import run_finite_time
+from consensus.network.graphs import build_graph
 from scenarios import ScenarioError, load_scenario
 
 GRAPHS = ["cycle", "path", "grid", "random_geometric", "complete"]

@@ -1,13 +1,13 @@
-"""Vectorized flow and faults against consensus.faults.run_with_faults; loss draws on arrays."""
+"""Vectorized flow and faults against consensus.faults.runs.run_with_faults; loss draws on arrays."""
 
 import numpy as np
 import pytest
 
-from consensus.faults import run_with_faults as reference_faults
-from consensus.flow import loss_draw
-from consensus.graphs import GraphError, build_graph
-from consensus.law import Law
-from consensus.potentials import Altitude
+from consensus.faults.runs import run_with_faults as reference_faults
+from consensus.faults.loss import loss_draw
+from consensus.network.graphs import GraphError, build_graph
+from consensus.problem.law import Law
+from consensus.problem.potentials import Altitude
 from consensus.vectorized import run_flow, run_with_faults
 
 

@@ -7,16 +7,17 @@ import sys
 import numpy as np
 import pytest
 
-from consensus.dac import run_distributed as reference_dac
-from consensus.faults import run_with_faults as reference_faults
-from consensus.graphs import build_graph
-from consensus.law import Law
-from consensus.placement import PlacementError
-from consensus.potentials import Altitude, Ellipse, NoPotential
-from consensus.vectorized import fused, run_distributed, run_with_faults
+from consensus.estimators.dac import run_distributed as reference_dac
+from consensus.faults.runs import run_with_faults as reference_faults
+from consensus.network.graphs import build_graph
+from consensus.problem.law import Law
+from consensus.problem.placement import PlacementError
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
+from consensus.vectorized import run_distributed, run_with_faults
+from consensus.vectorized.compiled import fused
 from consensus.vectorized.arith import LawArrays
 from consensus.vectorized.dac import DacPlan, dac_start, dac_step
-from consensus.vectorized.fused_flow import flow_kernel_for
+from consensus.vectorized.compiled.fused_flow import flow_kernel_for
 from consensus.vectorized.network import consensus_matrix, edges_of
 
 pytest.importorskip("numba")
@@ -125,10 +126,10 @@ def test_a_law_without_a_pass_runs_the_numpy_passes():
 def test_without_numba_the_numpy_passes_run():
     code = ("import sys; sys.modules['numba'] = None\n"
             "import numpy as np\n"
-            "from consensus.vectorized import fused\n"
+            "from consensus.vectorized.compiled import fused\n"
             "from consensus.vectorized.arith import LawArrays\n"
-            "from consensus.law import Law\n"
-            "from consensus.potentials import NoPotential\n"
+            "from consensus.problem.law import Law\n"
+            "from consensus.problem.potentials import NoPotential\n"
             "law = Law(p=np.zeros(3), c=np.ones(1000), potential=NoPotential(), h=0.01)\n"
             "print(fused.kernel_for(LawArrays.of(law), 1000))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -136,7 +137,7 @@ def test_without_numba_the_numpy_passes_run():
     assert out.stdout.strip() == "None"
 
 
-# estimator "flow" (consensus.vectorized.fused_flow)
+# estimator "flow" (consensus.vectorized.compiled.fused_flow)
 
 def _same_fault_runs(ours, theirs):
     assert np.array_equal(ours.positions, theirs.positions)

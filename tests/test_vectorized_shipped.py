@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 
 from agents.engines.reference_tracking import run_consensus_moving
-from consensus import faults, law as law_module, vectorized
-from consensus.consensus_tracking import run_consensus_tracking
-from consensus.dac import run_distributed
-from consensus.tracking import AllToAll, Dac, noise_draws, run_tracking, tracking_history
+from consensus import vectorized
+from consensus.faults import runs as faults
+from consensus.problem import law as law_module
+from consensus.tracking.fusion import run_consensus_tracking
+from consensus.estimators.dac import run_distributed
+from consensus.tracking.central import AllToAll, Dac, noise_draws, run_tracking, tracking_history
 from scenarios import list_shipped, load_scenario
 from scenarios.tracking_schema import tracking_spec
 

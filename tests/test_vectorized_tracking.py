@@ -1,11 +1,11 @@
-"""Vectorized Algorithm 1 against consensus.tracking.run_tracking; the information-form EKF update."""
+"""Vectorized Algorithm 1 against consensus.tracking.central.run_tracking; the information-form EKF update."""
 
 import numpy as np
 import pytest
 
-from consensus.ekf import ekf_update
-from consensus.tracking import AllToAll, Dac, Still, noise_draws, run_tracking as reference_tracking
-from consensus.tracking import tracking_history
+from consensus.tracking.ekf import ekf_update
+from consensus.tracking.central import AllToAll, Dac, Still, noise_draws, run_tracking as reference_tracking
+from consensus.tracking.central import tracking_history
 from consensus.vectorized import run_tracking
 from consensus.vectorized.tracking import ekf_update_information
 from scenarios import load_scenario

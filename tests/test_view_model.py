@@ -149,7 +149,7 @@ def test_tracking_meta_has_the_true_path():
     model = LiveModel(scenario, wire.run_hash("t"))
     meta = model.meta()
     assert meta["baseline"] is None and len(meta["truth"]) == 400
-    from consensus.motion import make_motion  # noqa: F401 - the spec's motion is the scenario's
+    from consensus.tracking.motion import make_motion  # noqa: F401 - the spec's motion is the scenario's
     assert np.allclose(meta["truth"][100], model.spec.motion.position(100 * 0.1), atol=5e-7)
     model.on_estimate(wire.encode(wire.ESTIMATE, model.run, wire.MONITOR, 0, -1, 0, [1.0, 2.0, 3.0]))
     model.on_estimate(wire.encode(wire.ESTIMATE, model.run, wire.MONITOR, 2, -1, 0, [1.0, 2.0, 3.0]))

@@ -9,12 +9,12 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from consensus.dac import run_distributed
-from consensus.graphs import build_graph, graph_edges, local_weights, rho, sensor_weights, weight_matrix
-from consensus.law import Law
-from consensus.optimal_weights import SDP_MAX_NODES, optimal_weights, sdp_edge_weights
-from consensus.placement import local_term
-from consensus.spectrum import QUANTUM, fingerprint
+from consensus.estimators.dac import run_distributed
+from consensus.network.graphs import build_graph, graph_edges, local_weights, rho, sensor_weights, weight_matrix
+from consensus.problem.law import Law
+from consensus.network.optimal_weights import SDP_MAX_NODES, optimal_weights, sdp_edge_weights
+from consensus.problem.placement import local_term
+from consensus.network.spectrum import QUANTUM, fingerprint
 
 
 def _rho_of(edges, n, values):
@@ -121,7 +121,7 @@ def test_weights_are_canonical_and_w_ii_is_exact():
 @pytest.mark.slow
 def test_another_process_computes_the_same_bits():
     edges = graph_edges("random_geometric", 14, seed=1, radius=0.5)
-    code = ("from consensus.graphs import graph_edges; from consensus.optimal_weights import optimal_weights;"
+    code = ("from consensus.network.graphs import graph_edges; from consensus.network.optimal_weights import optimal_weights;"
             "print(optimal_weights(graph_edges('random_geometric', 14, seed=1, radius=0.5), 14).fingerprint())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
     assert out.stdout.strip() == optimal_weights(edges, 14).fingerprint() == fingerprint(optimal_weights(edges, 14).values)

@@ -5,5 +5,5 @@
 - :mod:`agents.agent.sensor` — the dac / all-to-all loop;
 - :mod:`agents.agent.robust` — the loop that survives faults (estimator ``"flow"``, ``[faults]``);
 - :mod:`agents.agent.tracking` — a tracking run's sensor (Algorithm 1);
-- :mod:`agents.agent.failures` — leaving early and reporting a silent neighbour.
+- :mod:`agents.agent.exits` — leaving early and reporting a silent neighbour.
 """

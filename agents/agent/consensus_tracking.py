@@ -1,9 +1,9 @@
 """One sensor of a consensus-fusion tracking run (``tracking.fusion = "consensus"``).
 
 No central filter: the sensor keeps its own estimate ``(x_i, P_i)`` (an extended
-information filter, :mod:`consensus.infofilter`) and averages the filter information with
+information filter, :mod:`consensus.tracking.infofilter`) and averages the filter information with
 its neighbours in the same round messages as G_hat_i's state. Its round state is the flat
-vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.info_rounds`, starting at
+vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.tracking.info_rounds`, starting at
 ``[phi_i(s0, x0) | 0]``. Time step ``k`` (``t_k = k dt``):
 
 1. ``k > 0``: ``(x_i, P_i) <- predict_i(x_i, P_i, dt=dt, q=q)``;
@@ -14,12 +14,12 @@ vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.info_rounds`,
 3. ``gradient_steps_per_update`` times: send ``z_i``, move with
    ``replace(law, p=x_i).local(i).move(s_i, n_alive x_G)``, ``phi_new`` its phi there,
    then the rounds on the whole stacked vector: dac round 0
-   :func:`consensus.local.first_round_stacked_floats`, later rounds :func:`consensus.local.mix_floats`
+   :func:`consensus.problem.local.first_round_stacked_floats`, later rounds :func:`consensus.problem.local.mix_floats`
    (plain floats, neighbours in increasing id order); flow ``flow_send`` /
    ``flow_receive`` / ``flow_state`` with the local term ``[phi_new | c]``;
 4. ``(x_i, P_i) <- fuse_i(x_i, P_i, x_info, n_alive)``.
 
-This is :func:`consensus.consensus_tracking.run_consensus_tracking` for one sensor, in the
+This is :func:`consensus.tracking.fusion.run_consensus_tracking` for one sensor, in the
 same order with the same functions, so without faults a processes run reproduces the
 reference bit for bit. Every telemetry row carries, after ``s_i`` and ``G_hat_i``, the
 sensor's ``x_i`` and ``P_i`` after that gradient step (at the last gradient step of a time
@@ -32,10 +32,10 @@ from dataclasses import replace
 import numpy as np
 
 from agents.agent.robust import FlowRounds, RobustSensor
-from consensus.flow import flow_state
-from consensus.infofilter import contribution_i, fuse_i, info_size, inject, predict_i
-from consensus.local import first_round_stacked_floats, mix_floats
-from consensus.ranging import measure_range, noise_stream
+from consensus.estimators.flow import flow_state
+from consensus.tracking.infofilter import contribution_i, fuse_i, info_size, inject, predict_i
+from consensus.problem.local import first_round_stacked_floats, mix_floats
+from consensus.tracking.ranging import measure_range, noise_stream
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["ConsensusTrackingSensor"]

@@ -1,7 +1,7 @@
 """The loops of one sensor for the estimators "accelerated" and "finite_time".
 
 Each step is the exact per-sensor arithmetic of the one-process runner
-(:func:`consensus.accelerated.run_accelerated`, :func:`consensus.finite_time.run_finite_time`)
+(:func:`consensus.estimators.accelerated.run_accelerated`, :func:`consensus.estimators.finite_time.run_finite_time`)
 on plain floats, in the same order, neighbours in increasing id order, so the processes
 engine reproduces the reference engine bit for bit. Both send ``x_i`` only (one STATE
 message of d * d floats per round, as "dac"); the weights, the momentum (resolved into
@@ -9,16 +9,16 @@ the scenario) and the finite-time plan are computed by every agent from the grap
 
 - ``"accelerated"``: registers ``x = x' = phi_i(0)``; a step: move with ``G_hat_i = n x``,
   shift both registers by the change of ``phi_i``, then ``m`` rounds
-  (:func:`~consensus.accelerated.accelerated_round`). Unlike "dac", round 0 is sent after
+  (:func:`~consensus.estimators.accelerated.accelerated_round`). Unlike "dac", round 0 is sent after
   the move and the shift.
 - ``"finite_time"``: a step: move, restart from ``x = phi_i(new)``, then the plan's K
-  rounds (:func:`~consensus.finite_time.finite_time_round`); ``rounds_per_step`` is K.
+  rounds (:func:`~consensus.estimators.finite_time.finite_time_round`); ``rounds_per_step`` is K.
 """
 
-from agents.agent.failures import check_finite
+from agents.agent.exits import check_finite
 from agents.agent.sensor import Sensor
-from consensus.accelerated import accelerated_round, accelerated_shift, check_momentum
-from consensus.finite_time import finite_time_round, plan_for
+from consensus.estimators.accelerated import accelerated_round, accelerated_shift, check_momentum
+from consensus.estimators.finite_time import finite_time_round, plan_for
 
 __all__ = ["FASTER_ESTIMATORS", "FasterSensor"]
 

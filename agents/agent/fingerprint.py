@@ -4,8 +4,8 @@ Metropolis and max-degree weights follow from the degrees in the hellos. The opt
 weights (an SDP on most graphs) and the finite-time plan (eigenvalues of W) are computed
 by every agent from the whole graph; agents on different machines (other BLAS, other
 solver builds) could get different bits. Each agent therefore sends the fingerprint of
-what it computed (:meth:`consensus.optimal_weights.OptimalWeights.fingerprint`,
-:meth:`consensus.finite_time.FiniteTimePlan.fingerprint`) in its hellos, and refuses to
+what it computed (:meth:`consensus.network.optimal_weights.OptimalWeights.fingerprint`,
+:meth:`consensus.estimators.finite_time.FiniteTimePlan.fingerprint`) in its hellos, and refuses to
 start when a neighbour's differs.
 
 On the wire the 16 hex digits are two 32-bit halves ``a, b``, sent as the floats
@@ -13,8 +13,8 @@ On the wire the 16 hex digits are two 32-bit halves ``a, b``, sent as the floats
 never taken for an id, and exact in float64.
 """
 
-from consensus.finite_time import plan_for
-from consensus.optimal_weights import optimal_weights
+from consensus.estimators.finite_time import plan_for
+from consensus.network.optimal_weights import optimal_weights
 from scenarios.fields import ScenarioError
 
 __all__ = ["check_fingerprints", "consensus_fingerprint", "tag_floats"]

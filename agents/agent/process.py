@@ -42,7 +42,7 @@ import time
 
 import zenoh
 
-from agents.agent import failures
+from agents.agent import exits
 from agents.agent.robust import RobustSensor
 from agents.agent.roles import make_sensor, open_link
 from agents.fingerprint import fingerprint
@@ -51,7 +51,7 @@ from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout, zenoh_message
 from agents.transport.rejoin import Rejoin
 from agents.transport.zconfig import check_endpoint, client_config
-from consensus.local import PlacementError
+from consensus.problem.local import PlacementError
 from scenarios.fields import ScenarioError
 
 __all__ = ["check_agent_flags", "run_agent"]
@@ -115,17 +115,17 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
         # Long enough for a monitor that died to be replaced and to ask for a replay.
         link.linger(plan.timeout_s + plan.startup_s)
         return 0
-    except failures.ScheduledExit as exc:
+    except exits.ScheduledExit as exc:
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
-        return failures.EXIT_LEFT
-    except (WaitTimeout, PlacementError, ScenarioError, failures.Isolated, failures.Diverged) as exc:
+        return exits.EXIT_LEFT
+    except (WaitTimeout, PlacementError, ScenarioError, exits.Isolated, exits.Diverged) as exc:
         if link is not None:
-            failures.report_failure(link, exc)
+            exits.report_failure(link, exc)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
-        return failures.EXIT_DIVERGED if isinstance(exc, failures.Diverged) else 1
+        return exits.EXIT_DIVERGED if isinstance(exc, exits.Diverged) else 1
     except Aborted as exc:
         if link is not None:
-            failures.report_failure(link, exc)  # the steps it made count (a diverged run keeps them)
+            exits.report_failure(link, exc)  # the steps it made count (a diverged run keeps them)
         print(f"swarm agent {i}: {exc}", file=sys.stderr)
         return 130
     finally:

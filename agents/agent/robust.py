@@ -1,14 +1,14 @@
 """The loop of a sensor that survives faults: estimators ``"flow"`` and ``"dac"`` over a
 :class:`~agents.transport.robust_link.RobustLink`, and the ``[faults]`` events of this sensor.
 
-The per-sensor arithmetic is exactly :func:`consensus.faults.run_with_faults`'s, in
+The per-sensor arithmetic is exactly :func:`consensus.faults.runs.run_with_faults`'s, in
 the same order, so that without faults (and with message loss alone) a processes run
 reproduces that simulation:
 
 - ``"flow"``: every round, ``flow_send`` with Metropolis weights from the degrees last
   heard, publish the running sums, gather ``A_ji``, ``flow_receive`` for the neighbours
   heard, ``x_i = flow_state(phi_i, flows)``.
-- ``"dac"``: :func:`consensus.dac.first_round` then :func:`~consensus.dac.mix`, a lost
+- ``"dac"``: :func:`consensus.estimators.dac.first_round` then :func:`~consensus.estimators.dac.mix`, a lost
   message replaced by the last ``x_j`` that arrived (``x_i`` if none yet).
 
 A neighbour that leaves is forgotten at once (its flow, or its term); the weights come
@@ -18,7 +18,7 @@ liveliness tokens. A sensor left with no neighbour while others live fails
 
 A departed sensor's new process rejoins (:mod:`agents.transport.rejoin`): at the top of
 each step the link answers JOINs and returns the rejoiners taken back at that step,
-whose edges start with no flow (:func:`consensus.flow.flow_admit`); the rejoiner itself
+whose edges start with no flow (:func:`consensus.estimators.flow.flow_admit`); the rejoiner itself
 runs from the agreed step K (:meth:`RobustSensor.run` with ``start``) at its initial
 position with ``x = phi``.
 """
@@ -28,15 +28,15 @@ import time
 
 import numpy as np
 
-from agents.agent.failures import Isolated, ScheduledExit, check_finite
+from agents.agent.exits import Isolated, ScheduledExit, check_finite
 from agents.agent.sensor import Sensor
 from agents.plan import faults_of
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.robust_link import GONE, LOST, pack_flow
-from consensus.dac import first_round, mix, move
-from consensus.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
-from consensus.graphs import local_weights
-from consensus.placement import local_term
+from consensus.estimators.dac import first_round, mix, move
+from consensus.estimators.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
+from consensus.network.graphs import local_weights
+from consensus.problem.placement import local_term
 
 __all__ = ["DacRounds", "FlowRounds", "RobustSensor"]
 

@@ -11,7 +11,7 @@
 - estimator ``"accelerated"`` or ``"finite_time"``: the
   :class:`~agents.agent.faster.FasterSensor` over a :class:`~agents.transport.link.SensorLink`;
 - otherwise the plain :class:`~agents.agent.sensor.Sensor` over a
-  :class:`~agents.transport.link.SensorLink` (a fixed graph, as DESIGN.md specifies
+  :class:`~agents.transport.link.SensorLink` (a fixed graph, as the README specifies
   estimator ``"dac"``).
 
 On a fixed graph the hellos carry the fingerprint of the agent's optimal weights or

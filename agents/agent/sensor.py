@@ -1,11 +1,11 @@
 """The loop of one sensor: its own G_hat_i by consensus with its neighbours.
 
 One gradient step is the exact per-sensor arithmetic of
-:func:`consensus.dac.run_distributed` (``move``, ``local_term``, ``first_round``, ``mix``;
-neighbours summed in increasing id order), on plain floats (:mod:`consensus.local`),
+:func:`consensus.estimators.dac.run_distributed` (``move``, ``local_term``, ``first_round``, ``mix``;
+neighbours summed in increasing id order), on plain floats (:mod:`consensus.problem.local`),
 one STATE message per round through the sensor's :class:`~agents.transport.link.SensorLink`,
 and one TELEMETRY row (position, G_hat_i, drop counts) per step. A position or estimate
-that stops being finite ends the loop (:class:`agents.agent.failures.Diverged`): the
+that stops being finite ends the loop (:class:`agents.agent.exits.Diverged`): the
 step is not reported, the monitor is told. Without ``[network]``
 every agent sends its phi_i to all others and moves with the exact G = sum_j phi_j
 (increasing j): the all-to-all law, Euler only.
@@ -14,16 +14,16 @@ The life of the process around this loop (session, handshake, READY/START, DONE/
 is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent.roles`.
 """
 
-from agents.agent.failures import check_finite
+from agents.agent.exits import check_finite
 from agents.agent.fingerprint import check_fingerprints
-from consensus.local import first_round_floats, mix_floats
+from consensus.problem.local import first_round_floats, mix_floats
 from scenarios.fields import ScenarioError
 
 __all__ = ["Sensor"]
 
 
 class Sensor:
-    """The loop of one sensor: a thin shell over :mod:`consensus.dac`.
+    """The loop of one sensor: a thin shell over :mod:`consensus.estimators.dac`.
 
     Parameters
     ----------
@@ -69,7 +69,7 @@ class Sensor:
         return self._run_all_to_all() if self.all_to_all else self._run_dac()
 
     def _run_dac(self):
-        # consensus.dac.run_distributed for one sensor, on plain floats (consensus.local):
+        # consensus.estimators.dac.run_distributed for one sensor, on plain floats (consensus.problem.local):
         # positions are d-tuples, x and G_hat flat row-major d * d sequences.
         link, i, n, w_ii = self.link, self.i, self.n, self.w_ii
         weights = [self.w[j] for j in link.neighbours]

@@ -5,9 +5,9 @@ time step: at the first gradient step of time step ``k`` (``t_k = k dt``) it
 
 1. computes the true target ``p_k = motion.position(k * dt)`` (the simulated world),
    draws ``z_ik``, the next standard normal of its own stream
-   :func:`consensus.tracking.noise_stream` ``(seed, i)`` (one draw per time step, the
+   :func:`consensus.tracking.central.noise_stream` ``(seed, i)`` (one draw per time step, the
    stream used for nothing else), and measures
-   ``m_i = consensus.tracking.measure_range(p_k, s_i, sigma_i, z_ik)``;
+   ``m_i = consensus.tracking.central.measure_range(p_k, s_i, sigma_i, z_ik)``;
 2. publishes RANGE (step ``k``, payload ``s_i`` then ``m_i``, float64) on
    ``agent/<i>/range``;
 3. waits for the fusion's ESTIMATE of step ``k`` on ``estimate`` (payload ``p_hat_k``)
@@ -36,7 +36,7 @@ import zenoh
 from agents.transport import wire
 from agents.agent.sensor import Sensor
 from agents.transport.link import EARLY_LIMIT
-from consensus.ranging import measure_range, noise_stream
+from consensus.tracking.ranging import measure_range, noise_stream
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["ESTIMATE_CHANNEL", "TrackingSensor"]

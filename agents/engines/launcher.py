@@ -25,7 +25,7 @@ import time
 
 import zenoh
 
-from agents.agent.failures import EXIT_DIVERGED
+from agents.agent.exits import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.forked import fork_server_wanted
 from agents.engines.killer import Killer
@@ -36,7 +36,7 @@ from agents.results.runresult import RunResult
 from agents.transport import wire
 from agents.transport.errors import zenoh_message
 from agents.transport.zconfig import check_endpoint, client_config, open_router
-from consensus.law import history_from_positions
+from consensus.problem.law import history_from_positions
 from scenarios import dump_toml
 
 __all__ = ["check_processes", "new_run_id", "run_processes"]

@@ -1,7 +1,7 @@
 """The reference engine: one process runs the swarm and its all-to-all baseline.
 
-It calls the same step functions as every other engine (:mod:`consensus.law` for the
-all-to-all law, :mod:`consensus.estimators` for the distributed estimators "dac",
+It calls the same step functions as every other engine (:mod:`consensus.problem.law` for the
+all-to-all law, :mod:`consensus.estimators.runners` for the distributed estimators "dac",
 "accelerated" and "finite_time"), so a processes run can be compared with it number for
 number.
 """
@@ -15,20 +15,20 @@ import numpy as np
 from agents.engines.reference_faults import reference_faults_block, run_faulty, run_flow
 from agents.engines.reference_tracking import run_tracking_reference
 from agents.results.runresult import RunResult, rate_timing
-from consensus.divergence import cut_at_divergence
-from consensus.estimators import RUNNERS, run_estimator
-from consensus.graphs import GraphError
-from consensus.law import history_from_positions, run_all_to_all
-from consensus.placement import PlacementError
+from consensus.problem.divergence import cut_at_divergence
+from consensus.estimators.runners import RUNNERS, run_estimator
+from consensus.network.graphs import GraphError
+from consensus.problem.law import history_from_positions, run_all_to_all
+from consensus.problem.placement import PlacementError
 
 __all__ = ["DISTRIBUTED", "REFERENCE", "Runners", "WITH_FAULTS", "cut_divergence", "distributed_runner",
            "run_in_process", "run_reference"]
 
 #: ``network.estimator`` -> the function that runs that distributed law in one process
-#: (the signature of :func:`consensus.dac.run_distributed`).
+#: (the signature of :func:`consensus.estimators.dac.run_distributed`).
 DISTRIBUTED = {**RUNNERS, "flow": run_flow}
 #: ``network.estimator`` -> the function ``(scenario, law)`` that runs it under ``[faults]``
-#: (:func:`consensus.faults.run_with_faults`: crashes as departures, message loss).
+#: (:func:`consensus.faults.runs.run_with_faults`: crashes as departures, message loss).
 WITH_FAULTS = {"dac": run_faulty, "flow": run_faulty}
 
 
@@ -65,7 +65,7 @@ def _run_estimator(scenario, law):
 
 def distributed_runner(run, **extra):
     """Return ``(scenario, law) -> History`` calling ``run`` with the signature of
-    :func:`consensus.dac.run_distributed` (and ``extra`` keywords)."""
+    :func:`consensus.estimators.dac.run_distributed` (and ``extra`` keywords)."""
     def run_scenario(scenario, law):
         ctl, net = scenario["control"], scenario["network"]
         return run(law, scenario.positions, scenario.graph(), ctl["steps"], rounds_per_step=net["rounds_per_step"],
@@ -93,7 +93,7 @@ def run_in_process(scenario, runners):
     all-to-all law from the same initial placement.
 
     A sensor that reaches the target ends the run with status ``"failed"``; so does a
-    run that leaves the finite, sane range (:mod:`consensus.divergence`): it stops
+    run that leaves the finite, sane range (:mod:`consensus.problem.divergence`): it stops
     there, keeps its finite steps and says ``"diverged at step k: lower control.step
     (now h); ..."``. Ctrl-C ends it with ``"interrupted"``. Either way the
     result holds what is known (at least the initial placement).
@@ -137,7 +137,7 @@ def run_in_process(scenario, runners):
 
 
 def cut_divergence(scenario, history, label=""):
-    """Return ``(history, reason)``: :func:`consensus.divergence.cut_at_divergence` for a scenario."""
+    """Return ``(history, reason)``: :func:`consensus.problem.divergence.cut_at_divergence` for a scenario."""
     return cut_at_divergence(history, scenario.c, scenario.dim, scenario["control"]["step"], label)
 
 

@@ -1,6 +1,6 @@
 """The reference engine's runs with faults: estimator "flow", ``[faults]``, and the ``faults`` block.
 
-:func:`consensus.faults.run_with_faults` simulates in one process what the agent
+:func:`consensus.faults.runs.run_with_faults` simulates in one process what the agent
 processes do: crashes are departures at their scheduled step, lost messages are the
 same stateless draws. ``restart_after_s`` (a rejoin after so many seconds) has no meaning
 in one process: the reference engine leaves such a sensor out, and the ``faults`` block
@@ -11,13 +11,13 @@ steps its monitor recorded.
 import numpy as np
 
 from agents.plan import faults_of
-from consensus.faults import run_with_faults
+from consensus.faults.runs import run_with_faults
 
 __all__ = ["reference_faults_block", "run_faulty", "run_flow", "run_recorded"]
 
 
 def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0):
-    """Run estimator "flow" without faults (the signature of :func:`consensus.dac.run_distributed`)."""
+    """Run estimator "flow" without faults (the signature of :func:`consensus.estimators.dac.run_distributed`)."""
     return run_with_faults(law, s0, graph, steps, rounds_per_step=rounds_per_step, estimator="flow",
                            tolerance=tolerance)
 
@@ -25,7 +25,7 @@ def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", 
 def run_faulty(scenario, law, *, run=run_with_faults, **extra):
     """Run the scenario's ``[faults]`` in one process: crashes are departures at their step.
 
-    ``run`` has the signature of :func:`consensus.faults.run_with_faults` (the vectorized
+    ``run`` has the signature of :func:`consensus.faults.runs.run_with_faults` (the vectorized
     engine passes its own, with ``extra`` keywords).
 
     Stalls have no meaning in one process (nobody waits); a scenario with stalls is run

@@ -10,12 +10,12 @@ Three runs share the same range-noise streams (sensor ``i``'s stream is
 - ``stationary`` (with ``compare_stationary``): the sensors held at their initial placement.
 
 With ``tracking.fusion = "consensus"`` the ``moving`` run is
-:func:`consensus.consensus_tracking.run_consensus_tracking` (every sensor its own filter;
+:func:`consensus.tracking.fusion.run_consensus_tracking` (every sensor its own filter;
 ``[faults]`` crashes are departures at their gradient step, ``faults.loss`` the lost round
 messages, ``network.estimator`` dac or flow), and ``central`` is Algorithm 1's EKF with
 the dac law over the same graph and rounds, the comparison.
 
-The swarm :class:`~consensus.law.History` holds the placement after every gradient step;
+The swarm :class:`~consensus.problem.law.History` holds the placement after every gradient step;
 its objective and optimality error are measured about the estimate that steered that
 step (row 0: about ``tracking.initial_estimate``).
 """
@@ -27,9 +27,9 @@ import numpy as np
 from agents.plan import faults_of
 from agents.results.runresult import TrackingRunResult, rate_timing
 from agents.results.tracking import tracking_block, tracking_movers
-from consensus.consensus_tracking import run_consensus_tracking
-from consensus.law import history_from_positions
-from consensus.tracking import noise_draws, run_tracking, tracking_history
+from consensus.tracking.fusion import run_consensus_tracking
+from consensus.problem.law import history_from_positions
+from consensus.tracking.central import noise_draws, run_tracking, tracking_history
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["run_consensus_moving", "run_tracking_reference"]
@@ -39,8 +39,8 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference",
                            consensus_run=run_consensus_tracking):
     """Return the :class:`TrackingRunResult` of a ``[tracking]`` scenario run in this process.
 
-    ``run`` is the runner of :func:`consensus.tracking.run_tracking`'s signature and
-    ``consensus_run`` that of :func:`consensus.consensus_tracking.run_consensus_tracking`
+    ``run`` is the runner of :func:`consensus.tracking.central.run_tracking`'s signature and
+    ``consensus_run`` that of :func:`consensus.tracking.fusion.run_consensus_tracking`
     (the vectorized engine passes its own); ``engine`` is the name in the result. A run
     stops early (status ``"failed"``) if the estimate or the true target reaches a sensor
     (no bearing, no range derivative); Ctrl-C gives ``"interrupted"``.
@@ -82,7 +82,7 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference",
 
 
 def run_consensus_moving(scenario, spec, law, z, sigmas, *, run=run_consensus_tracking):
-    """Return the :class:`~consensus.consensus_tracking.ConsensusTrackingRecord` of the swarm (``run``: the runner)."""
+    """Return the :class:`~consensus.tracking.fusion.ConsensusTrackingRecord` of the swarm (``run``: the runner)."""
     net, faults = scenario["network"], faults_of(scenario)
     return run(
         law, scenario.positions, scenario.graph(), spec.motion, z, sigmas, spec.initial_estimate,

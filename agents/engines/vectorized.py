@@ -16,7 +16,7 @@ from agents.engines.reference import Runners, distributed_runner, run_in_process
 from agents.engines.reference_faults import run_faulty
 from agents.engines.reference_tracking import run_tracking_reference
 from consensus import vectorized
-from consensus.estimators import estimator_options
+from consensus.estimators.runners import estimator_options
 from scenarios.fields import ScenarioError
 from scenarios.output import output_every
 
@@ -59,7 +59,7 @@ def run_vectorized(scenario):
 
 
 def _faster(scenario, law, *, run, every):
-    """Run a faster estimator with the options the reference reads (:func:`consensus.estimators.estimator_options`)."""
+    """Run a faster estimator with the options the reference reads (:func:`consensus.estimators.runners.estimator_options`)."""
     ctl = scenario["control"]
     return run(law, scenario.positions, scenario.graph(), ctl["steps"], tolerance=ctl["tolerance"], every=every,
                **estimator_options(scenario["network"]))

@@ -7,7 +7,7 @@ counts (one per :data:`agents.transport.wire.DROP_REASONS`) after that step.
 
 An agent that left the run (:meth:`Collector.depart`) counts up to its last report;
 the history of a run that survives departures is a
-:class:`~consensus.faults.FaultHistory` over the sensors alive at each step, the
+:class:`~consensus.faults.runs.FaultHistory` over the sensors alive at each step, the
 departed ones standing where they last reported. An agent that rejoined
 (:meth:`Collector.rejoin`) counts again from its rejoin step: its absence is an interval.
 """
@@ -15,8 +15,8 @@ departed ones standing where they last reported. An agent that rejoined
 import numpy as np
 
 from agents.transport.wire import DROP_REASONS
-from consensus.faults import fault_history, survivor_measures
-from consensus.law import converged, history_from_positions
+from consensus.faults.runs import fault_history, survivor_measures
+from consensus.problem.law import converged, history_from_positions
 
 __all__ = ["Collector"]
 
@@ -167,7 +167,7 @@ class Collector:
         return max(self.complete, 0)
 
     def history(self):
-        """Return the swarm's :class:`~consensus.law.History` of the complete steps.
+        """Return the swarm's :class:`~consensus.problem.law.History` of the complete steps.
 
         Its ``diverged_at`` is the first step an agent reported as not finite.
         """

@@ -3,8 +3,8 @@
 In a run with ``tracking.fusion = "consensus"`` the monitor runs no filter: every agent
 reports, per gradient step, its position, ``G_hat_i`` and its own ``x_i`` and ``P_i``
 (:mod:`agents.agent.consensus_tracking`). At the end the monitor turns the rows into the
-:class:`~consensus.consensus_tracking.ConsensusTrackingRecord` that
-:func:`~consensus.consensus_tracking.run_consensus_tracking` returns in the reference engine
+:class:`~consensus.tracking.fusion.ConsensusTrackingRecord` that
+:func:`~consensus.tracking.fusion.run_consensus_tracking` returns in the reference engine
 (the same array arithmetic for the means over the sensors), with:
 
 - row ``(k + 1) g`` of sensor ``i`` (``g`` gradient steps per update): its posterior of time
@@ -22,8 +22,8 @@ graph, all-to-all, stationary) run in this process (:func:`agents.monitor.tracki
 import numpy as np
 
 from agents.monitor.tracking import finish_tracking
-from consensus.consensus_tracking import ConsensusTrackingRecord, survivor_optimality_error
-from consensus.placement import PlacementError
+from consensus.tracking.fusion import ConsensusTrackingRecord, survivor_optimality_error
+from consensus.problem.placement import PlacementError
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["consensus_record", "consensus_tracking_result"]

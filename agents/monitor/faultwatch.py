@@ -13,7 +13,7 @@ import numpy as np
 
 from agents.plan import faults_of
 from agents.transport.watchdog import tick_s
-from consensus.faults import survivor_components
+from consensus.faults.runs import survivor_components
 
 __all__ = ["FaultWatch"]
 

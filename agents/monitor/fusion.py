@@ -13,7 +13,7 @@ Algorithm 1 for the swarm:
    increasing id order (payload ``s_i`` then ``m_i``), each with a blocking ``recv()``
    on that agent's subscriber (a ring channel), bounded by its own
    :class:`~agents.transport.watchdog.Watchdog` (``network.timeout_s``); then
-   ``(x, P) = consensus.ekf.ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q)``
+   ``(x, P) = consensus.tracking.ekf.ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q)``
    with ``(x, P)`` starting at ``(initial_estimate, initial_covariance)``, and
    publishes ESTIMATE (step ``k``, payload ``x``) on ``estimate``.
 
@@ -26,7 +26,7 @@ run.
 When the run ends, :meth:`Fusion.finish` turns the monitor's result into a tracking
 result: the moving run from the agents' telemetry and the fusion's estimates; the
 stationary comparison and the all-to-all baseline run in this process with the
-functions of :mod:`consensus.tracking`, from the same seed (the same noise draws).
+functions of :mod:`consensus.tracking.central`, from the same seed (the same noise draws).
 """
 
 import threading
@@ -40,8 +40,8 @@ from agents.monitor.tracking import tracking_result
 from agents.transport.errors import WaitTimeout
 from agents.transport.link import EARLY_LIMIT
 from agents.transport.watchdog import Watchdog
-from consensus.ekf import ekf_step
-from consensus.placement import PlacementError
+from consensus.tracking.ekf import ekf_step
+from consensus.problem.placement import PlacementError
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["Fusion"]

@@ -9,7 +9,7 @@ import time
 from agents.fingerprint import mismatch_reason
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout
-from consensus.divergence import divergence_reason
+from consensus.problem.divergence import divergence_reason
 
 __all__ = ["DONE_GRACE_S", "MessagesMixin", "PROGRESS_PERIOD_S", "RunFailed"]
 

@@ -20,8 +20,8 @@ from agents.results.runresult import RunResult
 from agents.transport import wire
 from agents.transport.errors import WaitTimeout, zenoh_message
 from agents.transport.zconfig import client_config
-from consensus.divergence import cut_at_divergence
-from consensus.law import run_all_to_all
+from consensus.problem.divergence import cut_at_divergence
+from consensus.problem.law import run_all_to_all
 
 __all__ = ["main", "monitor_run", "run_monitor"]
 

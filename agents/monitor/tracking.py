@@ -5,7 +5,7 @@
   fusion received and computed (:class:`agents.monitor.fusion.Fusion`); the true target and
   the optimality error about it are computed here.
 - ``stationary`` (with ``compare_stationary``) and ``all_to_all`` (with ``[network]``)
-  run in this process with :func:`consensus.tracking.run_tracking`, from the same seed
+  run in this process with :func:`consensus.tracking.central.run_tracking`, from the same seed
   (the same noise draws), exactly as the reference engine runs them
   (:func:`agents.engines.reference_tracking.tracking_movers`). A run that did not complete has them
   over the time steps the swarm completed.
@@ -21,9 +21,9 @@ import numpy as np
 
 from agents.results.runresult import TrackingRunResult
 from agents.results.tracking import tracking_block, tracking_movers
-from consensus.placement import PlacementError
+from consensus.problem.placement import PlacementError
 from scenarios.tracking_schema import tracking_spec
-from consensus.tracking import (
+from consensus.tracking.central import (
     TrackingRecord,
     noise_draws,
     run_tracking,
@@ -35,7 +35,7 @@ __all__ = ["finish_tracking", "moving_record", "tracking_result"]
 
 
 def moving_record(fusion, collector, scenario, failure=""):
-    """Return the :class:`~consensus.tracking.TrackingRecord` of the swarm that ran as processes."""
+    """Return the :class:`~consensus.tracking.central.TrackingRecord` of the swarm that ran as processes."""
     spec, law = fusion.spec, scenario.law(p=fusion.spec.initial_estimate)
     truth, errors = [], []
     for k, s in enumerate(fusion.positions):

@@ -9,8 +9,8 @@ lists made summary.json 106 MB.)
 
 import numpy as np
 
-from consensus.angles import angle_stats
-from consensus.placement import PlacementError, pairwise_angles
+from consensus.problem.angles import angle_stats
+from consensus.problem.placement import PlacementError, pairwise_angles
 
 __all__ = ["LISTED_MAX_N", "NPZ_MAX_N", "angle_fields", "full_angles"]
 

@@ -24,8 +24,8 @@ from pathlib import Path
 from agents.results.atomic import write_atomic
 from agents.results.runresult import RunResult
 from agents.results.summary import TIMESERIES_HEADER, consensus_errors, timeseries_rows
-from consensus.faults import fault_history
-from consensus.law import history_from_positions
+from consensus.faults.runs import fault_history
+from consensus.problem.law import history_from_positions
 
 __all__ = ["LIVE_PERIOD_S", "LiveFolder", "write_status"]
 

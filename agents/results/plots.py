@@ -9,7 +9,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from consensus.bounds import lower_bound
+from consensus.problem.bounds import lower_bound
 
 __all__ = ["ERROR_FLOOR", "ROUND_OFF_ULPS", "plot_errors", "plot_trajectories"]
 

@@ -18,11 +18,11 @@ class RunResult:
         The resolved scenario as run.
     engine : str
         ``"reference"`` or ``"processes"``.
-    swarm : consensus.law.History
+    swarm : consensus.problem.law.History
         The run itself: the distributed law over ``[network]`` (``G_hat`` set), or the
         all-to-all law when the scenario has no ``[network]`` (``G_hat`` None). For a
         failed or interrupted run, the steps that were completed.
-    baseline : consensus.law.History
+    baseline : consensus.problem.law.History
         The all-to-all law from the same initial placement.
     status : str
         One of :data:`STATUSES`.
@@ -56,7 +56,7 @@ class TrackingRunResult(RunResult):
     ----------
     records : dict
         ``"moving"``, ``"all_to_all"`` and ``"stationary"`` ->
-        :class:`consensus.tracking.TrackingRecord` (``stationary`` may be absent).
+        :class:`consensus.tracking.central.TrackingRecord` (``stationary`` may be absent).
     """
 
     records: dict = field(default_factory=dict)

@@ -9,12 +9,12 @@ import math
 import numpy as np
 
 from agents.results.survivors import describe_faults
-from consensus.bounds import irregularity, lower_bound
+from consensus.problem.bounds import irregularity, lower_bound
 from agents.results.angles import angle_fields
-from consensus.graphs import edges_of
-from consensus.optimal_weights import optimal_weights
-from consensus.placement import PlacementError
-from consensus.spectral import graph_rho
+from consensus.network.graphs import edges_of
+from consensus.network.optimal_weights import optimal_weights
+from consensus.problem.placement import PlacementError
+from consensus.network.spectral import graph_rho
 
 __all__ = [
     "CONVERGED",
@@ -143,7 +143,7 @@ _UNSET = object()
 
 
 def build_summary(result, *, consensus=_UNSET):
-    """Return the summary of a run as a plain dict (DESIGN.md section 5), JSON-ready.
+    """Return the summary of a run as a plain dict (the README's "Results" section), JSON-ready.
 
     ``result.extra`` blocks are merged in at the top level; an extra block that would
     replace a standard key is an error. ``consensus`` may pass in the

@@ -1,6 +1,6 @@
 """Runs with faults in the results: the survivors' ``final`` block and ``recovered_step``.
 
-A run that survives departures has a :class:`~consensus.faults.FaultHistory`: its
+A run that survives departures has a :class:`~consensus.faults.runs.FaultHistory`: its
 measures (objective, optimality error, V_E, consensus error) are over the sensors
 alive at each step. ``final`` then describes the survivors: their number and ids,
 their k0 and lower bound (the bound for *their* weights), their positions and angles.
@@ -9,7 +9,7 @@ their k0 and lower bound (the bound for *their* weights), their positions and an
 import numpy as np
 
 from agents.results.angles import angle_fields
-from consensus.faults import survivor_bound
+from consensus.faults.runs import survivor_bound
 
 __all__ = ["RECOVERED", "describe_faults", "describe_survivors", "recovered_step"]
 

@@ -10,9 +10,9 @@ error of the measuring placement about the TRUE target, averaged over the time s
 ``mean_nees`` and the final truth, estimate, ``tr(P)`` and angles at the true target.
 
 With ``tracking.fusion = "consensus"`` the ``moving`` run is every sensor's own filter
-(:class:`~consensus.consensus_tracking.ConsensusTrackingRecord`): its numbers are those of
+(:class:`~consensus.tracking.fusion.ConsensusTrackingRecord`): its numbers are those of
 the mean of the sensors' estimates, plus ``per_sensor_rmse``, ``per_sensor_mean_nees``,
-``disagreement`` (:func:`consensus.fusion_metrics.consensus_metrics`) and ``departures``;
+``disagreement`` (:func:`consensus.tracking.metrics.consensus_metrics`) and ``departures``;
 a ``central`` run (Algorithm 1's EKF with the dac law over the same graph, the same noise)
 is the comparison, and ``tracking.csv`` gets every sensor's estimate.
 """
@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from agents.results.atomic import write_atomic
-from consensus.ekf import nees
-from consensus.fusion_metrics import consensus_metrics, disagreement_series
-from consensus.placement import PlacementError, pairwise_angles
-from consensus.tracking import AllToAll, Dac, Still, tracking_metrics
+from consensus.tracking.ekf import nees
+from consensus.tracking.metrics import consensus_metrics, disagreement_series
+from consensus.problem.placement import PlacementError, pairwise_angles
+from consensus.tracking.central import AllToAll, Dac, Still, tracking_metrics
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["LABELS", "run_block", "tracking_block", "tracking_movers", "tracking_rows", "write_tracking_files"]
@@ -71,7 +71,7 @@ def _distinct(records):
 
 
 def run_block(record, spec=None):
-    """Return the summary numbers of one :class:`~consensus.tracking.TrackingRecord`.
+    """Return the summary numbers of one :class:`~consensus.tracking.central.TrackingRecord`.
 
     ``spec`` (the :class:`~scenarios.tracking_schema.TrackingSpec`) dates the departures of
     a consensus run in time steps and seconds.

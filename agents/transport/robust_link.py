@@ -9,7 +9,7 @@ per neighbour).
 Fault injections (stateless and seeded, so every engine decides alike):
 
 - ``faults.loss``: the receiver of the message of (step, round) from ``j`` discards
-  it when ``consensus.flow.loss_draw(seed, i, j, step, round) < loss`` and counts it
+  it when ``consensus.faults.loss.loss_draw(seed, i, j, step, round) < loss`` and counts it
   as ``lost``. The message did arrive, so a loss costs no timeout; its payload and the
   degree in its header are not used (the stop proposal in its header still is).
 - ``faults.delay_s``: the sender sleeps a uniform ``[0, delay_s]`` s, drawn from its
@@ -18,7 +18,7 @@ Fault injections (stateless and seeded, so every engine decides alike):
 
 The flow payload: for each neighbour ``j`` in increasing order, the number ``j``
 followed by the running sum ``A_ij`` (d x d; in a consensus-fusion tracking run the
-stacked ``2 d*d + d`` numbers of :mod:`consensus.info_rounds`); the header's degree is the
+stacked ``2 d*d + d`` numbers of :mod:`consensus.tracking.info_rounds`); the header's degree is the
 number of blocks. The receiver uses the block labelled with its own id.
 """
 
@@ -31,7 +31,7 @@ from agents.transport.departures import Departures
 from agents.transport.errors import WaitTimeout
 from agents.transport.link import EARLY_LIMIT, SensorLink
 from agents.transport.rejoin import Rejoin, RejoinMixin
-from consensus.flow import loss_draw
+from consensus.faults.loss import loss_draw
 
 __all__ = ["GONE", "LOST", "RobustLink", "SilentNeighbour", "pack_flow", "pick_flow"]
 

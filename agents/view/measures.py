@@ -1,6 +1,6 @@
 """The numbers the live view draws for one step, from what the agents reported.
 
-The same measures as the results folder (:mod:`agents.results.summary`, :mod:`consensus.faults`):
+The same measures as the results folder (:mod:`agents.results.summary`, :mod:`consensus.faults.runs`):
 the optimality error ``||G||^2 - bound`` of the true G of the placement (over the sensors
 still in the run after departures, with their own bound) and the consensus error
 ``max_i ||G_hat_i - G||_F / ||G||_F``. A tracking run's optimality error is about the
@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from consensus.faults import survivor_bound
-from consensus.placement import PlacementError, bearings, fisher_G
+from consensus.faults.runs import survivor_bound
+from consensus.problem.placement import PlacementError, bearings, fisher_G
 
 __all__ = ["as_list", "step_measures"]
 
@@ -20,12 +20,12 @@ __all__ = ["as_list", "step_measures"]
 def step_measures(law, s, G_hat, alive, *, law_for_consensus=None, bounds=None):
     """Return ``(optimality error, consensus error)`` of one step (None where undefined).
 
-    Vectorised over the sensors (the results folder's :func:`consensus.faults.survivor_measures`
+    Vectorised over the sensors (the results folder's :func:`consensus.faults.runs.survivor_measures`
     loops over them on plain floats; the two agree to round-off, tested).
 
     Parameters
     ----------
-    law : consensus.law.Law
+    law : consensus.problem.law.Law
         The law whose target the optimality error is about.
     s : ndarray, shape (n, d)
         Positions (those of departed sensors are ignored).
@@ -33,7 +33,7 @@ def step_measures(law, s, G_hat, alive, *, law_for_consensus=None, bounds=None):
         The sensors' estimates (None: no consensus error, the all-to-all law).
     alive : ndarray of bool, shape (n,)
         The sensors in the run at that step.
-    law_for_consensus : consensus.law.Law, optional
+    law_for_consensus : consensus.problem.law.Law, optional
         The law whose G the estimates are compared with (default ``law``).
     bounds : dict, optional
         A cache of the survivors' lower bounds, keyed by the alive mask's bytes.

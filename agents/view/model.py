@@ -28,8 +28,8 @@ from agents.plan import plan_run
 from agents.transport import wire
 from agents.transport.departures import GRACE_S
 from agents.view.measures import as_list, step_measures
-from consensus.bounds import lower_bound
-from consensus.law import run_all_to_all
+from consensus.problem.bounds import lower_bound
+from consensus.problem.law import run_all_to_all
 from scenarios.tracking_schema import tracking_spec
 
 __all__ = ["MAX_POINTS", "LiveModel"]

@@ -4,20 +4,20 @@ Each runner takes the arguments of its reference twin, plus ``every`` (store pos
 and ``G_hat`` every ``every``-th step and at the last one; the measures are taken at
 every step), runs the same algorithm in the same order and returns the same type:
 
-==============================  ===========================================================  ===========================
-vectorized                      reference                                                    returns
-==============================  ===========================================================  ===========================
-:func:`run_all_to_all`          :func:`consensus.law.run_all_to_all`                         ``History``
-:func:`run_distributed`         :func:`consensus.dac.run_distributed`                        ``History``
-:func:`run_flow`                ``agents.fault_summary.run_flow``                            ``FaultHistory``
-:func:`run_with_faults`         :func:`consensus.faults.run_with_faults`                     ``FaultHistory``
-:func:`run_tracking`            :func:`consensus.tracking.run_tracking`                      ``TrackingRecord``
-:func:`run_accelerated`         :func:`consensus.accelerated.run_accelerated`                ``History``
-:func:`run_finite_time`         :func:`consensus.finite_time.run_finite_time`                ``History``
-:func:`run_consensus_tracking`  :func:`consensus.consensus_tracking.run_consensus_tracking`  ``ConsensusTrackingRecord``
-==============================  ===========================================================  ===========================
+==============================  ========================================================  ===========================
+vectorized                      reference                                                 returns
+==============================  ========================================================  ===========================
+:func:`run_all_to_all`          :func:`consensus.problem.law.run_all_to_all`              ``History``
+:func:`run_distributed`         :func:`consensus.estimators.dac.run_distributed`          ``History``
+:func:`run_flow`                ``agents.engines.reference_faults.run_flow``              ``FaultHistory``
+:func:`run_with_faults`         :func:`consensus.faults.runs.run_with_faults`             ``FaultHistory``
+:func:`run_tracking`            :func:`consensus.tracking.central.run_tracking`           ``TrackingRecord``
+:func:`run_accelerated`         :func:`consensus.estimators.accelerated.run_accelerated`  ``History``
+:func:`run_finite_time`         :func:`consensus.estimators.finite_time.run_finite_time`  ``History``
+:func:`run_consensus_tracking`  :func:`consensus.tracking.fusion.run_consensus_tracking`  ``ConsensusTrackingRecord``
+==============================  ========================================================  ===========================
 
-The distributed laws do the per-sensor arithmetic of :mod:`consensus.local` column by
+The distributed laws do the per-sensor arithmetic of :mod:`consensus.problem.local` column by
 column and sum neighbours in increasing order (:mod:`consensus.vectorized.network`), so
 their positions and ``G_hat`` are the reference's bits; the tracking filter is the
 information form of the same EKF update (equal up to round-off, O(n) instead of O(n^3)).

@@ -1,7 +1,7 @@
-"""Every sensor's local terms at once: the arithmetic of :mod:`consensus.local` on arrays.
+"""Every sensor's local terms at once: the arithmetic of :mod:`consensus.problem.local` on arrays.
 
 Each function does, component by component, the floating-point operations of its
-plain-float twin in :mod:`consensus.local` (or of the potentials' ``grad_one_floats``)
+plain-float twin in :mod:`consensus.problem.local` (or of the potentials' ``grad_one_floats``)
 in the same order, so that sensor ``i``'s row is the twin's result for sensor ``i`` to
 the last bit (up to the sign of a zero, which no later operation can turn into a
 different value). Every operation runs over one component of all the sensors given (a
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from consensus.local import MIN_RANGE, at_target
-from consensus.potentials import Altitude, Ellipse, NoPotential
+from consensus.problem.local import MIN_RANGE, at_target
+from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 
 __all__ = ["BLOCK", "LawArrays", "Scratch", "blocks", "full_index", "local_bearings", "local_grad_E", "local_move",
            "local_phi", "ordered_sum"]
@@ -72,16 +72,16 @@ def ordered_sum(terms):
 
 
 def local_bearings(s, p, g=None, rn=None, scratch=None):
-    """Return the bearings ``g`` (d, n) and ranges ``rn`` (n,) of :func:`consensus.local.bearing`.
+    """Return the bearings ``g`` (d, n) and ranges ``rn`` (n,) of :func:`consensus.problem.local.bearing`.
 
     ``s`` is (d, n); ``g`` and ``rn`` may pass in arrays to write the results to, and
     ``scratch`` a :class:`Scratch` for the temporaries.
 
     Raises
     ------
-    consensus.local.PlacementError
+    consensus.problem.local.PlacementError
         If some sensor is within ``MIN_RANGE`` of ``p`` (or not finite), with the message
-        the first such sensor gets from :func:`consensus.local.bearing`.
+        the first such sensor gets from :func:`consensus.problem.local.bearing`.
     """
     d, n = s.shape
     r = [np.subtract(s[a], p[a], out=_take(scratch, n)) for a in range(d)]
@@ -99,7 +99,7 @@ def local_bearings(s, p, g=None, rn=None, scratch=None):
 
 
 def local_phi(g, c2, pairs=None, out=None, unit_c=False):
-    """Return every ``phi_i = c_i^2 g_i g_i^T`` (n, k) as :func:`consensus.local.phi`: ``c2 (g_a g_b)``.
+    """Return every ``phi_i = c_i^2 g_i g_i^T`` (n, k) as :func:`consensus.problem.local.phi`: ``c2 (g_a g_b)``.
 
     ``g`` is (d, n); ``pairs`` lists the entries (a, b) to compute, one column each
     (default: all d * d, row-major; ``g_a g_b`` and ``g_b g_a`` are the same bits). With
@@ -137,7 +137,7 @@ def local_grad_E(potential, s):
 
 @dataclass(frozen=True)
 class LawArrays:
-    """The constants of a :class:`~consensus.law.Law` as the per-sensor arithmetic uses them.
+    """The constants of a :class:`~consensus.problem.law.Law` as the per-sensor arithmetic uses them.
 
     Build it with :meth:`of`; ``p`` is the target the bearings are taken about;
     :meth:`rows` gives the same constants for a block of sensors.
@@ -178,8 +178,8 @@ class LawArrays:
 def local_move(arrays, s, G, bearings=None, index=None, out=None, scratch=None):
     """Return every sensor's position after one Euler step with its own ``G_i``, shape (d, n).
 
-    The arithmetic of :meth:`consensus.local.LocalLaw.move` (force of
-    :func:`consensus.local.grad_V_I_floats`, then ``k_I f_I + k_E f_E`` and ``s - h f``):
+    The arithmetic of :meth:`consensus.problem.local.LocalLaw.move` (force of
+    :func:`consensus.problem.local.grad_V_I_floats`, then ``k_I f_I + k_E f_E`` and ``s - h f``):
     ``Gg_a = sum_b G_ab g_b``, ``q = sum_a g_a Gg_a``, ``f_a = (4 c^2 / ||r||) (Gg_a - g_a q)``.
     ``s`` is (d, n); ``G`` (n, k) holds each sensor's (estimate of) G as columns ``index``
     (default row-major d * d); ``bearings`` may pass in ``local_bearings(s, arrays.p)``,

@@ -1,22 +1,22 @@
-"""Tracking with no central filter on arrays: :func:`consensus.consensus_tracking.run_consensus_tracking`, all at once.
+"""Tracking with no central filter on arrays: :func:`consensus.tracking.fusion.run_consensus_tracking`, all at once.
 
 The same time steps in the same order as the reference (departures, predict, measure,
 contribute and inject, ``gradient_steps`` moves each with ``rounds_per_step`` rounds on
 the stacked state, fuse), every sensor still taking part at once:
 
 - the filters are :mod:`consensus.vectorized.infofilter` (the per-sensor filter's bits);
-- the move is :meth:`consensus.local.LocalLaw.move` with each sensor's own estimate as its
+- the move is :meth:`consensus.problem.local.LocalLaw.move` with each sensor's own estimate as its
   target (:func:`~consensus.vectorized.arith.local_move` with one target per sensor) and
-  ``G_hat_i = n_alive x_G,i``, the local terms :func:`consensus.local.phi` about it;
+  ``G_hat_i = n_alive x_G,i``, the local terms :func:`consensus.problem.local.phi` about it;
 - the rounds are :class:`~consensus.vectorized.info_network.InfoArrays`.
 
-It returns the reference's :class:`~consensus.consensus_tracking.ConsensusTrackingRecord`
+It returns the reference's :class:`~consensus.tracking.fusion.ConsensusTrackingRecord`
 (every step kept, as the reference keeps it).
 """
 
 import numpy as np
 
-from consensus.consensus_tracking import ConsensusTrackingRecord, TrackingRun, _checked, survivor_optimality_error
+from consensus.tracking.fusion import ConsensusTrackingRecord, TrackingRun, _checked, survivor_optimality_error
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.info_network import InfoArrays
 from consensus.vectorized.infofilter import contributions, fuse_all, measure_ranges, predict_all
@@ -29,9 +29,9 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
                            gradient_steps: int = 1, rounds_per_step: int = 1, weights: str = "metropolis",
                            estimator: str = "dac", moving: bool = True, departures=None, loss: float = 0.0,
                            seed: int = 0) -> ConsensusTrackingRecord:
-    """Return the :class:`ConsensusTrackingRecord` of :func:`consensus.consensus_tracking.run_consensus_tracking`.
+    """Return the :class:`ConsensusTrackingRecord` of :func:`consensus.tracking.fusion.run_consensus_tracking`.
 
-    Same arguments (without ``fuse``: the filter is :func:`consensus.infofilter.fuse_i`'s),
+    Same arguments (without ``fuse``: the filter is :func:`consensus.tracking.infofilter.fuse_i`'s),
     ``graph`` a networkx graph on nodes ``0..n-1``. Departures and lost messages need
     ``estimator = "flow"`` here (what the scenarios allow).
 
@@ -40,7 +40,7 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     ValueError
         For inconsistent shapes, non-finite numbers or counts below 1 (the reference's
         checks), and for departures or loss with estimator "dac".
-    consensus.placement.PlacementError
+    consensus.problem.placement.PlacementError
         If ``x0`` sits on a sensor.
     """
     s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step)

@@ -18,8 +18,8 @@ next step's pass (or by :func:`consensus_error_of` for the last step).
 import numpy as np
 import scipy.sparse as sp
 
-from consensus.local import at_target
-from consensus.vectorized import fused
+from consensus.problem.local import at_target
+from consensus.vectorized.compiled import fused
 from consensus.vectorized.arith import Scratch, blocks, local_bearings, local_move, local_phi, ordered_sum
 
 __all__ = ["DacPlan", "DacState", "consensus_error_of", "dac_start", "dac_step"]
@@ -43,8 +43,8 @@ class DacPlan:
         From :func:`consensus.vectorized.network.consensus_matrix` (diagonal first).
     rounds_per_step : int
     compiled : bool or None
-        Run the step's per-sensor work in the compiled loop of :mod:`consensus.vectorized.fused`
-        (the same bits): ``None`` (default) where :func:`~consensus.vectorized.fused.kernel_for`
+        Run the step's per-sensor work in the compiled loop of :mod:`consensus.vectorized.compiled.fused`
+        (the same bits): ``None`` (default) where :func:`~consensus.vectorized.compiled.fused.kernel_for`
         offers it, ``True`` whenever Numba is there, ``False`` never.
     """
 
@@ -133,7 +133,7 @@ def dac_start(plan, s0):
 
 
 def dac_step(plan, state, spare=None):
-    """Return the next :class:`DacState` and the consensus error of ``state`` (the steps of :mod:`consensus.dac`).
+    """Return the next :class:`DacState` and the consensus error of ``state`` (the steps of :mod:`consensus.estimators.dac`).
 
     1. every sensor moves with its own ``G_hat_i = n x_i``;
     2. ``x <- W x + phi(new) - phi(old)``;

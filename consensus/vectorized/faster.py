@@ -1,32 +1,32 @@
 """The faster estimators on arrays: "accelerated" and "finite_time", every sensor at once.
 
 :func:`run_accelerated` and :func:`run_finite_time` take the arguments of
-:func:`consensus.accelerated.run_accelerated` and :func:`consensus.finite_time.run_finite_time`
+:func:`consensus.estimators.accelerated.run_accelerated` and :func:`consensus.estimators.finite_time.run_finite_time`
 (plus ``every``) and run the same steps in the same order; their parameters come from the
-same functions (:func:`consensus.accelerated.momentum_for`, :func:`consensus.finite_time.plan_for`),
+same functions (:func:`consensus.estimators.accelerated.momentum_for`, :func:`consensus.estimators.finite_time.plan_for`),
 so both engines use the same bits. Each per-sensor formula is done on whole arrays:
 
-- the move is :meth:`consensus.local.LocalLaw.move` (:func:`~consensus.vectorized.arith.local_move`)
-  with ``G_hat_i = n x_i``; the local terms are :func:`consensus.local.phi`;
-- accelerated: the shift ``x <- x + dphi``, ``x' <- x' + dphi`` (:func:`consensus.accelerated.accelerated_shift`),
-  then rounds ``x <- (1 + beta) (W x) - beta x'``, ``x' <- x`` (:func:`~consensus.accelerated.accelerated_round`);
+- the move is :meth:`consensus.problem.local.LocalLaw.move` (:func:`~consensus.vectorized.arith.local_move`)
+  with ``G_hat_i = n x_i``; the local terms are :func:`consensus.problem.local.phi`;
+- accelerated: the shift ``x <- x + dphi``, ``x' <- x' + dphi`` (:func:`consensus.estimators.accelerated.accelerated_shift`),
+  then rounds ``x <- (1 + beta) (W x) - beta x'``, ``x' <- x`` (:func:`~consensus.estimators.accelerated.accelerated_round`);
 - finite time: ``x <- phi(new)``, then for each root ``x <- (W x - mu x) / (1 - mu)``
-  (:func:`~consensus.finite_time.finite_time_round`).
+  (:func:`~consensus.estimators.finite_time.finite_time_round`).
 
 ``W x`` is the CSR product of :mod:`consensus.vectorized.network` (own term first, then the
-neighbours increasing: :func:`consensus.local.mix_floats`'s order), and each ``x_i`` is kept as
+neighbours increasing: :func:`consensus.problem.local.mix_floats`'s order), and each ``x_i`` is kept as
 the ``d (d + 1) / 2`` entries of its upper triangle (symmetric to the bit), so positions and
 ``G_hat`` are the reference's bits. The measures of every step are those of ``law.measures``
 of its placement (:func:`consensus.vectorized.record.measures`: the same operations, the
-bound computed once), as :func:`consensus.plain.history` computes them.
+bound computed once), as :func:`consensus.estimators.plain.history` computes them.
 """
 
 import numpy as np
 
-from consensus.accelerated import check_momentum, momentum_for
-from consensus.finite_time import plan_for
-from consensus.graphs import edges_of as graph_edges_of
-from consensus.law import History, Law
+from consensus.estimators.accelerated import check_momentum, momentum_for
+from consensus.estimators.finite_time import plan_for
+from consensus.network.graphs import edges_of as graph_edges_of
+from consensus.problem.law import History, Law
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
 from consensus.vectorized.network import consensus_matrix, edges_of
 from consensus.vectorized.record import Recorder, check_every, measures, run_bound
@@ -108,9 +108,9 @@ def _done(row, tolerance):
 def run_accelerated(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
                     weights: str = "metropolis", momentum: float | None = None, tolerance: float = 0.0,
                     every: int = 1) -> History:
-    """Return the :class:`~consensus.law.History` of :func:`consensus.accelerated.run_accelerated`.
+    """Return the :class:`~consensus.problem.law.History` of :func:`consensus.estimators.accelerated.run_accelerated`.
 
-    Same arguments (``momentum`` None: :func:`consensus.accelerated.momentum_for` of the
+    Same arguments (``momentum`` None: :func:`consensus.estimators.accelerated.momentum_for` of the
     graph, weights and rounds a step), plus ``every`` (store positions and ``G_hat`` every ``every``-th
     step and at the last); ``consensus_error`` of every step is in the history.
     Positions and ``G_hat`` are the reference's bits.
@@ -143,10 +143,10 @@ def run_accelerated(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
 
 def run_finite_time(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int | None = None,
                     weights: str = "metropolis", tolerance: float = 0.0, every: int = 1) -> History:
-    """Return the :class:`~consensus.law.History` of :func:`consensus.finite_time.run_finite_time`.
+    """Return the :class:`~consensus.problem.law.History` of :func:`consensus.estimators.finite_time.run_finite_time`.
 
     Same arguments (the graph sets the rounds: ``rounds_per_step`` must be None or the
-    plan's, :func:`consensus.finite_time.plan_for`), plus ``every``.
+    plan's, :func:`consensus.estimators.finite_time.plan_for`), plus ``every``.
     """
     s, steps = _placement(s0, law), _steps(steps)
     plan = plan_for(graph_edges_of(graph), graph.number_of_nodes(), weights)

@@ -1,4 +1,4 @@
-"""The distributed law with faults on arrays: :func:`consensus.faults.run_with_faults`, every sensor at once.
+"""The distributed law with faults on arrays: :func:`consensus.faults.runs.run_with_faults`, every sensor at once.
 
 The state of every link lives on the directed edges ``e = (i, j)`` of
 :class:`~consensus.vectorized.network.Edges` (sensor ``i``'s view of neighbour ``j``):
@@ -15,14 +15,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from consensus.faults import FaultHistory, consensus_errors, survivor_bound
-from consensus.flow import loss_draw
-from consensus.graphs import GraphError
-from consensus.law import Law
-from consensus.local import at_target
-from consensus.placement import V_I
+from consensus.faults.runs import FaultHistory, consensus_errors, survivor_bound
+from consensus.faults.loss import loss_draw
+from consensus.network.graphs import GraphError
+from consensus.problem.law import Law
+from consensus.problem.local import at_target
+from consensus.problem.placement import V_I
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
-from consensus.vectorized.fused_flow import flow_kernel_for
+from consensus.vectorized.compiled.fused_flow import flow_kernel_for
 from consensus.vectorized.network import diagonal_first, edges_of, weights_of
 from consensus.vectorized.record import Recorder, check_every
 from consensus.vectorized.runs import _placement, _steps
@@ -33,7 +33,7 @@ __all__ = ["run_flow", "run_with_faults"]
 def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
                     estimator: str = "flow", departures: dict | None = None, loss: float = 0.0,
                     seed: int = 0, tolerance: float = 0.0, every: int = 1) -> FaultHistory:
-    """Return the :class:`~consensus.faults.FaultHistory` of :func:`consensus.faults.run_with_faults`.
+    """Return the :class:`~consensus.faults.runs.FaultHistory` of :func:`consensus.faults.runs.run_with_faults`.
 
     Same arguments (``departures``: sensor -> the step from which it takes no part;
     ``loss``: probability that one message is lost; ``seed``: root of the loss draws),
@@ -42,7 +42,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
 
     Raises
     ------
-    consensus.graphs.GraphError
+    consensus.network.graphs.GraphError
         If the survivors' graph is disconnected after a departure.
     """
     if estimator not in ("flow", "dac"):
@@ -69,7 +69,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
 
 def run_flow(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
              weights: str = "metropolis", tolerance: float = 0.0, every: int = 1) -> FaultHistory:
-    """Run estimator "flow" without faults (the signature of :func:`run_distributed`, as ``agents.fault_summary.run_flow``)."""
+    """Run estimator "flow" without faults (the signature of :func:`run_distributed`, as ``agents.engines.reference_faults.run_flow``)."""
     return run_with_faults(law, s0, graph, steps, rounds_per_step=rounds_per_step, estimator="flow",
                            tolerance=tolerance, every=every)
 
@@ -189,7 +189,7 @@ class _Swarm:
         self.x = new
 
     def record(self, rec, k):
-        """Record step ``k`` (measures over the survivors, as :func:`consensus.faults.fault_history`)."""
+        """Record step ``k`` (measures over the survivors, as :func:`consensus.faults.runs.fault_history`)."""
         idx, d = self.idx, self.s.shape[1]
         everyone = len(idx) == self.edges.n                  # then views: the same numbers, no copies
         phi, s = (self.phi, self.s) if everyone else (self.phi[idx], self.s[idx])

@@ -1,18 +1,18 @@
-"""The consensus rounds of consensus tracking on arrays: :class:`consensus.info_rounds.InfoNetwork`, all at once.
+"""The consensus rounds of consensus tracking on arrays: :class:`consensus.tracking.info_rounds.InfoNetwork`, all at once.
 
 Every sensor's round state is one row ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of an
 (n, 2 d*d + d) array, its local term ``zeta_i = [phi_i | c_i]`` a row of another.
 
 - ``"dac"`` (no departures, no loss: the scenarios give faults to "flow" only): a round is
   ``W z`` with the CSR matrix of :mod:`consensus.vectorized.network` (own term first, then
-  the neighbours increasing: :func:`consensus.dac.mix`'s order); round 0 after a move adds
-  ``phi_new - phi_old`` to the G block (:func:`consensus.info_rounds.first_round_stacked`);
-  a measurement injects ``(x_info + c_new) - c_old`` (:func:`consensus.infofilter.inject`).
+  the neighbours increasing: :func:`consensus.estimators.dac.mix`'s order); round 0 after a move adds
+  ``phi_new - phi_old`` to the G block (:func:`consensus.tracking.info_rounds.first_round_stacked`);
+  a measurement injects ``(x_info + c_new) - c_old`` (:func:`consensus.tracking.infofilter.inject`).
 - ``"flow"``: the running sums ``A_ij`` and the flows ``f_ij`` live on the directed edges as
   in :mod:`consensus.vectorized.faults`, over the stacked rows; ``z_i = zeta_i - sum_j f_ij``
   is one sparse product on the stack of ``zeta`` and the flows; a departure drops the edges
   of the sensor that left (its neighbours' states are recomputed at once, as the
-  reference's), lost messages are the same stateless draws (:func:`consensus.flow.loss_draw`).
+  reference's), lost messages are the same stateless draws (:func:`consensus.faults.loss.loss_draw`).
 
 So the rows are the reference's bits.
 """
@@ -21,9 +21,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from consensus.flow import loss_draw
-from consensus.graphs import GraphError, local_weights
-from consensus.infofilter import info_size
+from consensus.faults.loss import loss_draw
+from consensus.network.graphs import GraphError, local_weights
+from consensus.tracking.infofilter import info_size
 from consensus.vectorized.network import Edges, consensus_matrix, diagonal_first
 
 __all__ = ["InfoArrays"]

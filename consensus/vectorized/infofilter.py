@@ -1,4 +1,4 @@
-"""Every sensor's extended information filter at once: :mod:`consensus.infofilter` on stacks.
+"""Every sensor's extended information filter at once: :mod:`consensus.tracking.infofilter` on stacks.
 
 Each function does what its per-sensor twin does, for a stack of sensors, with the same
 numpy operations on the same numbers: the same elementwise formulas, ``np.linalg.inv`` /
@@ -10,31 +10,31 @@ for sensor ``i``, bit for bit (tested).
 
 import numpy as np
 
-from consensus.local import MIN_RANGE, PlacementError
+from consensus.problem.local import MIN_RANGE, PlacementError
 
 __all__ = ["contributions", "fuse_all", "measure_ranges", "predict_all"]
 
 
 def predict_all(P: np.ndarray, *, dt: float, q: float) -> np.ndarray:
-    """Return every prior covariance ``P_i + (q dt) I`` (:func:`consensus.infofilter.predict_i`), shape (n, d, d)."""
+    """Return every prior covariance ``P_i + (q dt) I`` (:func:`consensus.tracking.infofilter.predict_i`), shape (n, d, d)."""
     return P + (q * dt) * np.eye(P.shape[-1])
 
 
 def measure_ranges(p: np.ndarray, s: np.ndarray, sigmas: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Return every ``||p - s_i|| + sigma_i z_i`` (:func:`consensus.ranging.measure_range`), shape (n,)."""
+    """Return every ``||p - s_i|| + sigma_i z_i`` (:func:`consensus.tracking.ranging.measure_range`), shape (n,)."""
     diff = np.asarray(p, dtype=float) - s
     return np.sqrt(np.vecdot(diff, diff)) + sigmas * z
 
 
 def contributions(x: np.ndarray, s: np.ndarray, m: np.ndarray, sigmas: np.ndarray) -> np.ndarray:
-    """Return every ``[U_i | y_i]`` of :func:`consensus.infofilter.contribution_i`, shape (n, d*d + d).
+    """Return every ``[U_i | y_i]`` of :func:`consensus.tracking.infofilter.contribution_i`, shape (n, d*d + d).
 
     ``x`` (n, d) the priors (linearisation points), ``s`` (n, d) where each measured,
     ``m`` (n,) the ranges, ``sigmas`` (n,).
 
     Raises
     ------
-    consensus.placement.PlacementError
+    consensus.problem.placement.PlacementError
         If an estimate sits on its sensor (the message of the first such sensor's twin).
     """
     n, d = x.shape
@@ -57,7 +57,7 @@ def _apply(A, v):
 
 
 def fuse_all(x: np.ndarray, P: np.ndarray, info: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return every posterior ``(x, P)`` of :func:`consensus.infofilter.fuse_i`, shapes (n, d), (n, d, d).
+    """Return every posterior ``(x, P)`` of :func:`consensus.tracking.infofilter.fuse_i`, shapes (n, d), (n, d, d).
 
     Raises
     ------

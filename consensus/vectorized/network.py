@@ -1,7 +1,7 @@
 """The communication graph as arrays, and consensus matrices that sum in the agents' order.
 
 A sensor adds its own term first and then its neighbours' in increasing id order
-(:func:`consensus.dac.mix`). ``scipy.sparse`` computes row ``i`` of ``A @ X`` as
+(:func:`consensus.estimators.dac.mix`). ``scipy.sparse`` computes row ``i`` of ``A @ X`` as
 ``0 + A[i, j1] X[j1] + A[i, j2] X[j2] + ...`` in the order the entries are *stored*, so a
 CSR matrix whose row ``i`` stores the diagonal first and then the neighbours in increasing
 order gives the same bits as the per-sensor loop. scipy keeps that order as long as
@@ -65,7 +65,7 @@ def edges_of(graph, n: int | None = None) -> Edges:
 
 
 def weights_of(edges, kind="metropolis", degree=None, live=None):
-    """Return ``(w_ii, w_e)`` of :func:`consensus.graphs.local_weights`, for every sensor and edge.
+    """Return ``(w_ii, w_e)`` of :func:`consensus.network.graphs.local_weights`, for every sensor and edge.
 
     Parameters
     ----------
@@ -126,15 +126,15 @@ def consensus_matrix(edges: Edges, kind: str = "metropolis") -> sp.csr_matrix:
     """Return ``W`` as a CSR matrix with the diagonal stored first in each row (see the module).
 
     ``kind = "optimal"`` takes every weight from
-    :func:`consensus.graphs.local_weight_table` (the reference's table: the same bits).
+    :func:`consensus.network.graphs.local_weight_table` (the reference's table: the same bits).
     """
     w_ii, w = table_weights(edges, kind) if kind == "optimal" else weights_of(edges, kind)
     return diagonal_first(w_ii, edges, w)
 
 
 def table_weights(edges: Edges, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``(w_ii, w_e)`` of :func:`consensus.graphs.local_weight_table` for every sensor and edge."""
-    from consensus.graphs import local_weight_table
+    """Return ``(w_ii, w_e)`` of :func:`consensus.network.graphs.local_weight_table` for every sensor and edge."""
+    from consensus.network.graphs import local_weight_table
 
     pairs = zip(edges.row[edges.row < edges.col].tolist(), edges.col[edges.row < edges.col].tolist())
     table = local_weight_table(tuple(pairs), edges.n, kind)
@@ -146,7 +146,7 @@ def table_weights(edges: Edges, kind: str) -> tuple[np.ndarray, np.ndarray]:
 def spectral_rho(W: sp.spmatrix, *, dense_up_to: int = 2000) -> float:
     """Return ``rho = ||W - 11^T / n||_2`` of a symmetric consensus matrix given as CSR.
 
-    Up to ``dense_up_to`` sensors: :func:`consensus.graphs.rho` of the dense matrix (the
+    Up to ``dense_up_to`` sensors: :func:`consensus.network.graphs.rho` of the dense matrix (the
     reference's number). Above: W is symmetric with the simple eigenvalue 1 on the ones
     vector, so rho is ``max(lambda_2, |lambda_min|)``. ``lambda_2`` comes from ARPACK in
     shift-invert mode about ``1 + 1e-12`` on the complement of the ones vector (a large
@@ -165,7 +165,7 @@ def spectral_rho(W: sp.spmatrix, *, dense_up_to: int = 2000) -> float:
     if W.shape != (n, n) or (n and abs(W - W.T).max() > 1e-12):
         raise ValueError(f"spectral_rho: expected a square symmetric matrix, got shape {W.shape}")
     if n <= dense_up_to:
-        from consensus.graphs import rho
+        from consensus.network.graphs import rho
 
         return rho(W.toarray())
     sigma = 1.0 + 1e-12

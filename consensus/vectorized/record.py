@@ -8,9 +8,9 @@ step, so that its memory is bounded by ``n (K / k + 2)`` rows whatever K is. The
 
 import numpy as np
 
-from consensus.bounds import lower_bound
-from consensus.law import History
-from consensus.placement import V_I
+from consensus.problem.bounds import lower_bound
+from consensus.problem.law import History
+from consensus.problem.placement import V_I
 
 __all__ = ["Recorder", "check_every", "measures", "run_bound"]
 
@@ -91,7 +91,7 @@ class Recorder:
         return self.positions[:count], G_hat, np.array(self.stored, dtype=np.int64)
 
     def history(self, consensus=None):
-        """Return the :class:`~consensus.law.History` of rows (objective, optimality error, V_E)."""
+        """Return the :class:`~consensus.problem.law.History` of rows (objective, optimality error, V_E)."""
         positions, G_hat, stored = self.arrays()
         cols = self.columns()
         return History(positions, cols[0], cols[1], cols[2], G_hat, stored_steps=stored,

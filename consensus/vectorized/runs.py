@@ -1,9 +1,9 @@
 """The all-to-all law and the dac law on arrays: the reference runners, every sensor at once.
 
 :func:`run_all_to_all` and :func:`run_distributed` take the arguments of
-:func:`consensus.law.run_all_to_all` and :func:`consensus.dac.run_distributed` (plus
+:func:`consensus.problem.law.run_all_to_all` and :func:`consensus.estimators.dac.run_distributed` (plus
 ``every``) and run the same steps in the same order. The all-to-all law is already
-written on arrays (it calls the same :data:`consensus.law.INTEGRATORS`); the dac law
+written on arrays (it calls the same :data:`consensus.problem.law.INTEGRATORS`); the dac law
 runs :mod:`consensus.vectorized.dac` (the per-sensor arithmetic of
 :mod:`consensus.vectorized.arith`, the consensus matrix of :mod:`consensus.vectorized.network`),
 so its positions and ``G_hat`` are the reference's bits.
@@ -11,8 +11,8 @@ so its positions and ``G_hat`` are the reference's bits.
 
 import numpy as np
 
-from consensus.law import INTEGRATORS, History, Law
-from consensus.placement import V_I
+from consensus.problem.law import INTEGRATORS, History, Law
+from consensus.problem.placement import V_I
 from consensus.vectorized.arith import LawArrays
 from consensus.vectorized.dac import DacPlan, consensus_error_of, dac_start, dac_step
 from consensus.vectorized.network import consensus_matrix, edges_of
@@ -38,7 +38,7 @@ def _steps(steps):
 
 def run_all_to_all(law: Law, s0: np.ndarray, steps: int, *, integrator: str = "euler",
                    tolerance: float = 0.0, every: int = 1) -> History:
-    """Return the :class:`~consensus.law.History` of :func:`consensus.law.run_all_to_all`.
+    """Return the :class:`~consensus.problem.law.History` of :func:`consensus.problem.law.run_all_to_all`.
 
     The same steps as the reference (the same integrator functions), with the placement
     stored every ``every``-th step and at the last one (``History.stored_steps``) and
@@ -46,7 +46,7 @@ def run_all_to_all(law: Law, s0: np.ndarray, steps: int, *, integrator: str = "e
 
     Parameters
     ----------
-    law : consensus.law.Law
+    law : consensus.problem.law.Law
     s0 : ndarray, shape (n, d)
     steps : int
     integrator : {"euler", "rk4"}
@@ -70,7 +70,7 @@ def run_all_to_all(law: Law, s0: np.ndarray, steps: int, *, integrator: str = "e
 
 def run_distributed(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,
                     weights: str = "metropolis", tolerance: float = 0.0, every: int = 1) -> History:
-    """Return the :class:`~consensus.law.History` of :func:`consensus.dac.run_distributed`.
+    """Return the :class:`~consensus.problem.law.History` of :func:`consensus.estimators.dac.run_distributed`.
 
     Same arguments, plus ``every`` (see :func:`run_all_to_all`); ``graph`` is a
     networkx graph on nodes ``0..n-1`` (or an :class:`~consensus.vectorized.network.Edges`).
@@ -80,7 +80,7 @@ def run_distributed(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
 
     Raises
     ------
-    consensus.local.PlacementError
+    consensus.problem.local.PlacementError
         If a sensor reaches the target (or the placement stops being finite), as the reference.
     """
     s, steps = _placement(s0, law), _steps(steps)

@@ -1,9 +1,9 @@
-"""Algorithm 1 on arrays: :func:`consensus.tracking.run_tracking`, every sensor at once.
+"""Algorithm 1 on arrays: :func:`consensus.tracking.central.run_tracking`, every sensor at once.
 
 The same time steps in the same order (truth, ranges, EKF, ``gradient_steps`` steps of
-the law about the estimate) with the movers of :mod:`consensus.tracking`
-(:class:`~consensus.tracking.AllToAll`, :class:`~consensus.tracking.Dac`,
-:class:`~consensus.tracking.Still`). The ranges are measured all at once and the EKF
+the law about the estimate) with the movers of :mod:`consensus.tracking.central`
+(:class:`~consensus.tracking.central.AllToAll`, :class:`~consensus.tracking.central.Dac`,
+:class:`~consensus.tracking.central.Still`). The ranges are measured all at once and the EKF
 update is its information form (:func:`ekf_update_information`): the same estimate as
 filterpy's Kalman-gain form up to round-off, in O(n d^2) instead of an n x n inverse.
 """
@@ -12,10 +12,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from consensus.ekf import ekf_predict, range_jacobian, ranges
-from consensus.law import INTEGRATORS, Law
-from consensus.placement import PlacementError, bearings, fisher_G
-from consensus.tracking import AllToAll, Dac, Still, TrackingRecord
+from consensus.tracking.ekf import ekf_predict, range_jacobian, ranges
+from consensus.problem.law import INTEGRATORS, Law
+from consensus.problem.placement import PlacementError, bearings, fisher_G
+from consensus.tracking.central import AllToAll, Dac, Still, TrackingRecord
 from consensus.vectorized.arith import LawArrays
 from consensus.vectorized.network import consensus_matrix, edges_of
 from consensus.vectorized.record import Recorder, check_every, measures, run_bound
@@ -27,7 +27,7 @@ __all__ = ["ekf_update_information", "run_tracking"]
 
 def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.ndarray,
                            sigmas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return the posterior ``(x, P)`` of :func:`consensus.ekf.ekf_update`, in information form.
+    """Return the posterior ``(x, P)`` of :func:`consensus.tracking.ekf.ekf_update`, in information form.
 
     ``P+ = (P^-1 + H^T R^-1 H)^-1`` and ``x+ = x + P+ H^T R^-1 (m - h(x))`` with
     ``R = diag(sigmas^2)`` and ``H`` the range Jacobian at ``x``: equal to the gain form
@@ -43,7 +43,7 @@ def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.nd
 
     Raises
     ------
-    consensus.placement.PlacementError
+    consensus.problem.placement.PlacementError
         If the estimate sits on a sensor.
     """
     x, P, s = np.asarray(x, dtype=float), np.asarray(P, dtype=float), np.asarray(s, dtype=float)
@@ -63,15 +63,15 @@ def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.nd
 
 def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np.ndarray, P0: np.ndarray,
                  *, dt: float, q: float, gradient_steps: int = 1, mover=None, every: int = 1) -> TrackingRecord:
-    """Return the :class:`~consensus.tracking.TrackingRecord` of :func:`consensus.tracking.run_tracking`.
+    """Return the :class:`~consensus.tracking.central.TrackingRecord` of :func:`consensus.tracking.central.run_tracking`.
 
     Same arguments (``mover``: an ``AllToAll``, ``Dac`` or ``Still`` of
-    :mod:`consensus.tracking`, default ``AllToAll()``; ``z[k]`` is the row of the n draws
+    :mod:`consensus.tracking.central`, default ``AllToAll()``; ``z[k]`` is the row of the n draws
     of time step k), plus ``every``: ``positions`` and ``G_hat`` are kept every
     ``every``-th gradient step and at the last (``stored_steps``), ``measured_from``
     every ``every``-th time step and at the last (``stored_times``). ``measures`` holds
     (objective, optimality error, V_E) of every gradient step about the estimate that
-    steered it, what :func:`consensus.tracking.tracking_history` computes.
+    steered it, what :func:`consensus.tracking.central.tracking_history` computes.
     """
     mover = AllToAll() if mover is None else mover
     s0, sigmas = _placement(s0, law), np.asarray(sigmas, dtype=float)
@@ -104,7 +104,7 @@ def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np
 
 
 class _mover:
-    """The array state of one of :mod:`consensus.tracking`'s movers, stepped in place."""
+    """The array state of one of :mod:`consensus.tracking.central`'s movers, stepped in place."""
 
     def __init__(self, mover, law, s0, x0):
         self.still = isinstance(mover, Still)

@@ -1,0 +1,184 @@
+"""The gradient control law (eq. 8) and its integration for the all-to-all baseline."""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from consensus.problem.bounds import optimality_error
+from consensus.problem.local import LocalLaw
+from consensus.problem.placement import bearings, fisher_G, grad_V_I, V_I
+from consensus.problem.potentials import NoPotential
+
+__all__ = ["History", "Law", "converged", "euler_step", "history_from_positions", "rk4_step",
+           "run_all_to_all"]
+
+
+@dataclass(frozen=True)
+class Law:
+    """The gradient law ``ds_i/dt = -(k_I grad V_I + k_E grad V_E)`` of one problem.
+
+    Parameters
+    ----------
+    p : ndarray, shape (d,)
+        Target (estimate).
+    c : ndarray, shape (n,)
+        Weights ``1 / sigma_i``.
+    potential : Potential
+        The external potential V_E.
+    k_I, k_E : float
+        Gains of the inter-sensor and external potentials.
+    h : float
+        Step of the integrator.
+    """
+
+    p: np.ndarray
+    c: np.ndarray
+    potential: object = field(default_factory=NoPotential)
+    k_I: float = 1.0
+    k_E: float = 1.0
+    h: float = 0.1
+
+    def force(self, s, G=None):
+        """Return ``k_I grad V_I + k_E grad V_E`` for every sensor, shape (n, d)."""
+        return self.k_I * grad_V_I(s, self.p, self.c, G) + self.k_E * self.potential.grad(s)
+
+    def __post_init__(self):
+        object.__setattr__(self, "_local", {})
+
+    def local(self, i):
+        """Return sensor ``i``'s :class:`~consensus.problem.local.LocalLaw` (its terms on plain floats)."""
+        found = self._local.get(i)
+        if found is None:
+            found = self._local[i] = LocalLaw(self, i)
+        return found
+
+    def force_one(self, i, s_i, G_hat_i):
+        """Return sensor ``i``'s force using its own estimate ``G_hat_i``, shape (d,).
+
+        The arithmetic is :meth:`LocalLaw.force`'s (the agent loop's), bit for bit.
+        """
+        s_i = np.asarray(s_i, dtype=float).tolist()
+        return np.array(self.local(i).force(s_i, np.ravel(np.asarray(G_hat_i, dtype=float)).tolist()))
+
+    def G(self, s):
+        """Return the true G of the placement ``s``, shape (d, d)."""
+        return fisher_G(bearings(s, self.p), self.c)
+
+    def measures(self, s):
+        """Return (objective ``||G||^2``, optimality error, ``V_E``) of a placement."""
+        G = self.G(s)
+        return V_I(G), optimality_error(G, self.c), self.potential.value(s)
+
+
+def euler_step(law, s):
+    """Return ``s - h F(s)``: one forward-Euler step of the all-to-all law."""
+    return s - law.h * law.force(s)
+
+
+def rk4_step(law, s):
+    """Return one classical Runge-Kutta step of the all-to-all law."""
+    h = law.h
+    k1 = -law.force(s)
+    k2 = -law.force(s + 0.5 * h * k1)
+    k3 = -law.force(s + 0.5 * h * k2)
+    k4 = -law.force(s + h * k3)
+    return s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+INTEGRATORS = {"euler": euler_step, "rk4": rk4_step}
+
+
+@dataclass
+class History:
+    """Per-step record of a run; index k is the placement after k steps (0: initial).
+
+    Attributes
+    ----------
+    positions : ndarray, shape (K + 1, n, d)
+        Every step's placement; with ``stored_steps`` set, only those steps' (S rows).
+    objective, optimality_error, constraint_residual : ndarray, shape (K + 1,)
+        Always every step.
+    G_hat : ndarray, shape (K + 1, n, d, d) or None
+        Every sensor's estimate of G (None for the all-to-all law), rows as ``positions``.
+    stored_steps : ndarray of int, shape (S,), or None
+        The steps the rows of ``positions`` and ``G_hat`` are, increasing, always the
+        last one included; None means every step (S = K + 1).
+    consensus_error : ndarray, shape (K + 1,), or None
+        ``max_i ||G_hat_i - G||_F / ||G||_F`` of every step when the engine measured it
+        (None: compute it from ``positions`` and ``G_hat``).
+    diverged_at : int or None
+        The step the runner refused because it was not finite (it stopped there), or
+        None (:mod:`consensus.problem.divergence`).
+    diverged_what : str
+        What stopped being finite at ``diverged_at``.
+    """
+
+    positions: np.ndarray
+    objective: np.ndarray
+    optimality_error: np.ndarray
+    constraint_residual: np.ndarray
+    G_hat: np.ndarray | None = None
+    stored_steps: np.ndarray | None = None
+    consensus_error: np.ndarray | None = None
+    diverged_at: int | None = None
+    diverged_what: str = ""
+
+    @property
+    def steps(self):
+        """Return the number of steps run."""
+        return len(self.objective) - 1
+
+    def stored(self):
+        """Return the steps of the rows of ``positions`` (every step when ``stored_steps`` is None)."""
+        if self.stored_steps is None:
+            return np.arange(len(self.positions))
+        return np.asarray(self.stored_steps)
+
+
+def history_from_positions(law, positions, G_hat=None):
+    """Return the :class:`History` of a sequence of placements, shape (K + 1, n, d)."""
+    positions = np.asarray(positions, dtype=float)
+    rows = np.array([law.measures(s) for s in positions]).reshape(-1, 3)
+    return History(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat)
+
+
+def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0):
+    """Return the :class:`History` of the all-to-all law from ``s0``.
+
+    Parameters
+    ----------
+    law : Law
+    s0 : ndarray, shape (n, d)
+    steps : int
+        Number of steps to run.
+    integrator : {"euler", "rk4"}
+    tolerance : float, optional
+        Stop early once both the optimality error and V_E are below it (0: never).
+
+    A step whose positions are not finite is not kept: the run stops before it and
+    the history's ``diverged_at`` says which step it was.
+    """
+    step = INTEGRATORS[integrator]
+    s = np.array(s0, dtype=float)
+    out = [s]
+    diverged = None
+    with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
+        for _ in range(steps):
+            if tolerance > 0 and converged(law, out[-1], tolerance):
+                break
+            s = step(law, s)
+            if not np.isfinite(s).all():
+                diverged = len(out)
+                break
+            out.append(s)
+        history = history_from_positions(law, np.array(out))
+    history.diverged_at = diverged
+    if diverged is not None:
+        history.diverged_what = "the positions stopped being finite"
+    return history
+
+
+def converged(law, s, tolerance):
+    """Return True when the placement's optimality error and V_E are both below ``tolerance``."""
+    _, err, v_e = law.measures(s)
+    return err < tolerance and v_e < tolerance
