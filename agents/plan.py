@@ -12,14 +12,14 @@ which compute it from the same resolved scenario file, all get the same one.
 
 from dataclasses import dataclass
 
+from consensus.estimators.base import Setup
+from consensus.estimators.registry import get as get_estimator
 from consensus.network.graphs import local_weight_table, local_weights, neighbour_lists
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
-__all__ = ["ENGINE_ESTIMATORS", "RunPlan", "check_supported", "faults_of", "plan_run"]
+__all__ = ["RunPlan", "check_supported", "estimator_setup", "faults_of", "plan_run"]
 
-#: Estimators the processes engine runs.
-ENGINE_ESTIMATORS = ("dac", "flow", "accelerated", "finite_time")
 #: The resolved ``[faults]`` table of a scenario without one.
 NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
 
@@ -100,8 +100,9 @@ class RunPlan:
 
     @property
     def rejoins(self):
-        """Return True when a departed sensor may rejoin (estimator "flow" without ``[tracking]``)."""
-        return self.survives_departures and self.estimator == "flow" and not self.tracking
+        """Return True when a departed sensor may rejoin (an estimator that survives departures, no ``[tracking]``)."""
+        return (self.survives_departures and get_estimator(self.estimator).survives_departures
+                and not self.tracking)
 
     def degree_map(self):
         """Return ``{j: degree of j}`` for every sensor."""
@@ -135,7 +136,8 @@ def plan_run(scenario):
     return RunPlan(
         n=n, dim=scenario.dim, neighbours=tuple(lists), degrees=tuple(len(nb) for nb in lists),
         estimator=estimator, tracking="tracking" in scenario.resolved,
-        survives_departures=estimator is not None and (estimator == "flow" or "faults" in scenario.resolved),
+        survives_departures=estimator is not None and (get_estimator(estimator).survives_departures
+                                                       or "faults" in scenario.resolved),
         steps=gradient_step_count(scenario), timeout_s=timeout_s,
         startup_s=timeout_s + 30.0 + 0.6 * n,
         lease_ms=int(1000 * (2.0 * timeout_s + 1.0)),
@@ -150,9 +152,17 @@ def check_supported(scenario):
     if ctl["integrator"] != "euler":
         raise ScenarioError(f"control.integrator: {ctl['integrator']!r} is not available on the "
                             "processes engine (euler only); use --engine reference")
-    if not scenario.all_to_all and scenario["network"]["estimator"] not in ENGINE_ESTIMATORS:
-        raise ScenarioError(f"network.estimator: {scenario['network']['estimator']!r} is not available "
-                            f"on the processes engine (expected one of: {', '.join(ENGINE_ESTIMATORS)})")
+
+
+def estimator_setup(scenario, plan):
+    """Return ``(estimator, setup)``: the run's :class:`~consensus.estimators.base.Estimator` and what
+    every sensor knows of the run before round 0 (:class:`~consensus.estimators.base.Setup`)."""
+    net = scenario["network"]
+    estimator = get_estimator(net["estimator"])
+    setup = Setup(n=plan.n, dim=plan.dim, edges=plan.edges(), weights=net["weights"],
+                  rounds_per_step=net["rounds_per_step"], options=estimator.options_of(net),
+                  robust=plan.survives_departures)
+    return estimator, setup
 
 
 def faults_of(scenario):

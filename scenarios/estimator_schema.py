@@ -1,25 +1,42 @@
-"""``[network]`` keys of the faster estimators: ``momentum``, and what the graph resolves.
+"""``[network]`` keys of the estimator: its name, its own keys, its options, what the graph resolves.
 
-* ``estimator = "accelerated"``: ``momentum`` (a number in [0, 1)) is resolved, when
-  absent, to the tracking momentum of the scenario's weights and rounds a step
-  (:func:`consensus.estimators.accelerated.momentum_for`); ``momentum`` with any other estimator is
-  an error.
-* ``estimator = "finite_time"``: the graph sets the rounds a step takes (distinct
-  eigenvalues of W minus one); ``rounds_per_step`` is resolved to that number, and a
-  ``rounds_per_step`` given in the file must equal it.
-* Neither runs with ``[faults]`` (departures, loss, stalls): the memory register of
-  "accelerated" and the fixed spectrum of "finite_time" both assume every message of a
-  fixed graph; a tracking run takes "dac" only (:mod:`scenarios.tracking_schema`).
+Every estimator comes from the registry (:func:`consensus.estimators.available`,
+:func:`consensus.estimators.get`): the built-in ones and those that installed packages add.
+
+* ``estimator``: one of the registry's names (default: :func:`default_estimator`).
+* ``momentum`` (estimator ``"accelerated"``, a number in [0, 1)) is resolved, when absent,
+  to the tracking momentum of the scenario's weights and rounds a step; a key of
+  ``[network]`` that the estimator does not declare (``network_keys``) is an error.
+* ``[network.estimator_options]``: the keys the estimator declares (``options``), checked
+  by its own declaration; an unknown key or a bad value is a one-line error naming the key.
+* An estimator whose rounds the graph sets (``graph_rounds``: "finite_time") resolves
+  ``rounds_per_step`` to that number; one given in the file must equal it.
+* An estimator that does not declare ``runs_with_faults`` is refused with ``[faults]``.
 """
 
-from consensus.estimators.accelerated import momentum_for
-from consensus.estimators.finite_time import plan_for
+from consensus.estimators.registry import available, get
 from scenarios.fields import ScenarioError, read_float
 
-__all__ = ["FAST_ESTIMATORS", "read_momentum", "resolve_estimator"]
+__all__ = ["default_estimator", "estimator_names", "read_estimator_options", "read_momentum",
+           "resolve_estimator"]
 
-#: Estimators added by this module (the others: "dac", "flow").
-FAST_ESTIMATORS = ("accelerated", "finite_time")
+
+def default_estimator(weights, fusion=None):
+    """Return the default ``network.estimator``: "flow", or "dac" where "flow" cannot run.
+
+    "flow" survives departures and lost messages and equals "dac" to round-off without
+    faults, so a scenario that says nothing is crash-tolerant. "dac" (the paper's plain
+    iteration) stays the default where "flow" is not available: weights other than
+    Metropolis, and a ``[tracking]`` run with the central fusion (``fusion``: the raw
+    ``tracking.fusion``, "central" when a ``[tracking]`` table does not say, None without one).
+    """
+    return "flow" if weights == "metropolis" and fusion in (None, "consensus") else "dac"
+
+
+def estimator_names(capability):
+    """Return the estimators that declare ``capability``, quoted, e.g. ``"'dac' or 'flow'"``."""
+    names = [name for name in available() if getattr(get(name), capability)]
+    return " or ".join(repr(name) for name in names) or "none"
 
 
 def read_momentum(t, estimator):
@@ -29,14 +46,28 @@ def read_momentum(t, estimator):
         return None
     if not 0.0 <= value < 1.0:
         raise ScenarioError(f"network.momentum: expected a number in [0, 1), got {value:g}")
-    if estimator != "accelerated":
-        raise ScenarioError(f"network.momentum: only allowed with network.estimator = 'accelerated' "
-                            f"(estimator is {estimator!r})")
+    if "momentum" not in get(estimator).network_keys:
+        takers = [name for name in available() if "momentum" in get(name).network_keys]
+        raise ScenarioError(f"network.momentum: only allowed with network.estimator = "
+                            f"{' or '.join(repr(n) for n in takers)} (estimator is {estimator!r})")
     return value
 
 
+def read_estimator_options(t, estimator):
+    """Return the resolved ``[network.estimator_options]`` (None when the file has no such table)."""
+    table = t.get("estimator_options")
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise ScenarioError("network.estimator_options: expected a table of the estimator's options")
+    try:
+        return get(estimator).resolve(table)
+    except ValueError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
 def resolve_estimator(sc, edges):
-    """Fill in the graph-dependent keys of the faster estimators in ``sc["network"]``.
+    """Fill in the graph-dependent keys of the estimator in ``sc["network"]``.
 
     Parameters
     ----------
@@ -45,22 +76,15 @@ def resolve_estimator(sc, edges):
     edges : tuple of (int, int)
         Its communication graph's edges (:func:`consensus.network.graphs.graph_edges`).
     """
-    n = len(sc["sensors"]["positions"])
     net = sc.get("network")
-    if net is None or net["estimator"] not in FAST_ESTIMATORS:
+    if net is None:
         return
-    if "faults" in sc:
+    estimator = get(net["estimator"])
+    if "faults" in sc and not estimator.runs_with_faults:
         raise ScenarioError(f"network.estimator: {net['estimator']!r} does not run with a [faults] table "
-                            "(it needs every message of a fixed graph); use 'flow' or 'dac', or remove [faults]")
-    if net["estimator"] == "accelerated":
-        if net.get("momentum") is None:
-            net["momentum"] = momentum_for(edges, n, net["weights"], net["rounds_per_step"])
-        return
+                            f"(it needs every message of a fixed graph); use {estimator_names('runs_with_faults')}, "
+                            "or remove [faults]")
     try:
-        rounds = plan_for(edges, n, net["weights"]).rounds
+        estimator.resolve_network(net, edges, len(sc["sensors"]["positions"]))
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
-    if net["rounds_per_step"] is not None and net["rounds_per_step"] != rounds:
-        raise ScenarioError(f"network.rounds_per_step: estimator 'finite_time' takes this graph's {rounds} "
-                            f"rounds a step, got {net['rounds_per_step']}; remove the key or set it to {rounds}")
-    net["rounds_per_step"] = rounds

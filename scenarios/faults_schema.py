@@ -11,6 +11,8 @@ delay_s = 0.0                                        # up to this much extra lat
 ```
 """
 
+from consensus.estimators.registry import get
+from scenarios.estimator_schema import estimator_names
 from scenarios.fields import Errors, ScenarioError, check_keys, read_choice, read_float, read_int
 from scenarios.tracking_schema import check_faults
 
@@ -56,32 +58,35 @@ def _gradient_steps(sc):
 def check_network(sc):
     """Refuse what the fault-surviving estimators cannot do (called after every table is read).
 
-    Estimator "flow", and any run with ``[faults]``, recompute Metropolis weights from
-    the degrees in the messages when neighbours leave: max-degree weights would need
-    the largest degree of a graph nobody knows any more. A ``restart_after_s`` (a rejoin)
-    needs estimator "flow" and no ``[tracking]``.
+    An estimator that survives departures ("flow"), and any run with ``[faults]``,
+    recompute Metropolis weights from the degrees in the messages when neighbours leave:
+    max-degree weights would need the largest degree of a graph nobody knows any more.
+    A ``restart_after_s`` (a rejoin) needs such an estimator and no ``[tracking]``.
     """
     net = sc.get("network")
     _check_restarts(sc)
-    if net is None or (net["estimator"] != "flow" and "faults" not in sc):
+    if net is None:
+        return
+    robust = get(net["estimator"]).survives_departures
+    if not robust and "faults" not in sc:
         return
     if net["weights"] != "metropolis":
-        why = "estimator 'flow'" if net["estimator"] == "flow" else "a [faults] table"
+        why = f"estimator {net['estimator']!r}" if robust else "a [faults] table"
         raise ScenarioError(f"network.weights: {net['weights']!r} is not available with {why}; "
                             "use 'metropolis' (weights from the degrees in the messages)")
 
 
 def _check_restarts(sc):
-    """A rejoin re-admits the sensor into estimator "flow" (no invariant to keep otherwise)."""
+    """A rejoin re-admits the sensor into an estimator that survives departures ("flow")."""
     for k, crash in enumerate(sc.get("faults", {}).get("crashes", ())):
         if "restart_after_s" not in crash:
             continue
         key = f"faults.crashes[{k}].restart_after_s"
         if "tracking" in sc:
             raise ScenarioError(f"{key}: a sensor cannot rejoin a [tracking] run")
-        if sc["network"]["estimator"] != "flow":
-            raise ScenarioError(f"{key}: a sensor rejoins only with network.estimator = 'flow', "
-                                f"got {sc['network']['estimator']!r}")
+        if not get(sc["network"]["estimator"]).survives_departures:
+            raise ScenarioError(f"{key}: a sensor rejoins only with network.estimator = "
+                                f"{estimator_names('survives_departures')}, got {sc['network']['estimator']!r}")
 
 
 def _events(t, key, n, steps, modes=None):

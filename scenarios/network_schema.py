@@ -7,14 +7,13 @@ by ``seed``) and ``radius`` is in the square's units.
 """
 
 from consensus.network.graphs import GRAPH_KINDS, WEIGHT_KINDS
-from scenarios.estimator_schema import FAST_ESTIMATORS, read_momentum
+from consensus.estimators.registry import available, get
+from scenarios.estimator_schema import default_estimator, read_estimator_options, read_momentum
 from scenarios.fields import Errors, ScenarioError, read_choice, read_float, read_int
 
-__all__ = ["ESTIMATORS", "GRAPH_PARAMS", "GRAPH_PARAMS_OF", "NETWORK_KEYS", "default_estimator", "graph_params",
+__all__ = ["GRAPH_PARAMS", "GRAPH_PARAMS_OF", "NETWORK_KEYS", "default_estimator", "graph_params",
            "read_network"]
 
-#: Estimators of G_hat known to the engines (the default: :func:`default_estimator`).
-ESTIMATORS = ["dac", "flow", *FAST_ESTIMATORS]
 GRAPH_PARAMS = ("edges", "radius", "p", "k", "rows", "cols")
 #: The parameters each graph kind reads (any other one is a mistake).
 GRAPH_PARAMS_OF = {
@@ -28,7 +27,7 @@ GRAPH_PARAMS_OF = {
 #: The parameters a graph kind cannot do without.
 REQUIRED_PARAMS = {"edges": ("edges",), "proximity": ("radius",)}
 NETWORK_KEYS = ("graph", "edges", "radius", "p", "k", "rows", "cols", "weights",
-                "rounds_per_step", "estimator", "momentum", "timeout_s")
+                "rounds_per_step", "estimator", "momentum", "timeout_s", "estimator_options")
 _NUMBERS = (
     ("radius", read_float, {"low": 0.0, "low_open": True}),
     ("p", read_float, {"low": 0.0, "high": 1.0, "low_open": True}),
@@ -38,18 +37,6 @@ _NUMBERS = (
 )
 
 
-def default_estimator(weights, fusion=None):
-    """Return the default ``network.estimator``: "flow", or "dac" where "flow" cannot run.
-
-    "flow" survives departures and lost messages and equals "dac" to round-off without
-    faults, so a scenario that says nothing is crash-tolerant. "dac" (the paper's plain
-    iteration) stays the default where "flow" is not available: weights other than
-    Metropolis, and a ``[tracking]`` run with the central fusion (``fusion``: the raw
-    ``tracking.fusion``, "central" when a ``[tracking]`` table does not say, None without one).
-    """
-    return "flow" if weights == "metropolis" and fusion in (None, "consensus") else "dac"
-
-
 def read_network(t, sc, fusion=None):
     """Return the resolved ``[network]`` table; every independent key's error in one pass.
 
@@ -57,14 +44,15 @@ def read_network(t, sc, fusion=None):
     """
     p, errors = "network", Errors()
     weights = errors.read(read_choice, t, p, "weights", WEIGHT_KINDS, default="metropolis")
-    estimator = errors.read(read_choice, t, p, "estimator", ESTIMATORS,
+    estimator = errors.read(read_choice, t, p, "estimator", available(),
                             default=default_estimator(weights, fusion))
+    graph_rounds = estimator is not None and get(estimator).graph_rounds
     out = {
         "graph": errors.read(read_choice, t, p, "graph", GRAPH_KINDS, default="complete"),
         "weights": weights,
-        # finite_time: None until the graph sets it (scenarios.estimator_schema)
+        # an estimator whose rounds the graph sets: None until then (scenarios.estimator_schema)
         "rounds_per_step": errors.read(read_int, t, p, "rounds_per_step", low=1, high=10_000,
-                                       default=None if estimator == "finite_time" else 1),
+                                       default=None if graph_rounds else 1),
         "estimator": estimator,
         "timeout_s": errors.read(read_float, t, p, "timeout_s", default=10.0, low=0.0, low_open=True),
     }
@@ -72,6 +60,9 @@ def read_network(t, sc, fusion=None):
         momentum = errors.read(read_momentum, t, estimator)
         if momentum is not None:
             out["momentum"] = momentum
+        options = errors.read(read_estimator_options, t, estimator)
+        if options is not None:
+            out["estimator_options"] = options
     for key, reader, kw in _NUMBERS:
         value = errors.read(reader, t, p, key, **kw)
         if value is not None:

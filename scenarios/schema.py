@@ -12,7 +12,7 @@ from consensus.network.graphs import GraphError, build_graph, graph_edges
 from consensus.problem.law import Law
 from consensus.problem.placement import MIN_RANGE
 from consensus.problem.potentials import Altitude, Ellipse, NoPotential
-from scenarios.estimator_schema import FAST_ESTIMATORS, resolve_estimator
+from scenarios.estimator_schema import resolve_estimator
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
 from scenarios.network_schema import NETWORK_KEYS, graph_params, read_network
 from scenarios.output import OUTPUT_KEYS, read_output
@@ -193,7 +193,7 @@ def _graph(sc):
     except GraphError as exc:
         raise ScenarioError(str(exc)) from None
     check_network(sc)
-    if sc.get("network", {}).get("estimator") in FAST_ESTIMATORS:
+    if sc.get("network", {}).get("estimator") is not None:
         resolve_estimator(sc, edges)
 
 

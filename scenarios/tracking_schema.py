@@ -16,8 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from consensus.estimators.registry import get
 from consensus.tracking.motion import MOTIONS, make_motion
 from consensus.problem.placement import MIN_RANGE
+from scenarios.estimator_schema import estimator_names
 from scenarios.fields import (
     Errors,
     ScenarioError,
@@ -72,17 +74,18 @@ def tracking_section(t, sc):
 
 def _check_network(sc, fusion):
     net = sc.get("network")
-    estimator = net["estimator"] if net else "dac"
+    estimator = get(net["estimator"]) if net else get("dac")
     if fusion == "consensus":
         if net is None:
             raise ScenarioError(f"{P}.fusion: 'consensus' needs a [network] (the graph of its consensus "
                                 "rounds), e.g. --set network.graph=cycle")
-        if estimator not in ("dac", "flow"):
-            raise ScenarioError(f"network.estimator: a consensus-tracking run supports 'dac' or 'flow' "
-                                f"(its rounds fuse information, not G_hat), got {estimator!r}")
-    elif estimator != "dac":
-        raise ScenarioError(f"network.estimator: a tracking run supports 'dac' only with "
-                            f"tracking.fusion = 'central', got {estimator!r}")
+        if not estimator.tracking_fusion:
+            raise ScenarioError(f"network.estimator: a consensus-tracking run supports "
+                                f"{estimator_names('tracking_fusion')} (its rounds fuse information, not G_hat), "
+                                f"got {estimator.name!r}")
+    elif not estimator.central_tracking:
+        raise ScenarioError(f"network.estimator: a tracking run supports {estimator_names('central_tracking')} "
+                            f"only with tracking.fusion = 'central', got {estimator.name!r}")
 
 
 def check_faults(sc):
@@ -99,9 +102,10 @@ def check_faults(sc):
     if t["fusion"] != "consensus":
         raise ScenarioError(f"{P}: a tracking run with [faults] needs tracking.fusion = 'consensus' "
                             "(the central filter is a single point of failure); set it or remove [faults]")
-    if sc["network"]["estimator"] != "flow":
-        raise ScenarioError(f"network.estimator: a consensus-tracking run with [faults] needs 'flow' "
-                            f"(it survives departures), got {sc['network']['estimator']!r}")
+    if not get(sc["network"]["estimator"]).survives_departures:
+        raise ScenarioError(f"network.estimator: a consensus-tracking run with [faults] needs "
+                            f"{estimator_names('survives_departures')} (it survives departures), "
+                            f"got {sc['network']['estimator']!r}")
 
 
 def _check_motion_keys(t, motion):

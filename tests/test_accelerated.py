@@ -186,13 +186,14 @@ def test_scenario_resolves_the_momentum_from_the_spectrum_and_reloads(tmp_path):
                                   ["network.estimator=accelerated", "network.weights=optimal"],
                                   ["network.estimator=finite_time", "network.rounds_per_step=5"]])
 def test_the_registry_runs_each_estimator_from_its_resolved_table(sets):
+    from agents.engines.reference import run_distributed_reference
+    from consensus.estimators import available
     from consensus.estimators.dac import run_distributed
-    from consensus.estimators.runners import RUNNERS, run_estimator
     from consensus.estimators.finite_time import run_finite_time
 
-    sc = load_scenario(RING, sets)
+    sc = load_scenario(RING, [*sets, "control.steps=5"])
     net, law = sc["network"], sc.law()
-    got = run_estimator(law, sc.positions, sc.graph(), 5, net)
+    got = run_distributed_reference(sc, law)
     if net["estimator"] == "accelerated":
         want = run_accelerated(law, sc.positions, sc.graph(), 5, rounds_per_step=4, weights="optimal",
                                momentum=momentum_for(edges_of(sc.graph()), 10, "optimal", 4))
@@ -202,4 +203,4 @@ def test_the_registry_runs_each_estimator_from_its_resolved_table(sets):
         want = run_distributed(law, sc.positions, sc.graph(), 5, rounds_per_step=4, weights=net["weights"])
     np.testing.assert_array_equal(got.G_hat, want.G_hat)
     np.testing.assert_array_equal(got.positions, want.positions)
-    assert set(RUNNERS) == {"dac", "accelerated", "finite_time"}
+    assert {"dac", "accelerated", "finite_time", "flow"} <= set(available())

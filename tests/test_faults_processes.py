@@ -13,7 +13,7 @@ import pytest
 
 from agents.engines.launcher import run_processes
 from agents.engines.children import TERM_GRACE_S
-from agents.engines.reference import DISTRIBUTED, run_reference
+from agents.engines.reference import run_reference
 from agents.monitor.faultwatch import FaultWatch
 from agents.plan import plan_run
 from conftest import swarm_processes
@@ -50,7 +50,6 @@ def test_flow_on_processes_reproduces_the_fault_simulator():
     assert got.extra["messages"]["dropped_total"] == 0
     assert rel_error(sim.positions[0], sim.positions[-1]) > 1e-3           # it did move
     ref = run_reference(sc)                                                  # registered as "flow"
-    assert DISTRIBUTED["flow"] is not DISTRIBUTED["dac"]
     assert np.array_equal(ref.swarm.positions, sim.positions)
 
 

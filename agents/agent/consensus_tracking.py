@@ -10,13 +10,13 @@ vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.tracking.info
 2. measure ``m_i = measure_range(p_k, s_i, sigma_i, z_ik)`` (its own noise stream) and
    compute ``c = contribution_i(x_i, s_i, m_i, sigma_i)``; inject it: estimator ``"dac"``
    ``x_info <- inject(x_info, c, c_old)``, ``"flow"`` the local term becomes
-   ``[phi_old | c]`` and ``z_i = flow_state(...)``;
+   ``[phi_old | c]`` of its :class:`~consensus.estimators.flow.FlowNode`;
 3. ``gradient_steps_per_update`` times: send ``z_i``, move with
    ``replace(law, p=x_i).local(i).move(s_i, n_alive x_G)``, ``phi_new`` its phi there,
    then the rounds on the whole stacked vector: dac round 0
    :func:`consensus.problem.local.first_round_stacked_floats`, later rounds :func:`consensus.problem.local.mix_floats`
-   (plain floats, neighbours in increasing id order); flow ``flow_send`` /
-   ``flow_receive`` / ``flow_state`` with the local term ``[phi_new | c]``;
+   (plain floats, neighbours in increasing id order); flow the node's rounds
+   with the local term ``[phi_new | c]``;
 4. ``(x_i, P_i) <- fuse_i(x_i, P_i, x_info, n_alive)``.
 
 This is :func:`consensus.tracking.fusion.run_consensus_tracking` for one sensor, in the
@@ -31,8 +31,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from agents.agent.robust import FlowRounds, RobustSensor
-from consensus.estimators.flow import flow_state
+from agents.agent.robust import RobustSensor
+from consensus.estimators.flow import FlowNode
 from consensus.tracking.infofilter import contribution_i, fuse_i, info_size, inject, predict_i
 from consensus.problem.local import first_round_stacked_floats, mix_floats
 from consensus.tracking.ranging import measure_range, noise_stream
@@ -60,15 +60,14 @@ class ConsensusTrackingSensor(RobustSensor):
         super().__init__(scenario, plan, i, link, heard_degrees)
         spec = tracking_spec(scenario)
         self.law = scenario.law(p=spec.initial_estimate)
-        self.robust, self.flow = plan.survives_departures, plan.estimator == "flow"
+        self.robust, self.flow = plan.survives_departures, self.estimator.per_neighbour
         self.per_update, self.time_steps = spec.gradient_steps, spec.steps
         self.motion, self.dt, self.q = spec.motion, spec.dt, spec.process_noise
         self.x0, self.P0 = spec.initial_estimate, spec.initial_covariance
         self.sigma = float(scenario["sensors"]["sigmas"][i])
         self.noise = noise_stream(scenario.seed, i)
         self.d = scenario.dim
-        if self.flow:
-            self.rounds_of = FlowRounds(link, self.n_alive, heard_degrees)
+        self.node = None
 
     def n_alive(self):
         """Return how many sensors are in the run, as this sensor knows it."""
@@ -83,6 +82,9 @@ class ConsensusTrackingSensor(RobustSensor):
         phi = self.law.local(i).phi(s)  # about the initial estimate
         c_old = [0.0] * info_size(d)
         z = list(phi) + c_old
+        if self.flow:  # the stacked state's flows: estimator flow's node on [G | information]
+            self.node = FlowNode(z)
+            self.io.node = self.node
         link.report(0, s, [self.n * v for v in z[:gd]], self._row(x, P))
         step = 0
         for k in range(self.time_steps):
@@ -119,24 +121,25 @@ class ConsensusTrackingSensor(RobustSensor):
         """Return the round state after this time step's contribution ``c`` entered it."""
         gd = self.d * self.d
         if self.flow:
-            return flow_state(np.array(list(phi_old) + c), self.rounds_of.flows)
+            self.node.inject(list(phi_old) + c, None)
+            return self.node.refresh()
         return z[:gd] + inject(z[gd:], c, c_old).tolist()
 
     def _send(self, step, r, z):
         if self.flow:
-            self.rounds_of.send(step, r, np.asarray(z, dtype=float))
+            self.io.send(step, r, self.node.message(r, self.io.hood()))
         else:
             self.link.send(step, r, z)
 
     def _round(self, step, r, z, phi_new, phi_old, c):
         """Return ``z_i`` after round ``r`` of gradient step ``step`` (see the module)."""
         if self.flow:
-            return self.rounds_of.update(step, r, z, np.array(list(phi_new) + c), None)
-        weighted = zip(self._weights, self.link.gather(step, r))
+            self.node.inject(list(phi_new) + c, None)
+            received = self.io.gather(step, r)
+            self.node.update(r, self.io.hood(), received)
+            return self.node.x
+        hood = self.io.hood()
+        weighted = zip(hood.weights, self.link.gather(step, r))
         if r == 0:
-            return first_round_stacked_floats(z, self.w_ii, weighted, phi_new, phi_old)
-        return mix_floats(z, self.w_ii, weighted)
-
-    @property
-    def _weights(self):
-        return [self.w[j] for j in self.link.neighbours]
+            return first_round_stacked_floats(z, hood.w_ii, weighted, phi_new, phi_old)
+        return mix_floats(z, hood.w_ii, weighted)

@@ -13,7 +13,7 @@ On the wire the 16 hex digits are two 32-bit halves ``a, b``, sent as the floats
 never taken for an id, and exact in float64.
 """
 
-from consensus.estimators.finite_time import plan_for
+from agents.plan import estimator_setup
 from consensus.network.optimal_weights import optimal_weights
 from scenarios.fields import ScenarioError
 
@@ -24,13 +24,17 @@ def consensus_fingerprint(scenario, plan):
     """Return the fingerprint of the weights / finite-time plan this agent uses, or ``""``.
 
     ``""`` when everything follows from the degrees (all-to-all, Metropolis or
-    max-degree weights with estimator "dac" or "accelerated").
+    max-degree weights with an estimator that derives nothing from the whole graph). An
+    estimator's own derived parameters count when they have a ``fingerprint()`` (the
+    finite-time plan).
     """
     if scenario.all_to_all:
         return ""
     net = scenario["network"]
-    if net["estimator"] == "finite_time":
-        return plan_for(plan.edges(), plan.n, net["weights"]).fingerprint()
+    estimator, setup = estimator_setup(scenario, plan)
+    params = estimator.prepare(setup)
+    if hasattr(params, "fingerprint"):
+        return params.fingerprint()
     if net["weights"] == "optimal":
         return optimal_weights(plan.edges(), plan.n).fingerprint()
     return ""

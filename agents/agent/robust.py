@@ -1,26 +1,21 @@
-"""The loop of a sensor that survives faults: estimators ``"flow"`` and ``"dac"`` over a
+"""The loop of a sensor that survives faults: its estimator over a
 :class:`~agents.transport.robust_link.RobustLink`, and the ``[faults]`` events of this sensor.
 
-The per-sensor arithmetic is exactly :func:`consensus.faults.runs.run_with_faults`'s, in
-the same order, so that without faults (and with message loss alone) a processes run
-reproduces that simulation:
-
-- ``"flow"``: every round, ``flow_send`` with Metropolis weights from the degrees last
-  heard, publish the running sums, gather ``A_ji``, ``flow_receive`` for the neighbours
-  heard, ``x_i = flow_state(phi_i, flows)``.
-- ``"dac"``: :func:`consensus.estimators.dac.first_round` then :func:`~consensus.estimators.dac.mix`, a lost
-  message replaced by the last ``x_j`` that arrived (``x_i`` if none yet).
-
-A neighbour that leaves is forgotten at once (its flow, or its term); the weights come
-from the degrees in the messages. ``G_hat_i = n_alive x_i``, ``n_alive`` from the
-liveliness tokens. A sensor left with no neighbour while others live fails
-(the survivors' graph is disconnected).
+The loop is :class:`agents.agent.sensor.Sensor`'s; what differs is the network side,
+:class:`HeardRounds`, which does what :mod:`consensus.estimators.swarm` does with
+``robust=True``, for this sensor: Metropolis weights from the degrees last heard (in the
+messages' headers), a lost message handed to the estimator as None, a neighbour that
+leaves forgotten at once (its block, its flow, its term: ``node.forget``), and a payload of
+one block per neighbour (``[j, A_ij...]`` for each j, :func:`pack_blocks`) for an
+estimator that sends one. ``G_hat_i = n_alive x_i``, ``n_alive`` from the liveliness
+tokens. A sensor left with no neighbour while others live fails (the survivors' graph
+is disconnected). So without faults, and with message loss alone, a processes run
+reproduces the reference engine's bits.
 
 A departed sensor's new process rejoins (:mod:`agents.transport.rejoin`): at the top of
-each step the link answers JOINs and returns the rejoiners taken back at that step,
-whose edges start with no flow (:func:`consensus.estimators.flow.flow_admit`); the rejoiner itself
-runs from the agreed step K (:meth:`RobustSensor.run` with ``start``) at its initial
-position with ``x = phi``.
+each step the link answers JOINs and returns the rejoiners taken back at that step, whose
+edges start afresh (``node.admit``); the rejoiner itself runs from the agreed step K
+(:meth:`RobustSensor.run` with ``start``) at its initial position with a fresh node.
 """
 
 import sys
@@ -28,35 +23,58 @@ import time
 
 import numpy as np
 
-from agents.agent.exits import Isolated, ScheduledExit, check_finite
+from agents.agent.exits import Isolated, ScheduledExit
 from agents.agent.sensor import Sensor
 from agents.plan import faults_of
 from agents.transport.errors import Aborted, WaitTimeout
-from agents.transport.robust_link import GONE, LOST, pack_flow
-from consensus.estimators.dac import first_round, mix, move
-from consensus.estimators.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
+from agents.transport.robust_link import GONE, LOST
+from consensus.estimators.base import Hood
 from consensus.network.graphs import local_weights
-from consensus.problem.placement import local_term
 
-__all__ = ["DacRounds", "FlowRounds", "RobustSensor"]
+__all__ = ["HeardRounds", "RobustSensor", "pack_blocks"]
 
 
-class _Rounds:
-    """What both estimators share: gathering a round and forgetting neighbours that left."""
+def pack_blocks(blocks):
+    """Return the payload of ``{j: block}``: ``[j, block...]`` for each j in increasing order."""
+    out = []
+    for j in sorted(blocks):
+        out.append(float(j))
+        out.extend(blocks[j])
+    return out
 
-    def __init__(self, link, n_alive):
-        self.link, self.n_alive = link, n_alive
+
+class HeardRounds:
+    """The network side of one sensor under faults: weights from the degrees heard, losses, departures."""
+
+    def __init__(self, link, n_alive, degrees, per_neighbour):
+        self.link, self.n_alive, self.per_neighbour = link, n_alive, per_neighbour
+        self.degs = {j: degrees[j] for j in link.neighbours}
+        self.node, self._hood = None, None
+
+    def hood(self):
+        """Return the :class:`~consensus.estimators.base.Hood` of the degrees heard so far."""
+        if self._hood is None:
+            i, degs = self.link.i, self.degs
+            w_ii, w = local_weights(i, {i: len(degs), **degs}, degs)
+            ids = tuple(sorted(w))
+            self._hood = Hood(i, w_ii, ids, tuple(w[j] for j in ids))
+        return self._hood
+
+    def send(self, k, r, payload):
+        self.link.send(k, r, pack_blocks(payload) if self.per_neighbour else payload)
 
     def gather(self, k, r):
-        """Return ``{j: payload}`` of the neighbours heard in (k, r); forget those that left."""
-        got = {}
-        for j in list(self.link.neighbours):
-            value = self.link.receive(j, k, r)
+        """Return the payloads of (k, r), aligned with the hood's ids after it (None: lost)."""
+        got, link = {}, self.link
+        for j in list(link.neighbours):
+            value = link.receive(j, k, r)
             if value is GONE:
                 self.leave(j)
             elif value is not LOST:
-                got[j] = value
-        return got
+                got[j] = value.ravel().tolist() if isinstance(value, np.ndarray) else list(value)
+                if self.degs.get(j) != link.heard[j]:
+                    self.degs[j], self._hood = link.heard[j], None
+        return [got.get(j) for j in self.hood().ids]
 
     def sync(self):
         """Forget the neighbours the link no longer has (the run started without them)."""
@@ -70,78 +88,21 @@ class _Rounds:
         self.forget(j)
         self._check_isolated(gone)
 
+    def forget(self, j):
+        self.degs.pop(j, None)
+        self._hood = None
+        if self.node is not None:
+            self.node.forget(j)
+
+    def admit(self, j, degree):
+        """Take neighbour ``j`` in again (it rejoined): degree ``degree``, its edge afresh."""
+        self.degs[j], self._hood = int(degree), None
+        self.node.admit(j)
+
     def _check_isolated(self, gone):
         if not self.link.neighbours and self.n_alive() > 1:
             raise Isolated(f"sensor {self.link.i}: its neighbours {gone} left the run; the survivors' "
                            "graph is disconnected")
-
-    def forget(self, j):
-        raise NotImplementedError
-
-
-class FlowRounds(_Rounds):
-    """Estimator "flow" of one sensor: running sums ``A_ij``, flows ``f_ij``, degrees heard."""
-
-    def __init__(self, link, n_alive, degrees):
-        super().__init__(link, n_alive)
-        self.degs = {j: degrees[j] for j in link.neighbours}
-        self.sent, self.flows, self._next = {}, {}, {}
-
-    def send(self, k, r, x):
-        w = flow_weights(len(self.link.neighbours), self.degs)
-        self._next = flow_send(self.sent, w, x)
-        self.link.send(k, r, pack_flow(self._next))
-
-    def update(self, k, r, x, phi_new, phi_old):
-        received = self.gather(k, r)
-        for j in received:
-            self.degs[j] = self.link.heard[j]
-        self.sent = {j: a for j, a in self._next.items() if j in self.degs}
-        self.flows = flow_receive(self.flows, self.sent, received)
-        return flow_state(phi_new, self.flows)
-
-    def forget(self, j):
-        for table in (self.degs, self.sent, self.flows, self._next):
-            table.pop(j, None)
-
-    def admit(self, j, degree):
-        """Take neighbour ``j`` in again (it rejoined): degree ``degree``, no flow on the edge yet."""
-        self.degs, self.sent, self.flows = flow_admit(self.degs, self.sent, self.flows, j, degree)
-
-
-class DacRounds(_Rounds):
-    """Estimator "dac" of one sensor, with the last ``x_j`` standing in for a lost message."""
-
-    def __init__(self, link, n_alive, degrees):
-        super().__init__(link, n_alive)
-        self.degs = {j: degrees[j] for j in link.neighbours}
-        self.last = {}
-        self._key, self._weights = None, None
-
-    def send(self, k, r, x):
-        self.link.send(k, r, x)
-
-    def update(self, k, r, x, phi_new, phi_old):
-        got = self.gather(k, r)
-        self.last.update(got)
-        self.degs.update((j, self.link.heard[j]) for j in got)
-        received = {j: self.last.get(j, x) for j in self.link.neighbours}
-        w_ii, w = self.weights()
-        if r == 0:
-            return first_round(x, w_ii, w, received, phi_new, phi_old)
-        return mix(x, w_ii, w, received)
-
-    def weights(self):
-        key = tuple(sorted(self.degs.items()))
-        if key != self._key:
-            i = self.link.i
-            self._key = key
-            self._weights = local_weights(i, {i: len(self.degs), **self.degs}, self.degs)
-        return self._weights
-
-    def forget(self, j):
-        self.degs.pop(j, None)
-        self.last.pop(j, None)
 
 
 class RobustSensor(Sensor):
@@ -160,8 +121,8 @@ class RobustSensor(Sensor):
                              if c["agent"] == i and c["mode"] == "exit"), None)
         self.stall_at = next((s["step"] for s in faults["stalls"] if s["agent"] == i), None)
         self.timeout_s = plan.timeout_s
-        kind = FlowRounds if plan.estimator == "flow" else DacRounds
-        self.rounds_of = kind(link, self.n_alive, heard_degrees)
+        if plan.survives_departures:
+            self.io = HeardRounds(link, self.n_alive, heard_degrees, self.estimator.per_neighbour)
 
     def n_alive(self):
         """Return how many sensors are in the run, as this sensor knows it."""
@@ -170,42 +131,25 @@ class RobustSensor(Sensor):
     def run(self, start=0, degrees=None):
         """Run every step from ``start`` on; return the last step reported.
 
-        A rejoiner (``start`` > 0) starts there from its initial position with ``x = phi``
-        and no flow; ``degrees``: its neighbours' degrees from their ADMITs.
+        A rejoiner (``start`` > 0) starts there from its initial position with a fresh
+        node; ``degrees``: its neighbours' degrees from their ADMITs.
         """
+        self._admitted = degrees or {}
         with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
-            return self._run(start, degrees or {})
+            return self.run_estimator(start)
 
-    def _run(self, start, degrees):
-        link, i, est = self.link, self.i, self.rounds_of
-        est.sync()
-        for j in sorted(degrees):
-            est.admit(j, degrees[j])
-        law = self.wait_for_law(start)
-        s = np.array(self.s0, dtype=float)
-        phi = local_term(s, law.p, law.c[i])
-        x = flow_state(phi, {}) if start else phi
-        link.report(start, s, self.n_alive() * x)
-        k = start
-        while k < self.steps and not link.agree_stop(k):
-            for j, degree in link.rejoin_step(k):
-                est.admit(j, degree)
-            self.scheduled_fault(k)
-            law, n_alive = self.wait_for_law(k, s), self.n_alive()
-            est.send(k, 0, x)
-            s = move(law, i, s, n_alive * x)
-            check_finite(i, k + 1, s)
-            phi_new = local_term(s, law.p, law.c[i])
-            x = est.update(k, 0, x, phi_new, phi)
-            phi = phi_new
-            for r in range(1, self.rounds):
-                est.send(k, r, x)
-                x = est.update(k, r, x, phi, phi)
-            k += 1
-            G_hat = n_alive * x
-            check_finite(i, k, s, G_hat.ravel())   # x is a (d, d) array here: check its d * d floats
-            link.report(k, s, G_hat)
-        return k
+    def start_node(self, phi):
+        node = super().start_node(phi)
+        self.io.node = node
+        self.io.sync()
+        for j in sorted(self._admitted):
+            self.io.admit(j, self._admitted[j])
+        return node
+
+    def top_of_step(self, k):
+        for j, degree in self.link.rejoin_step(k):
+            self.io.admit(j, degree)
+        self.scheduled_fault(k)
 
     def scheduled_fault(self, k):
         """Leave (mode "exit") or fall silent (a stall) at step ``k`` if ``[faults]`` says so."""

@@ -8,18 +8,15 @@
 - a ``[tracking]`` run with ``fusion = "consensus"``: the
   :class:`~agents.agent.consensus_tracking.ConsensusTrackingSensor` (its own filter; round
   messages of ``plan.round_size`` numbers, telemetry rows with its estimate);
-- estimator ``"accelerated"`` or ``"finite_time"``: the
-  :class:`~agents.agent.faster.FasterSensor` over a :class:`~agents.transport.link.SensorLink`;
 - otherwise the plain :class:`~agents.agent.sensor.Sensor` over a
-  :class:`~agents.transport.link.SensorLink` (a fixed graph, as the README specifies
-  estimator ``"dac"``).
+  :class:`~agents.transport.link.SensorLink` (a fixed graph), whatever the estimator: the
+  loop runs its per-sensor definition (:mod:`consensus.estimators.base`).
 
 On a fixed graph the hellos carry the fingerprint of the agent's optimal weights or
 finite-time plan (:mod:`agents.agent.fingerprint`).
 """
 
 from agents.agent.consensus_tracking import ConsensusTrackingSensor
-from agents.agent.faster import FASTER_ESTIMATORS, FasterSensor
 from agents.agent.fingerprint import consensus_fingerprint, tag_floats
 from agents.agent.robust import RobustSensor
 from agents.agent.sensor import Sensor
@@ -27,6 +24,7 @@ from agents.agent.tracking import TrackingSensor
 from agents.plan import faults_of
 from agents.transport.link import SensorLink
 from agents.transport.robust_link import RobustLink
+from consensus.estimators.registry import get as get_estimator
 
 __all__ = ["make_sensor", "open_link"]
 
@@ -41,7 +39,7 @@ def open_link(session, keys, scenario, plan, i):
         link.hello_tag = tag_floats(consensus_fingerprint(scenario, plan))
         return link
     faults = faults_of(scenario)
-    return RobustLink(*args, flow=plan.estimator == "flow", loss=faults["loss"],
+    return RobustLink(*args, flow=get_estimator(plan.estimator).per_neighbour, loss=faults["loss"],
                       delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, **widths)
 
 
@@ -55,6 +53,4 @@ def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline)
         return sensor
     if plan.survives_departures:
         return RobustSensor(scenario, plan, i, link, heard_degrees)
-    if plan.estimator in FASTER_ESTIMATORS:
-        return FasterSensor(scenario, plan, i, link, heard_degrees)
     return Sensor(scenario, plan, i, link, heard_degrees)

@@ -1,14 +1,16 @@
-"""The loop of one sensor: its own G_hat_i by consensus with its neighbours.
+"""The loop of one sensor: its own G_hat_i by its estimator's per-sensor definition.
 
-One gradient step is the exact per-sensor arithmetic of
-:func:`consensus.estimators.dac.run_distributed` (``move``, ``local_term``, ``first_round``, ``mix``;
-neighbours summed in increasing id order), on plain floats (:mod:`consensus.problem.local`),
-one STATE message per round through the sensor's :class:`~agents.transport.link.SensorLink`,
-and one TELEMETRY row (position, G_hat_i, drop counts) per step. A position or estimate
-that stops being finite ends the loop (:class:`agents.agent.exits.Diverged`): the
-step is not reported, the monitor is told. Without ``[network]``
-every agent sends its phi_i to all others and moves with the exact G = sum_j phi_j
-(increasing j): the all-to-all law, Euler only.
+One gradient step is what :mod:`consensus.estimators.swarm` does for every sensor in one
+process, here for this sensor only, on plain floats: move with ``G_hat_i = n x_i``
+(``n_alive`` under faults), ``node.inject`` the new local term, then each round
+``node.message`` out through the link and ``node.update`` with what came back
+(:mod:`consensus.estimators.base`). The network side of one agent is :class:`FixedRounds`
+on a fixed graph and :class:`agents.agent.robust.HeardRounds` in a run that survives
+faults. One TELEMETRY row (position, G_hat_i, drop counts) per step. A position or
+estimate that stops being finite ends the loop (:class:`agents.agent.exits.Diverged`):
+the step is not reported, the monitor is told. Without ``[network]`` every agent sends
+its phi_i to all others and moves with the exact G = sum_j phi_j (increasing j): the
+all-to-all law, Euler only.
 
 The life of the process around this loop (session, handshake, READY/START, DONE/END)
 is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent.roles`.
@@ -16,14 +18,30 @@ is :mod:`agents.agent.process`; which loop runs is decided in :mod:`agents.agent
 
 from agents.agent.exits import check_finite
 from agents.agent.fingerprint import check_fingerprints
-from consensus.problem.local import first_round_floats, mix_floats
+from agents.plan import estimator_setup
+from consensus.estimators.base import Hood
 from scenarios.fields import ScenarioError
 
-__all__ = ["Sensor"]
+__all__ = ["FixedRounds", "Sensor"]
+
+
+class FixedRounds:
+    """The network side of a sensor on a fixed graph: the plan's weights, every message arrives."""
+
+    def __init__(self, link, w_ii, w):
+        self.link = link
+        ids = tuple(link.neighbours)
+        self._hood = Hood(link.i, w_ii, ids, tuple(w[j] for j in ids))
+        self.send = link.send
+        self.gather = link.gather
+
+    def hood(self):
+        """Return the sensor's :class:`~consensus.estimators.base.Hood` (it never changes here)."""
+        return self._hood
 
 
 class Sensor:
-    """The loop of one sensor: a thin shell over :mod:`consensus.estimators.dac`.
+    """The loop of one sensor: a thin shell over its estimator's :class:`~consensus.estimators.base.Node`.
 
     Parameters
     ----------
@@ -49,11 +67,14 @@ class Sensor:
                                     f"the scenario's graph gives {degrees[j]}: the agents run different scenarios")
         if not self.all_to_all:
             net = scenario["network"]
-            self.rounds = net["rounds_per_step"]
-            # Every weight kind from the whole graph (the degrees were checked above); the
-            # optimal weights and finite-time plans were compared in the handshake.
-            check_fingerprints(i, link)
-            self.w_ii, self.w = plan.weights_of(i, net["weights"])
+            self.estimator, self.setup = estimator_setup(scenario, plan)
+            self.params = self.estimator.prepare(self.setup)
+            self.rounds = self.estimator.rounds(self.setup, self.params)
+            if not plan.survives_departures:
+                # Every weight kind from the whole graph (the degrees were checked above); the
+                # optimal weights and finite-time plans were compared in the handshake.
+                check_fingerprints(i, link)
+                self.io = FixedRounds(link, *plan.weights_of(i, net["weights"]))
 
     def wait_for_law(self, step, s_i=None):
         """Return the law of gradient step ``step``, taken from position ``s_i``.
@@ -64,35 +85,48 @@ class Sensor:
         """
         return self.law
 
+    def n_alive(self):
+        """Return how many sensors are in the run, as this sensor knows it (all n here)."""
+        return self.n
+
     def run(self):
         """Run every step; return the last step reported."""
-        return self._run_all_to_all() if self.all_to_all else self._run_dac()
+        return self._run_all_to_all() if self.all_to_all else self.run_estimator()
 
-    def _run_dac(self):
-        # consensus.estimators.dac.run_distributed for one sensor, on plain floats (consensus.problem.local):
-        # positions are d-tuples, x and G_hat flat row-major d * d sequences.
-        link, i, n, w_ii = self.link, self.i, self.n, self.w_ii
-        weights = [self.w[j] for j in link.neighbours]
-        law = self.wait_for_law(0)
+    def start_node(self, phi):
+        """Return this sensor's estimator node with local term ``phi`` (at its start, or a rejoin)."""
+        return self.estimator.node(self.setup, self.params, self.i, phi)
+
+    def top_of_step(self, k):
+        """What happens at the top of step ``k`` before the law is asked for (faults, rejoins)."""
+
+    def run_estimator(self, start=0):
+        """Run the steps from ``start`` on; return the last step reported (see the module)."""
+        link, i, io = self.link, self.i, self.io
+        before, rounds, hood = self.estimator.sends_before_move, self.rounds, io.hood
+        law = self.wait_for_law(start)
         s = tuple(float(v) for v in self.s0)
         phi = law.local(i).phi(s)
-        x = phi
-        G_hat = [n * v for v in x]
-        link.report(0, s, G_hat)
-        k = 0
+        node = self.start_node(phi)
+        link.report(start, s, [self.n_alive() * v for v in node.x])
+        k = start
         while k < self.steps and not link.agree_stop(k):
-            local = self.wait_for_law(k, s).local(i)
-            link.send(k, 0, x)
-            s = local.move(s, G_hat)
+            self.top_of_step(k)
+            local, scale = self.wait_for_law(k, s).local(i), self.n_alive()
+            if before:
+                io.send(k, 0, node.message(0, hood()))
+            s = local.move(s, [scale * v for v in node.x])
             check_finite(i, k + 1, s)
             phi_new = local.phi(s)
-            x = first_round_floats(x, w_ii, zip(weights, link.gather(k, 0)), phi_new, phi)
+            node.inject(phi_new, phi)
             phi = phi_new
-            for r in range(1, self.rounds):
-                link.send(k, r, x)
-                x = mix_floats(x, w_ii, zip(weights, link.gather(k, r)))
+            for r in range(rounds):
+                if r or not before:
+                    io.send(k, r, node.message(r, hood()))
+                received = io.gather(k, r)
+                node.update(r, hood(), received)
             k += 1
-            G_hat = [n * v for v in x]
+            G_hat = [scale * v for v in node.x]
             check_finite(i, k, s, G_hat)
             link.report(k, s, G_hat)
         return k

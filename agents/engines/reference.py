@@ -1,9 +1,9 @@
 """The reference engine: one process runs the swarm and its all-to-all baseline.
 
 It calls the same step functions as every other engine (:mod:`consensus.problem.law` for the
-all-to-all law, :mod:`consensus.estimators.runners` for the distributed estimators "dac",
-"accelerated" and "finite_time"), so a processes run can be compared with it number for
-number.
+all-to-all law; for the distributed law, :func:`consensus.estimators.swarm.run_estimator`,
+which runs the estimator's per-sensor definition for every sensor, as each agent process
+does for its own), so a processes run can be compared with it number for number.
 """
 
 import time
@@ -12,24 +12,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.engines.reference_faults import reference_faults_block, run_faulty, run_flow
+from agents.engines.reference_faults import reference_faults_block, run_faulty
 from agents.engines.reference_tracking import run_tracking_reference
 from agents.results.runresult import RunResult, rate_timing
 from consensus.problem.divergence import cut_at_divergence
-from consensus.estimators.runners import RUNNERS, run_estimator
+from consensus.estimators.registry import get as get_estimator
+from consensus.estimators.swarm import run_estimator
 from consensus.network.graphs import GraphError
 from consensus.problem.law import history_from_positions, run_all_to_all
 from consensus.problem.placement import PlacementError
 
-__all__ = ["DISTRIBUTED", "REFERENCE", "Runners", "WITH_FAULTS", "cut_divergence", "distributed_runner",
-           "run_in_process", "run_reference"]
-
-#: ``network.estimator`` -> the function that runs that distributed law in one process
-#: (the signature of :func:`consensus.estimators.dac.run_distributed`).
-DISTRIBUTED = {**RUNNERS, "flow": run_flow}
-#: ``network.estimator`` -> the function ``(scenario, law)`` that runs it under ``[faults]``
-#: (:func:`consensus.faults.runs.run_with_faults`: crashes as departures, message loss).
-WITH_FAULTS = {"dac": run_faulty, "flow": run_faulty}
+__all__ = ["REFERENCE", "Runners", "cut_divergence", "run_distributed_reference", "run_in_process", "run_reference"]
 
 
 @dataclass(frozen=True)
@@ -42,8 +35,8 @@ class Runners:
         The engine's name in the summary.
     all_to_all : callable
         ``(law, s0, steps, *, integrator, tolerance) -> History``.
-    distributed : dict
-        ``network.estimator`` -> ``(scenario, law) -> History`` of that distributed law.
+    distributed : callable
+        ``(scenario, law) -> History`` of the distributed law, whatever ``network.estimator``.
     with_faults : callable
         ``(scenario, law) -> FaultHistory`` under ``[faults]``.
     tracking : callable
@@ -57,26 +50,23 @@ class Runners:
     tracking: Callable
 
 
-def _run_estimator(scenario, law):
-    ctl = scenario["control"]
-    return run_estimator(law, scenario.positions, scenario.graph(), ctl["steps"], scenario["network"],
+def run_distributed_reference(scenario, law):
+    """Return the History of the scenario's distributed law without ``[faults]``, in this process.
+
+    Every sensor runs the estimator's per-sensor definition
+    (:func:`consensus.estimators.swarm.run_estimator`); an estimator that survives
+    departures runs as under faults (with none), its measures over the survivors.
+    """
+    ctl, net = scenario["control"], scenario["network"]
+    estimator = get_estimator(net["estimator"])
+    return run_estimator(estimator, law, scenario.positions, scenario.graph(), ctl["steps"],
+                         rounds_per_step=net["rounds_per_step"], weights=net["weights"],
+                         options=estimator.options_of(net), robust=estimator.survives_departures,
                          tolerance=ctl["tolerance"])
 
 
-def distributed_runner(run, **extra):
-    """Return ``(scenario, law) -> History`` calling ``run`` with the signature of
-    :func:`consensus.estimators.dac.run_distributed` (and ``extra`` keywords)."""
-    def run_scenario(scenario, law):
-        ctl, net = scenario["control"], scenario["network"]
-        return run(law, scenario.positions, scenario.graph(), ctl["steps"], rounds_per_step=net["rounds_per_step"],
-                   weights=net["weights"], tolerance=ctl["tolerance"], **extra)
-    return run_scenario
-
-
-#: The reference engine: :mod:`consensus`'s one-sensor-at-a-time runners.
-REFERENCE = Runners("reference", run_all_to_all,
-                    {**dict.fromkeys(RUNNERS, _run_estimator), "flow": distributed_runner(run_flow)},
-                    run_faulty, run_tracking_reference)
+#: The reference engine: every sensor's per-sensor definition, one at a time, in this process.
+REFERENCE = Runners("reference", run_all_to_all, run_distributed_reference, run_faulty, run_tracking_reference)
 
 
 def run_reference(scenario):
@@ -146,13 +136,9 @@ def _run_swarm(scenario, law, runners):
     if scenario.all_to_all:
         return runners.all_to_all(law, scenario.positions, ctl["steps"],
                                   integrator=ctl["integrator"], tolerance=ctl["tolerance"])
-    net = scenario["network"]
     if "faults" in scenario.resolved:
         return runners.with_faults(scenario, law)
-    run = runners.distributed.get(net["estimator"])
-    if run is None:
-        raise NotImplementedError(f"network.estimator = {net['estimator']!r} has no {runners.engine} implementation")
-    return run(scenario, law)
+    return runners.distributed(scenario, law)
 
 
 def _run_baseline(scenario, law, swarm, failure, runners):

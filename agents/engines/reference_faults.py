@@ -1,4 +1,4 @@
-"""The reference engine's runs with faults: estimator "flow", ``[faults]``, and the ``faults`` block.
+"""The reference engine's runs with ``[faults]``, and the ``faults`` block.
 
 :func:`consensus.faults.runs.run_with_faults` simulates in one process what the agent
 processes do: crashes are departures at their scheduled step, lost messages are the
@@ -13,13 +13,7 @@ import numpy as np
 from agents.plan import faults_of
 from consensus.faults.runs import run_with_faults
 
-__all__ = ["reference_faults_block", "run_faulty", "run_flow", "run_recorded"]
-
-
-def run_flow(law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", tolerance=0.0):
-    """Run estimator "flow" without faults (the signature of :func:`consensus.estimators.dac.run_distributed`)."""
-    return run_with_faults(law, s0, graph, steps, rounds_per_step=rounds_per_step, estimator="flow",
-                           tolerance=tolerance)
+__all__ = ["reference_faults_block", "run_faulty", "run_recorded"]
 
 
 def run_faulty(scenario, law, *, run=run_with_faults, **extra):

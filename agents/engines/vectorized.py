@@ -10,28 +10,34 @@ reference engine by round-off only. Positions and ``G_hat`` are kept every
 the stored budget); every step's measures are exact.
 """
 
+import importlib
 from functools import partial
 
-from agents.engines.reference import Runners, distributed_runner, run_in_process
+from agents.engines.reference import Runners, run_in_process
 from agents.engines.reference_faults import run_faulty
 from agents.engines.reference_tracking import run_tracking_reference
 from consensus import vectorized
-from consensus.estimators.runners import estimator_options
+from consensus.estimators.registry import get as get_estimator
 from scenarios.fields import ScenarioError
 from scenarios.output import output_every
 
-__all__ = ["ESTIMATORS", "check_vectorized", "run_vectorized"]
+__all__ = ["batched_form", "check_vectorized", "run_vectorized"]
 
-#: ``network.estimator`` values the vectorized engine runs.
-ESTIMATORS = ("dac", "flow", "accelerated", "finite_time")
+
+def batched_form(estimator):
+    """Return the estimator's form on arrays (its ``batched`` ``"module:function"``), or None."""
+    if not estimator.batched:
+        return None
+    module, name = estimator.batched.split(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def check_vectorized(scenario):
     """Raise :class:`ScenarioError` for what the vectorized engine does not run."""
     net = scenario.resolved.get("network")
-    if net is not None and net["estimator"] not in ESTIMATORS:
-        raise ScenarioError(f"network.estimator: {net['estimator']!r} is not available on the vectorized engine "
-                            f"(expected one of: {', '.join(ESTIMATORS)}); use --engine reference or processes")
+    if net is not None and get_estimator(net["estimator"]).batched is None:
+        raise ScenarioError(f"network.estimator: {net['estimator']!r} has no batched form for the vectorized "
+                            "engine; it runs on the reference and processes engines (--engine reference or processes)")
 
 
 def run_vectorized(scenario):
@@ -47,10 +53,7 @@ def run_vectorized(scenario):
     runners = Runners(
         "vectorized",
         partial(vectorized.run_all_to_all, every=every),
-        {"dac": distributed_runner(vectorized.run_distributed, every=every),
-         "flow": distributed_runner(vectorized.run_flow, every=every),
-         "accelerated": partial(_faster, run=vectorized.run_accelerated, every=every),
-         "finite_time": partial(_faster, run=vectorized.run_finite_time, every=every)},
+        partial(_distributed, every=every),
         partial(run_faulty, run=vectorized.run_with_faults, every=every),
         partial(run_tracking_reference, run=partial(vectorized.run_tracking, every=every), engine="vectorized",
                 consensus_run=vectorized.run_consensus_tracking),
@@ -58,8 +61,10 @@ def run_vectorized(scenario):
     return run_in_process(scenario, runners)
 
 
-def _faster(scenario, law, *, run, every):
-    """Run a faster estimator with the options the reference reads (:func:`consensus.estimators.runners.estimator_options`)."""
-    ctl = scenario["control"]
-    return run(law, scenario.positions, scenario.graph(), ctl["steps"], tolerance=ctl["tolerance"], every=every,
-               **estimator_options(scenario["network"]))
+def _distributed(scenario, law, *, every):
+    """Run the estimator's batched form with the options the reference reads (``options_of``)."""
+    ctl, net = scenario["control"], scenario["network"]
+    estimator = get_estimator(net["estimator"])
+    return batched_form(estimator)(law, scenario.positions, scenario.graph(), ctl["steps"],
+                                   rounds_per_step=net["rounds_per_step"], weights=net["weights"],
+                                   tolerance=ctl["tolerance"], every=every, **estimator.options_of(net))

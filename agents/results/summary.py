@@ -11,6 +11,7 @@ import numpy as np
 from agents.results.survivors import describe_faults
 from consensus.problem.bounds import irregularity, lower_bound
 from agents.results.angles import angle_fields
+from consensus.estimators.registry import get as get_estimator
 from consensus.network.graphs import edges_of
 from consensus.network.optimal_weights import optimal_weights
 from consensus.problem.placement import PlacementError
@@ -132,10 +133,7 @@ def _faster_fields(net, graph):
         message = optimal_weights(edges_of(graph), graph.number_of_nodes()).message
         if message:
             out["weights_message"] = message
-    if net["estimator"] == "accelerated":
-        out["momentum"] = net["momentum"]
-    elif net["estimator"] == "finite_time":
-        out["rounds_set_by_graph"] = True  # rounds_per_step is the plan's K rounds a step
+    out.update(get_estimator(net["estimator"]).summary_fields(net))
     return out
 
 

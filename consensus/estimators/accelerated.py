@@ -41,14 +41,15 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from consensus.network.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
+from consensus.estimators.base import Estimator, Node
+from consensus.estimators.swarm import run_estimator
+from consensus.network.graphs import local_weight_table, table_matrix
 from consensus.problem.law import History
 from consensus.problem.local import mix_floats
 from consensus.estimators.momentum import tracking_momentum
-from consensus.estimators.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.network.spectrum import canonical
 
-__all__ = ["accelerated_rate", "accelerated_round", "accelerated_shift", "check_momentum",
+__all__ = ["ACCELERATED", "Accelerated", "AcceleratedNode", "accelerated_rate", "accelerated_round", "accelerated_shift", "check_momentum",
            "momentum_for", "optimal_momentum", "run_accelerated"]
 
 
@@ -138,39 +139,8 @@ def run_accelerated(law, s0, graph, steps: int, *, rounds_per_step: int = 1, wei
     momentum : float, optional
         ``beta`` in [0, 1); None: :func:`momentum_for` the graph, weights and rounds.
     """
-    if not isinstance(rounds_per_step, int) or rounds_per_step < 1:
-        raise ValueError(f"rounds_per_step: expected an integer >= 1, got {rounds_per_step!r}")
-    hoods = neighbourhoods(sensor_weights(graph, weights))
-    if momentum is None:
-        beta = momentum_for(edges_of(graph), graph.number_of_nodes(), weights, rounds_per_step)
-    else:
-        beta = check_momentum(momentum)
-    laws, s, phi = start(law, s0)
-    n = len(s)
-    x, prev = [list(p) for p in phi], [list(p) for p in phi]
-    positions, xs = [s], [x]
-    for _ in range(steps):
-        if stop_now(law, s, tolerance):
-            break
-        s = move_all(laws, s, x)
-        what = diverged(s)
-        if what is not None:  # the step is not kept; the history says where it went
-            return history(law, positions, xs, (len(positions), what))
-        phi_new = [laws[i].phi(s[i]) for i in range(n)]
-        shifted = [accelerated_shift(x[i], prev[i], phi_new[i], phi[i]) for i in range(n)]
-        x, prev = [a for a, _ in shifted], [b for _, b in shifted]
-        phi = phi_new
-        for _ in range(rounds_per_step):
-            out = [accelerated_round(x[i], prev[i], hoods[i].w_ii, gather(hoods[i], x), beta)
-                   for i in range(n)]
-            x, prev = [a for a, _ in out], [b for _, b in out]
-        what = diverged(s, x)
-        if what is not None:  # the step is not kept; the history says where it went
-            return history(law, positions, xs, (len(positions), what))
-        positions.append(s)
-        xs.append(x)
-    return history(law, positions, xs)
-
+    return run_estimator(ACCELERATED, law, s0, graph, steps, rounds_per_step=rounds_per_step, weights=weights,
+                         options={"momentum": momentum}, tolerance=tolerance)
 
 def momentum_for(edges, n, weights="metropolis", rounds_per_step: int = 1) -> float:
     """Return the default momentum of the graph ``(edges, n)``: its tracking momentum.
@@ -181,3 +151,51 @@ def momentum_for(edges, n, weights="metropolis", rounds_per_step: int = 1) -> fl
     """
     lam = np.linalg.eigvalsh(table_matrix(local_weight_table(edges, n, weights)))
     return tracking_momentum(lam[:-1], rounds_per_step)
+
+
+class AcceleratedNode(Node):
+    """One sensor of estimator "accelerated": its registers ``x_i`` (sent) and ``x'_i`` (kept)."""
+
+    __slots__ = ("prev", "beta")
+
+    def __init__(self, phi, beta):
+        self.x, self.prev, self.beta = list(phi), list(phi), beta
+
+    def inject(self, phi_new, phi_old):
+        self.x, self.prev = accelerated_shift(self.x, self.prev, phi_new, phi_old)
+
+    def update(self, r, hood, received):
+        self.x, self.prev = accelerated_round(self.x, self.prev, hood.w_ii, zip(hood.weights, received), self.beta)
+
+
+class Accelerated(Estimator):
+    """Estimator "accelerated": dynamic average consensus with memory (see the module)."""
+
+    name = "accelerated"
+    network_keys = ("momentum",)
+    batched = "consensus.vectorized.faster:run_accelerated"
+
+    def resolve_network(self, net, edges, n):
+        """Resolve an absent ``network.momentum`` to the tracking momentum (:func:`momentum_for`)."""
+        if net.get("momentum") is None:
+            net["momentum"] = momentum_for(edges, n, net["weights"], net["rounds_per_step"])
+
+    def summary_fields(self, net):
+        return {"momentum": net["momentum"]}
+
+    def options_of(self, net):
+        return {**self.resolve(net.get("estimator_options")), "momentum": net.get("momentum")}
+
+    def prepare(self, setup):
+        """Return the momentum ``beta``: ``network.momentum``, or :func:`momentum_for` the graph."""
+        beta = setup.options.get("momentum")
+        if beta is None:
+            return momentum_for(setup.edges, setup.n, setup.weights, setup.rounds_per_step)
+        return check_momentum(beta)
+
+    def node(self, setup, params, i, phi):
+        return AcceleratedNode(phi, params)
+
+
+#: The declaration of estimator "accelerated".
+ACCELERATED = Accelerated()

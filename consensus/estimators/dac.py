@@ -6,20 +6,82 @@ Estimator ``"dac"`` (first-order dynamic average consensus), one gradient step k
 2. ``x_i <- sum_j w_ij x_j + phi_i(new) - phi_i(old)`` (the ``x_j`` of before the step);
 3. ``m - 1`` further plain rounds ``x_i <- sum_j w_ij x_j``.
 
-The per-sensor functions here are the only arithmetic of the distributed law: the
-reference engine loops over sensors calling them, and each agent process calls their
-plain-float twins in :mod:`consensus.problem.local` (the same operations in the same order) on
-what it received, so the two engines agree to the last bit.
+:class:`DacNode` is the estimator's per-sensor form (:data:`DAC` its declaration): every
+engine that runs one sensor at a time runs it, the reference engine for every sensor
+(:mod:`consensus.estimators.swarm`) and each agent process for its own, on the plain floats
+of :mod:`consensus.problem.local`, so the two engines agree to the last bit. The array
+functions below (:func:`mix`, :func:`first_round`, :func:`dac_step`) are its twins on
+numpy arrays, for the tracking movers, with the same operations in the same order.
 """
 
 import numpy as np
 
 from consensus.problem.divergence import finite_step
-from consensus.network.graphs import sensor_weights
-from consensus.problem.law import converged, history_from_positions
+
+from consensus.estimators.base import Estimator, Node
+from consensus.estimators.swarm import run_estimator
+from consensus.problem.local import first_round_floats, mix_floats
 from consensus.problem.placement import local_term
 
-__all__ = ["dac_step", "first_round", "mix", "move", "run_distributed"]
+__all__ = ["DAC", "Dac", "DacNode", "dac_step", "first_round", "mix", "move", "run_distributed"]
+
+
+class DacNode(Node):
+    """One sensor of estimator "dac": its state ``x_i`` (and, under faults, the last ``x_j`` heard).
+
+    Round 0 is ``x_i <- w_ii x_i + sum_j w_ij x_j + phi_i(new) - phi_i(old)``, the others
+    ``x_i <- w_ii x_i + sum_j w_ij x_j``, neighbours summed in increasing order. Under
+    faults a lost message is replaced by the last ``x_j`` that arrived (``x_i`` if none
+    has yet: the edge adds nothing that round).
+    """
+
+    __slots__ = ("_new", "_old", "last")
+
+    def __init__(self, phi, robust):
+        self.x = list(phi)
+        self._new = self._old = None
+        self.last = {} if robust else None
+
+    def inject(self, phi_new, phi_old):
+        self._new, self._old = phi_new, phi_old
+
+    def update(self, r, hood, received):
+        if self.last is not None:
+            received = self._held(hood, received)
+        weighted = zip(hood.weights, received)
+        if r == 0:
+            self.x = first_round_floats(self.x, hood.w_ii, weighted, self._new, self._old)
+        else:
+            self.x = mix_floats(self.x, hood.w_ii, weighted)
+
+    def _held(self, hood, received):
+        last, x = self.last, self.x
+        for j, value in zip(hood.ids, received):
+            if value is not None:
+                last[j] = value
+        return [last.get(j, x) for j in hood.ids]
+
+    def forget(self, j):
+        if self.last is not None:
+            self.last.pop(j, None)
+
+
+class Dac(Estimator):
+    """Estimator "dac": first-order dynamic average consensus, as the paper's Remark 1 reads."""
+
+    name = "dac"
+    runs_with_faults = True
+    tracking_fusion = True
+    central_tracking = True
+    sends_before_move = True
+    batched = "consensus.vectorized.runs:run_distributed"
+
+    def node(self, setup, params, i, phi):
+        return DacNode(phi, setup.robust)
+
+
+#: The declaration of estimator "dac".
+DAC = Dac()
 
 
 def move(law, i, s_i, G_hat_i):
@@ -111,30 +173,6 @@ def run_distributed(law, s0, graph, steps, *, rounds_per_step=1, weights="metrop
     A step whose positions or estimates are not finite is not kept: the run stops
     before it and the history's ``diverged_at`` says which step it was.
     """
-    s = [np.array(row, dtype=float) for row in s0]
-    n = len(s)
-    local = sensor_weights(graph, weights)
-    phi = [local_term(s[i], law.p, law.c[i]) for i in range(n)]
-    x = list(phi)
-    positions, G_hat = [np.array(s)], [n * np.array(x)]
-    diverged = None
-    with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
-        for _ in range(steps):
-            if tolerance > 0 and converged(law, positions[-1], tolerance):
-                break
-            s, x_new, phi_new = dac_step(law, s, x, phi, local, rounds_per_step)
-            if x_new is None:
-                diverged = (len(positions), "the positions stopped being finite")
-                break
-            x, phi = x_new, phi_new
-            if not finite_step(x, n * np.array(x)):
-                diverged = (len(positions), "the estimates G_hat stopped being finite")
-                break
-            positions.append(np.array(s))
-            G_hat.append(n * np.array(x))
-        history = history_from_positions(law, np.array(positions), np.array(G_hat))
-    if diverged is not None:
-        history.diverged_at, history.diverged_what = diverged
-    return history
-
+    return run_estimator(DAC, law, s0, graph, steps, rounds_per_step=rounds_per_step, weights=weights,
+                         tolerance=tolerance)
 

@@ -36,13 +36,14 @@ from functools import lru_cache
 
 import numpy as np
 
-from consensus.network.graphs import edges_of, local_weight_table, sensor_weights, table_matrix
+from consensus.estimators.base import Estimator, Node
+from consensus.estimators.swarm import run_estimator
+from consensus.network.graphs import edges_of, local_weight_table, table_matrix
 from consensus.problem.law import History
 from consensus.problem.local import mix_floats
-from consensus.estimators.plain import diverged, gather, history, move_all, neighbourhoods, start, stop_now
 from consensus.network.spectrum import distinct_eigenvalues, fingerprint
 
-__all__ = ["FINITE_TIME_MAX_NODES", "FiniteTimePlan", "RESIDUAL_TOLERANCE", "finite_time_plan",
+__all__ = ["FINITE_TIME", "FiniteTime", "FiniteTimeNode", "FINITE_TIME_MAX_NODES", "FiniteTimePlan", "RESIDUAL_TOLERANCE", "finite_time_plan",
            "finite_time_round", "leja_order", "plan_for", "run_finite_time"]
 
 #: Largest graph for which a plan is made.
@@ -179,25 +180,53 @@ def run_finite_time(law, s0, graph, steps: int, *, rounds_per_step: int | None =
     if rounds_per_step is not None and rounds_per_step != plan.rounds:
         raise ValueError(f"rounds_per_step: 'finite_time' takes {plan.rounds} rounds a step on this graph, "
                          f"got {rounds_per_step!r}")
-    hoods = neighbourhoods(sensor_weights(graph, weights))
-    laws, s, phi = start(law, s0)
-    n = len(s)
-    x = [list(p) for p in phi]
-    positions, xs = [s], [x]
-    for _ in range(steps):
-        if stop_now(law, s, tolerance):
-            break
-        s = move_all(laws, s, x)
-        what = diverged(s)
-        if what is not None:  # the step is not kept; the history says where it went
-            return history(law, positions, xs, (len(positions), what))
-        x = [list(laws[i].phi(s[i])) for i in range(n)]
-        for root, divisor in zip(plan.roots, plan.divisors):
-            x = [finite_time_round(x[i], hoods[i].w_ii, gather(hoods[i], x), root, divisor)
-                 for i in range(n)]
-        what = diverged(s, x)
-        if what is not None:
-            return history(law, positions, xs, (len(positions), what))
-        positions.append(s)
-        xs.append(x)
-    return history(law, positions, xs)
+    return run_estimator(FINITE_TIME, law, s0, graph, steps, rounds_per_step=plan.rounds, weights=weights,
+                         tolerance=tolerance)
+
+class FiniteTimeNode(Node):
+    """One sensor of estimator "finite_time": ``x_i`` restarted from ``phi_i`` every step."""
+
+    __slots__ = ("plan",)
+
+    def __init__(self, phi, plan):
+        self.x, self.plan = list(phi), plan
+
+    def inject(self, phi_new, phi_old):
+        self.x = list(phi_new)
+
+    def update(self, r, hood, received):
+        plan = self.plan
+        self.x = finite_time_round(self.x, hood.w_ii, zip(hood.weights, received), plan.roots[r], plan.divisors[r])
+
+
+class FiniteTime(Estimator):
+    """Estimator "finite_time": each step's rounds give the exact average (see the module)."""
+
+    name = "finite_time"
+    graph_rounds = True
+    batched = "consensus.vectorized.faster:run_finite_time"
+
+    def resolve_network(self, net, edges, n):
+        """Resolve ``network.rounds_per_step`` to the graph's rounds (one given must equal them)."""
+        rounds = plan_for(edges, n, net["weights"]).rounds
+        if net["rounds_per_step"] is not None and net["rounds_per_step"] != rounds:
+            raise ValueError(f"network.rounds_per_step: estimator 'finite_time' takes this graph's {rounds} "
+                             f"rounds a step, got {net['rounds_per_step']}; remove the key or set it to {rounds}")
+        net["rounds_per_step"] = rounds
+
+    def summary_fields(self, net):
+        return {"rounds_set_by_graph": True}  # rounds_per_step is the plan's K rounds a step
+
+    def prepare(self, setup):
+        """Return the graph's :class:`FiniteTimePlan` (its roots and divisors, one per round)."""
+        return plan_for(setup.edges, setup.n, setup.weights)
+
+    def rounds(self, setup, params):
+        return params.rounds
+
+    def node(self, setup, params, i, phi):
+        return FiniteTimeNode(phi, params)
+
+
+#: The declaration of estimator "finite_time".
+FINITE_TIME = FiniteTime()

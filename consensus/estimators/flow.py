@@ -22,9 +22,13 @@ up to round-off.
 
 import numpy as np
 
+from consensus.estimators.base import Estimator, Node
 from consensus.network.metropolis import metropolis_weight
 
 __all__ = [
+    "FLOW",
+    "Flow",
+    "FlowNode",
     "flow_admit",
     "flow_receive",
     "flow_send",
@@ -97,3 +101,78 @@ def flow_state(phi_i, flows):
     for j in sorted(flows):
         out = out - flows[j]
     return out
+
+
+class FlowNode(Node):
+    """One sensor of estimator "flow": its running sums ``A_ij`` and flows ``f_ij``, on plain floats.
+
+    Round ``r``: send ``A_ij <- A_ij + w_ij x_i`` to each neighbour ``j`` (its own block);
+    on receipt of ``A_ji``, ``f_ij = A_ij - A_ji``; then ``x_i = phi_i - sum_j f_ij``
+    (neighbours in increasing order). A lost message keeps the edge's last flow; a
+    neighbour that leaves takes its flow with it (:meth:`forget`); one that rejoins starts
+    its edge with no flow (:meth:`admit`). The operations are those of :func:`flow_send`,
+    :func:`flow_receive` and :func:`flow_state` on arrays, element by element.
+    """
+
+    __slots__ = ("phi", "sent", "flows", "_next")
+
+    def __init__(self, phi):
+        self.phi = list(phi)
+        self.x = list(phi)
+        self.sent, self.flows, self._next = {}, {}, {}
+
+    def inject(self, phi_new, phi_old):
+        self.phi = phi_new
+
+    def message(self, r, hood):
+        x, sent, out = self.x, self.sent, {}
+        for j, w in zip(hood.ids, hood.weights):
+            previous = sent.get(j)
+            out[j] = [w * v for v in x] if previous is None else [a + w * v for a, v in zip(previous, x)]
+        self._next = out
+        return out
+
+    def update(self, r, hood, received):
+        nxt, flows = self._next, self.flows
+        self.sent = {j: nxt[j] for j in hood.ids if j in nxt}
+        for j, a_ji in zip(hood.ids, received):
+            if a_ji is not None:
+                flows[j] = [a - b for a, b in zip(self.sent[j], a_ji)]
+        self.refresh()
+
+    def refresh(self):
+        """Set and return ``x_i = phi_i - sum_j f_ij`` (neighbours in increasing order)."""
+        x, flows = self.phi, self.flows
+        for j in sorted(flows):
+            x = [a - b for a, b in zip(x, flows[j])]
+        self.x = x
+        return x
+
+    def forget(self, j):
+        for table in (self.sent, self.flows, self._next):
+            table.pop(j, None)
+
+    def admit(self, j):
+        self.sent.pop(j, None)
+        self.flows.pop(j, None)
+
+
+class Flow(Estimator):
+    """Estimator "flow": dynamic average consensus on edge flows with running sums (see the module)."""
+
+    name = "flow"
+    survives_departures = True
+    survives_loss = True
+    runs_with_faults = True
+    weights = ("metropolis",)
+    tracking_fusion = True
+    per_neighbour = True
+    sends_before_move = True
+    batched = "consensus.vectorized.faults:run_flow"
+
+    def node(self, setup, params, i, phi):
+        return FlowNode(phi)
+
+
+#: The declaration of estimator "flow".
+FLOW = Flow()

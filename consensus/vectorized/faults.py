@@ -107,8 +107,14 @@ class _Swarm:
         if self.estimator == "flow":
             self.M = diagonal_first(np.ones(n), edges, np.full(E, -1.0), live, offset=n)
         else:
-            w_ii, w = weights_of(edges, "metropolis", self.degree, live)
-            self.M = diagonal_first(w_ii, edges, w, live, offset=n)
+            self._dac_matrix()
+
+    def _dac_matrix(self):
+        """The dac round's matrix: Metropolis weights from the degrees each sensor last heard."""
+        edges, live = self.edges, self.live
+        w_ii, w = weights_of(edges, "metropolis", self.degree, live, col_degree=self.deg_heard)
+        self.M = diagonal_first(w_ii, edges, w, live, offset=edges.n)
+        self._dac_degrees = self.deg_heard
 
     def depart(self, k):
         self.alive[k] = False
@@ -179,6 +185,9 @@ class _Swarm:
         last = self.link                              # changed in place: nobody else holds it
         last[arrived] = self.x[edges.col[arrived]]
         self.heard = self.heard | arrived
+        self.deg_heard = np.where(arrived, self.degree[edges.col], self.deg_heard)
+        if not np.array_equal(self.deg_heard, self._dac_degrees):  # a neighbour's degree changed: new weights
+            self._dac_matrix()
         received = np.where(self.heard[:, None], last, self.x[edges.row])
         x = self.M @ np.concatenate([self.x, received])
         self._set_x(x if phi_new is None else x + phi_new - self.phi)

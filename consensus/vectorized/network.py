@@ -64,7 +64,7 @@ def edges_of(graph, n: int | None = None) -> Edges:
     return Edges(n, row, col, indptr, reverse)
 
 
-def weights_of(edges, kind="metropolis", degree=None, live=None):
+def weights_of(edges, kind="metropolis", degree=None, live=None, col_degree=None):
     """Return ``(w_ii, w_e)`` of :func:`consensus.network.graphs.local_weights`, for every sensor and edge.
 
     Parameters
@@ -75,13 +75,17 @@ def weights_of(edges, kind="metropolis", degree=None, live=None):
         The degrees to use (default: those of ``edges``).
     live : ndarray of bool, shape (E,), optional
         The edges that count (default: all); the others get weight 0 and are skipped.
+    col_degree : ndarray of int, shape (E,), optional
+        Metropolis only: the degree of each edge's far end as its near end knows it (the
+        degree last heard from that neighbour; default ``degree[col]``).
 
     ``w_ii = 1 - w_e1 - w_e2 - ...`` subtracted in increasing neighbour order, like
     the per-sensor function.
     """
     degree = edges.degree if degree is None else np.asarray(degree)
     if kind == "metropolis":
-        w = 1.0 / (1.0 + np.maximum(degree[edges.row], degree[edges.col]))
+        far = degree[edges.col] if col_degree is None else col_degree
+        w = 1.0 / (1.0 + np.maximum(degree[edges.row], far))
     elif kind == "max_degree":
         w = np.full(len(edges.row), 1.0 / (1.0 + int(degree.max(initial=0))))
     else:
