@@ -1,6 +1,5 @@
 """Find, read, override and write scenario files."""
 
-import copy
 import math
 import tomllib
 from importlib import resources
@@ -16,6 +15,8 @@ __all__ = [
     "find_scenario",
     "list_shipped",
     "load_scenario",
+    "read_scenario",
+    "toml_value",
 ]
 
 #: The scenario a bare ``swarm run`` runs.
@@ -98,15 +99,25 @@ def load_scenario(name_or_path, overrides=()):
     ScenarioError
         With a one-line message naming the offending key.
     """
-    text, source = find_scenario(name_or_path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML ({exc})") from None
-    raw = copy.deepcopy(raw)
+    raw = read_scenario(name_or_path)
     for assignment in overrides:
         apply_override(raw, assignment)
     return validate(raw)
+
+
+def read_scenario(name_or_path):
+    """Return the parsed, not yet validated table of a scenario file or shipped name.
+
+    Raises
+    ------
+    ScenarioError
+        For a scenario that cannot be found or read, or is not valid TOML.
+    """
+    text, source = find_scenario(name_or_path)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML ({exc})") from None
 
 
 def dump_toml(table):
@@ -126,6 +137,17 @@ def dump_toml(table):
     step = 0.1
     """
     return "\n".join(_table_lines(table, ())) + "\n"
+
+
+def toml_value(value):
+    """Return the TOML text of one value, as it may follow ``KEY=`` in ``--set``.
+
+    Examples
+    --------
+    >>> toml_value(0.05), toml_value("cycle"), toml_value([[0, 1], [1, 2]]), toml_value({"a": True})
+    ('0.05', '"cycle"', '[[0, 1], [1, 2]]', '{a = true}')
+    """
+    return _value(value)
 
 
 def _table_lines(table, path):
