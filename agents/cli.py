@@ -131,7 +131,7 @@ def _cmd_run(args):
     if bad_out is not None:
         return bad_out
     from agents.results.console import print_summary
-    from agents.results.folder import default_out_dir
+    from agents.results.folder import default_out_dir, write_folder
 
     if args.engine == "processes":
         from agents.engines.launcher import check_processes
@@ -152,38 +152,11 @@ def _cmd_run(args):
     talk = not args.quiet and sys.stderr.isatty()
     if talk:
         print(f"swarm: writing the results to {out} ...", end="\r", file=sys.stderr, flush=True)
-    summary = _write(result, out, plots=not args.no_plots)
+    summary = write_folder(result, out, plots=not args.no_plots)
     if talk:
         print(" " * (40 + len(str(out))), end="\r", file=sys.stderr, flush=True)
     print_summary(result, out, summary=summary)
     return {"completed": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(result.status, EXIT_FAILED)
-
-
-def _write(result, out, plots):
-    """Write the results folder; return its summary. Ctrl-C or SIGTERM meanwhile still leaves one.
-
-    An interrupted write starts again without plots, signals ignored, and the run is
-    then "interrupted" (exit 130).
-    """
-    import json
-    import signal
-
-    from agents.results.folder import write_results
-
-    try:
-        write_results(result, out, plots=plots)
-    except KeyboardInterrupt:
-        previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            result.status = "interrupted"
-            result.reason = "interrupted while the results were written" + (
-                f" (the run: {result.reason})" if result.reason else "")
-            write_results(result, out, plots=False)
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-    with open(os.path.join(out, "summary.json")) as fh:
-        return json.load(fh)
 
 
 def _cmd_sweep(args):

@@ -23,6 +23,7 @@ import io
 import json
 import os
 import re
+import signal
 import sys
 import time
 from pathlib import Path
@@ -37,7 +38,7 @@ from agents.results.summary import build_summary, consensus_errors, sorted_edges
 from agents.results.tracking import write_tracking_files
 from scenarios.loader import dump_toml
 
-__all__ = ["PATHS_MAX_N", "default_out_dir", "write_results"]
+__all__ = ["PATHS_MAX_N", "default_out_dir", "write_folder", "write_results"]
 
 #: Above this many sensors trajectories.png is not drawn (``plots_skipped`` in summary.json).
 PATHS_MAX_N = 200
@@ -97,6 +98,28 @@ def write_results(result, out, plots=True):
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     remove_stale(out, old_files, summary["files"])
     return out
+
+
+def write_folder(result, out, *, plots):
+    """Write the results folder (:func:`write_results`); return its summary as ``summary.json`` holds it.
+
+    Ctrl-C or SIGTERM meanwhile still leaves a folder: the write starts again without
+    plots, signals ignored, and the run is then "interrupted".
+    """
+    try:
+        write_results(result, out, plots=plots)
+    except KeyboardInterrupt:
+        previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            result.status = "interrupted"
+            result.reason = "interrupted while the results were written" + (
+                f" (the run: {result.reason})" if result.reason else "")
+            write_results(result, out, plots=False)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    with open(os.path.join(out, "summary.json")) as fh:
+        return json.load(fh)
 
 
 def _write_logs(result, out):
