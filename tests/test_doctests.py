@@ -3,6 +3,7 @@
 import doctest
 import importlib
 import pkgutil
+from pathlib import Path
 
 import pytest
 
@@ -44,3 +45,29 @@ def test_no_two_public_functions_share_a_name_with_different_signatures():
                 seen.setdefault(attr, set()).add(str(inspect.signature(obj)))
     clashes = {name: sigs for name, sigs in seen.items() if len(sigs) > 1}
     assert not clashes, clashes
+
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+API_SECTION = "## Python API and pytest plugin"
+
+
+def readme_section(title):
+    """Return the text of README.md's section ``title`` (to the next ``## `` heading) and its first line number."""
+    text = README.read_text(encoding="utf-8")
+    start = text.index(f"\n{title}\n") + 1
+    end = text.find("\n## ", start)
+    return text[start:end if end >= 0 else None], text[:start].count("\n") + 1
+
+
+@pytest.mark.slow
+def test_the_readme_example_of_the_python_api_runs():
+    section, lineno = readme_section(API_SECTION)
+    test = doctest.DocTestParser().get_doctest(section, {}, "README.md: " + API_SECTION, str(README), lineno)
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
+    result = runner.run(test)
+    assert result.attempted >= 10 and result.failed == 0, f"{result.failed} of {result.attempted} examples failed"
+
+
+def test_the_api_docstring_examples():
+    result = doctest.testmod(importlib.import_module("agents.outcome"), optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 2 and result.failed == 0
