@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 
-__all__ = ["ForkServer", "ForkedChild", "fork_server_wanted"]
+__all__ = ["ForkServer", "ForkedChild", "fork_server_wanted", "process_running"]
 
 #: How long the launcher waits for the server's imports (a loaded machine is slow).
 READY_TIMEOUT_S = 60.0
@@ -56,7 +56,7 @@ class ForkedChild:
 
     def poll(self):
         """Return the exit code, or None while the agent runs."""
-        if self.returncode is None and self._orphaned and not _running(self.pid):
+        if self.returncode is None and self._orphaned and not process_running(self.pid):
             self._set_exit(1)
         return self.returncode
 
@@ -93,7 +93,7 @@ class ForkedChild:
         self.send_signal(signal.SIGTERM)
 
 
-def _running(pid):
+def process_running(pid):
     """Return True if process ``pid`` exists and is not a zombie."""
     try:
         with open(f"/proc/{pid}/stat") as fh:
