@@ -10,7 +10,8 @@ take the fixture::
         assert_converged(run, tol=1e-6, within=150, baseline_ratio=1.2)
         assert_consensus(run, tol=1e-6)
 
-Importing this module costs nothing (no numpy, no zenoh): the fixture imports the runner
+The fixture's clean-up is :func:`swarm_descendants` and :func:`stop_processes`. Importing
+this module costs nothing (no numpy, no zenoh): the fixture imports the runner
 when a test calls it, and a pytest run that uses neither pays for neither.
 """
 
@@ -23,7 +24,7 @@ import time
 from agents.checks import check_number, check_whole
 from agents.engines.forked import process_running
 
-__all__ = ["assert_consensus", "assert_converged", "swarm"]
+__all__ = ["assert_consensus", "assert_converged", "stop_processes", "swarm", "swarm_descendants"]
 
 #: How long the fixture's teardown waits for a leftover process after SIGTERM, then SIGKILL.
 TERM_GRACE_S = 2.0

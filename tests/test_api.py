@@ -59,7 +59,8 @@ def test_every_attribute_of_a_run_is_what_swarm_run_writes(tmp_path, name):
     assert run.folder == tmp_path / "api" and bare.folder is None
     with np.load(tmp_path / "cli" / "trajectory.npz") as npz:
         for r in (run, bare):
-            assert np.array_equal(r.positions, npz["positions"]) and r.positions.shape == (31, r.scenario.n, r.scenario.dim)
+            assert r.positions.shape == (31, r.scenario.n, r.scenario.dim)
+            assert np.array_equal(r.positions, npz["positions"])
             assert np.array_equal(r.optimality_error, npz["optimality_error"])
             assert np.array_equal(r.baseline.positions, npz["baseline_positions"])
             assert np.array_equal(r.baseline.optimality_error, npz["baseline_optimality_error"])
@@ -67,7 +68,8 @@ def test_every_attribute_of_a_run_is_what_swarm_run_writes(tmp_path, name):
     if written["network"] is None:
         assert run.consensus_error is None and np.all(np.isnan(consensus))
     else:
-        assert np.array_equal(run.consensus_error, consensus) and run.consensus_error[-1] == written["final"]["consensus_error"]
+        assert np.array_equal(run.consensus_error, consensus)
+        assert run.consensus_error[-1] == written["final"]["consensus_error"]
     assert run.scenario.resolved == load_scenario(name, ["control.steps=30"]).resolved and run.engine == "reference"
 
 
@@ -95,6 +97,8 @@ def test_set_none_removes_a_key_and_a_table(tmp_path):
     alone = agents.run(RING, set={"network": None, "control.steps": 20})
     assert alone.summary["network"] is None and alone.consensus_error is None
     assert "network" not in alone.scenario.resolved
+    table = agents.run(ELLIPSE, set={"network": {"graph": "path", "rounds_per_step": 3}, "control.steps": 20})
+    assert (table.summary["network"]["graph"], table.summary["network"]["rounds_per_step"]) == ("path", 3)
     with pytest.raises(ScenarioError, match="--set control.steps.x: control.steps is not a table"):
         agents.run(RING, set={"control.steps.x": None})
 

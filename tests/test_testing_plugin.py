@@ -176,7 +176,8 @@ def test_an_all_to_all_run_and_a_failed_run_in_the_messages():
     for check in (assert_converged, assert_consensus):
         with pytest.raises(AssertionError) as caught:
             check(failed)
-        assert str(caught.value) == f"fig4b-ellipse-2d-n3 on reference (cycle, flow, m = 1): run failed ({failed.reason})"
+        assert str(caught.value) == (f"fig4b-ellipse-2d-n3 on reference (cycle, flow, m = 1): "
+                                     f"run failed ({failed.reason})")
     with pytest.raises(TypeError, match="run: expected an agents.Run"):
         assert_converged(short.summary)
     with pytest.raises(ValueError, match="within: expected a whole number >= 0"):
