@@ -5,21 +5,17 @@
 "Python API and pytest plugin", documents both.
 
 The names are imported when first used (PEP 562), so ``import agents`` loads no
-numerical, plotting or transport library. ``agents.sweep`` is also the package of the
-command's code; calling it runs :func:`agents.api.sweep`. The pytest plugin is
-:mod:`agents.testing`.
+numerical, plotting or transport library. The pytest plugin is :mod:`agents.testing`.
 """
 
 __all__ = ["Run", "Trajectory", "run", "sweep"]
 
-_HOMES = {"run": "agents.api", "Run": "agents.outcome", "Trajectory": "agents.outcome"}
+_HOMES = {"run": "agents.api", "sweep": "agents.api", "Run": "agents.outcome", "Trajectory": "agents.outcome"}
 
 
 def __getattr__(name):
     import importlib
 
-    if name == "sweep":  # the package agents.sweep, made callable (see agents/sweep/__init__.py)
-        return importlib.import_module("agents.sweep")
     if name in _HOMES:
         return getattr(importlib.import_module(_HOMES[name]), name)
     raise AttributeError(f"module 'agents' has no attribute {name!r}")

@@ -151,7 +151,7 @@ def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None):  
 def _sweep_into(out, scenario, overrides, varied, engine, jobs):
     """Run the sweep into ``out``; return the rows of its ``sweep.csv``."""
     from agents.sources import sweep_source
-    from agents.sweep.runner import run_sweep
+    from agents.sweeps.runner import run_sweep
 
     ref, texts = sweep_source(scenario, overrides, out)
     run_sweep(ref, varied, engine=engine, out=out, jobs=jobs, overrides=texts, quiet=True)

@@ -160,8 +160,8 @@ def _cmd_run(args):
 
 
 def _cmd_sweep(args):
-    from agents.sweep.grid import parse_vary
-    from agents.sweep.runner import run_sweep
+    from agents.sweeps.grid import parse_vary
+    from agents.sweeps.runner import run_sweep
 
     varied = parse_vary(args.vary)
     base = load_scenario(args.scenario, args.overrides)  # the sweep's own scenario must be valid

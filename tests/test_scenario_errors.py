@@ -3,7 +3,7 @@
 import pytest
 
 from agents.cli import main
-from agents.sweep.worker import run_combination
+from agents.sweeps.worker import run_combination
 from scenarios import ScenarioError, find_scenario, load_scenario, validate
 from scenarios.fields import MAX_LINES
 

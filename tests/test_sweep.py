@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from agents.sweep.grid import Combination, combinations, parse_vary, split_values
-from agents.sweep.worker import RESULT_COLUMNS
+from agents.sweeps.grid import Combination, combinations, parse_vary, split_values
+from agents.sweeps.worker import RESULT_COLUMNS
 from scenarios import ScenarioError
 from swarm_util import read_summary, swarm
 

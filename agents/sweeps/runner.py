@@ -2,7 +2,7 @@
 
 Local workers are fresh interpreters (``spawn``: a worker may open Zenoh sessions, and
 nothing is ever forked after that); each runs one combination at a time. What a worker
-runs lives in :mod:`agents.sweep.worker`, so that a worker imports neither this module
+runs lives in :mod:`agents.sweeps.worker`, so that a worker imports neither this module
 nor the figures' matplotlib. ``sweep.csv`` is
 rewritten as each row completes, so a sweep that is killed halfway resumes where it was.
 """
@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 from agents.engines.progress import ProgressBar
-from agents.sweep.grid import combinations
-from agents.sweep.plots import draw_sweep
-from agents.sweep.table import check_command, read_rows, write_rows
-from agents.sweep.worker import init_worker, run_combination, run_task
+from agents.sweeps.grid import combinations
+from agents.sweeps.plots import draw_sweep
+from agents.sweeps.table import check_command, read_rows, write_rows
+from agents.sweeps.worker import init_worker, run_combination, run_task
 
 __all__ = ["run_sweep"]
 
@@ -29,7 +29,7 @@ def run_sweep(scenario_ref, varied, *, engine, out, jobs=None, scheduler=None, o
     scenario_ref : str
         A scenario path or shipped name.
     varied : list of (str, list of str)
-        From :func:`agents.sweep.grid.parse_vary`.
+        From :func:`agents.sweeps.grid.parse_vary`.
     engine : str
     out : str or Path
     jobs : int, optional

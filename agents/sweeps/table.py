@@ -10,7 +10,7 @@ import json
 from pathlib import Path
 
 from agents.results.atomic import write_atomic
-from agents.sweep.worker import RESULT_COLUMNS
+from agents.sweeps.worker import RESULT_COLUMNS
 from scenarios import ScenarioError
 
 __all__ = ["DONE", "check_command", "read_rows", "write_rows"]
