@@ -8,7 +8,7 @@ import os
 import sys
 
 from agents.command import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, Parser, bad_input, run_command
-from agents.engines.select import ENGINES, run_scenario
+from agents.engines.select import ENGINES, check_engine, run_scenario
 from agents.results.previous import previous_scenario
 from agents.view import cli as view_cli
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
@@ -126,6 +126,7 @@ def _check_zenoh_config(args):
 
 def _cmd_run(args):
     scenario = load_scenario(args.scenario, args.overrides)
+    check_engine(scenario, args.engine)
     bad_out = (_check_out(args.out, scenario, args.force) or _check_zenoh_config(args)
                or view_cli.check_run_view(args))
     if bad_out is not None:

@@ -1,9 +1,21 @@
 """One entry to every engine: ``run_scenario(scenario, engine)``."""
 
-__all__ = ["ENGINES", "run_scenario"]
+__all__ = ["ENGINES", "check_engine", "run_scenario"]
 
 #: The engines of ``swarm run --engine`` (and ``swarm sweep --engine``); the first is the default.
 ENGINES = ("processes", "reference", "vectorized")
+
+
+def check_engine(scenario, engine):
+    """Raise :class:`~scenarios.ScenarioError` now, before any folder is made, for what ``engine`` does not run."""
+    if engine == "vectorized":
+        from agents.engines.vectorized import check_vectorized
+
+        check_vectorized(scenario)
+    elif engine == "processes":
+        from agents.plan import check_supported
+
+        check_supported(scenario)
 
 
 def run_scenario(scenario, engine, *, connect=None, quiet=True, zenoh_config=None, out=None,
