@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from consensus.estimators.dac import first_round, mix, move, run_distributed
+from consensus.estimators.dac import move, run_distributed
 from consensus.network.graphs import build_graph, local_weights, rho, weight_matrix
 from consensus.problem.law import Law, euler_step, run_all_to_all
 from consensus.problem.placement import fisher_G, bearings, local_term
 from consensus.problem.potentials import Altitude, Ellipse, NoPotential
+from node_util import dac_round
 
 
 def _rng(k=0):
@@ -18,7 +19,7 @@ def _free_law(n, d, *, k_I=1.0, h=0.05):
     return Law(p=np.zeros(d), c=np.linspace(0.8, 1.2, n), potential=NoPotential(), k_I=k_I, h=h)
 
 
-def test_mix_is_one_row_of_W_times_X():
+def test_a_round_is_one_row_of_W_times_X():
     graph = build_graph("grid", 6, seed=0)
     W = weight_matrix(graph)
     X = _rng().normal(size=(6, 2, 2))
@@ -26,21 +27,21 @@ def test_mix_is_one_row_of_W_times_X():
     for i in range(6):
         w_ii, w = local_weights(i, degrees, graph.neighbors(i))
         expected = np.tensordot(W[i], X, axes=1)
-        np.testing.assert_allclose(mix(X[i], w_ii, w, X), expected, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(dac_round(X[i], w_ii, w, X), expected, rtol=0, atol=1e-15)
 
 
-def test_first_round_adds_the_change_of_the_local_term():
+def test_round_zero_adds_the_change_of_the_local_term():
     X = _rng(1).normal(size=(3, 2, 2))
     phi_new, phi_old = _rng(2).normal(size=(2, 2, 2))
     w = {1: 0.25, 2: 0.25}
-    got = first_round(X[0], 0.5, w, X, phi_new, phi_old)
+    got = dac_round(X[0], 0.5, w, X, phi_new, phi_old)
     np.testing.assert_allclose(got, 0.5 * X[0] + 0.25 * X[1] + 0.25 * X[2] + phi_new - phi_old, atol=1e-15)
 
 
-def test_mix_sums_neighbours_in_increasing_order():
+def test_a_round_sums_neighbours_in_increasing_order():
     # Ordering matters in floating point: 1e16 + 1 - 1e16 differs from 1 + 1e16 - 1e16.
     X = [np.array([[0.0]]), np.array([[1e16]]), np.array([[1.0]]), np.array([[-1e16]])]
-    got = mix(X[0], 0.0, {3: 1.0, 1: 1.0, 2: 1.0}, X)
+    got = dac_round(X[0], 0.0, {3: 1.0, 1: 1.0, 2: 1.0}, X)
     assert got[0, 0] == ((1e16 + 1.0) + -1e16)
 
 

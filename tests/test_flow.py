@@ -5,7 +5,8 @@ import pytest
 
 from consensus.estimators.dac import run_distributed
 from consensus.faults.runs import run_with_faults
-from consensus.estimators.flow import flow_receive, flow_send, flow_state
+from consensus.estimators.base import Hood
+from consensus.estimators.flow import FlowNode
 from consensus.faults.loss import loss_draw
 from consensus.network.graphs import GraphError, build_graph
 from consensus.problem.law import Law
@@ -85,15 +86,16 @@ def test_disconnecting_departure_is_an_error():
 
 def test_flows_are_antisymmetric_after_an_exchange():
     rng = np.random.default_rng(0)
-    x_i, x_j = rng.normal(size=(2, 3, 3))
-    w = {0: 0.25}
-    a_i = flow_send({}, {1: 0.25}, x_i)
-    a_j = flow_send({}, w, x_j)
-    f_i = flow_receive({}, a_i, {1: a_j[0]})
-    f_j = flow_receive({}, a_j, {0: a_i[1]})
-    np.testing.assert_array_equal(f_i[1], -f_j[0])
-    phi = rng.normal(size=(3, 3))
-    np.testing.assert_allclose(flow_state(phi, f_i), phi - 0.25 * (x_i - x_j), atol=1e-15)
+    x_i, x_j = rng.normal(size=(2, 9))
+    phi = rng.normal(size=9)
+    node_i, node_j = FlowNode(phi.tolist()), FlowNode(rng.normal(size=9).tolist())
+    node_i.x, node_j.x = x_i.tolist(), x_j.tolist()
+    hood_i, hood_j = Hood(0, 0.75, (1,), (0.25,)), Hood(1, 0.75, (0,), (0.25,))
+    a_i, a_j = node_i.message(0, hood_i), node_j.message(0, hood_j)
+    node_i.update(0, hood_i, [a_j[0]])
+    node_j.update(0, hood_j, [a_i[1]])
+    np.testing.assert_array_equal(node_i.flows[1], [-v for v in node_j.flows[0]])
+    np.testing.assert_allclose(node_i.x, phi - 0.25 * (x_i - x_j), atol=1e-15)
 
 
 def test_loss_draw_is_uniform_and_stateless():

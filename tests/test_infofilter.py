@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 
 from consensus.problem import local
-from consensus.estimators.dac import first_round, mix
 from consensus.tracking.ekf import ekf_predict, ekf_update, range_jacobian, ranges
 from consensus.network.graphs import build_graph, local_weights
-from consensus.tracking.info_rounds import InfoNetwork, first_round_stacked, stack
+from consensus.tracking.info_rounds import InfoNetwork, stack
 from consensus.tracking.infofilter import contribution_i, fuse_i, info_size, inject, predict_i, split_info
 from consensus.problem.placement import PlacementError, local_term
 
@@ -97,14 +96,13 @@ def test_stacked_first_round_is_first_round_on_G_and_mix_on_the_information():
     z = {j: rng.normal(size=2 * g + d) for j in range(4)}
     phi_new, phi_old = rng.normal(size=(d, d)), rng.normal(size=(d, d))
     w_ii, w = 0.4, {1: 0.25, 3: 0.35}
-    out = first_round_stacked(z[0], w_ii, w, z, phi_new, phi_old)
-    G = first_round(z[0][:g].reshape(d, d), w_ii, w, {j: v[:g].reshape(d, d) for j, v in z.items()},
-                    phi_new, phi_old)
-    assert np.array_equal(out[:g], G.ravel())
-    assert np.array_equal(out[g:], mix(z[0][g:], w_ii, w, {j: v[g:] for j, v in z.items()}))
-    plain = local.first_round_stacked_floats(z[0].tolist(), w_ii, [(w[j], z[j].tolist()) for j in sorted(w)],
-                                      phi_new.ravel().tolist(), phi_old.ravel().tolist())
-    assert np.array_equal(out, plain)
+    out = local.first_round_stacked_floats(z[0].tolist(), w_ii, [(w[j], z[j].tolist()) for j in sorted(w)],
+                                           phi_new.ravel().tolist(), phi_old.ravel().tolist())
+    # G's block: w_ii z_0 + sum_j w_ij z_j + phi_new - phi_old; the information block mixed only.
+    G = w_ii * z[0][:g] + w[1] * z[1][:g] + w[3] * z[3][:g] + phi_new.ravel() - phi_old.ravel()
+    info = w_ii * z[0][g:] + w[1] * z[1][g:] + w[3] * z[3][g:]
+    assert np.array_equal(out[:g], G)
+    assert np.array_equal(out[g:], info)
 
 
 @pytest.mark.parametrize("estimator", ["dac", "flow"])

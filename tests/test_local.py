@@ -68,15 +68,18 @@ def test_array_wrappers_compute_the_same_bits():
 
 
 @pytest.mark.parametrize("ids", [(2, 5, 9), (2, 5), (7,)])  # (2, 5): a cycle's fused first round
-def test_mix_and_first_round_are_bit_identical_to_the_array_versions(ids):
+def test_mix_and_first_round_are_bit_identical_to_numpy_in_the_same_order(ids):
     rng = _rng(5)
     x, phi_new, phi_old = (rng.normal(size=9) * 10.0 ** rng.integers(-5, 5, size=9) for _ in range(3))
     received = {j: rng.normal(size=9) * 10.0 ** rng.integers(-5, 5, size=9) for j in ids}
     w = dict(zip(ids, (0.25, 1 / 3, 0.2)))
     w_ii = 1.0 - sum(w[j] for j in ids)
     pairs = [(w[j], received[j].tolist()) for j in sorted(w)]
-    assert local.mix_floats(x.tolist(), w_ii, pairs) == dac.mix(x, w_ii, w, received).tolist()
-    expected = dac.first_round(x, w_ii, w, received, phi_new, phi_old).tolist()
+    mixed = w_ii * x
+    for j in sorted(w):  # what the vectorized engine adds, in the agents' order
+        mixed = mixed + w[j] * received[j]
+    assert local.mix_floats(x.tolist(), w_ii, pairs) == mixed.tolist()
+    expected = (mixed + phi_new - phi_old).tolist()
     assert list(local.first_round_floats(x.tolist(), w_ii, pairs, phi_new.tolist(), phi_old.tolist())) == expected
     # as an agent calls it: the pairs as an iterator over tuples
     weighted = zip([w[j] for j in sorted(w)], [tuple(received[j].tolist()) for j in sorted(w)])

@@ -5,64 +5,62 @@ import numpy as np
 import pytest
 
 from consensus.faults.runs import run_with_faults
-from consensus.estimators.flow import flow_admit, flow_receive, flow_send, flow_state, flow_weights
-from consensus.network.graphs import build_graph
+from consensus.estimators.base import Hood
+from consensus.estimators.flow import FlowNode
+from consensus.network.graphs import build_graph, local_weights
 from consensus.problem.law import Law
 from consensus.problem.placement import local_term
 from consensus.problem.potentials import Altitude
 
 
-def _round(state, nbrs, phi):
-    """One flow round of every sensor in ``nbrs`` (the per-sensor functions, in id order)."""
-    out = {}
+def _round(state, nbrs):
+    """One flow round of every sensor in ``nbrs`` (each one's node, in id order)."""
+    hoods = {}
     for i in sorted(nbrs):
-        degs, sent, flows, x = state[i]
-        out[i] = flow_send(sent, flow_weights(len(nbrs[i]), degs), x)
+        w_ii, w = local_weights(i, {i: len(nbrs[i]), **{j: len(nbrs[j]) for j in nbrs[i]}}, nbrs[i])
+        hoods[i] = Hood(i, w_ii, tuple(sorted(w)), tuple(w[j] for j in sorted(w)))
+    out = {i: state[i].message(0, hoods[i]) for i in sorted(nbrs)}
     for i in sorted(nbrs):
-        degs, _, flows, _ = state[i]
-        received = {j: out[j][i] for j in sorted(nbrs[i])}
-        flows = flow_receive(flows, out[i], received)
-        state[i] = ({j: len(nbrs[j]) for j in nbrs[i]}, out[i], flows, flow_state(phi[i], flows))
+        state[i].update(0, hoods[i], [out[j][i] for j in hoods[i].ids])
 
 
 def _x(state, i):
-    return float(state[i][3][0, 0])
+    return float(state[i].x[0])
 
 
 def test_a_path_of_three_by_hand_leave_and_rejoin():
     # Path 0 - 1 - 2, scalar terms phi = (1, 2, 4), Metropolis weights 1 / (1 + max degree) = 1/3.
-    phi = {i: np.array([[v]]) for i, v in enumerate((1.0, 2.0, 4.0))}
+    phi = {i: [v] for i, v in enumerate((1.0, 2.0, 4.0))}
     nbrs = {0: {1}, 1: {0, 2}, 2: {1}}
-    state = {i: ({j: len(nbrs[j]) for j in nbrs[i]}, {}, {}, phi[i]) for i in nbrs}
-    _round(state, nbrs, phi)
+    state = {i: FlowNode(phi[i]) for i in nbrs}
+    _round(state, nbrs)
     # A_01 = 1/3, A_10 = 2/3, A_12 = 2/3, A_21 = 4/3: x0 = 1 + 1/3, x1 = 2 - 1/3 + 2/3, x2 = 4 - 2/3.
     assert [_x(state, i) for i in range(3)] == pytest.approx([4 / 3, 7 / 3, 10 / 3], abs=1e-15)
     # Sensor 2 leaves: 1 forgets f_12 = -2/3, so x1 = 2 - 1/3 = 5/3 and x0 + x1 = 3 = phi0 + phi1.
-    degs, sent, flows, _ = state[1]
-    flows = {j: f for j, f in flows.items() if j != 2}
-    state[1] = ({0: 1}, {0: sent[0]}, flows, flow_state(phi[1], flows))
+    state[1].forget(2)
+    state[1].refresh()
     del state[2]
-    nbrs = {0: {1}, 1: {0}}
     assert _x(state, 0) + _x(state, 1) == pytest.approx(3.0, abs=1e-15)
     # Sensor 2 rejoins: x2 = phi2 = 4, no flow on the edge (1, 2) at either end: the sum is 7.
     nbrs = {0: {1}, 1: {0, 2}, 2: {1}}
-    d1, s1, f1 = flow_admit(*state[1][:3], 2, 1)
-    state[1] = (d1, s1, f1, flow_state(phi[1], f1))
-    d2, s2, f2 = flow_admit({}, {}, {}, 1, 2)
-    state[2] = (d2, s2, f2, flow_state(phi[2], f2))
+    state[1].admit(2)
+    state[1].refresh()
+    state[2] = FlowNode(phi[2])
+    state[2].admit(1)
     assert (_x(state, 1), _x(state, 2)) == (5 / 3, 4.0)
     assert sum(_x(state, i) for i in range(3)) == pytest.approx(7.0, abs=1e-15)
     # The next round: w_12 = 1/3 again; A_12 = 5/9, A_21 = 4/3 on the new edge; A_01 = 1/3 + 4/9,
     # A_10 = 2/3 + 5/9 on the old one. x0 = 1 - (7/9 - 11/9) = 13/9, x1 = 2 - (11/9 - 7/9) - (5/9 - 12/9)
     # = 2 - 4/9 + 7/9 = 21/9, x2 = 4 - (4/3 - 5/9) = 29/9: the sum is 63/9 = 7.
-    _round(state, nbrs, phi)
+    _round(state, nbrs)
     assert [_x(state, i) for i in range(3)] == pytest.approx([13 / 9, 21 / 9, 29 / 9], abs=1e-15)
 
 
-def test_flow_admit_forgets_any_old_table_entry_of_the_edge():
-    a = np.ones((2, 2))
-    degs, sent, flows = flow_admit({1: 2, 3: 1}, {1: a, 3: 2 * a}, {1: -a, 3: a}, 3, 5)
-    assert degs == {1: 2, 3: 5} and list(sent) == [1] and list(flows) == [1]
+def test_admit_forgets_any_old_table_entry_of_the_edge():
+    node = FlowNode([0.0, 0.0])
+    node.sent, node.flows = {1: [1.0, 1.0], 3: [2.0, 2.0]}, {1: [-1.0, -1.0], 3: [1.0, 1.0]}
+    node.admit(3)
+    assert list(node.sent) == [1] and list(node.flows) == [1]
 
 
 def _ring(n, seed=1, h=0.05):

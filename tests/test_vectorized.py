@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from consensus.problem import local
-from consensus.estimators.dac import mix, run_distributed as reference_dac
+from consensus.estimators.dac import run_distributed as reference_dac
 from consensus.network.graphs import build_graph, local_weights, weight_matrix
 from consensus.problem.law import History, Law, run_all_to_all as reference_all_to_all
 from consensus.problem.placement import PlacementError, bearings, fisher_G
 from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 from consensus.vectorized import run_all_to_all, run_distributed
 from consensus.vectorized.arith import LawArrays, local_bearings, local_move, local_phi
+from node_util import dac_round
 from consensus.vectorized.network import consensus_matrix, edges_of
 
 GRAPHS = [("cycle", {}), ("path", {}), ("grid", {}), ("random_geometric", {"radius": 0.6}),
@@ -70,7 +71,7 @@ def test_the_consensus_matrix_is_W_and_sums_in_the_agents_order(kind, params, we
     X = _rng(3).normal(size=(12, 9)) * np.exp(_rng(4).normal(size=(12, 1)) * 8)
     degrees = dict(graph.degree())
     top = max(degrees.values())
-    rows = [mix(X[i], *local_weights(i, degrees, graph.neighbors(i), kind=weights, max_degree=top), X)
+    rows = [dac_round(X[i], *local_weights(i, degrees, graph.neighbors(i), kind=weights, max_degree=top), X)
             for i in range(12)]
     assert np.array_equal(W @ X, np.array(rows))
 

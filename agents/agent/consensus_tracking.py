@@ -8,15 +8,14 @@ vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.tracking.info
 
 1. ``k > 0``: ``(x_i, P_i) <- predict_i(x_i, P_i, dt=dt, q=q)``;
 2. measure ``m_i = measure_range(p_k, s_i, sigma_i, z_ik)`` (its own noise stream) and
-   compute ``c = contribution_i(x_i, s_i, m_i, sigma_i)``; inject it: estimator ``"dac"``
-   ``x_info <- inject(x_info, c, c_old)``, ``"flow"`` the local term becomes
-   ``[phi_old | c]`` of its :class:`~consensus.estimators.flow.FlowNode`;
+   compute ``c = contribution_i(x_i, s_i, m_i, sigma_i)``; its estimator node takes it in
+   at once (``node.shift``: estimator ``"dac"`` ``x_info <- x_info + c - c_old``, ``"flow"``
+   the local term becomes ``[phi_old | c]``);
 3. ``gradient_steps_per_update`` times: send ``z_i``, move with
    ``replace(law, p=x_i).local(i).move(s_i, n_alive x_G)``, ``phi_new`` its phi there,
-   then the rounds on the whole stacked vector: dac round 0
-   :func:`consensus.problem.local.first_round_stacked_floats`, later rounds :func:`consensus.problem.local.mix_floats`
-   (plain floats, neighbours in increasing id order); flow the node's rounds
-   with the local term ``[phi_new | c]``;
+   ``node.inject`` it (G's block), then the step's rounds on the whole stacked vector
+   (the estimator's own, :mod:`consensus.estimators.base`; dac's round 0 adds the change
+   of phi to G's block only);
 4. ``(x_i, P_i) <- fuse_i(x_i, P_i, x_info, n_alive)``.
 
 This is :func:`consensus.tracking.fusion.run_consensus_tracking` for one sensor, in the
@@ -32,9 +31,7 @@ from dataclasses import replace
 import numpy as np
 
 from agents.agent.robust import RobustSensor
-from consensus.estimators.flow import FlowNode
-from consensus.tracking.infofilter import contribution_i, fuse_i, info_size, inject, predict_i
-from consensus.problem.local import first_round_stacked_floats, mix_floats
+from consensus.tracking.infofilter import contribution_i, fuse_i, info_size, predict_i
 from consensus.tracking.ranging import measure_range, noise_stream
 from scenarios.tracking_schema import tracking_spec
 
@@ -60,14 +57,13 @@ class ConsensusTrackingSensor(RobustSensor):
         super().__init__(scenario, plan, i, link, heard_degrees)
         spec = tracking_spec(scenario)
         self.law = scenario.law(p=spec.initial_estimate)
-        self.robust, self.flow = plan.survives_departures, self.estimator.per_neighbour
+        self.robust = plan.survives_departures
         self.per_update, self.time_steps = spec.gradient_steps, spec.steps
         self.motion, self.dt, self.q = spec.motion, spec.dt, spec.process_noise
         self.x0, self.P0 = spec.initial_estimate, spec.initial_covariance
         self.sigma = float(scenario["sensors"]["sigmas"][i])
         self.noise = noise_stream(scenario.seed, i)
         self.d = scenario.dim
-        self.node = None
 
     def n_alive(self):
         """Return how many sensors are in the run, as this sensor knows it."""
@@ -75,71 +71,43 @@ class ConsensusTrackingSensor(RobustSensor):
 
     def run(self):
         """Run every time step; return the last gradient step reported."""
-        link, i, d = self.link, self.i, self.d
+        link, i, d, io = self.link, self.i, self.d, self.io
         gd = d * d
         s = tuple(float(v) for v in self.s0)
         x, P = np.array(self.x0, dtype=float), np.array(self.P0, dtype=float)
         phi = self.law.local(i).phi(s)  # about the initial estimate
         c_old = [0.0] * info_size(d)
-        z = list(phi) + c_old
-        if self.flow:  # the stacked state's flows: estimator flow's node on [G | information]
-            self.node = FlowNode(z)
-            self.io.node = self.node
-        link.report(0, s, [self.n * v for v in z[:gd]], self._row(x, P))
+        node = self.start_node(list(phi) + c_old)
+        link.report(0, s, [self.n * v for v in node.x[:gd]], self._row(x, P))
         step = 0
         for k in range(self.time_steps):
             if k:
                 x, P = predict_i(x, P, dt=self.dt, q=self.q)
             m = measure_range(self.motion.position(k * self.dt), s, self.sigma, self.noise.standard_normal())
             c = contribution_i(x, s, m, self.sigma).tolist()
-            z = self._inject(z, phi, c, c_old)
+            node.shift(gd, c, c_old)  # the information block takes the new contribution now
             c_old = c
             for g in range(self.per_update):
                 if self.robust:
                     self.scheduled_fault(step)
                 n_alive = self.n_alive()
                 own = replace(self.law, p=x).local(i)
-                self._send(step, 0, z)
-                s = own.move(s, [n_alive * v for v in z[:gd]])
+                io.send(step, 0, node.message(0, io.hood()))
+                s = own.move(s, [n_alive * v for v in node.x[:gd]])
                 phi_new = own.phi(s)
-                z = self._round(step, 0, z, phi_new, phi, c)
-                for r in range(1, self.rounds):
-                    self._send(step, r, z)
-                    z = self._round(step, r, z, phi_new, phi_new, c)
+                node.inject(phi_new, phi)  # G's block; the information block stays
+                for r in range(self.rounds):
+                    if r:
+                        io.send(step, r, node.message(r, io.hood()))
+                    received = io.gather(step, r)
+                    node.update(r, io.hood(), received)
                 phi = phi_new
                 step += 1
                 if g == self.per_update - 1:
-                    x, P = fuse_i(x, P, z[gd:], n_alive)
-                link.report(step, s, [n_alive * v for v in z[:gd]], self._row(x, P))
+                    x, P = fuse_i(x, P, node.x[gd:], n_alive)
+                link.report(step, s, [n_alive * v for v in node.x[:gd]], self._row(x, P))
         return step
 
     @staticmethod
     def _row(x, P):
         return [*x.tolist(), *np.ravel(P).tolist()]
-
-    def _inject(self, z, phi_old, c, c_old):
-        """Return the round state after this time step's contribution ``c`` entered it."""
-        gd = self.d * self.d
-        if self.flow:
-            self.node.inject(list(phi_old) + c, None)
-            return self.node.refresh()
-        return z[:gd] + inject(z[gd:], c, c_old).tolist()
-
-    def _send(self, step, r, z):
-        if self.flow:
-            self.io.send(step, r, self.node.message(r, self.io.hood()))
-        else:
-            self.link.send(step, r, z)
-
-    def _round(self, step, r, z, phi_new, phi_old, c):
-        """Return ``z_i`` after round ``r`` of gradient step ``step`` (see the module)."""
-        if self.flow:
-            self.node.inject(list(phi_new) + c, None)
-            received = self.io.gather(step, r)
-            self.node.update(r, self.io.hood(), received)
-            return self.node.x
-        hood = self.io.hood()
-        weighted = zip(hood.weights, self.link.gather(step, r))
-        if r == 0:
-            return first_round_stacked_floats(z, hood.w_ii, weighted, phi_new, phi_old)
-        return mix_floats(z, hood.w_ii, weighted)

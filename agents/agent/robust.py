@@ -121,6 +121,7 @@ class RobustSensor(Sensor):
                              if c["agent"] == i and c["mode"] == "exit"), None)
         self.stall_at = next((s["step"] for s in faults["stalls"] if s["agent"] == i), None)
         self.timeout_s = plan.timeout_s
+        self._admitted = {}
         if plan.survives_departures:
             self.io = HeardRounds(link, self.n_alive, heard_degrees, self.estimator.per_neighbour)
 

@@ -23,7 +23,7 @@ messages go on ``swarm/<run>/join`` (:data:`agents.transport.wire.JOIN` and the 
    then at or before the top of step K, and takes the rejoiner in at exactly step K,
    round 0 (its subscription is already there). The rejoiner runs from step K with
    exactly those neighbours, ``x = phi`` at its initial position and no flow; each
-   neighbour starts the shared edge with no flow too (:func:`consensus.estimators.flow.flow_admit`),
+   neighbour starts the shared edge with no flow too (:meth:`consensus.estimators.flow.FlowNode.admit`),
    so ``sum x = sum phi`` holds over the sensors in the run. Every other agent counts it
    in ``n_alive`` again from the first step >= K it reaches; the monitor from step K.
 

@@ -108,7 +108,11 @@ class Node:
     __slots__ = ("x",)
 
     def inject(self, phi_new, phi_old):
-        """Take in the change of the local term after the move (before round 0)."""
+        """Take in the change of the local term after the move (before round 0).
+
+        ``phi_new`` and ``phi_old`` are G's block (d * d floats); a state that carries more
+        (tracking's information block, :meth:`shift`) keeps the rest of its local term.
+        """
         raise NotImplementedError
 
     def message(self, r, hood):
@@ -118,6 +122,14 @@ class Node:
     def update(self, r, hood, received):
         """Update from round ``r``'s payloads, a list aligned with ``hood.ids`` (None: lost)."""
         raise NotImplementedError
+
+    def shift(self, offset, new, old):
+        """The local term's entries from ``offset`` on change from ``old`` to ``new`` between steps.
+
+        The information block of consensus-fusion tracking, when the sensor measures: the
+        state must follow at once so that ``sum_i x_i = sum_i phi_i`` holds.
+        """
+        raise NotImplementedError(f"{type(self).__name__} cannot carry a block beyond G (tracking fusion)")
 
     def forget(self, j):
         """Neighbour ``j`` left the run: drop what this sensor keeps of it."""

@@ -20,88 +20,10 @@ the ``"dac"`` iteration, ``x_i(r+1) - x_i(r) = dphi_i - sum_j w_ij (x_i(r) - x_j
 up to round-off.
 """
 
-import numpy as np
 
 from consensus.estimators.base import Estimator, Node
-from consensus.network.metropolis import metropolis_weight
 
-__all__ = [
-    "FLOW",
-    "Flow",
-    "FlowNode",
-    "flow_admit",
-    "flow_receive",
-    "flow_send",
-    "flow_state",
-    "flow_weights",
-]
-
-def flow_weights(deg_i, degrees):
-    """Return Metropolis weights ``{j: 1 / (1 + max(deg_i, deg_j))}`` for the known degrees."""
-    return {j: metropolis_weight(deg_i, degrees[j]) for j in sorted(degrees)}
-
-
-def flow_admit(degrees, sent, flows, j, degree_j):
-    """Return ``(degrees, sent, flows)`` of sensor i with neighbour ``j`` taken in (again).
-
-    The edge starts afresh on both of its ends at the same round: ``j``'s degree is
-    ``degree_j`` until a message says otherwise, and neither a running sum ``A_ij`` nor a
-    flow ``f_ij`` exists yet (both count as zero). A rejoiner starts with no table at all,
-    so ``x_i = flow_state(phi_i, {}) = phi_i``. Since ``f_ij = f_ji = 0`` on the new edge,
-    ``sum_i x_i = sum_i phi_i`` over the sensors in the run holds through the re-admission.
-
-    Examples
-    --------
-    >>> flow_admit({1: 2}, {1: 0.5, 3: 1.0}, {3: -1.0}, 3, 4)
-    ({1: 2, 3: 4}, {1: 0.5}, {})
-    """
-    degrees = {**degrees, j: int(degree_j)}
-    return degrees, {k: v for k, v in sent.items() if k != j}, {k: v for k, v in flows.items() if k != j}
-
-
-def flow_send(sent, weights, x_i):
-    """Return the running sums ``A_ij + w_ij x_i`` to send this round, one per neighbour.
-
-    Parameters
-    ----------
-    sent : mapping int -> ndarray, shape (d, d)
-        ``A_ij`` through the previous round (missing: zero).
-    weights : mapping int -> float
-        ``w_ij`` of this round.
-    x_i : ndarray, shape (d, d)
-    """
-    out = {}
-    for j in sorted(weights):
-        previous = sent.get(j)
-        out[j] = weights[j] * x_i if previous is None else previous + weights[j] * x_i
-    return out
-
-
-def flow_receive(flows, sent, received):
-    """Return the flows ``f_ij = A_ij - A_ji`` updated for the neighbours heard this round.
-
-    Parameters
-    ----------
-    flows : mapping int -> ndarray, shape (d, d)
-        The flows as of the last message from each neighbour.
-    sent : mapping int -> ndarray
-        ``A_ij`` through this round (from :func:`flow_send`).
-    received : mapping int -> ndarray
-        ``A_ji`` through this round, for the neighbours whose message arrived.
-    """
-    out = dict(flows)
-    for j in sorted(received):
-        out[j] = sent[j] - received[j]
-    return out
-
-
-def flow_state(phi_i, flows):
-    """Return ``x_i = phi_i - sum_j f_ij``, neighbours summed in increasing order."""
-    out = np.array(phi_i, dtype=float)
-    for j in sorted(flows):
-        out = out - flows[j]
-    return out
-
+__all__ = ["FLOW", "Flow", "FlowNode"]
 
 class FlowNode(Node):
     """One sensor of estimator "flow": its running sums ``A_ij`` and flows ``f_ij``, on plain floats.
@@ -110,8 +32,9 @@ class FlowNode(Node):
     on receipt of ``A_ji``, ``f_ij = A_ij - A_ji``; then ``x_i = phi_i - sum_j f_ij``
     (neighbours in increasing order). A lost message keeps the edge's last flow; a
     neighbour that leaves takes its flow with it (:meth:`forget`); one that rejoins starts
-    its edge with no flow (:meth:`admit`). The operations are those of :func:`flow_send`,
-    :func:`flow_receive` and :func:`flow_state` on arrays, element by element.
+    its edge afresh on both ends at the same round (:meth:`admit`): neither ``A_ij`` nor
+    ``f_ij`` exists yet, so ``f_ij = f_ji = 0`` and ``sum_i x_i = sum_i phi_i`` over the
+    sensors in the run holds through the re-admission (a rejoiner starts with ``x_i = phi_i``).
     """
 
     __slots__ = ("phi", "sent", "flows", "_next")
@@ -122,7 +45,12 @@ class FlowNode(Node):
         self.sent, self.flows, self._next = {}, {}, {}
 
     def inject(self, phi_new, phi_old):
-        self.phi = phi_new
+        phi = self.phi
+        self.phi = phi_new if len(phi_new) == len(phi) else list(phi_new) + phi[len(phi_new):]
+
+    def shift(self, offset, new, old):
+        self.phi = list(self.phi[:offset]) + list(new)
+        self.refresh()
 
     def message(self, r, hood):
         x, sent, out = self.x, self.sent, {}

@@ -12,7 +12,7 @@ running sum). Every measure is taken over the sensors alive at that step.
 
 A sensor that left may rejoin at a given step (``rejoins``, estimator ``"flow"``): it
 starts afresh from its initial position with ``x = phi`` and no flow, and each of its
-neighbours alive then takes it in with no flow on their edge (:func:`consensus.estimators.flow.flow_admit`),
+neighbours alive then takes it in with no flow on their edge (:meth:`consensus.estimators.flow.FlowNode.admit`),
 so ``sum x = sum phi`` over the sensors in the run holds through the re-admission.
 
 The run itself is :func:`consensus.estimators.swarm.run_estimator` with ``robust=True``:

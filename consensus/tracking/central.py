@@ -15,16 +15,20 @@ One time step ``k`` (``t_k = k dt``, ``k = 0 .. K-1``):
 Everything here maps arrays to arrays; the streams are created from the seed.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from consensus.problem.bounds import optimality_error
-from consensus.estimators.dac import dac_step
+from consensus.estimators.base import Setup
+from consensus.estimators.dac import DAC
+from consensus.estimators.rounds import Rounds
 from consensus.tracking.ekf import ekf_step
-from consensus.network.graphs import sensor_weights
+from consensus.network.graphs import edges_of
 from consensus.problem.law import INTEGRATORS, History
-from consensus.problem.placement import PlacementError, bearings, fisher_G, local_term
+from consensus.problem.divergence import finite_floats
+from consensus.problem.local import phi as local_phi
+from consensus.problem.placement import PlacementError, bearings, fisher_G
 from consensus.tracking.ranging import measure_range, noise_draws, noise_stream
 
 __all__ = [
@@ -82,43 +86,51 @@ class Still(AllToAll):
 
 @dataclass
 class DacState:
-    """Per-sensor state of the dac law: positions, consensus variables, last local terms."""
+    """Per-sensor state of the dac law: positions, every sensor's estimator node, last local terms."""
 
     s: list
-    x: list
+    net: object
     phi: list
 
 
 @dataclass(frozen=True)
 class Dac:
-    """The dac law (estimator "dac", :mod:`consensus.estimators.dac`) over ``graph``, with ``phi_i`` taken about the estimate.
+    """The dac law (estimator "dac", its per-sensor :class:`~consensus.estimators.dac.DacNode`) over
+    ``graph``, with ``phi_i`` taken about the estimate.
 
     ``x_i(0) = phi_i(s_i(0), p_hat(0))`` with the initial estimate. After a move,
     ``x_i <- sum_j w_ij x_j + phi_i(new) - phi_i(old)`` where ``phi_i(old)`` is the term
     this sensor injected last (about the estimate of its time), so ``sum_i x_i`` stays
-    ``sum_i phi_i`` as the estimate changes.
+    ``sum_i phi_i`` as the estimate changes. The rounds are those of every other engine
+    (:class:`consensus.estimators.rounds.Rounds`), on plain floats.
     """
 
     graph: object
     rounds_per_step: int = 1
     weights: str = "metropolis"
-    local: list = field(init=False, compare=False)
-
-    def __post_init__(self):
-        object.__setattr__(self, "local", sensor_weights(self.graph, self.weights))
 
     def start(self, s0, p_hat, c):
         """Return the initial :class:`DacState`."""
-        s = [np.array(row, dtype=float) for row in s0]
-        phi = [local_term(s[i], p_hat, c[i]) for i in range(len(s))]
-        return DacState(s, list(phi), phi)
+        s = [tuple(float(v) for v in row) for row in np.asarray(s0, dtype=float)]
+        p_hat = [float(v) for v in p_hat]
+        phi = [local_phi(s[i], p_hat, float(c[i])) for i in range(len(s))]
+        setup = Setup(n=len(s), dim=len(p_hat), edges=edges_of(self.graph), weights=self.weights,
+                      rounds_per_step=self.rounds_per_step)
+        return DacState(s, Rounds(DAC, self.graph, setup, None, phi), phi)
 
     def step(self, state, law):
         """Return the state after one move and ``rounds_per_step`` consensus rounds."""
-        s, x, phi = dac_step(law, state.s, state.x, state.phi, self.local, self.rounds_per_step)
-        if x is None:
+        net, n = state.net, len(state.s)
+        live = list(range(n))
+        s = [law.local(i).move(state.s[i], [n * v for v in net.nodes[i].x]) for i in live]
+        if not all(finite_floats(row) for row in s):
             raise PlacementError("the positions stopped being finite; their bearings are undefined")
-        return DacState(s, x, phi)
+        phi = [law.local(i).phi(s[i]) for i in live]
+        for i in live:
+            net.nodes[i].inject(phi[i], state.phi[i])
+        for r in range(self.rounds_per_step):
+            net.round(0, r, live)
+        return DacState(s, net, phi)
 
     def positions(self, state):
         """Return the placement of a state, shape (n, d)."""
@@ -126,7 +138,8 @@ class Dac:
 
     def G_hat(self, state):
         """Return every sensor's ``G_hat_i = n x_i``, shape (n, d, d)."""
-        return len(state.x) * np.array(state.x)
+        n, d = len(state.s), len(state.s[0])
+        return n * np.array([node.x for node in state.net.nodes]).reshape(n, d, d)
 
 
 @dataclass
