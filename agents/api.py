@@ -59,7 +59,7 @@ def run(scenario, *, engine="reference", set=None, out=None, plots=False, quiet=
     KeyboardInterrupt
         After Ctrl-C: the engine has stopped its processes and the folder (if any) is written.
     """
-    from agents.engines.select import run_scenario
+    from agents.engines.select import check_engine, run_scenario
     from agents.outcome import Run
     from agents.results.folder import write_folder
     from agents.results.summary import build_summary, consensus_errors
@@ -69,6 +69,7 @@ def run(scenario, *, engine="reference", set=None, out=None, plots=False, quiet=
     if plots and out is None:
         raise ValueError("plots: the plots are drawn in the results folder; give out as well")
     sc = resolve(scenario, set)
+    check_engine(sc, engine)  # what the engine refuses, before a folder is made
     folder = None if out is None else Path(out)
     if folder is not None:
         try:

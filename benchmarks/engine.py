@@ -8,7 +8,7 @@ fixed number of steps. The run is ``swarm run SCENARIO --engine processes --out 
 
 Usage::
 
-    python benchmarks/engine.py --n 10 --graph cycle --steps 500 [--m 1] [--json]
+    python benchmarks/engine.py --n 10 --graph cycle --steps 500 [--m 1] [--estimator flow] [--json]
 """
 
 import argparse
@@ -34,7 +34,7 @@ __all__ = ["scenario_toml", "run_engine"]
 SAMPLE_PERIOD_S = 0.25
 
 
-def scenario_toml(graph, n, *, steps, rounds_per_step=1, seed=0, timeout_s=10.0):
+def scenario_toml(graph, n, *, steps, rounds_per_step=1, seed=0, timeout_s=10.0, estimator="dac"):
     """Return the TOML text of the benchmark scenario of ``graph`` on ``n`` sensors.
 
     Sensors sit at seeded random directions from the target, 5 to 10 units away; the step
@@ -66,8 +66,8 @@ steps = {steps}
 graph = "{graph}"
 rounds_per_step = {rounds_per_step}
 timeout_s = {timeout_s!r}
-# The paper's plain iteration, as measured in the README's tables (the default is "flow").
-estimator = "dac"
+# "dac": the paper's plain iteration, as measured in the README's tables (the default is "flow").
+estimator = "{estimator}"
 """
 
 
@@ -94,7 +94,7 @@ def _stop(proc, sampler):
 
 
 def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes",
-               timeout_s=10.0, run_timeout_s=None, swarm=None, same_layout=False):
+               timeout_s=10.0, run_timeout_s=None, swarm=None, same_layout=False, estimator="dac"):
     """Run ``swarm run`` once on the benchmark scenario; return its timing and memory figures.
 
     With ``same_layout`` the run is started under ``setarch -R``: the launcher and every
@@ -111,7 +111,7 @@ def run_engine(graph, n, *, steps, rounds_per_step=1, seed=0, engine="processes"
     with tempfile.TemporaryDirectory(prefix="bench-engine-") as tmp:
         path = os.path.join(tmp, "scenario.toml")
         with open(path, "w") as fh:
-            fh.write(scenario_toml(graph, n, steps=steps, rounds_per_step=rounds_per_step,
+            fh.write(scenario_toml(graph, n, steps=steps, rounds_per_step=rounds_per_step, estimator=estimator,
                                    seed=seed, timeout_s=timeout_s))
         out = os.path.join(tmp, "out")
         argv = [*layout_prefix(same_layout), swarm, "run", path, "--engine", engine, "--out", out,
@@ -198,15 +198,17 @@ def main(argv=None):
     parser.add_argument("--m", type=int, default=1, help="rounds_per_step")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--engine", default="processes", choices=("processes", "reference"))
+    parser.add_argument("--estimator", default="dac", help="network.estimator (default: dac)")
     parser.add_argument("--print-scenario", action="store_true", help="print the TOML and exit")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     if args.print_scenario:
-        print(scenario_toml(args.graph, args.n, steps=args.steps, rounds_per_step=args.m, seed=args.seed))
+        print(scenario_toml(args.graph, args.n, steps=args.steps, rounds_per_step=args.m, seed=args.seed,
+                            estimator=args.estimator))
         return 0
     try:
         fig = run_engine(args.graph, args.n, steps=args.steps, rounds_per_step=args.m,
-                         seed=args.seed, engine=args.engine)
+                         seed=args.seed, engine=args.engine, estimator=args.estimator)
     except RuntimeError as exc:
         print(f"engine: {exc}", file=sys.stderr)
         return 1

@@ -109,6 +109,7 @@ def test_the_registry_takes_an_entry_point_and_checks_what_it_gives(monkeypatch)
         registry.get("nothing")
 
 
+@pytest.mark.slow
 def test_its_options_are_checked_by_its_own_declaration(lazy_env):
     bad = _swarm(lazy_env, "run", *SCENARIO, "--set", "network.estimator_options.laziness=2")
     assert bad.returncode == 2
@@ -121,6 +122,7 @@ def test_its_options_are_checked_by_its_own_declaration(lazy_env):
         "(its options: laziness)"]
 
 
+@pytest.mark.slow
 def test_the_vectorized_engine_refuses_it_in_one_line(lazy_env, tmp_path):
     out = tmp_path / "run"
     done = _swarm(lazy_env, "run", *SCENARIO, "--engine", "vectorized", "--out", str(out))
