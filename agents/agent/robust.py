@@ -141,6 +141,8 @@ class RobustSensor(Sensor):
 
     def start_node(self, phi):
         node = super().start_node(phi)
+        if not isinstance(self.io, HeardRounds):  # a fixed graph (a consensus-tracking run without faults)
+            return node
         self.io.node = node
         self.io.sync()
         for j in sorted(self._admitted):
