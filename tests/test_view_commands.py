@@ -35,7 +35,7 @@ def folders(tmp_path_factory):
         "ring": ("swarm-ellipse-path-2d", ["control.steps=150"]),
         "kill": ("faults-cycle10-kill", ["control.steps=200"]),
         "track": ("paper-tracking", ["tracking.duration=4.0"]),
-        "failed": ("fig4b-ellipse-2d-n3", ["control.step=1000"]),
+        "failed": ("fig4b-ellipse-2d-n3", ["control.step=50"]),
     }
     for name, (scenario, sets) in runs.items():
         out = io.StringIO()

@@ -128,7 +128,9 @@ def run_in_process(scenario, runners):
 
 def cut_divergence(scenario, history, label=""):
     """Return ``(history, reason)``: :func:`consensus.problem.divergence.cut_at_divergence` for a scenario."""
-    return cut_at_divergence(history, scenario.c, scenario.dim, scenario["control"]["step"], label)
+    law = scenario.law()
+    return cut_at_divergence(history, scenario.c, scenario.dim, scenario["control"]["step"], label,
+                             (law.k_I, law.k_E))
 
 
 def _run_swarm(scenario, law, runners):

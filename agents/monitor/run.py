@@ -65,7 +65,8 @@ def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=Non
 def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     collector = monitor.collector
     law, ctl = scenario.law(), scenario["control"]
-    swarm, diverged = cut_at_divergence(collector.history(), scenario.c, scenario.dim, ctl["step"])
+    gains = (law.k_I, law.k_E)
+    swarm, diverged = cut_at_divergence(collector.history(), scenario.c, scenario.dim, ctl["step"], gains=gains)
     if diverged:
         status, reason = "failed", diverged
     t_base = time.monotonic()
@@ -73,7 +74,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
     steps = collector.steps if status == "completed" else swarm.steps
     baseline, base_diverged = cut_at_divergence(run_all_to_all(law, scenario.positions, steps,
                                                                tolerance=ctl["tolerance"]),
-                                                scenario.c, scenario.dim, ctl["step"], "the baseline ")
+                                                scenario.c, scenario.dim, ctl["step"], "the baseline ", gains)
     if base_diverged and status == "completed":
         status, reason = "failed", base_diverged
     wall = (t_end - t_start) if t_start is not None else 0.0

@@ -19,7 +19,7 @@ MAX_FRAMES = 240
 
 
 class NothingToDraw(RuntimeError):
-    """A results folder whose run recorded no placement at all (it ended before step 0)."""
+    """A results folder whose run recorded fewer than two placements (nothing moves: no animation)."""
 
 
 def frame_steps(steps, max_frames=MAX_FRAMES):
@@ -69,6 +69,8 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
     ------
     agents.view.folder.BadRunDir
         Not a results folder, or an output the machine cannot write.
+    NothingToDraw
+        The run recorded fewer than two placements (none, or only the initial one).
     """
     from pathlib import Path
 
@@ -85,6 +87,9 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
     positions = np.asarray(traj["positions"], dtype=float)
     if len(positions) == 0 or not np.isfinite(positions[0]).all():
         raise NothingToDraw(f"{run_dir}: the run recorded no placement to animate ({run.status})")
+    if len(positions) < 2:
+        raise NothingToDraw(f"{run_dir}: the run recorded only its initial placement, one frame: nothing to "
+                            f"animate ({run.status}{': ' + run.summary['reason'] if run.summary.get('reason') else ''})")
     steps = len(positions) - 1
     frames = frame_steps(steps, max_frames)
     scene = Scene(run, positions, _alive(run.summary, positions.shape[1], steps))

@@ -55,7 +55,7 @@ class _Swarm:
         self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, self.n)
         self.W = consensus_matrix(self.edges, weights)
         self.phi = self._phi()
-        self.rec, self.bound = Recorder(steps, check_every(every), (self.n, self.d), True), run_bound(law)
+        self.rec, self.bound = Recorder(steps, check_every(every), (self.n, self.d), True, box=True), run_bound(law)
         self.errors, self.diverged = [], None
 
     def _phi(self):
@@ -138,6 +138,8 @@ def run_accelerated(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
             if not run.finite(x):
                 break
             row = run.record(k, x)
+            if run.rec.left is not None:
+                break
     return run.history()
 
 
@@ -168,4 +170,6 @@ def run_finite_time(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
             if not run.finite(x):
                 break
             row = run.record(k, x)
+            if run.rec.left is not None:
+                break
     return run.history()

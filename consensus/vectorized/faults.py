@@ -49,7 +49,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
         raise ValueError(f"estimator: expected 'flow' or 'dac', got {estimator!r}")
     s, steps = _placement(s0, law), _steps(steps)
     swarm = _Swarm(law, s, graph, estimator, float(loss), int(seed))
-    rec = Recorder(steps, check_every(every), s.shape, True)
+    rec = Recorder(steps, check_every(every), s.shape, True, box=True)
     alive = [swarm.alive.copy()]
     row = swarm.record(rec, 0)
     departures = dict(departures or {})
@@ -61,10 +61,15 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
         swarm.step(k, int(rounds_per_step))
         alive.append(swarm.alive.copy())
         row = swarm.record(rec, k + 1)
+        if rec.left is not None:
+            break
     positions, G_hat, stored = rec.arrays()
     obj, err, v_e, cons = rec.columns()
-    return FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored, alive=np.array(alive),
-                        consensus_error=cons, lost=swarm.lost)
+    out = FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored, alive=np.array(alive),
+                       consensus_error=cons, lost=swarm.lost)
+    if rec.left is not None:
+        out.diverged_at, out.diverged_what = rec.left
+    return out
 
 
 def run_flow(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: int = 1,

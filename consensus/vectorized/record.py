@@ -9,6 +9,7 @@ step, so that its memory is bounded by ``n (K / k + 2)`` rows whatever K is. The
 import numpy as np
 
 from consensus.problem.bounds import lower_bound
+from consensus.problem.divergence import LEFT_BOX, left_box, start_box
 from consensus.problem.law import History
 from consensus.problem.placement import V_I
 
@@ -43,9 +44,14 @@ class Recorder:
         Shape of one placement, (n, d).
     with_G_hat : bool
         Whether the run has estimates ``G_hat`` (n, d, d).
+    box : bool
+        Watch every step's placement against the start's box
+        (:func:`consensus.problem.divergence.start_box`): :attr:`left` is then the first
+        step out of it (the runner stops there; the history's ``diverged_at``), so a run
+        stops on the step the reference's history is cut at, before its numbers overflow.
     """
 
-    def __init__(self, steps, every, shape, with_G_hat):
+    def __init__(self, steps, every, shape, with_G_hat, box=False):
         self.every = check_every(every)
         rows = steps // self.every + 2
         n, d = shape
@@ -53,6 +59,7 @@ class Recorder:
         self.G_hat = np.empty((rows, n, d, d)) if with_G_hat else None
         self.stored, self.rows = [], []
         self.last = None
+        self.box, self.watch, self.left = None, box, None
 
     def add(self, k, s, G_hat, row):
         """Record step ``k``: its measures ``row`` (a tuple), and its arrays if ``k`` is due.
@@ -64,8 +71,17 @@ class Recorder:
         """
         self.rows.append(row)
         self.last = (k, s, G_hat)
+        if self.watch:
+            self._watch(k, s)
         if k % self.every == 0:
             self._store(k, s, G_hat)
+
+    def _watch(self, k, s):
+        if self.box is None:
+            self.box = start_box(s)
+        elif self.left is None and left_box(s, self.box):
+            finite = bool(np.isfinite(s).all())
+            self.left = (k, LEFT_BOX if finite else "the positions stopped being finite")
 
     def _store(self, k, s, G_hat):
         j = len(self.stored)
@@ -94,8 +110,11 @@ class Recorder:
         """Return the :class:`~consensus.problem.law.History` of rows (objective, optimality error, V_E)."""
         positions, G_hat, stored = self.arrays()
         cols = self.columns()
-        return History(positions, cols[0], cols[1], cols[2], G_hat, stored_steps=stored,
-                       consensus_error=consensus)
+        out = History(positions, cols[0], cols[1], cols[2], G_hat, stored_steps=stored,
+                      consensus_error=consensus)
+        if self.left is not None:
+            out.diverged_at, out.diverged_what = self.left
+        return out
 
 
 def run_bound(law):

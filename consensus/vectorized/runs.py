@@ -56,7 +56,7 @@ def run_all_to_all(law: Law, s0: np.ndarray, steps: int, *, integrator: str = "e
         Keep the placement of every ``every``-th step (and of the last).
     """
     step, s, steps = INTEGRATORS[integrator], _placement(s0, law), _steps(steps)
-    rec, bound = Recorder(steps, check_every(every), s.shape, False), run_bound(law)
+    rec, bound = Recorder(steps, check_every(every), s.shape, False, box=True), run_bound(law)
     row, _ = measures(law, s, bound)
     rec.add(0, s, None, row)
     for k in range(1, steps + 1):
@@ -65,6 +65,8 @@ def run_all_to_all(law: Law, s0: np.ndarray, steps: int, *, integrator: str = "e
         s = step(law, s)
         row, _ = measures(law, s, bound)
         rec.add(k, s, None, row)
+        if rec.left is not None:
+            break
     return rec.history()
 
 
@@ -89,7 +91,7 @@ def run_distributed(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
         raise ValueError(f"rounds_per_step: expected an integer >= 1, got {rounds_per_step!r}")
     edges = graph if hasattr(graph, "reverse") else edges_of(graph, len(s))
     plan = DacPlan(LawArrays.of(law), consensus_matrix(edges, weights), rounds_per_step)
-    rec, bound = Recorder(steps, check_every(every), s.shape, True), run_bound(law)
+    rec, bound = Recorder(steps, check_every(every), s.shape, True, box=True), run_bound(law)
     state, errors, spare = dac_start(plan, s), [], None
     row = _dac_record(rec, 0, plan, state, bound)
     for k in range(1, steps + 1):
@@ -98,6 +100,8 @@ def run_distributed(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
         spare, (state, error) = state, dac_step(plan, state, spare)
         errors.append(error)
         row = _dac_record(rec, k, plan, state, bound)
+        if rec.left is not None:
+            break
     errors.append(consensus_error_of(plan, state))
     return rec.history(consensus=np.array(errors))
 
