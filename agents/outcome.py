@@ -2,29 +2,9 @@
 
 import numpy as np
 
-from agents.checks import check_number
+from agents.results.settle import settled_step
 
 __all__ = ["Run", "Trajectory", "settled_step"]
-
-
-def settled_step(errors, tol):
-    """Return the first step from which ``errors`` stay at or below ``tol`` to the end, or None.
-
-    A NaN counts as above ``tol``; an empty array has no such step.
-
-    Examples
-    --------
-    >>> settled_step(np.array([3.0, 0.5, 2.0, 0.1, 0.0]), 1.0)
-    3
-    >>> settled_step(np.array([3.0, 0.5]), 0.1) is None
-    True
-    """
-    check_number(tol, "tol")
-    errors = np.asarray(errors, dtype=float)
-    above = np.flatnonzero(~(errors <= tol))
-    if errors.size == 0 or (above.size and above[-1] == errors.size - 1):
-        return None
-    return int(above[-1]) + 1 if above.size else 0
 
 
 def _array(history, name, shape):

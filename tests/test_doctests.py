@@ -13,7 +13,7 @@ import consensus
 MATH = sorted(m.name for m in pkgutil.walk_packages(consensus.__path__, "consensus.")
               if not m.name.startswith("consensus.vectorized."))
 MODULES = ["consensus"] + MATH + [
-    "scenarios.loader", "agents.results.ids", "agents.results.console", "agents.fingerprint",
+    "scenarios.loader", "agents.results.ids", "agents.results.console", "agents.results.settle", "agents.fingerprint",
     "agents.transport.errors"]
 
 
@@ -72,5 +72,6 @@ def test_the_readme_example_of_the_python_api_runs():
 
 
 def test_the_api_docstring_examples():
-    result = doctest.testmod(importlib.import_module("agents.outcome"), optionflags=doctest.ELLIPSIS)
-    assert result.attempted >= 2 and result.failed == 0
+    results = [doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+               for name in ("agents.outcome", "agents.results.settle")]   # settled_step lives in the second
+    assert sum(r.attempted for r in results) >= 2 and not any(r.failed for r in results)

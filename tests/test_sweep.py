@@ -67,6 +67,9 @@ def test_a_sweep_row_equals_the_single_run_and_a_rerun_resumes(tmp_path):
     expected = read_summary(single)
     row = rows[3]
     assert int(row["steps_to_1e-6"]) == expected["steps_to_1e-6"]
+    # The baseline's column is the baseline's (the path lags it), not the swarm's again.
+    assert int(row["baseline_steps_to_1e-6"]) == expected["baseline"]["steps_to_1e-6"] != expected["steps_to_1e-6"]
+    assert int(row["settled_steps_to_1e-6"]) == expected["settled_steps_to_1e-6"]
     assert float(row["final_optimality_error"]) == expected["final"]["optimality_error"]
     assert float(row["rho"]) == expected["network"]["rho"]
     assert read_summary(row["run"])["steps_to_1e-6"] == expected["steps_to_1e-6"]

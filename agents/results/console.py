@@ -2,8 +2,10 @@
 
 Besides the numbers of the swarm it tells, when they apply, a tracking run's result
 (RMSE moving vs stationary) and a fault run's story (who left, when, when the
-survivors recovered); an optimality error at round-off level is printed as such, and
-a run that never reached 1e-6 says so.
+survivors' consensus and optimality recovered, the messages lost); an optimality error
+at round-off level is printed as such, and a run that never reached 1e-6 says so. The
+steps to 1e-6 are the first crossing and, when the error went back up, the step it
+settled from (``settled_steps_to_1e-6``), both labelled.
 """
 
 import sys
@@ -47,15 +49,28 @@ def _angles_text(final):
     return f"{stats['pairs']} pairs, from {stats['min']:.2f} to {stats['max']:.2f}{mean}"
 
 
+def _steps_text(block):
+    """``k`` or, when the error went back above 1e-6 after its first crossing, ``k first, j settled``.
+
+    >>> _steps_text({"steps_to_1e-6": 767, "settled_steps_to_1e-6": 1600})
+    '767 first, 1600 settled'
+    >>> _steps_text({"steps_to_1e-6": 668, "settled_steps_to_1e-6": 668})
+    '668'
+    """
+    k, settled = block.get("steps_to_1e-6"), block.get("settled_steps_to_1e-6", block.get("steps_to_1e-6"))
+    if k is None or settled == k:
+        return _fmt(k, "d")
+    return f"{k} first, {_fmt(settled, 'd')} settled"
+
+
 def _convergence_line(s):
-    base = s["baseline"]
-    k, kb = s["steps_to_1e-6"], base["steps_to_1e-6"]
+    k = s["steps_to_1e-6"]
     wall = _fmt(s["timing"].get("wall_s"), ".2f")
     if k is None and s["status"] == "completed":
         told = f"  did not reach {CONVERGED_TEXT} in {s['steps']} steps"
     else:
-        told = f"  steps to {CONVERGED_TEXT}: {_fmt(k, 'd')}"
-    return told + f" (baseline {_fmt(kb, 'd')}), {s['steps']} steps in {wall} s"
+        told = f"  steps to {CONVERGED_TEXT}: {_steps_text(s)}"
+    return told + f" (baseline {_steps_text(s['baseline'])}), {s['steps']} steps in {wall} s"
 
 
 def _tracking_lines(block):
@@ -64,10 +79,28 @@ def _tracking_lines(block):
     return [f"  tracking RMSE: {', '.join(parts)}"] if parts else []
 
 
-def _faults_lines(block, final, n):
+def _lost_line(block):
+    """The messages a fault run lost or dropped, by reason, from its ``faults.dropped``."""
+    dropped = {k: v for k, v in (block.get("dropped") or {}).items() if isinstance(v, int) and v}
+    if not dropped:
+        return ["  messages: none lost"] if (block.get("injected") or {}).get("loss") else []
+    return ["  messages: " + ", ".join(f"{v} {k}" for k, v in sorted(dropped.items()))]
+
+
+def _optimality_line(s, after):
+    """When the survivors' optimality error settled at or below 1e-6, against the last departure."""
+    settled = s.get("settled_steps_to_1e-6")
+    if settled is None:
+        return f"  optimality not recovered: the survivors' error did not settle at or below {CONVERGED_TEXT}"
+    when = f"{settled - after} steps after step {after}" if settled >= after else f"through step {after}"
+    return f"  optimality recovered: the survivors' error at or below {CONVERGED_TEXT} from step {settled} on ({when})"
+
+
+def _faults_lines(block, final, n, s=None):
     departed = block.get("departed") or []
     if not departed:
-        return ["  faults: nobody left the run"] if block.get("injected", {}).get("crashes") else []
+        lines = ["  faults: nobody left the run"] if block.get("injected", {}).get("crashes") else []
+        return lines + _lost_line(block)
     who = ", ".join(f"agent {d['agent']} ({d.get('cause', 'left')}) at step {d['step']}" for d in departed)
     lines = [f"  faults: {who}; {final.get('n', n)} survivors of {n}"]
     for r in block.get("rejoined") or []:
@@ -76,7 +109,9 @@ def _faults_lines(block, final, n):
     recovered = block.get("recovered_step")
     lines.append(f"  recovered: consensus error below 1e-6 from step {recovered} on" if recovered is not None
                  else "  not recovered: the survivors' consensus error did not stay below 1e-6")
-    return lines
+    if s is not None and s.get("status") != "failed":
+        lines.append(_optimality_line(s, max(d["step"] for d in departed)))
+    return lines + _lost_line(block)
 
 
 def summary_lines(s, out):
@@ -98,7 +133,7 @@ def summary_lines(s, out):
     if isinstance(s.get("tracking"), dict):
         lines += _tracking_lines(s["tracking"])
     if isinstance(s.get("faults"), dict):
-        lines += _faults_lines(s["faults"], final, s["n"])
+        lines += _faults_lines(s["faults"], final, s["n"], s)
     lines.append(f"  results: {out}")
     return lines
 

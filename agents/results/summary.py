@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from agents.results.settle import settled_step
 from agents.results.survivors import describe_faults
 from consensus.problem.bounds import irregularity, lower_bound
 from agents.results.angles import angle_fields
@@ -25,6 +26,7 @@ __all__ = [
     "jsonable",
     "network_block",
     "sorted_edges",
+    "settled_steps_to",
     "steps_to",
     "timeseries_rows",
 ]
@@ -38,7 +40,7 @@ EDGES_LISTED_MAX = 5000
 #: Top-level keys of summary.json that ``RunResult.extra`` must not replace.
 STANDARD_KEYS = (
     "scenario", "description", "engine", "status", "reason", "dim", "n", "k0",
-    "lower_bound", "target", "steps", "steps_to_1e-6", "initial", "final", "network",
+    "lower_bound", "target", "steps", "steps_to_1e-6", "settled_steps_to_1e-6", "initial", "final", "network",
     "baseline", "timing", "files", "plot_errors", "plots_skipped",
 )
 
@@ -53,6 +55,15 @@ def steps_to(history, threshold=CONVERGED):
         return None
     below = np.flatnonzero(np.asarray(history.optimality_error) < threshold)
     return int(below[0]) if below.size else None
+
+
+def settled_steps_to(history, threshold=CONVERGED):
+    """Return the step from which the optimality error stays at or below ``threshold`` to the end, or None.
+
+    :func:`agents.results.settle.settled_step` of the history's optimality error: unlike
+    :func:`steps_to` (the first crossing) a fault that throws the error back up undoes it.
+    """
+    return None if _length(history) == 0 else settled_step(history.optimality_error, threshold)
 
 
 def consensus_errors(history, law):
@@ -166,12 +177,14 @@ def build_summary(result, *, consensus=_UNSET):
         "steps": max(_length(swarm) - 1, 0),
         # A failed run is never counted as converged (a diverging one passes below 1e-6).
         "steps_to_1e-6": None if result.status == "failed" else steps_to(swarm),
+        "settled_steps_to_1e-6": None if result.status == "failed" else settled_steps_to(swarm),
         "initial": _measures(swarm, 0) if _length(swarm) else None,
         "final": _final(swarm, law.p, consensus),
         "network": network_block(sc),
         "baseline": {
             "steps": max(_length(baseline) - 1, 0),
             "steps_to_1e-6": steps_to(baseline),
+            "settled_steps_to_1e-6": settled_steps_to(baseline),
             "final": _final(baseline, law.p, None),
         },
         "timing": dict(result.timing),

@@ -36,13 +36,18 @@ def check_command(out, command):
 
 
 def read_rows(out, keys):
-    """Return ``{combination key: row}`` of the finished rows of ``out/sweep.csv`` (empty if none)."""
+    """Return ``{combination key: row}`` of the finished rows of ``out/sweep.csv`` (empty if none).
+
+    A row is finished when its status is in :data:`DONE` and, but for an ``invalid`` one, its
+    run's folder holds a ``summary.json`` (a row whose run raised has none: it runs again).
+    """
     path = Path(out) / "sweep.csv"
     if not path.exists():
         return {}
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
-    return {tuple(r[k] for k in keys): r for r in rows if r.get("status") in DONE}
+    return {tuple(r[k] for k in keys): r for r in rows if r.get("status") in DONE
+            and (r["status"] == "invalid" or (r.get("run") and (Path(r["run"]) / "summary.json").is_file()))}
 
 
 def write_rows(out, keys, rows):

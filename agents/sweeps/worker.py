@@ -13,7 +13,7 @@ from scenarios import ScenarioError, load_scenario
 __all__ = ["RESULT_COLUMNS", "init_worker", "run_combination", "run_task"]
 
 #: The columns of ``sweep.csv`` after the varied keys.
-RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "rho",
+RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "settled_steps_to_1e-6", "rho",
                   "final_optimality_error", "final_consensus_error", "wall_s", "rounds_per_s", "run")
 
 
@@ -95,6 +95,7 @@ def run_combination(scenario_ref, overrides, engine, run_dir):
     row.update({
         "status": summary["status"], "reason": summary["reason"], "n": summary["n"], "steps": summary["steps"],
         "steps_to_1e-6": summary["steps_to_1e-6"], "baseline_steps_to_1e-6": summary["baseline"]["steps_to_1e-6"],
+        "settled_steps_to_1e-6": summary.get("settled_steps_to_1e-6"),
         "rho": network.get("rho"), "final_optimality_error": final.get("optimality_error"),
         "final_consensus_error": final.get("consensus_error"), "wall_s": timing.get("wall_s"),
         "rounds_per_s": timing.get("rounds_per_s"), "run": str(run_dir),
