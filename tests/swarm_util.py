@@ -3,6 +3,7 @@
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -76,15 +77,49 @@ def free_port():
     raise RuntimeError("no free port below 32768")
 
 
+def default_sigint():
+    """A ``preexec_fn``: give the child the default SIGINT disposition.
+
+    A shell that runs the suite in the background (``nohup .ci/run &``, any background job of
+    a non-interactive shell) ignores SIGINT, and an ignored signal stays ignored across
+    ``exec``: without this the test's Ctrl-C would never reach its child.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def swarm(*args, timeout=120, **kw):
-    """Run the ``swarm`` command line in a fresh interpreter; return the CompletedProcess."""
+    """Run the ``swarm`` command line in a fresh interpreter (SIGINT at its default); return the CompletedProcess."""
+    kw.setdefault("preexec_fn", default_sigint)
     return subprocess.run([swarm_script(), *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
 
 
 def start_swarm(*args, **kw):
-    """Start the ``swarm`` command line in its own session; return the Popen."""
+    """Start the ``swarm`` command line in its own session, SIGINT at its default; return the Popen."""
+    kw.setdefault("preexec_fn", default_sigint)
     return subprocess.Popen([swarm_script(), *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True, **kw)
+
+
+def stop_process(proc, grace_s=20.0):
+    """End a process started by :func:`start_swarm` (a router...) and its group; return its exit code.
+
+    Ctrl-C first (SIGINT: a router ends cleanly, code 0), then SIGTERM to its process group after
+    ``grace_s``, then SIGKILL to the group after ``grace_s`` more: nothing is left behind.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if proc.poll() is not None:
+            break
+        try:
+            (proc.send_signal if sig == signal.SIGINT else lambda s: os.killpg(proc.pid, s))(sig)
+            proc.wait(timeout=grace_s)
+        except (subprocess.TimeoutExpired, ProcessLookupError):
+            pass
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    return proc.wait()
 
 
 def read_summary(folder):

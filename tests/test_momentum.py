@@ -93,6 +93,16 @@ def test_more_rounds_a_step_use_the_numerical_minimax_and_the_cap():
     assert np.abs(tracking_gain(lam, beta4, 4)).max() <= worst.min() * (1 + 1e-9)
 
 
+def test_the_cap_rho_squared_holds_a_balanced_momentum_that_would_exceed_it():
+    # One eigenvalue 0.9 (m = 1): t = (0.9 + 0.9 - 2 * 0.81) / (2 - 1.8) = 0.9 and the balance
+    # asks beta = t / (2 - t) = 0.9 / 1.1 = 0.818..., above rho^2 = 0.81: the cap holds it there.
+    assert balanced_momentum(0.9, 0.9) == pytest.approx(0.9 / 1.1, abs=1e-12)
+    assert 0.9 / 1.1 > 0.81
+    assert tracking_momentum([0.9]) == pytest.approx(0.81, abs=2.0 ** -29)
+    # Below the cap it is not touched: eigenvalues -0.5, 0.5 give 0.25 / 1.75 < 0.25.
+    assert tracking_momentum([-0.5, 0.5]) == pytest.approx(0.25 / 1.75, abs=2.0 ** -29)
+
+
 def test_momentum_for_a_graph_is_the_rule_of_its_weights_and_rounds():
     graph = build_graph("grid", 12, seed=0)
     W = weight_matrix(graph)

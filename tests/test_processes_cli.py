@@ -18,7 +18,7 @@ from conftest import agent_processes, swarm_processes
 from agents.engines.children import TERM_GRACE_S
 from agents.monitor.monitor import DONE_GRACE_S
 from swarm_util import (LOAD_SLACK_S, explain, free_port, make_scenario, random_positions, read_summary, start_swarm,
-                        swarm, write_scenario)
+                        stop_process, swarm, write_scenario)
 
 PATH = "swarm-ellipse-path-2d"
 
@@ -121,9 +121,7 @@ def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
         assert monitor.wait(timeout=120) == 0, explain(monitor, tmp_path / "out")
         assert [a.wait(timeout=30) for a in agents] == [0] * sc.n, "\n".join(explain(a) for a in agents)
     finally:
-        for router in routers:
-            router.send_signal(signal.SIGINT)
-        router_codes = [router.wait(timeout=20) for router in routers]
+        router_codes = [stop_process(router) for router in routers]
         for p in [monitor, *agents]:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)

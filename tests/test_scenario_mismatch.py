@@ -7,7 +7,7 @@ import pytest
 
 from agents.fingerprint import differing_keys, fingerprint, mismatch_reason
 from scenarios import load_scenario
-from swarm_util import free_port, read_summary, start_swarm, write_scenario
+from swarm_util import free_port, read_summary, start_swarm, stop_process, write_scenario
 
 NAME = "fig4a-ellipse-2d-n2"
 
@@ -39,8 +39,7 @@ def test_an_agent_with_another_control_step_fails_the_run_naming_it(tmp_path):
         codes = [a.wait(timeout=60) for a in agents]
         errs = [a.stderr.read() for a in agents]
     finally:
-        router.send_signal(signal.SIGINT)
-        router.wait(timeout=20)
+        stop_process(router)
         for p in [monitor, *agents]:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)

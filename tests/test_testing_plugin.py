@@ -13,6 +13,7 @@ import pytest
 
 import agents
 from agents.testing import assert_consensus, assert_converged, stop_processes, swarm_descendants
+from swarm_util import default_sigint
 from test_doctests import API_SECTION, readme_section
 
 RING = "swarm-uav-ugv-ring-3d"
@@ -56,7 +57,7 @@ def _user_pytest(folder, files, *args, **popen):
                                                             "PYTEST_PLUGINS", "PYTHONPATH")}
     return subprocess.Popen([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-q", *args], cwd=folder,
                             env=dict(env, MPLBACKEND="Agg"), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, **popen)
+                            stderr=subprocess.STDOUT, text=True, preexec_fn=default_sigint, **popen)
 
 
 def _finish(proc, timeout=120):

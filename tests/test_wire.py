@@ -72,7 +72,10 @@ def test_non_finite(bad):
 
 
 def test_run_hash_is_stable_and_distinct():
-    assert wire.run_hash("abc") == wire.run_hash("abc")
+    # BLAKE2b with a 64-bit digest, read little-endian: the digests below are coreutils'
+    # `printf abc | b2sum -l 64` (another implementation), so the wire tag cannot drift.
+    assert wire.run_hash("abc") == int.from_bytes(bytes.fromhex("d8bb14d833d59559"), "little")
+    assert wire.run_hash("run-b") == int.from_bytes(bytes.fromhex("c0284b2c3542794b"), "little")
     assert len({wire.run_hash(f"r{i}") for i in range(1000)}) == 1000
 
 

@@ -2,8 +2,6 @@
 honoured by a real router (user/password authentication) and passed to every child."""
 
 import json
-import os
-import signal
 
 import pytest
 import zenoh
@@ -11,7 +9,7 @@ import zenoh
 from agents.cli import main
 from agents.transport.zconfig import LEASE_MS, client_config, router_config
 from swarm_util import (explain, free_port, make_scenario, random_positions, read_summary,
-                        start_swarm, swarm, write_scenario)
+                        start_swarm, stop_process, swarm, write_scenario)
 
 
 def _write(path, text):
@@ -20,14 +18,8 @@ def _write(path, text):
 
 
 def _stop_router(router):
-    """End a `swarm router` with Ctrl-C, or kill its group if it does not stop within 20 s."""
-    router.send_signal(signal.SIGINT)
-    try:
-        router.wait(timeout=20)
-    finally:
-        if router.poll() is None:
-            os.killpg(router.pid, signal.SIGKILL)
-            router.wait()
+    """End a `swarm router` with Ctrl-C, then SIGTERM, then SIGKILL of its group (:func:`stop_process`)."""
+    stop_process(router)
 
 
 @pytest.mark.parametrize("command", [
