@@ -140,3 +140,18 @@ def test_the_energy_and_box_thresholds_are_the_documented_ones():
     inside = still.copy()
     inside[5:, 0, 0] = 0.99 * BOX_FACTOR
     assert first_divergence(_flat(inside, np.ones(12)), c, dim) is None
+
+
+@pytest.mark.parametrize("name", ["paper-tracking", "consensus-tracking-cycle8"])
+def test_a_tracking_run_whose_sensors_fly_off_fails_alike_on_both_in_process_engines(name):
+    # A moving target gives no energy to descend: the box of the start (and a finite estimate) judges.
+    sets = ["control.step=80"]
+    ref, vec = run_reference(load_scenario(name, sets)), run_vectorized(load_scenario(name, sets))
+    assert ref.status == vec.status == "failed" and ref.reason == vec.reason
+    assert "diverged at step " in ref.reason and "lower control.step (now 80); " + LEFT_BOX in ref.reason
+    k = int(ref.reason.split("diverged at step ")[1].split(":")[0])
+    for result in (ref, vec):
+        kept = np.asarray(result.swarm.positions, dtype=float)
+        s0 = kept[0]
+        half = BOX_FACTOR * max(1.0, float(s0.max() - s0.min()))
+        assert len(kept) == k and np.abs(kept - s0).max() <= half   # the steps before it, all inside

@@ -26,9 +26,10 @@ import math
 import numpy as np
 
 from consensus.problem.bounds import lower_bound
+from consensus.problem.local import PlacementError
 
 __all__ = ["BOX_FACTOR", "ENERGY_FACTOR", "LEFT_BOX", "ROSE", "SANE_MARGIN", "cut", "cut_at_divergence", "divergence_reason", "finite_floats", "finite_step",
-           "first_divergence", "left_box", "start_box"]
+           "first_divergence", "left_box", "start_box", "tracking_check"]
 
 #: An optimality error below ``-SANE_MARGIN x lower bound`` is impossible: divergence.
 SANE_MARGIN = 1e-9
@@ -71,6 +72,20 @@ def finite_step(*arrays) -> bool:
 def finite_floats(values) -> bool:
     """Return True when every float of a plain sequence is finite (the agent loop's check)."""
     return all(map(math.isfinite, values))
+
+
+def tracking_check(k, s, box, h, x=None):
+    """Raise a :class:`~consensus.problem.local.PlacementError` saying a tracking run diverged at step ``k``.
+
+    A tracking run's target moves, so its energy is no descent: it is judged by the box of
+    the start (:func:`start_box`) and by its estimate ``x`` (when given) staying finite.
+    The message is :func:`divergence_reason`'s, for the runners' ``failure``.
+    """
+    if x is not None and not np.isfinite(np.asarray(x, dtype=float)).all():
+        raise PlacementError(divergence_reason(k, "the target estimate stopped being finite", h))
+    if left_box(s, box):
+        finite = bool(np.isfinite(np.asarray(s, dtype=float)).all())
+        raise PlacementError(divergence_reason(k, LEFT_BOX if finite else "the positions stopped being finite", h))
 
 
 def first_divergence(history, c, dim: int, gains=(1.0, 1.0)):

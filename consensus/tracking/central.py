@@ -26,7 +26,7 @@ from consensus.estimators.rounds import Rounds
 from consensus.tracking.ekf import ekf_step
 from consensus.network.graphs import edges_of
 from consensus.problem.law import INTEGRATORS, History
-from consensus.problem.divergence import finite_floats
+from consensus.problem.divergence import finite_floats, start_box, tracking_check
 from consensus.problem.local import phi as local_phi
 from consensus.problem.placement import PlacementError, bearings, fisher_G
 from consensus.tracking.ranging import measure_range, noise_draws, noise_stream
@@ -212,7 +212,7 @@ def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
     x, P = np.array(x0, dtype=float), np.array(P0, dtype=float)
     state = mover.start(s0, x, law.c)
     rows, traj = [], [(mover.positions(state), x, mover.G_hat(state))]
-    failure = ""
+    failure, box = "", start_box(s0)
     try:
         for k in range(len(z)):
             t = k * dt
@@ -220,10 +220,12 @@ def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
             s = mover.positions(state)
             m = [measure_range(p, s[i], sigmas[i], z[k, i]) for i in range(len(s))]
             x, P = ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q)
+            tracking_check(len(traj), s, box, law.h, x)
             rows.append((t, p, x, P, s, true_optimality_error(s, p, law.c)))
             steer = replace(law, p=x)
             for _ in range(gradient_steps):
                 state = mover.step(state, steer)
+                tracking_check(len(traj), mover.positions(state), box, law.h)
                 traj.append((mover.positions(state), x, mover.G_hat(state)))
     except PlacementError as exc:
         failure = f"time step {len(rows)}: {exc}"

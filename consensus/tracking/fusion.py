@@ -33,6 +33,7 @@ import numpy as np
 from consensus.estimators.dac import move
 from consensus.faults.runs import survivor_bound
 from consensus.network.graphs import GraphError
+from consensus.problem.divergence import start_box, tracking_check
 from consensus.tracking.info_rounds import InfoNetwork
 from consensus.tracking.infofilter import contribution_i, fuse_i, predict_i
 from consensus.problem.placement import PlacementError, bearings, fisher_G, local_term
@@ -172,6 +173,16 @@ class TrackingRun:
             self.failure = f"time step {len(self.rows)}: {exc}"
         return self.record()
 
+    def check(self, x=None):
+        """Stop the run (a PlacementError) at a sensor out of the start's box or an estimate not finite.
+
+        :func:`consensus.problem.divergence.tracking_check` of the positions (and ``x``, the
+        estimates, when given), naming step ``len(traj)``: the gradient step being taken.
+        """
+        if getattr(self, "box", None) is None:
+            self.box = start_box(self.traj[0][0])
+        tracking_check(len(self.traj), np.asarray(self.s), self.box, self.law.h, x)
+
     def _leave(self, step):
         for i in sorted(i for i, when in self.departures.items() if when == step):
             self.left[i] = step
@@ -234,6 +245,7 @@ class _Run(TrackingRun):
         n_alive = int(self.net.alive.sum())
         for i in self.net.live():
             self.x[i], self.P[i] = self.fuse(self.x[i], self.P[i], self.net.info(i), n_alive)
+        self.check(np.array(self.x))
         self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), np.array(self.x), np.array(self.P)))
 
     def _gradient_step(self, step, m, moving):
@@ -243,6 +255,8 @@ class _Run(TrackingRun):
             law_i = replace(law, p=self.x[i])
             if moving:
                 self.s[i] = move(law_i, i, self.s[i], self.net.G_hat(i))
+        self.check()
+        for i in live:
             phi_new[i] = local_term(self.s[i], self.x[i], law.c[i])
         self.net.rounds(step, m, phi_new)
         self.traj.append(self._snapshot())

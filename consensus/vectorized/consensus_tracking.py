@@ -87,6 +87,7 @@ class _Run(TrackingRun):
         live = self.net.live()
         n_alive = int(self.net.alive.sum())
         self.x[live], self.P[live] = fuse_all(self.x[live], self.P[live], self.net.info()[live], n_alive)
+        self.check(self.x)
         self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), self.x.copy(), self.P.copy()))
 
     def _gradient_step(self, step, m, moving):
@@ -95,6 +96,7 @@ class _Run(TrackingRun):
         if moving:
             G_hat = self.net.G_hat()[live]
             self.s[live] = local_move(own, np.ascontiguousarray(self.s[live].T), G_hat).T
+        self.check()
         g, _ = local_bearings(np.ascontiguousarray(self.s[live].T), own.p)
         self.net.rounds(step, m, local_phi(g, own.c2))
         self.traj.append(self._snapshot())

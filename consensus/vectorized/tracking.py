@@ -14,6 +14,7 @@ import numpy as np
 
 from consensus.tracking.ekf import ekf_predict, range_jacobian, ranges
 from consensus.problem.law import INTEGRATORS, Law
+from consensus.problem.divergence import start_box, tracking_check
 from consensus.problem.placement import PlacementError, bearings, fisher_G
 from consensus.tracking.central import AllToAll, Dac, Still, TrackingRecord
 from consensus.vectorized.arith import LawArrays
@@ -82,6 +83,7 @@ def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np
     seen = Recorder(max(K - 1, 0), every, s0.shape, False)
     bound, rows, steering, failure = run_bound(law), [], [x], ""
     traj.add(0, move.s, move.G_hat(), measures(replace(law, p=x), move.s, bound)[0])
+    box = start_box(move.s)
     try:
         for k in range(K):
             t, s = k * dt, move.s
@@ -90,12 +92,14 @@ def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np
             m = np.sqrt(np.einsum("ij,ij->i", diff, diff)) + sigmas * np.asarray(z[k], dtype=float)
             x, P = ekf_predict(x, P, dt=dt if k else 0.0, q=q)
             x, P = ekf_update_information(x, P, s, m, sigmas)
+            tracking_check(len(steering), s, box, law.h, x)
             G = fisher_G(bearings(s, p), law.c)
             rows.append((t, p, x, P, float(np.sum(G * G)) - bound))
             seen.add(k, s, None, ())
             steer = replace(law, p=x)
             for _ in range(gradient_steps):
                 move.step(steer)
+                tracking_check(len(steering), move.s, box, law.h)
                 steering.append(x)
                 traj.add(len(steering) - 1, move.s, move.G_hat(), measures(steer, move.s, bound)[0])
     except PlacementError as exc:
