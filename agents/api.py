@@ -91,6 +91,7 @@ def run(scenario, *, engine="reference", set=None, out=None, plots=False, quiet=
 def _varied(vary):
     """Return ``vary`` as ``run_sweep`` takes it: ``[(key, [value text, ...]), ...]``."""
     from agents.sources import override_text
+    from agents.sweeps.grid import NONE
 
     if not isinstance(vary, Mapping) or not vary:
         raise TypeError("vary: expected a non-empty mapping of dotted keys to lists of values")
@@ -101,13 +102,14 @@ def _varied(vary):
         if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
             raise TypeError(f"vary[{key!r}]: expected a list of values, got {type(values).__name__}")
         values = list(values)
-        if not values or any(v is None for v in values):
-            raise ValueError(f"vary[{key!r}]: expected a non-empty list of values, none of them None")
-        varied.append((key, [override_text(key, v).partition("=")[2] for v in values]))
+        if not values:
+            raise ValueError(f"vary[{key!r}]: expected a non-empty list of values")
+        # None removes the key for its row, as the value none of --vary does
+        varied.append((key, [NONE if v is None else override_text(key, v).partition("=")[2] for v in values]))
     return varied
 
 
-def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None):  # noqa: A002
+def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None, drop_foreign=False):  # noqa: A002
     """Run ``scenario`` over every combination of ``vary`` as ``swarm sweep`` does; return its rows.
 
     Parameters
@@ -115,8 +117,8 @@ def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None):  
     scenario : str, os.PathLike, dict or scenarios.Scenario
         As for :func:`run`.
     vary : dict
-        Dotted key -> list of values (each as a ``set`` value); the runs are the
-        Cartesian product, the first key varying slowest.
+        Dotted key -> list of values (each as a ``set`` value; None removes the key for
+        that row); the runs are the Cartesian product, the first key varying slowest.
     engine : str
     jobs : int
         Worker processes.
@@ -125,6 +127,9 @@ def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None):  
         temporary folder, removed afterwards (the rows' ``run`` is then "").
     set : dict, optional
         Overrides of every run, as for :func:`run`.
+    drop_foreign : bool
+        Drop, row by row, the keys of another choice of a varied key (``--drop-foreign``);
+        without it such rows are refused before any run.
 
     Returns
     -------
@@ -135,7 +140,8 @@ def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None):  
     Raises
     ------
     scenarios.ScenarioError
-        For a bad scenario, ``set`` or ``vary`` value (the sweep's own scenario is checked first).
+        For a bad scenario, ``set`` or ``vary`` value (the sweep's own scenario is checked first),
+        or rows with keys of another choice (without ``drop_foreign``).
     """
     from agents.sources import resolve
 
@@ -144,17 +150,19 @@ def sweep(scenario, vary, *, engine="vectorized", jobs=1, out=None, set=None):  
     varied = _varied(vary)
     resolve(scenario, set)  # the sweep's own scenario must be valid
     if out is not None:
-        return _sweep_into(Path(out), scenario, set, varied, engine, jobs)
+        return _sweep_into(Path(out), scenario, set, varied, engine, jobs, drop_foreign)
     with tempfile.TemporaryDirectory(prefix="swarm-sweep-") as tmp:
-        return [dict(row, run="") for row in _sweep_into(Path(tmp) / "sweep", scenario, set, varied, engine, jobs)]
+        rows = _sweep_into(Path(tmp) / "sweep", scenario, set, varied, engine, jobs, drop_foreign)
+        return [dict(row, run="") for row in rows]
 
 
-def _sweep_into(out, scenario, overrides, varied, engine, jobs):
+def _sweep_into(out, scenario, overrides, varied, engine, jobs, drop_foreign):
     """Run the sweep into ``out``; return the rows of its ``sweep.csv``."""
     from agents.sources import sweep_source
     from agents.sweeps.runner import run_sweep
 
     ref, texts = sweep_source(scenario, overrides, out)
-    run_sweep(ref, varied, engine=engine, out=out, jobs=jobs, overrides=texts, quiet=True)
+    run_sweep(ref, varied, engine=engine, out=out, jobs=jobs, overrides=texts, quiet=True,
+              drop_foreign=drop_foreign)
     with open(os.path.join(out, "sweep.csv"), newline="") as fh:
         return list(csv.DictReader(fh))

@@ -63,21 +63,6 @@ def override_texts(overrides):
     return [override_text(key, value) for key, value in items]
 
 
-def _remove(raw, key):
-    """Remove the dotted ``key`` from a raw table (nothing to do when it is absent)."""
-    from scenarios import ScenarioError
-
-    *tables, last = key.strip().split(".")
-    node = raw
-    for k, part in enumerate(tables):
-        node = node.get(part)
-        if node is None:
-            return
-        if not isinstance(node, dict):
-            raise ScenarioError(f"--set {key}: {'.'.join(tables[:k + 1])} is not a table")
-    node.pop(last, None)
-
-
 def _base_table(scenario):
     """Return a fresh raw table of ``scenario`` (a name, a path, a dict or a Scenario)."""
     from scenarios import Scenario, dump_toml
@@ -96,12 +81,13 @@ def _base_table(scenario):
 def raw_table(scenario, overrides=None):
     """Return the raw (not validated) table of ``scenario`` with ``overrides`` (``set``) applied."""
     from scenarios import apply_override
+    from scenarios.loader import remove_key
 
     items = _items(overrides)
     raw = _base_table(scenario)
     for key, value in items:
         if value is None:
-            _remove(raw, key)
+            remove_key(raw, key, flag="--set")
         else:
             apply_override(raw, override_text(key, value))
     return raw

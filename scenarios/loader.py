@@ -1,5 +1,6 @@
 """Find, read, override and write scenario files."""
 
+import difflib
 import math
 import tomllib
 from importlib import resources
@@ -11,11 +12,14 @@ from scenarios.schema import validate
 __all__ = [
     "DEFAULT_SCENARIO",
     "apply_override",
+    "check_unset",
     "dump_toml",
+    "edited_table",
     "find_scenario",
     "list_shipped",
     "load_scenario",
     "read_scenario",
+    "remove_key",
     "toml_value",
 ]
 
@@ -84,7 +88,49 @@ def apply_override(raw, assignment):
     node[last] = parse_value(text.strip())
 
 
-def load_scenario(name_or_path, overrides=()):
+def remove_key(raw, key, flag="--unset"):
+    """Remove the dotted ``key`` from a raw table in place (nothing to do when it is absent).
+
+    Raises
+    ------
+    ScenarioError
+        When a table on the way is a value, naming ``flag`` and the key.
+    """
+    *tables, last = key.strip().split(".")
+    node = raw
+    for k, part in enumerate(tables):
+        node = node.get(part)
+        if node is None:
+            return
+        if not isinstance(node, dict):
+            raise ScenarioError(f"{flag} {key}: {'.'.join(tables[:k + 1])} is not a table")
+    node.pop(last, None)
+
+
+def check_unset(raw, keys, overrides=()):
+    """Refuse ``--unset`` keys the raw table does not have, or that ``--set`` also sets.
+
+    An absent key is named with the closest key of its table (``did you mean``), so that a
+    typo is not silently a removal of nothing.
+    """
+    set_keys = {a.partition("=")[0].strip() for a in overrides}
+    errors = []
+    for key in keys:
+        *tables, last = key.strip().split(".")
+        node = raw
+        for part in tables:
+            node = node.get(part) if isinstance(node, dict) else None
+        if key.strip() in set_keys:
+            errors.append(f"--unset {key}: --set also sets it; give one of the two")
+        elif not isinstance(node, dict) or last not in node:
+            close = difflib.get_close_matches(last, list(node) if isinstance(node, dict) else [], n=1)
+            hint = f" (did you mean {'.'.join([*tables, close[0]])!r}?)" if close else ""
+            errors.append(f"--unset {key}: the scenario has no such key{hint}")
+    if errors:
+        raise ScenarioError(errors)
+
+
+def load_scenario(name_or_path, overrides=(), unset=()):
     """Return the validated :class:`~scenarios.schema.Scenario` of a file or shipped name.
 
     Parameters
@@ -93,16 +139,25 @@ def load_scenario(name_or_path, overrides=()):
         A path to a ``.toml`` file or the name of a shipped scenario.
     overrides : iterable of str
         ``KEY=VALUE`` assignments applied before validation.
+    unset : iterable of str
+        Dotted keys removed after the assignments (an absent key is nothing to do).
 
     Raises
     ------
     ScenarioError
         With a one-line message naming the offending key.
     """
+    return validate(edited_table(name_or_path, overrides, unset))
+
+
+def edited_table(name_or_path, overrides=(), unset=()):
+    """Return the raw table of a scenario with ``overrides`` applied, then the ``unset`` keys removed."""
     raw = read_scenario(name_or_path)
     for assignment in overrides:
         apply_override(raw, assignment)
-    return validate(raw)
+    for key in unset:
+        remove_key(raw, key)
+    return raw
 
 
 def read_scenario(name_or_path):

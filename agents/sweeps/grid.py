@@ -1,4 +1,8 @@
-"""The combinations of a sweep: ``--vary KEY=V1,V2,…`` flags and their Cartesian product."""
+"""The combinations of a sweep: ``--vary KEY=V1,V2,…`` flags and their Cartesian product.
+
+The value :data:`NONE` (the bare word ``none``) removes the key for that row, as
+``--unset`` does for every row; the TOML string ``'"none"'`` is the word itself.
+"""
 
 import hashlib
 import itertools
@@ -6,9 +10,11 @@ import re
 
 from scenarios import ScenarioError
 
-__all__ = ["Combination", "combinations", "parse_vary", "split_values"]
+__all__ = ["NONE", "Combination", "combinations", "parse_vary", "split_values"]
 
 _OPEN, _CLOSE = "[{", "]}"
+#: The ``--vary`` value that removes the key for its row.
+NONE = "none"
 
 
 def split_values(text):
@@ -83,8 +89,16 @@ class Combination:
         return tuple(self.values.values())
 
     def overrides(self):
-        """Return the ``KEY=VALUE`` overrides of this combination."""
-        return [f"{k}={v}" for k, v in self.values.items()]
+        """Return the ``KEY=VALUE`` overrides of this combination (not the keys it removes)."""
+        return [f"{k}={v}" for k, v in self.values.items() if v != NONE]
+
+    def unset(self):
+        """Return the keys this combination removes (its :data:`NONE` values)."""
+        return [k for k, v in self.values.items() if v == NONE]
+
+    def label(self):
+        """Return the combination as ``KEY=VALUE, …`` for a message."""
+        return ", ".join(f"{k}={v}" for k, v in self.values.items())
 
     def folder(self):
         """Return a folder name made of the values (a hash stands in for long or odd ones)."""

@@ -1,8 +1,10 @@
-"""The figures of a sweep: steps to 1e-6 against rho, and every run's optimality error."""
+"""The figures of a sweep: steps to 1e-6 against rho, every run's optimality error, and per
+varied key the steps ratio (the swarm's steps to 1e-6 over the all-to-all baseline's)."""
 
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import matplotlib
@@ -12,7 +14,7 @@ from matplotlib.figure import Figure
 
 from agents.results.atomic import write_atomic
 
-__all__ = ["draw_sweep"]
+__all__ = ["draw_sweep", "ratio_plot_name"]
 
 MARKERS = "osD^v<>pPhX*"
 #: Optimality errors at or below this are drawn at this value on the log axis.
@@ -54,7 +56,53 @@ def draw_sweep(out, keys, rows):
     out = Path(out)
     _steps_vs_rho(out / "steps_vs_rho.png", done)
     _error_curves(out / "optimality_error.png", keys[0], done)
-    return ["steps_vs_rho.png", "optimality_error.png"]
+    names = ["steps_vs_rho.png", "optimality_error.png"]
+    for key in keys:
+        names.append(ratio_plot_name(key))
+        _ratio_vs_key(out / names[-1], key, keys, done)
+    return names
+
+
+def ratio_plot_name(key):
+    """Return the file name of the steps-ratio plot of a varied key.
+
+    Examples
+    --------
+    >>> ratio_plot_name("network.rounds_per_step")
+    'steps_ratio_vs_network.rounds_per_step.png'
+    """
+    return f"steps_ratio_vs_{re.sub(r'[^A-Za-z0-9._-]+', '_', key)}.png"
+
+
+def _order(values):
+    """Return the distinct value texts in order: numbers by value, then the rest as given."""
+    distinct = list(dict.fromkeys(values))
+    return sorted(distinct, key=lambda v: (_float(v) is None, _float(v) or 0.0, distinct.index(v)))
+
+
+def _ratio_vs_key(path, key, keys, done):
+    """Draw the steps ratio against ``key``, one line per value of the other varied keys."""
+    fig = _figure()
+    ax = fig.add_subplot()
+    xs = _order([values[key] for values, _ in done])
+    others = [k for k in keys if k != key]
+    lines = {}
+    for values, row in done:
+        ratio = _float(row.get("steps_ratio"))
+        if ratio is not None:
+            label = ", ".join(f"{k}={values[k]}" for k in others) or "every run"
+            lines.setdefault(label, []).append((xs.index(values[key]), ratio))
+    for k, (label, points) in enumerate(lines.items()):
+        px, py = zip(*sorted(points))
+        ax.plot(px, py, marker=MARKERS[k % len(MARKERS)], label=label, alpha=0.85)
+    ax.axhline(1.0, color="black", ls="--", lw=1.0, label="the all-to-all baseline")
+    ax.set_xticks(range(len(xs)), xs)
+    ax.set_xlabel(key)
+    ax.set_ylabel("steps to 1e-6 / the baseline's (dimensionless)")
+    ax.set_title(f"Sweep: rounds needed against {key}, relative to all-to-all")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    _save(fig, path)
 
 
 def _save(fig, path):

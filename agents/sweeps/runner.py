@@ -17,11 +17,48 @@ from agents.sweeps.grid import combinations
 from agents.sweeps.plots import draw_sweep
 from agents.sweeps.table import check_command, read_rows, write_rows
 from agents.sweeps.worker import init_worker, run_combination, run_task
+from scenarios import ScenarioError, validate
+from scenarios.foreign import drop_foreign as drop_foreign_keys, foreign_keys
+from scenarios.loader import check_unset, edited_table, read_scenario
 
-__all__ = ["run_sweep"]
+__all__ = ["base_scenario", "run_sweep"]
 
 
-def run_sweep(scenario_ref, varied, *, engine, out, jobs=None, scheduler=None, overrides=(), quiet=False):
+def base_scenario(scenario_ref, overrides=(), unset=(), drop_foreign=False):
+    """Return the sweep's own validated scenario (its ``--set``, ``--unset`` and ``--drop-foreign`` applied).
+
+    Raises
+    ------
+    ScenarioError
+        For an ``--unset`` key the scenario does not have, or an invalid scenario.
+    """
+    raw = edited_table(scenario_ref, overrides)
+    check_unset(raw, unset, overrides)
+    raw = edited_table(scenario_ref, overrides, unset)
+    if drop_foreign:
+        drop_foreign_keys(raw)
+    return validate(raw)
+
+
+def _row_unset(combo, unset):
+    """Return the keys a row removes: ``--unset`` ones the row does not set, then its ``none`` values."""
+    return [k for k in unset if k not in combo.values] + combo.unset()
+
+
+def _check_foreign(scenario_ref, combos, overrides, unset):
+    """Refuse, before any run, the rows that hold a key of another choice (every one, one line each)."""
+    read_scenario(scenario_ref)  # a scenario that cannot be read: its own message, once
+    lines = []
+    for c in combos:
+        raw = edited_table(scenario_ref, [*overrides, *c.overrides()], _row_unset(c, unset))
+        lines += [f"{message}, in row {c.index} ({c.label()}); --drop-foreign drops it for such rows"
+                  for _, message in foreign_keys(raw)]
+    if lines:
+        raise ScenarioError(lines)
+
+
+def run_sweep(scenario_ref, varied, *, engine, out, jobs=None, scheduler=None, overrides=(), quiet=False,
+              unset=(), drop_foreign=False, plots=True):
     """Run every combination of ``varied`` not yet in ``out/sweep.csv``; return ``{status: count}``.
 
     Parameters
@@ -40,17 +77,34 @@ def run_sweep(scenario_ref, varied, *, engine, out, jobs=None, scheduler=None, o
         ``KEY=VALUE`` overrides for every combination (``--set``).
     quiet : bool
         No progress bar.
+    unset : sequence of str
+        Keys removed from every combination that does not set them (``--unset``).
+    drop_foreign : bool
+        Drop, row by row, the keys of another choice of a choosing key (``--drop-foreign``);
+        without it such keys are refused before any run, every one in one error.
+    plots : bool
+        Draw the sweep's figures (``--no-plots``: not).
+
+    Raises
+    ------
+    ScenarioError
+        For rows with keys of another choice (without ``drop_foreign``), or a folder of another sweep.
     """
     out = Path(out).resolve()
     if os.path.exists(scenario_ref):
         scenario_ref = os.path.abspath(scenario_ref)
     keys = [k for k, _ in varied]
-    check_command(out, {"scenario": scenario_ref, "vary": [[k, v] for k, v in varied],
-                        "set": list(overrides), "engine": engine})
     combos = combinations(varied)
+    if not drop_foreign:
+        _check_foreign(scenario_ref, combos, overrides, unset)
+    command = {"scenario": scenario_ref, "vary": [[k, v] for k, v in varied], "set": list(overrides),
+               "engine": engine}
+    command.update({"unset": list(unset)} if unset else {}, **({"drop_foreign": True} if drop_foreign else {}))
+    check_command(out, command)
     rows = read_rows(out, keys)
     todo = [c for c in combos if c.key not in rows]
-    tasks = [(c.key, (scenario_ref, [*overrides, *c.overrides()], engine, str(out / "runs" / c.folder())))
+    tasks = [(c.key, (scenario_ref, [*overrides, *c.overrides()], engine, str(out / "runs" / c.folder()),
+                      _row_unset(c, unset), drop_foreign))
              for c in todo]
     bar = ProgressBar(len(combos), enabled=not quiet and sys.stderr.isatty(), unit="runs")
     bar.update(len(rows))
@@ -62,7 +116,8 @@ def run_sweep(scenario_ref, varied, *, engine, out, jobs=None, scheduler=None, o
             bar.update(len(rows))
     finally:
         bar.close()
-    draw_sweep(out, keys, [(c.values, rows[c.key]) for c in combos if c.key in rows])
+    if plots:
+        draw_sweep(out, keys, [(c.values, rows[c.key]) for c in combos if c.key in rows])
     counts = {}
     for row in rows.values():
         counts[row["status"]] = counts.get(row["status"], 0) + 1

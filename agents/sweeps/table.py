@@ -13,7 +13,7 @@ from agents.results.atomic import write_atomic
 from agents.sweeps.worker import RESULT_COLUMNS
 from scenarios import ScenarioError
 
-__all__ = ["DONE", "check_command", "read_rows", "write_rows"]
+__all__ = ["DONE", "check_command", "first_failure", "read_rows", "write_rows"]
 
 #: Statuses of a row that a rerun keeps (an interrupted one is run again).
 DONE = ("completed", "failed", "invalid")
@@ -43,6 +43,14 @@ def read_rows(out, keys):
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     return {tuple(r[k] for k in keys): r for r in rows if r.get("status") in DONE}
+
+
+def first_failure(out, keys):
+    """Return ``"<row values>: <reason>"`` of the first invalid or failed row of ``out/sweep.csv`` (None if none)."""
+    for values, row in read_rows(out, keys).items():
+        if row["status"] in ("invalid", "failed"):
+            return f"{', '.join(f'{k}={v}' for k, v in zip(keys, values))}: {row['status']}, {row['reason']}"
+    return None
 
 
 def write_rows(out, keys, rows):

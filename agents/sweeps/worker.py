@@ -8,12 +8,14 @@ from pathlib import Path
 
 from agents.engines.select import run_scenario
 from agents.results.folder import write_results
-from scenarios import ScenarioError, load_scenario
+from scenarios import ScenarioError, validate
+from scenarios.foreign import drop_foreign as drop_foreign_keys
+from scenarios.loader import edited_table
 
 __all__ = ["RESULT_COLUMNS", "init_worker", "run_combination", "run_task"]
 
 #: The columns of ``sweep.csv`` after the varied keys.
-RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "rho",
+RESULT_COLUMNS = ("status", "reason", "n", "steps", "steps_to_1e-6", "baseline_steps_to_1e-6", "steps_ratio", "rho",
                   "final_optimality_error", "final_consensus_error", "wall_s", "rounds_per_s", "run")
 
 
@@ -63,7 +65,20 @@ def run_task(task):
             raise SystemExit(1)
 
 
-def run_combination(scenario_ref, overrides, engine, run_dir):
+def steps_ratio(steps, baseline_steps):
+    """Return ``steps / baseline_steps`` (the swarm's steps to 1e-6 over the baseline's), None if either is missing.
+
+    Examples
+    --------
+    >>> steps_ratio(300, 200), steps_ratio(None, 200), steps_ratio(300, None)
+    (1.5, None, None)
+    """
+    if steps is None or baseline_steps is None or baseline_steps == 0:
+        return None
+    return steps / baseline_steps
+
+
+def run_combination(scenario_ref, overrides, engine, run_dir, unset=(), drop_foreign=False):
     """Run one combination; write its results folder; return its row (a dict of :data:`RESULT_COLUMNS`).
 
     A combination the scenario loader or the engine refuses is a row with status
@@ -78,11 +93,18 @@ def run_combination(scenario_ref, overrides, engine, run_dir):
     engine : str
     run_dir : str
         The run's results folder (absolute).
+    unset : list of str
+        Keys removed after the overrides (``--unset`` and the combination's ``none`` values).
+    drop_foreign : bool
+        Remove the keys of another choice of a choosing key (``--drop-foreign``).
     """
     row = dict.fromkeys(RESULT_COLUMNS)
     t0 = time.perf_counter()
     try:
-        scenario = load_scenario(scenario_ref, overrides)
+        raw = edited_table(scenario_ref, overrides, unset)
+        if drop_foreign:
+            drop_foreign_keys(raw)
+        scenario = validate(raw)
         result = run_scenario(scenario, engine, quiet=True)
     except (ScenarioError, ValueError) as exc:
         reason = exc.one_line() if isinstance(exc, ScenarioError) else str(exc)
@@ -95,6 +117,7 @@ def run_combination(scenario_ref, overrides, engine, run_dir):
     row.update({
         "status": summary["status"], "reason": summary["reason"], "n": summary["n"], "steps": summary["steps"],
         "steps_to_1e-6": summary["steps_to_1e-6"], "baseline_steps_to_1e-6": summary["baseline"]["steps_to_1e-6"],
+        "steps_ratio": steps_ratio(summary["steps_to_1e-6"], summary["baseline"]["steps_to_1e-6"]),
         "rho": network.get("rho"), "final_optimality_error": final.get("optimality_error"),
         "final_consensus_error": final.get("consensus_error"), "wall_s": timing.get("wall_s"),
         "rounds_per_s": timing.get("rounds_per_s"), "run": str(run_dir),
