@@ -12,6 +12,7 @@ from agents.engines.select import ENGINES, check_engine, run_scenario
 from agents.results.previous import previous_scenario
 from agents.view import cli as view_cli
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
+from scenarios.loader import check_unset, edited_table
 
 __all__ = ["main"]
 
@@ -29,6 +30,7 @@ def build_parser():
                      help="write into an existing --out folder whatever it holds")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override one scenario key, e.g. control.step=0.05 (repeatable)")
+    _add_unset(run, "remove one key the scenario has, after --set, e.g. network.radius (repeatable)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     run.add_argument("--connect", metavar="ENDPOINT", help="use an existing Zenoh router")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -43,6 +45,11 @@ def build_parser():
     sweep.add_argument("--jobs", type=int, help="worker processes (default: the cores)")
     sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override one scenario key in every run (repeatable)")
+    _add_unset(sweep, "remove one key the scenario has from every run that does not vary it (repeatable)")
+    sweep.add_argument("--drop-foreign", action="store_true",
+                       help="drop, row by row, the keys of another choice of a varied key "
+                            "(network.radius in a row with network.graph=cycle)")
+    sweep.add_argument("--no-plots", action="store_true", help="skip the sweep's PNG plots")
     sweep.add_argument("--scheduler", metavar="ADDRESS",
                        help="a Dask distributed scheduler to send the runs to (pip install -e \".[cluster]\")")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -67,11 +74,18 @@ def build_parser():
     monitor.add_argument("--connect", required=True, metavar="ENDPOINT")
     monitor.add_argument("--out")
     monitor.add_argument("--no-plots", action="store_true")
+    monitor.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                         help="override one scenario key, as the run's --set (repeatable)")
+    monitor.add_argument("--quiet", action="store_true", help="no progress bar")
     view_cli.add_commands(sub)
     for command in (run, router, agent, monitor):
         command.add_argument("--zenoh-config", metavar="FILE",
                              help="a Zenoh configuration file (JSON5) to start from: TLS, authentication...")
     return parser
+
+
+def _add_unset(parser, text):
+    parser.add_argument("--unset", action="append", default=[], metavar="KEY", help=text)
 
 
 def main(argv=None):
@@ -85,7 +99,8 @@ def main(argv=None):
 
 def _cmd_list(args):
     for name, description in list_shipped():
-        print(f"{name:32s} {description}")
+        mark = "(default: what a bare swarm run runs) " if name == DEFAULT_SCENARIO else ""
+        print(f"{name:32s} {mark}{description}")
     return EXIT_OK
 
 
@@ -124,8 +139,15 @@ def _check_zenoh_config(args):
     return None
 
 
+def _load(args):
+    """Return the scenario of ``args`` with its ``--set`` and ``--unset`` flags applied."""
+    if args.unset:
+        check_unset(edited_table(args.scenario, args.overrides), args.unset, args.overrides)
+    return load_scenario(args.scenario, args.overrides, args.unset)
+
+
 def _cmd_run(args):
-    scenario = load_scenario(args.scenario, args.overrides)
+    scenario = _load(args)
     check_engine(scenario, args.engine)
     bad_out = (_check_out(args.out, scenario, args.force) or _check_zenoh_config(args)
                or view_cli.check_run_view(args))
@@ -162,23 +184,30 @@ def _cmd_run(args):
 
 def _cmd_sweep(args):
     from agents.sweeps.grid import parse_vary
-    from agents.sweeps.runner import run_sweep
+    from agents.sweeps.runner import base_scenario, run_sweep
+    from agents.sweeps.table import first_failure
 
     varied = parse_vary(args.vary)
-    base = load_scenario(args.scenario, args.overrides)  # the sweep's own scenario must be valid
+    # the sweep's own scenario must be valid
+    base = base_scenario(args.scenario, args.overrides, args.unset, args.drop_foreign)
     if args.jobs is not None and args.jobs < 1:
         return bad_input(f"--jobs: expected a whole number >= 1, got {args.jobs}")
     out = args.out or os.path.join("sweeps", base.name)
     try:
         counts = run_sweep(args.scenario, varied, engine=args.engine, out=out, jobs=args.jobs,
-                           scheduler=args.scheduler, overrides=args.overrides, quiet=args.quiet)
+                           scheduler=args.scheduler, overrides=args.overrides, quiet=args.quiet,
+                           unset=args.unset, drop_foreign=args.drop_foreign, plots=not args.no_plots)
     except (ValueError, OSError) as exc:  # --scheduler without the extra, or unreachable
         if isinstance(exc, ScenarioError):
             raise
         return bad_input(f"--scheduler {args.scheduler}: {exc}" if args.scheduler else str(exc))
     text = ", ".join(f"{n} {status}" for status, n in sorted(counts.items()))
     print(f"swarm sweep: {sum(counts.values())} rows ({text}); {os.path.join(out, 'sweep.csv')}")
-    return EXIT_OK
+    failed = counts.get("invalid", 0) + counts.get("failed", 0)
+    if failed:
+        print(f"swarm sweep: {failed} of {sum(counts.values())} rows failed; the first: "
+              f"{first_failure(out, [k for k, _ in varied])}", file=sys.stderr)
+    return EXIT_FAILED if failed and failed == sum(counts.values()) else EXIT_OK
 
 
 def _cmd_router(args):
@@ -229,8 +258,9 @@ def _cmd_monitor(args):
     if bad is not None:
         return bad
     try:
-        return run_monitor(load_scenario(args.scenario), args.run_id, args.connect,
-                           out=args.out, plots=not args.no_plots, zenoh_config=args.zenoh_config)
+        return run_monitor(load_scenario(args.scenario, args.overrides), args.run_id, args.connect,
+                           out=args.out, plots=not args.no_plots, zenoh_config=args.zenoh_config,
+                           quiet=args.quiet)
     except ValueError as exc:  # --run-id or --connect
         return bad_input(str(exc))
 

@@ -19,10 +19,15 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 class Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit 2."""
+    """An argument parser whose errors are one line and exit 2.
+
+    The line is ``swarm: error: <message>`` for the top-level parser and
+    ``swarm: error: <command>: <message>`` for a subcommand's (``swarm`` said once).
+    """
 
     def error(self, message):
-        raise SystemExit(bad_input(f"{self.prog}: {message}"))
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else ""
+        raise SystemExit(bad_input(f"{command}: {message}" if command else message))
 
 
 def bad_input(message):

@@ -10,6 +10,7 @@ that failed are skipped (:meth:`Errors.check` before them), so no error is a
 consequence of another.
 """
 
+import difflib
 import math
 
 __all__ = [
@@ -98,10 +99,26 @@ def check_keys(table, prefix, allowed):
     """Raise on the keys of ``table`` not in ``allowed`` (typos are errors), one line each."""
     if not isinstance(table, dict):
         raise ScenarioError(f"{prefix}: expected a table, got {describe(table)}")
-    unknown = [f"{_name(prefix, key)}: unknown key (expected one of: {', '.join(allowed)})"
+    unknown = [f"{_name(prefix, key)}: unknown key ({_hint(key, allowed, prefix)})"
                for key in table if key not in allowed]
     if unknown:
         raise ScenarioError(unknown)
+
+
+def _hint(key, allowed, prefix=""):
+    """Return ``did you mean '<prefix>.x'?`` for a close key of ``allowed``, else the list of them.
+
+    Examples
+    --------
+    >>> _hint("contorl", ("control", "network"))
+    "did you mean 'control'?"
+    >>> _hint("stpe", ("step", "steps"), "control")
+    "did you mean 'control.step'?"
+    >>> _hint("zzz", ("control", "network"))
+    'expected one of: control, network'
+    """
+    close = difflib.get_close_matches(str(key), [str(a) for a in allowed], n=1)
+    return f"did you mean {_name(prefix, close[0])!r}?" if close else f"expected one of: {', '.join(allowed)}"
 
 
 def describe(value):

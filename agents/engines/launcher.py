@@ -29,7 +29,7 @@ from agents.agent.exits import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.forked import fork_server_wanted
 from agents.engines.killer import Killer
-from agents.engines.progress import ProgressBar
+from agents.engines.progress import ProgressBar, follow_progress
 from agents.engines.supervisor import Supervisor
 from agents.plan import check_supported, faults_of, plan_run
 from agents.results.runresult import RunResult
@@ -136,7 +136,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
 
         restarts = {c["agent"]: c["restart_after_s"] for c in faults_of(scenario)["crashes"] if "restart_after_s" in c}
         supervisor = Supervisor(session, keys, plan, children, start_monitor, restarts, start_agent)
-        progress = session.declare_subscriber(keys.progress, lambda s: _on_progress(s, keys, bar, supervisor))
+        progress = follow_progress(session, keys, bar, supervisor.on_progress)
         killer = Killer(session, keys, scenario, lambda i: _pid(children, f"agent {i}"))
         try:
             monitor = start_monitor(False)
@@ -195,18 +195,6 @@ def _annotate_restarts(result, restarted, children):
 def _pid(children, name):
     proc = children.procs.get(name)
     return None if proc is None or proc.poll() is not None else proc.pid
-
-
-def _on_progress(sample, keys, bar, supervisor):
-    try:
-        msg = wire.decode(sample.payload.to_bytes(), keys.run)
-    except wire.Dropped:
-        return
-    if msg.kind == wire.PROGRESS and msg.step < 0:  # the start-up: how many agents are ready
-        bar.phase(f"starting {msg.degree} agents: {msg.round} ready")
-    elif msg.kind == wire.PROGRESS:
-        bar.update(msg.step)
-        supervisor.on_progress(msg.step)
 
 
 def _abort(session, keys):

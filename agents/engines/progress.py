@@ -4,7 +4,7 @@ import sys
 import threading
 import time
 
-__all__ = ["ProgressBar"]
+__all__ = ["ProgressBar", "follow_progress"]
 
 WIDTH = 30
 PERIOD_S = 0.1
@@ -75,3 +75,26 @@ class ProgressBar:
                 self.stream.write("\n")
                 self.stream.flush()
                 self._drawn = False
+
+
+def follow_progress(session, keys, bar, on_step=None):
+    """Draw the monitor's progress messages of the run ``keys`` on ``bar``; return the subscriber.
+
+    A start-up message shows how many agents are ready; a step message the steps done, then
+    goes to ``on_step(step)`` (the launcher's supervisor). Undeclare the subscriber when done.
+    """
+    from agents.transport import wire
+
+    def on_sample(sample):
+        try:
+            msg = wire.decode(sample.payload.to_bytes(), keys.run)
+        except wire.Dropped:
+            return
+        if msg.kind == wire.PROGRESS and msg.step < 0:  # the start-up: how many agents are ready
+            bar.phase(f"starting {msg.degree} agents: {msg.round} ready")
+        elif msg.kind == wire.PROGRESS:
+            bar.update(msg.step)
+            if on_step is not None:
+                on_step(msg.step)
+
+    return session.declare_subscriber(keys.progress, on_sample)

@@ -11,6 +11,7 @@ import time
 
 import zenoh
 
+from agents.engines.progress import ProgressBar, follow_progress
 from agents.monitor.monitor import Monitor, RunFailed
 from agents.plan import check_supported, plan_run
 from agents.results.folder import default_out_dir, write_results
@@ -23,7 +24,7 @@ from agents.transport.zconfig import client_config
 from consensus.problem.divergence import cut_at_divergence
 from consensus.problem.law import run_all_to_all
 
-__all__ = ["main", "monitor_run", "run_monitor"]
+__all__ = ["final_status", "main", "monitor_run", "run_monitor"]
 
 
 def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=None, launcher_pid=None):
@@ -62,20 +63,30 @@ def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=Non
     return _result(scenario, monitor, status, reason, t0, t_start, t_end)
 
 
-def _result(scenario, monitor, status, reason, t0, t_start, t_end):
-    collector = monitor.collector
-    law, ctl = scenario.law(), scenario["control"]
+def final_status(scenario, collector, status="completed", reason=""):
+    """Return ``(swarm, baseline, status, reason)`` of a run whose collection ended with ``status``.
+
+    A swarm or a baseline that stopped being finite makes a completed run ``failed``; the
+    live view calls this at the monitor's END to show the status the monitor writes.
+    """
+    ctl = scenario["control"]
     swarm, diverged = cut_at_divergence(collector.history(), scenario.c, scenario.dim, ctl["step"])
     if diverged:
         status, reason = "failed", diverged
-    t_base = time.monotonic()
     # A run that did not complete is compared over the steps it did.
     steps = collector.steps if status == "completed" else swarm.steps
-    baseline, base_diverged = cut_at_divergence(run_all_to_all(law, scenario.positions, steps,
+    baseline, base_diverged = cut_at_divergence(run_all_to_all(scenario.law(), scenario.positions, steps,
                                                                tolerance=ctl["tolerance"]),
                                                 scenario.c, scenario.dim, ctl["step"], "the baseline ")
     if base_diverged and status == "completed":
         status, reason = "failed", base_diverged
+    return swarm, baseline, status, reason
+
+
+def _result(scenario, monitor, status, reason, t0, t_start, t_end):
+    collector = monitor.collector
+    t_base = time.monotonic()
+    swarm, baseline, status, reason = final_status(scenario, collector, status, reason)
     wall = (t_end - t_start) if t_start is not None else 0.0
     rounds = collector.complete_steps * (1 if scenario.all_to_all else scenario["network"]["rounds_per_step"])
     timing = {"wall_s": wall, "rounds_per_s": rounds / wall if rounds and wall > 0 else None,
@@ -99,8 +110,11 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
 
 
 def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
-                zenoh_config=None, recover=False, launcher_pid=None):
-    """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code."""
+                zenoh_config=None, recover=False, launcher_pid=None, quiet=True):
+    """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code.
+
+    ``quiet=False`` (``swarm monitor`` on a terminal) draws the progress line ``swarm run`` draws.
+    """
     t0 = time.monotonic() if t0 is None else t0
     check_supported(scenario)
     plan = plan_run(scenario)
@@ -113,9 +127,16 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
         return 1
     if out is None and result_file is None:
         out = default_out_dir(scenario)
+    bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())
     with session:
-        result = monitor_run(session, scenario, keys, t0=t0, recover=recover, live_out=out,
-                             launcher_pid=launcher_pid)
+        progress = follow_progress(session, keys, bar) if bar.enabled else None
+        try:
+            result = monitor_run(session, scenario, keys, t0=t0, recover=recover, live_out=out,
+                                 launcher_pid=launcher_pid)
+        finally:
+            if progress is not None:
+                progress.undeclare()
+            bar.close()
     orphaned = result.reason == "the launcher died" and out is not None
     if result_file is not None and not orphaned:
         with open(result_file, "wb") as fh:
