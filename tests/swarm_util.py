@@ -12,6 +12,21 @@ import numpy as np
 
 from scenarios import validate
 
+def require(available, reason):
+    """Skip a test whose requirement is missing on a developer's machine; fail it in CI.
+
+    In CI (``CI=true``, as ``.ci/run`` sets) a missing Chromium or missing network namespaces
+    must not pass as a green run that never ran the test.
+    """
+    import pytest
+
+    if available:
+        return
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{reason}; CI=true: this test must run in CI", pytrace=False)
+    pytest.skip(reason)
+
+
 #: What a loaded machine (2 cores, load 20+) may add to the bounds a run derives from its own
 #: constants (timeouts, grace periods): interpreters starting and exiting, results written,
 #: threads waiting for a core. Bounds in the process tests are the code's plus this.

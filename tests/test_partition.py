@@ -5,7 +5,7 @@ joined to A's and the other half. The two are linked by a veth pair with address
 that exist only inside the namespaces this test makes (10.200.<k>.1 and .2). Mid-run the
 link goes down for 2 s: the run must complete with the reference engine's numbers.
 The test makes and removes the namespaces itself; it is skipped only where they
-cannot be made (not root).
+cannot be made (not root), and fails there instead in CI (``CI=true``).
 """
 
 import json
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from agents.engines.reference import run_reference
-from swarm_util import make_scenario, random_positions, read_summary, rel_error, swarm_script, write_scenario
+from swarm_util import make_scenario, random_positions, read_summary, rel_error, require, swarm_script, write_scenario
 
 N, STEPS = 6, 1500
 CUT_S = 2.0
@@ -58,6 +58,9 @@ class Namespaces:
     def close(self):
         for ns in (self.a, self.b):  # deleting a namespace removes its end of the veth pair
             _ip("netns", "del", ns, check=False)
+
+
+NO_NAMESPACES = "network namespaces cannot be made here (not root)"
 
 
 def _can_make_namespaces():
@@ -145,8 +148,8 @@ def _wait_all(procs, timeout_s):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _can_make_namespaces(), reason="network namespaces cannot be made here (not root)")
 def test_a_two_second_cut_between_two_hosts_leaves_the_numbers_unchanged(tmp_path):
+    require(_can_make_namespaces(), NO_NAMESPACES)
     sc, code, summary, info = _run_with_cut(tmp_path, CUT_S, 10.0)
     assert code == 0 and info["agents_ended"] == {0}, info
     before, during = info["before"], info["during"]
@@ -161,8 +164,8 @@ def test_a_two_second_cut_between_two_hosts_leaves_the_numbers_unchanged(tmp_pat
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _can_make_namespaces(), reason="network namespaces cannot be made here (not root)")
 def test_a_cut_longer_than_timeout_s_fails_cleanly_naming_the_agents_across_it(tmp_path):
+    require(_can_make_namespaces(), NO_NAMESPACES)
     sc, code, summary, info = _run_with_cut(tmp_path, 8.0, 2.0)
     assert code == 1 and summary["status"] == "failed", info
     assert "is silent" in summary["reason"] and summary["faults"]["departed"] == [], summary["reason"]

@@ -1,6 +1,7 @@
 """A real browser watches a run: swarm run --view, headless Chromium, a killed agent, Ctrl-C.
 
-Skips only where no Chromium is installed (Debian's ``chromium``; ``.ci/run`` installs it).
+Skips only where no Chromium is installed (Debian's ``chromium``; ``.ci/run`` installs it), and
+fails there instead in CI (``CI=true``).
 """
 
 import io
@@ -15,7 +16,7 @@ import pytest
 
 from browser_util import Browser, find_chromium
 from conftest import agent_processes
-from swarm_util import read_summary, start_swarm
+from swarm_util import read_summary, require, start_swarm
 
 pytestmark = pytest.mark.slow  # start-up, a kill and an interrupt: ~15-40 s on 2 busy cores
 
@@ -74,8 +75,8 @@ EDGES = "document.querySelectorAll('#view-xy .edges line').length"
 STATE = "(document.querySelector('tr.agent[data-id=\"{i}\"]') || {{dataset: {{}}}}).dataset.state"
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium installed (apt-get install chromium)")
 def test_the_page_shows_the_run_live_and_a_departure(tmp_path):
+    require(CHROMIUM is not None, "no Chromium installed (apt-get install chromium)")
     out = tmp_path / "out"
     args = ["run", "swarm-ellipse-path-2d", "--view", "--out", out, "--no-plots", "--quiet"]
     for s in SETS:
