@@ -77,7 +77,7 @@ def test_swarm_view_follows_a_run_and_ends_with_it():
         for token in tokens:
             token.undeclare()
         assert proc.wait(30) == 0
-        assert "the run ended (ended)" in proc.stderr.read()
+        assert "the run ended (completed)" in proc.stderr.read()  # the status the monitor writes
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -193,3 +193,35 @@ def test_a_view_that_joins_late_draws_from_where_it_joined(ring):
     assert all(v is None for v in points[44][3][5]) and points[44][3][4] == list(np.round(P[44, 4], 6))
     got = np.array([p[1] for p in points[45:]])
     assert np.allclose(got, result.swarm.optimality_error[45:81], rtol=1e-9, atol=1e-12)
+
+
+def test_a_view_there_from_start_waits_for_batches_that_arrive_late(ring):
+    # The view saw START: a later batch that arrives first is no late join (issue 26: steps 0-16
+    # had null errors and positions); every step keeps the reference run's numbers.
+    scenario, result = ring
+    keys = wire.Keys("view-test")
+    model = LiveModel(scenario, keys.run)
+    model.on_control(wire.encode(wire.START, keys.run, wire.MONITOR, -1, -1, 0))
+    P, G = np.asarray(result.swarm.positions), np.asarray(result.swarm.G_hat)
+    for i in range(6):
+        model.on_telemetry(keys.telemetry(i), _telemetry(keys.run, i, 17, P[17:41, i], G[17:41, i]), 0.0)
+    assert _points(model.tick(0.0)) == []  # nothing complete: steps 0-16 are still to come
+    for i in range(6):
+        model.on_telemetry(keys.telemetry(i), _telemetry(keys.run, i, 0, P[:17, i], G[:17, i]), 0.1)
+    points = _points(model.tick(0.3))
+    assert [p[0] for p in points] == list(range(41))
+    assert np.allclose([p[1] for p in points], result.swarm.optimality_error[:41], rtol=1e-9, atol=1e-12)
+    assert np.array_equal(np.array([p[3] for p in points]), np.round(P[:41], 6))
+
+
+def test_end_gives_the_status_the_monitor_writes(ring):
+    # The monitor's END follows a collection of every step; the reference run of the same
+    # scenario completed, so the view says "completed" (not the END message's name).
+    scenario, result = ring
+    assert result.status == "completed"
+    keys = wire.Keys("view-test")
+    model = LiveModel(scenario, keys.run)
+    model.on_control(wire.encode(wire.START, keys.run, wire.MONITOR, -1, -1, 0))
+    _feed(model, result, 120, keys)
+    model.on_control(wire.encode(wire.END, keys.run, wire.MONITOR, -1, -1, 0))
+    assert (model.phase, model.reason) == ("completed", "")

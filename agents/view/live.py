@@ -150,7 +150,9 @@ def run_view(scenario, run_id, connect, *, port=0, zenoh_config=None):
         while not view.feed.ended():
             time.sleep(0.2)
         time.sleep(1.0)  # the last telemetry and the monitor's END trail the agents' DONE
-        print(f"swarm view: the run ended ({view.feed.model.phase})", file=sys.stderr)
+        model = view.feed.model
+        print(f"swarm view: the run ended ({model.phase}{': ' + model.reason if model.reason else ''})",
+              file=sys.stderr)
     finally:
         view.close()
     return 0

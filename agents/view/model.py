@@ -75,6 +75,8 @@ class LiveModel:
         self._meta_sent = False
         self._bounds = {}
         self._status_key = None
+        #: The view saw the monitor's START: every step's report comes (in any order), none is missed.
+        self.saw_start = False
 
     # -- samples (the feed's thread) ------------------------------------------------
     def on_telemetry(self, key, buf, now):
@@ -88,7 +90,7 @@ class LiveModel:
         i = msg.sender
         self.last_heard[i] = now
         if msg.kind == wire.TELEMETRY:
-            if self.last_step[i] < 0 and msg.step > 0:
+            if self.last_step[i] < 0 and msg.step > 0 and not self.saw_start:
                 self._joined_late(i, msg.step)
             dropped = self.collector.add(msg)
             if dropped is not None:
@@ -105,7 +107,9 @@ class LiveModel:
     def _joined_late(self, i, first):
         """The view joined a run that was going: agent i's steps before ``first`` never come.
 
-        They count as reported (with no numbers), so that later steps complete.
+        They count as reported (with no numbers), so that later steps complete. A view that
+        saw START was there before step 0: a later batch that arrives first is no late join,
+        and the earlier ones still come.
         """
         c = self.collector
         first = min(first, c.steps + 1)
@@ -138,11 +142,14 @@ class LiveModel:
         if msg is None or self.phase in ("completed", "failed", "interrupted"):
             return
         if msg.kind == wire.START and self.phase == "waiting":
-            self.phase = "running"
+            self.phase, self.saw_start = "running", True
         elif msg.kind == wire.STOP and self.phase == "running":
             self.phase = "stopping"
-        elif msg.kind == wire.END:
-            self.phase = "ended"
+        elif msg.kind == wire.END:  # the monitor collected every step: the status it writes
+            from agents.monitor.run import final_status
+
+            self.collector.update()
+            self.phase, self.reason = final_status(self.scenario, self.collector)[2:]
         elif msg.kind == wire.ABORT:
             self.phase = "interrupted" if msg.sender == wire.LAUNCHER else "failed"
 
