@@ -11,8 +11,8 @@ from agents.command import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_O
 from agents.engines.select import ENGINES, check_engine, run_scenario
 from agents.results.previous import previous_scenario
 from agents.view import cli as view_cli
-from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario
-from scenarios.loader import check_unset, edited_table
+from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, load_scenario, validate
+from scenarios.loader import edited_table
 
 __all__ = ["main"]
 
@@ -139,15 +139,8 @@ def _check_zenoh_config(args):
     return None
 
 
-def _load(args):
-    """Return the scenario of ``args`` with its ``--set`` and ``--unset`` flags applied."""
-    if args.unset:
-        check_unset(edited_table(args.scenario, args.overrides), args.unset, args.overrides)
-    return load_scenario(args.scenario, args.overrides, args.unset)
-
-
 def _cmd_run(args):
-    scenario = _load(args)
+    scenario = validate(edited_table(args.scenario, args.overrides, args.unset, strict=True))
     check_engine(scenario, args.engine)
     bad_out = (_check_out(args.out, scenario, args.force) or _check_zenoh_config(args)
                or view_cli.check_run_view(args))

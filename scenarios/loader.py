@@ -150,11 +150,16 @@ def load_scenario(name_or_path, overrides=(), unset=()):
     return validate(edited_table(name_or_path, overrides, unset))
 
 
-def edited_table(name_or_path, overrides=(), unset=()):
-    """Return the raw table of a scenario with ``overrides`` applied, then the ``unset`` keys removed."""
+def edited_table(name_or_path, overrides=(), unset=(), *, strict=False):
+    """Return the raw table of a scenario with ``overrides`` applied, then the ``unset`` keys removed.
+
+    ``strict`` (the ``--unset`` flags): refuse keys the table does not have (:func:`check_unset`).
+    """
     raw = read_scenario(name_or_path)
     for assignment in overrides:
         apply_override(raw, assignment)
+    if strict:
+        check_unset(raw, unset, overrides)
     for key in unset:
         remove_key(raw, key)
     return raw

@@ -19,7 +19,7 @@ from agents.sweeps.table import check_command, read_rows, write_rows
 from agents.sweeps.worker import init_worker, run_combination, run_task
 from scenarios import ScenarioError, validate
 from scenarios.foreign import drop_foreign as drop_foreign_keys, foreign_keys
-from scenarios.loader import check_unset, edited_table, read_scenario
+from scenarios.loader import edited_table, read_scenario
 
 __all__ = ["base_scenario", "run_sweep"]
 
@@ -32,9 +32,7 @@ def base_scenario(scenario_ref, overrides=(), unset=(), drop_foreign=False):
     ScenarioError
         For an ``--unset`` key the scenario does not have, or an invalid scenario.
     """
-    raw = edited_table(scenario_ref, overrides)
-    check_unset(raw, unset, overrides)
-    raw = edited_table(scenario_ref, overrides, unset)
+    raw = edited_table(scenario_ref, overrides, unset, strict=True)
     if drop_foreign:
         drop_foreign_keys(raw)
     return validate(raw)
