@@ -5,7 +5,9 @@ TELEMETRY batches of a reference run, DONE, the monitor's START and END): one su
 """
 
 import json
+import os
 import re
+import signal
 import time
 import urllib.request
 
@@ -17,7 +19,7 @@ from agents.transport import wire
 from agents.engines.reference import run_reference
 from agents.transport.zconfig import client_config, open_router
 from scenarios import load_scenario
-from swarm_util import start_swarm
+from swarm_util import explain, read_summary, start_swarm, write_scenario
 
 SETS = ["control.steps=20"]
 
@@ -83,4 +85,41 @@ def test_swarm_view_follows_a_run_and_ends_with_it():
             proc.kill()
             proc.wait()
         session.close()
+        router.close()
+
+
+@pytest.mark.slow
+def test_a_view_started_before_the_monitor_shows_every_step_and_the_written_status(tmp_path):
+    # Issue 26: real agents and monitor, each its own command; the view, there from the start,
+    # has numbers for every step (none null) and ends with the status the monitor writes.
+    scenario = load_scenario("swarm-ellipse-path-2d", ["control.steps=60"])
+    path = write_scenario(scenario, tmp_path)
+    router, endpoint = open_router()
+    run = ["--run-id", "view-real", "--connect", endpoint]
+    view = start_swarm("view", path, *run)
+    procs = [view]
+    try:
+        url = re.search(r"live view at (http://127\.0\.0\.1:\d+/)", view.stderr.readline()).group(1)
+        time.sleep(0.5)  # the view's subscriptions reach the router
+        monitor = start_swarm("monitor", path, *run, "--out", tmp_path / "out", "--no-plots")
+        procs += [monitor] + [start_swarm("agent", path, "--id", i, *run, "--quiet") for i in range(scenario.n)]
+        state = None
+        while monitor.poll() is None:
+            try:
+                state = _state(url)
+            except OSError:  # the view stops serving as the run ends
+                pass
+            time.sleep(0.2)
+        assert monitor.returncode == 0, explain(monitor, tmp_path / "out")
+        assert view.wait(30) == 0
+        summary = read_summary(tmp_path / "out")
+        assert f"the run ended ({summary['status']})" in view.stderr.read() and summary["status"] == "completed"
+        steps = [p for event in state["points"] for p in event["steps"]]
+        assert steps and [p[0] for p in steps] == list(range(len(steps)))
+        assert all(p[1] is not None and None not in p[3][0] for p in steps)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
         router.close()

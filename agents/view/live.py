@@ -25,6 +25,8 @@ __all__ = ["LiveView", "ViewProcess", "open_view", "run_view", "serve"]
 
 #: How long the launcher waits for the view process to show the end and exit, in s.
 CLOSE_TIMEOUT_S = 10.0
+#: How long ``swarm view`` waits, once every agent is done, for the monitor's END (the status it writes).
+END_WAIT_S = 10.0
 
 
 class LiveView:
@@ -147,10 +149,13 @@ def run_view(scenario, run_id, connect, *, port=0, zenoh_config=None):
         return 1
     print(f"swarm: live view at {view.url}", file=sys.stderr, flush=True)
     try:
+        model = view.feed.model
         while not view.feed.ended():
             time.sleep(0.2)
-        time.sleep(1.0)  # the last telemetry and the monitor's END trail the agents' DONE
-        model = view.feed.model
+        # Every agent done ("ended"): the monitor's END, with the status, trails their DONE.
+        deadline = time.monotonic() + END_WAIT_S
+        while model.phase == "ended" and time.monotonic() < deadline:
+            time.sleep(0.1)
         print(f"swarm view: the run ended ({model.phase}{': ' + model.reason if model.reason else ''})",
               file=sys.stderr)
     finally:
