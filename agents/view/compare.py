@@ -80,9 +80,9 @@ def _csv_text(rows):
 
 
 def plot_compare(series, rows, path):
-    """Draw every run's optimality (and consensus) error per step on shared log axes.
+    """Draw every run's optimality (and consensus) error per step on shared log axes; return the figure.
 
-    ``series`` holds each run's :meth:`~agents.view.folder.RunFolder.timeseries`.
+    The two panels share their x range (the steps of the longest run). ``series`` holds each run's :meth:`~agents.view.folder.RunFolder.timeseries`.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -91,7 +91,8 @@ def plot_compare(series, rows, path):
     panels = 2 if with_consensus else 1
     fig = Figure(figsize=(7.4, 3.3 * panels + 0.4), dpi=110, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = [fig.add_subplot(panels, 1, k + 1) for k in range(panels)]
+    axes = [fig.add_subplot(panels, 1, 1)]
+    axes += [fig.add_subplot(panels, 1, k + 1, sharex=axes[0]) for k in range(1, panels)]
     for k, (ts, row) in enumerate(zip(series, rows)):
         label = _label(row)
         # Styles cycle too, so that runs with identical curves (two engines) stay visible.
@@ -114,6 +115,7 @@ def plot_compare(series, rows, path):
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7, loc="best")
     fig.savefig(path)
+    return fig
 
 
 def _label(row):
