@@ -4,7 +4,8 @@ Each frame shows the sensors, their paths so far, the communication graph's edge
 current placement (among the sensors still in the run), the bearings to the target, the
 target (moving, with the fusion's estimate, in tracking runs) and a clock. A long run is
 decimated to at most ``max_frames`` evenly spaced steps, always with the first and last.
-3D runs are drawn on 3D axes with each altitude plane's outline.
+3D runs are drawn on 3D axes with each altitude plane's outline. Frames are drawn by
+blitting only the artists that move (:mod:`agents.view.frames`).
 """
 
 import numpy as np
@@ -32,15 +33,17 @@ def frame_steps(steps, max_frames=MAX_FRAMES):
 
 
 def _writer(out, fps):
-    from matplotlib import animation
+    from agents.view.frames import GifFrames, Mp4Frames
 
     suffix = out.suffix.lower()
     if suffix == ".gif":
-        return animation.PillowWriter(fps=fps)
+        return GifFrames(out, fps)
     if suffix == ".mp4":
+        from matplotlib import animation
+
         if not animation.writers.is_available("ffmpeg"):
             raise BadRunDir(f"--out {out}: an MP4 needs ffmpeg, which is not installed; write a .gif instead")
-        return animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
+        return Mp4Frames(out, fps)
     raise BadRunDir(f"--out {out}: expected a .gif or .mp4 file name")
 
 
@@ -54,7 +57,7 @@ def _alive(summary, n, steps):
     return alive
 
 
-def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
+def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES, progress=None):
     """Write the animation of the results folder ``run_dir``; return ``(path, frames)``.
 
     Parameters
@@ -64,6 +67,9 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
         ``.gif`` or ``.mp4`` (default ``RUN_DIR/trajectory.gif``).
     fps : float
     max_frames : int
+    progress : file, optional
+        A stream (``sys.stderr``) that shows ``k/N frames`` on one updating line, if it is a
+        terminal; None shows nothing.
 
     Raises
     ------
@@ -74,6 +80,8 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
     """
     from pathlib import Path
 
+    from agents.engines.progress import ProgressBar
+    from agents.view.frames import blit_frames
     from agents.view.scene import Scene
 
     run = load_run(run_dir)
@@ -93,10 +101,19 @@ def animate(run_dir, out=None, *, fps=DEFAULT_FPS, max_frames=MAX_FRAMES):
     steps = len(positions) - 1
     frames = frame_steps(steps, max_frames)
     scene = Scene(run, positions, _alive(run.summary, positions.shape[1], steps))
-    scene.fig.canvas.draw()  # lay the figure out once, then keep that layout for every frame
-    scene.fig.set_layout_engine("none")
-    with writer.saving(scene.fig, str(out), scene.dpi):
-        for k in frames:  # one draw per frame (FuncAnimation.save would draw each twice)
-            scene.draw(int(k))
-            writer.grab_frame()
+    bar = None
+    if progress is not None:
+        bar = ProgressBar(len(frames), enabled=_is_tty(progress), stream=progress, unit="frames")
+    try:
+        blit_frames(scene, frames, writer, bar)
+    finally:
+        if bar is not None:
+            bar.close()
     return out, len(frames)
+
+
+def _is_tty(stream):
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # a closed or odd stream
+        return False

@@ -122,7 +122,7 @@ def _cmd_animate(args):
         if run.status != "completed" and run.summary.get("final") is not None and run.summary.get("steps", 0):
             print(f"swarm animate: the run's status is {run.status} ({run.summary.get('reason') or 'no reason'});"
                   f" animating the {run.summary.get('steps', 0)} step(s) it recorded", file=sys.stderr)
-        path, count = animate(args.run_dir, args.out, fps=fps, max_frames=frames)
+        path, count = animate(args.run_dir, args.out, fps=fps, max_frames=frames, progress=sys.stderr)
     except BadRunDir as exc:
         return _bad(str(exc))
     except NothingToDraw as exc:

@@ -1,8 +1,16 @@
-"""One frame of ``swarm animate``: the artists of a run's figure, updated step by step."""
+"""One frame of ``swarm animate``: the artists of a run's figure, updated step by step.
+
+Everything that moves is a few artists (one line collection each for the paths, the
+bearings and the links, one scatter of the sensors, the target, the clock), all
+``animated``: the figure is drawn once without them and each frame draws only them over
+that background (see :mod:`agents.view.frames`).
+"""
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from agents.results.colors import SensorColors
 
 __all__ = ["Scene"]
 
@@ -40,17 +48,16 @@ class Scene:
         self.ax = ax = self.fig.add_subplot(projection="3d") if three else self.fig.add_subplot()
         self._limits(lo, hi)
         self._static(fixed)
-        colors = [f"C{i % 10}" for i in range(self.n)]
-        line = self._line
+        self.colors = SensorColors(self.n, _sigmas(run, self.n))
+        rgba, line = self.colors.rgba, self._line
         self.truth_line = None
         if self.tracking is not None:
             self.truth_line = line(color="k", linewidth=1.0, alpha=0.6, label="target path")[0]
-        self.edge_lines = [line(color="0.3", linewidth=0.9, zorder=1, label="links" if k == 0 else None)[0]
-                           for k in range(len(self.edges))]
-        self.bearings = [line(color=colors[i], linestyle=":", linewidth=0.8)[0] for i in range(self.n)]
-        self.trails = [line(color=colors[i], linewidth=1.3, alpha=TRAIL_ALPHA)[0] for i in range(self.n)]
-        self.dots = [line(marker="o", color=colors[i], markersize=7, linestyle="none",
-                          label="sensors" if i == 0 else None)[0] for i in range(self.n)]
+        self.edge_lines = self._lines(colors="0.3", linewidth=0.9, label="links" if self.edges else None)
+        self.bearings = self._lines(colors=rgba, linestyle=":", linewidth=0.8)
+        self.trails = self._lines(colors=rgba, linewidth=1.3, alpha=TRAIL_ALPHA)
+        self.dots = ax.scatter(*positions[0].T, s=42, c=rgba, edgecolors=rgba, label="sensors", zorder=3,
+                               **({"depthshade": False} if three else {}))
         self.target_dot = line(marker="*", color="red", markersize=14, linestyle="none", label="target")[0]
         self.estimate_dot = None
         if self.tracking is not None:
@@ -64,6 +71,25 @@ class Scene:
         self.clock = put(0.01, 0.99, "", transform=ax.transAxes, fontsize=8, family="monospace", va="top",
                          bbox={"facecolor": "white", "alpha": 0.75, "edgecolor": "none"})
         ax.legend(loc="upper right", fontsize=7)
+        self.colors.colorbar(self.fig, ax)
+        self.moving = [a for a in (self.edge_lines, self.bearings, self.trails, self.truth_line, self.dots,
+                                   self.target_dot, self.estimate_dot, self.clock) if a is not None]
+        for artist in self.moving:
+            artist.set_animated(True)
+
+    def _lines(self, **style):
+        """Add an empty line collection (one polyline per sensor or link, set by :meth:`draw`)."""
+        if self.d == 3:
+            from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+            col = Line3DCollection([], **style)
+            self.ax.add_collection3d(col, autolim=False)
+        else:
+            from matplotlib.collections import LineCollection
+
+            col = LineCollection([], **style)
+            self.ax.add_collection(col, autolim=False)
+        return col
 
     def _line(self, **style):
         return self.ax.plot(*([[]] * self.d), **style)
@@ -111,20 +137,21 @@ class Scene:
                              linewidth=0.6, zorder=0, label="altitude planes" if k == 0 else None)
 
     def draw(self, k):
-        """Update every artist to step ``k``; return them."""
+        """Update every moving artist to step ``k``; return them (see :attr:`moving`)."""
         s, alive = self.positions[k], self.alive[k]
         target = self.target if self.tracking is None else self._truth(k)
-        for i in range(self.n):
-            path = self.positions[:k + 1, i]
-            if not alive[i]:
-                path = path[: int(np.argmin(self.alive[:k + 1, i])) or None]
-            self._set(self.trails[i], path)
-            self._set(self.dots[i], s[i][None, :])
-            self.dots[i].set_markerfacecolor(self.dots[i].get_color() if alive[i] else "white")
-            self._set(self.bearings[i], np.stack([target, s[i]]) if alive[i] else np.empty((0, self.d)))
-        for line, (u, v) in zip(self.edge_lines, self.edges):
-            both = alive[u] and alive[v]
-            self._set(line, np.stack([s[u], s[v]]) if both else np.empty((0, self.d)))
+        trails = self.positions[:k + 1].transpose(1, 0, 2).copy()  # (n, k + 1, d)
+        trails[~self.alive[:k + 1].T] = np.nan  # a departed sensor's path ends where it left
+        self.trails.set_segments(list(trails))
+        self._set_dots(s, alive)
+        bearings = np.stack([np.broadcast_to(target, s.shape), s], axis=1)
+        bearings[~alive] = np.nan
+        self.bearings.set_segments(list(bearings))
+        if self.edges:
+            uv = np.asarray(self.edges, dtype=int)
+            links = s[uv].copy()  # (edges, 2, d)
+            links[~(alive[uv[:, 0]] & alive[uv[:, 1]])] = np.nan
+            self.edge_lines.set_segments(list(links))
         self._set(self.target_dot, target[None, :])
         text = f"step {k:>5d} / {self.K}"
         if self.tracking is not None:
@@ -135,7 +162,17 @@ class Scene:
             text += f"   t = {j * dt:6.1f} s"
         text += f"   sensors in the run: {int(alive.sum())}/{self.n}"
         self.clock.set_text(text)
-        return []
+        return self.moving
+
+    def _set_dots(self, s, alive):
+        """Place the sensors' dots (filled while in the run, white once departed)."""
+        if self.d == 3:
+            self.dots._offsets3d = tuple(s.T)
+        else:
+            self.dots.set_offsets(s)
+        faces = self.colors.rgba.copy()
+        faces[~alive] = (1.0, 1.0, 1.0, 1.0)
+        self.dots.set_facecolors(faces)
 
     def _truth(self, k):
         truth, _, _, gsu = self.tracking
@@ -156,6 +193,14 @@ def _constraint(run):
     except Exception:  # noqa: BLE001 - an animation without its constraint is still one
         return None, None
     return sc["constraint"], sc["sensors"].get("altitudes")
+
+
+def _sigmas(run, n):
+    """Return the sensors' σ of the run's scenario (None if unreadable: one colour each)."""
+    try:
+        return run.scenario()["sensors"].get("sigmas")
+    except Exception:  # noqa: BLE001 - the colours of the cycle then
+        return None
 
 
 def _tracking(run, summary):
