@@ -13,7 +13,7 @@ from matplotlib.ticker import MaxNLocator
 from agents.results.colors import MAX_PATHS, SensorColors, path_steps, shown_paths
 from consensus.problem.bounds import lower_bound
 
-__all__ = ["ERROR_FLOOR", "ROUND_OFF_ULPS", "plot_errors", "plot_trajectories"]
+__all__ = ["ERROR_FLOOR", "ROUND_OFF_ULPS", "lines", "plot_errors", "plot_trajectories"]
 
 #: Above this many altitude planes only the lowest and the highest are outlined.
 MAX_PLANES = 6
@@ -111,7 +111,7 @@ def _draw_paths(ax, sc, swarm, baseline, departed=frozenset(), truth=None):
             ax.plot(*swarm[rows, i].T, color=colors.rgba[i], linewidth=1.8, label=f"sensor {i}")
     else:
         label = "paths" if len(shown) == sc.n else f"paths of {len(shown)} of {sc.n} sensors (every {shown[1]}th)"
-        _lines(ax, swarm[rows][:, shown].transpose(1, 0, 2), colors=colors.rgba[shown], linewidth=1.4,
+        lines(ax, swarm[rows][:, shown].transpose(1, 0, 2), colors=colors.rgba[shown], linewidth=1.4,
                label=label)
     for row, style, label in ((swarm[0], dict(facecolors="white", marker="o"), "start"),
                               (swarm[-1], dict(facecolors=colors.rgba, marker="s"), "end")):
@@ -121,16 +121,16 @@ def _draw_paths(ax, sc, swarm, baseline, departed=frozenset(), truth=None):
                    label=label, **({"depthshade": False} if sc.dim == 3 else {}), **style)
     ends = [i for i in shown if np.isfinite(swarm[-1, i]).all() and i not in departed]
     if ends:
-        _lines(ax, [np.stack([p, swarm[-1, i]]) for i in ends], colors=colors.rgba[ends],
+        lines(ax, [np.stack([p, swarm[-1, i]]) for i in ends], colors=colors.rgba[ends],
                linestyle=(0, (4, 2)), linewidth=1.0, label="final bearing")
     if baseline is not None:  # on top, thin and black, so that it shows where it differs
         base_rows = path_steps(len(baseline))
-        _lines(ax, baseline[base_rows][:, shown].transpose(1, 0, 2), colors="k", linestyle=(0, (2, 2)),
+        lines(ax, baseline[base_rows][:, shown].transpose(1, 0, 2), colors="k", linestyle=(0, (2, 2)),
                linewidth=0.9, label="baseline (all-to-all)")
     return colors
 
 
-def _lines(ax, segments, **style):
+def lines(ax, segments, **style):
     """Add one line collection of ``segments`` (polylines) to ``ax``, 2D or 3D; return it."""
     if getattr(ax, "name", "") == "3d":
         from mpl_toolkits.mplot3d.art3d import Line3DCollection
@@ -166,7 +166,7 @@ def _draw_links(ax, sc, swarm, departed=frozenset()):
         segments = placement[kept]  # shape (edges, 2, d)
         segments = segments[np.isfinite(segments).all(axis=(1, 2))]
         if len(segments):
-            _lines(ax, segments, zorder=0.5, label=label, **style)
+            lines(ax, segments, zorder=0.5, label=label, **style)
 
 
 def _draw_ellipse(ax, sc):

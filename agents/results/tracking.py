@@ -205,7 +205,13 @@ def _figure(size):
 
 
 def plot_tracking_paths(result, runs, path):
-    """Draw the paths of the target, its estimates and the sensors (the paper's Fig. 6)."""
+    """Draw the paths of the target, its estimates and the sensors (the paper's Fig. 6).
+
+    The sensors are coloured and their paths thinned as in :func:`agents.results.plots.plot_trajectories`.
+    """
+    from agents.results.colors import MAX_PATHS, SensorColors, path_steps, shown_paths
+    from agents.results.plots import lines
+
     sc = result.scenario
     fig = _figure((6.6, 5.6))
     ax = fig.add_subplot(projection="3d") if sc.dim == 3 else fig.add_subplot()
@@ -213,28 +219,34 @@ def plot_tracking_paths(result, runs, path):
     ax.plot(*moving.truth.T, color="k", linewidth=2.0, label="target")
     ax.plot(*moving.estimate.T, color="C3", linewidth=0.9,
             label="mean of the sensors' estimates" if hasattr(moving, "sensor_estimate") else "estimate (moving sensors)")
+    colors = SensorColors(sc.n, sc["sensors"].get("sigmas"))
+    shown, rows = shown_paths(sc.n), path_steps(len(moving.positions))
     own = getattr(moving, "sensor_estimate", None)
     if own is not None:  # consensus fusion: every sensor's own estimate, beside their mean
-        for i in range(sc.n):
-            ax.plot(*own[:, i].T, color=f"C{i % 10}", linewidth=0.4, alpha=0.8,
-                    label="sensors' own estimates" if i == 0 else None)
+        lines(ax, own[path_steps(len(own))][:, shown].transpose(1, 0, 2), colors=colors.rgba[shown],
+              linewidth=0.4, alpha=0.8, label="sensors' own estimates")
     if "stationary" in runs:
         ax.plot(*runs["stationary"].estimate.T, color="0.55", linewidth=0.8, linestyle="--",
                 label="estimate (stationary sensors)")
-    for i in range(sc.n):
-        ax.plot(*moving.positions[:, i].T, color=f"C{i % 10}", linewidth=1.5,
-                label=f"sensor {i}")
-        ax.plot(*moving.positions[0, i], marker="o", markerfacecolor="white", color=f"C{i % 10}",
-                linestyle="none", label="start (= stationary)" if i == 0 else None)
-        ax.plot(*moving.positions[-1, i], marker="s", color=f"C{i % 10}", linestyle="none")
+    for i in shown if colors.mappable is None else ():  # a few sensors: a legend entry each
+        ax.plot(*moving.positions[rows, i].T, color=colors.rgba[i], linewidth=1.5, label=f"sensor {i}")
+    if colors.mappable is not None:
+        lines(ax, moving.positions[rows][:, shown].transpose(1, 0, 2), colors=colors.rgba[shown], linewidth=1.5,
+              label="sensors" if len(shown) == sc.n else f"{len(shown)} of {sc.n} sensors")
+    for row, face, label in ((moving.positions[0], "white", "start (= stationary)"),
+                             (moving.positions[-1], colors.rgba, "end")):
+        ax.scatter(*row.T, marker="o" if label != "end" else "s", facecolors=face, edgecolors=colors.rgba,
+                   s=30 if sc.n <= MAX_PATHS else 14, label=label, **({"depthshade": False} if sc.dim == 3 else {}))
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     if sc.dim == 3:
         ax.set_zlabel("z (m)")
     else:
+        ax.autoscale_view()
         ax.set_aspect("equal", adjustable="datalim")
     fig.suptitle(f"{sc.name}: target tracking ({result.engine})", fontsize=9)
     fig.legend(*ax.get_legend_handles_labels(), loc="outside lower center", ncols=3, fontsize=7)
+    colors.colorbar(fig, ax)
     fig.savefig(path)
 
 
