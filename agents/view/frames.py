@@ -2,7 +2,8 @@
 
 The figure is drawn once without its animated artists; each frame restores that
 background, draws only the artists that move and hands the canvas' pixels to the writer.
-A GIF's frames are quantized by Pillow (fast octree, no dithering) and written at the end;
+A GIF's frames are quantized by Pillow to one palette (a fast octree of the last frame,
+which holds every path; no dithering) and written at the end;
 an MP4's are piped raw to ffmpeg as they are drawn.
 """
 
@@ -21,18 +22,24 @@ class GifFrames:
     """
 
     def __init__(self, out, fps):
-        self.out, self.fps, self.frames = out, fps, []
+        self.out, self.fps, self.frames, self.palette = out, fps, [], None
 
     def open(self, fig):
         """Nothing to start for a GIF."""
 
-    def add(self, rgba):
-        """Quantize one frame (an ``(h, w, 4)`` uint8 array) to a palette and keep it."""
+    def sample(self, rgba):
+        """Take the palette of every frame from this one (an ``(h, w, 4)`` uint8 array)."""
         from PIL import Image
 
-        image = Image.fromarray(np.ascontiguousarray(rgba[..., :3]), "RGB")
-        self.frames.append(image.quantize(colors=255, method=Image.Quantize.FASTOCTREE,
-                                          dither=Image.Dither.NONE))
+        self.palette = _rgb(rgba).quantize(colors=255, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+
+    def add(self, rgba):
+        """Quantize one frame (an ``(h, w, 4)`` uint8 array) to the palette and keep it."""
+        from PIL import Image
+
+        if self.palette is None:
+            self.sample(rgba)
+        self.frames.append(_rgb(rgba).quantize(palette=self.palette, dither=Image.Dither.NONE))
 
     def close(self):
         """Write the GIF (every frame ``1000 / fps`` ms, looping)."""
@@ -56,6 +63,9 @@ class Mp4Frames:
         self.out = out
         self.writer = animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p"])
 
+    def sample(self, rgba):
+        """Nothing to learn from a frame for an MP4."""
+
     def open(self, fig):
         """Start ffmpeg for the size of ``fig`` (which it may round to even pixels)."""
         self.writer.setup(fig, str(self.out), fig.dpi)
@@ -67,6 +77,12 @@ class Mp4Frames:
     def close(self):
         """Wait for ffmpeg to finish the file."""
         self.writer.finish()
+
+
+def _rgb(rgba):
+    from PIL import Image
+
+    return Image.fromarray(np.ascontiguousarray(rgba[..., :3]), "RGB")
 
 
 def blit_frames(scene, steps, sink, progress=None):
@@ -87,14 +103,21 @@ def blit_frames(scene, steps, sink, progress=None):
     fig.set_layout_engine("none")
     canvas.draw()  # the background: everything but the animated artists
     background = canvas.copy_from_bbox(fig.bbox)
-    renderer = canvas.get_renderer()
+    sink.sample(_blit(scene, steps[-1], background))
     for count, k in enumerate(steps, start=1):
-        canvas.restore_region(background)
-        for artist in scene.draw(int(k)):
-            if hasattr(artist, "do_3d_projection"):
-                artist.do_3d_projection()
-            artist.draw(renderer)
-        sink.add(np.asarray(canvas.buffer_rgba()))
+        sink.add(_blit(scene, k, background))
         if progress is not None:
             progress.update(count)
     sink.close()
+
+
+def _blit(scene, k, background):
+    """Return the pixels of ``scene`` at step ``k``: ``background`` with the moving artists over it."""
+    canvas = scene.fig.canvas
+    canvas.restore_region(background)
+    renderer = canvas.get_renderer()
+    for artist in scene.draw(int(k)):
+        if hasattr(artist, "do_3d_projection"):
+            artist.do_3d_projection()
+        artist.draw(renderer)
+    return np.asarray(canvas.buffer_rgba())
