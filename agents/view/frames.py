@@ -108,6 +108,8 @@ def blit_frames(scene, steps, sink, progress=None):
         sink.add(_blit(scene, k, background))
         if progress is not None:
             progress.update(count)
+    if progress is not None:
+        progress.phase(f"writing {sink.out.name} ({len(steps)} frames)")
     sink.close()
 
 

@@ -26,6 +26,14 @@ class Scene:
     run : agents.view.folder.RunFolder
     positions : ndarray, shape (K + 1, n, d)
     alive : ndarray of bool, shape (K + 1, n)
+
+    Attributes
+    ----------
+    moving : list of matplotlib.artist.Artist
+        The animated artists, which :meth:`draw` updates and returns (a full draw of the
+        figure leaves them out: the background of the frames).
+    colors : agents.results.colors.SensorColors
+        One colour per sensor (by σ, with a colour bar, when σ varies).
     """
 
     dpi = 90
