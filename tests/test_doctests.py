@@ -50,22 +50,21 @@ def test_no_two_public_functions_share_a_name_with_different_signatures():
     assert not clashes, clashes
 
 
-README = Path(__file__).resolve().parent.parent / "README.md"
-API_SECTION = "## Python API and pytest plugin"
+API_PAGE = Path(__file__).resolve().parent.parent / "docs" / "python-api.md"
+API_SECTION = "Python API and pytest plugin"   # the manual's page of that title (was the README's section)
 
 
-def readme_section(title):
-    """Return the text of README.md's section ``title`` (to the next ``## `` heading) and its first line number."""
-    text = README.read_text(encoding="utf-8")
-    start = text.index(f"\n{title}\n") + 1
-    end = text.find("\n## ", start)
-    return text[start:end if end >= 0 else None], text[:start].count("\n") + 1
+def readme_section(title=API_SECTION):
+    """Return the text of the manual's page ``title`` (docs/python-api.md, whole) and its first line number."""
+    text = API_PAGE.read_text(encoding="utf-8")
+    assert text.startswith(f"# {title}\n"), text[:80]
+    return text, 1
 
 
 @pytest.mark.slow
 def test_the_readme_example_of_the_python_api_runs():
     section, lineno = readme_section(API_SECTION)
-    test = doctest.DocTestParser().get_doctest(section, {}, "README.md: " + API_SECTION, str(README), lineno)
+    test = doctest.DocTestParser().get_doctest(section, {}, "docs/python-api.md", str(API_PAGE), lineno)
     runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
     result = runner.run(test)
     assert result.attempted >= 10 and result.failed == 0, f"{result.failed} of {result.attempted} examples failed"

@@ -151,6 +151,6 @@ def test_reference_and_processes_run_it_bit_for_bit(lazy_env, tmp_path):
     assert np.abs(ref["positions"][-1] - ref["positions"][0]).max() > 1.0   # it moved
 
 
-def test_the_readme_shows_the_example_as_it_is():
-    readme = (EXAMPLE.parents[1] / "README.md").read_text()
+def test_the_manual_shows_the_example_as_it_is():
+    readme = (EXAMPLE.parents[1] / "docs" / "estimators.md").read_text()   # "Writing an estimator"
     assert "```python\n" + (EXAMPLE / "lazy_dac.py").read_text() + "```" in readme

@@ -15,7 +15,7 @@ from agents.results.summary import TIMESERIES_HEADER
 from scenarios import DEFAULT_SCENARIO, ScenarioError, list_shipped, validate
 from swarm_util import require
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+README = Path(__file__).resolve().parents[1] / "docs" / "results.md"   # the results reference
 SMALL = {"name": "x", "dim": 2, "target": {"position": [0.0, 0.0]},
          "sensors": {"positions": [[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]}}
 
