@@ -1,8 +1,8 @@
 """sensor-swarm as a library: :func:`run` and :func:`sweep` do what ``swarm run`` and ``swarm sweep`` do.
 
 ``run = agents.run("fig4b-ellipse-2d-n3")`` returns an :class:`~agents.outcome.Run`
-(``run.ok``, ``run.summary``, ``run.positions``, ``run.steps_to(1e-6)``, ...); README.md,
-"Python API and pytest plugin", documents both.
+(``run.ok``, ``run.summary``, ``run.positions``, ``run.steps_to(1e-6)``, ...); docs/python-api.md,
+"Python API and pytest plugin" in the manual, documents both.
 
 The names are imported when first used (PEP 562), so ``import agents`` loads no
 numerical, plotting or transport library. The pytest plugin is :mod:`agents.testing`.

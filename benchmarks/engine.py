@@ -66,7 +66,7 @@ steps = {steps}
 graph = "{graph}"
 rounds_per_step = {rounds_per_step}
 timeout_s = {timeout_s!r}
-# "dac": the paper's plain iteration, as measured in the README's tables (the default is "flow").
+# "dac": the paper's plain iteration, as measured in the tables of docs/benchmarks.md (the default is "flow").
 estimator = "{estimator}"
 """
 

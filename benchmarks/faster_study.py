@@ -1,4 +1,4 @@
-"""The study of the faster estimators (README "Faster consensus"): table and figure from sweeps.
+"""The study of the faster estimators (docs/estimators.md, "Faster consensus"): table and figure from sweeps.
 
 Each SWEEP folder is a ``swarm sweep`` of ``benchmarks/faster_study.toml`` over
 ``network.graph``, ``network.estimator`` and ``network.weights`` at one n; this script
@@ -10,7 +10,7 @@ the graph's edge count) and writes
   one agent's STATE of a round, delivered to each neighbour: n a round), the momentum;
 * ``--png``: steps to 1e-6 against the all-to-all law (top) and rounds to 1e-6 (bottom),
   one panel per n, bars grouped by graph;
-* the markdown table of the README on stdout.
+* the markdown table of docs/estimators.md on stdout.
 
     python benchmarks/faster_study.py sweeps/f10 sweeps/f100 --csv faster-study.csv --png faster-study.png
 """
@@ -90,7 +90,7 @@ def _cell(r):
 
 
 def markdown(rows):
-    """Return the README table: steps (ratio) / rounds to 1e-6 per graph, n and estimator."""
+    """Return the table of docs/estimators.md: steps (ratio) / rounds to 1e-6 per graph, n and estimator."""
     lines = ["| n | graph | ρ (Metropolis) | all-to-all | " + " | ".join(s[0] for s in SERIES) + " |",
              "| ---: | --- | ---: | ---: | " + " | ".join("---" for _ in SERIES) + " |"]
     for n in sorted({r["n"] for r in rows if r["n"]}):

@@ -12,7 +12,7 @@ stderr, and waits. Every child is removed on exit, on failure
 and on Ctrl-C (ABORT on ``control``, then SIGTERM, then SIGKILL to each group).
 
 Layout: every agent is a client of the router. Peer-to-peer links that mirror the
-graph were measured no faster on a cycle and slower on dense graphs (README,
+graph were measured no faster on a cycle and slower on dense graphs (docs/transport.md,
 "Multi-machine runs"), and a router is what runs that span machines need anyway.
 """
 

@@ -1,4 +1,4 @@
-"""The results folder of a run (the README's "Results" section), written the same way for every engine.
+"""The results folder of a run (docs/results.md), written the same way for every engine.
 
 ``write_results(result, out)`` writes::
 

@@ -138,7 +138,7 @@ def network_block(scenario):
 
 
 def _faster_fields(net, graph):
-    """Return the network fields of the faster estimators and weights (see README "Faster consensus")."""
+    """Return the network fields of the faster estimators and weights (see docs/estimators.md, "Faster consensus")."""
     out = {}
     if net["weights"] == "optimal":
         message = optimal_weights(edges_of(graph), graph.number_of_nodes()).message
@@ -152,7 +152,7 @@ _UNSET = object()
 
 
 def build_summary(result, *, consensus=_UNSET):
-    """Return the summary of a run as a plain dict (the README's "Results" section), JSON-ready.
+    """Return the summary of a run as a plain dict (docs/results.md), JSON-ready.
 
     ``result.extra`` blocks are merged in at the top level; an extra block that would
     replace a standard key is an error. ``consensus`` may pass in the

@@ -15,7 +15,7 @@ One gradient step of sensor ``i``, as every engine runs it:
    every neighbour (or one block per neighbour, :attr:`Estimator.per_neighbour`), then
    ``node.update(r, hood, received)`` with what arrived.
 
-Writing an estimator (the README's "Writing an estimator" has a complete example):
+Writing an estimator (docs/estimators.md, "Writing an estimator", has a complete example):
 
 1. subclass :class:`Node` with what one sensor keeps (``x``, the flat row-major d * d
    state whose ``n_alive`` multiple is ``G_hat_i``, and anything else), and its

@@ -21,7 +21,7 @@ that spread them. At ``k = 0`` the information state starts at 0, so after the r
 ``x_info = W^(m g) c(0)``: with one round a sensor knows its neighbours' first ranges
 but not those further away; the lag is part of the dynamic average, and ``n`` times it
 is still the information of every measurement, taken over the network (each
-measurement's weight in a sensor's running information tends to 1, see the README).
+measurement's weight in a sensor's running information tends to 1, see docs/tracking.md).
 
 Everything maps arrays to arrays; the noise is the one of :mod:`consensus.tracking.ranging`.
 """
