@@ -36,8 +36,9 @@ plugins:
           options:
             docstring_style: numpy
             show_source: false
-            show_root_heading: false
-            heading_level: 3
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 2
             members_order: source
             show_if_no_docstring: false
 nav:

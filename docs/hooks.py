@@ -6,6 +6,9 @@
 * The pages link files of the repository outside ``docs/`` as ``../PATH`` (so the links work on
   the forge without a build). Each such file is copied into the site as ``repo/PATH`` and the link
   rewritten to it, so that ``mkdocs build --strict`` still checks every link.
+* The docstrings cross-reference in Sphinx's roles (``:func:`run```, ``:class:`~agents.outcome.Run```),
+  which mkdocstrings prints as they are; the API reference shows them as code (``~`` keeps the
+  last name only, as Sphinx does).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ MARKER = "<!-- swarm-cli-help -->"
 ROOT = Path(__file__).resolve().parents[1]
 REPO_LINK = re.compile(r"\]\(\.\./([^)#\s]+)(#[^)\s]*)?\)")
 _linked: set[str] = set()
+SPHINX_ROLE = re.compile(r":(?:py:)?(?:func|class|meth|mod|attr|data|exc|obj|const):<code>(~?)([^<]*)</code>")
 
 
 def cli_reference() -> str:
@@ -65,3 +69,11 @@ def on_page_markdown(markdown, page, config, files):
     if MARKER in markdown:
         markdown = markdown.replace(MARKER, cli_reference())
     return markdown
+
+
+def on_page_content(html, page, config, files):
+    def repl(m):
+        name = m.group(2).rsplit(".", 1)[-1] if m.group(1) else m.group(2)
+        return f"<code>{name}</code>"
+
+    return SPHINX_ROLE.sub(repl, html)
