@@ -45,7 +45,7 @@ def test_flow_on_processes_reproduces_the_fault_simulator():
     sc = _ring("flow-exact")
     sim = run_with_faults(sc.law(), sc.positions, sc.graph(), 80, rounds_per_step=2, estimator="flow")
     got = _completed(run_processes(sc, quiet=True))
-    assert np.array_equal(sim.positions, got.swarm.positions)              # bit for bit (README)
+    assert np.array_equal(sim.positions, got.swarm.positions)              # bit for bit (docs)
     assert np.array_equal(sim.G_hat, got.swarm.G_hat)
     assert got.extra["messages"]["dropped_total"] == 0
     assert rel_error(sim.positions[0], sim.positions[-1]) > 1e-3           # it did move

@@ -6,7 +6,7 @@ the run goes on. The result must equal the clean run's, and the drop counters of
 summary.json must add up to exactly the number of (message, subscriber) deliveries.
 Well-formed messages that a receiver cannot tell from the real ones (a STATE of the
 current round, a START from the monitor) are forgeries, the business of
-authentication (README, "Security"), and are not sent.
+authentication (docs/faults.md, "Security"), and are not sent.
 """
 
 import time

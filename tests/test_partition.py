@@ -1,4 +1,4 @@
-"""The README's multi-machine recipe across two network namespaces, and a 2 s cut between them.
+"""The manual's multi-machine recipe (docs/transport.md) across two network namespaces, and a 2 s cut between them.
 
 Namespace A holds a router, the monitor and half the agents; namespace B a router
 joined to A's and the other half. The two are linked by a veth pair with addresses

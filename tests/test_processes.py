@@ -37,7 +37,7 @@ def test_static_average_consensus_contracts_by_rho_and_keeps_the_average(graph, 
     hist = result.swarm
     assert hist.steps == steps
     assert np.array_equal(hist.positions[-1], hist.positions[0])
-    assert np.array_equal(hist.G_hat, run_reference(sc).swarm.G_hat)      # bit for bit (README)
+    assert np.array_equal(hist.G_hat, run_reference(sc).swarm.G_hat)      # bit for bit (docs)
     X = hist.G_hat.reshape(steps + 1, n, -1) / n
     mean = X.mean(axis=1)
     assert np.max(np.abs(mean - mean[0])) <= 1e-12 * np.max(np.abs(mean[0]))
@@ -75,7 +75,7 @@ def test_processes_reproduce_the_reference_distributed_run(graph, params, m, dim
     sc = _case_scenario(graph, params, m, dim, constraint)
     ref = run_reference(sc)
     got = _completed(run_processes(sc, quiet=True))
-    # Bit for bit (README): positions and every G_hat_i; the baseline is the same code in the monitor.
+    # Bit for bit (docs): positions and every G_hat_i; the baseline is the same code in the monitor.
     assert np.array_equal(ref.swarm.positions, got.swarm.positions), explain(got)
     assert np.array_equal(ref.swarm.G_hat, got.swarm.G_hat), explain(got)
     assert np.array_equal(ref.baseline.positions, got.baseline.positions)
@@ -92,7 +92,7 @@ def test_all_to_all_processes_reproduce_run_all_to_all():
     got = _completed(run_processes(sc, quiet=True))
     base = run_all_to_all(sc.law(), sc.positions, 400)
     assert got.swarm.G_hat is None
-    # Round-off only (README): the agents sum G term by term and take the one-sensor force,
+    # Round-off only (docs): the agents sum G term by term and take the one-sensor force,
     # euler_step is vectorised. At most one ulp per step, never contracted: 400 eps
     # (measured 1.5e-15, about 7 eps).
     assert rel_error(base.positions, got.swarm.positions) <= 400 * EPS, explain(got)

@@ -58,7 +58,7 @@ def _small(name, n, seed, steps=150, graph="cycle", timeout_s=20.0):
 
 
 #: Seconds between two rounds of the fuzzer's garbage. A flood faster than an agent drains its
-#: channels stalls its link and fails the run by timeout (README, "Hostile or broken
+#: channels stalls its link and fails the run by timeout (docs/faults.md, "Hostile or broken
 #: messages"); on a loaded machine agents drain slowly, so the garbage comes at 50 rounds/s.
 FUZZ_PERIOD_S = 0.02
 

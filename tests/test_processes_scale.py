@@ -25,7 +25,7 @@ def test_a_cycle_of_200_agent_processes_completes_and_reproduces_the_reference()
     plan = plan_run(sc)
     got = completed(run_processes(sc, quiet=True))
     # Within the code's own start-up allowance (timeout_s + 30 s + 0.6 s x n = 160 s here; about
-    # 3-6 s on an idle 2-core machine, README "Benchmarks"): nothing in the start-up grows faster than n.
+    # 3-6 s on an idle 2-core machine, docs/benchmarks.md): nothing in the start-up grows faster than n.
     assert got.timing["startup_s"] < plan.startup_s, got.timing
     ref = run_reference(sc).swarm
     assert np.array_equal(got.swarm.positions, ref.positions)

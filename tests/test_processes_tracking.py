@@ -31,7 +31,7 @@ def _all_to_all_tolerance(sc):
     """How far the all-to-all engines may differ: one ulp per gradient step, never contracted.
 
     The agents sum G term by term and use the one-sensor force, ``euler_step`` is vectorised
-    (README: about 2e-14 m in 400 steps, 9e-16 relative). With ``[network]`` (dac) the two
+    (docs/tracking.md: about 2e-14 m in 400 steps, 9e-16 relative). With ``[network]`` (dac) the two
     engines agree bit for bit: tolerance 0.
     """
     if not sc.all_to_all:

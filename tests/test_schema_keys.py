@@ -1,5 +1,5 @@
 """Every table of a scenario refuses a key it does not know, and every bound is where the
-README puts it: a value just inside is accepted, one just outside refused naming the key."""
+docs/scenarios.md puts it: a value just inside is accepted, one just outside refused naming the key."""
 
 import copy
 import tomllib

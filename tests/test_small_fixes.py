@@ -1,5 +1,5 @@
 """Small command-line fixes: one-line flag errors, ``swarm list``'s default, "did you mean",
-the monitor's progress line and ``--set``, the README's ``n_alive`` column, CI's required tests."""
+the monitor's progress line and ``--set``, the results reference's ``n_alive`` column, CI's required tests."""
 
 import io
 import os
