@@ -69,6 +69,7 @@ def test_in_process_engines_fail_the_issue_commands_at_the_energy_step(command, 
     assert np.isfinite(result.swarm.positions).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_processes_engine_fails_the_issue_commands_like_the_reference(command, tmp_path):
     name, sets = COMMANDS[command]

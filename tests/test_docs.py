@@ -12,6 +12,7 @@ README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 
 
+@pytest.mark.slow
 def test_the_manual_builds_strict(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(tmp_path / "site")],
                           cwd=ROOT, capture_output=True, text=True, timeout=300,

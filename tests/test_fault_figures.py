@@ -85,6 +85,7 @@ def test_a_networked_run_reports_its_baseline_not_its_swarm():
     assert s["steps_to_1e-6"] is not None and s["steps_to_1e-6"] > expected
 
 
+@pytest.mark.slow
 def test_a_run_that_failed_after_going_below_1e6_has_no_steps_to(tmp_path):
     # A path of 3 whose middle agent is killed at step 250, long after the error fell below
     # 1e-6 (about step 160): the survivors are cut in two and the run fails.
@@ -114,6 +115,7 @@ def test_a_worker_whose_run_raises_leaves_a_failed_row(where, monkeypatch, tmp_p
     assert row["steps_to_1e-6"] is None and row["settled_steps_to_1e-6"] is None and row["run"] is None
 
 
+@pytest.mark.slow
 def test_a_resumed_sweep_runs_again_its_failed_by_raising_and_interrupted_rows(tmp_path):
     out = tmp_path / "sweep"
     cmd = ["sweep", "fig4b-ellipse-2d-n3", "--vary", "seed=0,1,2", "--set", "control.steps=200", "--quiet",

@@ -105,6 +105,7 @@ class _Terminal(io.StringIO):
         return True
 
 
+@pytest.mark.slow
 def test_animate_writes_every_frame_and_a_progress_line_on_a_terminal(tmp_path):
     write_results(run_reference(_scenario(12, 3, steps=40, graph="grid")), tmp_path / "run", plots=False)
     quiet, tty = io.StringIO(), _Terminal()

@@ -122,6 +122,7 @@ def test_unset_gives_every_row_and_steps_ratio_is_read_off_the_timeseries(rgg, t
         assert (out / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_drop_foreign_none_and_no_plots(rgg, tmp_path, capsys):
     out = tmp_path / "sweep"
     assert main(["sweep", rgg, "--vary", "network.graph=cycle,random_geometric", "--vary",
