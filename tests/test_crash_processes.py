@@ -194,9 +194,10 @@ def test_a_launcher_killed_with_kill_9_leaves_a_readable_folder_marked_interrupt
         rows = list(csv.DictReader(fh))
     assert len(rows) == summary["steps"] + 1 >= 201
     assert [int(r["step"]) for r in rows] == list(range(len(rows)))
-    # While it ran: "running", and the rows written so far are those of the final file.
+    # While it ran: "running", and the rows written so far are those of the final file (the
+    # CSV, read after status.json, holds at least the steps status.json counted then).
     assert live_status["status"] == "running" and live_status["steps_complete"] >= 200
-    assert len(live) == live_status["steps_complete"] + 1
+    assert len(live) >= live_status["steps_complete"] + 1
     for got, final in zip(live, rows):
         assert {k: v for k, v in got.items() if k != "baseline_optimality_error"} == \
             {k: v for k, v in final.items() if k != "baseline_optimality_error"}
