@@ -29,7 +29,6 @@ from agents.plan import faults_of
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.robust_link import GONE, LOST
 from consensus.estimators.base import Hood
-from consensus.network.graphs import local_weights
 
 __all__ = ["HeardRounds", "RobustSensor", "pack_blocks"]
 
@@ -54,10 +53,7 @@ class HeardRounds:
     def hood(self):
         """Return the :class:`~consensus.estimators.base.Hood` of the degrees heard so far."""
         if self._hood is None:
-            i, degs = self.link.i, self.degs
-            w_ii, w = local_weights(i, {i: len(degs), **degs}, degs)
-            ids = tuple(sorted(w))
-            self._hood = Hood(i, w_ii, ids, tuple(w[j] for j in ids))
+            self._hood = Hood.heard(self.link.i, self.degs)
         return self._hood
 
     def send(self, k, r, payload):

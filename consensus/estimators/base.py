@@ -29,6 +29,8 @@ Writing an estimator (docs/estimators.md, "Writing an estimator", has a complete
 
 from dataclasses import dataclass, field
 
+from consensus.network.graphs import local_weights
+
 __all__ = ["Estimator", "Hood", "Node", "Option", "Setup"]
 
 
@@ -50,6 +52,17 @@ class Hood:
     w_ii: float
     ids: tuple
     weights: tuple
+
+    @classmethod
+    def of(cls, i, w_ii, w):
+        """Return the Hood of ``(w_ii, {j: w_ij})``, neighbours in increasing order."""
+        ids = tuple(sorted(w))
+        return cls(i, float(w_ii), ids, tuple(float(w[j]) for j in ids))
+
+    @classmethod
+    def heard(cls, i, degrees):
+        """Return the Hood of Metropolis weights from the neighbours' degrees ``{j: deg_j}`` as last heard."""
+        return cls.of(i, *local_weights(i, {i: len(degrees), **degrees}, degrees))
 
 
 @dataclass(frozen=True)

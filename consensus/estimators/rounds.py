@@ -50,17 +50,13 @@ class Rounds:
         self.nbrs = {i: set(graph.neighbors(i)) for i in range(n)}
         self.heard = {i: {j: len(self.nbrs[j]) for j in self.nbrs[i]} for i in range(n)}
         self.fixed = None if setup.robust else [
-            Hood(i, float(w_ii), tuple(sorted(w)), tuple(float(w[j]) for j in sorted(w)))
-            for i, (w_ii, w) in enumerate(sensor_weights(graph, setup.weights))]
+            Hood.of(i, w_ii, w) for i, (w_ii, w) in enumerate(sensor_weights(graph, setup.weights))]
 
     def hood(self, i):
         """Return sensor ``i``'s :class:`Hood` now: the graph's weights, or Metropolis from the degrees heard."""
         if self.fixed is not None:
             return self.fixed[i]
-        heard = self.heard[i]
-        w_ii, w = local_weights(i, {i: len(heard), **heard}, heard)
-        ids = tuple(sorted(w))
-        return Hood(i, w_ii, ids, tuple(w[j] for j in ids))
+        return Hood.heard(i, self.heard[i])
 
     def live(self):
         """Return the ids of the sensors taking part, increasing."""
@@ -111,9 +107,8 @@ class Rounds:
         degrees = {i: len(self.nbrs[i]) for i in self.live()}
         top = max(self.graph.degree[i] for i in range(self.n))
         for i in self.live():
-            w_ii, w = local_weights(i, degrees, self.nbrs[i], kind=self.setup.weights, max_degree=top)
-            ids = tuple(sorted(w))
-            self.fixed[i] = Hood(i, w_ii, ids, tuple(w[j] for j in ids))
+            self.fixed[i] = Hood.of(i, *local_weights(i, degrees, self.nbrs[i], kind=self.setup.weights,
+                                                      max_degree=top))
 
     def rejoin(self, k, term):
         """Sensor ``k`` takes part again with a fresh node at local term ``term``, fresh edges to the alive."""
