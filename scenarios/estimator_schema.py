@@ -16,7 +16,8 @@ Every estimator comes from the registry (:func:`consensus.estimators.available`,
   :data:`consensus.network.compress.COMPRESS_CHOICES`, "none" when absent) and
   ``error_feedback`` (true when absent): event-triggered and compressed rounds
   (:mod:`consensus.estimators.sparse`), for an estimator that declares ``sparse_rounds``;
-  they run without ``[faults]`` and ``[tracking]``. ``trigger_initial``, ``trigger_decay``
+  they run without ``[tracking]``, and with ``[faults]`` crashes (departures) but not
+  ``faults.loss`` or ``restart_after_s``. ``trigger_initial``, ``trigger_decay``
   and ``deadband`` (numbers >= 0, 0 when absent) shape the trigger, only with ``trigger`` > 0.
 """
 
@@ -122,16 +123,29 @@ def _check_sparse(sc, net):
     key = "network.trigger" if net.get("trigger") else "network.compress" if codec is not None else None
     if key is None:
         return
-    for table in ("faults", "tracking"):
-        if table in sc:
-            raise ScenarioError(f"{key}: event-triggered and compressed rounds do not run with a [{table}] "
-                                f"table (a copy a neighbour missed would stay wrong); remove {key} or [{table}]")
+    if "tracking" in sc:
+        raise ScenarioError(f"{key}: event-triggered and compressed rounds do not run with a [tracking] "
+                            f"table (the information block has no public copy); remove {key} or [tracking]")
+    _check_sparse_faults(sc.get("faults"), key)
     if codec is not None:
         dim = sc["dim"]
         try:
             codec.check(dim * dim, "network.compress")
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
+
+
+def _check_sparse_faults(faults, key):
+    """Departures are survived (both ends drop the edge); lost messages and rejoins are not."""
+    if faults is None:
+        return
+    if faults.get("loss", 0.0) > 0.0:
+        raise ScenarioError(f"{key}: event-triggered and compressed rounds do not run with faults.loss > 0 "
+                            f"(a copy a neighbour missed would stay wrong); remove {key} or faults.loss")
+    for k, crash in enumerate(faults.get("crashes", ())):
+        if "restart_after_s" in crash:
+            raise ScenarioError(f"faults.crashes[{k}].restart_after_s: a sensor cannot rejoin event-triggered or "
+                                f"compressed rounds (its copies of its neighbours would start at zero); remove it or {key}")
 
 
 def resolve_estimator(sc, edges):

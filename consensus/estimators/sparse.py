@@ -165,19 +165,28 @@ class SparseNode(Node):
             x = [a - b for a, b in zip(x, flows[j])]
         self.x = x
 
+    def forget(self, j):
+        """Neighbour ``j`` left: drop its copy and the edge's flow (its state follows at the next update).
+
+        Its neighbours all drop their ``f_ji`` at the same step, so ``sum_i x_i = sum_i phi_i``
+        holds over the sensors that stay (``f_ij = -f_ji`` on every edge that remains).
+        """
+        self.copies.pop(j, None)
+        self.flows.pop(j, None)
+
 
 class SparseEstimator(Estimator):
     """The sparse form of an estimator that declares ``sparse_rounds`` (see the module).
 
     Its capabilities are the estimator's, except: one message for all neighbours (or a
-    skip), sent before the move, and no ``[faults]`` (a lost or late copy would
-    stay wrong on one end of its edge).
+    skip), sent before the move; under ``[faults]`` it survives departures (both ends of
+    an edge drop its flow and copies, :meth:`SparseNode.forget`) but not lost messages
+    (a copy a neighbour missed would stay wrong on one end of its edge).
     """
 
     per_neighbour = False
     sends_before_move = True
     skips_rounds = True
-    runs_with_faults = False
     survives_loss = False
 
     def __init__(self, inner, trigger, codec=None, feedback=True, shape=(0.0, 0.0, 0.0)):
@@ -186,8 +195,10 @@ class SparseEstimator(Estimator):
         self.name = inner.name
         self.weights = inner.weights
         self.survives_departures = inner.survives_departures
+        self.runs_with_faults = inner.runs_with_faults
         self.options = inner.options
-        self.batched = inner.batched
+        #: Its runs with ``[faults]`` on arrays (the plain ones are :attr:`batched_run`'s).
+        self.batched = "consensus.vectorized.sparse_batch:SparseBatch"
         self.batched_run = "consensus.vectorized.sparse:run_sparse"
 
     def options_of(self, net):
@@ -199,6 +210,9 @@ class SparseEstimator(Estimator):
 
     def node(self, setup, params, i, phi):
         return SparseNode(phi, self.trigger, self.codec, self.feedback, self.shape)
+
+    def batch(self, setup, params, phi, net):
+        return self.batched_form()(phi, net, self.trigger, self.codec, self.feedback, self.shape)
 
     def __repr__(self):
         codec = "none" if self.codec is None else self.codec.name

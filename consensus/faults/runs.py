@@ -20,6 +20,7 @@ every sensor runs its estimator's per-sensor definition; the measures are
 :mod:`consensus.faults.measures`'.
 """
 
+from consensus.estimators.base import Estimator
 from consensus.estimators.registry import get
 from consensus.estimators.swarm import run_estimator
 from consensus.faults.measures import (FaultHistory, consensus_errors, fault_history, survivor_bound,
@@ -41,7 +42,9 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
         Connected, nodes ``0..n-1``.
     steps : int
     rounds_per_step : int
-    estimator : {"flow", "dac"}
+    estimator : {"flow", "dac"} or Estimator
+        A name, or the estimator itself (e.g. the event-triggered form of one,
+        :func:`consensus.estimators.sparse.sparse_form`).
     departures : mapping int -> int, optional
         Sensor -> the step from which it takes no part.
     loss : float
@@ -63,11 +66,11 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
     GraphError
         If the survivors' graph is disconnected.
     """
-    est = get(estimator)
+    est = estimator if isinstance(estimator, Estimator) else get(estimator)
     rejoins = dict(rejoins or {})
     if rejoins and not est.survives_departures:
         raise ValueError(f"run_with_faults: rejoins need estimator 'flow' (one that survives departures), "
-                         f"got {estimator!r}")
+                         f"got {est.name!r}")
     for i, when in rejoins.items():
         if (departures or {}).get(i, when) >= when:
             raise ValueError(f"run_with_faults: sensor {i} rejoins at step {when} but does not leave before")

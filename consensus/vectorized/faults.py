@@ -16,6 +16,7 @@ rounds run in the compiled passes of :mod:`consensus.vectorized.compiled.fused_f
 
 import numpy as np
 
+from consensus.estimators.base import Estimator
 from consensus.estimators.registry import available, get as get_estimator
 from consensus.faults.runs import FaultHistory, consensus_errors, survivor_bound
 from consensus.problem.law import Law
@@ -36,7 +37,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
                     seed: int = 0, tolerance: float = 0.0, every: int = 1) -> FaultHistory:
     """Return the :class:`~consensus.faults.runs.FaultHistory` of :func:`consensus.faults.runs.run_with_faults`.
 
-    Same arguments (``departures``: sensor -> the step from which it takes no part;
+    Same arguments (``estimator``: a name or the estimator itself; ``departures``: sensor -> the step from which it takes no part;
     ``loss``: probability that one message is lost; ``seed``: root of the loss draws),
     plus ``every`` (store positions and ``G_hat`` every ``every``-th step and at the last;
     ``alive`` and every measure stay per step).
@@ -46,7 +47,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     consensus.network.graphs.GraphError
         If the survivors' graph is disconnected after a departure.
     """
-    est = get_estimator(estimator) if estimator in available() else None
+    est = estimator if isinstance(estimator, Estimator) else get_estimator(estimator) if estimator in available() else None
     if est is None or not est.runs_with_faults or est.batched is None:
         names = [name for name in available() if get_estimator(name).runs_with_faults and get_estimator(name).batched]
         raise ValueError(f"estimator: expected {' or '.join(repr(name) for name in names)}, got {estimator!r}")
@@ -56,6 +57,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     alive = [swarm.alive.copy()]
     row = swarm.record(rec, 0)
     departures = dict(departures or {})
+    traffic = getattr(swarm.net.batch, "traffic", None)  # a batch that counts what it sends (skips)
     for k in range(steps):
         if tolerance > 0 and row[1] < tolerance and row[2] < tolerance:
             break
@@ -64,12 +66,16 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
         swarm.step(k, int(rounds_per_step))
         alive.append(swarm.alive.copy())
         row = swarm.record(rec, k + 1)
+        if traffic is not None:
+            traffic.close_step()
         if rec.left is not None:
             break
     positions, G_hat, stored = rec.arrays()
     obj, err, v_e, cons = rec.columns()
     out = FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored, alive=np.array(alive),
                        consensus_error=cons, lost=swarm.lost)
+    if traffic is not None:
+        out.messages_sent, out.bytes_sent = (a[:len(obj)] for a in traffic.arrays())
     if rec.left is not None:
         out.diverged_at, out.diverged_what = rec.left
     return out

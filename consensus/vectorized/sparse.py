@@ -100,14 +100,19 @@ def run_sparse(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: 
     return out
 
 
-def _publish(x, public, trigger, codec, feedback):
-    """Return every sensor's public copy after a round, the bytes of the messages sent, and how many."""
+def _publish(x, public, trigger, codec, feedback, alive=None):
+    """Return every sensor's public copy after a round, the bytes of the messages sent, and how many.
+
+    ``alive`` (n,) bool: only those sensors send (None: every one).
+    """
     if codec is None or trigger > 0.0:
         change = np.max(np.abs(x - public), axis=1, initial=0.0)
         scale = np.max(np.abs(public), axis=1, initial=0.0)
         send = change > trigger * scale
     else:
         send = np.ones(len(x), dtype=bool)
+    if alive is not None:
+        send &= alive
     if codec is None:
         count = int(send.sum())
         return np.where(send[:, None], x, public), message_bytes(list(x[0])) * count, count

@@ -1,0 +1,78 @@
+"""The event-triggered and compressed form under ``[faults]`` on arrays: every sensor at once.
+
+:class:`SparseBatch` is :class:`consensus.estimators.sparse.SparseNode` for every row, run
+by the network side on arrays (:class:`~consensus.vectorized.batched.BatchedRounds`), as
+the runs with faults of :mod:`consensus.vectorized.faults` run every batch: Metropolis
+weights from the degrees heard, and a departure that takes the sensor's edges out of every
+sum. Every message arrives (lost messages are refused with these rounds), so the copy a
+sensor holds of a neighbour is that neighbour's public copy, row ``col[e]`` of
+``public``. A round: the sensors alive whose state moved by more than the trigger make it
+(or its compressed change) their public copy; every live directed edge ``e = (i, j)``
+accumulates ``f_e <- f_e + w_e (xhat_i - xhat_j)``; then ``x_i = phi_i - f_e1 - f_e2 - ...``
+over ``i``'s live edges, neighbours increasing, one neighbour slot at a time. The same
+operations in the same order as the nodes, so positions and ``G_hat`` are the reference
+engine's bits. What is sent is counted in :attr:`SparseBatch.traffic` as the reference
+engine counts it (a skip is an empty message).
+"""
+
+import numpy as np
+
+from consensus.estimators.batch import Batch
+from consensus.estimators.sparse import level
+from consensus.network.traffic import Traffic, message_bytes
+from consensus.vectorized.sparse import _deadband, _publish
+
+__all__ = ["SparseBatch"]
+
+
+class SparseBatch(Batch):
+    """Every sensor of a sparse form at once: public copies (n, k), flows on the directed edges (E, k).
+
+    Parameters
+    ----------
+    phi : ndarray, shape (n, k)
+        Every sensor's initial local term (full d * d rows).
+    net : BatchedRounds
+    trigger, codec, feedback, shape
+        As :class:`~consensus.estimators.sparse.SparseNode`'s.
+    """
+
+    def __init__(self, phi, net, trigger, codec=None, feedback=True, shape=(0.0, 0.0, 0.0)):
+        self.phi, self.x = phi, phi.copy()
+        self.public, self.flows = np.zeros_like(phi), None
+        self.trigger, self.codec, self.feedback, self.shape = float(trigger), codec, feedback, tuple(shape)
+        self.t = 0
+        #: The round messages sent so far (cumulative by step once the caller closes each step).
+        self.traffic = Traffic()
+        self.forget(net)
+
+    def forget(self, net):
+        """Rebuild the neighbour slots over the live edges (a departed sensor's edges drop out)."""
+        edges = net.edges
+        live = np.flatnonzero(net.live)
+        rows = edges.row[live]
+        first = np.searchsorted(rows, rows, side="left")       # edges are sorted by (row, col)
+        rank = np.arange(len(live)) - first
+        self.slots = [(rows[rank == s], live[rank == s]) for s in range(int(rank.max(initial=-1)) + 1)]
+
+    def inject(self, phi_new, phi_old):
+        self.phi = phi_new
+
+    def message(self, r, net):
+        trigger = level(self.trigger, self.shape, self.t)
+        self.t += 1
+        alive = net.alive
+        self.public, size, count = _publish(self.x, self.public, trigger, self.codec, self.feedback, alive)
+        n_alive = int(alive.sum())
+        self.traffic.messages += n_alive
+        self.traffic.bytes += size + (n_alive - count) * message_bytes(None)
+        return self.public
+
+    def update(self, r, net, sent, arrived):
+        edges = net.edges
+        step = net.heard_weights()[:, None] * _deadband(sent, edges.row, edges.col, self.shape[2])
+        self.flows = step if self.flows is None else self.flows + step
+        x = self.phi.copy()
+        for who, e in self.slots:
+            x[who] = x[who] - self.flows[e]
+        self.x = net.keep(self.x, x)

@@ -1,0 +1,158 @@
+"""Event-triggered and compressed rounds under ``[faults]``: departures (the survivors' sum
+invariant, the engines bit for bit, the counts) and the refusals of what they do not survive."""
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from agents.engines.launcher import run_processes
+from agents.engines.reference import run_reference
+from agents.engines.reference_faults import run_recorded
+from agents.engines.vectorized import run_vectorized
+from consensus.estimators.base import Setup
+from consensus.estimators.dac import DAC
+from consensus.estimators.flow import FLOW
+from consensus.estimators.rounds import Rounds
+from consensus.estimators.sparse import SparseEstimator
+from consensus.network.compress import parse_compress
+from consensus.network.graphs import edges_of
+from consensus.problem.placement import local_term
+from scenarios import load_scenario
+from swarm_util import assert_refused, completed
+
+#: The shipped crash scenario (a ring of ten in 3D, 4 rounds a step, agent 4 leaves at step 150).
+KILL = "faults-cycle10-kill"
+SETTINGS = {
+    "trigger": ["network.trigger=0.01"],
+    "compress": ["network.compress=\"quantize:8\""],
+    "both": ["network.trigger=0.01", "network.compress=\"float16\"", "network.deadband=1e-3"],
+}
+
+
+def _sparse(inner, setting):
+    if setting == "trigger":
+        return SparseEstimator(inner, 0.05)
+    if setting == "compress":
+        return SparseEstimator(inner, 0.0, parse_compress("float16"))
+    return SparseEstimator(inner, 0.05, parse_compress("topk:4"), shape=(0.0, 0.0, 1e-3))
+
+
+@pytest.mark.parametrize("inner", [DAC, FLOW], ids=["dac", "flow"])
+@pytest.mark.parametrize("setting", sorted(SETTINGS))
+def test_departures_keep_the_sum_of_the_states_over_the_survivors(inner, setting):
+    # A random 4-regular graph of 14; three sensors leave at steps 40, 70 and 100 and the local
+    # terms keep changing: after every step sum_i x_i = sum_i phi_i over those still in the run.
+    rng = np.random.default_rng(11)
+    n, size, m = 14, 9, 3
+    graph = nx.random_regular_graph(4, n, seed=2)
+    setup = Setup(n=n, dim=3, edges=edges_of(graph), weights="metropolis", rounds_per_step=m, robust=True)
+    phi = rng.standard_normal((n, size))
+    net = Rounds(_sparse(inner, setting), graph, setup, None, phi.tolist())
+    leaves = {40: 3, 70: 8, 100: 11}
+    worst = 0.0
+    for k in range(160):
+        if k in leaves:
+            net.depart(leaves[k])
+        live = net.live()
+        new = phi + 0.05 * 0.97 ** k * rng.standard_normal((n, size))
+        for i in live:
+            net.nodes[i].inject(new[i].tolist(), phi[i].tolist())
+        phi = new
+        for r in range(m):
+            net.round(k, r, live)
+        total = np.sum([net.nodes[i].x for i in live], axis=0)
+        worst = max(worst, np.abs(total - phi[live].sum(axis=0)).max() / np.abs(phi[live]).sum())
+        for i in live:  # nothing of a departed sensor is kept
+            assert not set(net.nodes[i].flows) - set(live) and not set(net.nodes[i].copies) - set(live)
+    assert len(net.live()) == n - 3
+    assert worst < 1e-13, worst
+    print(f"{inner.name} {setting}: the survivors' sum invariant held to {worst:.1e} (relative)")
+
+
+def test_without_forgetting_the_departed_flows_the_sum_drifts():
+    # The yardstick of the test above: the same run, but the neighbours keep the flows of the one
+    # that left, breaks the invariant by the departed sensor's share.
+    n, size = 8, 4
+    graph = nx.cycle_graph(n)
+    setup = Setup(n=n, dim=2, edges=edges_of(graph), weights="metropolis", rounds_per_step=2, robust=True)
+    phi = np.random.default_rng(1).standard_normal((n, size))
+    net = Rounds(SparseEstimator(FLOW, 0.01), graph, setup, None, phi.tolist())
+    for k in range(30):
+        net.round(k, 0, net.live())
+    kept = {i: dict(net.nodes[i].flows) for i in (2, 4)}
+    net.depart(3)
+    for i in (2, 4):
+        net.nodes[i].flows[3] = kept[i][3]
+    net.round(30, 0, net.live())
+    live = net.live()
+    gap = np.abs(np.sum([net.nodes[i].x for i in live], axis=0) - phi[live].sum(axis=0)).max()
+    assert gap > 1e-3
+
+
+def _messages_of(alive, m):
+    """Messages of a run where every sensor alive sends (or skips) every round: m * n_alive a step."""
+    return np.concatenate([[0], np.cumsum(m * alive[1:].sum(axis=1))])
+
+
+@pytest.mark.parametrize("estimator", ["dac", "flow"])
+@pytest.mark.parametrize("setting", sorted(SETTINGS))
+def test_a_crash_reference_and_vectorized_give_the_same_bits_and_counts(estimator, setting):
+    sc = load_scenario(KILL, [f"network.estimator={estimator}", "control.steps=240", *SETTINGS[setting]])
+    ref, vec = run_reference(sc), run_vectorized(sc)
+    assert ref.status == vec.status == "completed", (ref.reason, vec.reason)
+    r, v = ref.swarm, vec.swarm
+    assert np.array_equal(r.positions, v.positions) and np.array_equal(r.G_hat, v.G_hat)
+    assert np.array_equal(r.alive, v.alive) and r.alive[-1].sum() == 9 and not r.alive[-1][4]
+    assert np.array_equal(r.messages_sent, v.messages_sent) and np.array_equal(r.bytes_sent, v.bytes_sent)
+    # Every sensor alive sends or skips every round: 10 x 4 a step, then 9 x 4 from step 150 on.
+    assert np.array_equal(r.messages_sent, _messages_of(r.alive, 4))
+    if setting == "trigger":  # a message is 40 + 9 x 8 bytes, a skip 0: some skipped
+        assert r.bytes_sent[-1] % 112 == 0 and r.bytes_sent[-1] < 112 * r.messages_sent[-1]
+    # The survivors' sum: G_hat_i = n_alive x_i, so sum_i G_hat_i / n_alive = sum_i phi_i = G.
+    law = sc.law()
+    for k in (149, 150, 151, 240):
+        live = np.flatnonzero(r.alive[k])
+        G = sum(local_term(r.positions[k, i], law.p, law.c[i]) for i in live)
+        total = r.G_hat[k, live].sum(axis=0) / len(live)
+        assert np.abs(total - G).max() < 1e-12 * np.abs(G).max(), (k, np.abs(total - G).max())
+    assert r.consensus_error[151] > r.consensus_error[149]  # the departure was felt
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("estimator, mode", [("flow", "exit"), ("dac", "kill")])
+def test_a_crash_on_processes_gives_the_reference_bits_up_to_the_departure_then_the_survivors_sum(estimator, mode):
+    sc = load_scenario(KILL, [f"network.estimator={estimator}", "control.steps=300", "network.trigger=0.01",
+                              f"faults.crashes=[{{agent = 4, step = 100, mode = \"{mode}\"}}]"])
+    proc = completed(run_processes(sc, quiet=True))
+    (gone,) = proc.extra["faults"]["departed"]
+    last = gone["last_step"]
+    assert gone["agent"] == 4 and last >= 100
+    assert proc.extra["messages"]["dropped_total"] == 0
+    # The reference model of the departure the monitor recorded: the same bits up to it (after it,
+    # each survivor counts the departure in n_alive at the step it learns of it: timing).
+    ref = run_recorded(sc, {4: last}, {})
+    p = proc.swarm
+    assert np.array_equal(p.positions[:last + 1], ref.positions[:last + 1])
+    assert np.array_equal(p.G_hat[:last + 1], ref.G_hat[:last + 1])
+    assert np.array_equal(p.messages_sent[:last + 1], ref.messages_sent[:last + 1])
+    assert np.array_equal(p.bytes_sent[:last + 1], ref.bytes_sent[:last + 1])
+    law, live = sc.law(), np.flatnonzero(p.alive[-1])
+    assert len(live) == 9 and 4 not in live
+    G = sum(local_term(p.positions[-1, i], law.p, law.c[i]) for i in live)
+    total = p.G_hat[-1, live].sum(axis=0) / len(live)
+    assert np.abs(total - G).max() < 1e-12 * np.abs(G).max()
+    assert p.optimality_error[-1] < 1e-3 and ref.optimality_error[-1] < 1e-3
+
+
+@pytest.mark.parametrize("overrides, key", [
+    (["faults.loss=0.1", "network.compress=\"float16\""], "network.compress"),
+    (["faults.crashes=[{agent = 4, step = 150, mode = \"kill\", restart_after_s = 1.0}]", "network.trigger=0.01"],
+     "faults.crashes[0].restart_after_s"),
+])
+def test_what_the_sparse_rounds_do_not_survive_is_refused_naming_the_key(overrides, key, tmp_path, capsys):
+    assert_refused(KILL, overrides, key, tmp_path / "out", capsys)
+
+
+def test_tracking_stays_refused_naming_the_key(tmp_path, capsys):
+    assert_refused("consensus-tracking-cycle8", ["network.trigger=0.01"], "network.trigger", tmp_path / "out",
+                   capsys)
