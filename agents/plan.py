@@ -20,7 +20,7 @@ from consensus.tracking.weighted import block_size
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
-__all__ = ["RunPlan", "check_supported", "estimator_setup", "faults_of", "plan_run"]
+__all__ = ["RunPlan", "check_supported", "estimator_of", "estimator_setup", "faults_of", "plan_run"]
 
 #: The resolved ``[faults]`` table of a scenario without one.
 NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
@@ -168,11 +168,19 @@ def estimator_setup(scenario, plan):
     form with ``network.trigger``, :func:`consensus.estimators.sparse.sparse_form`) and what
     every sensor knows of the run before round 0 (:class:`~consensus.estimators.base.Setup`)."""
     net = scenario["network"]
-    estimator = sparse_form(get_estimator(net["estimator"]), net)
+    estimator = estimator_of(scenario)
     setup = Setup(n=plan.n, dim=plan.dim, edges=plan.edges(), weights=net["weights"],
                   rounds_per_step=net["rounds_per_step"], options=estimator.options_of(net),
                   robust=plan.survives_departures)
     return estimator, setup
+
+
+def estimator_of(scenario):
+    """Return the run's :class:`~consensus.estimators.base.Estimator`: ``network.estimator``, or its
+    sparse form with ``network.trigger`` or ``network.compress`` (the one that survives loss
+    under ``faults.loss``, :func:`consensus.estimators.sparse.sparse_form`)."""
+    net = scenario["network"]
+    return sparse_form(get_estimator(net["estimator"]), net, loss=faults_of(scenario)["loss"] > 0.0)
 
 
 def faults_of(scenario):

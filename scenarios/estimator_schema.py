@@ -17,11 +17,13 @@ Every estimator comes from the registry (:func:`consensus.estimators.available`,
   ``error_feedback`` (true when absent): event-triggered and compressed rounds
   (:mod:`consensus.estimators.sparse`), for an estimator that declares ``sparse_rounds``;
   they run without ``[tracking]``, and with ``[faults]`` crashes (departures) but not
-  ``faults.loss`` or ``restart_after_s``. ``trigger_initial``, ``trigger_decay``
+  ``restart_after_s``; with ``faults.loss`` only a trigger alone (no ``compress``, no
+  ``deadband``) with an estimator that survives loss. ``trigger_initial``, ``trigger_decay``
   and ``deadband`` (numbers >= 0, 0 when absent) shape the trigger, only with ``trigger`` > 0.
 """
 
 from consensus.estimators.registry import available, get
+from consensus.estimators.sparse import sparse_form
 from consensus.network.compress import parse_compress
 from scenarios.fields import ScenarioError, read_bool, read_float
 
@@ -126,7 +128,7 @@ def _check_sparse(sc, net):
     if "tracking" in sc:
         raise ScenarioError(f"{key}: event-triggered and compressed rounds do not run with a [tracking] "
                             f"table (the information block has no public copy); remove {key} or [tracking]")
-    _check_sparse_faults(sc.get("faults"), key)
+    _check_sparse_faults(sc.get("faults"), net, key)
     if codec is not None:
         dim = sc["dim"]
         try:
@@ -135,13 +137,16 @@ def _check_sparse(sc, net):
             raise ScenarioError(str(exc)) from None
 
 
-def _check_sparse_faults(faults, key):
-    """Departures are survived (both ends drop the edge); lost messages and rejoins are not."""
+def _check_sparse_faults(faults, net, key):
+    """Departures are survived (both ends drop the edge), lost messages by a trigger alone with
+    "flow" (:func:`consensus.estimators.sparse.sparse_form`); rejoins are not."""
     if faults is None:
         return
     if faults.get("loss", 0.0) > 0.0:
-        raise ScenarioError(f"{key}: event-triggered and compressed rounds do not run with faults.loss > 0 "
-                            f"(a copy a neighbour missed would stay wrong); remove {key} or faults.loss")
+        try:
+            sparse_form(get(net["estimator"]), net, loss=True)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
     for k, crash in enumerate(faults.get("crashes", ())):
         if "restart_after_s" in crash:
             raise ScenarioError(f"faults.crashes[{k}].restart_after_s: a sensor cannot rejoin event-triggered or "

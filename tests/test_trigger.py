@@ -105,7 +105,6 @@ def test_a_small_trigger_reaches_the_all_to_all_optimum():
 @pytest.mark.parametrize("setting, key", [
     ("network.trigger=-0.1", "network.trigger"),
     ("network.estimator=\"accelerated\"", "network.trigger"),
-    ("faults.loss=0.1", "network.trigger"),
 ])
 def test_bad_values_name_the_key(setting, key, tmp_path, capsys):
     overrides = ["network.trigger=0.1", setting] if "trigger" not in setting else [setting]

@@ -146,6 +146,9 @@ def test_a_crash_on_processes_gives_the_reference_bits_up_to_the_departure_then_
 
 @pytest.mark.parametrize("overrides, key", [
     (["faults.loss=0.1", "network.compress=\"float16\""], "network.compress"),
+    (["faults.loss=0.1", "network.trigger=0.01", "network.compress=\"float16\""], "network.compress"),
+    (["faults.loss=0.1", "network.trigger=0.01", "network.estimator=\"dac\""], "network.trigger"),
+    (["faults.loss=0.1", "network.trigger=0.01", "network.deadband=1e-3"], "network.deadband"),
     (["faults.crashes=[{agent = 4, step = 150, mode = \"kill\", restart_after_s = 1.0}]", "network.trigger=0.01"],
      "faults.crashes[0].restart_after_s"),
 ])

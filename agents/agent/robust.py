@@ -8,7 +8,8 @@ messages' headers), a lost message handed to the estimator as None, a neighbour 
 leaves forgotten at once (its block, its flow, its term: ``node.forget``), and a payload of
 one block per neighbour (``{j: A_ij}``, sent as a flow payload by the link,
 :class:`agents.transport.flowcodec.FlowCodec`) for an estimator that sends one. ``G_hat_i = n_alive x_i``, ``n_alive`` from the liveliness
-tokens. A sensor left with no neighbour while others live fails (the survivors' graph
+tokens. A lost message is None to the node, or
+:data:`~consensus.estimators.base.MISSED` for one that tells it from a skip. A sensor left with no neighbour while others live fails (the survivors' graph
 is disconnected). So without faults, and with message loss alone, a processes run
 reproduces the reference engine's bits.
 
@@ -28,7 +29,7 @@ from agents.agent.sensor import Sensor
 from agents.plan import faults_of
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.robust_link import GONE, LOST
-from consensus.estimators.base import Hood
+from consensus.estimators.base import MISSED, Hood
 from consensus.network.compress import Packed
 
 __all__ = ["HeardRounds", "RobustSensor"]
@@ -37,8 +38,10 @@ __all__ = ["HeardRounds", "RobustSensor"]
 class HeardRounds:
     """The network side of one sensor under faults: weights from the degrees heard, losses, departures."""
 
-    def __init__(self, link, n_alive, degrees, per_neighbour, skips=False):
+    def __init__(self, link, n_alive, degrees, per_neighbour, skips=False, missed=None):
         self.link, self.n_alive, self.per_neighbour = link, n_alive, per_neighbour
+        #: What a lost message is handed to the node as (None, or MISSED for one that hears losses).
+        self.missed = missed
         link.header_only = skips  # a None payload goes out as a skip, comes back as None
         self.degs = {j: degrees[j] for j in link.neighbours}
         self.node, self._hood = None, None
@@ -62,7 +65,9 @@ class HeardRounds:
             value = link.receive(j, k, r)
             if value is GONE:
                 self.leave(j)
-            elif value is not LOST:
+            elif value is LOST:
+                got[j] = self.missed
+            else:
                 got[j] = (value.ravel().tolist() if isinstance(value, np.ndarray)
                           else value if isinstance(value, Packed) else list(value))
                 if self.degs.get(j) != link.heard[j]:
@@ -116,8 +121,9 @@ class RobustSensor(Sensor):
         self.timeout_s = plan.timeout_s
         self._admitted = {}
         if plan.survives_departures:
-            self.io = HeardRounds(link, self.n_alive, heard_degrees, self.estimator.per_neighbour,
-                                  self.estimator.skips_rounds)
+            est = self.estimator
+            self.io = HeardRounds(link, self.n_alive, heard_degrees, est.per_neighbour, est.skips_rounds,
+                                  MISSED if est.hears_losses else None)
 
     def n_alive(self):
         """Return how many sensors are in the run, as this sensor knows it."""

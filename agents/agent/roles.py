@@ -21,11 +21,9 @@ from agents.agent.fingerprint import consensus_fingerprint, tag_floats
 from agents.agent.robust import RobustSensor
 from agents.agent.sensor import Sensor
 from agents.agent.tracking import TrackingSensor
-from agents.plan import faults_of
+from agents.plan import estimator_of, faults_of
 from agents.transport.link import SensorLink
 from agents.transport.robust_link import RobustLink
-from consensus.estimators.registry import get as get_estimator
-from consensus.estimators.sparse import sparse_form
 
 __all__ = ["make_sensor", "open_link"]
 
@@ -40,7 +38,9 @@ def open_link(session, keys, scenario, plan, i):
         link.hello_tag = tag_floats(consensus_fingerprint(scenario, plan))
         return link
     faults = faults_of(scenario)
-    estimator = sparse_form(get_estimator(plan.estimator), scenario["network"])
+    estimator = estimator_of(scenario)
+    if hasattr(estimator, "round_size") and not widths:  # the running sums of rounds that survive loss
+        widths = {"size": estimator.round_size(plan.dim)}
     return RobustLink(*args, flow=estimator.per_neighbour, loss=faults["loss"],
                       delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, **widths)
 

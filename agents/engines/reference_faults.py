@@ -10,9 +10,7 @@ steps its monitor recorded.
 
 import numpy as np
 
-from agents.plan import faults_of
-from consensus.estimators.registry import get as get_estimator
-from consensus.estimators.sparse import sparse_form
+from agents.plan import estimator_of, faults_of
 from consensus.faults.runs import run_with_faults
 
 __all__ = ["reference_faults_block", "run_faulty", "run_recorded"]
@@ -27,19 +25,15 @@ def run_faulty(scenario, law, *, run=run_with_faults, **extra):
     Stalls have no meaning in one process (nobody waits); a scenario with stalls is run
     as if they were not there, and the ``faults`` block says so. With ``network.trigger``
     or ``network.compress`` the estimator is its sparse form
-    (:func:`consensus.estimators.sparse.sparse_form`).
+    (:func:`agents.plan.estimator_of`).
     """
     net, ctl, faults = scenario["network"], scenario["control"], faults_of(scenario)
     departures = {c["agent"]: c["step"] for c in faults["crashes"]}
     return run(law, scenario.positions, scenario.graph(), ctl["steps"],
-               rounds_per_step=net["rounds_per_step"], estimator=_estimator(net),
+               rounds_per_step=net["rounds_per_step"], estimator=estimator_of(scenario),
                departures=departures, loss=faults["loss"], seed=scenario.seed,
                tolerance=ctl["tolerance"], **extra)
 
-
-def _estimator(net):
-    """Return the run's estimator: ``network.estimator``, or its sparse form (trigger, compress)."""
-    return sparse_form(get_estimator(net["estimator"]), net)
 
 
 def run_recorded(scenario, departures, rejoins):
@@ -51,7 +45,7 @@ def run_recorded(scenario, departures, rejoins):
     """
     net, faults = scenario["network"], faults_of(scenario)
     return run_with_faults(scenario.law(), scenario.positions, scenario.graph(), scenario["control"]["steps"],
-                           rounds_per_step=net["rounds_per_step"], estimator=_estimator(net),
+                           rounds_per_step=net["rounds_per_step"], estimator=estimator_of(scenario),
                            departures=departures, rejoins=rejoins, loss=faults["loss"], seed=scenario.seed)
 
 

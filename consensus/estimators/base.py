@@ -36,7 +36,11 @@ from dataclasses import dataclass, field
 
 from consensus.network.graphs import local_weights
 
-__all__ = ["Estimator", "Hood", "Node", "Option", "Setup"]
+__all__ = ["MISSED", "Estimator", "Hood", "Node", "Option", "Setup"]
+
+#: What ``received`` holds for a lost message, for an estimator that
+#: :attr:`~Estimator.hears_losses` (the others get None, as for a skip).
+MISSED = "missed"
 
 
 @dataclass(frozen=True)
@@ -190,6 +194,9 @@ class Estimator:
     skips_rounds : bool
         Its node's :meth:`Node.message` may be None: nothing new this round, a header alone
         goes out and the neighbours get None (its sparse form).
+    hears_losses : bool
+        Its node tells a lost message (:data:`MISSED` in ``received``) from a skip (None):
+        the event-triggered form under loss (:mod:`consensus.estimators.sparse_loss`).
     central_tracking : bool
         It runs the movers of ``tracking.fusion = "central"`` (the sensors' steps between
         two central filter updates).
@@ -219,6 +226,7 @@ class Estimator:
     graph_rounds = False
     sparse_rounds = False
     skips_rounds = False
+    hears_losses = False
     central_tracking = False
     network_keys: tuple = ()
     options: dict = {}

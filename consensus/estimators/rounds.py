@@ -14,7 +14,7 @@ rounds (:mod:`consensus.tracking.info_rounds`) are both built on it.
 
 import numpy as np
 
-from consensus.estimators.base import Hood
+from consensus.estimators.base import MISSED, Hood
 from consensus.faults.loss import loss_draw
 from consensus.faults.measures import survivor_components
 from consensus.network.graphs import GraphError, sensor_weights, local_weights
@@ -68,6 +68,7 @@ class Rounds:
     def round(self, k, r, live):
         """Run round ``r`` of step ``k``: every live sensor's message out (counted), then its update."""
         nodes, per_neighbour = self.nodes, self.est.per_neighbour
+        missed = MISSED if self.est.hears_losses else None
         payload = {i: nodes[i].message(r, self.hood(i)) for i in live}
         for i in live:
             self.traffic.sent(payload[i])
@@ -76,7 +77,7 @@ class Rounds:
             for j in arrived:
                 self.heard[i][j] = len(self.nbrs[j])
             hood = self.hood(i)
-            received = [(payload[j][i] if per_neighbour else payload[j]) if j in arrived else None
+            received = [(payload[j][i] if per_neighbour else payload[j]) if j in arrived else missed
                         for j in hood.ids]
             nodes[i].update(r, hood, received)
 

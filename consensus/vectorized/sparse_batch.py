@@ -76,3 +76,55 @@ class SparseBatch(Batch):
         for who, e in self.slots:
             x[who] = x[who] - self.flows[e]
         self.x = net.keep(self.x, x)
+
+
+class LossyBatch(SparseBatch):
+    """Every sensor of the event-triggered form under loss at once (:mod:`consensus.estimators.sparse_loss`).
+
+    Rows ``public`` and ``total`` (``xhat_i``, ``B_i``); on the directed edges ``e = (i, j)``
+    sensor ``i``'s copy of ``xhat_j`` and estimate of ``B_j``, whether it doubts them, and the
+    weight ``1 / (1 + max(d_i, d_j))`` of the degrees at the start; ``asked``: who sends next
+    round whatever its state. The same operations in the same order as
+    :class:`~consensus.estimators.sparse_loss.LossySparseNode`.
+    """
+
+    def __init__(self, phi, net, trigger, shape=(0.0, 0.0, 0.0)):
+        super().__init__(phi, net, trigger, None, True, shape)
+        edges = net.edges
+        E, degree = len(edges.row), edges.degree
+        self.total, self.copies, self.sums = np.zeros_like(phi), np.zeros((E, phi.shape[1])), np.zeros((E, phi.shape[1]))
+        self.doubt, self.asked = np.zeros(E, dtype=bool), np.zeros(len(phi), dtype=bool)
+        self.w = (1.0 / (1.0 + np.maximum(degree[edges.row], degree[edges.col])))[:, None]
+        self.size = message_bytes([0.0] * (2 * phi.shape[1] + 1))
+
+    def message(self, r, net):
+        trigger = level(self.trigger, self.shape, self.t)
+        self.t += 1
+        alive, live, row = net.alive, net.live, net.edges.row
+        change = np.max(np.abs(self.x - self.public), axis=1, initial=0.0)
+        moved = (change > trigger * np.max(np.abs(self.public), axis=1, initial=0.0)) & alive
+        self.public = np.where(moved[:, None], self.x, self.public)
+        self.total = self.total + self.public
+        flag = np.bincount(row[live & self.doubt], minlength=len(alive)) > 0
+        send = (moved | self.asked | flag) & alive
+        self.asked = np.zeros_like(self.asked)
+        n_alive = int(alive.sum())
+        self.traffic.messages += n_alive
+        self.traffic.bytes += self.size * int(send.sum())
+        return send, flag
+
+    def update(self, r, net, sent, arrived):
+        send, flag = sent
+        edges, live = net.edges, net.live
+        row, col = edges.row, edges.col
+        got = arrived & send[col]
+        self.copies[got], self.sums[got] = self.public[col[got]], self.total[col[got]]
+        on = live & ~got                                           # a skip or a lost message: the copy goes on
+        self.sums[on] = self.sums[on] + self.copies[on]
+        self.doubt = (self.doubt | (live & ~arrived)) & ~got
+        self.asked[row[got & flag[col]]] = True
+        flows = self.w * (self.total[row] - self.sums)
+        x = self.phi.copy()
+        for who, e in self.slots:
+            x[who] = x[who] - flows[e]
+        self.x = net.keep(self.x, x)

@@ -1,0 +1,144 @@
+"""Event-triggered rounds that survive lost messages: running sums of the public copies.
+
+The event-triggered form of :mod:`consensus.estimators.sparse` adds
+``w_ij (xhat_i - xhat_j)`` to each edge's flow every round, from the copies both ends
+hold. A lost message leaves the receiver with an old copy; the two ends then add
+different numbers and ``f_ij = -f_ji`` is broken for good, whatever comes later. Under
+``faults.loss`` the form keeps the flow as a difference of **running sums** instead (as
+the running-sum consensus of Hadjicostis et al. and estimator "flow" do): sensor ``i``
+keeps ``B_i = sum_t xhat_i(t)``, the sum over its rounds of its public copy, and
+
+    f_ij = w_ij (B_i - Bhat_j),        x_i = phi_i - sum_j f_ij
+
+(neighbours in increasing order), ``Bhat_j`` its estimate of ``B_j``. A message is the
+absolute ``[xhat_i, B_i, flag]`` (2 d*d + 1 numbers), sent when the state moved by more
+than the trigger (:func:`consensus.estimators.sparse.moved`, shaped by
+``trigger_initial`` and ``trigger_decay``), or when asked (below); otherwise a skip. A
+receiver sets ``Bhat_j = B_j`` and its copy to ``xhat_j`` on a message; on a skip, and on a
+lost message, it adds its copy, ``Bhat_j <- Bhat_j + xhat_j``: the same additions as the
+sender's while it skips, so ``Bhat_j = B_j`` to the bit until a message is missed.
+
+A lost message is told from a skip (the rounds are synchronous: a skip arrives, empty;
+a lost message does not: :data:`~consensus.estimators.base.MISSED`). The receiver then
+holds a copy it cannot trust and says so: its next messages carry ``flag = 1`` (it sends
+one each round while it does), and a sensor that receives a flagged message sends its
+``[xhat, B]`` in the next round, moved or not. The first of those that arrives sets
+``Bhat`` right again, absolute, so every error the lost message made in the flows is gone
+at once: once messages arrive again, within three rounds both ends hold ``Bhat = B`` to the
+bit, ``f_ij = -f_ji`` to the bit and ``sum_i x_i = sum_i phi_i`` (over the sensors in the
+run) to the round-off of the sums. Nothing is acknowledged, so no agreement is waited for:
+a resend is asked while a copy is in doubt and stops when a message comes.
+
+The edge weights are Metropolis weights of the degrees the graph had at the start,
+``w_ij = 1 / (1 + max(d_i, d_j))``, for the whole run: the two ends never disagree on a
+weight (degrees heard through lost messages would), and after a departure the weights of
+the edges that remain are still symmetric and sum to at most 1, the rest on the own term.
+The trigger's deadband and the compressors keep increments, not sums, and do not run
+under loss.
+"""
+
+from consensus.estimators.base import MISSED, Node
+from consensus.estimators.sparse import SparseEstimator, level, moved
+
+__all__ = ["LossySparseEstimator", "LossySparseNode", "lossy_refusal", "start_weights"]
+
+
+def lossy_refusal(estimator, trigger, codec, shape):
+    """Return the one-line refusal of sparse rounds under ``faults.loss`` that do not survive it, or ''."""
+    if codec is not None:
+        return ("network.compress: compressed rounds do not run with faults.loss > 0 (a compressed change "
+                "a neighbour missed would leave its copy wrong for good); remove network.compress or faults.loss")
+    if not estimator.survives_loss:
+        return (f"network.trigger: event-triggered rounds under faults.loss run with an estimator that "
+                f"survives loss ('flow'), not {estimator.name!r}; use network.estimator = 'flow' or remove faults.loss")
+    if shape[2] > 0.0:
+        return ("network.deadband: the deadband does not run with faults.loss > 0 (under loss the flows are "
+                "running sums, not increments); remove network.deadband or faults.loss")
+    return ""
+
+
+def start_weights(i, edges):
+    """Return ``{j: 1 / (1 + max(d_i, d_j))}`` of sensor ``i``'s neighbours at the start (``edges``: ``(a, b)`` pairs)."""
+    degree, nbrs = {}, []
+    for a, b in edges:
+        degree[a], degree[b] = degree.get(a, 0) + 1, degree.get(b, 0) + 1
+        if i in (a, b):
+            nbrs.append(b if a == i else a)
+    return {j: 1.0 / (1.0 + max(degree[i], degree[j])) for j in sorted(nbrs)}
+
+
+class LossySparseNode(Node):
+    """One sensor of the event-triggered form under loss: its public copy and running sum, its
+    neighbours' copies and running sums, which of them it doubts, and whether it was asked to resend."""
+
+    __slots__ = ("phi", "public", "total", "copies", "sums", "doubt", "asked", "trigger", "shape", "rounds",
+                 "w")
+
+    def __init__(self, phi, trigger, weights, shape=(0.0, 0.0, 0.0)):
+        self.phi = list(phi)
+        self.x = list(phi)
+        zeros = [0.0] * len(self.phi)
+        self.public, self.total = zeros, zeros
+        self.copies, self.sums = {j: zeros for j in weights}, {j: zeros for j in weights}
+        self.doubt, self.asked, self.w = set(), False, dict(weights)
+        self.trigger, self.shape, self.rounds = float(trigger), tuple(shape), 0
+
+    def inject(self, phi_new, phi_old):
+        phi = self.phi
+        self.phi = list(phi_new) if len(phi_new) == len(phi) else list(phi_new) + phi[len(phi_new):]
+
+    def message(self, r, hood):
+        """Return ``[xhat_i, B_i, flag]`` when the state moved or a resend was asked, else None."""
+        trigger, self.rounds = level(self.trigger, self.shape, self.rounds), self.rounds + 1
+        change = moved(self.x, self.public, trigger)
+        if change:
+            self.public = list(self.x)
+        self.total = [a + b for a, b in zip(self.total, self.public)]
+        doubt = bool(self.doubt)
+        send, self.asked = change or self.asked or doubt, False
+        return [*self.public, *self.total, 1.0 if doubt else 0.0] if send else None
+
+    def update(self, r, hood, received):
+        copies, sums, size = self.copies, self.sums, len(self.phi)
+        for j, got in zip(hood.ids, received):
+            if got is None or got is MISSED:  # a skip, or a message that did not come: the copy goes on
+                sums[j] = [a + b for a, b in zip(sums[j], copies[j])]
+                if got is MISSED:
+                    self.doubt.add(j)
+            else:
+                copies[j], sums[j] = list(got[:size]), list(got[size:2 * size])
+                self.doubt.discard(j)
+                if got[2 * size] != 0.0:
+                    self.asked = True
+        x, total = self.phi, self.total
+        for j in sorted(sums):
+            w = self.w[j]
+            x = [a - w * (b - c) for a, b, c in zip(x, total, sums[j])]
+        self.x = x
+
+    def forget(self, j):
+        for table in (self.copies, self.sums):
+            table.pop(j, None)
+        self.doubt.discard(j)
+
+
+class LossySparseEstimator(SparseEstimator):
+    """The event-triggered form that survives lost messages (see the module): ``network.trigger``
+    under ``faults.loss``, for an estimator that :attr:`~consensus.estimators.base.Estimator.survives_loss`."""
+
+    survives_loss = True
+    hears_losses = True
+
+    def __init__(self, inner, trigger, shape=(0.0, 0.0, 0.0)):
+        super().__init__(inner, trigger, None, True, shape)
+        self.batched = "consensus.vectorized.sparse_batch:LossyBatch"
+
+    def round_size(self, dim):
+        """Return the numbers of a round message: ``xhat_i``, ``B_i`` and the flag."""
+        return 2 * dim * dim + 1
+
+    def node(self, setup, params, i, phi):
+        return LossySparseNode(phi, self.trigger, start_weights(i, setup.edges), self.shape)
+
+    def batch(self, setup, params, phi, net):
+        return self.batched_form()(phi, net, self.trigger, self.shape)
