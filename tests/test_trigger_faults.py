@@ -1,5 +1,5 @@
-"""Event-triggered and compressed rounds under ``[faults]``: departures (the survivors' sum
-invariant, the engines bit for bit, the counts) and the refusals of what they do not survive."""
+"""Event-triggered and compressed rounds under ``[faults]``: departures and lost messages (the
+survivors' sum invariant, the engines bit for bit, the counts) and the refusals of what they do not survive."""
 
 import networkx as nx
 import numpy as np
@@ -9,11 +9,12 @@ from agents.engines.launcher import run_processes
 from agents.engines.reference import run_reference
 from agents.engines.reference_faults import run_recorded
 from agents.engines.vectorized import run_vectorized
-from consensus.estimators.base import Setup
+from consensus.estimators.base import MISSED, Hood, Setup
 from consensus.estimators.dac import DAC
 from consensus.estimators.flow import FLOW
 from consensus.estimators.rounds import Rounds
 from consensus.estimators.sparse import SparseEstimator
+from consensus.estimators.sparse_loss import LossySparseEstimator
 from consensus.network.compress import parse_compress
 from consensus.network.graphs import edges_of
 from consensus.problem.placement import local_term
@@ -159,3 +160,125 @@ def test_what_the_sparse_rounds_do_not_survive_is_refused_naming_the_key(overrid
 def test_tracking_stays_refused_naming_the_key(tmp_path, capsys):
     assert_refused("consensus-tracking-cycle8", ["network.trigger=0.01"], "network.trigger", tmp_path / "out",
                    capsys)
+
+
+# -- lost messages: the running sums of consensus.estimators.sparse_loss ------------------------
+
+def _lossy_run(estimator, *, n=14, m=3, steps=160, loss_until=100, leaves=None, seed=4):
+    """Rounds of ``estimator`` on a random 4-regular graph with 20 % loss until ``loss_until``, then none.
+
+    Return every step's relative residual of the survivors' sum and the Rounds.
+    """
+    rng = np.random.default_rng(seed)
+    graph = nx.random_regular_graph(4, n, seed=2)
+    setup = Setup(n=n, dim=3, edges=edges_of(graph), weights="metropolis", rounds_per_step=m, robust=True)
+    phi = rng.standard_normal((n, 9))
+    net = Rounds(estimator, graph, setup, None, phi.tolist(), loss=0.2, seed=seed)
+    residuals = []
+    for k in range(steps):
+        if k == loss_until:
+            net.loss = 0.0
+        if k in (leaves or {}):
+            net.depart(leaves[k])
+        live = net.live()
+        new = phi + 0.05 * 0.97 ** k * rng.standard_normal((n, 9))
+        for i in live:
+            net.nodes[i].inject(new[i].tolist(), phi[i].tolist())
+        phi = new
+        for r in range(m):
+            net.round(k, r, live)
+        total = np.sum([net.nodes[i].x for i in live], axis=0)
+        residuals.append(np.abs(total - phi[live].sum(axis=0)).max() / np.abs(phi[live]).sum())
+    return np.array(residuals), net
+
+
+@pytest.mark.parametrize("leaves", [None, {30: 3, 60: 8}], ids=["loss", "loss-and-departures"])
+def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_again(leaves):
+    residuals, net = _lossy_run(LossySparseEstimator(FLOW, 0.01), leaves=leaves)
+    assert net.lost > 1000
+    assert residuals[:100].max() > 1e-6             # a lost message does break the sum for a while
+    assert residuals[100:].max() < 1e-13, residuals[100:].max()   # from the first step without loss on
+    for i in net.live():                             # both ends of every edge hold the same B_j
+        node = net.nodes[i]
+        assert not node.doubt and set(node.sums) == net.nbrs[i]
+        for j in node.sums:
+            assert node.sums[j] == net.nodes[j].total and node.copies[j] == net.nodes[j].public
+    print(f"loss {leaves}: residual up to {residuals[:100].max():.1e} under 20 % loss, "
+          f"{residuals[100:].max():.1e} after it stopped ({net.lost} messages lost)")
+
+
+def test_the_increments_of_the_plain_trigger_stay_wrong_after_losses_stop():
+    # Why the form under loss exists: with the increments of consensus.estimators.sparse a lost
+    # message leaves the two ends' flows different for good.
+    residuals, _ = _lossy_run(SparseEstimator(FLOW, 0.01))
+    assert residuals[100:].min() > 1e-6
+
+
+def test_a_lossy_message_carries_the_copy_the_sum_and_the_flag():
+    # Sensor 1 of a path of three, one number; its state held still between rounds (x = its copy)
+    # where the test wants a round in which it has not moved.
+    node = LossySparseEstimator(FLOW, 0.1).node(Setup(n=3, dim=1, edges=((0, 1), (1, 2)), weights="metropolis",
+                                                      rounds_per_step=1, robust=True), None, 1, [2.0])
+    hood = Hood.of(1, 1.0 / 3.0, {0: 1.0 / 3.0, 2: 1.0 / 3.0})
+    assert node.w == {0: 1.0 / 3.0, 2: 1.0 / 3.0}                      # Metropolis of the start degrees
+    assert node.message(0, hood) == [2.0, 2.0, 0.0]                    # moved from the zero copy
+    node.update(0, hood, [MISSED, [1.0, 1.0, 0.0]])                    # 0's message lost, 2's came
+    assert node.doubt == {0} and node.sums == {0: [0.0], 2: [1.0]}
+    assert node.x == [2.0 - (2.0 - 0.0) / 3.0 - (2.0 - 1.0) / 3.0]     # f_ij = w_ij (B_i - Bhat_j)
+    node.x = list(node.public)
+    assert node.message(1, hood) == [2.0, 4.0, 1.0]                    # not moved, but in doubt: sent, flagged
+    node.update(1, hood, [None, [1.0, 2.0, 1.0]])                      # 0 skipped; 2 asks for a resend
+    assert node.doubt == {0} and node.sums[0] == [0.0] and node.asked
+    node.x = list(node.public)
+    assert node.message(2, hood) == [2.0, 6.0, 1.0]                    # asked (and still in doubt)
+    node.update(2, hood, [[3.0, 5.0, 0.0], None])                      # 0's sum comes: no doubt left
+    assert node.doubt == set() and node.sums == {0: [5.0], 2: [3.0]} and node.copies[0] == [3.0]
+    node.x = list(node.public)
+    assert node.message(3, hood) is None and node.total == [8.0]       # nothing moved, nobody asks: a skip
+
+
+def _steps_to(errors, tol=1e-6):
+    below = np.flatnonzero(np.abs(errors) < tol)
+    return int(below[0]) if len(below) else None
+
+
+@pytest.mark.parametrize("crashes", ["[]", "[{agent = 4, step = 150, mode = \"kill\"}]"], ids=["loss", "loss-kill"])
+def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_reach_the_optimum(crashes):
+    base = [f"faults.crashes={crashes}", "control.steps=400", "network.trigger=1e-4"]
+    sc = load_scenario(KILL, [*base, "faults.loss=0.1"])
+    ref, vec = run_reference(sc), run_vectorized(sc)
+    assert ref.status == vec.status == "completed", (ref.reason, vec.reason)
+    r, v = ref.swarm, vec.swarm
+    assert np.array_equal(r.positions, v.positions) and np.array_equal(r.G_hat, v.G_hat)
+    assert np.array_equal(r.messages_sent, v.messages_sent) and np.array_equal(r.bytes_sent, v.bytes_sent)
+    # A lost message was sent: counted as every other, 10 (9) sensors x 4 rounds a step.
+    assert r.lost == v.lost and 0.08 < r.lost / (2 * r.messages_sent[-1]) < 0.12
+    assert np.array_equal(r.messages_sent, _messages_of(r.alive, 4))
+    # [xhat, B, flag] is 40 + 8 x 19 bytes, a skip 0.
+    assert r.bytes_sent[-1] % 192 == 0 and r.bytes_sent[-1] < 192 * r.messages_sent[-1]
+    # The optimum of the survivors to 1e-6 in about as many steps as without loss.
+    clean = run_reference(load_scenario(KILL, [*base]))
+    lossy, plain = _steps_to(r.optimality_error), _steps_to(clean.swarm.optimality_error)
+    assert lossy is not None and plain is not None and lossy <= 1.5 * plain + 5, (lossy, plain)
+    print(f"{crashes}: optimality 1e-6 at step {lossy} with 10 % loss ({r.lost} lost), {plain} without; "
+          f"bytes {r.bytes_sent[-1]} vs {clean.swarm.bytes_sent[-1]}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("crashes", ["[]", "[{agent = 4, step = 100, mode = \"exit\"}]"], ids=["loss", "loss-exit"])
+def test_under_loss_processes_give_the_reference_bits_and_counts(crashes):
+    sc = load_scenario(KILL, [f"faults.crashes={crashes}", "control.steps=250", "network.trigger=1e-4",
+                              "faults.loss=0.1"])
+    proc = completed(run_processes(sc, quiet=True))
+    p, dropped = proc.swarm, proc.extra["messages"]["dropped"]
+    assert sum(dropped.values()) == dropped["lost"] > 0               # nothing malformed or of the wrong length
+    gone = proc.extra["faults"]["departed"]
+    last = gone[0]["last_step"] if gone else 250
+    ref = run_recorded(sc, {4: last}, {}) if gone else run_reference(sc).swarm
+    assert np.array_equal(p.positions[:last + 1], ref.positions[:last + 1])
+    assert np.array_equal(p.G_hat[:last + 1], ref.G_hat[:last + 1])
+    assert np.array_equal(p.messages_sent[:last + 1], ref.messages_sent[:last + 1])
+    assert np.array_equal(p.bytes_sent[:last + 1], ref.bytes_sent[:last + 1])
+    if not gone:
+        assert dropped["lost"] == ref.lost
+    assert p.optimality_error[-1] < 1e-5
