@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from consensus.estimators.base import Setup
 from consensus.estimators.registry import get as get_estimator
 from consensus.estimators.sparse import sparse_form
+from consensus.estimators.sparse_loss import lossy_form
 from consensus.network.graphs import local_weight_table, local_weights, neighbour_lists
 from consensus.tracking.weighted import block_size
 from scenarios.fields import ScenarioError
@@ -178,9 +179,10 @@ def estimator_setup(scenario, plan):
 def estimator_of(scenario):
     """Return the run's :class:`~consensus.estimators.base.Estimator`: ``network.estimator``, or its
     sparse form with ``network.trigger`` or ``network.compress`` (the one that survives loss
-    under ``faults.loss``, :func:`consensus.estimators.sparse.sparse_form`)."""
+    under ``faults.loss``, :func:`consensus.estimators.sparse_loss.lossy_form`)."""
     net = scenario["network"]
-    return sparse_form(get_estimator(net["estimator"]), net, loss=faults_of(scenario)["loss"] > 0.0)
+    form = lossy_form if faults_of(scenario)["loss"] > 0.0 else sparse_form
+    return form(get_estimator(net["estimator"]), net)
 
 
 def faults_of(scenario):

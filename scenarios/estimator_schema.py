@@ -23,7 +23,7 @@ Every estimator comes from the registry (:func:`consensus.estimators.available`,
 """
 
 from consensus.estimators.registry import available, get
-from consensus.estimators.sparse import sparse_form
+from consensus.estimators.sparse_loss import lossy_form
 from consensus.network.compress import parse_compress
 from scenarios.fields import ScenarioError, read_bool, read_float
 
@@ -139,12 +139,12 @@ def _check_sparse(sc, net):
 
 def _check_sparse_faults(faults, net, key):
     """Departures are survived (both ends drop the edge), lost messages by a trigger alone with
-    "flow" (:func:`consensus.estimators.sparse.sparse_form`); rejoins are not."""
+    "flow" (:func:`consensus.estimators.sparse_loss.lossy_form`); rejoins are not."""
     if faults is None:
         return
     if faults.get("loss", 0.0) > 0.0:
         try:
-            sparse_form(get(net["estimator"]), net, loss=True)
+            lossy_form(get(net["estimator"]), net)
         except ValueError as exc:
             raise ScenarioError(str(exc)) from None
     for k, crash in enumerate(faults.get("crashes", ())):

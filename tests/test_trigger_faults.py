@@ -38,36 +38,48 @@ def _sparse(inner, setting):
     return SparseEstimator(inner, 0.05, parse_compress("topk:4"), shape=(0.0, 0.0, 1e-3))
 
 
-@pytest.mark.parametrize("inner", [DAC, FLOW], ids=["dac", "flow"])
-@pytest.mark.parametrize("setting", sorted(SETTINGS))
-def test_departures_keep_the_sum_of_the_states_over_the_survivors(inner, setting):
-    # A random 4-regular graph of 14; three sensors leave at steps 40, 70 and 100 and the local
-    # terms keep changing: after every step sum_i x_i = sum_i phi_i over those still in the run.
-    rng = np.random.default_rng(11)
-    n, size, m = 14, 9, 3
+def _rounds(estimator, *, leaves=None, loss=0.0, loss_until=None, steps=160, n=14, m=3, seed=4):
+    """Rounds of ``estimator`` on a random 4-regular graph of ``n``, the local terms changing every
+    step; ``leaves`` {step: sensor}, ``loss`` until step ``loss_until``, then none.
+
+    Return every step's relative residual ``|sum_i x_i - sum_i phi_i| / sum_i |phi_i|`` over the
+    sensors in the run, and the Rounds.
+    """
+    rng = np.random.default_rng(seed)
     graph = nx.random_regular_graph(4, n, seed=2)
     setup = Setup(n=n, dim=3, edges=edges_of(graph), weights="metropolis", rounds_per_step=m, robust=True)
-    phi = rng.standard_normal((n, size))
-    net = Rounds(_sparse(inner, setting), graph, setup, None, phi.tolist())
-    leaves = {40: 3, 70: 8, 100: 11}
-    worst = 0.0
-    for k in range(160):
-        if k in leaves:
+    phi = rng.standard_normal((n, 9))
+    net = Rounds(estimator, graph, setup, None, phi.tolist(), loss=loss, seed=seed)
+    residuals = []
+    for k in range(steps):
+        if k == loss_until:
+            net.loss = 0.0
+        if k in (leaves or {}):
             net.depart(leaves[k])
         live = net.live()
-        new = phi + 0.05 * 0.97 ** k * rng.standard_normal((n, size))
+        new = phi + 0.05 * 0.97 ** k * rng.standard_normal((n, 9))
         for i in live:
             net.nodes[i].inject(new[i].tolist(), phi[i].tolist())
         phi = new
         for r in range(m):
             net.round(k, r, live)
         total = np.sum([net.nodes[i].x for i in live], axis=0)
-        worst = max(worst, np.abs(total - phi[live].sum(axis=0)).max() / np.abs(phi[live]).sum())
-        for i in live:  # nothing of a departed sensor is kept
-            assert not set(net.nodes[i].flows) - set(live) and not set(net.nodes[i].copies) - set(live)
-    assert len(net.live()) == n - 3
-    assert worst < 1e-13, worst
-    print(f"{inner.name} {setting}: the survivors' sum invariant held to {worst:.1e} (relative)")
+        residuals.append(np.abs(total - phi[live].sum(axis=0)).max() / np.abs(phi[live]).sum())
+    return np.array(residuals), net
+
+
+@pytest.mark.parametrize("inner", [DAC, FLOW], ids=["dac", "flow"])
+@pytest.mark.parametrize("setting", sorted(SETTINGS))
+def test_departures_keep_the_sum_of_the_states_over_the_survivors(inner, setting):
+    # Three sensors leave at steps 40, 70 and 100: after every step sum_i x_i = sum_i phi_i over
+    # those still in the run.
+    residuals, net = _rounds(_sparse(inner, setting), leaves={40: 3, 70: 8, 100: 11}, seed=11)
+    live = net.live()
+    assert len(live) == 14 - 3
+    for i in live:  # nothing of a departed sensor is kept
+        assert not set(net.nodes[i].flows) - set(live) and not set(net.nodes[i].copies) - set(live)
+    assert residuals.max() < 1e-13, residuals.max()
+    print(f"{inner.name} {setting}: the survivors' sum invariant held to {residuals.max():.1e} (relative)")
 
 
 def test_without_forgetting_the_departed_flows_the_sum_drifts():
@@ -164,37 +176,9 @@ def test_tracking_stays_refused_naming_the_key(tmp_path, capsys):
 
 # -- lost messages: the running sums of consensus.estimators.sparse_loss ------------------------
 
-def _lossy_run(estimator, *, n=14, m=3, steps=160, loss_until=100, leaves=None, seed=4):
-    """Rounds of ``estimator`` on a random 4-regular graph with 20 % loss until ``loss_until``, then none.
-
-    Return every step's relative residual of the survivors' sum and the Rounds.
-    """
-    rng = np.random.default_rng(seed)
-    graph = nx.random_regular_graph(4, n, seed=2)
-    setup = Setup(n=n, dim=3, edges=edges_of(graph), weights="metropolis", rounds_per_step=m, robust=True)
-    phi = rng.standard_normal((n, 9))
-    net = Rounds(estimator, graph, setup, None, phi.tolist(), loss=0.2, seed=seed)
-    residuals = []
-    for k in range(steps):
-        if k == loss_until:
-            net.loss = 0.0
-        if k in (leaves or {}):
-            net.depart(leaves[k])
-        live = net.live()
-        new = phi + 0.05 * 0.97 ** k * rng.standard_normal((n, 9))
-        for i in live:
-            net.nodes[i].inject(new[i].tolist(), phi[i].tolist())
-        phi = new
-        for r in range(m):
-            net.round(k, r, live)
-        total = np.sum([net.nodes[i].x for i in live], axis=0)
-        residuals.append(np.abs(total - phi[live].sum(axis=0)).max() / np.abs(phi[live]).sum())
-    return np.array(residuals), net
-
-
 @pytest.mark.parametrize("leaves", [None, {30: 3, 60: 8}], ids=["loss", "loss-and-departures"])
 def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_again(leaves):
-    residuals, net = _lossy_run(LossySparseEstimator(FLOW, 0.01), leaves=leaves)
+    residuals, net = _rounds(LossySparseEstimator(FLOW, 0.01), leaves=leaves, loss=0.2, loss_until=100)
     assert net.lost > 1000
     assert residuals[:100].max() > 1e-6             # a lost message does break the sum for a while
     assert residuals[100:].max() < 1e-13, residuals[100:].max()   # from the first step without loss on
@@ -210,7 +194,7 @@ def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_a
 def test_the_increments_of_the_plain_trigger_stay_wrong_after_losses_stop():
     # Why the form under loss exists: with the increments of consensus.estimators.sparse a lost
     # message leaves the two ends' flows different for good.
-    residuals, _ = _lossy_run(SparseEstimator(FLOW, 0.01))
+    residuals, _ = _rounds(SparseEstimator(FLOW, 0.01), loss=0.2, loss_until=100)
     assert residuals[100:].min() > 1e-6
 
 

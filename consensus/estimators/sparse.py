@@ -53,7 +53,8 @@ import math
 from consensus.estimators.base import Estimator, Node
 from consensus.network.compress import Packed, parse_compress
 
-__all__ = ["SHAPE_KEYS", "SparseEstimator", "SparseNode", "level", "moved", "quiet_edge", "sparse_form"]
+__all__ = ["SHAPE_KEYS", "SparseEstimator", "SparseNode", "level", "moved", "quiet_edge", "sparse_form",
+           "sparse_settings"]
 
 SHAPE_KEYS = ("trigger_initial", "trigger_decay", "deadband")
 """The ``[network]`` keys that shape a trigger (see the module), each 0 when absent."""
@@ -219,27 +220,21 @@ class SparseEstimator(Estimator):
         return f"<estimator {self.name!r}, trigger {self.trigger:g}, compress {codec}>"
 
 
-def sparse_form(estimator, net, loss=False):
-    """Return the estimator a resolved ``[network]`` table runs: its sparse form with a
-    ``trigger > 0`` or a ``compress`` other than ``"none"``, else the estimator itself.
-
-    With ``loss`` (``faults.loss > 0``) the form is the one of running sums that survives
-    lost messages (:mod:`consensus.estimators.sparse_loss`): a trigger alone, no deadband,
-    for an estimator that survives loss; anything else raises ValueError naming the key.
-    """
+def sparse_settings(net):
+    """Return ``(trigger, codec, shape)`` of a resolved ``[network]`` table (0, None, zeros when absent)."""
     trigger = float(net.get("trigger", 0.0) or 0.0)
-    codec = parse_compress(net.get("compress", "none"))
+    shape = tuple(float(net.get(key, 0.0) or 0.0) for key in SHAPE_KEYS)
+    return trigger, parse_compress(net.get("compress", "none")), shape
+
+
+def sparse_form(estimator, net):
+    """Return the estimator a resolved ``[network]`` table runs: its sparse form with a
+    ``trigger > 0`` or a ``compress`` other than ``"none"``, else the estimator itself
+    (under ``faults.loss``: :func:`consensus.estimators.sparse_loss.lossy_form`)."""
+    trigger, codec, shape = sparse_settings(net)
     if trigger <= 0.0 and codec is None:
         return estimator
-    key = "network.trigger" if trigger > 0.0 else "network.compress"
     if not estimator.sparse_rounds:
+        key = "network.trigger" if trigger > 0.0 else "network.compress"
         raise ValueError(f"{key}: estimator {estimator.name!r} has no event-triggered or compressed form")
-    shape = tuple(float(net.get(key, 0.0) or 0.0) for key in SHAPE_KEYS)
-    if loss:
-        from consensus.estimators.sparse_loss import LossySparseEstimator, lossy_refusal
-
-        refusal = lossy_refusal(estimator, trigger, codec, shape)
-        if refusal:
-            raise ValueError(refusal)
-        return LossySparseEstimator(estimator, trigger, shape)
     return SparseEstimator(estimator, trigger, codec, bool(net.get("error_feedback", True)), shape)

@@ -38,12 +38,32 @@ under loss.
 """
 
 from consensus.estimators.base import MISSED, Node
-from consensus.estimators.sparse import SparseEstimator, level, moved
+from consensus.estimators.sparse import SparseEstimator, level, moved, sparse_form, sparse_settings
 
-__all__ = ["LossySparseEstimator", "LossySparseNode", "lossy_refusal", "start_weights"]
+__all__ = ["LossySparseEstimator", "LossySparseNode", "lossy_form", "start_weights"]
 
 
-def lossy_refusal(estimator, trigger, codec, shape):
+def lossy_form(estimator, net):
+    """Return the estimator a resolved ``[network]`` table runs under ``faults.loss``: the form of
+    running sums with a trigger (see the module), else the estimator itself.
+
+    Raises
+    ------
+    ValueError
+        Naming the key, for sparse rounds that do not survive loss: a compressor, an estimator
+        that does not survive loss, a deadband.
+    """
+    form = sparse_form(estimator, net)
+    if form is estimator:
+        return estimator
+    trigger, codec, shape = sparse_settings(net)
+    refusal = _refusal(estimator, codec, shape)
+    if refusal:
+        raise ValueError(refusal)
+    return LossySparseEstimator(estimator, trigger, shape)
+
+
+def _refusal(estimator, codec, shape):
     """Return the one-line refusal of sparse rounds under ``faults.loss`` that do not survive it, or ''."""
     if codec is not None:
         return ("network.compress: compressed rounds do not run with faults.loss > 0 (a compressed change "
