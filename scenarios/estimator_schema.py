@@ -150,7 +150,8 @@ def _check_sparse_faults(faults, net, key):
     for k, crash in enumerate(faults.get("crashes", ())):
         if "restart_after_s" in crash:
             raise ScenarioError(f"faults.crashes[{k}].restart_after_s: a sensor cannot rejoin event-triggered or "
-                                f"compressed rounds (its copies of its neighbours would start at zero); remove it or {key}")
+                                "compressed rounds (its copies of its neighbours would start at zero); "
+                                f"remove it or {key}")
 
 
 def resolve_estimator(sc, edges):

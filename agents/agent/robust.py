@@ -9,7 +9,8 @@ leaves forgotten at once (its block, its flow, its term: ``node.forget``), and a
 one block per neighbour (``{j: A_ij}``, sent as a flow payload by the link,
 :class:`agents.transport.flowcodec.FlowCodec`) for an estimator that sends one. ``G_hat_i = n_alive x_i``, ``n_alive`` from the liveliness
 tokens. A lost message is None to the node, or
-:data:`~consensus.estimators.base.MISSED` for one that tells it from a skip. A sensor left with no neighbour while others live fails (the survivors' graph
+:data:`~consensus.estimators.base.MISSED` for one that tells it from a skip.
+A sensor left with no neighbour while others live fails (the survivors' graph
 is disconnected). So without faults, and with message loss alone, a processes run
 reproduces the reference engine's bits.
 

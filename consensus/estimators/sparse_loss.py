@@ -70,7 +70,8 @@ def _refusal(estimator, codec, shape):
                 "a neighbour missed would leave its copy wrong for good); remove network.compress or faults.loss")
     if not estimator.survives_loss:
         return (f"network.trigger: event-triggered rounds under faults.loss run with an estimator that "
-                f"survives loss ('flow'), not {estimator.name!r}; use network.estimator = 'flow' or remove faults.loss")
+                f"survives loss ('flow'), not {estimator.name!r}; use network.estimator = 'flow' or "
+                "remove faults.loss")
     if shape[2] > 0.0:
         return ("network.deadband: the deadband does not run with faults.loss > 0 (under loss the flows are "
                 "running sums, not increments); remove network.deadband or faults.loss")
@@ -78,7 +79,10 @@ def _refusal(estimator, codec, shape):
 
 
 def start_weights(i, edges):
-    """Return ``{j: 1 / (1 + max(d_i, d_j))}`` of sensor ``i``'s neighbours at the start (``edges``: ``(a, b)`` pairs)."""
+    """Return ``{j: 1 / (1 + max(d_i, d_j))}`` of sensor ``i``'s neighbours at the start.
+
+    ``edges`` are the graph's ``(a, b)`` pairs, the degrees ``d`` theirs.
+    """
     degree, nbrs = {}, []
     for a, b in edges:
         degree[a], degree[b] = degree.get(a, 0) + 1, degree.get(b, 0) + 1

@@ -37,9 +37,9 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
                     seed: int = 0, tolerance: float = 0.0, every: int = 1) -> FaultHistory:
     """Return the :class:`~consensus.faults.runs.FaultHistory` of :func:`consensus.faults.runs.run_with_faults`.
 
-    Same arguments (``estimator``: a name or the estimator itself; ``departures``: sensor -> the step from which it takes no part;
-    ``loss``: probability that one message is lost; ``seed``: root of the loss draws),
-    plus ``every`` (store positions and ``G_hat`` every ``every``-th step and at the last;
+    Same arguments (``estimator``: a name or the estimator itself; ``departures``: sensor
+    -> the step from which it takes no part; ``loss``: probability that one message is lost;
+    ``seed``: root of the loss draws), plus ``every`` (store positions and ``G_hat`` every ``every``-th step and at the last;
     ``alive`` and every measure stay per step).
 
     Raises
@@ -47,7 +47,8 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     consensus.network.graphs.GraphError
         If the survivors' graph is disconnected after a departure.
     """
-    est = estimator if isinstance(estimator, Estimator) else get_estimator(estimator) if estimator in available() else None
+    est = estimator if isinstance(estimator, Estimator) else (
+        get_estimator(estimator) if estimator in available() else None)
     if est is None or not est.runs_with_faults or est.batched is None:
         names = [name for name in available() if get_estimator(name).runs_with_faults and get_estimator(name).batched]
         raise ValueError(f"estimator: expected {' or '.join(repr(name) for name in names)}, got {estimator!r}")

@@ -92,7 +92,8 @@ class LossyBatch(SparseBatch):
         super().__init__(phi, net, trigger, None, True, shape)
         edges = net.edges
         E, degree = len(edges.row), edges.degree
-        self.total, self.copies, self.sums = np.zeros_like(phi), np.zeros((E, phi.shape[1])), np.zeros((E, phi.shape[1]))
+        self.total = np.zeros_like(phi)
+        self.copies, self.sums = np.zeros((E, phi.shape[1])), np.zeros((E, phi.shape[1]))
         self.doubt, self.asked = np.zeros(E, dtype=bool), np.zeros(len(phi), dtype=bool)
         self.w = (1.0 / (1.0 + np.maximum(degree[edges.row], degree[edges.col])))[:, None]
         self.size = message_bytes([0.0] * (2 * phi.shape[1] + 1))
