@@ -221,12 +221,15 @@ def test_a_lossy_message_carries_the_copy_the_sum_and_the_flag():
     assert node.message(3, hood) is None and node.total == [8.0]       # nothing moved, nobody asks: a skip
 
 
-def _steps_to(errors, tol=1e-6):
-    below = np.flatnonzero(np.abs(errors) < tol)
-    return int(below[0]) if len(below) else None
+def _settled(errors, tol=1e-6):
+    """Return the step from which the optimality error stays below ``tol`` (None: it does not end there)."""
+    above = np.flatnonzero(np.abs(errors) >= tol)
+    start = int(above[-1]) + 1 if len(above) else 0
+    return start if start < len(errors) else None
 
 
-@pytest.mark.parametrize("crashes", ["[]", "[{agent = 4, step = 150, mode = \"kill\"}]"], ids=["loss", "loss-kill"])
+@pytest.mark.parametrize("crashes", ["[]", pytest.param("[{agent = 4, step = 150, mode = \"kill\"}]",
+                                                      marks=pytest.mark.slow)], ids=["loss", "loss-kill"])
 def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_reach_the_optimum(crashes):
     base = [f"faults.crashes={crashes}", "control.steps=400", "network.trigger=1e-4"]
     sc = load_scenario(KILL, [*base, "faults.loss=0.1"])
@@ -240,11 +243,11 @@ def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_r
     assert np.array_equal(r.messages_sent, _messages_of(r.alive, 4))
     # [xhat, B, flag] is 40 + 8 x 19 bytes, a skip 0.
     assert r.bytes_sent[-1] % 192 == 0 and r.bytes_sent[-1] < 192 * r.messages_sent[-1]
-    # The optimum of the survivors to 1e-6 in about as many steps as without loss.
+    # The optimum of the survivors to 1e-6 (after the crash too) in about as many steps as without loss.
     clean = run_reference(load_scenario(KILL, [*base]))
-    lossy, plain = _steps_to(r.optimality_error), _steps_to(clean.swarm.optimality_error)
-    assert lossy is not None and plain is not None and lossy <= 1.5 * plain + 5, (lossy, plain)
-    print(f"{crashes}: optimality 1e-6 at step {lossy} with 10 % loss ({r.lost} lost), {plain} without; "
+    lossy, plain = _settled(r.optimality_error), _settled(clean.swarm.optimality_error)
+    assert lossy is not None and plain is not None and lossy <= 1.1 * plain + 10, (lossy, plain)
+    print(f"{crashes}: optimality below 1e-6 from step {lossy} with 10 % loss ({r.lost} lost), {plain} without; "
           f"bytes {r.bytes_sent[-1]} vs {clean.swarm.bytes_sent[-1]}")
 
 
