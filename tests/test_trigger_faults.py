@@ -158,8 +158,7 @@ def test_a_crash_on_processes_gives_the_reference_bits_up_to_the_departure_then_
 
 
 @pytest.mark.parametrize("overrides, key", [
-    (["faults.loss=0.1", "network.compress=\"float16\""], "network.compress"),
-    (["faults.loss=0.1", "network.trigger=0.01", "network.compress=\"float16\""], "network.compress"),
+    (["faults.loss=0.1", "network.compress=\"float16\"", "network.estimator=\"dac\""], "network.compress"),
     (["faults.loss=0.1", "network.trigger=0.01", "network.estimator=\"dac\""], "network.trigger"),
     (["faults.loss=0.1", "network.trigger=0.01", "network.deadband=1e-3"], "network.deadband"),
     (["faults.crashes=[{agent = 4, step = 150, mode = \"kill\", restart_after_s = 1.0}]", "network.trigger=0.01"],
@@ -176,9 +175,19 @@ def test_tracking_stays_refused_naming_the_key(tmp_path, capsys):
 
 # -- lost messages: the running sums of consensus.estimators.sparse_loss ------------------------
 
+LOSSY = {
+    "trigger": lambda: LossySparseEstimator(FLOW, 0.01),
+    "float16": lambda: LossySparseEstimator(FLOW, 0.0, codec=parse_compress("float16")),
+    "trigger-topk": lambda: LossySparseEstimator(FLOW, 0.01, codec=parse_compress("topk:4")),
+    "trigger-float32-no-feedback": lambda: LossySparseEstimator(FLOW, 0.01, (0.1, 0.01, 0.0),
+                                                                parse_compress("float32"), feedback=False),
+}
+
+
+@pytest.mark.parametrize("form", sorted(LOSSY))
 @pytest.mark.parametrize("leaves", [None, {30: 3, 60: 8}], ids=["loss", "loss-and-departures"])
-def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_again(leaves):
-    residuals, net = _rounds(LossySparseEstimator(FLOW, 0.01), leaves=leaves, loss=0.2, loss_until=100)
+def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_again(leaves, form):
+    residuals, net = _rounds(LOSSY[form](), leaves=leaves, loss=0.2, loss_until=100)
     assert net.lost > 1000
     assert residuals[:100].max() > 1e-6             # a lost message does break the sum for a while
     assert residuals[100:].max() < 1e-13, residuals[100:].max()   # from the first step without loss on
@@ -187,14 +196,16 @@ def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_a
         assert not node.doubt and set(node.sums) == net.nbrs[i]
         for j in node.sums:
             assert node.sums[j] == net.nodes[j].total and node.copies[j] == net.nodes[j].public
-    print(f"loss {leaves}: residual up to {residuals[:100].max():.1e} under 20 % loss, "
+    print(f"{form}, loss {leaves}: residual up to {residuals[:100].max():.1e} under 20 % loss, "
           f"{residuals[100:].max():.1e} after it stopped ({net.lost} messages lost)")
 
 
-def test_the_increments_of_the_plain_trigger_stay_wrong_after_losses_stop():
+@pytest.mark.parametrize("codec", [None, "float16"])
+def test_the_increments_of_the_plain_sparse_form_stay_wrong_after_losses_stop(codec):
     # Why the form under loss exists: with the increments of consensus.estimators.sparse a lost
-    # message leaves the two ends' flows different for good.
-    residuals, _ = _rounds(SparseEstimator(FLOW, 0.01), loss=0.2, loss_until=100)
+    # message leaves the two ends' flows (and, compressed, their copies) different for good.
+    codec = None if codec is None else parse_compress(codec)
+    residuals, _ = _rounds(SparseEstimator(FLOW, 0.01, codec), loss=0.2, loss_until=100)
     assert residuals[100:].min() > 1e-6
 
 
@@ -228,10 +239,12 @@ def _settled(errors, tol=1e-6):
     return start if start < len(errors) else None
 
 
+@pytest.mark.parametrize("setting", [["network.trigger=1e-4"], ["network.trigger=1e-4", "network.compress=\"float16\""]],
+                         ids=["trigger", "trigger-float16"])
 @pytest.mark.parametrize("crashes", ["[]", pytest.param("[{agent = 4, step = 150, mode = \"kill\"}]",
                                                       marks=pytest.mark.slow)], ids=["loss", "loss-kill"])
-def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_reach_the_optimum(crashes):
-    base = [f"faults.crashes={crashes}", "control.steps=400", "network.trigger=1e-4"]
+def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_reach_the_optimum(crashes, setting):
+    base = [f"faults.crashes={crashes}", "control.steps=400", *setting]
     sc = load_scenario(KILL, [*base, "faults.loss=0.1"])
     ref, vec = run_reference(sc), run_vectorized(sc)
     assert ref.status == vec.status == "completed", (ref.reason, vec.reason)
@@ -241,8 +254,13 @@ def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_r
     # A lost message was sent: counted as every other, 10 (9) sensors x 4 rounds a step.
     assert r.lost == v.lost and 0.08 < r.lost / (2 * r.messages_sent[-1]) < 0.12
     assert np.array_equal(r.messages_sent, _messages_of(r.alive, 4))
-    # [xhat, B, flag] is 40 + 8 x 19 bytes, a skip 0.
-    assert r.bytes_sent[-1] % 192 == 0 and r.bytes_sent[-1] < 192 * r.messages_sent[-1]
+    # [xhat, B, flag] is 40 + 8 x 19 bytes, a skip 0; a float16 change 40 + 18.
+    assert r.bytes_sent[-1] < 192 * r.messages_sent[-1]
+    if len(setting) == 1:
+        assert r.bytes_sent[-1] % 192 == 0
+    else:  # every step: some absolute messages (192 bytes) and some float16 changes (58 bytes)
+        for D in np.diff(r.bytes_sent):
+            assert any((D - 192 * a) % 58 == 0 for a in range(D // 192 + 1)), D
     # The optimum of the survivors to 1e-6 (after the crash too) in about as many steps as without loss.
     clean = run_reference(load_scenario(KILL, [*base]))
     lossy, plain = _settled(r.optimality_error), _settled(clean.swarm.optimality_error)
@@ -252,10 +270,13 @@ def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_r
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("crashes", ["[]", "[{agent = 4, step = 100, mode = \"exit\"}]"], ids=["loss", "loss-exit"])
-def test_under_loss_processes_give_the_reference_bits_and_counts(crashes):
+@pytest.mark.parametrize("crashes, compress", [
+    ("[]", "none"), ("[{agent = 4, step = 100, mode = \"exit\"}]", "none"), ("[]", "quantize:8"),
+    ("[{agent = 4, step = 100, mode = \"kill\"}]", "float16"),
+], ids=["loss", "loss-exit", "loss-quantize8", "loss-kill-float16"])
+def test_under_loss_processes_give_the_reference_bits_and_counts(crashes, compress):
     sc = load_scenario(KILL, [f"faults.crashes={crashes}", "control.steps=250", "network.trigger=1e-4",
-                              "faults.loss=0.1"])
+                              "faults.loss=0.1", f"network.compress=\"{compress}\""])
     proc = completed(run_processes(sc, quiet=True))
     p, dropped = proc.swarm, proc.extra["messages"]["dropped"]
     assert sum(dropped.values()) == dropped["lost"] > 0               # nothing malformed or of the wrong length

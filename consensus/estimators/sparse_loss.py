@@ -39,6 +39,7 @@ under loss.
 
 from consensus.estimators.base import MISSED, Node
 from consensus.estimators.sparse import SparseEstimator, level, moved, sparse_form, sparse_settings
+from consensus.network.compress import Packed
 
 __all__ = ["LossySparseEstimator", "LossySparseNode", "lossy_form", "start_weights"]
 
@@ -57,19 +58,17 @@ def lossy_form(estimator, net):
     if form is estimator:
         return estimator
     trigger, codec, shape = sparse_settings(net)
-    refusal = _refusal(estimator, codec, shape)
+    refusal = _refusal(estimator, trigger, shape)
     if refusal:
         raise ValueError(refusal)
-    return LossySparseEstimator(estimator, trigger, shape)
+    return LossySparseEstimator(estimator, trigger, shape, codec, bool(net.get("error_feedback", True)))
 
 
-def _refusal(estimator, codec, shape):
+def _refusal(estimator, trigger, shape):
     """Return the one-line refusal of sparse rounds under ``faults.loss`` that do not survive it, or ''."""
-    if codec is not None:
-        return ("network.compress: compressed rounds do not run with faults.loss > 0 (a compressed change "
-                "a neighbour missed would leave its copy wrong for good); remove network.compress or faults.loss")
     if not estimator.survives_loss:
-        return (f"network.trigger: event-triggered rounds under faults.loss run with an estimator that "
+        key = "network.trigger" if trigger > 0.0 else "network.compress"
+        return (f"{key}: event-triggered and compressed rounds under faults.loss run with an estimator that "
                 f"survives loss ('flow'), not {estimator.name!r}; use network.estimator = 'flow' or "
                 "remove faults.loss")
     if shape[2] > 0.0:
@@ -96,9 +95,9 @@ class LossySparseNode(Node):
     neighbours' copies and running sums, which of them it doubts, and whether it was asked to resend."""
 
     __slots__ = ("phi", "public", "total", "copies", "sums", "doubt", "asked", "trigger", "shape", "rounds",
-                 "w")
+                 "w", "codec", "feedback")
 
-    def __init__(self, phi, trigger, weights, shape=(0.0, 0.0, 0.0)):
+    def __init__(self, phi, trigger, weights, shape=(0.0, 0.0, 0.0), codec=None, feedback=True):
         self.phi = list(phi)
         self.x = list(phi)
         zeros = [0.0] * len(self.phi)
@@ -106,26 +105,45 @@ class LossySparseNode(Node):
         self.copies, self.sums = {j: zeros for j in weights}, {j: zeros for j in weights}
         self.doubt, self.asked, self.w = set(), False, dict(weights)
         self.trigger, self.shape, self.rounds = float(trigger), tuple(shape), 0
+        self.codec, self.feedback = codec, feedback
 
     def inject(self, phi_new, phi_old):
         phi = self.phi
         self.phi = list(phi_new) if len(phi_new) == len(phi) else list(phi_new) + phi[len(phi_new):]
 
     def message(self, r, hood):
-        """Return ``[xhat_i, B_i, flag]`` when the state moved or a resend was asked, else None."""
+        """Return ``[xhat_i, B_i, flag]`` when the state moved or a resend was asked (with a compressor:
+        the compressed change when it moved, ``[xhat_i, B_i, flag]`` when asked), else None."""
         trigger, self.rounds = level(self.trigger, self.shape, self.rounds), self.rounds + 1
-        change = moved(self.x, self.public, trigger)
+        doubt = bool(self.doubt)
+        forced, self.asked = self.asked or doubt, False
+        if self.codec is not None and not forced:
+            return self._compressed(trigger)
+        change = moved(self.x, self.public, trigger) if self.codec is None else True
         if change:
             self.public = list(self.x)
         self.total = [a + b for a, b in zip(self.total, self.public)]
-        doubt = bool(self.doubt)
-        send, self.asked = change or self.asked or doubt, False
-        return [*self.public, *self.total, 1.0 if doubt else 0.0] if send else None
+        return [*self.public, *self.total, 1.0 if doubt else 0.0] if change or forced else None
+
+    def _compressed(self, trigger):
+        """Return the compressed change (or state) when the state moved, as the plain sparse node, else None."""
+        x, public, codec = self.x, self.public, self.codec
+        packed = None
+        if trigger <= 0.0 or moved(x, public, trigger):
+            packed = Packed(codec.encode([a - b for a, b in zip(x, public)] if self.feedback else x))
+            change = codec.decode(packed.data, len(x))
+            self.public = [a + b for a, b in zip(public, change)] if self.feedback else change
+        self.total = [a + b for a, b in zip(self.total, self.public)]
+        return packed
 
     def update(self, r, hood, received):
         copies, sums, size = self.copies, self.sums, len(self.phi)
         for j, got in zip(hood.ids, received):
-            if got is None or got is MISSED:  # a skip, or a message that did not come: the copy goes on
+            if isinstance(got, Packed):  # a compressed change: the copy follows it, the doubt stays
+                change = self.codec.decode(got.data, size)
+                copies[j] = [a + b for a, b in zip(copies[j], change)] if self.feedback else change
+                sums[j] = [a + b for a, b in zip(sums[j], copies[j])]
+            elif got is None or got is MISSED:  # a skip, or a message that did not come: the copy goes on
                 sums[j] = [a + b for a, b in zip(sums[j], copies[j])]
                 if got is MISSED:
                     self.doubt.add(j)
@@ -147,22 +165,23 @@ class LossySparseNode(Node):
 
 
 class LossySparseEstimator(SparseEstimator):
-    """The event-triggered form that survives lost messages (see the module): ``network.trigger``
-    under ``faults.loss``, for an estimator that :attr:`~consensus.estimators.base.Estimator.survives_loss`."""
+    """The event-triggered and compressed form that survives lost messages (see the module), for an
+    estimator that :attr:`~consensus.estimators.base.Estimator.survives_loss`."""
 
     survives_loss = True
     hears_losses = True
 
-    def __init__(self, inner, trigger, shape=(0.0, 0.0, 0.0)):
-        super().__init__(inner, trigger, None, True, shape)
+    def __init__(self, inner, trigger, shape=(0.0, 0.0, 0.0), codec=None, feedback=True):
+        super().__init__(inner, trigger, codec, feedback, shape)
         self.batched = "consensus.vectorized.sparse_batch:LossyBatch"
 
     def round_size(self, dim):
-        """Return the numbers of a round message: ``xhat_i``, ``B_i`` and the flag."""
+        """Return the numbers of an uncompressed round message: ``xhat_i``, ``B_i`` and the flag."""
         return 2 * dim * dim + 1
 
     def node(self, setup, params, i, phi):
-        return LossySparseNode(phi, self.trigger, start_weights(i, setup.edges), self.shape)
+        return LossySparseNode(phi, self.trigger, start_weights(i, setup.edges), self.shape, self.codec,
+                               self.feedback)
 
     def batch(self, setup, params, phi, net):
-        return self.batched_form()(phi, net, self.trigger, self.shape)
+        return self.batched_form()(phi, net, self.trigger, self.shape, self.codec, self.feedback)

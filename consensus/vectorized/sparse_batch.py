@@ -19,6 +19,7 @@ import numpy as np
 
 from consensus.estimators.batch import Batch
 from consensus.estimators.sparse import level
+from consensus.network.compress import Packed
 from consensus.network.traffic import Traffic, message_bytes
 from consensus.vectorized.sparse import _deadband, _publish
 
@@ -88,8 +89,8 @@ class LossyBatch(SparseBatch):
     :class:`~consensus.estimators.sparse_loss.LossySparseNode`.
     """
 
-    def __init__(self, phi, net, trigger, shape=(0.0, 0.0, 0.0)):
-        super().__init__(phi, net, trigger, None, True, shape)
+    def __init__(self, phi, net, trigger, shape=(0.0, 0.0, 0.0), codec=None, feedback=True):
+        super().__init__(phi, net, trigger, codec, feedback, shape)
         edges = net.edges
         E, degree = len(edges.row), edges.degree
         self.total = np.zeros_like(phi)
@@ -102,25 +103,49 @@ class LossyBatch(SparseBatch):
         trigger = level(self.trigger, self.shape, self.t)
         self.t += 1
         alive, live, row = net.alive, net.live, net.edges.row
-        change = np.max(np.abs(self.x - self.public), axis=1, initial=0.0)
-        moved = (change > trigger * np.max(np.abs(self.public), axis=1, initial=0.0)) & alive
-        self.public = np.where(moved[:, None], self.x, self.public)
-        self.total = self.total + self.public
         flag = np.bincount(row[live & self.doubt], minlength=len(alive)) > 0
-        send = (moved | self.asked | flag) & alive
+        forced = (self.asked | flag) & alive
         self.asked = np.zeros_like(self.asked)
-        n_alive = int(alive.sum())
-        self.traffic.messages += n_alive
-        self.traffic.bytes += self.size * int(send.sum())
-        return send, flag
+        if self.codec is None or trigger > 0.0:
+            change = np.max(np.abs(self.x - self.public), axis=1, initial=0.0)
+            moved = change > trigger * np.max(np.abs(self.public), axis=1, initial=0.0)
+        else:
+            moved = np.ones(len(alive), dtype=bool)
+        if self.codec is None:
+            absolute, packed = (moved | forced) & alive, np.zeros(len(alive), dtype=bool)
+            self.public = np.where((moved & alive)[:, None], self.x, self.public)
+            size, delta = 0, None
+        else:
+            absolute, packed = forced, moved & alive & ~forced
+            self.public = np.where(absolute[:, None], self.x, self.public)
+            size, delta = self._compress(packed)
+        self.total = self.total + self.public
+        self.traffic.messages += int(alive.sum())
+        self.traffic.bytes += self.size * int(absolute.sum()) + size
+        return absolute, packed, delta, flag
+
+    def _compress(self, rows):
+        """Send the compressed change (or state) of ``rows``: return its bytes and every row's decoded change."""
+        public, codec, width = self.public.copy(), self.codec, self.x.shape[1]
+        delta, size = np.zeros_like(public), 0
+        for i in np.flatnonzero(rows):
+            data = codec.encode(self.x[i] - public[i] if self.feedback else self.x[i])
+            delta[i] = codec.decode(data, width)
+            public[i] = public[i] + delta[i] if self.feedback else delta[i]
+            size += message_bytes(Packed(data))
+        self.public = public
+        return size, delta
 
     def update(self, r, net, sent, arrived):
-        send, flag = sent
+        absolute, packed, delta, flag = sent
         edges, live = net.edges, net.live
         row, col = edges.row, edges.col
-        got = arrived & send[col]
+        got = arrived & absolute[col]
         self.copies[got], self.sums[got] = self.public[col[got]], self.total[col[got]]
-        on = live & ~got                                           # a skip or a lost message: the copy goes on
+        change = arrived & packed[col]                              # the copy follows a compressed change
+        if change.any():
+            self.copies[change] = self.copies[change] + delta[col[change]] if self.feedback else delta[col[change]]
+        on = live & ~got                                            # a skip, a change or a lost message
         self.sums[on] = self.sums[on] + self.copies[on]
         self.doubt = (self.doubt | (live & ~arrived)) & ~got
         self.asked[row[got & flag[col]]] = True
