@@ -17,8 +17,8 @@ Every estimator comes from the registry (:func:`consensus.estimators.available`,
   ``error_feedback`` (true when absent): event-triggered and compressed rounds
   (:mod:`consensus.estimators.sparse`), for an estimator that declares ``sparse_rounds``;
   they run without ``[tracking]``, and with ``[faults]`` crashes (departures) but not
-  ``restart_after_s``; with ``faults.loss`` only a trigger alone (no ``compress``, no
-  ``deadband``) with an estimator that survives loss. ``trigger_initial``, ``trigger_decay``
+  ``restart_after_s``; with ``faults.loss`` only with an estimator that survives loss and
+  no ``deadband``. ``trigger_initial``, ``trigger_decay``
   and ``deadband`` (numbers >= 0, 0 when absent) shape the trigger, only with ``trigger`` > 0.
 """
 
@@ -138,8 +138,8 @@ def _check_sparse(sc, net):
 
 
 def _check_sparse_faults(faults, net, key):
-    """Departures are survived (both ends drop the edge), lost messages by a trigger alone with
-    "flow" (:func:`consensus.estimators.sparse_loss.lossy_form`); rejoins are not."""
+    """Departures are survived (both ends drop the edge), lost messages with "flow" and no deadband
+    (:func:`consensus.estimators.sparse_loss.lossy_form`); rejoins are not."""
     if faults is None:
         return
     if faults.get("loss", 0.0) > 0.0:

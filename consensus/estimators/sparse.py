@@ -47,7 +47,8 @@ feedback (``network.error_feedback = false``) the message is ``C(x_i)`` and the 
 Under ``[faults]`` a departed neighbour's copy and flow are dropped at both ends of its
 edges (:meth:`SparseNode.forget`), so the invariant holds over the survivors. A lost
 message would leave the two ends' flows different for good: under ``faults.loss`` a
-trigger runs in the form of running sums instead (:mod:`consensus.estimators.sparse_loss`).
+trigger or a compressor runs in the form of running sums instead
+(:mod:`consensus.estimators.sparse_loss`).
 
 With ``trigger = 0`` and ``compress = "none"`` the estimator's own node runs unchanged
 (:func:`sparse_form` returns the estimator itself): today's bits.

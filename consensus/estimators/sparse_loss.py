@@ -1,4 +1,4 @@
-"""Event-triggered rounds that survive lost messages: running sums of the public copies.
+"""Event-triggered and compressed rounds that survive lost messages: running sums of the public copies.
 
 The event-triggered form of :mod:`consensus.estimators.sparse` adds
 ``w_ij (xhat_i - xhat_j)`` to each edge's flow every round, from the copies both ends
@@ -29,12 +29,19 @@ bit, ``f_ij = -f_ji`` to the bit and ``sum_i x_i = sum_i phi_i`` (over the senso
 run) to the round-off of the sums. Nothing is acknowledged, so no agreement is waited for:
 a resend is asked while a copy is in doubt and stops when a message comes.
 
+With a compressor (``network.compress``) a sensor that moved and is asked for nothing sends
+the compressed change ``C(x_i - xhat_i)`` as the plain sparse form does (``C(x_i)`` without
+error feedback), and sender and receivers add its decoding to the copy, then the copy to the
+running sum: ``Bhat_j = B_j`` to the bit as long as nothing is missed. A compressed change
+does not end a doubt (it is relative to a copy the receiver may not have): only the absolute
+``[xhat_i, B_i, flag]`` does, which a sensor sends, with ``xhat_i = x_i``, whenever it is asked
+or in doubt. So compression saves bytes while messages arrive and the repair is the same.
+
 The edge weights are Metropolis weights of the degrees the graph had at the start,
 ``w_ij = 1 / (1 + max(d_i, d_j))``, for the whole run: the two ends never disagree on a
 weight (degrees heard through lost messages would), and after a departure the weights of
 the edges that remain are still symmetric and sum to at most 1, the rest on the own term.
-The trigger's deadband and the compressors keep increments, not sums, and do not run
-under loss.
+The trigger's deadband keeps increments, not sums, and does not run under loss.
 """
 
 from consensus.estimators.base import MISSED, Node
@@ -46,13 +53,13 @@ __all__ = ["LossySparseEstimator", "LossySparseNode", "lossy_form", "start_weigh
 
 def lossy_form(estimator, net):
     """Return the estimator a resolved ``[network]`` table runs under ``faults.loss``: the form of
-    running sums with a trigger (see the module), else the estimator itself.
+    running sums with a trigger or a compressor (see the module), else the estimator itself.
 
     Raises
     ------
     ValueError
-        Naming the key, for sparse rounds that do not survive loss: a compressor, an estimator
-        that does not survive loss, a deadband.
+        Naming the key, for sparse rounds that do not survive loss: an estimator that does not
+        survive loss, a deadband.
     """
     form = sparse_form(estimator, net)
     if form is estimator:
