@@ -35,7 +35,6 @@ def run_faulty(scenario, law, *, run=run_with_faults, **extra):
                tolerance=ctl["tolerance"], **extra)
 
 
-
 def run_recorded(scenario, departures, rejoins):
     """Run the scenario in one process with departures and rejoins at the given steps.
 

@@ -39,8 +39,10 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
 
     Same arguments (``estimator``: a name or the estimator itself; ``departures``: sensor
     -> the step from which it takes no part; ``loss``: probability that one message is lost;
-    ``seed``: root of the loss draws), plus ``every`` (store positions and ``G_hat`` every ``every``-th step and at the last;
-    ``alive`` and every measure stay per step).
+    ``seed``: root of the loss draws), plus ``every`` (store positions and ``G_hat`` every
+    ``every``-th step and at the last; ``alive`` and every measure stay per step). A batch
+    that skips rounds (:mod:`consensus.vectorized.sparse_batch`) counts what it sends: the
+    history's ``messages_sent`` and ``bytes_sent``.
 
     Raises
     ------
