@@ -15,12 +15,13 @@ from dataclasses import dataclass
 from consensus.estimators.base import Setup
 from consensus.estimators.registry import get as get_estimator
 from consensus.estimators.sparse import sparse_form
+from consensus.estimators.sparse_loss import lossy_form
 from consensus.network.graphs import local_weight_table, local_weights, neighbour_lists
 from consensus.tracking.weighted import block_size
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
-__all__ = ["RunPlan", "check_supported", "estimator_setup", "faults_of", "plan_run"]
+__all__ = ["RunPlan", "check_supported", "estimator_of", "estimator_setup", "faults_of", "plan_run"]
 
 #: The resolved ``[faults]`` table of a scenario without one.
 NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
@@ -168,11 +169,20 @@ def estimator_setup(scenario, plan):
     form with ``network.trigger``, :func:`consensus.estimators.sparse.sparse_form`) and what
     every sensor knows of the run before round 0 (:class:`~consensus.estimators.base.Setup`)."""
     net = scenario["network"]
-    estimator = sparse_form(get_estimator(net["estimator"]), net)
+    estimator = estimator_of(scenario)
     setup = Setup(n=plan.n, dim=plan.dim, edges=plan.edges(), weights=net["weights"],
                   rounds_per_step=net["rounds_per_step"], options=estimator.options_of(net),
                   robust=plan.survives_departures)
     return estimator, setup
+
+
+def estimator_of(scenario):
+    """Return the run's :class:`~consensus.estimators.base.Estimator`: ``network.estimator``, or its
+    sparse form with ``network.trigger`` or ``network.compress`` (the one that survives loss
+    under ``faults.loss``, :func:`consensus.estimators.sparse_loss.lossy_form`)."""
+    net = scenario["network"]
+    form = lossy_form if faults_of(scenario)["loss"] > 0.0 else sparse_form
+    return form(get_estimator(net["estimator"]), net)
 
 
 def faults_of(scenario):

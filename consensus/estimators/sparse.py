@@ -44,6 +44,12 @@ change ``q = C(x_i - xhat_i)`` and both ends add its decoding to the copy,
 feedback (``network.error_feedback = false``) the message is ``C(x_i)`` and the copy is
 ``D(C(x_i))``: the copies lag the states by the compressor's precision for good.
 
+Under ``[faults]`` a departed neighbour's copy and flow are dropped at both ends of its
+edges (:meth:`SparseNode.forget`), so the invariant holds over the survivors. A lost
+message would leave the two ends' flows different for good: under ``faults.loss`` a
+trigger or a compressor runs in the form of running sums instead
+(:mod:`consensus.estimators.sparse_loss`).
+
 With ``trigger = 0`` and ``compress = "none"`` the estimator's own node runs unchanged
 (:func:`sparse_form` returns the estimator itself): today's bits.
 """
@@ -53,7 +59,8 @@ import math
 from consensus.estimators.base import Estimator, Node
 from consensus.network.compress import Packed, parse_compress
 
-__all__ = ["SHAPE_KEYS", "SparseEstimator", "SparseNode", "level", "moved", "quiet_edge", "sparse_form"]
+__all__ = ["SHAPE_KEYS", "SparseEstimator", "SparseNode", "level", "moved", "quiet_edge", "sparse_form",
+           "sparse_settings"]
 
 SHAPE_KEYS = ("trigger_initial", "trigger_decay", "deadband")
 """The ``[network]`` keys that shape a trigger (see the module), each 0 when absent."""
@@ -165,19 +172,28 @@ class SparseNode(Node):
             x = [a - b for a, b in zip(x, flows[j])]
         self.x = x
 
+    def forget(self, j):
+        """Neighbour ``j`` left: drop its copy and the edge's flow (its state follows at the next update).
+
+        Its neighbours all drop their ``f_ji`` at the same step, so ``sum_i x_i = sum_i phi_i``
+        holds over the sensors that stay (``f_ij = -f_ji`` on every edge that remains).
+        """
+        self.copies.pop(j, None)
+        self.flows.pop(j, None)
+
 
 class SparseEstimator(Estimator):
     """The sparse form of an estimator that declares ``sparse_rounds`` (see the module).
 
     Its capabilities are the estimator's, except: one message for all neighbours (or a
-    skip), sent before the move, and no ``[faults]`` (a lost or late copy would
-    stay wrong on one end of its edge).
+    skip), sent before the move; under ``[faults]`` it survives departures (both ends of
+    an edge drop its flow and copies, :meth:`SparseNode.forget`) but not lost messages
+    (a copy a neighbour missed would stay wrong on one end of its edge).
     """
 
     per_neighbour = False
     sends_before_move = True
     skips_rounds = True
-    runs_with_faults = False
     survives_loss = False
 
     def __init__(self, inner, trigger, codec=None, feedback=True, shape=(0.0, 0.0, 0.0)):
@@ -186,8 +202,10 @@ class SparseEstimator(Estimator):
         self.name = inner.name
         self.weights = inner.weights
         self.survives_departures = inner.survives_departures
+        self.runs_with_faults = inner.runs_with_faults
         self.options = inner.options
-        self.batched = inner.batched
+        #: Its runs with ``[faults]`` on arrays (the plain ones are :attr:`batched_run`'s).
+        self.batched = "consensus.vectorized.sparse_batch:SparseBatch"
         self.batched_run = "consensus.vectorized.sparse:run_sparse"
 
     def options_of(self, net):
@@ -200,20 +218,29 @@ class SparseEstimator(Estimator):
     def node(self, setup, params, i, phi):
         return SparseNode(phi, self.trigger, self.codec, self.feedback, self.shape)
 
+    def batch(self, setup, params, phi, net):
+        return self.batched_form()(phi, net, self.trigger, self.codec, self.feedback, self.shape)
+
     def __repr__(self):
         codec = "none" if self.codec is None else self.codec.name
         return f"<estimator {self.name!r}, trigger {self.trigger:g}, compress {codec}>"
 
 
+def sparse_settings(net):
+    """Return ``(trigger, codec, shape)`` of a resolved ``[network]`` table (0, None, zeros when absent)."""
+    trigger = float(net.get("trigger", 0.0) or 0.0)
+    shape = tuple(float(net.get(key, 0.0) or 0.0) for key in SHAPE_KEYS)
+    return trigger, parse_compress(net.get("compress", "none")), shape
+
+
 def sparse_form(estimator, net):
     """Return the estimator a resolved ``[network]`` table runs: its sparse form with a
-    ``trigger > 0`` or a ``compress`` other than ``"none"``, else the estimator itself."""
-    trigger = float(net.get("trigger", 0.0) or 0.0)
-    codec = parse_compress(net.get("compress", "none"))
+    ``trigger > 0`` or a ``compress`` other than ``"none"``, else the estimator itself
+    (under ``faults.loss``: :func:`consensus.estimators.sparse_loss.lossy_form`)."""
+    trigger, codec, shape = sparse_settings(net)
     if trigger <= 0.0 and codec is None:
         return estimator
     if not estimator.sparse_rounds:
         key = "network.trigger" if trigger > 0.0 else "network.compress"
         raise ValueError(f"{key}: estimator {estimator.name!r} has no event-triggered or compressed form")
-    shape = tuple(float(net.get(key, 0.0) or 0.0) for key in SHAPE_KEYS)
     return SparseEstimator(estimator, trigger, codec, bool(net.get("error_feedback", True)), shape)
