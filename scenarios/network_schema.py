@@ -11,6 +11,7 @@ from consensus.estimators.registry import available, get
 from scenarios.estimator_schema import (default_estimator, read_compress, read_error_feedback,
                                        read_estimator_options, read_momentum, read_trigger,
                                        read_trigger_shape)
+from scenarios.links_schema import LINK_KEYS, read_links
 from scenarios.fields import Errors, ScenarioError, read_choice, read_float, read_int
 
 __all__ = ["GRAPH_PARAMS", "GRAPH_PARAMS_OF", "NETWORK_KEYS", "default_estimator", "graph_params",
@@ -30,7 +31,7 @@ GRAPH_PARAMS_OF = {
 REQUIRED_PARAMS = {"edges": ("edges",), "proximity": ("radius",)}
 NETWORK_KEYS = ("graph", "edges", "radius", "p", "k", "rows", "cols", "weights",
                 "rounds_per_step", "estimator", "momentum", "timeout_s", "estimator_options", "trigger",
-                "compress", "error_feedback", "trigger_initial", "trigger_decay", "deadband")
+                "compress", "error_feedback", "trigger_initial", "trigger_decay", "deadband", *LINK_KEYS)
 _NUMBERS = (
     ("radius", read_float, {"low": 0.0, "low_open": True}),
     ("p", read_float, {"low": 0.0, "high": 1.0, "low_open": True}),
@@ -80,6 +81,7 @@ def read_network(t, sc, fusion=None):
         out["edges"] = errors.read(_edges, t["edges"])
     if out["graph"] is not None:
         errors.read(_check_params, t, out["graph"])
+    out.update(errors.read(read_links, t, out) or {})
     errors.check()
     return out
 

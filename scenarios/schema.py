@@ -14,6 +14,7 @@ from consensus.problem.placement import MIN_RANGE
 from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 from scenarios.estimator_schema import resolve_estimator
 from scenarios.faults_schema import FAULT_KEYS, check_network, read_faults
+from scenarios.links_schema import check_links
 from scenarios.network_schema import NETWORK_KEYS, graph_params, read_network
 from scenarios.output import OUTPUT_KEYS, read_output
 from scenarios.sensors_schema import SENSOR_KEYS, read_sensors
@@ -203,6 +204,7 @@ CROSS_CHECKS = (
     (("sensors", "target"), _off_target),
     (("control", "network"), _integrator),
     (("seed", "sensors", "network", "faults", "tracking"), _graph),
+    (("network", "faults", "tracking"), check_links),
 )
 
 
@@ -284,3 +286,26 @@ class Scenario:
     def graph_edges(self):
         """Return the edges ``(i, j)``, ``i < j``, sorted, of :meth:`graph`, without networkx."""
         return graph_edges(n=self.n, **graph_params(self.resolved))
+
+    @property
+    def links(self):
+        """Return ``network.links``: "range" (links follow the positions) or "fixed" (also without [network])."""
+        return self.resolved.get("network", {}).get("links", "fixed")
+
+    @property
+    def hysteresis(self):
+        """Return ``network.hysteresis`` (0.0 for fixed links)."""
+        return self.resolved.get("network", {}).get("hysteresis", 0.0)
+
+    @property
+    def keep_connected(self):
+        """Return ``network.keep_connected``: True or False with range links, always False with fixed ones."""
+        return self.resolved.get("network", {}).get("keep_connected", False)
+
+    def range_links(self):
+        """Return a :class:`~consensus.network.range_links.RangeLinks` at the initial placement, or None for fixed links."""
+        if self.links != "range":
+            return None
+        from consensus.network.range_links import RangeLinks
+
+        return RangeLinks(self.positions, self["network"]["radius"], self.hysteresis)

@@ -169,6 +169,10 @@ class Estimator:
         goes on after a crash; a departed sensor may rejoin).
     survives_loss : bool
         A lost message leaves no permanent bias.
+    survives_link_changes : bool
+        ``sum_i x_i = sum_i phi_i`` holds through a link that goes down (both ends
+        :meth:`Node.forget`) or comes up (both ends :meth:`Node.admit`) between two steps,
+        with weights from the degrees heard: it runs with ``network.links = "range"``.
     runs_with_faults : bool
         It may run under ``[faults]`` at all (dac does, biased).
     weights : tuple of str
@@ -211,6 +215,7 @@ class Estimator:
     name = ""
     survives_departures = False
     survives_loss = False
+    survives_link_changes = False
     runs_with_faults = False
     weights = ("metropolis", "max_degree", "optimal")
     tracking_fusion = False

@@ -125,6 +125,7 @@ class Dac(Estimator):
 
     name = "dac"
     runs_with_faults = True
+    survives_link_changes = True
     tracking_fusion = True
     central_tracking = True
     sends_before_move = True

@@ -153,6 +153,7 @@ class Flow(Estimator):
     survives_departures = True
     survives_loss = True
     runs_with_faults = True
+    survives_link_changes = True
     weights = ("metropolis",)
     tracking_fusion = True
     per_neighbour = True
