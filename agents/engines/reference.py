@@ -23,7 +23,8 @@ from consensus.network.graphs import GraphError
 from consensus.problem.law import history_from_positions, run_all_to_all
 from consensus.problem.placement import PlacementError
 
-__all__ = ["REFERENCE", "Runners", "cut_divergence", "run_distributed_reference", "run_in_process", "run_reference"]
+__all__ = ["REFERENCE", "Runners", "cut_divergence", "run_distributed_reference", "run_in_process", "run_reference",
+           "split_of"]
 
 
 @dataclass(frozen=True)
@@ -60,10 +61,11 @@ def run_distributed_reference(scenario, law):
     """
     ctl, net = scenario["control"], scenario["network"]
     estimator = sparse_form(get_estimator(net["estimator"]), net)
+    links = scenario.range_links()
     return run_estimator(estimator, law, scenario.positions, scenario.graph(), ctl["steps"],
                          rounds_per_step=net["rounds_per_step"], weights=net["weights"],
-                         options=estimator.options_of(net), robust=estimator.survives_departures,
-                         tolerance=ctl["tolerance"])
+                         options=estimator.options_of(net), robust=estimator.survives_departures or links is not None,
+                         tolerance=ctl["tolerance"], links=links)
 
 
 #: The reference engine: every sensor's per-sensor definition, one at a time, in this process.
@@ -109,6 +111,7 @@ def run_in_process(scenario, runners):
     try:
         with np.errstate(over="ignore", invalid="ignore"):
             swarm, failure = cut_divergence(scenario, _run_swarm(scenario, law, runners))
+            failure = failure or split_of(swarm)
             timing = rate_timing(scenario, swarm.steps, time.perf_counter() - start)
             if scenario.all_to_all:
                 baseline = swarm
@@ -125,6 +128,12 @@ def run_in_process(scenario, runners):
     extra = {"faults": reference_faults_block(scenario, swarm)} if "faults" in scenario.resolved else {}
     return RunResult(scenario, runners.engine, swarm, baseline, "failed" if failure else "completed",
                      failure, timing, extra)
+
+
+def split_of(history):
+    """Return the failure reason of a range run whose links split (:attr:`LinkRecord.split`), else ""."""
+    links = getattr(history, "links", None)
+    return "" if links is None else links.split
 
 
 def cut_divergence(scenario, history, label=""):

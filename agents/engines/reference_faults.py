@@ -27,6 +27,8 @@ def run_faulty(scenario, law, *, run=run_with_faults, **extra):
     """
     net, ctl, faults = scenario["network"], scenario["control"], faults_of(scenario)
     departures = {c["agent"]: c["step"] for c in faults["crashes"]}
+    if scenario.links == "range":
+        extra["links"] = scenario.range_links()
     return run(law, scenario.positions, scenario.graph(), ctl["steps"],
                rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
                departures=departures, loss=faults["loss"], seed=scenario.seed,

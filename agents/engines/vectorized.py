@@ -29,6 +29,8 @@ __all__ = ["check_vectorized", "count_traffic", "run_vectorized"]
 def check_vectorized(scenario):
     """Raise :class:`ScenarioError` for what the vectorized engine does not run."""
     net = scenario.resolved.get("network")
+    if scenario.links == "range":
+        raise ScenarioError('network.links: "range" does not run on the vectorized engine; use --engine reference')
     if net is not None and get_estimator(net["estimator"]).batched is None:
         raise ScenarioError(f"network.estimator: {net['estimator']!r} has no batched form for the vectorized "
                             "engine; it runs on the reference and processes engines (--engine reference or processes)")

@@ -74,7 +74,10 @@ class FoxgloveHub:
                 self.channels.figures.log(figures(frame), log_time=frame.log_time)
 
     def edges_at(self, k):
-        """Return the links of step ``k`` (the run's fixed graph; every pair for the all-to-all law)."""
+        """Return the links of step ``k``: the run's fixed graph (every pair for the all-to-all law), or
+        a range run's links of that step as the live model has them (:meth:`agents.view.model.LiveModel.edges_at`)."""
+        if self.model is not None and self.model.step_links:
+            return [tuple(e) for e in self.model.edges_at(k)]
         return self.edges
 
     def frame(self, k, err, cons):

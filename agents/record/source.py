@@ -7,8 +7,9 @@ has those columns), the links of ``summary.json`` (``network.edges``, or ``traje
 ``edges``; every pair for the all-to-all law), the scenario of ``scenario.toml`` and, for a
 tracking run, the true target and the estimate of ``tracking.csv``.
 
-The links of a step come from :meth:`FolderFrames.edges_at`: one fixed list today, so that a
-run whose links change from step to step only has to answer it per step.
+The links of a step come from :meth:`FolderFrames.edges_at`: the fixed list, or for a range
+run (``network.links = "range"``) the links of that step (``trajectory.npz``'s ``edge_pairs``
+and ``edge_steps``, :meth:`agents.view.folder.RunFolder.link_record`).
 """
 
 import csv
@@ -64,6 +65,7 @@ class FolderFrames:
         self.h = float(self.scenario["control"]["step"])
         self.target = np.asarray(run.summary.get("target") or self.scenario.target, dtype=float)
         self._edges = self._fixed_edges()
+        self.links = run.link_record()
         self.tracking = self._tracking(covariances)
         extra = [self.positions.reshape(-1, self.scenario.dim)[:: max(1, self.positions.size // 3000)]]
         if self.tracking is not None:
@@ -80,7 +82,9 @@ class FolderFrames:
         return [tuple(int(v) for v in e) for e in arrays.get("edges", np.empty((0, 2)))]
 
     def edges_at(self, k):
-        """Return the links of step ``k`` (the run's fixed graph)."""
+        """Return the links of step ``k``: the run's fixed graph, or a range run's links of that step."""
+        if self.links is not None:
+            return [(int(i), int(j)) for i, j in self.links.at(k)]
         return self._edges
 
     def _tracking(self, covariances):

@@ -156,6 +156,9 @@ def _npz_bytes(result, summary):
                 arrays[f"{label}angles_deg"] = angles
     if summary.get("network") is not None and summary["network"]["edges"] is None:
         arrays["edges"] = sorted_edges(sc.graph())
+    links = getattr(result.swarm, "links", None)
+    if links is not None:  # a range run: the up intervals of its links
+        arrays["edge_pairs"], arrays["edge_steps"] = links.pairs, links.steps
     if result.swarm is not None and result.swarm.G_hat is not None:
         arrays["G_hat"] = np.asarray(result.swarm.G_hat, dtype=float)
     buf = io.BytesIO()

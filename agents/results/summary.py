@@ -24,6 +24,7 @@ __all__ = [
     "build_summary",
     "consensus_errors",
     "jsonable",
+    "link_fields",
     "network_block",
     "sorted_edges",
     "settled_steps_to",
@@ -198,6 +199,7 @@ def build_summary(result, *, consensus=_UNSET):
     }
     if summary["network"] is not None:
         summary["network"].update(traffic_fields(swarm, summary["settled_steps_to_1e-6"]))
+        summary["network"].update(link_fields(swarm))
     for key, block in result.extra.items():
         if key in STANDARD_KEYS:
             raise ValueError(f"RunResult.extra[{key!r}] would replace a standard summary key")
@@ -205,6 +207,12 @@ def build_summary(result, *, consensus=_UNSET):
     if getattr(swarm, "alive", None) is not None and summary["final"] is not None:
         describe_faults(summary, swarm, sc, consensus)
     return jsonable(summary)
+
+
+def link_fields(history):
+    """Return ``links`` ("fixed", or "range" with ``edge_changes``, ``edges_min``, ``edges_max``) of a run."""
+    links = getattr(history, "links", None)
+    return {"links": "fixed"} if links is None else links.summary_fields()
 
 
 def traffic_fields(history, settled):
@@ -239,6 +247,10 @@ def timeseries_rows(result, *, consensus=_UNSET):
     header.append("bytes")
     if alive is not None:
         header.append("n_alive")
+    links = getattr(swarm, "links", None)  # a range run: how many links each step had
+    if links is not None:
+        header.append("edges")
+        edges = links.counts()
     if consensus is _UNSET:
         consensus = consensus_errors(swarm, result.scenario.law())
     bytes_sent = getattr(swarm, "bytes_sent", None)
@@ -256,6 +268,8 @@ def timeseries_rows(result, *, consensus=_UNSET):
         ])
         if alive is not None:
             rows[-1].append(int(np.sum(alive[k])))
+        if links is not None:
+            rows[-1].append(int(edges[k]) if k < len(edges) else None)
     return header, rows
 
 

@@ -68,6 +68,20 @@ class RunFolder:
             raise BadRunDir(f"{self.path}: trajectory.npz: positions is not an array (K+1, n, d)")
         return arrays
 
+    def link_record(self):
+        """Return the :class:`~consensus.network.link_record.LinkRecord` of a range run
+        (``trajectory.npz``'s ``edge_pairs`` and ``edge_steps``), or None for fixed links."""
+        from consensus.network.link_record import LinkRecord
+
+        arrays = self.trajectory()
+        if "edge_pairs" not in arrays or "edge_steps" not in arrays:
+            return None
+        pairs, steps = (np.asarray(arrays[k], dtype=np.int64).reshape(-1, 2) for k in ("edge_pairs", "edge_steps"))
+        if len(pairs) != len(steps):
+            raise BadRunDir(f"{self.path}: trajectory.npz: edge_pairs and edge_steps differ in length")
+        records = int(steps[:, 1].max()) + 1 if len(steps) else len(arrays["positions"])
+        return LinkRecord(pairs, steps, max(records, int(self.summary.get("steps") or 0) + 1))
+
     def scenario(self):
         """Return the :class:`scenarios.Scenario` the run ran (its ``scenario.toml``)."""
         from scenarios import ScenarioError, load_scenario

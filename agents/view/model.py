@@ -65,6 +65,8 @@ class LiveModel:
         self.law = scenario.law()
         self.spec = tracking_spec(scenario)
         self.edges = [] if scenario.all_to_all else [[int(i), int(j)] for i, j in self.plan.edges()]
+        #: A range run's links by step, ``{k: [[i, j], ...]}``, as they are reported (:meth:`set_links`).
+        self.step_links = {}
         self.phase, self.reason = "waiting", ""
         self.alive, self.done, self.silent, self.departed = set(), set(), set(), set()
         self.token_gone = {}
@@ -256,6 +258,18 @@ class LiveModel:
             return "silent"
         return "running" if i in self.alive or self.last_step[i] >= 0 else "waiting"
 
+    def set_links(self, k, pairs):
+        """Take the links ``(i, j)`` of step ``k`` of a range run (``network.links = "range"``)."""
+        self.step_links[int(k)] = sorted([min(int(i), int(j)), max(int(i), int(j))] for i, j in pairs)
+
+    def edges_at(self, k):
+        """Return the links of step ``k`` among the sensors still in the run: a range run's latest
+        reported links up to step ``k`` (its initial graph before any), else the fixed graph's."""
+        known = [j for j in self.step_links if j <= k]
+        edges = self.step_links[max(known)] if known else self.edges
+        gone = self.departed
+        return [e for e in edges if e[0] not in gone and e[1] not in gone]
+
     def status(self, now):
         """Return the latest state of the run and of every agent."""
         c, d = self.collector, self.d
@@ -268,11 +282,10 @@ class LiveModel:
                            "position": as_list(row[:d] if row is not None else self.scenario.positions[i], 6),
                            "drops": [] if row is None else [int(v) for v in row[drops_at:drops_at + _DROPS]]})
         totals = [sum(a["drops"][r] for a in agents if a["drops"]) for r in range(_DROPS)]
-        gone = self.departed
         return {"phase": self.phase, "reason": self.reason, "complete": int(c.complete),
                 "stopped_at": c.converged_at, "agents": agents, "drops": totals,
                 "view_drops": [self.drops[r] for r in wire.DROP_REASONS],
-                "edges": [e for e in self.edges if e[0] not in gone and e[1] not in gone]}
+                "edges": self.edges_at(int(c.complete))}
 
 
 def _constraint(scenario):

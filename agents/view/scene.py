@@ -44,6 +44,7 @@ class Scene:
         self.K, self.n, self.d = positions.shape[0] - 1, positions.shape[1], positions.shape[2]
         self.target = np.asarray(s.get("target") or np.zeros(self.d), dtype=float)
         self.edges = [tuple(e) for e in ((s.get("network") or {}).get("edges") or [])]
+        self.links = run.link_record()  # a range run: the links of every step
         self.tracking = _tracking(run, s)
         self.constraint, self.altitudes = _constraint(run)
         fixed = self._fixed_points()
@@ -61,7 +62,7 @@ class Scene:
         self.truth_line = None
         if self.tracking is not None:
             self.truth_line = line(color="k", linewidth=1.0, alpha=0.6, label="target path")[0]
-        self.edge_lines = self._lines(colors="0.3", linewidth=0.9, label="links" if self.edges else None)
+        self.edge_lines = self._lines(colors="0.3", linewidth=0.9, label="links" if self.edges or self.links else None)
         self.bearings = self._lines(colors=rgba, linestyle=":", linewidth=0.8)
         self.trails = self._lines(colors=rgba, linewidth=1.3, alpha=TRAIL_ALPHA)
         self.dots = ax.scatter(*positions[0].T, s=42, c=rgba, edgecolors=rgba, label="sensors", zorder=3,
@@ -155,8 +156,8 @@ class Scene:
         bearings = np.stack([np.broadcast_to(target, s.shape), s], axis=1)
         bearings[~alive] = np.nan
         self.bearings.set_segments(list(bearings))
-        if self.edges:
-            uv = np.asarray(self.edges, dtype=int)
+        if self.edges or self.links is not None:
+            uv = np.asarray(self.edges if self.links is None else self.links.at(k), dtype=int).reshape(-1, 2)
             links = s[uv].copy()  # (edges, 2, d)
             links[~(alive[uv[:, 0]] & alive[uv[:, 1]])] = np.nan
             self.edge_lines.set_segments(list(links))

@@ -97,10 +97,18 @@ class Rounds:
         """
         self.alive[k] = False
         for i in sorted(self.nbrs.pop(k)):
-            self.nbrs[i].discard(k)
-            self.heard[i].pop(k, None)
-            self.nodes[i].forget(k)
+            self.unlink(i, k)
         self.nbrs[k] = set()
+        self.check_survivors(k)
+
+    def unlink(self, i, j):
+        """Sensor ``i`` drops its neighbour ``j``: no edge, no degree heard, ``node.forget(j)``."""
+        self.nbrs[i].discard(j)
+        self.heard[i].pop(j, None)
+        self.nodes[i].forget(j)
+
+    def check_survivors(self, k):
+        """Raise GraphError when the survivors' graph is split after sensor ``k`` left; follow the degrees."""
         parts = survivor_components(self.graph, self.alive)
         if len(parts) > 1:
             raise GraphError(f"the survivors' graph is disconnected after sensor {k} left: components {parts}")

@@ -13,6 +13,7 @@ import numpy as np
 
 from consensus.estimators.base import Setup
 from consensus.estimators.plain import diverged as what_diverged, history as plain_history
+from consensus.estimators.range_rounds import RangeRounds
 from consensus.estimators.rounds import Rounds
 from consensus.faults.measures import fault_history, survivor_measures
 from consensus.network.graphs import edges_of
@@ -28,7 +29,7 @@ def setup_of(estimator, graph, dim, *, rounds_per_step=1, weights="metropolis", 
 
 
 def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", options=None,
-                  robust=False, departures=None, rejoins=None, loss=0.0, seed=0, tolerance=0.0):
+                  robust=False, departures=None, rejoins=None, loss=0.0, seed=0, tolerance=0.0, links=None):
     """Return the history of ``estimator`` run by every sensor of ``graph`` in this process.
 
     Parameters
@@ -53,6 +54,11 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
     tolerance : float, optional
         Stop before the first step whose placement already has an optimality error and
         V_E both below it (0: never).
+    links : RangeLinks, optional
+        Range links (:mod:`consensus.estimators.range_rounds`), at ``s0`` (their pairs are
+        ``graph``'s edges; robust only): the history's ``links`` is their
+        :class:`~consensus.network.link_record.LinkRecord`, and a step whose links are
+        split stops the run (``links.split`` says why).
 
     A step whose positions or estimates are not finite is not kept: the run stops before
     it and the history's ``diverged_at`` says which step it was.
@@ -64,7 +70,7 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
         raise ValueError("run_estimator: departures, rejoins and loss need robust=True")
     setup = setup_of(estimator, graph, len(law.p), rounds_per_step=rounds_per_step, weights=weights,
                      options=options, robust=robust)
-    swarm = Swarm(estimator, law, s0, graph, setup, loss=loss, seed=seed)
+    swarm = Swarm(estimator, law, s0, graph, setup, loss=loss, seed=seed, links=links)
     diverged = None
     with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
         for k in range(steps):
@@ -74,6 +80,8 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
                 swarm.depart(i)
             for i in sorted(i for i, when in rejoins.items() if when == k):
                 swarm.rejoin(i)
+            if k > 0 and links is not None and swarm.relink(k):
+                break
             diverged = swarm.step(k)
             if diverged is not None:
                 break
@@ -83,7 +91,7 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
 class Swarm:
     """Every sensor's position and local term, and the rounds between their nodes; a shell."""
 
-    def __init__(self, estimator, law, s0, graph, setup, *, loss=0.0, seed=0):
+    def __init__(self, estimator, law, s0, graph, setup, *, loss=0.0, seed=0, links=None):
         s0 = np.asarray(s0, dtype=float)
         if s0.ndim != 2 or not np.isfinite(s0).all():
             raise ValueError(f"s0: expected a finite array of shape (n, d), got shape {s0.shape}")
@@ -94,7 +102,10 @@ class Swarm:
         self.laws = [law.local(i) for i in range(self.n)]
         self.s = [tuple(float(v) for v in row) for row in s0]
         self.phi = [self.laws[i].phi(self.s[i]) for i in range(self.n)]
-        self.net = Rounds(estimator, graph, setup, params, self.phi, loss=loss, seed=seed)
+        if links is None:
+            self.net = Rounds(estimator, graph, setup, params, self.phi, loss=loss, seed=seed)
+        else:
+            self.net = RangeRounds(estimator, graph, setup, params, self.phi, links, loss=loss, seed=seed)
         self.record = [self._snapshot()]
 
     def converged(self, tolerance):
@@ -127,6 +138,11 @@ class Swarm:
         self.record.append(self._snapshot())
         self.net.traffic.close_step()
         return None
+
+    def relink(self, k):
+        """Decide the range links of step ``k`` from the positions now (:meth:`RangeRounds.relink`); return
+        the failure reason when they are split, else ""."""
+        return self.net.relink(k, self.s)
 
     def depart(self, k):
         """Sensor ``k`` takes no part from now on (:meth:`Rounds.depart`)."""
@@ -161,6 +177,10 @@ class Swarm:
                           for _, xs, _, scale in self.record])
         alive = np.array([a for _, _, a, _ in self.record])
         out = fault_history(self.law, positions, G_hat, alive)
+        if isinstance(self.net, RangeRounds):
+            if len(self.net.edge_sets) < len(self.record):  # the final placement's links, by the same rule
+                self.net.relink(len(self.record) - 1, self.s, check=False)
+            out.links = self.net.record()
         out.lost = self.net.lost
         out.messages_sent, out.bytes_sent = traffic
         if at is not None:

@@ -186,6 +186,8 @@ def cut(history, last: int):
             changes[f.name] = value[keep]
         elif len(value) == length:
             changes[f.name] = value[:last + 1]
+    if getattr(history, "links", None) is not None:
+        changes["links"] = history.links.cut(last)
     return dataclasses.replace(history, **changes)
 
 

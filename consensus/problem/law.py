@@ -115,6 +115,8 @@ class History:
         The round messages the sensors put on the wire by the end of each step, and their
         bytes, headers included (:mod:`consensus.network.traffic`); None where nothing is
         counted (the all-to-all law).
+    links : LinkRecord or None
+        The links of every record of a range run (:mod:`consensus.network.link_record`), or None.
     """
 
     positions: np.ndarray
@@ -128,6 +130,7 @@ class History:
     diverged_what: str = ""
     messages_sent: np.ndarray | None = None
     bytes_sent: np.ndarray | None = None
+    links: object = None
 
     @property
     def steps(self):
