@@ -241,3 +241,20 @@ def test_link_record_counts_and_cut():
     assert [sorted(map(tuple, rec.at(k).tolist())) for k in range(5)] == [sorted(s) for s in sets]
     short = rec.cut(2)
     assert short.records == 3 and short.counts().tolist() == [1, 2, 1] and short.changes() == 2
+
+
+def test_the_live_views_take_the_links_of_each_step_as_reported():
+    from agents.record.live import FoxgloveHub
+    from agents.view.model import LiveModel
+
+    sc = moving_swarm(steps=5)
+    model = LiveModel(sc, 0, meta=False)
+    start = [list(p) for p in sc.range_links().pairs.tolist()]
+    assert model.edges_at(0) == start
+    model.set_links(2, [(4, 1), (0, 3)])
+    assert model.edges_at(1) == start and model.edges_at(2) == model.edges_at(4) == [[0, 3], [1, 4]]
+    model.departed.add(3)
+    assert model.edges_at(3) == [[1, 4]]
+    hub = FoxgloveHub(None, None, sc)
+    hub.model = model
+    assert hub.edges_at(3) == [(1, 4)]
