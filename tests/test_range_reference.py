@@ -117,6 +117,14 @@ def test_the_links_of_every_step_are_the_rule_at_its_starting_positions(folder):
     assert (net["links"], net["edge_changes"]) == ("range", changes)
     assert (net["edges_min"], net["edges_max"]) == (min(map(len, expected)), max(map(len, expected)))
     assert [int(r["edges"]) for r in _timeseries(folder)] == [len(e) for e in expected]
+    import io
+
+    from agents.view.show import show
+
+    buf = io.StringIO()
+    assert show(folder, file=buf) == 0
+    assert buf.getvalue().splitlines()[0].endswith(
+        f"range links: {net['edges_min']} to {net['edges_max']}, {changes} changes]: completed")
 
 
 def test_the_mcap_scene_and_the_animation_read_the_links_of_each_step(folder):
@@ -258,3 +266,15 @@ def test_the_live_views_take_the_links_of_each_step_as_reported():
     hub = FoxgloveHub(None, None, sc)
     hub.model = model
     assert hub.edges_at(3) == [(1, 4)]
+
+
+def test_an_engine_that_gathers_its_links_attaches_them_as_the_reference_does():
+    from consensus.network.link_record import with_links
+
+    res = run_reference(moving_swarm(steps=20))
+    H = res.swarm
+    sets = [{tuple(p) for p in H.links.at(k).tolist()} for k in range(len(H.objective))]
+    again = with_links(H, sets).links
+    assert np.array_equal(again.pairs, H.links.pairs) and np.array_equal(again.steps, H.links.steps)
+    with pytest.raises(ValueError):
+        with_links(H, sets[:-1])

@@ -119,6 +119,9 @@ def summary_lines(s, out):
     final = s["final"] or {}
     mode = "all-to-all" if s["network"] is None else (
         f"{s['network']['graph']} graph, {s['network']['rounds_per_step']} round(s)/step")
+    if s["network"] is not None and s["network"].get("links") == "range":
+        net = s["network"]
+        mode += f", range links: {net['edges_min']} to {net['edges_max']}, {net['edge_changes']} changes"
     bound = final.get("lower_bound", s["lower_bound"])
     lines = [
         f"{s['scenario']} [{s['engine']}, {mode}]: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""),

@@ -14,11 +14,11 @@ Every engine builds its record from the sets of links of its steps (:func:`edge_
 engine reports them alike.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["LinkRecord", "edge_intervals"]
+__all__ = ["LinkRecord", "edge_intervals", "with_links"]
 
 
 def edge_intervals(edge_sets):
@@ -42,7 +42,7 @@ def edge_intervals(edge_sets):
     """
     open_at, rows = {}, []
     for k, links in enumerate(edge_sets):
-        now = {(min(int(i), int(j)), max(int(i), int(j))) for i, j in np.asarray(links, dtype=np.int64).reshape(-1, 2)}
+        now = {(min(int(i), int(j)), max(int(i), int(j))) for i, j in links}
         for pair in sorted(set(open_at) - now):
             rows.append((open_at.pop(pair), k - 1, *pair))
         for pair in sorted(now - set(open_at)):
@@ -112,3 +112,17 @@ class LinkRecord:
         steps[:, 1] = np.minimum(steps[:, 1], last)
         records = min(self.records, last + 1)
         return LinkRecord(self.pairs[keep].copy(), steps, records, self.split if records == self.records else "")
+
+
+def with_links(history, edge_sets, split=""):
+    """Return ``history`` (a :class:`~consensus.problem.law.History`) with the links of every record.
+
+    The hook of an engine that gathers the links of each step itself (the processes engine's
+    monitor): ``edge_sets[k]`` the links of record ``k`` (one per record of ``history``), and
+    ``split`` the run's failure reason when the last one left the live sensors split. The results
+    folder then has ``edge_pairs``/``edge_steps``, the ``edges`` column and the summary's counts.
+    """
+    record = LinkRecord.from_sets(edge_sets, split)
+    if record.records != len(history.objective):
+        raise ValueError(f"with_links: {record.records} sets of links for {len(history.objective)} records")
+    return replace(history, links=record)
