@@ -23,7 +23,7 @@ If ``E_k`` leaves the live sensors split the run stops at step ``k``
 import numpy as np
 
 from consensus.estimators.rounds import Rounds
-from consensus.network.link_record import LinkRecord
+from consensus.network.link_record import LinkLog, LinkRecord
 from consensus.network.range_links import split_components, split_reason
 
 __all__ = ["RangeRounds"]
@@ -45,14 +45,16 @@ class RangeRounds(Rounds):
             raise ValueError("RangeRounds: range links take the weights from the degrees heard (robust=True)")
         super().__init__(estimator, graph, setup, params, terms, loss=loss, seed=seed)
         self.links = links
-        #: The links of every record so far (``edge_sets[k]``: ``E_k``).
-        self.edge_sets = [links.pairs]
+        #: The up intervals of the links of every record so far.
+        self.log = LinkLog()
+        self.log.advance(links.pairs.tolist())
         self.split = ""
 
     def check_survivors(self, k):
         """Drop the departed sensor's links from the rule's past (the split is checked on ``E_k``)."""
         links = self.links
         gone = (links.pairs == k).any(axis=1)
+        self.log.close(links.pairs[gone].tolist())
         links.pairs = links.pairs[~gone]
         links.changes += int(gone.sum())
 
@@ -76,7 +78,7 @@ class RangeRounds(Rounds):
             added = added[~dead]
         links.edges_min, links.edges_max = min(low, len(links.pairs)), max(high, len(links.pairs))
         self._apply(added, removed)
-        self.edge_sets.append(links.pairs)
+        self.log.advance(added.tolist(), removed.tolist())
         parts = split_components(links.pairs, self.n, alive=np.flatnonzero(alive)) if check else None
         self.split = "" if parts is None else split_reason(k, parts)
         return self.split
@@ -100,4 +102,5 @@ class RangeRounds(Rounds):
 
     def record(self):
         """Return the :class:`~consensus.network.link_record.LinkRecord` of the records so far."""
-        return LinkRecord.from_sets(self.edge_sets, self.split)
+        pairs, steps = self.log.intervals()
+        return LinkRecord(pairs, steps, self.log.records, self.split)

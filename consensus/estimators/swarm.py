@@ -178,7 +178,7 @@ class Swarm:
         alive = np.array([a for _, _, a, _ in self.record])
         out = fault_history(self.law, positions, G_hat, alive)
         if isinstance(self.net, RangeRounds):
-            if len(self.net.edge_sets) < len(self.record):  # the final placement's links, by the same rule
+            if self.net.log.records < len(self.record):  # the final placement's links, by the same rule
                 self.net.relink(len(self.record) - 1, self.s, check=False)
             out.links = self.net.record()
         out.lost = self.net.lost

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-__all__ = ["LinkRecord", "edge_intervals", "with_links"]
+__all__ = ["LinkLog", "LinkRecord", "edge_intervals", "with_links"]
 
 
 def edge_intervals(edge_sets):
@@ -40,18 +40,47 @@ def edge_intervals(edge_sets):
     >>> pairs.tolist(), steps.tolist()
     ([[0, 1], [1, 2], [0, 1]], [[0, 1], [1, 3], [3, 3]])
     """
-    open_at, rows = {}, []
-    for k, links in enumerate(edge_sets):
-        now = {(min(int(i), int(j)), max(int(i), int(j))) for i, j in links}
-        for pair in sorted(set(open_at) - now):
-            rows.append((open_at.pop(pair), k - 1, *pair))
-        for pair in sorted(now - set(open_at)):
-            open_at[pair] = k
-    last = len(edge_sets) - 1
-    rows.extend((first, last, *pair) for pair, first in open_at.items())
-    rows.sort(key=lambda r: (r[0], r[2], r[3]))
-    table = np.array(rows, dtype=np.int64).reshape(-1, 4)
-    return table[:, 2:4].copy(), table[:, 0:2].copy()
+    log, before = LinkLog(), set()
+    for links in edge_sets:
+        rows = links.tolist() if isinstance(links, np.ndarray) else links
+        now = {(min(int(i), int(j)), max(int(i), int(j))) for i, j in rows}
+        log.advance(sorted(now - before), sorted(before - now))
+        before = now
+    return log.intervals()
+
+
+class LinkLog:
+    """The up intervals of the links, built record by record from their changes.
+
+    The first :meth:`advance` opens record 0 (its ``added``: the links of step 0); each one
+    after opens the next record.
+    """
+
+    def __init__(self):
+        self.open, self.closed, self.records = {}, [], 0
+
+    def advance(self, added, removed=()):
+        """Open the next record: the links ``removed`` went down, the links ``added`` came up."""
+        self.close(removed)
+        k = self.records
+        for i, j in added:
+            self.open[(int(i), int(j))] = k
+        self.records += 1
+
+    def close(self, pairs):
+        """The links ``pairs`` are down from the next record on (a departure's, or those of :meth:`advance`)."""
+        last = self.records - 1
+        for i, j in pairs:
+            pair = (int(i), int(j))
+            self.closed.append((self.open.pop(pair), last, *pair))
+
+    def intervals(self):
+        """Return ``(pairs, steps)`` of every interval so far (see the module docstring)."""
+        last = self.records - 1
+        rows = self.closed + [(first, last, *pair) for pair, first in self.open.items()]
+        rows.sort(key=lambda r: (r[0], r[2], r[3]))
+        table = np.array(rows, dtype=np.int64).reshape(-1, 4)
+        return table[:, 2:4].copy(), table[:, 0:2].copy()
 
 
 @dataclass(frozen=True)
