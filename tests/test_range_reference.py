@@ -278,3 +278,16 @@ def test_an_engine_that_gathers_its_links_attaches_them_as_the_reference_does():
     assert np.array_equal(again.pairs, H.links.pairs) and np.array_equal(again.steps, H.links.steps)
     with pytest.raises(ValueError):
         with_links(H, sets[:-1])
+
+
+def test_a_crash_that_splits_the_range_graph_fails_the_run_at_its_step():
+    raw = {"name": "range-line", "dim": 2, "target": {"position": [0.0, 0.0]},
+           "sensors": {"positions": [[5.0, 0.0], [6.0, 0.5], [7.0, 1.0]]}, "control": {"steps": 10},
+           "network": {"graph": "proximity", "radius": 1.2, "links": "range", "hysteresis": 0.1},
+           "faults": {"crashes": [{"agent": 1, "step": 3}]}}
+    res = run_reference(validate(raw))
+    assert res.status == "failed" and res.swarm.steps == 3
+    assert res.reason == ("the range graph split at step 3 into components [[0], [2]]: raise network.radius "
+                          "or set network.keep_connected = true")
+    assert {tuple(p) for p in res.swarm.links.at(2).tolist()} == {(0, 1), (1, 2)}
+    assert len(res.swarm.links.at(3)) == 0
