@@ -18,6 +18,7 @@ from scenarios.links_schema import check_links
 from scenarios.network_schema import NETWORK_KEYS, graph_params, read_network
 from scenarios.output import OUTPUT_KEYS, read_output
 from scenarios.sensors_schema import SENSOR_KEYS, read_sensors
+from scenarios.spacing_schema import SPACING_KEYS, check_safety, read_safety
 from scenarios.tracking_schema import tracking_section
 from scenarios.fields import (
     Errors,
@@ -67,6 +68,7 @@ def _control(t, sc):
         "steps": errors.read(read_int, t, p, "steps", default=1500, low=0, high=10_000_000),
         "integrator": errors.read(read_choice, t, p, "integrator", ("euler", "rk4"), default="euler"),
         "tolerance": errors.read(read_float, t, p, "tolerance", default=0.0, low=0.0),
+        **(errors.read(read_safety, t) or {}),
     }
     errors.check()
     return out
@@ -77,7 +79,7 @@ SECTIONS = {
     "target": (_target, ("position",)),
     "sensors": (read_sensors, SENSOR_KEYS),
     "constraint": (_constraint, None),
-    "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance")),
+    "control": (_control, ("k_I", "k_E", "step", "steps", "integrator", "tolerance", *SPACING_KEYS)),
     "network": (read_network, NETWORK_KEYS),
 }
 REQUIRED = ("target", "sensors")
@@ -205,6 +207,7 @@ CROSS_CHECKS = (
     (("control", "network"), _integrator),
     (("seed", "sensors", "network", "faults", "tracking"), _graph),
     (("network", "faults", "tracking"), check_links),
+    (("control", "network"), check_safety),
 )
 
 

@@ -69,11 +69,17 @@ def test_summary_has_every_documented_key(distributed):
     _, out = distributed
     summary = _strict_json(out / "summary.json")
     for key in ("scenario", "engine", "dim", "n", "k0", "lower_bound", "steps", "steps_to_1e-6",
-                "initial", "final", "network", "baseline", "timing", "status", "reason"):
+                "initial", "final", "min_separation", "network", "baseline", "timing", "status", "reason"):
         assert key in summary, key
     assert set(summary["initial"]) == {"objective", "optimality_error", "constraint_residual"}
     assert set(summary["final"]) == {"objective", "optimality_error", "constraint_residual",
-                                     "positions", "angles_deg", "angle_stats", "consensus_error"}
+                                     "positions", "angles_deg", "angle_stats", "consensus_error",
+                                     "min_separation"}
+    s = np.load(out / "trajectory.npz")["positions"]  # every step kept: the minimum by hand, pair by pair
+    pairs = [(i, j) for i in range(4) for j in range(i + 1, 4)]
+    by_step = [min(np.linalg.norm(p[i] - p[j]) for i, j in pairs) for p in s]
+    assert summary["min_separation"] == pytest.approx(min(by_step), rel=1e-12)
+    assert summary["final"]["min_separation"] == pytest.approx(by_step[-1], rel=1e-12)
     assert len(summary["final"]["angles_deg"]) == 6 and len(summary["final"]["positions"]) == 4
     assert set(summary["baseline"]) >= {"final", "steps_to_1e-6"}
     assert set(summary["timing"]) >= {"wall_s", "rounds_per_s"}

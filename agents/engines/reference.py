@@ -22,6 +22,7 @@ from consensus.estimators.swarm import run_estimator
 from consensus.network.graphs import GraphError
 from consensus.problem.law import history_from_positions, run_all_to_all
 from consensus.problem.placement import PlacementError
+from scenarios.spacing_schema import spacing_of
 
 __all__ = ["REFERENCE", "Runners", "cut_divergence", "run_distributed_reference", "run_in_process", "run_reference",
            "split_of"]
@@ -65,7 +66,7 @@ def run_distributed_reference(scenario, law):
     return run_estimator(estimator, law, scenario.positions, scenario.graph(), ctl["steps"],
                          rounds_per_step=net["rounds_per_step"], weights=net["weights"],
                          options=estimator.options_of(net), robust=estimator.survives_departures or links is not None,
-                         tolerance=ctl["tolerance"], links=links)
+                         tolerance=ctl["tolerance"], links=links, spacing=spacing_of(scenario))
 
 
 #: The reference engine: every sensor's per-sensor definition, one at a time, in this process.

@@ -12,6 +12,7 @@ import numpy as np
 
 from agents.plan import faults_of
 from consensus.faults.runs import run_with_faults
+from scenarios.spacing_schema import spacing_of
 
 __all__ = ["reference_faults_block", "run_faulty", "run_recorded"]
 
@@ -28,7 +29,7 @@ def run_faulty(scenario, law, *, run=run_with_faults, **extra):
     net, ctl, faults = scenario["network"], scenario["control"], faults_of(scenario)
     departures = {c["agent"]: c["step"] for c in faults["crashes"]}
     if scenario.links == "range":
-        extra["links"] = scenario.range_links()
+        extra["links"], extra["spacing"] = scenario.range_links(), spacing_of(scenario)
     return run(law, scenario.positions, scenario.graph(), ctl["steps"],
                rounds_per_step=net["rounds_per_step"], estimator=net["estimator"],
                departures=departures, loss=faults["loss"], seed=scenario.seed,

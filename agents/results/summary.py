@@ -16,6 +16,7 @@ from consensus.estimators.registry import get as get_estimator
 from consensus.network.graphs import edges_of
 from consensus.network.fitted_weights import fitted_weights
 from consensus.problem.placement import PlacementError
+from consensus.problem.separation import run_separations
 from consensus.network.spectral import graph_rho
 
 __all__ = [
@@ -42,7 +43,8 @@ EDGES_LISTED_MAX = 5000
 #: Top-level keys of summary.json that ``RunResult.extra`` must not replace.
 STANDARD_KEYS = (
     "scenario", "description", "engine", "status", "reason", "dim", "n", "k0",
-    "lower_bound", "target", "steps", "steps_to_1e-6", "settled_steps_to_1e-6", "initial", "final", "network",
+    "lower_bound", "target", "steps", "steps_to_1e-6", "settled_steps_to_1e-6", "initial", "final",
+    "min_separation", "network",
     "baseline", "timing", "files", "plot_errors", "plots_skipped",
 )
 
@@ -188,6 +190,7 @@ def build_summary(result, *, consensus=_UNSET):
         "settled_steps_to_1e-6": None if result.status == "failed" else settled_steps_to(swarm),
         "initial": _measures(swarm, 0) if _length(swarm) else None,
         "final": _final(swarm, law.p, consensus),
+        "min_separation": None,
         "network": network_block(sc),
         "baseline": {
             "steps": max(_length(baseline) - 1, 0),
@@ -197,6 +200,9 @@ def build_summary(result, *, consensus=_UNSET):
         },
         "timing": dict(result.timing),
     }
+    if summary["final"] is not None:  # the smallest distance between two live sensors, over the run and at its end
+        separations = run_separations(swarm)
+        summary["min_separation"], summary["final"]["min_separation"] = float(np.min(separations)), separations[-1]
     if summary["network"] is not None:
         summary["network"].update(traffic_fields(swarm, summary["settled_steps_to_1e-6"]))
         summary["network"].update(link_fields(swarm))

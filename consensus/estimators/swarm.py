@@ -29,7 +29,8 @@ def setup_of(estimator, graph, dim, *, rounds_per_step=1, weights="metropolis", 
 
 
 def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weights="metropolis", options=None,
-                  robust=False, departures=None, rejoins=None, loss=0.0, seed=0, tolerance=0.0, links=None):
+                  robust=False, departures=None, rejoins=None, loss=0.0, seed=0, tolerance=0.0, links=None,
+                  spacing=None):
     """Return the history of ``estimator`` run by every sensor of ``graph`` in this process.
 
     Parameters
@@ -59,6 +60,8 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
         ``graph``'s edges; robust only): the history's ``links`` is their
         :class:`~consensus.network.link_record.LinkRecord`, and a step whose links are
         split stops the run (``links.split`` says why).
+    spacing : Spacing, optional
+        The spacing filter (:mod:`consensus.problem.spacing`) applied to every sensor's move.
 
     A step whose positions or estimates are not finite is not kept: the run stops before
     it and the history's ``diverged_at`` says which step it was.
@@ -70,7 +73,7 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
         raise ValueError("run_estimator: departures, rejoins and loss need robust=True")
     setup = setup_of(estimator, graph, len(law.p), rounds_per_step=rounds_per_step, weights=weights,
                      options=options, robust=robust)
-    swarm = Swarm(estimator, law, s0, graph, setup, loss=loss, seed=seed, links=links)
+    swarm = Swarm(estimator, law, s0, graph, setup, loss=loss, seed=seed, links=links, spacing=spacing)
     diverged = None
     with np.errstate(over="ignore", invalid="ignore"):  # divergence is detected, not warned about
         for k in range(steps):
@@ -91,11 +94,11 @@ def run_estimator(estimator, law, s0, graph, steps, *, rounds_per_step=1, weight
 class Swarm:
     """Every sensor's position and local term, and the rounds between their nodes; a shell."""
 
-    def __init__(self, estimator, law, s0, graph, setup, *, loss=0.0, seed=0, links=None):
+    def __init__(self, estimator, law, s0, graph, setup, *, loss=0.0, seed=0, links=None, spacing=None):
         s0 = np.asarray(s0, dtype=float)
         if s0.ndim != 2 or not np.isfinite(s0).all():
             raise ValueError(f"s0: expected a finite array of shape (n, d), got shape {s0.shape}")
-        self.law, self.setup, self.s0 = law, setup, s0
+        self.law, self.setup, self.s0, self.spacing = law, setup, s0, spacing
         params = estimator.prepare(setup)
         self.rounds = estimator.rounds(setup, params)
         self.n = len(s0)
@@ -121,8 +124,11 @@ class Swarm:
         """Run gradient step ``k`` for every sensor alive; return what diverged, or None."""
         live, nodes = self.net.live(), self.net.nodes
         n_alive = len(live)
+        start = list(self.s)
         for i in live:
-            self.s[i] = self.laws[i].move(self.s[i], [n_alive * v for v in nodes[i].x])
+            self.s[i] = self.laws[i].move(start[i], [n_alive * v for v in nodes[i].x])
+            if self.spacing is not None:  # from the positions its links' ends had at the start of the step
+                self.s[i] = self.spacing.apply(i, start[i], self.s[i], [start[j] for j in sorted(self.net.nbrs[i])])
         what = what_diverged([self.s[i] for i in live])
         if what is not None:
             return what

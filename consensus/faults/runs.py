@@ -30,7 +30,7 @@ __all__ = ["FaultHistory", "consensus_errors", "fault_history", "run_with_faults
 
 
 def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow",
-                    departures=None, loss=0.0, seed=0, tolerance=0.0, rejoins=None, links=None):
+                    departures=None, loss=0.0, seed=0, tolerance=0.0, rejoins=None, links=None, spacing=None):
     """Return the :class:`FaultHistory` of the distributed law under faults.
 
     Parameters
@@ -56,6 +56,8 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
         it stands at its initial position, ``x = phi``, and the recorded step counts it in.
     links : RangeLinks, optional
         Range links (see :func:`consensus.estimators.swarm.run_estimator`).
+    spacing : Spacing, optional
+        The spacing filter of a range run (see :func:`consensus.estimators.swarm.run_estimator`).
 
     A step whose positions or estimates are not finite is not kept: the run stops
     before it and the history's ``diverged_at`` says which step it was.
@@ -75,4 +77,4 @@ def run_with_faults(law, s0, graph, steps, *, rounds_per_step=1, estimator="flow
             raise ValueError(f"run_with_faults: sensor {i} rejoins at step {when} but does not leave before")
     return run_estimator(est, law, s0, graph, steps, rounds_per_step=rounds_per_step, robust=True,
                          departures=departures, rejoins=rejoins, loss=loss, seed=seed, tolerance=tolerance,
-                         links=links)
+                         links=links, spacing=spacing)
