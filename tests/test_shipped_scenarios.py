@@ -77,6 +77,8 @@ def test_shipped_scenario_converges_on_the_reference_engine(name):
     sc = load_scenario(name)
     if "tracking" in sc.resolved:
         pytest.skip("a moving target has no static optimum; tracking runs are tested on their own")
+    if sc.links == "range":
+        pytest.skip("range links keep sensors connected and apart short of the optimum; tested in test_spacing_runs")
     if "faults" in sc.resolved:
         ctl = sc["control"]
         baseline = run_all_to_all(sc.law(), sc.positions, ctl["steps"], integrator=ctl["integrator"])

@@ -61,7 +61,7 @@ def test_an_unknown_key_far_from_any_lists_the_tables_keys():
     with pytest.raises(ScenarioError) as info:
         validate({**SMALL, "control": {"zzzz": 1}})
     assert info.value.lines == ("control.zzzz: unknown key (expected one of: k_I, k_E, step, steps, "
-                                "integrator, tolerance)",)
+                                "integrator, tolerance, safety_distance)",)
 
 
 def test_the_results_table_lists_every_timeseries_column():

@@ -76,6 +76,8 @@ def _steps_to(history, threshold=1e-6):
                                   for name in SHIPPED])
 def test_shipped_scenario_ends_as_on_the_reference(name):
     sc = load_scenario(name)
+    if sc.links == "range":
+        pytest.skip("range links run on the reference engine only")
     if "tracking" in sc.resolved:
         (theirs, rmse), (ours, our_rmse) = (_tracking(sc, run_tracking, run_consensus_tracking),
                                             _tracking(sc, vectorized.run_tracking, vectorized.run_consensus_tracking))

@@ -3,7 +3,7 @@
 :func:`min_separation` is the exact minimum over every pair of one placement (a k-d tree
 above :data:`~consensus.network.proximity.BRUTE_FORCE_MAX` sensors). :class:`Separations`
 follows it through a run at little cost per step: at a *base* step ``b`` it keeps the
-pairs closer than ``m_b + 4 δ`` (``m_b`` the minimum there, ``δ = max(m_b / 2, tiny)``);
+pairs closer than ``m_b + 4 δ`` (``m_b`` the minimum there, ``δ = max(m_b, tiny)``);
 while no sensor has moved more than ``δ`` from its base position, every other pair is at
 least ``m_b + 4 δ - 2 δ`` apart, more than the kept pair that was closest at ``b`` can be
 (``m_b + 2 δ``), so the minimum over the kept pairs is the exact minimum. A sensor that
@@ -115,7 +115,7 @@ class Separations:
         if not np.isfinite(m):
             self._pairs, self._slack = np.zeros((0, 2), dtype=np.int64), np.inf
             return m
-        self._slack = max(m / 2.0, 1e-12 * (1.0 + float(np.max(np.abs(live)))))
+        self._slack = max(m, 1e-12 * (1.0 + float(np.max(np.abs(live)))))
         self._pairs = ids[close_pairs(live, m + 4.0 * self._slack)]
         return m
 
