@@ -117,9 +117,6 @@ class History:
         counted (the all-to-all law).
     links : LinkRecord or None
         The links of every record of a range run (:mod:`consensus.network.link_record`), or None.
-    min_separation : ndarray, shape (K + 1,), or None
-        The smallest distance between two live sensors at every step, when the engine
-        measured it (:mod:`consensus.problem.separation`; None: compute it from ``positions``).
     """
 
     positions: np.ndarray
@@ -134,7 +131,6 @@ class History:
     messages_sent: np.ndarray | None = None
     bytes_sent: np.ndarray | None = None
     links: object = None
-    min_separation: np.ndarray | None = None
 
     @property
     def steps(self):

@@ -53,7 +53,6 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     s, steps = _placement(s0, law), _steps(steps)
     swarm = _Swarm(law, s, graph, est, float(loss), int(seed))
     rec = Recorder(steps, check_every(every), s.shape, True, box=True)
-    rec.alive = swarm.alive
     alive = [swarm.alive.copy()]
     row = swarm.record(rec, 0)
     departures = dict(departures or {})
@@ -70,7 +69,7 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
     positions, G_hat, stored = rec.arrays()
     obj, err, v_e, cons = rec.columns()
     out = FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored, alive=np.array(alive),
-                       consensus_error=cons, lost=swarm.lost, min_separation=rec.min_separation())
+                       consensus_error=cons, lost=swarm.lost)
     if rec.left is not None:
         out.diverged_at, out.diverged_what = rec.left
     return out

@@ -12,7 +12,6 @@ from consensus.problem.bounds import lower_bound
 from consensus.problem.divergence import LEFT_BOX, left_box, start_box
 from consensus.problem.law import History
 from consensus.problem.placement import V_I
-from consensus.problem.separation import Separations
 
 __all__ = ["Recorder", "check_every", "measures", "run_bound"]
 
@@ -61,9 +60,6 @@ class Recorder:
         self.stored, self.rows = [], []
         self.last = None
         self.box, self.watch, self.left = None, box, None
-        #: Every step's minimum separation, among the sensors of ``alive`` (all when None: a
-        #: run with departures sets it to its live mask, updated in place).
-        self.separations, self.alive = Separations(), None
 
     def add(self, k, s, G_hat, row):
         """Record step ``k``: its measures ``row`` (a tuple), and its arrays if ``k`` is due.
@@ -74,7 +70,6 @@ class Recorder:
         is stored.
         """
         self.rows.append(row)
-        self.separations.add(s, self.alive)
         self.last = (k, s, G_hat)
         if self.watch:
             self._watch(k, s)
@@ -111,16 +106,12 @@ class Recorder:
         G_hat = None if self.G_hat is None else self.G_hat[:count]
         return self.positions[:count], G_hat, np.array(self.stored, dtype=np.int64)
 
-    def min_separation(self):
-        """Return the minimum separation of every step recorded, shape (K + 1,)."""
-        return np.array(self.separations.values, dtype=float)
-
     def history(self, consensus=None):
         """Return the :class:`~consensus.problem.law.History` of rows (objective, optimality error, V_E)."""
         positions, G_hat, stored = self.arrays()
         cols = self.columns()
         out = History(positions, cols[0], cols[1], cols[2], G_hat, stored_steps=stored,
-                      consensus_error=consensus, min_separation=self.min_separation())
+                      consensus_error=consensus)
         if self.left is not None:
             out.diverged_at, out.diverged_what = self.left
         return out

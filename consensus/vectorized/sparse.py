@@ -146,8 +146,7 @@ def _history(rec, errors, survivors, n):
     positions, G_hat, stored = rec.arrays()
     obj, err, v_e = rec.columns()
     out = FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored,
-                       alive=np.ones((len(obj), n), dtype=bool), consensus_error=np.array(errors),
-                       min_separation=rec.min_separation())
+                       alive=np.ones((len(obj), n), dtype=bool), consensus_error=np.array(errors))
     if rec.left is not None:
         out.diverged_at, out.diverged_what = rec.left
     return out
