@@ -4,9 +4,11 @@ For each scenario the same run is made alternately without and with ``--foxglove
 speaking the Foxglove WebSocket protocol subscribed to every channel the whole time, as the
 Foxglove app would), ``--repeat`` times; rounds/s is the monitor's ``timing.rounds_per_s``.
 Reported: the median of each, the median of the per-pair ratios (with / without), which
-compares runs made under the same load, the messages the client received, and the CPU of the
+compares runs made under the same load, the messages the client received, the CPU of the
 server's own process (``timing.foxglove_cpu_s``, imports included; ``timing.foxglove_follow_cpu_s``,
-the part once it serves) with that part's share of one core over the run.
+the part once it serves) with that part's share of one core over the run, and the monitor's
+CPU without and with ``--foxglove`` (``timing.monitor_cpu_s``: with it the monitor also
+publishes the snapshots the server follows).
 
 Usage::
 
@@ -53,7 +55,8 @@ def run_once(scenario, out, *, live, timeout_s=600):
     counts = {"messages": 0, "bytes": 0}
     timing = run_with_client(args, out, r"(ws://127\.0\.0\.1:\d+)" if live else None, _client, counts,
                              timeout_s)["timing"]
-    figures = {"rounds_per_s": timing["rounds_per_s"], "wall_s": timing["wall_s"]}
+    figures = {"rounds_per_s": timing["rounds_per_s"], "wall_s": timing["wall_s"],
+               "monitor_cpu_s": timing["monitor_cpu_s"]}
     if live:
         figures.update(counts, foxglove_cpu_s=timing["foxglove_cpu_s"], follow_cpu_s=timing["foxglove_follow_cpu_s"],
                        launch_to_end_s=timing["launch_to_end_s"])
@@ -68,7 +71,9 @@ def measure(label, scenario, repeat):
     res.update(median_messages=statistics.median(f["messages"] for f in live),
                median_server_cpu_s=statistics.median(f["foxglove_cpu_s"] for f in live),
                median_follow_cpu_s=statistics.median(f["follow_cpu_s"] for f in live),
-               median_core_share=statistics.median(f["follow_cpu_s"] / f["wall_s"] for f in live))
+               median_core_share=statistics.median(f["follow_cpu_s"] / f["wall_s"] for f in live),
+               median_monitor_cpu_s_without=statistics.median(p["plain"]["monitor_cpu_s"] for p in res["pairs"]),
+               median_monitor_cpu_s_with=statistics.median(f["monitor_cpu_s"] for f in live))
     return res
 
 
@@ -79,14 +84,16 @@ def main(argv=None):
     columns = (("without", "{median_without:.0f}/s"), ("with --foxglove", "{median_with:.0f}/s"),
                ("ratio", "{median_ratio:.3f}"), ("messages", "{median_messages:.0f}"),
                ("server CPU", "{median_server_cpu_s:.2f} s"), ("following", "{median_follow_cpu_s:.2f} s"),
-               ("of a core", "{share:.1f} %"))
+               ("of a core", "{share:.1f} %"), ("monitor CPU w/o", "{median_monitor_cpu_s_without:.2f} s"),
+               ("monitor CPU with", "{median_monitor_cpu_s_with:.2f} s"))
     print(f"{'scenario':34s}" + "".join(f" {name:>16s}" for name, _ in columns))
     for res in results:
         print(f"{res['scenario']:34s}" + "".join(f" {fmt.format(share=100 * res['median_core_share'], **res):>16s}"
                                                  for _, fmt in columns))
     note = ("medians of {n}: rounds/s; ratio of the per-pair rounds/s with/without; messages the client received; "
             "the server process's CPU (timing.foxglove_cpu_s), the part after it served (imports and set-up "
-            "excluded: timing.foxglove_follow_cpu_s) and that part's share of one core over the run's wall_s; {when}, "
+            "excluded: timing.foxglove_follow_cpu_s) and that part's share of one core over the run's wall_s; the "
+            "monitor's CPU to the end of the collection without and with --foxglove (timing.monitor_cpu_s); {when}, "
             "load average {before:.1f} before, {after:.1f} after")
     print("(" + note.format(n=args.repeat, when=time.strftime("%Y-%m-%d %H:%M"), before=load_before,
                             after=os.getloadavg()[0]) + ")")

@@ -74,7 +74,8 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         Serve the live view (:mod:`agents.view.live`) on this port of 127.0.0.1 (0: a free one).
     foxglove : tuple of (str, int), optional
         Serve the run's channels over the Foxglove WebSocket protocol on this host and port
-        (:mod:`agents.record.live`).
+        (:mod:`agents.record.live`), from the snapshots the monitor then publishes
+        (:mod:`agents.monitor.snapshot`).
 
     Unless ``quiet``, prints ``swarm: run RUN_ID on router ENDPOINT`` on stderr at the start
     (what ``swarm view --run-id`` and an outside subscriber need).
@@ -100,7 +101,7 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
         return _failed(scenario, f"cannot connect to {where}: {zenoh_message(exc)}", t0)
     view, live, result = None, None, None
     try:
-        if foxglove is not None:  # the Foxglove server: its own process, a listening client of the router
+        if foxglove is not None:  # the Foxglove server: its own process, following the monitor's snapshots
             from agents.record.live import open_foxglove
 
             live = open_foxglove(scenario, run_id, endpoint, host=foxglove[0], port=foxglove[1],
@@ -112,7 +113,8 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
 
             view = open_view(scenario, run_id, endpoint, port=view_port, zenoh_config=zenoh_config)
         with tempfile.TemporaryDirectory(prefix=f"swarm-{run_id}-") as tmp:
-            result = _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config, out)
+            result = _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config, out,
+                             snapshots=live is not None)
         return result
     finally:
         if view is not None:
@@ -129,7 +131,7 @@ def check_processes(scenario, *, connect=None):
         check_endpoint(connect)
 
 
-def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None, out=None):
+def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_config=None, out=None, snapshots=False):
     path = os.path.join(tmp, "scenario.toml")
     with open(path, "w") as fh:
         fh.write(dump_toml(scenario.resolved))
@@ -145,6 +147,8 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
                         "--result-file", result_file, "--launched-at", repr(t0), "--launcher-pid", str(os.getpid())]
         if out is not None:
             monitor_argv += ["--out", os.path.abspath(out)]
+        if snapshots:  # the live Foxglove server follows the monitor's snapshots
+            monitor_argv.append("--snapshots")
 
         def start_monitor(recover):
             return children.start("monitor", monitor_argv + (["--recover"] if recover else []))

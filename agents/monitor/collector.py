@@ -161,6 +161,15 @@ class Collector:
             alive[last + 1:, i] = False
         return alive
 
+    def alive_at(self, k):
+        """Return which agents were in the run at step ``k`` (row k of :meth:`alive_mask`)."""
+        alive = np.ones(self.n, dtype=bool)
+        for i, last, back in self.absences:
+            alive[i] &= not last < k < back
+        for i, last in self.gone_after.items():
+            alive[i] &= not k > last
+        return alive
+
     @property
     def complete_steps(self):
         """Return the number of steps the result keeps (cut at the converged step)."""
@@ -213,15 +222,27 @@ class Collector:
         -------
         messages, bytes : ndarray of int64, shape (length,)
         """
-        seen = self.seen[:length]
+        return tuple(np.cumsum(g, axis=0).astype(np.int64) for g in self._growth(0, length - 1))
+
+    def traffic_between(self, a, b):
+        """Return ``(messages, bytes)`` the agents sent after step ``a`` up to the end of step ``b``.
+
+        ``traffic(b + 1)`` less ``traffic(a + 1)`` at their last steps, counted over steps
+        ``a .. b`` only (what a follower adds up as steps complete).
+        """
+        return tuple(int(g.sum()) for g in self._growth(a, b))
+
+    def _growth(self, a, b):
+        """Return what the messages and the bytes counts grew by at each step ``a .. b`` (0 at ``a``)."""
+        seen = self.seen[a:b + 1]
         out = []
         for column in range(self._traffic_at, self._width):
-            counts = np.nan_to_num(self.rows[:length, :, column])
+            counts = np.nan_to_num(self.rows[a:b + 1, :, column])
             grew = np.zeros_like(counts)
             both = seen[1:] & seen[:-1]  # one process reported both steps
             grew[1:] = np.where(both, counts[1:] - counts[:-1], 0.0)
-            out.append(np.cumsum(grew.sum(axis=1)).astype(np.int64))
-        return out[0], out[1]
+            out.append(grew.sum(axis=1))
+        return out
 
     def agent_drops(self):
         """Return ``{reason: total}`` over the agents' latest reports (counts only grow)."""

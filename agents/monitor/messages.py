@@ -112,6 +112,8 @@ class MessagesMixin:
             self._check_launcher()
         if self.live is not None:
             self.live.update(force=complete == self.collector.steps)
+        if self.snapshots is not None:
+            self.snapshots.update(force=complete == self.collector.steps)
         if self.collector.converged_at is not None and not self.stop_sent:
             self.stop_sent = True
             self._send(wire.STOP)

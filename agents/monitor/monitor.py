@@ -12,7 +12,8 @@ With ``[tracking]`` and the central fusion it also runs the fusion role (the EKF
 :mod:`agents.monitor.fusion`) on a thread of its own, and the result is the tracking result
 (:mod:`agents.monitor.tracking`); with ``tracking.fusion = "consensus"`` it runs no filter,
 only observes, and builds the result from the agents' telemetry
-(:mod:`agents.monitor.consensus_tracking`).
+(:mod:`agents.monitor.consensus_tracking`). In a run served live (``swarm run --foxglove``) it
+publishes a snapshot of the latest complete step a few times a second (:mod:`agents.monitor.snapshot`).
 
 An agent whose token disappears before its DONE fails the run (ABORT is published so
 every agent ends), unless the run survives departures (:mod:`agents.monitor.faultwatch`): then the
@@ -58,7 +59,7 @@ class Monitor(MessagesMixin):
     keys : agents.transport.wire.Keys
     """
 
-    def __init__(self, session, scenario, plan, keys, *, recover=False, launcher_pid=None):
+    def __init__(self, session, scenario, plan, keys, *, recover=False, launcher_pid=None, snapshots=False):
         self.scenario, self.plan, self.keys, self.n = scenario, plan, keys, plan.n
         #: This monitor replaces one that died (:mod:`agents.monitor.recovery`).
         self.recovery = Recovery(self) if recover else None
@@ -99,6 +100,12 @@ class Monitor(MessagesMixin):
             from agents.monitor.fusion import Fusion  # filterpy's EKF: only for a tracking run
 
             self.fusion = Fusion(session, scenario, keys, self.watchdog.post)
+        #: The snapshots of a run served live (:mod:`agents.monitor.snapshot`), or None.
+        self.snapshots = None
+        if snapshots:
+            from agents.monitor.snapshot import Snapshots
+
+            self.snapshots = Snapshots(session, scenario, keys, self.collector, self.fusion)
 
     # -- callbacks (set flags, nudge; never call zenoh) ----------------------------
     def _on_alive(self, sample):
@@ -275,5 +282,7 @@ class Monitor(MessagesMixin):
             self._join_sub.undeclare()
         if self.fusion is not None:
             self.fusion.close()
+        if self.snapshots is not None:
+            self.snapshots.close()
         self.watchdog.close()
         self._token.undeclare()

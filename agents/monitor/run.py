@@ -6,6 +6,7 @@ Usage (normally started by the launcher)::
 """
 
 import pickle
+import resource
 import sys
 import time
 
@@ -27,18 +28,21 @@ from consensus.problem.law import run_all_to_all
 __all__ = ["final_status", "main", "monitor_run", "run_monitor"]
 
 
-def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=None, launcher_pid=None):
+def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=None, launcher_pid=None,
+                snapshots=False):
     """Run the monitor's part of a run; return the :class:`RunResult` (any status).
 
     ``recover``: this monitor replaces one that died (:mod:`agents.monitor.recovery`);
     ``live_out``: the results folder to keep up to date as steps complete
     (:mod:`agents.results.live`); ``launcher_pid``: the launcher that started it, whose
-    death interrupts the run.
+    death interrupts the run; ``snapshots``: publish the snapshots the live Foxglove server
+    follows (:mod:`agents.monitor.snapshot`).
     """
     t0 = time.monotonic() if t0 is None else t0
     plan = plan_run(scenario)
     deadline = time.monotonic() + plan.startup_s
-    monitor = Monitor(session, scenario, plan, keys, recover=recover, launcher_pid=launcher_pid)
+    monitor = Monitor(session, scenario, plan, keys, recover=recover, launcher_pid=launcher_pid,
+                      snapshots=snapshots)
     if live_out is not None and not plan.tracking:
         monitor.live = LiveFolder(live_out, scenario, monitor.collector)
     status, reason, t_start, t_end = "completed", "", None, None
@@ -55,12 +59,23 @@ def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=Non
         status, reason = "interrupted", "the launcher died" if monitor.launcher_gone else "interrupted by the user"
         monitor.abort()
     finally:
+        if monitor.snapshots is not None:
+            monitor.snapshots.update(force=True)
+        cpu_s = _cpu_s()
         monitor.close()
         if monitor.live is not None:
             monitor.live.update(force=True)
             monitor.live.close()
     t_end = t_end or time.monotonic()
-    return _result(scenario, monitor, status, reason, t0, t_start, t_end)
+    result = _result(scenario, monitor, status, reason, t0, t_start, t_end)
+    result.timing["monitor_cpu_s"] = cpu_s
+    return result
+
+
+def _cpu_s():
+    """Return the CPU seconds of this process so far (every thread)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
 
 
 def final_status(scenario, collector, status="completed", reason=""):
@@ -111,7 +126,7 @@ def _result(scenario, monitor, status, reason, t0, t_start, t_end):
 
 
 def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=None, t0=None,
-                zenoh_config=None, recover=False, launcher_pid=None, quiet=True):
+                zenoh_config=None, recover=False, launcher_pid=None, quiet=True, snapshots=False):
     """Run the monitor of ``run_id``; write the results folder (or a result file); return the exit code.
 
     ``quiet=False`` (``swarm monitor`` on a terminal) draws the progress line ``swarm run`` draws.
@@ -133,7 +148,7 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
         progress = follow_progress(session, keys, bar) if bar.enabled else None
         try:
             result = monitor_run(session, scenario, keys, t0=t0, recover=recover, live_out=out,
-                                 launcher_pid=launcher_pid)
+                                 launcher_pid=launcher_pid, snapshots=snapshots)
         finally:
             if progress is not None:
                 progress.undeclare()
@@ -170,7 +185,10 @@ def main(argv=None):
     parser.add_argument("--launcher-pid", type=int, help="the launcher: its death interrupts the run")
     parser.add_argument("--recover", action="store_true",
                         help="replace a monitor that died: recover the steps it missed")
+    parser.add_argument("--snapshots", action="store_true",
+                        help="publish the snapshots the live Foxglove server follows (swarm run --foxglove)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     return run_monitor(load_scenario(args.scenario), args.run_id, args.connect, out=args.out,
                        plots=not args.no_plots, result_file=args.result_file, zenoh_config=args.zenoh_config,
-                       t0=args.launched_at, recover=args.recover, launcher_pid=args.launcher_pid)
+                       t0=args.launched_at, recover=args.recover, launcher_pid=args.launcher_pid,
+                       snapshots=args.snapshots)

@@ -1,12 +1,15 @@
 """``swarm run --foxglove``: the run's channels served live over the Foxglove WebSocket protocol.
 
 A process of its own (``python -m agents.record.live``, started by :func:`open_foxglove`), as the
-live view is (:mod:`agents.view.live`): it follows the run through the router with the live
-view's listening client (:class:`agents.view.feed.ZenohFeed`, which never blocks the run and
-does not subscribe to the round messages), and :class:`FoxgloveHub` logs each complete step
-the feed's model hands over on :class:`agents.record.channels.Channels` of the SDK's server
-(``foxglove.start_server``). It prints one JSON line ``{"port": P}`` on stdout once it serves,
-then waits on stdin; a line (or end of file) ends it, and it prints its CPU seconds,
+live view is (:mod:`agents.view.live`). It follows one key of the run, ``snapshot``: the
+monitor, started with ``--snapshots`` in such a run, publishes there the latest complete step
+at most every :data:`agents.monitor.snapshot.PERIOD_S` (the agents' positions and the step's
+figures, :mod:`agents.transport.snapshotcodec`), so this process decodes no telemetry and the
+router fans the telemetry out to no one more. :class:`SnapshotFeed` reads the key on a thread
+(a ring channel: a server that falls behind drops the oldest, never holds up the session);
+:class:`FoxgloveHub` logs each snapshot on :class:`agents.record.channels.Channels` of the SDK's
+server (``foxglove.start_server``). It prints one JSON line ``{"port": P}`` on stdout once it
+serves, then waits on stdin; a line (or end of file) ends it, and it prints its CPU seconds,
 ``{"foxglove_cpu_s": ..., "foxglove_follow_cpu_s": ...}`` (all of them, and those since it serves).
 
 Usage::
@@ -22,18 +25,24 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 
 import numpy as np
 
-__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "FoxgloveHub", "FoxgloveProcess", "main", "open_foxglove"]
+from agents.transport import wire
+
+__all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "FoxgloveHub", "FoxgloveProcess", "SnapshotFeed", "main",
+           "open_foxglove"]
 
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
 #: How long the launcher waits for the server to listen, and for it to end, in s.
 START_TIMEOUT_S, CLOSE_TIMEOUT_S = 30.0, 10.0
+#: How often the feed drains the snapshot key, in s; snapshots it holds between two drains.
+POLL_S, RING = 0.05, 64
 
 
 class FoxgloveHub:
-    """A :class:`agents.view.server.Hub` stand-in: the feed's ``points`` as Foxglove messages.
+    """The monitor's snapshots as Foxglove messages.
 
     Parameters
     ----------
@@ -43,56 +52,55 @@ class FoxgloveHub:
     """
 
     def __init__(self, channels, stage, scenario):
+        from scenarios.tracking_schema import tracking_spec
+
         self.channels, self.stage, self.scenario = channels, stage, scenario
-        self.law = scenario.law()
+        self.spec = tracking_spec(scenario)
         self.target = np.asarray(scenario.target, dtype=float)
         n = scenario.n
         self.edges = [(i, j) for i in range(n) for j in range(i + 1, n)] if scenario.all_to_all else \
             [tuple(int(v) for v in e) for e in _plan_edges(scenario)]
-        self.model = None  # set once the feed exists: its collector holds the exact positions
         self.logged = 0
+        #: Messages on the snapshot key that were not used, by reason.
+        self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
 
-    def publish(self, kind, data):
-        """Take one event of the live model (only ``points`` matter here).
+    def take(self, snapshots):
+        """Log the snapshots that arrived since the last drain, in order.
 
-        Every step of the event goes on the figures channel; the scene and the frames only of
-        its last step (an event comes every :data:`agents.view.feed.TICK_S`: what a panel shows
-        is the current step, and building scenes is most of the cost). Nothing is built while no
-        client subscribes to any of the channels.
+        Each goes on the figures channel; the scene and the frames only the last (what a panel
+        shows is the current step). Nothing is built while no client subscribes to any channel.
         """
-        if kind != "points" or self.model is None or not data["steps"] or not self.channels.has_sinks():
-            return  # nothing to do while no client subscribes
+        if not snapshots or not self.channels.has_sinks():
+            return
         from agents.record.scene import figures
 
-        last = len(data["steps"]) - 1
-        for n, (k, err, cons, _) in enumerate(data["steps"]):
-            frame = self.frame(k, err, cons)
-            if n == last:
-                self.channels.log(self.stage, frame)
-                self.logged += 1
-            else:
-                self.channels.figures.log(figures(frame), log_time=frame.log_time)
+        for snap in snapshots[:-1]:
+            frame = self.frame(snap)
+            self.channels.figures.log(figures(frame), log_time=frame.log_time)
+        self.channels.log(self.stage, self.frame(snapshots[-1]))
+        self.logged += 1
 
     def edges_at(self, k):
         """Return the links of step ``k`` (the run's fixed graph; every pair for the all-to-all law)."""
         return self.edges
 
-    def frame(self, k, err, cons):
-        """Return the :class:`~agents.record.scene.Frame` of complete step ``k`` (the reported positions)."""
+    def frame(self, snap):
+        """Return the :class:`~agents.record.scene.Frame` of one :class:`~agents.transport.snapshotcodec.Snapshot`."""
         from agents.record.scene import Frame
 
-        model, sc = self.model, self.scenario
-        spec, h = model.spec, float(sc["control"]["step"])
-        s = np.array(model.collector.positions[k], dtype=float)
+        k, sc, spec = snap.step, self.scenario, self.spec
         edges = self.edges_at(k)
-        frame = Frame(step=k, t=k * h, positions=s, target=self.target, edges=edges,
-                      numbers={"optimality_error": err, "consensus_error": cons,
-                               "V_E": float(self.law.potential.value(s)), "edges": len(edges)})
+        numbers = {name: snap.figures[name] for name in ("optimality_error", "consensus_error", "V_E")}
+        numbers["edges"] = len(edges)
+        if not sc.all_to_all:
+            numbers["bytes"] = snap.figures["bytes"]
+        frame = Frame(step=k, t=k * float(sc["control"]["step"]), positions=snap.positions, target=self.target,
+                      edges=edges, numbers=numbers)
         if spec is not None:
             j = min(k // spec.gradient_steps, spec.steps - 1)
             frame.t = k * spec.dt / spec.gradient_steps
             frame.target = np.asarray(spec.motion.position(j * spec.dt), dtype=float)
-            frame.estimate = model.estimates.get(j)
+            frame.estimate = snap.estimate
         return frame
 
 
@@ -102,24 +110,83 @@ def _plan_edges(scenario):
     return plan_run(scenario).edges()
 
 
+class SnapshotFeed:
+    """Follow the monitor's snapshots of one run and hand them to ``hub``, on a daemon thread.
+
+    It opens its own client session of the run's router, subscribes to ``snapshot`` only (a
+    ring channel), declares no token and publishes nothing.
+    """
+
+    def __init__(self, scenario, run_id, endpoint, hub, *, zenoh_config=None):
+        import zenoh
+
+        from agents.transport.zconfig import client_config
+
+        keys = wire.Keys(run_id)
+        self.hub, self.run = hub, keys.run
+        self.n, self.d, self.tracking = scenario.n, scenario.dim, hub.spec is not None
+        self.session = zenoh.open(client_config(endpoint, timeout_s=scenario.timeout_s, zenoh_config=zenoh_config))
+        self._sub = self.session.declare_subscriber(keys.snapshot, zenoh.handlers.RingChannel(RING))
+        self._lock, self._stop = threading.Lock(), threading.Event()
+        self.error = None
+        self._thread = threading.Thread(target=self._main, name="swarm-foxglove-feed", daemon=True)
+        self._thread.start()
+
+    def _main(self):
+        try:
+            while not self._stop.is_set():
+                with self._lock:
+                    self._drain()
+                self._stop.wait(POLL_S)
+        except Exception as exc:  # noqa: BLE001 - the server must never take the run down
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _drain(self):
+        from agents.transport.snapshotcodec import decode_snapshot
+
+        drops, batch = self.hub.drops, []
+        while (sample := self._sub.try_recv()) is not None:
+            msg = wire.decode_counted(sample.payload.to_bytes(), self.run, drops)
+            if msg is None:
+                continue
+            try:
+                batch.append(decode_snapshot(msg, self.n, self.d, self.tracking))
+            except wire.Dropped as exc:
+                drops[exc.reason] += 1
+        self.hub.take(batch)
+
+    def close(self):
+        """Stop the reader (after a last drain) and close the session."""
+        self._stop.set()
+        self._thread.join(5.0)
+        with self._lock:
+            try:
+                self._drain()
+            except Exception:  # noqa: BLE001 - the session may be closing already
+                pass
+        try:
+            self._sub.undeclare()
+        except Exception:  # noqa: BLE001
+            pass
+        self.session.close()
+
+
 def serve(scenario, run_id, endpoint, *, host=DEFAULT_HOST, port=DEFAULT_PORT, zenoh_config=None):
     """Start the server and the feed; return ``(server, feed, hub)``."""
     import foxglove
 
     from agents.record.channels import Channels
     from agents.record.source import stage_of
-    from agents.view.feed import ZenohFeed
 
     context = foxglove.Context()
     server = foxglove.start_server(name=f"swarm {scenario.name}", host=host, port=port, context=context)
     hub = FoxgloveHub(Channels(context), stage_of(scenario), scenario)
     hub.context = context  # the channels close when their context is collected
     try:
-        feed = ZenohFeed(scenario, run_id, endpoint, hub, zenoh_config=zenoh_config, meta=False)
+        feed = SnapshotFeed(scenario, run_id, endpoint, hub, zenoh_config=zenoh_config)
     except Exception:
         server.stop()
         raise
-    hub.model = feed.model
     return server, feed, hub
 
 
@@ -148,8 +215,8 @@ def main(argv=None):
     feed.close()
     server.stop()
     total = _cpu_s()
-    print(json.dumps({"foxglove_cpu_s": total, "foxglove_follow_cpu_s": total - serving, "steps_logged": hub.logged}),
-          flush=True)
+    print(json.dumps({"foxglove_cpu_s": total, "foxglove_follow_cpu_s": total - serving, "steps_logged": hub.logged,
+                      "dropped": hub.drops}), flush=True)
     return 0
 
 

@@ -21,7 +21,8 @@ whose :attr:`Message.header` is every header field (:class:`Header`) and
 :attr:`Message.blocks` the payload cut into its rows (docs/transport.md, "Wire format", is
 the full specification). It raises :class:`Dropped` with the reason a receiver counts a
 message under (:data:`DROP_REASONS`); shape checks are the receiver's, who knows what it
-expects, and so are the finiteness checks of TELEMETRY (whose finite rows are kept).
+expects, and so are the finiteness checks of TELEMETRY (whose finite rows are kept) and of
+SNAPSHOT (whose NaN mark what a step does not define).
 """
 
 import hashlib
@@ -108,6 +109,11 @@ KINDS.update({RANGE: "range", ESTIMATE: "estimate"})
 #: payload is the compressor's bytes (:mod:`consensus.network.compress`), any length, not float64.
 PACKED = 22
 KINDS[PACKED] = "packed"
+#: SNAPSHOT (monitor, on ``snapshot``, only in a run served live with ``swarm run --foxglove``):
+#: the latest complete step, at most every :data:`agents.monitor.snapshot.PERIOD_S`
+#: (:mod:`agents.transport.snapshotcodec`); NaN marks what is not defined.
+SNAPSHOT = 23
+KINDS[SNAPSHOT] = "snapshot"
 
 
 class Dropped(ValueError):
@@ -242,8 +248,9 @@ def decode(buf, run=None):
         return Message(kind, sender, step, rnd, degree, stop,
                        np.frombuffer(buf, dtype=np.uint8, offset=HEADER.size), tag, flags)
     payload = np.frombuffer(buf, dtype=_F8, offset=HEADER.size)
-    # A telemetry batch keeps its finite rows: the monitor sorts them (a diverging run).
-    if kind != TELEMETRY and not np.isfinite(payload).all():
+    # A telemetry batch keeps its finite rows: the monitor sorts them (a diverging run); a
+    # snapshot's NaN are the numbers a step does not define.
+    if kind not in (TELEMETRY, SNAPSHOT) and not np.isfinite(payload).all():
         raise Dropped("non_finite", f"from sender {sender}")
     return Message(kind, sender, step, rnd, degree, stop, payload, tag, flags)
 
@@ -273,6 +280,8 @@ class Keys:
         self.join = f"{self.root}/join"
         #: The fusion's target estimate of every time step (tracking runs).
         self.estimate = f"{self.root}/estimate"
+        #: The monitor's snapshots of the latest complete step (runs served with --foxglove).
+        self.snapshot = f"{self.root}/snapshot"
 
     def state(self, i):
         """Return the key of sensor ``i``'s round messages."""

@@ -14,7 +14,7 @@ import numpy as np
 from consensus.faults.runs import survivor_bound
 from consensus.problem.placement import PlacementError, bearings, fisher_G
 
-__all__ = ["as_list", "step_measures"]
+__all__ = ["as_list", "run_step_measures", "step_measures"]
 
 
 def step_measures(law, s, G_hat, alive, *, law_for_consensus=None, bounds=None):
@@ -59,6 +59,22 @@ def step_measures(law, s, G_hat, alive, *, law_for_consensus=None, bounds=None):
     except (PlacementError, ValueError, FloatingPointError):
         return None, None
     return _finite(err), _finite(consensus)
+
+
+def run_step_measures(scenario, law, spec, k, s, G_hat, alive, estimate_at, bounds=None):
+    """Return ``(optimality error, consensus error)`` of step ``k`` of a run (None where undefined).
+
+    A tracking run's (``spec`` not None) optimality error is about the true target of step k's
+    time step j, its consensus error about the estimate ``estimate_at(j)`` the sensors used
+    (None: no consensus error); otherwise :func:`step_measures` with ``law``.
+    """
+    if spec is None:
+        return step_measures(law, s, G_hat, alive, bounds=bounds)
+    j = min(k // spec.gradient_steps, spec.steps - 1)
+    truth = scenario.law(p=spec.motion.position(j * spec.dt))
+    used = estimate_at(j)
+    return step_measures(truth, s, G_hat if used is not None else None, alive, bounds=bounds,
+                         law_for_consensus=None if used is None else scenario.law(p=used))
 
 
 def _finite(value):

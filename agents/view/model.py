@@ -27,7 +27,7 @@ from agents.monitor.collector import Collector
 from agents.plan import plan_run
 from agents.transport import wire
 from agents.transport.departures import GRACE_S
-from agents.view.measures import as_list, step_measures
+from agents.view.measures import as_list, run_step_measures
 from consensus.problem.bounds import lower_bound
 from consensus.problem.law import run_all_to_all
 from scenarios.tracking_schema import tracking_spec
@@ -236,13 +236,8 @@ class LiveModel:
 
     def _measures(self, k, s, alive):
         G_hat = None if self.scenario.all_to_all else self.collector.G_hat[k]
-        if self.spec is None:
-            return step_measures(self.law, s, G_hat, alive, bounds=self._bounds)
-        j = min(k // self.spec.gradient_steps, self.spec.steps - 1)
-        truth = self.scenario.law(p=self.spec.motion.position(j * self.spec.dt))
-        used = self.estimates.get(j)
-        return step_measures(truth, s, G_hat if used is not None else None, alive, bounds=self._bounds,
-                             law_for_consensus=None if used is None else self.scenario.law(p=used))
+        return run_step_measures(self.scenario, self.law, self.spec, k, s, G_hat, alive, self.estimates.get,
+                                 bounds=self._bounds)
 
     def agent_state(self, i, now):
         """Return agent ``i``'s state: waiting, running, done, departed or silent."""
