@@ -70,3 +70,40 @@ def test_a_taken_foxglove_port_is_one_line_before_any_agent_starts(tmp_path):
     assert code == 2, err
     assert err.count("\n") == 1 and err.startswith(f"swarm: error: --foxglove-port {port}:"), err
     assert not (tmp_path / "o" / "summary.json").exists()
+
+
+@pytest.mark.slow
+def test_the_monitor_publishes_snapshots_only_for_a_run_served_live(tmp_path):
+    from agents.transport import wire
+    from agents.transport.snapshotcodec import decode_snapshot
+    from agents.transport.zconfig import open_router
+    from swarm_util import swarm
+
+    router, endpoint = open_router()
+    steps, got = 40, {}
+    try:
+        for served in (False, True):
+            run_id = f"snap-{int(served)}"
+            sub = router.declare_subscriber(wire.Keys(run_id).snapshot)
+            out = tmp_path / run_id
+            run = swarm("run", "swarm-star-ellipse-2d-n7", "--set", f"control.steps={steps}", "--connect", endpoint,
+                        "--run-id", run_id, "--out", out, "--no-plots",
+                        *(["--foxglove", "--foxglove-port", "0"] if served else []), timeout=120 + LOAD_SLACK_S)
+            assert run.returncode == 0, explain(run)
+            got[served] = [s.payload.to_bytes() for s in iter(sub.try_recv, None)]
+            sub.undeclare()
+    finally:
+        router.close()
+    assert got[False] == []  # no snapshot publisher without --foxglove
+    run = load_run(tmp_path / "snap-1")
+    scenario = run.scenario()
+    snaps = [decode_snapshot(wire.decode(b, wire.run_hash("snap-1")), scenario.n, scenario.dim, False) for b in got[True]]
+    assert snaps and [s.step for s in snaps] == sorted({s.step for s in snaps}) and snaps[-1].step == steps
+    positions, series = run.trajectory()["positions"], run.timeseries()
+    for snap in snaps:  # the agents' bits, the results folder's figures
+        k = snap.step
+        assert np.array_equal(snap.positions, positions[k])
+        row = list(series["step"]).index(k)
+        assert snap.figures["optimality_error"] == pytest.approx(series["optimality_error"][row], rel=1e-9, abs=1e-12)
+        assert snap.figures["consensus_error"] == pytest.approx(series["consensus_error"][row], rel=1e-9)
+        assert snap.figures["bytes"] == series["bytes"][row]
