@@ -2,8 +2,8 @@
 
 For each scenario the same run is made alternately without and with ``--foxglove`` (a client
 speaking the Foxglove WebSocket protocol subscribed to every channel the whole time, as the
-Foxglove app would), ``--repeat`` times; rounds/s is the monitor's ``timing.rounds_per_s``.
-Reported: the median of each, the median of the per-pair ratios (with / without), which
+Foxglove app would), ``--repeat`` pairs (every other one with ``--foxglove`` first, so that a
+load that drifts favours neither); rounds/s is the monitor's ``timing.rounds_per_s``. Reported: the median of each, the median of the per-pair ratios (with / without), which
 compares runs made under the same load, the messages the client received, the CPU of the
 server's own process (``timing.foxglove_cpu_s``, imports included; ``timing.foxglove_follow_cpu_s``,
 the part once it serves) with that part's share of one core over the run, and the monitor's
@@ -12,7 +12,7 @@ publishes the snapshots the server follows).
 
 Usage::
 
-    python benchmarks/foxglove_overhead.py                  # default scenario and cycle of 20, 3 pairs
+    python benchmarks/foxglove_overhead.py                  # default scenario and cycle of 20, 4 pairs
     python benchmarks/foxglove_overhead.py --repeat 5 --json out.json
 """
 
@@ -78,7 +78,7 @@ def measure(label, scenario, repeat):
 
 
 def main(argv=None):
-    args = parse_args(__doc__, argv)
+    args = parse_args(__doc__, argv, repeat=4)
     load_before = os.getloadavg()[0]
     results = measure_all(args, measure)
     columns = (("without", "{median_without:.0f}/s"), ("with --foxglove", "{median_with:.0f}/s"),

@@ -29,7 +29,9 @@ def interleave(label, scenario, repeat, run_once, flag, names=("plain", "with"))
     """Return ``repeat`` pairs of ``run_once(scenario, out, on)`` and their medians of rounds/s.
 
     The result: ``pairs`` (each ``{names[0]: figures, names[1]: figures}``), ``median_without``,
-    ``median_with`` and ``median_ratio`` (of the per-pair ratios with / without).
+    ``median_with`` and ``median_ratio`` (of the per-pair ratios with / without). Every other
+    pair runs the flag first, so that a load that rises (or falls) through the measurement
+    does not favour either side.
     """
     import statistics
     import tempfile
@@ -38,7 +40,8 @@ def interleave(label, scenario, repeat, run_once, flag, names=("plain", "with"))
     with tempfile.TemporaryDirectory(prefix="swarm-bench-pairs-") as tmp:
         for r in range(repeat):
             pair = {}
-            for on, name in zip((False, True), names):
+            order = list(zip((False, True), names))
+            for on, name in (order if r % 2 == 0 else order[::-1]):
                 pair[name] = run_once(scenario, os.path.join(tmp, f"{r}-{name}"), on)
                 print(f"{label} #{r + 1} {'with' if on else 'without'} {flag}: "
                       f"{pair[name]['rounds_per_s']:.0f} rounds/s", file=sys.stderr)
@@ -48,12 +51,12 @@ def interleave(label, scenario, repeat, run_once, flag, names=("plain", "with"))
             "median_with": statistics.median(on), "median_ratio": statistics.median(b / a for a, b in zip(off, on))}
 
 
-def parse_args(doc, argv):
-    """Return the arguments both scripts take: ``--repeat``, ``--cycle-steps``, ``--json``."""
+def parse_args(doc, argv, repeat=3):
+    """Return the arguments both scripts take: ``--repeat`` (default ``repeat``), ``--cycle-steps``, ``--json``."""
     import argparse
 
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=repeat)
     parser.add_argument("--cycle-steps", type=int, default=1500, help="steps of the cycle of 20 (m = 1)")
     parser.add_argument("--json", metavar="PATH")
     return parser.parse_args(argv)
