@@ -8,7 +8,8 @@ compares runs made under the same load, the messages the client received, the CP
 server's own process (``timing.foxglove_cpu_s``, imports included; ``timing.foxglove_follow_cpu_s``,
 the part once it serves) with that part's share of one core over the run, and the monitor's
 CPU without and with ``--foxglove`` (``timing.monitor_cpu_s``: with it the monitor also
-publishes the snapshots the server follows).
+publishes the snapshots the server follows) and the part it spent on them
+(``timing.snapshot_cpu_s``).
 
 Usage::
 
@@ -59,7 +60,7 @@ def run_once(scenario, out, *, live, timeout_s=600):
                "monitor_cpu_s": timing["monitor_cpu_s"]}
     if live:
         figures.update(counts, foxglove_cpu_s=timing["foxglove_cpu_s"], follow_cpu_s=timing["foxglove_follow_cpu_s"],
-                       launch_to_end_s=timing["launch_to_end_s"])
+                       launch_to_end_s=timing["launch_to_end_s"], snapshot_cpu_s=timing["snapshot_cpu_s"])
     return figures
 
 
@@ -73,7 +74,8 @@ def measure(label, scenario, repeat):
                median_follow_cpu_s=statistics.median(f["follow_cpu_s"] for f in live),
                median_core_share=statistics.median(f["follow_cpu_s"] / f["wall_s"] for f in live),
                median_monitor_cpu_s_without=statistics.median(p["plain"]["monitor_cpu_s"] for p in res["pairs"]),
-               median_monitor_cpu_s_with=statistics.median(f["monitor_cpu_s"] for f in live))
+               median_monitor_cpu_s_with=statistics.median(f["monitor_cpu_s"] for f in live),
+               median_snapshot_cpu_s=statistics.median(f["snapshot_cpu_s"] for f in live))
     return res
 
 
@@ -85,7 +87,7 @@ def main(argv=None):
                ("ratio", "{median_ratio:.3f}"), ("messages", "{median_messages:.0f}"),
                ("server CPU", "{median_server_cpu_s:.2f} s"), ("following", "{median_follow_cpu_s:.2f} s"),
                ("of a core", "{share:.1f} %"), ("monitor CPU w/o", "{median_monitor_cpu_s_without:.2f} s"),
-               ("monitor CPU with", "{median_monitor_cpu_s_with:.2f} s"))
+               ("monitor CPU with", "{median_monitor_cpu_s_with:.2f} s"), ("snapshots", "{median_snapshot_cpu_s:.3f} s"))
     print(f"{'scenario':34s}" + "".join(f" {name:>16s}" for name, _ in columns))
     for res in results:
         print(f"{res['scenario']:34s}" + "".join(f" {fmt.format(share=100 * res['median_core_share'], **res):>16s}"
@@ -93,7 +95,8 @@ def main(argv=None):
     note = ("medians of {n}: rounds/s; ratio of the per-pair rounds/s with/without; messages the client received; "
             "the server process's CPU (timing.foxglove_cpu_s), the part after it served (imports and set-up "
             "excluded: timing.foxglove_follow_cpu_s) and that part's share of one core over the run's wall_s; the "
-            "monitor's CPU to the end of the collection without and with --foxglove (timing.monitor_cpu_s); {when}, "
+            "monitor's CPU to the end of the collection without and with --foxglove (timing.monitor_cpu_s) and the part "
+            "it spent on the snapshots (timing.snapshot_cpu_s); {when}, "
             "load average {before:.1f} before, {after:.1f} after")
     print("(" + note.format(n=args.repeat, when=time.strftime("%Y-%m-%d %H:%M"), before=load_before,
                             after=os.getloadavg()[0]) + ")")

@@ -95,7 +95,10 @@ def test_the_monitor_publishes_snapshots_only_for_a_run_served_live(tmp_path):
     finally:
         router.close()
     assert got[False] == []  # no snapshot publisher without --foxglove
+    assert "snapshot_cpu_s" not in load_run(tmp_path / "snap-0").summary["timing"]
     run = load_run(tmp_path / "snap-1")
+    timing = run.summary["timing"]
+    assert 0 <= timing["snapshot_cpu_s"] <= timing["monitor_cpu_s"]
     scenario = run.scenario()
     snaps = [decode_snapshot(wire.decode(b, wire.run_hash("snap-1")), scenario.n, scenario.dim, False) for b in got[True]]
     assert snaps and [s.step for s in snaps] == sorted({s.step for s in snaps}) and snaps[-1].step == steps

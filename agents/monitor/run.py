@@ -69,6 +69,8 @@ def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=Non
     t_end = t_end or time.monotonic()
     result = _result(scenario, monitor, status, reason, t0, t_start, t_end)
     result.timing["monitor_cpu_s"] = cpu_s
+    if monitor.snapshots is not None:
+        result.timing["snapshot_cpu_s"] = monitor.snapshots.cpu_s
     return result
 
 

@@ -46,20 +46,21 @@ class Snapshots:
         self._pub = session.declare_publisher(keys.snapshot, congestion_control=zenoh.CongestionControl.DROP)
         self._bounds = {}
         self._last = -np.inf
-        #: The last step sent (-1: none yet), and how many were sent.
-        self.sent, self.count = -1, 0
+        #: The last step sent (-1: none yet), how many were sent, and the CPU seconds spent here.
+        self.sent, self.count, self.cpu_s = -1, 0, 0.0
         self._bytes, self._bytes_upto = 0, 0
 
     def update(self, *, force=False):
         """Send the latest complete step if it is new and :data:`PERIOD_S` has passed (or ``force``)."""
+        started = time.thread_time()
         c = self.collector
         k = c.complete if c.converged_at is None else min(c.complete, c.converged_at)
         now = time.monotonic()
-        if k <= self.sent or (not force and now - self._last < PERIOD_S):
-            return
-        self._last = now
-        self._pub.put(self.encode(k))
-        self.sent, self.count = k, self.count + 1
+        if k > self.sent and (force or now - self._last >= PERIOD_S):
+            self._last = now
+            self._pub.put(self.encode(k))
+            self.sent, self.count = k, self.count + 1
+        self.cpu_s += time.thread_time() - started
 
     def estimate_at(self, j):
         """Return the fusion's estimate of time step ``j``, or None (none yet, or no central fusion)."""
