@@ -11,7 +11,9 @@ topic                   schema (encoding)           one message a step
                         (JSON, jsonschema)          consensus_error, V_E[, edges, bytes]
 ======================  ==========================  ==========================================
 
-Every message's log time is the step's simulated time in ns (:attr:`Frame.log_time`).
+Every message's log time is the step's simulated time in ns (:attr:`Frame.log_time`). A
+recording has every step; the live server (:mod:`agents.record.live`) logs the steps of the
+monitor's snapshots, a few a second.
 """
 
 import json
