@@ -61,6 +61,7 @@ class FoxgloveHub:
         self.edges = [(i, j) for i in range(n) for j in range(i + 1, n)] if scenario.all_to_all else \
             [tuple(int(v) for v in e) for e in _plan_edges(scenario)]
         self.logged = 0
+        self.model = None
         #: Messages on the snapshot key that were not used, by reason.
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
 
