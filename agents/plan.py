@@ -20,7 +20,7 @@ from consensus.tracking.weighted import block_size
 from scenarios.fields import ScenarioError
 from scenarios.tracking_schema import gradient_step_count
 
-__all__ = ["RunPlan", "check_supported", "estimator_setup", "faults_of", "plan_run"]
+__all__ = ["RunPlan", "check_supported", "estimator_setup", "faults_of", "plan_run", "range_of"]
 
 #: The resolved ``[faults]`` table of a scenario without one.
 NO_FAULTS = {"crashes": [], "stalls": [], "loss": 0.0, "delay_s": 0.0}
@@ -77,6 +77,14 @@ class RunPlan:
     fusion: str | None = None
     #: ``tracking.consensus`` of a consensus-fusion run (what its information block holds).
     consensus: str = "measurements"
+    #: ``(network.radius, network.hysteresis)`` of a run with ``network.links = "range"``
+    #: (the links of each step follow the positions, :mod:`agents.agent.range_sensor`), else None.
+    range_links: tuple | None = None
+
+    @property
+    def moving_links(self):
+        """Return True for a run whose links follow the positions (``network.links = "range"``)."""
+        return self.range_links is not None
 
     @property
     def consensus_fusion(self):
@@ -135,6 +143,7 @@ class RunPlan:
 def plan_run(scenario):
     """Return the :class:`RunPlan` of a validated scenario."""
     n, timeout_s = scenario.n, scenario.timeout_s
+    ranged = range_of(scenario)
     if scenario.all_to_all:
         lists = [tuple(j for j in range(n) if j != i) for i in range(n)]
         estimator = None
@@ -145,14 +154,27 @@ def plan_run(scenario):
         n=n, dim=scenario.dim, neighbours=tuple(lists), degrees=tuple(len(nb) for nb in lists),
         estimator=estimator, tracking="tracking" in scenario.resolved,
         survives_departures=estimator is not None and (get_estimator(estimator).survives_departures
-                                                       or "faults" in scenario.resolved),
+                                                       or "faults" in scenario.resolved or ranged is not None),
         steps=gradient_step_count(scenario), timeout_s=timeout_s,
         startup_s=timeout_s + 30.0 + 0.6 * n,
         lease_ms=int(1000 * (2.0 * timeout_s + 1.0)),
         monitor_timeout_s=timeout_s + max(1.0, 0.5 * timeout_s),
         fusion=scenario.resolved["tracking"].get("fusion", "central") if "tracking" in scenario.resolved else None,
         consensus=scenario.resolved.get("tracking", {}).get("consensus", "measurements"),
+        range_links=ranged,
     )
+
+
+def range_of(scenario):
+    """Return ``(radius, hysteresis)`` of a scenario with ``network.links = "range"``, else None.
+
+    Such a run survives departures (heard-degree Metropolis weights, ``node.forget`` and
+    ``node.admit`` as links go down and come up).
+    """
+    net = scenario.resolved.get("network") or {}
+    if net.get("links") != "range":
+        return None
+    return float(net["radius"]), float(net.get("hysteresis", 0.0))
 
 
 def check_supported(scenario):

@@ -1,5 +1,8 @@
 """Which link and which sensor loop a run plan asks for: the one place that knows every role.
 
+- a run whose links follow the positions (``network.links = "range"``): a
+  :class:`~agents.transport.range_link.RangeLink` and the
+  :class:`~agents.agent.range_sensor.RangeSensor` loop;
 - a run that survives departures (estimator ``"flow"`` or a ``[faults]`` table): a
   :class:`~agents.transport.robust_link.RobustLink` and the
   :class:`~agents.agent.robust.RobustSensor` loop;
@@ -18,11 +21,13 @@ finite-time plan (:mod:`agents.agent.fingerprint`).
 
 from agents.agent.consensus_tracking import ConsensusTrackingSensor
 from agents.agent.fingerprint import consensus_fingerprint, tag_floats
+from agents.agent.range_sensor import RangeSensor
 from agents.agent.robust import RobustSensor
 from agents.agent.sensor import Sensor
 from agents.agent.tracking import TrackingSensor
 from agents.plan import faults_of
 from agents.transport.link import SensorLink
+from agents.transport.range_link import RangeLink
 from agents.transport.robust_link import RobustLink
 from consensus.estimators.registry import get as get_estimator
 from consensus.estimators.sparse import sparse_form
@@ -41,6 +46,9 @@ def open_link(session, keys, scenario, plan, i):
         return link
     faults = faults_of(scenario)
     estimator = sparse_form(get_estimator(plan.estimator), scenario["network"])
+    if plan.moving_links:
+        return RangeLink(*args, flow=estimator.per_neighbour, loss=faults["loss"], delay_s=faults["delay_s"],
+                         seed=scenario.seed)
     return RobustLink(*args, flow=estimator.per_neighbour, loss=faults["loss"],
                       delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, **widths)
 
@@ -53,6 +61,8 @@ def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline)
         sensor = TrackingSensor(scenario, plan, i, link, heard_degrees, session, keys)
         sensor.join_fusion(deadline)
         return sensor
+    if plan.moving_links:
+        return RangeSensor(scenario, plan, i, link, heard_degrees)
     if plan.survives_departures:
         return RobustSensor(scenario, plan, i, link, heard_degrees)
     return Sensor(scenario, plan, i, link, heard_degrees)

@@ -114,13 +114,21 @@ class Sensor:
         """Return this sensor's estimator node with local term ``phi`` (at its start, or a rejoin)."""
         return self.estimator.node(self.setup, self.params, self.i, phi)
 
+    #: Round 0 goes out after the move even for an estimator that sends it before (range
+    #: links: every round message of step k carries the position after the move of step k).
+    moves_first = False
+
     def top_of_step(self, k):
         """What happens at the top of step ``k`` before the law is asked for (faults, rejoins)."""
+
+    def after_move(self, k, s):
+        """What happens right after the move of step ``k`` to ``s`` (range links publish ``s``)."""
 
     def run_estimator(self, start=0):
         """Run the steps from ``start`` on; return the last step reported (see the module)."""
         link, i, io = self.link, self.i, self.io
-        before, rounds, hood = self.estimator.sends_before_move, self.rounds, io.hood
+        before = self.estimator.sends_before_move and not self.moves_first
+        rounds, hood = self.rounds, io.hood
         law = self.wait_for_law(start)
         s = tuple(float(v) for v in self.s0)
         phi = law.local(i).phi(s)
@@ -134,6 +142,7 @@ class Sensor:
                 io.send(k, 0, node.message(0, hood()))
             s = local.move(s, [scale * v for v in node.x])
             check_finite(i, k + 1, s)
+            self.after_move(k, s)
             phi_new = local.phi(s)
             node.inject(phi_new, phi)
             phi = phi_new

@@ -108,6 +108,11 @@ KINDS.update({RANGE: "range", ESTIMATE: "estimate"})
 #: payload is the compressor's bytes (:mod:`consensus.network.compress`), any length, not float64.
 PACKED = 22
 KINDS[PACKED] = "packed"
+#: POSITION (agent, on ``pos/<i>``; range links only): ``step`` k, payload the sender's
+#: position s^k (d numbers) at the start of step k, published right after its move of step
+#: k - 1; ``degree``: its degree in that step's links.
+POSITION = 23
+KINDS[POSITION] = "position"
 
 
 class Dropped(ValueError):
@@ -273,6 +278,8 @@ class Keys:
         self.join = f"{self.root}/join"
         #: The fusion's target estimate of every time step (tracking runs).
         self.estimate = f"{self.root}/estimate"
+        #: Every sensor's position at each step (range links).
+        self.all_positions = f"{self.root}/pos/*"
 
     def state(self, i):
         """Return the key of sensor ``i``'s round messages."""
@@ -285,6 +292,10 @@ class Keys:
     def alive(self, i):
         """Return the liveliness key of sensor ``i``."""
         return f"{self.root}/alive/{i}"
+
+    def position(self, i):
+        """Return the key of sensor ``i``'s position at each step (range links)."""
+        return f"{self.root}/pos/{i}"
 
     def range(self, i):
         """Return the key of sensor ``i``'s range measurements (tracking runs)."""
