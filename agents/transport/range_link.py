@@ -143,12 +143,12 @@ class RangeLink(RobustLink):
 
     def _other(self, j, msg, step, rnd):
         if msg.kind == wire.HELLO and msg.sender == j:
-            self._hello(j, msg)  # a link-up handshake (its or another link's): no drop
+            self._linkup_hello(j, msg)  # a link-up handshake (its or another link's): no drop
         else:
             super()._other(j, msg, step, rnd)
 
     # -- links that come up --------------------------------------------------------
-    def _hello(self, j, msg):
+    def _linkup_hello(self, j, msg):
         linking = self._linking
         if linking is not None and msg.step == linking[0]:
             linking[1].add(j)
@@ -212,7 +212,7 @@ class RangeLink(RobustLink):
             if len(raw) >= wire.HEADER.size and raw[5] == wire.HELLO:
                 msg = wire.decode_counted(raw, self.run, self.drops)
                 if msg is not None and msg.sender == j:
-                    self._hello(j, msg)
+                    self._linkup_hello(j, msg)
                 continue
             self._take(j, raw, step, -1)  # a round message of this step: kept for its round
         return got
