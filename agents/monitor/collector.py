@@ -60,6 +60,9 @@ class Collector:
         self.converged_at = None
         #: ``(step, what)`` of the first step an agent reported as not finite (None: none).
         self.diverged = None
+        #: The step at which the run failed on its own terms (a range graph that split): the
+        #: result keeps the steps up to it. None: the run did not.
+        self.failed_at = None
 
     @property
     def positions(self):
@@ -166,6 +169,8 @@ class Collector:
         """Return the number of steps the result keeps (cut at the converged step)."""
         if self.converged_at is not None:
             return self.converged_at
+        if self.failed_at is not None:
+            return min(self.failed_at, max(self.complete, 0))
         return max(self.complete, 0)
 
     def history(self):

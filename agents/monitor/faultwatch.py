@@ -30,6 +30,8 @@ class FaultWatch:
     def __init__(self, scenario, plan):
         self.n = plan.n
         self.tolerant = plan.survives_departures
+        #: Range links: a split is decided from the links of each step (:mod:`agents.monitor.range_watch`), not here.
+        self.moving_links = plan.moving_links
         self._scenario, self._graph = scenario, None
         faults = faults_of(scenario)
         self.faults = faults
@@ -96,9 +98,11 @@ class FaultWatch:
                 "silence_s": None if lost_at is None or heard_at is None else max(lost_at - heard_at, 0.0),
             }
             alive = [j not in self.departed for j in range(self.n)]
-            parts = survivor_components(self.graph, alive)
-            if not parts:
+            if not any(alive):
                 return f"every agent left the run (the last: agent {i}, after step {last})"
+            if self.moving_links:
+                continue
+            parts = survivor_components(self.graph, alive)
             if len(parts) > 1:
                 return (f"agent {i} left the run after step {last}: the survivors' graph is disconnected "
                         f"into components {parts}")

@@ -105,6 +105,8 @@ class MessagesMixin:
         complete = self.collector.update()
         if complete is None:
             return
+        if self.range_watch is not None:
+            self.follow_links()
         now = time.monotonic()
         if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps:
             self._last_progress = now

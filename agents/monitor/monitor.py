@@ -35,6 +35,7 @@ from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
 from agents.monitor.messages import DONE_GRACE_S, PROGRESS_PERIOD_S, MessagesMixin, RunFailed
 from agents.fingerprint import fingerprint
+from agents.monitor.range_watch import RangeWatch
 from agents.monitor.recovery import Recovery
 from agents.monitor.startup import startup_failure
 from agents.results.ids import agent_ids
@@ -65,6 +66,8 @@ class Monitor(MessagesMixin):
         self._put = zenoh.SampleKind.PUT
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
+        #: The links of every step of a range run, recomputed from the positions (None: fixed links).
+        self.range_watch = RangeWatch(scenario, plan) if plan.moving_links else None
         self._silence_started = self._diverging = False
         self._fingerprint = fingerprint(scenario.resolved)
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
@@ -218,6 +221,15 @@ class Monitor(MessagesMixin):
             watchdog.waiting_key = self._wake_key
             self._handle(self._telemetry.recv())
         watchdog.waiting_key = None
+        if self.range_watch is not None:
+            self.follow_links(final=True)
+
+    def follow_links(self, final=False):
+        """Decide the links of the steps now known (range links); a split fails the run at its step."""
+        reason = self.range_watch.follow(self.collector, final)
+        if reason is not None:
+            self.collector.failed_at = self.range_watch.decided
+            raise RunFailed(reason)
 
     def _check_launcher(self):
         """A launcher killed outright (kill -9) cannot stop the run: end it here, as interrupted."""
