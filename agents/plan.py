@@ -183,8 +183,6 @@ def check_supported(scenario):
     if ctl["integrator"] != "euler":
         raise ScenarioError(f"control.integrator: {ctl['integrator']!r} is not available on the "
                             "processes engine (euler only); use --engine reference")
-    if scenario.links == "range":
-        raise ScenarioError('network.links: "range" does not run on the processes engine; use --engine reference')
 
 
 def estimator_setup(scenario, plan):

@@ -25,15 +25,23 @@ A split of the live sensors' graph is the monitor's verdict (it recomputes every
 links from the positions reported, :class:`consensus.network.range_links.RangeLinks`).
 """
 
-from collections import Counter
-
-import numpy as np
-
+from agents.agent.exits import Isolated
 from agents.agent.robust import RobustSensor
 from agents.plan import faults_of
-from consensus.network.range_links import range_pairs
+from consensus.network.range_links import link_up as rule, pair_d2, thresholds
 
-__all__ = ["RangeSensor"]
+__all__ = ["KEEP_STEPS", "RangeSensor", "Unheard", "WATCH_SIDES"]
+
+#: A sensor last heard within this many cell sides (``radius + hysteresis``) of this one is
+#: waited for at the top of each step.
+WATCH_SIDES = 1.5
+#: Steps of its own positions (and of the sensors it decided its links with) a sensor keeps:
+#: a position that arrives later than the step it is of is checked against them.
+KEEP_STEPS = 64
+
+
+class Unheard(Isolated):
+    """A sensor came within ``radius + hysteresis`` of this one before this one heard it."""
 
 
 class RangeSensor(RobustSensor):
@@ -50,58 +58,82 @@ class RangeSensor(RobustSensor):
 
     def __init__(self, scenario, plan, i, link, heard_degrees):
         super().__init__(scenario, plan, i, link, heard_degrees)
-        self.radius, self.hysteresis = plan.range_links
+        radius, hysteresis = plan.range_links
+        self.r2, self.R2 = thresholds(radius, hysteresis)
+        self.watch2 = (WATCH_SIDES * (radius + hysteresis)) ** 2
         #: Sensor -> the step it leaves at (``faults.crashes`` of mode "exit").
         self.leaves_at = {c["agent"]: c["step"] for c in faults_of(scenario)["crashes"] if c["mode"] == "exit"}
-        #: The last position known of every sensor (s^k at the top of step k).
-        self.positions = [tuple(float(v) for v in row) for row in scenario.positions]
+        #: The latest position heard of every other sensor, ``(step, s)`` (the scenario's at the start).
+        self.known = {j: (0, tuple(float(v) for v in row)) for j, row in enumerate(scenario.positions) if j != i}
+        #: This sensor's position at each recent step; the sensors it decided each recent step's links with.
+        self.own, self.decided = {0: tuple(float(v) for v in self.s0)}, {}
         #: The sensors out of the run (as of the top of the current step).
         self.out = set()
-        #: The links of the current step, ``(a, b)`` with ``a < b``.
-        self.pairs = np.asarray(plan.edges(), dtype=np.int64).reshape(-1, 2)
+        link.positions.on_heard = self._heard
 
     def n_alive(self):
         """Return how many sensors are in the run as of the top of this step (the same in every sensor)."""
         return self.n - len(self.out)
 
     def after_move(self, k, s):
-        self.positions[self.i] = tuple(s)
+        self.own[k + 1] = tuple(s)
         self.link.publish_position(k + 1, s)
+
+    def _heard(self, j, step, s):
+        """A position of ``j`` was filed: keep the latest; one of a step already decided must not be near."""
+        if step >= self.known.get(j, (-1, None))[0]:
+            self.known[j] = (step, s)
+        decided = self.decided.get(step)
+        if decided is not None and j not in decided and j not in self.out and pair_d2(self.own[step], s) <= self.R2:
+            self._unheard(j, step)
+
+    def _unheard(self, j, step):
+        raise Unheard(f"sensor {self.i}: sensor {j} came within radius + hysteresis at step {step} before this "
+                      "sensor heard it (it moved more than (radius + hysteresis) / 2 in one step, or a cell was "
+                      "followed too late): the links of that step cannot be decided alike by both")
 
     def top_of_step(self, k):
         self.scheduled_fault(k)
         if k == 0:
             return
-        link = self.link
+        link, here = self.link, self.own[k]
         self.out |= {j for j, at in self.leaves_at.items() if at <= k}
         self.out |= {j for j in link.departures.departed() if j not in self.leaves_at}
-        live = [j for j in range(self.n) if j != self.i and j not in self.out]
-        got = link.positions_at(k, live, self._left)
-        self.out |= {j for j in live if j not in got}
-        for j, s in got.items():
-            self.positions[j] = s
-        self.relink(k)
+        link.positions.drain()
+        watch = set(link.neighbours) | {j for j, (_, s) in self.known.items() if pair_d2(here, s) <= self.watch2}
+        watch = sorted(watch - self.out)
+        got = link.positions.wait(k, watch, self._left, link)
+        self.out |= {j for j in watch if j not in got}
+        heard = {j: s for j, s in link.positions.heard.get(k, {}).items() if j not in self.out}
+        for j in sorted(set(heard) - set(watch)):
+            if pair_d2(here, heard[j]) <= self.R2:
+                self._unheard(j, k)
+        self.decided[k] = set(heard)
+        self.relink(k, here, heard)
+        for old in [old for old in self.own if old < k - KEEP_STEPS]:
+            self.own.pop(old)
+            self.decided.pop(old, None)
+        link.positions.forget_before(k)
 
     def _left(self, j):
         departures = self.link.departures
         return departures.gone(j) and departures.settle(j)
 
-    def relink(self, k):
-        """Apply the range rule at the top of step ``k``: forget the links that went down, bring up the new ones."""
-        out, i = self.out, self.i
-        new = range_pairs(self.positions, self.radius, self.hysteresis, up=self.pairs)
-        if out:
-            keep = [a not in out and b not in out for a, b in new.tolist()]
-            new = new[np.asarray(keep, dtype=bool)]
-        self.pairs = new
-        degree = Counter(new.ravel().tolist())
-        mine = {b if a == i else a for a, b in new.tolist() if i in (a, b)}
+    def relink(self, k, here, heard):
+        """Apply the range rule at the top of step ``k`` from this sensor's ``s^k`` and those ``heard``.
+
+        Each link of this sensor is decided from its two ends' positions and its own past
+        (:func:`consensus.network.range_links.link_up`), as the other end decides it: the links
+        that went down are forgotten, the new ones shaken hands with and admitted with the
+        new neighbour's degree in this step's links (carried in its hellos).
+        """
         old = set(self.link.neighbours)
+        mine = {j for j, s in heard.items() if rule(pair_d2(here, s), j in old, self.r2, self.R2)}
         for j in sorted(old - mine):
             self.link.remove_neighbour(j)
             self.io.forget(j)
-        added = {j: degree[j] for j in sorted(mine - old)}
+        added = sorted(mine - old)
         if added:
-            self.link.link_up(k, added)
-            for j in sorted(added):
-                self.io.admit(j, added[j])
+            degrees = self.link.link_up(k, added, len(mine))
+            for j in added:
+                self.io.admit(j, degrees[j])

@@ -47,8 +47,8 @@ def open_link(session, keys, scenario, plan, i):
     faults = faults_of(scenario)
     estimator = sparse_form(get_estimator(plan.estimator), scenario["network"])
     if plan.moving_links:
-        return RangeLink(*args, flow=estimator.per_neighbour, loss=faults["loss"], delay_s=faults["delay_s"],
-                         seed=scenario.seed)
+        return RangeLink(*args, side=sum(plan.range_links), s0=scenario.positions[i], flow=estimator.per_neighbour,
+                         loss=faults["loss"], delay_s=faults["delay_s"], seed=scenario.seed)
     return RobustLink(*args, flow=estimator.per_neighbour, loss=faults["loss"],
                       delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, **widths)
 

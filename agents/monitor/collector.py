@@ -63,6 +63,8 @@ class Collector:
         #: The step at which the run failed on its own terms (a range graph that split): the
         #: result keeps the steps up to it. None: the run did not.
         self.failed_at = None
+        #: The links of a range run (:class:`agents.monitor.range_watch.RangeWatch`), or None.
+        self.links = None
 
     @property
     def positions(self):
@@ -187,6 +189,8 @@ class Collector:
             history.diverged_at, history.diverged_what = self.diverged
         if not self.all_to_all:
             history.messages_sent, history.bytes_sent = self.traffic(len(history.objective))
+        if self.links is not None:
+            history.links = self.links.record(self, len(history.positions))
         return history
 
     def _history(self):

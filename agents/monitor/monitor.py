@@ -67,7 +67,8 @@ class Monitor(MessagesMixin):
         self.collector = Collector(scenario, plan)
         self.faults = FaultWatch(scenario, plan)
         #: The links of every step of a range run, recomputed from the positions (None: fixed links).
-        self.range_watch = RangeWatch(scenario, plan) if plan.moving_links else None
+        self.range_watch = RangeWatch(plan) if plan.moving_links else None
+        self.collector.links = self.range_watch
         self._silence_started = self._diverging = False
         self._fingerprint = fingerprint(scenario.resolved)
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
@@ -227,7 +228,7 @@ class Monitor(MessagesMixin):
     def follow_links(self, final=False):
         """Decide the links of the steps now known (range links); a split fails the run at its step."""
         reason = self.range_watch.follow(self.collector, final)
-        if reason is not None:
+        if reason:
             self.collector.failed_at = self.range_watch.decided
             raise RunFailed(reason)
 

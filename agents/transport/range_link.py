@@ -22,12 +22,10 @@ things (docs/transport.md, "Range links", is the specification):
 
 import struct
 import time
-from math import isfinite
-
-import zenoh
 
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
+from agents.transport.positions import Positions
 from agents.transport.robust_link import RobustLink
 from agents.transport.startup import HANDSHAKE_PERIOD_S, POLL_MIN_S
 
@@ -48,8 +46,8 @@ class RangeLink(RobustLink):
         As for :class:`~agents.transport.robust_link.RobustLink`.
     """
 
-    def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *, flow=False, loss=0.0,
-                 delay_s=0.0, seed=0):
+    def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *, side, s0, flow=False,
+                 loss=0.0, delay_s=0.0, seed=0):
         super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s, flow=flow, loss=loss,
                          delay_s=delay_s, seed=seed)
         self.dim = int(shape[0])
@@ -58,60 +56,21 @@ class RangeLink(RobustLink):
         self._prefix = self._codec.prefix
         #: This sensor's position after its last move, packed (the tail of its round messages).
         self.tail = None
-        #: Positions heard: step k -> {sensor: s^k as a tuple}.
-        self.heard_positions = {}
-        block = zenoh.CongestionControl.BLOCK
-        self._position_pub = session.declare_publisher(keys.position(i), congestion_control=block)
-        self._position_sub = session.declare_subscriber(keys.all_positions)
-        self._position_key = keys.position(i)
-        #: A link-up handshake going on: (step, heard, acked), or None.
+        self._position = tuple(float(v) for v in s0)
+        #: The positions this sensor publishes and hears (:mod:`agents.transport.positions`).
+        self.positions = Positions(session, keys, i, n, side, s0, self.drops)
+        #: A link-up handshake going on: (step, heard, acked, degrees), or None.
         self._linking = None
 
     # -- positions -----------------------------------------------------------------
     def publish_position(self, step, s):
         """Publish ``s`` = this sensor's ``s^step`` (after its move of step - 1) and make it the tail."""
         self.tail = self._tail.pack(*s)
-        self._position_pub.put(wire.encode(wire.POSITION, self.run, self.i, step, -1, self.degree, s))
+        self.positions.publish(step, s, self._position, self.degree)
+        self._position = tuple(s)
 
     def _note(self, j, step, s):
-        if all(isfinite(v) for v in s):
-            self.heard_positions.setdefault(step, {}).setdefault(j, tuple(s))
-
-    def positions_at(self, step, wanted, gone):
-        """Return ``{j: s_j^step}`` of every sensor in ``wanted``, waiting for those not heard yet.
-
-        ``gone(j)`` is asked of a missing sensor when a wait is nudged (a liveliness token
-        went): True drops it from the wait (it left the run). Older steps are forgotten.
-
-        Raises
-        ------
-        WaitTimeout
-            A position did not come within ``timeout_s`` (the watchdog's wake).
-        Aborted
-            The run was aborted meanwhile.
-        """
-        for k in [k for k in self.heard_positions if k < step]:
-            del self.heard_positions[k]
-        have = self.heard_positions.setdefault(step, {})
-        missing = [j for j in wanted if j not in have]
-        sub, watchdog = self._position_sub, self.watchdog
-        while missing:
-            watchdog.waiting_key = self._position_key
-            msg = wire.decode_counted(sub.recv().payload.to_bytes(), self.run, self.drops)
-            if msg is None:
-                continue
-            if msg.kind == wire.POSITION and 0 <= msg.sender < self.n and len(msg.payload) == self.dim:
-                if msg.sender != self.i:
-                    self._note(msg.sender, msg.step, msg.payload.tolist())
-                    watchdog.progress += 1
-            elif msg.kind == wire.WAKE:
-                self.check_wake(msg, f"no position of sensors {missing} for step {step}")
-                missing = [j for j in missing if not gone(j)]
-            else:
-                self.drops["unexpected"] += 1
-            missing = [j for j in missing if j not in have]
-        watchdog.waiting_key = None
-        return {j: have[j] for j in wanted if j in have}
+        self.positions.note(j, step, s)
 
     # -- the position tail ---------------------------------------------------------
     def put_counted(self, message):
@@ -152,23 +111,25 @@ class RangeLink(RobustLink):
         linking = self._linking
         if linking is not None and msg.step == linking[0]:
             linking[1].add(j)
+            linking[3][j] = msg.degree
             if self.i in msg.payload:
                 linking[2].add(j)
 
-    def link_up(self, step, degrees):
-        """Bring up the links of ``step`` to the sensors ``degrees`` (``{j: its degree}``), race-free.
+    def link_up(self, step, new, degree):
+        """Bring up the links of ``step`` to the sensors ``new``, race-free; return ``{j: its degree}``.
 
-        Subscribes to each one's round messages, then repeats a HELLO of ``step`` (payload:
-        the ids heard) until each has been heard and has heard this sensor, and one last
-        HELLO. Round messages of ``step`` that come meanwhile are kept; older ones (sent
-        before this link existed) are not for it and are passed over.
+        ``degree``: this sensor's degree in the links of ``step``, carried in its hellos (the
+        other end admits it with it). Subscribes to each new one's round messages, then
+        repeats a HELLO of ``step`` (payload: the ids heard) until each has been heard and has
+        heard this sensor, and one last HELLO. Round messages of ``step`` that come meanwhile
+        are kept; older ones (sent before this link existed) are not for it and are passed over.
         """
-        new = sorted(j for j in degrees if j not in self._subs)
+        new = sorted(new)
         for j in new:
             self._subs[j] = self._session.declare_subscriber(self._keys.state(j))
             self._state_keys[j], self._early[j] = self._keys.state(j), {}
-        heard, acked = set(), set()
-        self._linking = (step, heard, acked)
+        heard, acked, degrees = set(), set(), {}
+        self._linking = (step, heard, acked, degrees)
         wanted = set(new)
         end = time.monotonic() + self.watchdog.timeout_s
         last_sent, told, nap = 0.0, None, POLL_MIN_S
@@ -182,14 +143,14 @@ class RangeLink(RobustLink):
                                       f"for the links of step {step} within network.timeout_s = "
                                       f"{self.watchdog.timeout_s:g} s")
                 if told != len(heard) or now - last_sent >= HANDSHAKE_PERIOD_S:
-                    self._say_hello(step, heard)
+                    self._say_hello(step, heard, degree)
                     last_sent, told = now, len(heard)
                 time.sleep(nap)
                 got = False
                 for j in new:
                     got |= self._poll_link(j, step)
                 nap = POLL_MIN_S if got else min(2.0 * nap, HANDSHAKE_PERIOD_S)
-            self._say_hello(step, heard)
+            self._say_hello(step, heard, degree)
         finally:
             self._linking = None
             self.watchdog.progress += 1
@@ -197,9 +158,10 @@ class RangeLink(RobustLink):
             self.heard[j] = int(degrees[j])
         self.neighbours = sorted([*self.neighbours, *new])
         self.degree = len(self.neighbours)
+        return {j: degrees[j] for j in new}
 
-    def _say_hello(self, step, heard):
-        self._state.put(wire.encode(wire.HELLO, self.run, self.i, step, -1, self.degree, sorted(heard)))
+    def _say_hello(self, step, heard, degree):
+        self._state.put(wire.encode(wire.HELLO, self.run, self.i, step, -1, degree, sorted(heard)))
 
     def _poll_link(self, j, step):
         """Empty ``j``'s new channel: its hellos, its round messages of ``step`` on (kept)."""
@@ -218,10 +180,6 @@ class RangeLink(RobustLink):
         return got
 
     def close(self):
-        """Undeclare the position subscriber and publisher, then close as a RobustLink."""
-        for entity in (self._position_sub, self._position_pub):
-            try:
-                entity.undeclare()
-            except Exception:  # noqa: BLE001 - the session may be closing already
-                pass
+        """Undeclare the cell subscribers, then close as a RobustLink."""
+        self.positions.close()
         super().close()

@@ -108,9 +108,9 @@ KINDS.update({RANGE: "range", ESTIMATE: "estimate"})
 #: payload is the compressor's bytes (:mod:`consensus.network.compress`), any length, not float64.
 PACKED = 22
 KINDS[PACKED] = "packed"
-#: POSITION (agent, on ``pos/<i>``; range links only): ``step`` k, payload the sender's
-#: position s^k (d numbers) at the start of step k, published right after its move of step
-#: k - 1; ``degree``: its degree in that step's links.
+#: POSITION (agent, on ``pos/<cx>/<cy>[/<cz>]``, the spatial cell of the position; range
+#: links only): ``step`` k, payload the sender's position s^k (d numbers) at the start of
+#: step k, published right after its move of step k - 1; ``degree``: its degree then.
 POSITION = 23
 KINDS[POSITION] = "position"
 
@@ -278,8 +278,8 @@ class Keys:
         self.join = f"{self.root}/join"
         #: The fusion's target estimate of every time step (tracking runs).
         self.estimate = f"{self.root}/estimate"
-        #: Every sensor's position at each step (range links).
-        self.all_positions = f"{self.root}/pos/*"
+        #: Every sensor's position at each step, whatever its cell (range links; 2-d and 3-d).
+        self.all_positions = f"{self.root}/pos/**"
 
     def state(self, i):
         """Return the key of sensor ``i``'s round messages."""
@@ -293,9 +293,9 @@ class Keys:
         """Return the liveliness key of sensor ``i``."""
         return f"{self.root}/alive/{i}"
 
-    def position(self, i):
-        """Return the key of sensor ``i``'s position at each step (range links)."""
-        return f"{self.root}/pos/{i}"
+    def position(self, cell):
+        """Return the key of the positions in spatial cell ``cell`` (integer indices; range links)."""
+        return f"{self.root}/pos/" + "/".join(str(int(c)) for c in cell)
 
     def range(self, i):
         """Return the key of sensor ``i``'s range measurements (tracking runs)."""
