@@ -105,3 +105,57 @@ def test_the_monitor_recomputes_the_reference_links_from_the_positions():
     assert record.summary_fields() == ref.swarm.links.summary_fields()
     assert record.summary_fields()["edge_changes"] > 0
     assert np.array_equal(record.pairs, ref.swarm.links.pairs) and np.array_equal(record.steps, ref.swarm.links.steps)
+
+
+def _position(run, sender, step, s):
+    from agents.transport import wire
+
+    return wire.encode(wire.POSITION, run, sender, step, -1, 1, s)
+
+
+def test_an_agent_follows_only_the_cells_around_its_own_and_hears_positions_there():
+    import time
+
+    import zenoh
+
+    from agents.transport import wire
+    from agents.transport.range_link import RangeLink
+    from agents.transport.zconfig import client_config, open_router
+
+    router, endpoint = open_router()
+    agent, other = zenoh.open(client_config(endpoint)), zenoh.open(client_config(endpoint))
+    keys = wire.Keys("cells")
+    link = RangeLink(agent, keys, 0, 3, [1], 1, (2, 2), 5.0, side=1.0, s0=(0.5, 0.5))
+    try:
+        cells = set(link.positions.cells)
+        assert len(cells) == 25 and cells == {(x, y) for x in range(-2, 3) for y in range(-2, 3)}
+        link.publish_position(1, (2.7, 0.5))  # into cell (2, 0): the block moves with it
+        cells = set(link.positions.cells)
+        assert len(cells) == 25 and cells == {(x, y) for x in range(0, 5) for y in range(-2, 3)}
+        time.sleep(0.5)  # the subscriptions reach the router
+        other.put(keys.position((9, 9)), _position(keys.run, 2, 1, (9.5, 9.5)))     # far: not followed
+        other.put(keys.position((4, -2)), _position(keys.run, 1, 1, (4.5, -1.5)))   # a corner of the block
+        got = link.positions.wait(1, [1], lambda j: False, link)
+        assert got == {1: (4.5, -1.5)}
+        time.sleep(0.3)
+        link.positions.drain()
+        assert 2 not in link.positions.heard.get(1, {})
+    finally:
+        link.close()
+        agent.close()
+        other.close()
+        router.close()
+
+
+def test_a_position_that_comes_after_its_step_was_decided_fails_loudly_if_it_was_near():
+    from agents.agent.range_sensor import RangeSensor, Unheard
+
+    sensor = RangeSensor.__new__(RangeSensor)  # the check alone: this sensor decided step 3 with sensor 1 only
+    sensor.i, sensor.known, sensor.out = 0, {}, set()
+    sensor.own, sensor.decided, sensor.R2 = {3: (0.0, 0.0)}, {3: {1}}, 2.0 * 2.0
+    sensor._heard(2, 3, (2.5, 0.0))      # beyond radius + hysteresis: nothing was missed
+    sensor._heard(1, 3, (0.5, 0.0))      # decided with it
+    sensor._heard(2, 4, (0.5, 0.0))      # a step not decided yet: it will be waited for
+    assert sensor.known[2] == (4, (0.5, 0.0))
+    with pytest.raises(Unheard, match=r"sensor 0: sensor 2 came within radius \+ hysteresis at step 3 before"):
+        sensor._heard(2, 3, (1.9, 0.5))
