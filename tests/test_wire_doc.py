@@ -55,6 +55,8 @@ def test_the_keys_table_is_the_keys_of_a_run():
     for key in (keys.state(7), keys.telemetry(7), keys.range(7), keys.control, keys.progress, keys.estimate,
                 keys.join, keys.alive(7), keys.monitor_alive):
         assert f"`{key.replace('RUN', '<run>').replace('/7/', '/<i>/').replace('/7', '/<i>')}`" in section, key
+    assert keys.position((3, -1)) == "swarm/RUN/pos/3/-1" and keys.position((0, 2, -4)) == "swarm/RUN/pos/0/2/-4"
+    assert "`swarm/<run>/pos/<cx>/<cy>[/<cz>]`" in section
 
 
 def test_the_documented_run_hash_and_header_bytes():
