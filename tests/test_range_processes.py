@@ -101,7 +101,7 @@ def test_the_monitor_recomputes_the_reference_links_from_the_positions():
     watch = RangeWatch(plan_run(sc))
     reported = _Reported(ref.swarm.positions)
     assert watch.follow(reported, final=True) == ""
-    record = watch.record(reported, len(ref.swarm.positions))
+    record = watch.attach(reported, ref.swarm).links
     assert record.summary_fields() == ref.swarm.links.summary_fields()
     assert record.summary_fields()["edge_changes"] > 0
     assert np.array_equal(record.pairs, ref.swarm.links.pairs) and np.array_equal(record.steps, ref.swarm.links.steps)
@@ -159,3 +159,24 @@ def test_a_position_that_comes_after_its_step_was_decided_fails_loudly_if_it_was
     assert sensor.known[2] == (4, (0.5, 0.0))
     with pytest.raises(Unheard, match=r"sensor 0: sensor 2 came within radius \+ hysteresis at step 3 before"):
         sensor._heard(2, 3, (1.9, 0.5))
+
+
+def test_the_live_view_of_a_processes_run_draws_the_links_of_each_step_from_the_telemetry():
+    from agents.transport import wire
+    from agents.view.model import LiveModel
+
+    sc = _range("flow", 30, hysteresis=0.1)
+    ref = run_reference(sc)
+    run = wire.run_hash("live")
+    model = LiveModel(sc, run, meta=False)
+    P, G = ref.swarm.positions, ref.swarm.G_hat
+    for i in range(sc.n):  # one telemetry batch per agent: every step, no drops, no traffic
+        rows = [list(P[k, i]) + list(G[k, i].ravel()) + [0.0] * (len(wire.DROP_REASONS) + len(wire.TRAFFIC))
+                for k in range(len(P))]
+        buf = wire.encode(wire.TELEMETRY, run, i, 0, len(rows), 1, np.ravel(rows))
+        model.on_telemetry(f"swarm/live/agent/{i}/telemetry", buf, 0.0)
+    model.tick(0.0)
+    changed = [k for k in range(1, len(P) - 1) if not np.array_equal(ref.swarm.links.at(k), ref.swarm.links.at(k - 1))]
+    assert changed, "the run's links must change for this test to mean anything"
+    for k in range(len(P) - 1):
+        assert model.edges_at(k) == ref.swarm.links.at(k).tolist(), k

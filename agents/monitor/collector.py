@@ -189,9 +189,7 @@ class Collector:
             history.diverged_at, history.diverged_what = self.diverged
         if not self.all_to_all:
             history.messages_sent, history.bytes_sent = self.traffic(len(history.objective))
-        if self.links is not None:
-            history.links = self.links.record(self, len(history.positions))
-        return history
+        return history if self.links is None else self.links.attach(self, history)
 
     def _history(self):
         last = self.complete_steps

@@ -18,7 +18,7 @@ It gives the history's :class:`~consensus.network.link_record.LinkRecord` (the s
 
 import numpy as np
 
-from consensus.network.link_record import LinkRecord
+from consensus.network.link_record import with_links
 from consensus.network.range_links import range_pairs, split_components, split_reason
 
 __all__ = ["RangeWatch"]
@@ -69,12 +69,14 @@ class RangeWatch:
             parts = split_components(new, self.n, alive=np.flatnonzero(alive))
             self.split = "" if parts is None else split_reason(k, parts)
 
-    def record(self, collector, records):
-        """Return the :class:`~consensus.network.link_record.LinkRecord` of the first ``records`` steps.
+    def attach(self, collector, history):
+        """Return ``history`` with the links of each of its records (:func:`consensus.network.link_record.with_links`).
 
         The links of a last record that no step ran over (the final placement) are
         decided by the same rule, never a failure, as the reference engine does.
         """
+        records = len(history.objective)
         while self.decided < records - 1:
             self._decide(collector, check=False)
-        return LinkRecord.from_sets(self.edge_sets[:records], self.split if records == len(self.edge_sets) else "")
+        split = self.split if records == len(self.edge_sets) else ""
+        return with_links(history, self.edge_sets[:records], split)

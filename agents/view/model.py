@@ -24,6 +24,7 @@ import math
 import numpy as np
 
 from agents.monitor.collector import Collector
+from agents.monitor.range_watch import RangeWatch
 from agents.plan import plan_run
 from agents.transport import wire
 from agents.transport.departures import GRACE_S
@@ -67,6 +68,8 @@ class LiveModel:
         self.edges = [] if scenario.all_to_all else [[int(i), int(j)] for i, j in self.plan.edges()]
         #: A range run's links by step, ``{k: [[i, j], ...]}``, as they are reported (:meth:`set_links`).
         self.step_links = {}
+        #: The links of every step of a range run, recomputed from the positions reported, or None.
+        self.range_watch = RangeWatch(self.plan) if self.plan.moving_links else None
         self.phase, self.reason = "waiting", ""
         self.alive, self.done, self.silent, self.departed = set(), set(), set(), set()
         self.token_gone = {}
@@ -176,6 +179,8 @@ class LiveModel:
             events.append(("meta", self.meta()))
         self._settle_departures(now)
         self.collector.update()
+        if self.range_watch is not None:
+            self._follow_links()
         if self.phase in ("running", "stopping") and len(self.done | self.departed) == self.n:
             self.phase = "ended"
         points = self._new_points()
@@ -257,6 +262,13 @@ class LiveModel:
         if i in self.silent or quiet:
             return "silent"
         return "running" if i in self.alive or self.last_step[i] >= 0 else "waiting"
+
+    def _follow_links(self):
+        """Take the links of the steps the positions reported now decide (a range run)."""
+        watch, before = self.range_watch, self.range_watch.decided
+        watch.follow(self.collector, final=self.phase == "ended")
+        for k in range(before + 1, watch.decided + 1):
+            self.set_links(k, watch.edge_sets[k].tolist())
 
     def set_links(self, k, pairs):
         """Take the links ``(i, j)`` of step ``k`` of a range run (``network.links = "range"``)."""
