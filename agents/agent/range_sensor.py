@@ -40,6 +40,19 @@ WATCH_SIDES = 1.5
 KEEP_STEPS = 64
 
 
+def _spacing(scenario):
+    """Return the scenario's spacing filter (``control.safety_distance``, ``network.keep_connected``), or None.
+
+    :func:`scenarios.spacing_schema.spacing_of` builds it where the filter is part of the
+    package; without it a run has no filter, as on every engine.
+    """
+    try:
+        from scenarios.spacing_schema import spacing_of
+    except ImportError:
+        return None
+    return spacing_of(scenario)
+
+
 class Unheard(Isolated):
     """A sensor came within ``radius + hysteresis`` of this one before this one heard it."""
 
@@ -70,14 +83,20 @@ class RangeSensor(RobustSensor):
         #: The sensors out of the run (as of the top of the current step).
         self.out = set()
         link.positions.on_heard = self._heard
+        #: The positions of this sensor's neighbours at the start of the step (the spacing filter's).
+        self.starts = {j: self.known[j][1] for j in link.neighbours}
+        self.spacing = _spacing(scenario)
 
     def n_alive(self):
         """Return how many sensors are in the run as of the top of this step (the same in every sensor)."""
         return self.n - len(self.out)
 
     def after_move(self, k, s):
+        if self.spacing is not None:  # from the positions its links' ends had at the start of the step
+            s = self.spacing.apply(self.i, self.own[k], s, [self.starts[j] for j in sorted(self.link.neighbours)])
         self.own[k + 1] = tuple(s)
         self.link.publish_position(k + 1, s)
+        return s
 
     def _heard(self, j, step, s):
         """A position of ``j`` was filed: keep the latest; one of a step already decided must not be near."""
@@ -109,6 +128,7 @@ class RangeSensor(RobustSensor):
             if pair_d2(here, heard[j]) <= self.R2:
                 self._unheard(j, k)
         self.decided[k] = set(heard)
+        self.starts = heard
         self.relink(k, here, heard)
         for old in [old for old in self.own if old < k - KEEP_STEPS]:
             self.own.pop(old)

@@ -122,7 +122,8 @@ class Sensor:
         """What happens at the top of step ``k`` before the law is asked for (faults, rejoins)."""
 
     def after_move(self, k, s):
-        """What happens right after the move of step ``k`` to ``s`` (range links publish ``s``)."""
+        """Return the position after the move of step ``k`` to ``s`` (range links filter and publish it)."""
+        return s
 
     def run_estimator(self, start=0):
         """Run the steps from ``start`` on; return the last step reported (see the module)."""
@@ -142,7 +143,7 @@ class Sensor:
                 io.send(k, 0, node.message(0, hood()))
             s = local.move(s, [scale * v for v in node.x])
             check_finite(i, k + 1, s)
-            self.after_move(k, s)
+            s = self.after_move(k, s)
             phi_new = local.phi(s)
             node.inject(phi_new, phi)
             phi = phi_new
