@@ -53,6 +53,20 @@ def test_a_range_run_of_30_sensors_is_the_reference_bit_for_bit(estimator):
 
 
 @pytest.mark.slow
+def test_a_swarm_that_fans_out_over_several_radii_and_cells_is_the_reference_bit_for_bit():
+    from test_range_reference import moving_swarm
+
+    sc = moving_swarm("flow", steps=50)  # 30 sensors in a strip that fan out around the target
+    ref = run_reference(sc)
+    got = run_processes(sc, quiet=True)
+    assert got.status == "completed" and ref.status == "completed", explain(got)
+    assert np.array_equal(got.swarm.positions, ref.swarm.positions), explain(got)
+    assert np.array_equal(got.swarm.G_hat, ref.swarm.G_hat), explain(got)
+    fields = _same_links(got, ref)
+    assert fields["edge_changes"] >= 200 and fields["edges_max"] >= 2 * fields["edges_min"], fields
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("estimator", ["flow", "dac"])
 def test_a_crash_is_a_link_down_for_good_on_both_engines(estimator):
     victim, at = 7, 40
