@@ -17,6 +17,7 @@ thread files them (:meth:`Positions.drain`, :meth:`Positions.wait`) by step and 
 import itertools
 import math
 import queue
+import struct
 import time
 from math import isfinite
 
@@ -63,6 +64,10 @@ class Positions:
         self.i, self.n, self.side, self.dim = i, n, float(side), len(s0)
         self._session, self._keys, self._run, self._drops = session, keys, keys.run, drops
         self._inbox = queue.SimpleQueue()
+        #: A POSITION of this run with flags 0 starts with these 16 bytes; its sender, step and s^k.
+        self._prefix = struct.pack("<4sBBHQ", wire.MAGIC, wire.VERSION, wire.POSITION, 0, keys.run)
+        self._fast = struct.Struct(f"<ii12xI{self.dim}d")
+        self._nbytes = wire.HEADER.size + 8 * self.dim
         #: The cells followed now -> their subscribers.
         self.cells = {}
         #: Positions heard: step k -> {sensor: s^k}.
@@ -109,6 +114,11 @@ class Positions:
                 self.on_heard(j, step, at[j])
 
     def _file(self, raw):
+        if len(raw) == self._nbytes and raw.startswith(self._prefix):  # the usual message: one struct call
+            sender, step, length, *s = self._fast.unpack_from(raw, 16)
+            if 0 <= sender < self.n and length == 8 * self.dim and all(isfinite(v) for v in s):
+                self.note(sender, step, s)
+                return
         msg = wire.decode_counted(raw, self._run, self._drops)
         if msg is None:
             return

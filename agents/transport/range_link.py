@@ -27,9 +27,13 @@ from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 from agents.transport.positions import Positions
 from agents.transport.robust_link import RobustLink
-from agents.transport.startup import HANDSHAKE_PERIOD_S, POLL_MIN_S
+from agents.transport.startup import POLL_MIN_S
 
-__all__ = ["RangeLink"]
+__all__ = ["LINK_HELLO_S", "RangeLink"]
+
+#: A link-up HELLO repeats this often (s) until the link is proven: both ends subscribe at
+#: once, so the first hellos usually go out before the other's subscription has arrived.
+LINK_HELLO_S = 0.005
 
 _HEAD = struct.Struct("<iii")  # sender, step, round (bytes 16-27 of the header)
 _LENGTH = struct.Struct("<I")  # bytes 36-39
@@ -142,14 +146,14 @@ class RangeLink(RobustLink):
                     raise WaitTimeout(f"sensor {self.i}: no handshake with sensors {sorted(wanted - (heard & acked))} "
                                       f"for the links of step {step} within network.timeout_s = "
                                       f"{self.watchdog.timeout_s:g} s")
-                if told != len(heard) or now - last_sent >= HANDSHAKE_PERIOD_S:
+                if told != len(heard) or now - last_sent >= LINK_HELLO_S:
                     self._say_hello(step, heard, degree)
                     last_sent, told = now, len(heard)
                 time.sleep(nap)
                 got = False
                 for j in new:
                     got |= self._poll_link(j, step)
-                nap = POLL_MIN_S if got else min(2.0 * nap, HANDSHAKE_PERIOD_S)
+                nap = POLL_MIN_S if got else min(2.0 * nap, LINK_HELLO_S)
             self._say_hello(step, heard, degree)
         finally:
             self._linking = None
