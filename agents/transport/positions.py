@@ -10,13 +10,13 @@ own: every sensor within ``radius + hysteresis`` of it lies in the 3^d block aro
 cell, and the outer ring is the margin, subscribed one cell ahead of any sensor that could
 come within range. It changes subscriptions when it changes cell (:meth:`Positions.follow`).
 
-The subscribers are callbacks that hand the bytes to the main thread's queue; the main
-thread files them (:meth:`Positions.drain`, :meth:`Positions.wait`) by step and sender.
+The subscribers are FIFO channels the main thread empties (:meth:`Positions.drain`,
+:meth:`Positions.wait`), filing each position by step and sender: a callback per position
+would take the interpreter's lock on zenoh's thread for every message of every cell.
 """
 
 import itertools
 import math
-import queue
 import struct
 import time
 from math import isfinite
@@ -26,11 +26,15 @@ import zenoh
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 
-__all__ = ["BLOCK", "Positions", "cell_of"]
+__all__ = ["BLOCK", "CELL_CHANNEL", "Positions", "cell_of"]
 
 #: The cells followed around a sensor's own, per axis: its own, and two on either side.
 BLOCK = 2
-_SLICE_S = 0.05
+#: Positions a cell's channel holds before zenoh's thread would wait for the loop to read them
+#: (a full FIFO channel blocks the session): many steps of a crowded cell.
+CELL_CHANNEL = 4096
+#: A wait for positions looks at the channels again after this pause, doubling while nothing comes.
+_NAP_MIN_S, _NAP_MAX_S = 0.0002, 0.005
 
 
 def cell_of(s, side):
@@ -63,7 +67,6 @@ class Positions:
     def __init__(self, session, keys, i, n, side, s0, drops):
         self.i, self.n, self.side, self.dim = i, n, float(side), len(s0)
         self._session, self._keys, self._run, self._drops = session, keys, keys.run, drops
-        self._inbox = queue.SimpleQueue()
         #: A POSITION of this run with flags 0 starts with these 16 bytes; its sender, step and s^k.
         self._prefix = struct.pack("<4sBBHQ", wire.MAGIC, wire.VERSION, wire.POSITION, 0, keys.run)
         self._fast = struct.Struct(f"<ii12xI{self.dim}d")
@@ -86,11 +89,7 @@ class Positions:
         for c in sorted(set(self.cells) - wanted):
             self.cells.pop(c).undeclare()
         for c in sorted(wanted - set(self.cells)):
-            self.cells[c] = self._session.declare_subscriber(self._keys.position(c), self._on_sample)
-
-    def _on_sample(self, sample):
-        # A zenoh callback: hand the bytes over, nothing else.
-        self._inbox.put(sample.payload.to_bytes())
+            self.cells[c] = self._session.declare_subscriber(self._keys.position(c), zenoh.handlers.FifoChannel(CELL_CHANNEL))
 
     def publish(self, step, s, previous, degree):
         """Publish ``s`` = ``s^step`` on its cell's key (and the previous position's, if another); follow its cell."""
@@ -128,13 +127,13 @@ class Positions:
         self.note(msg.sender, msg.step, msg.payload.tolist())
 
     def drain(self):
-        """File every position that has come (without waiting)."""
-        while True:
-            try:
-                raw = self._inbox.get_nowait()
-            except queue.Empty:
-                return
-            self._file(raw)
+        """File every position that has come (without waiting); return how many."""
+        got = 0
+        for sub in self.cells.values():
+            while (sample := sub.try_recv()) is not None:
+                self._file(sample.payload.to_bytes())
+                got += 1
+        return got
 
     def forget_before(self, step):
         """Forget the positions of the steps before ``step``."""
@@ -157,22 +156,21 @@ class Positions:
         self.drain()
         have = self.heard.setdefault(step, {})
         missing = [j for j in wanted if j not in have]
-        end = time.monotonic() + link.watchdog.timeout_s
+        end, nap = time.monotonic() + link.watchdog.timeout_s, _NAP_MIN_S
         while missing:
             if link.aborted:
                 raise Aborted(f"sensor {self.i}: the run was aborted")
-            try:
-                raw = self._inbox.get(timeout=_SLICE_S)
-            except queue.Empty:
+            time.sleep(nap)
+            if self.drain():
+                end, nap = time.monotonic() + link.watchdog.timeout_s, _NAP_MIN_S  # progress: the bound starts again
+            else:
+                nap = min(2.0 * nap, _NAP_MAX_S)
                 missing = [j for j in missing if not gone(j)]
                 if missing and time.monotonic() > end:
                     raise WaitTimeout(
                         f"sensor {self.i}: no position of sensors {missing} for step {step} within network.timeout_s = "
                         f"{link.watchdog.timeout_s:g} s (a sensor that moved more than (radius + hysteresis) / 2 "
-                        "in one step leaves the cells its partners follow)") from None
-                continue
-            self._file(raw)
-            end = time.monotonic() + link.watchdog.timeout_s  # progress: the bound starts again
+                        "in one step leaves the cells its partners follow)")
             missing = [j for j in missing if j not in have]
         return {j: have[j] for j in wanted if j in have}
 
