@@ -7,12 +7,11 @@ things (docs/transport.md, "Range links", is the specification):
   the sender's position ``s^{k+1}`` after its move of step k (d float64; the header's
   ``length`` counts them). The sender appends it to the bytes it puts (:meth:`put_counted`);
   the receiver cuts it off the raw bytes before anything else reads them and files it
-  (:attr:`heard_positions`), so every other part of the link sees the usual message.
+  (:attr:`positions`), so every other part of the link sees the usual message.
 - **Positions.** Right after its move of step k the sensor publishes POSITION (step
-  k + 1, payload ``s^{k+1}``) on ``pos/<i>``; every sensor follows ``pos/*`` with one FIFO
-  subscriber and, at the start of step k, waits until it holds ``s^k`` of every sensor
-  still in the run (:meth:`positions_at`): the links of step k are then decided from the
-  same numbers by every sensor, as the reference engine does.
+  k + 1, payload ``s^{k+1}``) on the key of its spatial cell and follows the cells around
+  its own (:mod:`agents.transport.positions`); at the start of step k the sensor loop waits
+  there for ``s^k`` of the sensors near it (:mod:`agents.agent.range_sensor`).
 - **Links that come up and go down.** A link that goes down at step k: the subscription
   to the other's round messages is undeclared (:meth:`remove_neighbour`). A link that
   comes up: both ends subscribe to each other's state key and shake hands with a HELLO of
