@@ -194,3 +194,27 @@ def test_the_live_view_of_a_processes_run_draws_the_links_of_each_step_from_the_
     assert changed, "the run's links must change for this test to mean anything"
     for k in range(len(P) - 1):
         assert model.edges_at(k) == ref.swarm.links.at(k).tolist(), k
+
+
+@pytest.mark.slow
+def test_swarm_run_writes_the_links_of_each_step_as_the_reference_engine_does(tmp_path):
+    import csv
+
+    from swarm_util import read_summary, swarm, write_scenario
+    from test_range_reference import moving_swarm
+
+    path = write_scenario(moving_swarm("dac", steps=20), str(tmp_path))
+    out = {}
+    for engine in ("processes", "reference"):
+        out[engine] = tmp_path / engine
+        done = swarm("run", path, "--engine", engine, "--out", out[engine], "--no-plots", "--quiet", timeout=300)
+        assert done.returncode == 0, explain(done, out[engine])
+    a, b = (np.load(out[e] / "trajectory.npz") for e in ("processes", "reference"))
+    for key in ("positions", "G_hat", "edge_pairs", "edge_steps"):
+        assert np.array_equal(a[key], b[key]), key
+    sa, sb = (read_summary(out[e])["network"] for e in ("processes", "reference"))
+    assert {k: sa[k] for k in ("links", "edge_changes", "edges_min", "edges_max")} == \
+        {k: sb[k] for k in ("links", "edge_changes", "edges_min", "edges_max")}
+    assert sa["links"] == "range" and sa["edge_changes"] > 0
+    cols = [[row["edges"] for row in csv.DictReader(open(out[e] / "timeseries.csv"))] for e in ("processes", "reference")]
+    assert cols[0] == cols[1] and len(cols[0]) == 21

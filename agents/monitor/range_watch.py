@@ -59,24 +59,31 @@ class RangeWatch:
 
     def _decide(self, collector, check):
         k = self.decided + 1
-        gone = collector.gone_after
-        alive = np.array([gone.get(j, k + 1) >= k + 1 for j in range(self.n)])
-        s = np.where(np.isfinite(collector.positions[k]), collector.positions[k], 0.0)
-        new = range_pairs(s, self.radius, self.hysteresis, up=self.edge_sets[-1])
-        new = new[alive[new[:, 0]] & alive[new[:, 1]]]
+        new, alive = self._rule(k, collector, self.edge_sets[-1])
         self.edge_sets.append(new)
         if check and alive.any():
             parts = split_components(new, self.n, alive=np.flatnonzero(alive))
             self.split = "" if parts is None else split_reason(k, parts)
 
+    def _rule(self, k, collector, up):
+        """Return the links of step ``k`` after those ``up`` of step k - 1, and who is in the run."""
+        gone = collector.gone_after
+        alive = np.array([gone.get(j, k + 1) >= k + 1 for j in range(self.n)])
+        s = np.where(np.isfinite(collector.positions[k]), collector.positions[k], 0.0)
+        new = range_pairs(s, self.radius, self.hysteresis, up=up)
+        return new[alive[new[:, 0]] & alive[new[:, 1]]], alive
+
     def attach(self, collector, history):
         """Return ``history`` with the links of each of its records (:func:`consensus.network.link_record.with_links`).
 
-        The links of a last record that no step ran over (the final placement) are
-        decided by the same rule, never a failure, as the reference engine does.
+        The records not decided yet (the final placement, which no step ran over, or the
+        steps of a results folder written while the run goes on) take the same rule from
+        the positions as they are, never a failure, and are not kept: the steps the run
+        decides later are decided then, with the split check, as the reference engine does.
         """
         records = len(history.objective)
-        while self.decided < records - 1:
-            self._decide(collector, check=False)
+        sets = list(self.edge_sets[:records])
+        while len(sets) < records:
+            sets.append(self._rule(len(sets), collector, sets[-1])[0])
         split = self.split if records == len(self.edge_sets) else ""
-        return with_links(history, self.edge_sets[:records], split)
+        return with_links(history, sets, split)
