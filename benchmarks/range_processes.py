@@ -9,8 +9,8 @@ same load), the range runs' link changes, and the load average before and after.
 
 Usage::
 
-    python benchmarks/range_links.py                   # dac and flow, 100 steps, 2 pairs
-    python benchmarks/range_links.py --steps 200 --repeat 3 --estimators flow
+    python benchmarks/range_processes.py                   # dac and flow, 100 steps, 2 pairs
+    python benchmarks/range_processes.py --steps 200 --repeat 3 --estimators flow
 """
 
 import argparse
@@ -43,7 +43,7 @@ def main(argv=None):
     """Run the pairs and print the table; return 0."""
     from agents.engines.launcher import run_processes
 
-    parser = argparse.ArgumentParser(prog="benchmarks/range_links.py")
+    parser = argparse.ArgumentParser(prog="benchmarks/range_processes.py")
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--estimators", nargs="+", default=["dac", "flow"])
