@@ -162,7 +162,10 @@ def test_an_agent_follows_only_the_cells_around_its_own_and_hears_positions_ther
 
 
 def test_a_position_that_comes_after_its_step_was_decided_fails_loudly_if_it_was_near():
-    from agents.agent.range_sensor import RangeSensor, Unheard
+    from agents.agent.exits import Unheard
+    from agents.agent.range_sensor import RangeSensor
+    from agents.monitor.messages import unheard_reason
+    from agents.transport import wire
 
     sensor = RangeSensor.__new__(RangeSensor)  # the check alone: this sensor decided step 3 with sensor 1 only
     sensor.i, sensor.known, sensor.out = 0, {}, set()
@@ -171,8 +174,13 @@ def test_a_position_that_comes_after_its_step_was_decided_fails_loudly_if_it_was
     sensor._heard(1, 3, (0.5, 0.0))      # decided with it
     sensor._heard(2, 4, (0.5, 0.0))      # a step not decided yet: it will be waited for
     assert sensor.known[2] == (4, (0.5, 0.0))
-    with pytest.raises(Unheard, match=r"sensor 0: sensor 2 came within radius \+ hysteresis at step 3 before"):
+    with pytest.raises(Unheard, match=r"sensor 0: sensor 2 came within radius \+ hysteresis at step 3 before") as got:
         sensor._heard(2, 3, (1.9, 0.5))
+    assert (got.value.sensor, got.value.step, got.value.what) == (2, 3, 0)
+    report = wire.decode(wire.encode(wire.UNHEARD, 0, 0, 3, -1, 1, [2.0, 0.0]))  # what the agent tells the monitor
+    assert unheard_reason(report) == ("the range links of step 3 could not be decided alike: sensor 2 came within "
+                                      "radius + hysteresis of sensor 0 before sensor 0 heard it (a sensor moved more "
+                                      "than (radius + hysteresis) / 2 in one step; lower control.step)")
 
 
 def test_the_live_view_of_a_processes_run_draws_the_links_of_each_step_from_the_telemetry():

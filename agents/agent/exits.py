@@ -4,7 +4,7 @@ from agents.transport.errors import WaitTimeout
 from agents.transport.wire import DIVERGED_WHAT
 from consensus.problem.divergence import finite_floats
 
-__all__ = ["EXIT_DIVERGED", "EXIT_LEFT", "Diverged", "Isolated", "ScheduledExit",
+__all__ = ["EXIT_DIVERGED", "EXIT_LEFT", "Diverged", "Isolated", "ScheduledExit", "Unheard",
            "check_finite", "report_failure", "report_silence"]
 
 #: Exit code of an agent that left the run as ``faults.crashes`` (mode "exit") asked.
@@ -37,6 +37,15 @@ class Isolated(RuntimeError):
     """Every neighbour of this sensor left while other sensors live."""
 
 
+class Unheard(Isolated):
+    """Range links: the links of ``step`` cannot be decided alike with ``sensor`` (``what``, see
+    :data:`agents.transport.wire.UNHEARD_WHAT`)."""
+
+    def __init__(self, message, sensor, step, what):
+        super().__init__(message)
+        self.sensor, self.step, self.what = sensor, step, what
+
+
 def report_failure(link, exc):
     """Before an agent gives up: send its queued telemetry and, after a timed-out wait, a SILENT
     report naming the neighbour it waited for, or after a divergence a DIVERGED report (best
@@ -45,6 +54,8 @@ def report_failure(link, exc):
         link.flush()
         if isinstance(exc, Diverged):
             link.diverged(exc.step, exc.what)
+        elif isinstance(exc, Unheard):
+            link.unheard(exc.sensor, exc.step, exc.what)
     except Exception:  # noqa: BLE001 - the session may be going down
         return
     if isinstance(exc, WaitTimeout):

@@ -25,12 +25,13 @@ A split of the live sensors' graph is the monitor's verdict (it recomputes every
 links from the positions reported, :class:`consensus.network.range_links.RangeLinks`).
 """
 
-from agents.agent.exits import Isolated
+from agents.agent.exits import Unheard
 from agents.agent.robust import RobustSensor
 from agents.plan import faults_of
+from agents.transport.positions import PositionTimeout
 from consensus.network.range_links import link_up as rule, pair_d2, thresholds
 
-__all__ = ["KEEP_STEPS", "RangeSensor", "Unheard", "WATCH_SIDES"]
+__all__ = ["KEEP_STEPS", "RangeSensor", "WATCH_SIDES"]
 
 #: A sensor last heard within this many cell sides (``radius + hysteresis``) of this one is
 #: waited for at the top of each step.
@@ -51,10 +52,6 @@ def _spacing(scenario):
     except ImportError:
         return None
     return spacing_of(scenario)
-
-
-class Unheard(Isolated):
-    """A sensor came within ``radius + hysteresis`` of this one before this one heard it."""
 
 
 class RangeSensor(RobustSensor):
@@ -109,7 +106,7 @@ class RangeSensor(RobustSensor):
     def _unheard(self, j, step):
         raise Unheard(f"sensor {self.i}: sensor {j} came within radius + hysteresis at step {step} before this "
                       "sensor heard it (it moved more than (radius + hysteresis) / 2 in one step, or a cell was "
-                      "followed too late): the links of that step cannot be decided alike by both")
+                      "followed too late): the links of that step cannot be decided alike by both", j, step, 0)
 
     def top_of_step(self, k):
         self.scheduled_fault(k)
@@ -121,7 +118,10 @@ class RangeSensor(RobustSensor):
         link.positions.drain()
         watch = set(link.neighbours) | {j for j, (_, s) in self.known.items() if pair_d2(here, s) <= self.watch2}
         watch = sorted(watch - self.out)
-        got = link.positions.wait(k, watch, self._left, link)
+        try:
+            got = link.positions.wait(k, watch, self._left, link)
+        except PositionTimeout as exc:
+            raise Unheard(str(exc), exc.sensor, exc.step, 1) from None
         self.out |= {j for j in watch if j not in got}
         heard = {j: s for j, s in link.positions.heard.get(k, {}).items() if j not in self.out}
         for j in sorted(set(heard) - set(watch)):

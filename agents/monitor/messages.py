@@ -11,12 +11,20 @@ from agents.transport import wire
 from agents.transport.errors import WaitTimeout
 from consensus.problem.divergence import divergence_reason
 
-__all__ = ["DONE_GRACE_S", "MessagesMixin", "PROGRESS_PERIOD_S", "RunFailed"]
+__all__ = ["DONE_GRACE_S", "MessagesMixin", "PROGRESS_PERIOD_S", "RunFailed", "unheard_reason"]
 
 PROGRESS_PERIOD_S = 0.1
 #: How long a vanished token may wait for its agent's DONE before it counts as a departure;
 #: also how long a diverging run waits for the steps the other agents flush.
 DONE_GRACE_S = 2.0
+
+
+def unheard_reason(msg):
+    """Return the failure reason of an UNHEARD report (range links that could not be decided alike)."""
+    j, what = int(msg.payload[0]), int(msg.payload[1])
+    return (f"the range links of step {msg.step} could not be decided alike: sensor {j} "
+            f"{wire.UNHEARD_WHAT[what].format(receiver=msg.sender)} (a sensor moved more than "
+            "(radius + hysteresis) / 2 in one step; lower control.step)")
 
 
 class RunFailed(RuntimeError):
@@ -61,6 +69,8 @@ class MessagesMixin:
             self.watchdog.progress += 1
         elif msg.kind == wire.SILENT and self.faults.note_silent(msg):
             self._on_silent()
+        elif msg.kind == wire.UNHEARD and len(msg.payload) == 2 and msg.payload[1] in (0.0, 1.0):
+            raise RunFailed(unheard_reason(msg))
         elif msg.kind == wire.DIVERGED and len(msg.payload) == 1 and msg.payload[0] in (0.0, 1.0):
             self.collector.note_diverged(msg.step, wire.DIVERGED_WHAT[int(msg.payload[0])])
             self._on_diverged()

@@ -26,7 +26,7 @@ import zenoh
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 
-__all__ = ["BLOCK", "CELL_CHANNEL", "Positions", "cell_of"]
+__all__ = ["BLOCK", "CELL_CHANNEL", "PositionTimeout", "Positions", "cell_of"]
 
 #: The cells followed around a sensor's own, per axis: its own, and two on either side.
 BLOCK = 2
@@ -35,6 +35,14 @@ BLOCK = 2
 CELL_CHANNEL = 4096
 #: A wait for positions looks at the channels again after this pause, doubling while nothing comes.
 _NAP_MIN_S, _NAP_MAX_S = 0.0002, 0.005
+
+
+class PositionTimeout(WaitTimeout):
+    """The position of ``sensor`` for ``step`` did not come within ``network.timeout_s``."""
+
+    def __init__(self, message, sensor, step):
+        super().__init__(message)
+        self.sensor, self.step = sensor, step
 
 
 def cell_of(s, side):
@@ -148,7 +156,7 @@ class Positions:
 
         Raises
         ------
-        WaitTimeout
+        PositionTimeout
             No position came for ``network.timeout_s`` while some were missing.
         Aborted
             The run was aborted meanwhile.
@@ -167,10 +175,10 @@ class Positions:
                 nap = min(2.0 * nap, _NAP_MAX_S)
                 missing = [j for j in missing if not gone(j)]
                 if missing and time.monotonic() > end:
-                    raise WaitTimeout(
+                    raise PositionTimeout(
                         f"sensor {self.i}: no position of sensors {missing} for step {step} within network.timeout_s = "
                         f"{link.watchdog.timeout_s:g} s (a sensor that moved more than (radius + hysteresis) / 2 "
-                        "in one step leaves the cells its partners follow)")
+                        "in one step leaves the cells its partners follow)", missing[0], step)
             missing = [j for j in missing if j not in have]
         return {j: have[j] for j in wanted if j in have}
 

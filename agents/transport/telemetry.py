@@ -108,6 +108,11 @@ class TelemetryMixin:
         """Tell the monitor that this sensor's ``step`` is not finite (``what``: 0 position, 1 estimate)."""
         self._put_kept(wire.encode(wire.DIVERGED, self.run, self.i, step, -1, self.degree, [float(what)]))
 
+    def unheard(self, sensor, step, what):
+        """Tell the monitor that the range links of ``step`` with ``sensor`` cannot be decided alike."""
+        self._telemetry.put(wire.encode(wire.UNHEARD, self.run, self.i, step, -1, self.degree,
+                                        [float(sensor), float(what)]))
+
     def silent(self, neighbour, step, rnd):
         """Tell the monitor that a wait for ``neighbour``'s message of (step, round) timed out."""
         self._telemetry.put(wire.encode(wire.SILENT, self.run, self.i, step, rnd, self.degree,

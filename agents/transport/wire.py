@@ -44,6 +44,7 @@ __all__ = [
     "MONITOR_TOKEN",
     "Message",
     "TRAFFIC",
+    "UNHEARD_WHAT",
     "check_run_id",
     "decode",
     "decode_counted",
@@ -113,6 +114,14 @@ KINDS[PACKED] = "packed"
 #: step k, published right after its move of step k - 1; ``degree``: its degree then.
 POSITION = 23
 KINDS[POSITION] = "position"
+#: UNHEARD (agent, on its telemetry key; range links only): the links of ``step`` could not be
+#: decided alike by both ends; payload [the other sensor, what]: 0 it came within radius +
+#: hysteresis before this sensor heard it, 1 its position of that step never came.
+UNHEARD = 24
+KINDS[UNHEARD] = "unheard"
+#: What an UNHEARD message says, by its code.
+UNHEARD_WHAT = ("came within radius + hysteresis of sensor {receiver} before sensor {receiver} heard it",
+                "sent sensor {receiver} no position for that step within network.timeout_s")
 
 
 class Dropped(ValueError):
