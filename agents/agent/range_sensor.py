@@ -116,7 +116,10 @@ class RangeSensor(RobustSensor):
         self.out |= {j for j, at in self.leaves_at.items() if at <= k}
         self.out |= {j for j in link.departures.departed() if j not in self.leaves_at}
         link.positions.drain()
-        watch = set(link.neighbours) | {j for j, (_, s) in self.known.items() if pair_d2(here, s) <= self.watch2}
+        # Near as last heard, at the last step or this one: one not heard since was outside the cells this
+        # sensor follows (its last position heard is stale), so farther than it can come in a step.
+        watch = set(link.neighbours) | {j for j, (at, s) in self.known.items()
+                                        if at >= k - 1 and pair_d2(here, s) <= self.watch2}
         watch = sorted(watch - self.out)
         try:
             got = link.positions.wait(k, watch, self._left, link)
