@@ -133,13 +133,15 @@ def test_an_agent_follows_only_the_cells_around_its_own_and_hears_positions_ther
     import zenoh
 
     from agents.transport import wire
+    from agents.transport.positions import PositionTimeout
     from agents.transport.range_link import RangeLink
+    from swarm_util import LOAD_SLACK_S
     from agents.transport.zconfig import client_config, open_router
 
     router, endpoint = open_router()
     agent, other = zenoh.open(client_config(endpoint)), zenoh.open(client_config(endpoint))
     keys = wire.Keys("cells")
-    link = RangeLink(agent, keys, 0, 3, [1], 1, (2, 2), 5.0, side=1.0, s0=(0.5, 0.5))
+    link = RangeLink(agent, keys, 0, 3, [1], 1, (2, 2), 0.5, side=1.0, s0=(0.5, 0.5))
     try:
         cells = set(link.positions.cells)
         assert len(cells) == 25 and cells == {(x, y) for x in range(-2, 3) for y in range(-2, 3)}
@@ -154,6 +156,10 @@ def test_an_agent_follows_only_the_cells_around_its_own_and_hears_positions_ther
         time.sleep(0.3)
         link.positions.drain()
         assert 2 not in link.positions.heard.get(1, {})
+        t0 = time.monotonic()
+        with pytest.raises(PositionTimeout, match=r"no position of sensors \[2\] for step 1 within network.timeout_s"):
+            link.positions.wait(1, [1, 2], lambda j: False, link)  # sensor 2's cell is not followed
+        assert 0.5 <= time.monotonic() - t0 < 0.5 + LOAD_SLACK_S
     finally:
         link.close()
         agent.close()
