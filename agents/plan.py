@@ -116,9 +116,10 @@ class RunPlan:
 
     @property
     def rejoins(self):
-        """Return True when a departed sensor may rejoin (an estimator that survives departures, no ``[tracking]``)."""
+        """Return True when a departed sensor may rejoin (an estimator that survives departures, no ``[tracking]``,
+        no range links)."""
         return (self.survives_departures and get_estimator(self.estimator).survives_departures
-                and not self.tracking)
+                and not self.tracking and not self.moving_links)
 
     def degree_map(self):
         """Return ``{j: degree of j}`` for every sensor."""

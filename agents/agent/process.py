@@ -69,7 +69,7 @@ def _rejoin(scenario, plan, i, link, deadline, news):
     """Re-enter the running swarm (:mod:`agents.transport.rejoin`) and run to the end; return the last step."""
     if not plan.rejoins:
         raise WaitTimeout(f"{news}: impossible, a sensor rejoins only a run with network.estimator = 'flow' "
-                          "and no [tracking]")
+                          "and no [tracking] or range links")
     print(f"swarm agent {i}: {news}", file=sys.stderr, flush=True)
     start, degrees = link.rejoin(deadline, plan.steps)
     print(f"swarm agent {i}: back in the run from step {start} with neighbours {sorted(degrees)}",
