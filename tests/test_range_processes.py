@@ -232,3 +232,19 @@ def test_swarm_run_writes_the_links_of_each_step_as_the_reference_engine_does(tm
     assert sa["links"] == "range" and sa["edge_changes"] > 0
     cols = [[row["edges"] for row in csv.DictReader(open(out[e] / "timeseries.csv"))] for e in ("processes", "reference")]
     assert cols[0] == cols[1] and len(cols[0]) == 21
+
+
+@pytest.mark.slow
+def test_a_crash_that_splits_the_range_graph_fails_both_engines_at_its_step():
+    sc = validate({"name": "range-line", "dim": 2, "target": {"position": [0.0, 0.0]},
+                   "sensors": {"positions": [[5.0, 0.0], [6.0, 0.5], [7.0, 1.0]]}, "control": {"steps": 10},
+                   "network": {"graph": "proximity", "radius": 1.2, "links": "range", "hysteresis": 0.1},
+                   "faults": {"crashes": [{"agent": 1, "step": 3, "mode": "exit"}]}})
+    ref = run_reference(sc)
+    got = run_processes(sc, quiet=True)
+    assert ref.status == "failed" and ref.reason.startswith("the range graph split at step 3 into components [[0], [2]]")
+    # The launcher adds what its children said (agent 1 left as scheduled) after the monitor's reason.
+    assert got.status == "failed" and got.reason.startswith(ref.reason), explain(got)
+    assert got.swarm.steps == ref.swarm.steps == 3
+    assert np.array_equal(got.swarm.positions, ref.swarm.positions)
+    _same_links(got, ref)
