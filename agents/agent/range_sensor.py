@@ -8,21 +8,29 @@ engine applies it:
 1. the sensors that left the run: those whose ``faults.crashes`` entry (mode ``"exit"``)
    says they leave at step k or before (every sensor knows the schedule, so all decide
    alike), and any other whose liveliness token went (a kill);
-2. ``s^k`` of every sensor still in the run (:meth:`agents.transport.range_link.RangeLink.positions_at`:
-   from the round messages' position tails and the POSITION messages);
-3. ``E_k = range_pairs(s^k, radius, h, up=E_{k-1})`` without the departed, every sensor
-   computing the whole of it from the same numbers (so it knows the degree of each new
-   neighbour in ``E_k``);
-4. the changes of its own links: a link that went down is forgotten (``node.forget``, the
-   subscription undeclared), one that came up is shaken hands with
+2. ``s^k`` of its **watch set** (:meth:`agents.transport.positions.Positions.wait`): its
+   neighbours (from their round messages' position tails) and the sensors it heard at step
+   k - 1 within :data:`WATCH_SIDES` cell sides (from the POSITION messages of the cells it
+   follows, :mod:`agents.transport.positions`);
+3. each of its links decided from the two ends' ``s^k`` and the link's past
+   (:func:`consensus.network.range_links.link_up` on :func:`~consensus.network.range_links.pair_d2`),
+   as the other end and the reference engine decide it;
+4. the changes: a link that went down is forgotten (``node.forget``, the subscription
+   undeclared), one that came up is shaken hands with
    (:meth:`~agents.transport.range_link.RangeLink.link_up`) and admitted with the new
-   neighbour's degree in ``E_k`` (``node.admit``).
+   neighbour's degree in the links of step k, from its hellos (``node.admit``).
+
+A sensor heard within ``radius + hysteresis`` that was not waited for, or a watched one
+whose position does not come, ends the run loudly (:class:`~agents.agent.exits.Unheard`,
+reported to the monitor as UNHEARD): the two ends could not decide that link alike.
+The spacing filter (``control.safety_distance``, ``keep_connected``), where the package has
+it, is applied right after the move from the neighbours' positions at the start of the step.
 
 Round 0 of every step goes out after the move (:attr:`~agents.agent.sensor.Sensor.moves_first`:
 the same payload, as the move does not change the state it sends), so every round message
 of step k carries ``s^{k+1}``; right after its move the sensor also publishes ``s^{k+1}``.
 A split of the live sensors' graph is the monitor's verdict (it recomputes every step's
-links from the positions reported, :class:`consensus.network.range_links.RangeLinks`).
+links from the positions reported, :mod:`agents.monitor.range_watch`).
 """
 
 from agents.agent.exits import Unheard
