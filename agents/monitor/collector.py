@@ -60,6 +60,11 @@ class Collector:
         self.converged_at = None
         #: ``(step, what)`` of the first step an agent reported as not finite (None: none).
         self.diverged = None
+        #: The step at which the run failed on its own terms (a range graph that split): the
+        #: result keeps the steps up to it. None: the run did not.
+        self.failed_at = None
+        #: The links of a range run (:class:`agents.monitor.range_watch.RangeWatch`), or None.
+        self.links = None
 
     @property
     def positions(self):
@@ -175,6 +180,8 @@ class Collector:
         """Return the number of steps the result keeps (cut at the converged step)."""
         if self.converged_at is not None:
             return self.converged_at
+        if self.failed_at is not None:
+            return min(self.failed_at, max(self.complete, 0))
         return max(self.complete, 0)
 
     def history(self):
@@ -191,7 +198,7 @@ class Collector:
             history.diverged_at, history.diverged_what = self.diverged
         if not self.all_to_all:
             history.messages_sent, history.bytes_sent = self.traffic(len(history.objective))
-        return history
+        return history if self.links is None else self.links.attach(self, history)
 
     def _history(self):
         last = self.complete_steps

@@ -45,6 +45,7 @@ __all__ = [
     "MONITOR_TOKEN",
     "Message",
     "TRAFFIC",
+    "UNHEARD_WHAT",
     "check_run_id",
     "decode",
     "decode_counted",
@@ -114,6 +115,19 @@ KINDS[PACKED] = "packed"
 #: (:mod:`agents.transport.snapshotcodec`); NaN marks what is not defined.
 SNAPSHOT = 23
 KINDS[SNAPSHOT] = "snapshot"
+#: POSITION (agent, on ``pos/<cx>/<cy>[/<cz>]``, the spatial cell of the position; range
+#: links only): ``step`` k, payload the sender's position s^k (d numbers) at the start of
+#: step k, published right after its move of step k - 1; ``degree``: its degree then.
+POSITION = 24
+KINDS[POSITION] = "position"
+#: UNHEARD (agent, on its telemetry key; range links only): the links of ``step`` could not be
+#: decided alike by both ends; payload [the other sensor, what]: 0 it came within radius +
+#: hysteresis before this sensor heard it, 1 its position of that step never came.
+UNHEARD = 25
+KINDS[UNHEARD] = "unheard"
+#: What an UNHEARD message says, by its code.
+UNHEARD_WHAT = ("came within radius + hysteresis of sensor {receiver} before sensor {receiver} heard it",
+                "sent sensor {receiver} no position for that step within network.timeout_s")
 
 
 class Dropped(ValueError):
@@ -282,6 +296,8 @@ class Keys:
         self.estimate = f"{self.root}/estimate"
         #: The monitor's snapshots of the latest complete step (runs served with --foxglove).
         self.snapshot = f"{self.root}/snapshot"
+        #: Every sensor's position at each step, whatever its cell (range links; 2-d and 3-d).
+        self.all_positions = f"{self.root}/pos/**"
 
     def state(self, i):
         """Return the key of sensor ``i``'s round messages."""
@@ -294,6 +310,10 @@ class Keys:
     def alive(self, i):
         """Return the liveliness key of sensor ``i``."""
         return f"{self.root}/alive/{i}"
+
+    def position(self, cell):
+        """Return the key of the positions in spatial cell ``cell`` (integer indices; range links)."""
+        return f"{self.root}/pos/" + "/".join(str(int(c)) for c in cell)
 
     def range(self, i):
         """Return the key of sensor ``i``'s range measurements (tracking runs)."""
