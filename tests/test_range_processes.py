@@ -227,8 +227,8 @@ def test_swarm_run_writes_the_links_of_each_step_as_the_reference_engine_does(tm
     for key in ("positions", "G_hat", "edge_pairs", "edge_steps"):
         assert np.array_equal(a[key], b[key]), key
     sa, sb = (read_summary(out[e])["network"] for e in ("processes", "reference"))
-    assert {k: sa[k] for k in ("links", "edge_changes", "edges_min", "edges_max")} == \
-        {k: sb[k] for k in ("links", "edge_changes", "edges_min", "edges_max")}
+    keys = ("links", "edge_changes", "edges_min", "edges_max", "messages_sent", "bytes_sent")
+    assert {k: sa[k] for k in keys} == {k: sb[k] for k in keys}
     assert sa["links"] == "range" and sa["edge_changes"] > 0
     cols = [[row["edges"] for row in csv.DictReader(open(out[e] / "timeseries.csv"))] for e in ("processes", "reference")]
     assert cols[0] == cols[1] and len(cols[0]) == 21

@@ -117,6 +117,16 @@ def test_the_links_of_every_step_are_the_rule_at_its_starting_positions(folder):
     assert (net["links"], net["edge_changes"]) == ("range", changes)
     assert (net["edges_min"], net["edges_max"]) == (min(map(len, expected)), max(map(len, expected)))
     assert [int(r["edges"]) for r in _timeseries(folder)] == [len(e) for e in expected]
+    # flow sends one message a round: the 40-byte header, a labelled 2 x 2 block for each of the
+    # step's links, and its position (2 numbers); three rounds a step over the links of the step
+    d, sent = 2, 0
+    for links in expected[:-1]:
+        degree = [0] * N
+        for i, j in links:
+            degree[i] += 1
+            degree[j] += 1
+        sent += 3 * sum(40 + 8 * (g * (1 + d * d) + d) for g in degree)
+    assert (net["messages_sent"], net["bytes_sent"]) == (3 * N * (len(expected) - 1), sent)
     import io
 
     from agents.view.show import show

@@ -23,8 +23,9 @@ engine applies it:
 A sensor heard within ``radius + hysteresis`` that was not waited for, or a watched one
 whose position does not come, ends the run loudly (:class:`~agents.agent.exits.Unheard`,
 reported to the monitor as UNHEARD): the two ends could not decide that link alike.
-The spacing filter (``control.safety_distance``, ``keep_connected``), where the package has
-it, is applied right after the move from the neighbours' positions at the start of the step.
+The spacing filter (``control.safety_distance``, ``keep_connected``:
+:mod:`consensus.problem.spacing`) is applied right after the move, from the neighbours'
+positions at the start of the step.
 
 Round 0 of every step goes out after the move (:attr:`~agents.agent.sensor.Sensor.moves_first`:
 the same payload, as the move does not change the state it sends), so every round message
@@ -38,6 +39,7 @@ from agents.agent.robust import RobustSensor
 from agents.plan import faults_of
 from agents.transport.positions import PositionTimeout
 from consensus.network.range_links import link_up as rule, pair_d2, thresholds
+from scenarios.spacing_schema import spacing_of
 
 __all__ = ["KEEP_STEPS", "RangeSensor", "WATCH_SIDES"]
 
@@ -47,19 +49,6 @@ WATCH_SIDES = 1.5
 #: Steps of its own positions (and of the sensors it decided its links with) a sensor keeps:
 #: a position that arrives later than the step it is of is checked against them.
 KEEP_STEPS = 64
-
-
-def _spacing(scenario):
-    """Return the scenario's spacing filter (``control.safety_distance``, ``network.keep_connected``), or None.
-
-    :func:`scenarios.spacing_schema.spacing_of` builds it where the filter is part of the
-    package; without it a run has no filter, as on every engine.
-    """
-    try:
-        from scenarios.spacing_schema import spacing_of
-    except ImportError:
-        return None
-    return spacing_of(scenario)
 
 
 class RangeSensor(RobustSensor):
@@ -90,7 +79,7 @@ class RangeSensor(RobustSensor):
         link.positions.on_heard = self._heard
         #: The positions of this sensor's neighbours at the start of the step (the spacing filter's).
         self.starts = {j: self.known[j][1] for j in link.neighbours}
-        self.spacing = _spacing(scenario)
+        self.spacing = spacing_of(scenario)
 
     def n_alive(self):
         """Return how many sensors are in the run as of the top of this step (the same in every sensor)."""

@@ -25,6 +25,7 @@ import numpy as np
 from consensus.estimators.rounds import Rounds
 from consensus.network.link_record import LinkLog, LinkRecord
 from consensus.network.range_links import split_components, split_reason
+from consensus.network.traffic import NUMBER_BYTES, Traffic
 
 __all__ = ["RangeRounds"]
 
@@ -44,6 +45,7 @@ class RangeRounds(Rounds):
         if not setup.robust:
             raise ValueError("RangeRounds: range links take the weights from the degrees heard (robust=True)")
         super().__init__(estimator, graph, setup, params, terms, loss=loss, seed=seed)
+        self.traffic = Traffic(extra=NUMBER_BYTES * setup.dim)  # each message ends with s_i
         self.links = links
         #: The up intervals of the links of every record so far.
         self.log = LinkLog()

@@ -89,16 +89,22 @@ class Traffic:
 
     :meth:`sent` counts one message; :meth:`close_step` records the totals after a step.
     Row ``k`` of :meth:`arrays` is what was sent by the end of step ``k`` (row 0: nothing).
+
+    Parameters
+    ----------
+    extra : int
+        Bytes every message that is sent carries after its payload: ``8 d`` over range links
+        (the sender's position, d float64 numbers), else 0.
     """
 
-    def __init__(self):
-        self.messages, self.bytes = 0, 0
+    def __init__(self, extra=0):
+        self.messages, self.bytes, self.extra = 0, 0, int(extra)
         self._rows = [(0, 0)]
 
     def sent(self, payload):
         """Count one round message carrying ``payload`` (None: a skip)."""
         self.messages += 1
-        self.bytes += message_bytes(payload)
+        self.bytes += message_bytes(payload) + (self.extra if payload is not None else 0)
 
     def close_step(self):
         """Record the totals at the end of a step."""
