@@ -273,9 +273,21 @@ def test_the_live_views_take_the_links_of_each_step_as_reported():
     assert model.edges_at(1) == start and model.edges_at(2) == model.edges_at(4) == [[0, 3], [1, 4]]
     model.departed.add(3)
     assert model.edges_at(3) == [[1, 4]]
-    hub = FoxgloveHub(None, None, sc)
-    hub.model = model
-    assert hub.edges_at(3) == [(1, 4)]
+    # the live Foxglove server draws the links the monitor's snapshot carries
+    from agents.transport import wire
+    from agents.transport.snapshotcodec import decode_snapshot, encode_snapshot
+
+    s = np.asarray(sc.positions, dtype=float)
+    raw = encode_snapshot(7, 3, {"optimality_error": 1.0}, s, links=[(1, 4), (2, 9)])
+    snap = decode_snapshot(wire.decode(raw, 7), sc.n, 2, False, links=True)
+    assert snap.links.tolist() == [[1, 4], [2, 9]] and np.array_equal(snap.positions, s)
+    frame = FoxgloveHub(None, None, sc).frame(snap)
+    assert frame.edges == [(1, 4), (2, 9)] and frame.numbers["edges"] == 2
+    with pytest.raises(wire.Dropped):  # links where none are expected
+        decode_snapshot(wire.decode(raw, 7), sc.n, 2, False)
+    bad = encode_snapshot(7, 3, {}, s, links=[(1, sc.n)])
+    with pytest.raises(wire.Dropped):
+        decode_snapshot(wire.decode(bad, 7), sc.n, 2, False, links=True)
 
 
 def test_an_engine_that_gathers_its_links_attaches_them_as_the_reference_does():

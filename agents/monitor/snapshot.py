@@ -6,7 +6,8 @@ one SNAPSHOT (:mod:`agents.transport.snapshotcodec`) of the latest complete step
 step the result is cut at, when the tolerance was met): the agents' positions and the step's
 figures, measured as the live view measures them (:func:`agents.view.measures.run_step_measures`),
 from the collector the monitor fills anyway. The live Foxglove server (:mod:`agents.record.live`)
-follows only this key. Without the flag nothing is declared or published.
+follows only this key. Without the flag nothing is declared or published. A range run's
+snapshot is of the latest step whose links the monitor has decided, and carries them.
 """
 
 import time
@@ -55,6 +56,8 @@ class Snapshots:
         started = time.thread_time()
         c = self.collector
         k = c.complete if c.converged_at is None else min(c.complete, c.converged_at)
+        if c.links is not None:  # a range run: the latest step whose links are decided
+            k = min(k, c.links.decided)
         now = time.monotonic()
         if k > self.sent and (force or now - self._last >= PERIOD_S):
             self._last = now
@@ -83,7 +86,8 @@ class Snapshots:
             j = min(k // self.spec.gradient_steps, self.spec.steps - 1)
             used = self.estimate_at(j)
             estimate = np.full(c.d, np.nan) if used is None else used
-        return encode_snapshot(self.run, k, figures, s, estimate)
+        links = None if c.links is None else c.links.edge_sets[k]
+        return encode_snapshot(self.run, k, figures, s, estimate, links)
 
     def _bytes_at(self, k):
         """Return the bytes the agents sent by the end of step ``k`` (``timeseries.csv``'s ``bytes``)."""

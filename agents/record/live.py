@@ -61,7 +61,6 @@ class FoxgloveHub:
         self.edges = [(i, j) for i in range(n) for j in range(i + 1, n)] if scenario.all_to_all else \
             [tuple(int(v) for v in e) for e in _plan_edges(scenario)]
         self.logged = 0
-        self.model = None
         #: Messages on the snapshot key that were not used, by reason.
         self.drops = dict.fromkeys(wire.DROP_REASONS, 0)
 
@@ -81,19 +80,12 @@ class FoxgloveHub:
         self.channels.log(self.stage, self.frame(snapshots[-1]))
         self.logged += 1
 
-    def edges_at(self, k):
-        """Return the links of step ``k``: the run's fixed graph (every pair for the all-to-all law), or
-        a range run's links of that step as the live model has them (:meth:`agents.view.model.LiveModel.edges_at`)."""
-        if self.model is not None and self.model.step_links:
-            return [tuple(e) for e in self.model.edges_at(k)]
-        return self.edges
-
     def frame(self, snap):
         """Return the :class:`~agents.record.scene.Frame` of one :class:`~agents.transport.snapshotcodec.Snapshot`."""
         from agents.record.scene import Frame
 
         k, sc, spec = snap.step, self.scenario, self.spec
-        edges = self.edges_at(k)
+        edges = self.edges if snap.links is None else [tuple(e) for e in snap.links.tolist()]
         numbers = {name: snap.figures[name] for name in ("optimality_error", "consensus_error", "V_E")}
         numbers["edges"] = len(edges)
         if not sc.all_to_all:
@@ -129,6 +121,7 @@ class SnapshotFeed:
         keys = wire.Keys(run_id)
         self.hub, self.run = hub, keys.run
         self.n, self.d, self.tracking = scenario.n, scenario.dim, hub.spec is not None
+        self.links = scenario.links == "range"
         self.session = zenoh.open(client_config(endpoint, timeout_s=scenario.timeout_s, zenoh_config=zenoh_config))
         self._sub = self.session.declare_subscriber(keys.snapshot, zenoh.handlers.RingChannel(RING))
         self._lock, self._stop = threading.Lock(), threading.Event()
@@ -154,7 +147,7 @@ class SnapshotFeed:
             if msg is None:
                 continue
             try:
-                batch.append(decode_snapshot(msg, self.n, self.d, self.tracking))
+                batch.append(decode_snapshot(msg, self.n, self.d, self.tracking, self.links))
             except wire.Dropped as exc:
                 drops[exc.reason] += 1
         self.hub.take(batch)
