@@ -88,7 +88,7 @@ class RunPlan:
         """Return the numbers in one round state: ``d*d`` (G_hat's), plus the filter information
         block of a consensus-fusion run (:mod:`consensus.tracking.info_rounds`): ``d*d + d``,
         twice that with ``tracking.consensus = "hybrid"``, ``d*d + d`` plus ``2 + 2 d + d*d`` with
-        ``"squared_ranges"`` (:func:`consensus.tracking.weighted.block_size`)."""
+        ``"squared_ranges"`` and ``"common_point"`` (:func:`consensus.tracking.weighted.block_size`)."""
         d = self.dim
         if not self.consensus_fusion:
             return d * d

@@ -17,7 +17,9 @@ Cases: ``paper-tracking`` (on a cycle of its 3 sensors, one round a step),
 square) about 25 m from a target that circles the origin, sigma = 3, from three directions
 (0, 120, 240 degrees) and two target paths (radius 12 m at 0.15 rad/s, radius 8 m at
 -0.2 rad/s), seeds 0-5 (36 runs per choice). Steps and errors do not depend on the machine.
-Run from the repository root: ``python benchmarks/consensus_tracking_study.py [--seeds N]``.
+Run from the repository root: ``python benchmarks/consensus_tracking_study.py [--seeds N] [--kinds K,..]
+[--only shipped|bad]`` (``--kinds``: the choices to run, default every one; ``--only``: the shipped cases or the bad
+starts alone).
 """
 
 import argparse
@@ -82,26 +84,31 @@ def main():
     """Print the study table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=6, help="seeds of the bad starts (0 .. N-1)")
+    parser.add_argument("--kinds", default=",".join(CONSENSUS_KINDS), help="tracking.consensus choices, comma-separated")
+    parser.add_argument("--only", choices=("shipped", "bad"), help="only the shipped cases or only the bad starts")
     args = parser.parse_args()
+    kinds = args.kinds.split(",")
     cases = [("paper-tracking", ["network.graph=cycle"], "paper-tracking (cycle of 3, m = 1)"),
              ("consensus-tracking-cycle8", [], "consensus-tracking-cycle8 (m = 4)"),
              ("consensus-tracking-cycle8", ["network.rounds_per_step=3"], "consensus-tracking-cycle8, m = 3")]
     print("| case | tracking.consensus | RMSE / central | worst sensor / central | sensors' NEES | central NEES | 95 % band |")
     print("| --- | --- | ---: | ---: | --- | ---: | --- |")
-    for name, sets, label in cases:
-        for kind in CONSENSUS_KINDS:
+    for name, sets, label in cases if args.only != "bad" else ():
+        for kind in kinds:
             r, w, lo, hi, c, kd = measure(name, sets, kind)
             K = kd // 3
             b = band(kd, K)
             print(f"| {label} | {kind} | {r:.3f} | {w:.3f} | {lo:.2f}-{hi:.2f} | {c:.2f} | {b[0]:.2f}-{b[1]:.2f} |",
                   flush=True)
-    for kind in CONSENSUS_KINDS:
+    for kind in kinds if args.only != "shipped" else ():
         rows = np.array([measure("consensus-tracking-cycle8", bad_start(th, r, w, seed), kind)
                          for th, r, w in BAD for seed in range(args.seeds)])
         K = int(rows[0, 5]) // 3
         b = band(rows[0, 5], K)
-        print(f"| bad starts ({len(rows)} runs) | {kind} | mean {rows[:, 0].mean():.3f}, max {rows[:, 0].max():.3f} | "
-              f"max {rows[:, 1].max():.3f} | {rows[:, 2].min():.2f}-{rows[:, 3].max():.2f} | "
+        mean, worst = rows[:, 0], rows[:, 1]
+        print(f"| bad starts ({len(rows)} runs) | {kind} | mean {mean.mean():.3f}, median {np.median(mean):.3f}, "
+              f"max {mean.max():.3f} ({np.sum(mean > 1.10)} over 1.10) | median {np.median(worst):.3f}, "
+              f"max {worst.max():.3f} ({np.sum(worst > 1.25)} over 1.25) | {rows[:, 2].min():.2f}-{rows[:, 3].max():.2f} | "
               f"{rows[:, 4].min():.2f}-{rows[:, 4].max():.2f} | {b[0]:.2f}-{b[1]:.2f} |", flush=True)
 
 

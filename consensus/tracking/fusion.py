@@ -120,7 +120,7 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
         ``fuse(x_i, P_i, info_i, n_alive) -> (x, P)``, :func:`consensus.tracking.infofilter.fuse_i`
         (a variant may be put in its place, e.g. to show what double counting does); used
         with ``consensus = "measurements"`` only.
-    consensus : {"measurements", "hybrid", "information_weighted", "squared_ranges"}
+    consensus : {"measurements", "hybrid", "information_weighted", "squared_ranges", "common_point"}
         ``tracking.consensus``: what the information block averages and how it is fused
         (:mod:`consensus.tracking.weighted`).
 

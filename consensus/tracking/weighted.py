@@ -48,6 +48,15 @@ the sensor's own prior, priors that have not agreed make the ranges' Jacobian ro
 directions than the ranges from one point would (information across the line of sight that a
 clustered geometry does not have); here they all come from the fusing sensor's point.
 
+``"common_point"``: the squared-range moments of ``"squared_ranges"`` (the same injected vector),
+every range linearised instead about the sensor's consensus estimate of the information-weighted
+average of all the priors, ``x_bar_i = (n Omega_bar_i)^-1 (n q_bar_i)``: the prior block it
+already holds after the rounds of the time step (no extra float, no extra round). Where the
+averages have mixed, every sensor linearises about the same point, the average prior; the
+posterior is ``Omega^+ = n Omega_bar + U(x_bar_i)``, ``Omega^+ x^+ = n q_bar + y(x_bar_i)``
+(:func:`common_point_fuse_i`; the prior term ``n q_bar`` is unchanged, only the point the ranges
+are linearised about moves, as in one step of an iterated EKF started at ``x_bar_i``).
+
 All functions take and return small numpy arrays (plain sequences accepted) so the reference
 loop and an agent call the same arithmetic.
 """
@@ -56,12 +65,16 @@ import numpy as np
 
 from consensus.tracking.infofilter import _estimate, _vector, fuse_i, info_size
 
-__all__ = ["CONSENSUS_KINDS", "block_size", "contribute", "fuse", "hybrid_contribution_i", "hybrid_fuse_i",
-           "moments_size", "squared_contribution_i", "squared_fuse_i", "squared_information", "weighted_contribution_i",
-           "weighted_fuse_i"]
+__all__ = ["CONSENSUS_KINDS", "block_size", "common_point_fuse_i", "contribute", "fuse", "hybrid_contribution_i",
+           "hybrid_fuse_i", "moments_size", "squared_contribution_i", "squared_fuse_i", "squared_information",
+           "weighted_contribution_i", "weighted_fuse_i"]
 
 #: ``tracking.consensus``.
-CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges")
+CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point")
+
+
+#: The choices that carry the squared-range moments.
+_SQUARED = ("squared_ranges", "common_point")
 
 
 def moments_size(d: int) -> int:
@@ -71,8 +84,8 @@ def moments_size(d: int) -> int:
 
 def block_size(d: int, kind: str) -> int:
     """Return the length of the information block for ``kind``: ``d*d + d``, twice that for "hybrid",
-    ``d*d + d`` plus :func:`moments_size` for "squared_ranges"."""
-    if kind == "squared_ranges":
+    ``d*d + d`` plus :func:`moments_size` for "squared_ranges" and "common_point"."""
+    if kind in _SQUARED:
         return info_size(d) + moments_size(d)
     return 2 * info_size(d) if kind == "hybrid" else info_size(d)
 
@@ -182,6 +195,27 @@ def squared_fuse_i(x_i, P_i, info_i, n: int):
     return _solve(0.5 * (post + post.T), n * info[d * d:k] + y, f"{n:g} Omega_bar + U(x_i)")
 
 
+def common_point_fuse_i(x_i, P_i, info_i, n: int):
+    """Return ``Omega^+ = n Omega_bar + U(x_bar)``, ``Omega^+ x^+ = n q_bar + y(x_bar)``, ``x_bar = (n Omega_bar)^-1 n q_bar``.
+
+    ``x_bar`` is the sensor's consensus estimate of the information-weighted average of the priors
+    (the block's prior part); ``x_i`` and ``P_i`` are only checked.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``n Omega_bar`` or the fused information is not positive definite.
+    """
+    d, k, info = _block(x_i, P_i, info_i, lambda d: info_size(d) + moments_size(d))
+    prior = n * info[: d * d].reshape(d, d)
+    prior = 0.5 * (prior + prior.T)
+    q = n * info[d * d:k]
+    x_bar = _solve(prior, q, f"{n:g} Omega_bar")[0]
+    U, y = squared_information(x_bar, n * info[k:])
+    post = prior + U
+    return _solve(0.5 * (post + post.T), q + y, f"{n:g} Omega_bar + U(x_bar)")
+
+
 def _block(x_i, P_i, info_i, size):
     """Return ``(d, d*d + d, info)`` of a checked prior and a checked block of ``size(d)`` floats."""
     x_i, _ = _estimate(x_i, P_i)
@@ -205,7 +239,7 @@ def contribute(kind, x_i, P_i, c_i, n, s_i=None, m_i=None, sigma_i=None):
     "squared_ranges" takes where it measured from, the range and its sigma instead of ``c_i``)."""
     if kind == "measurements":
         return np.asarray(c_i, dtype=float)
-    if kind == "squared_ranges":
+    if kind in _SQUARED:
         return squared_contribution_i(x_i, P_i, s_i, m_i, sigma_i, n)
     return (hybrid_contribution_i if kind == "hybrid" else weighted_contribution_i)(x_i, P_i, c_i, n)
 
@@ -216,4 +250,6 @@ def fuse(kind, x_i, P_i, info_i, n):
         return fuse_i(x_i, P_i, info_i, n)
     if kind == "squared_ranges":
         return squared_fuse_i(x_i, P_i, info_i, n)
+    if kind == "common_point":
+        return common_point_fuse_i(x_i, P_i, info_i, n)
     return (hybrid_fuse_i if kind == "hybrid" else weighted_fuse_i)(x_i, P_i, info_i, n)

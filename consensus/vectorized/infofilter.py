@@ -11,7 +11,7 @@ for sensor ``i``, bit for bit (tested).
 import numpy as np
 
 from consensus.problem.local import MIN_RANGE, PlacementError
-from consensus.tracking.weighted import squared_contribution_i, squared_fuse_i
+from consensus.tracking.weighted import common_point_fuse_i, squared_contribution_i, squared_fuse_i
 
 __all__ = ["contribute_all", "contributions", "fuse_all", "fuse_kind_all", "measure_ranges", "predict_all"]
 
@@ -91,12 +91,12 @@ def contribute_all(kind: str, x: np.ndarray, P: np.ndarray, c: np.ndarray, n: in
                    sigmas=None) -> np.ndarray:
     """Return every vector of :func:`consensus.tracking.weighted.contribute` for ``kind``, shape (rows, block).
 
-    "squared_ranges" (``s``, ``m``, ``sigmas``: where each measured from, its range, its sigma) runs
-    the per-sensor function row by row (its bits).
+    "squared_ranges" and "common_point" (``s``, ``m``, ``sigmas``: where each measured from, its range,
+    its sigma) run the per-sensor function row by row (its bits).
     """
     if kind == "measurements":
         return c
-    if kind == "squared_ranges":
+    if kind in ("squared_ranges", "common_point"):
         return np.array([squared_contribution_i(x[r], P[r], s[r], m[r], sigmas[r], n) for r in range(len(x))])
     rows, d = x.shape
     omega, q = _information(x, P)
@@ -115,8 +115,9 @@ def fuse_kind_all(kind: str, x: np.ndarray, P: np.ndarray, info: np.ndarray, n: 
     """
     if kind == "measurements":
         return fuse_all(x, P, info, n)
-    if kind == "squared_ranges":
-        out = [squared_fuse_i(x[r], P[r], info[r], n) for r in range(len(x))]
+    if kind in ("squared_ranges", "common_point"):
+        one = squared_fuse_i if kind == "squared_ranges" else common_point_fuse_i
+        out = [one(x[r], P[r], info[r], n) for r in range(len(x))]
         return np.array([o[0] for o in out]).reshape(x.shape), np.array([o[1] for o in out]).reshape(P.shape)
     rows, d = x.shape
     k = d * d + d
