@@ -42,7 +42,7 @@ COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial
 FUSIONS = ("central", "consensus")
 #: Values of ``tracking.consensus`` (consensus.tracking.weighted.CONSENSUS_KINDS) and its default.
 CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point")
-CONSENSUS_DEFAULT = "information_weighted"
+CONSENSUS_DEFAULT = "common_point"
 MAX_STEPS = 10_000_000
 
 

@@ -129,8 +129,11 @@ def test_plots_of_a_consensus_run(cycle8, tmp_path):
 # ------------------------------------------------------------- the wire's widths
 
 def test_the_plan_gives_the_stacked_round_size_and_the_wider_telemetry_row():
+    # the default "common_point": G's 9, the prior information 9 + 3, the squared-range moments 2 + 2 * 3 + 9
     plan = plan_run(load_scenario("consensus-tracking-cycle8"))
-    assert plan.consensus_fusion and plan.round_size == 2 * 9 + 3 and plan.telemetry_extra == 3 + 9
+    assert plan.consensus_fusion and plan.round_size == 9 + 12 + 17 and plan.telemetry_extra == 3 + 9
+    weighted = plan_run(load_scenario("consensus-tracking-cycle8", ["tracking.consensus=information_weighted"]))
+    assert weighted.round_size == 2 * 9 + 3 and weighted.telemetry_extra == 3 + 9
     central = plan_run(load_scenario("paper-tracking", ["network.graph=path"]))
     assert not central.consensus_fusion and central.round_size == 9 and central.telemetry_extra == 0
 

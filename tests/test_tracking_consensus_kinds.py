@@ -1,4 +1,5 @@
-"""tracking.consensus = "measurements" | "hybrid" | "information_weighted": the filters against theory."""
+"""tracking.consensus = "measurements" | "hybrid" | "information_weighted" | "squared_ranges" | "common_point": the
+filters against theory and the central EKF."""
 
 import numpy as np
 import pytest
@@ -106,7 +107,7 @@ def _static_nees(kind, rounds, N=30, K=40):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["hybrid", "information_weighted", "squared_ranges"])
+@pytest.mark.parametrize("kind", ["hybrid", "information_weighted", "squared_ranges", "common_point"])
 @pytest.mark.parametrize("rounds", [3])
 def test_every_sensors_filter_is_consistent_on_a_static_target(kind, rounds):
     # the mean of N independent chi-square(3) NEES values lies in its 95 % band for every sensor
@@ -165,17 +166,18 @@ def bad_start(theta_deg, radius, omega, seed):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize("kind, mean_bound, worst_bound", [(None, 1.25, 1.33), ("squared_ranges", 1.13, 1.25)],
-                         ids=["default", "squared_ranges"])
+@pytest.mark.parametrize("kind, mean_bound, worst_bound", [(None, 1.10, 1.25), ("squared_ranges", 1.13, 1.25),
+                                                           ("information_weighted", 1.25, 1.33)],
+                         ids=["default", "squared_ranges", "information_weighted"])
 def test_bad_starts_stay_near_the_central_ekf(seed, kind, mean_bound, worst_bound):
     # The 8-sensor cycle, 3 rounds a step, clustered 25 m from a target circling the origin, from three
-    # directions and two target paths. Measured over seeds 0-5 (docs/tracking.md): the default filter's
-    # mean estimate at most 1.245 x the central EKF's and every sensor within 1.327 x (consensus on
-    # measurements: up to 2.17 x and 2.60 x); the 1.10 x / 1.25 x targets hold on average, not on every start
-    # (the excess is the transient's linearisation about scattered priors: benchmarks/consensus_tracking_badstart.py).
-    # "squared_ranges" (every range linearised about the fusing sensor's own prior): at most 1.122 x and
-    # 1.244 x, the worst-sensor target met on every start. The bounds are the measured maxima rounded up
-    # (the runs are deterministic).
+    # directions and two target paths. The default "common_point" (every range linearised about the
+    # sensor's consensus average of the priors) is held to the targets themselves, 1.10 x the central EKF's
+    # RMSE for the mean estimate and 1.25 x for the worst sensor (measured over the 36 starts of seeds 0-5,
+    # docs/tracking.md: at most 1.086 x and 1.215 x). The others, measured the same way, miss the targets on
+    # some starts: "squared_ranges" (every range linearised about the fusing sensor's own prior) at most
+    # 1.122 x and 1.244 x, "information_weighted" 1.245 x and 1.327 x (consensus on measurements: up to 2.17 x
+    # and 2.60 x); their bounds are the measured maxima rounded up (the runs are deterministic).
     kind = kind or load_scenario("consensus-tracking-cycle8")["tracking"]["consensus"]
     for th, radius, omega in [(0, 12.0, 0.15), (120, 12.0, 0.15), (240, 8.0, -0.2)]:
         mean, worst = _ratios("consensus-tracking-cycle8", bad_start(th, radius, omega, seed), kind)
