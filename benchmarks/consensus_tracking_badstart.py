@@ -2,7 +2,7 @@
 
 For every bad start of ``benchmarks/consensus_tracking_study.py`` (the cycle of 8, 3 rounds a
 step, the altitude constraint, the sensors clustered about 25 m from a circling target, sigma = 3)
-this runs the default ``tracking.consensus`` on the vectorized engine (the reference's bits) and
+this runs one ``tracking.consensus`` (``--kind``, default the scenario's) on the vectorized engine (the reference's bits) and
 its central-EKF comparison, and prints, for the starts whose worst sensor is furthest from the
 central EKF, and over all of them:
 
@@ -20,7 +20,8 @@ central EKF, and over all of them:
   range about the same point, the mean of all sensors' priors (not a distributed filter: a sensor
   does not know that mean; it isolates what the scattered linearisation points cost).
 
-Run from the repository root: ``python benchmarks/consensus_tracking_badstart.py [--seeds N] [--top K]``.
+Run from the repository root: ``python benchmarks/consensus_tracking_badstart.py [--seeds N] [--top K]
+[--kind K]``.
 Errors do not depend on the machine.
 """
 
@@ -44,6 +45,8 @@ from consensus.vectorized import run_consensus_tracking, run_tracking  # noqa: E
 from scenarios.loader import load_scenario  # noqa: E402
 
 WINDOWS = ((0, 20), (20, 60), (60, 130), (130, None))
+#: ``--set``s of every run: the choice of ``tracking.consensus`` (``--kind``; none: the scenario's default).
+KIND = []
 
 
 def rmse(estimate, truth):
@@ -65,7 +68,7 @@ def common_linearisation():
 
 def run(sets):
     """Return the scenario and its (consensus, central) records."""
-    sc = load_scenario("consensus-tracking-cycle8", [*sets, "tracking.fusion=consensus"])
+    sc = load_scenario("consensus-tracking-cycle8", [*sets, "tracking.fusion=consensus", *KIND])
     records = run_tracking_reference(sc, run=run_tracking, consensus_run=run_consensus_tracking).records
     if records["moving"].failure:
         raise RuntimeError(f"{sets}: {records['moving'].failure}")
@@ -108,7 +111,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=6, help="seeds of the bad starts (0 .. N-1)")
     parser.add_argument("--top", type=int, default=8, help="starts shown, worst sensor first")
+    parser.add_argument("--kind", help="tracking.consensus (default: the scenario's)")
     args = parser.parse_args()
+    KIND[:] = [f"tracking.consensus={args.kind}"] if args.kind else []
     starts = [(th, r, w, seed) for th, r, w in BAD for seed in range(args.seeds)]
     rows = np.array([row(bad_start(*start)) for start in starts])
     print("| start (deg, radius, rad/s, seed) | mean | worst | same path | path | MSE 0-20 | 20-60 | 60-130 | 130- "
