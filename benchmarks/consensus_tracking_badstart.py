@@ -2,8 +2,8 @@
 
 For every bad start of ``benchmarks/consensus_tracking_study.py`` (the cycle of 8, 3 rounds a
 step, the altitude constraint, the sensors clustered about 25 m from a circling target, sigma = 3)
-this runs one ``tracking.consensus`` (``--kind``, default the scenario's) on the vectorized engine (the reference's bits) and
-its central-EKF comparison, and prints, for the starts whose worst sensor is furthest from the
+this runs one ``tracking.consensus`` (``--kind``, default the scenario's) on the vectorized engine
+(the reference's bits) and its central-EKF comparison, and prints, for the starts whose worst sensor is furthest from the
 central EKF, and over all of them:
 
 - ``mean`` / ``worst``: the RMSE of the sensors' mean estimate / of the worst sensor over the

@@ -84,7 +84,8 @@ def main():
     """Print the study table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=6, help="seeds of the bad starts (0 .. N-1)")
-    parser.add_argument("--kinds", default=",".join(CONSENSUS_KINDS), help="tracking.consensus choices, comma-separated")
+    parser.add_argument("--kinds", default=",".join(CONSENSUS_KINDS),
+                        help="tracking.consensus choices, comma-separated")
     parser.add_argument("--only", choices=("shipped", "bad"), help="only the shipped cases or only the bad starts")
     args = parser.parse_args()
     kinds = args.kinds.split(",")
@@ -108,7 +109,8 @@ def main():
         mean, worst = rows[:, 0], rows[:, 1]
         print(f"| bad starts ({len(rows)} runs) | {kind} | mean {mean.mean():.3f}, median {np.median(mean):.3f}, "
               f"max {mean.max():.3f} ({np.sum(mean > 1.10)} over 1.10) | median {np.median(worst):.3f}, "
-              f"max {worst.max():.3f} ({np.sum(worst > 1.25)} over 1.25) | {rows[:, 2].min():.2f}-{rows[:, 3].max():.2f} | "
+              f"max {worst.max():.3f} ({np.sum(worst > 1.25)} over 1.25) | "
+              f"{rows[:, 2].min():.2f}-{rows[:, 3].max():.2f} | "
               f"{rows[:, 4].min():.2f}-{rows[:, 4].max():.2f} | {b[0]:.2f}-{b[1]:.2f} |", flush=True)
 
 

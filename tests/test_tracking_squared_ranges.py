@@ -104,9 +104,10 @@ def test_vectorized_is_the_reference_bit_for_bit(estimator, kind):
     assert np.array_equal(ref.positions, vec.positions)
 
 
-def test_common_point_linearises_every_range_about_the_information_weighted_average_of_the_priors():
+def test_common_point_linearises_about_the_weighted_average_of_the_priors():
     # two sensors, n = 2, exact averages: the block is the mean of their vectors [Omega_j / n | Omega_j x_j / n | ..],
-    # so n Omega_bar = (Omega_0 + Omega_1) / 2 and n q_bar = (Omega_0 x_0 + Omega_1 x_1) / 2; x_bar = (Omega_0 + Omega_1)^-1 (Omega_0 x_0 + Omega_1 x_1), and the
+    # so n Omega_bar = (Omega_0 + Omega_1) / 2 and n q_bar = (Omega_0 x_0 + Omega_1 x_1) / 2;
+    # x_bar = (Omega_0 + Omega_1)^-1 (Omega_0 x_0 + Omega_1 x_1), and the
     # posterior is that prior information plus the sums' pair about x_bar (by hand from the moments).
     x = [np.array([1.0, 2.0, 0.0]), np.array([3.0, -1.0, 1.0])]
     P = [np.diag([4.0, 2.0, 1.0]), np.array([[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 3.0]])]

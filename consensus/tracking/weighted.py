@@ -198,8 +198,8 @@ def squared_fuse_i(x_i, P_i, info_i, n: int):
 def common_point_fuse_i(x_i, P_i, info_i, n: int):
     """Return ``Omega^+ = n Omega_bar + U(x_bar)``, ``Omega^+ x^+ = n q_bar + y(x_bar)``.
 
-    ``x_bar = (n Omega_bar)^-1 (n q_bar)`` is the sensor's consensus estimate of the information-weighted average of the priors
-    (the block's prior part); ``x_i`` and ``P_i`` are only checked.
+    ``x_bar = (n Omega_bar)^-1 (n q_bar)`` is the sensor's consensus estimate of the information-weighted
+    average of the priors (the block's prior part); ``x_i`` and ``P_i`` are only checked.
 
     Raises
     ------
@@ -236,7 +236,8 @@ def _solve(post, b, what):
 
 def contribute(kind, x_i, P_i, c_i, n, s_i=None, m_i=None, sigma_i=None):
     """Return the vector sensor ``i`` injects for ``kind`` (its prior ``(x_i, P_i)``, ``[U_i | y_i]``;
-    "squared_ranges" and "common_point" take where it measured from, the range and its sigma instead of ``c_i``)."""
+    "squared_ranges" and "common_point" take where it measured from, the range and its sigma instead of
+    ``c_i``)."""
     if kind == "measurements":
         return np.asarray(c_i, dtype=float)
     if kind in _SQUARED:
