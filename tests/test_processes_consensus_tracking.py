@@ -42,7 +42,8 @@ def _run_watched(sc, run_id):
 
 @pytest.mark.parametrize("estimator, consensus", [("dac", "measurements"), ("flow", "measurements"),
                                                    ("dac", "hybrid"), ("flow", "information_weighted"),
-                                                   ("dac", "squared_ranges"), ("flow", "common_point")])
+                                                   ("dac", "squared_ranges"), ("flow", "common_point"),
+                                                   ("dac", "common_point")])
 def test_processes_reproduce_the_reference_bit_for_bit(estimator, consensus):
     sc = load_scenario("consensus-tracking-cycle8", [
         f"network.estimator={estimator}", "tracking.duration=3.0", "network.rounds_per_step=2",
