@@ -16,6 +16,7 @@ rounds run in the compiled passes of :mod:`consensus.vectorized.compiled.fused_f
 
 import numpy as np
 
+from consensus.estimators.base import Setup
 from consensus.estimators.registry import available, get as get_estimator
 from consensus.faults.runs import FaultHistory, consensus_errors, survivor_bound
 from consensus.problem.law import Law
@@ -66,10 +67,15 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
         row = swarm.record(rec, k + 1)
         if rec.left is not None:
             break
+    return recorded(rec, alive, swarm.lost)
+
+
+def recorded(rec, alive, lost):
+    """Return the :class:`~consensus.faults.runs.FaultHistory` of a recorder, who was alive at each step, the losses."""
     positions, G_hat, stored = rec.arrays()
     obj, err, v_e, cons = rec.columns()
     out = FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored, alive=np.array(alive),
-                       consensus_error=cons, lost=swarm.lost)
+                       consensus_error=cons, lost=lost)
     if rec.left is not None:
         out.diverged_at, out.diverged_what = rec.left
     return out
@@ -85,18 +91,26 @@ def run_flow(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: in
 class _Swarm:
     """Every sensor's position and local term, and its estimator's batch over the rounds (see the module)."""
 
-    def __init__(self, law, s, graph, estimator, loss, seed):
+    def __init__(self, law, s, graph, estimator, loss, seed, links=None):
         self.law, self.arrays = law, LawArrays.of(law)
         n, d = s.shape
-        self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, n)
         self.s = s
         g, _ = local_bearings(s.T, self.arrays.p)
         self.phi = local_phi(g, self.arrays.c2)
-        fast = estimator.batched_form().fast and loss <= 0.0
+        fast = (links is not None or estimator.batched_form().fast) and loss <= 0.0
         self.kernel = flow_kernel_for(self.arrays, n) if fast else None     # the compiled move and rounds
-        setup = setup_of(self.edges, d, robust=True)
-        self.net = BatchedRounds(estimator, self.edges, setup, estimator.prepare(setup), self.phi, loss=loss,
-                                 seed=seed, compiled=self.kernel is not None)
+        if links is None:
+            self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, n)
+            setup = setup_of(self.edges, d, robust=True)
+            self.net = BatchedRounds(estimator, self.edges, setup, estimator.prepare(setup), self.phi, loss=loss,
+                                     seed=seed, compiled=self.kernel is not None)
+        else:                                   # range links (consensus.vectorized.range_runs)
+            from consensus.vectorized.range_rounds import RangeRounds
+
+            setup = Setup(n=n, dim=d, edges=(), weights="metropolis", rounds_per_step=1, robust=True)
+            self.net = RangeRounds(estimator, links, setup, estimator.prepare(setup), self.phi, loss=loss, seed=seed,
+                                   compiled=self.kernel is not None)
+            self.edges = self.net.edges
         self.alive = self.net.alive
         self._rebuild()
 

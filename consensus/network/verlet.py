@@ -1,0 +1,128 @@
+"""Range links from a Verlet list: the pairs of :func:`~consensus.network.range_links.range_pairs`, fewer searches.
+
+:class:`VerletLinks` follows :class:`~consensus.network.range_links.RangeLinks` (the same
+``pairs``, ``changes``, ``edges_min``, ``edges_max`` and ``advance``) but searches the
+candidate pairs only now and then. At a rebuild it keeps every pair within
+``radius + hysteresis + margin`` of the positions then, ``a``; afterwards, with
+``delta_i = ||s_i - a_i||``, a pair left out is farther than
+
+    radius + hysteresis + margin - delta_i - delta_j
+
+so while the two largest displacements sum to less than the margin (less a relative
+``1e-6`` of it, far above round-off) no pair left out can be within ``radius +
+hysteresis``: the candidates hold every pair the rule can bring or keep up. The rule is
+then decided on the candidates by :func:`~consensus.network.range_links.pairs_d2` and the
+same comparisons as :func:`~consensus.network.range_links.range_pairs`, pair by pair, so
+the links are ``range_pairs``' to the bit. A rebuild happens at the first step whose
+displacements break that bound.
+
+The candidates are indexed once per rebuild; the link state is a boolean over them
+(:attr:`VerletLinks.up`), which is what the vectorized engine keeps its per-edge state on.
+"""
+
+import numpy as np
+
+from consensus.network.range_links import _candidates, pairs_d2, thresholds
+
+__all__ = ["VerletLinks"]
+
+#: A rebuild happens once the two largest displacements reach this fraction of the margin.
+_SAFE = 1.0 - 1e-6
+
+
+class VerletLinks:
+    """The links of a range run over a Verlet list of candidate pairs (see the module).
+
+    Parameters
+    ----------
+    s0 : array_like, shape (n, d)
+        The initial positions (they decide the links of step 0).
+    radius, hysteresis : float
+    margin : float, optional
+        How far beyond ``radius + hysteresis`` the candidates reach (default: a fifth of
+        ``radius + hysteresis``).
+
+    Attributes
+    ----------
+    cand : ndarray, shape (C, 2)
+        The candidate pairs ``i < j``, sorted.
+    up : ndarray of bool, shape (C,)
+        The candidates that are links of the current step.
+    pairs : ndarray, shape (m, 2)
+        The links of the current step (``cand[up]``).
+    changes, edges_min, edges_max : int
+        As :class:`~consensus.network.range_links.RangeLinks`'.
+    rebuilds : int
+        Candidate searches after the first.
+    """
+
+    def __init__(self, s0, radius, hysteresis=0.0, margin=None):
+        s0 = np.asarray(s0, dtype=float)
+        self.radius, self.hysteresis = float(radius), float(hysteresis)
+        self.outer = self.radius + self.hysteresis
+        self.margin = 0.2 * self.outer if margin is None else float(margin)
+        if not self.margin >= 0.0:
+            raise ValueError(f"margin: expected a number >= 0, got {margin!r}")
+        self.r2, self.R2 = thresholds(self.radius, self.hysteresis)
+        self.n, self.rebuilds = s0.shape[0], -1
+        self._rebuild(s0)
+        self.up = pairs_d2(s0, self.cand) <= self.r2
+        self.pairs = self.cand[self.up]
+        self.changes = 0
+        self.edges_min = self.edges_max = len(self.pairs)
+
+    def _rebuild(self, s):
+        self.anchor = s.copy()
+        self.cand = _candidates(s, self.outer + self.margin)
+        self.rebuilds += 1
+
+    def stale(self, s):
+        """Return True when the candidates may miss a pair at positions ``s`` (a rebuild is due)."""
+        if self.n < 2:
+            return False
+        moved = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
+        two = np.partition(moved, self.n - 2)[-2:]
+        return not float(two[0] + two[1]) < self.margin * _SAFE
+
+    def advance(self, s, alive=None):
+        """Move to the next step, whose links ``s`` decide; return ``(added, removed, old_of_new)``.
+
+        ``added`` and ``removed`` index the candidates (after any rebuild) and the
+        candidates before it; ``old_of_new`` is None, or after a rebuild the index of each
+        new candidate among the old ones (-1: new). ``alive`` (n,) bool: sensors that
+        departed have no links. :attr:`pairs` holds the new links.
+        """
+        s = np.asarray(s, dtype=float)
+        old_up, old_cand, old_of_new = self.up, self.cand, None
+        if self.stale(s):
+            self._rebuild(s)
+            old_of_new = _index_of(old_cand, self.cand, self.n)
+            was = np.zeros(len(self.cand), dtype=bool)
+            was[old_of_new >= 0] = old_up[old_of_new[old_of_new >= 0]]
+        else:
+            was = old_up
+        d2 = pairs_d2(s, self.cand)
+        up = (d2 <= self.r2) | (was & (d2 <= self.R2))
+        if alive is not None:
+            up &= alive[self.cand[:, 0]] & alive[self.cand[:, 1]]
+        added = np.flatnonzero(up & ~was)
+        if old_of_new is None:
+            removed = np.flatnonzero(was & ~up)
+        else:
+            kept = np.zeros(len(old_cand), dtype=bool)
+            kept[old_of_new[up & (old_of_new >= 0)]] = True
+            removed = np.flatnonzero(old_up & ~kept)
+        self.up, self.pairs = up, self.cand[up]
+        self.changes += len(added) + len(removed)
+        m = len(self.pairs)
+        self.edges_min, self.edges_max = min(self.edges_min, m), max(self.edges_max, m)
+        return added, removed, old_of_new
+
+
+def _index_of(old, new, n):
+    """Return, for each row of ``new``, its index in ``old`` (both sorted pair arrays), or -1."""
+    old_ids, new_ids = old[:, 0] * n + old[:, 1], new[:, 0] * n + new[:, 1]
+    at = np.searchsorted(old_ids, new_ids)
+    found = at < len(old_ids)
+    found[found] = old_ids[at[found]] == new_ids[found]
+    return np.where(found, at, -1)

@@ -1,0 +1,129 @@
+"""The network side of a range run on arrays: :class:`BatchedRounds` over links that change every step.
+
+The directed edges are those of the candidate pairs of a
+:class:`~consensus.network.verlet.VerletLinks` (both directions of each, sorted by
+(row, col), :func:`candidate_edges`); ``live`` marks the links of the step among the
+sensors alive. A step's changes (:meth:`RangeRounds.relink`) are what the per-sensor
+nodes do with ``forget`` and ``admit``: an edge that went down leaves every sum (flow drops
+``A_ij`` and ``f_ij`` at both ends, dac its neighbour), one that came up starts afresh
+(no running sum, no flow, nothing heard: ``sent = flows = 0``) with the far end's degree
+of the step as the degree heard. The weights are Metropolis from the degrees heard, as in
+every run that survives faults. A rebuild of the candidates carries every edge's state
+over to the new edges (:meth:`RangeRounds.rebase`).
+
+With every sensor alive, no loss and Numba, the rounds run in the compiled loops of
+:mod:`consensus.vectorized.compiled.range_rounds` (the same bits); else in the batch's
+numpy rounds.
+"""
+
+import numpy as np
+
+from consensus.vectorized.batched import BatchedRounds
+from consensus.vectorized.network import Edges
+
+__all__ = ["RangeRounds", "candidate_edges"]
+
+#: The per-edge arrays of each batch that a rebuild carries over and a new link clears.
+_EDGE_STATE = {"FlowBatch": ("sent", "flows"), "DacBatch": ("last", "heard")}
+
+
+def candidate_edges(cand, n):
+    """Return ``(edges, pair)``: the :class:`Edges` of the pairs ``cand`` (C, 2) and each edge's pair index."""
+    C = len(cand)
+    src = np.concatenate([cand[:, 0], cand[:, 1]])
+    dst = np.concatenate([cand[:, 1], cand[:, 0]])
+    order = np.argsort(src * n + dst, kind="stable")
+    row, col = src[order], dst[order]
+    position = np.empty(2 * C, dtype=np.int64)
+    position[order] = np.arange(2 * C)
+    partner = np.where(order < C, order + C, order - C)
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(row, minlength=n))])
+    return Edges(n, row, col, indptr, position[partner]), order % C if C else order
+
+
+class RangeRounds(BatchedRounds):
+    """:class:`BatchedRounds` over the candidate edges of ``links``, its live edges the step's links.
+
+    Parameters
+    ----------
+    estimator, setup, params, phi, loss, seed, compiled
+        As for :class:`BatchedRounds` (``setup.robust`` must be True).
+    links : consensus.network.verlet.VerletLinks
+        At step 0.
+    """
+
+    def __init__(self, estimator, links, setup, params, phi, *, loss=0.0, seed=0, compiled=False):
+        edges, self.pair = candidate_edges(links.cand, links.n)
+        super().__init__(estimator, edges, setup, params, phi, loss=loss, seed=seed, compiled=compiled)
+        self.state = _EDGE_STATE.get(type(self.batch).__name__, ())
+        self.live = links.up[self.pair].copy()
+        self._follow()
+        self.deg_heard = self.degree[edges.col].copy()
+        self.batch.forget(self)
+
+    def _fast(self):
+        return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
+
+    def directed(self, pairs):
+        """Return the directed edges (both directions) of the candidate pair indices ``pairs``."""
+        mark = np.zeros(len(self.pair) // 2, dtype=bool)
+        mark[pairs] = True
+        return np.flatnonzero(mark[self.pair])
+
+    def relink(self, links, added, removed, old_of_new=None):
+        """Take the step's links from ``links`` (after its ``advance``, which returned the arguments)."""
+        if old_of_new is not None:
+            gone = self.directed(removed)
+            self.live[gone] = False
+            self.rebase(links, old_of_new)
+        self.live = links.up[self.pair] & self.alive[self.edges.row] & self.alive[self.edges.col]
+        self._follow()
+        fresh = self.directed(added)
+        for name in self.state:
+            getattr(self.batch, name)[fresh] = 0
+        self.deg_heard[fresh] = self.degree[self.edges.col[fresh]]
+        if not self._fast():
+            self.batch.forget(self)
+
+    def rebase(self, links, old_of_new):
+        """Carry every edge's state over to the edges of the rebuilt candidates ``links.cand``."""
+        old_edges, old_pair = self.edges, self.pair
+        self.edges, self.pair = candidate_edges(links.cand, links.n)
+        old_of_pair = np.full(len(old_pair) // 2 + 1, -1, dtype=np.int64)   # old pair -> its edge (i, j), i < j
+        first = old_edges.row < old_edges.col
+        old_of_pair[old_pair[first]] = np.flatnonzero(first)
+        src = old_of_new[self.pair]
+        kept = src >= 0
+        e_old = old_of_pair[src[kept]]
+        e_old = np.where(self.edges.row[kept] < self.edges.col[kept], e_old, old_edges.reverse[e_old])
+        self.deg_heard = _carried(self.deg_heard, kept, e_old)
+        for name in self.state:
+            setattr(self.batch, name, _carried(getattr(self.batch, name), kept, e_old))
+
+    def depart(self, k):
+        """Sensor ``k`` takes no part from now on (its links go down for good; the split check is the run's)."""
+        self.alive[k] = False
+        self.live &= self.alive[self.edges.row] & self.alive[self.edges.col]
+        self._follow()
+        self.batch.forget(self)
+
+    def round(self, k, r):
+        """Run round ``r`` of step ``k`` (compiled when :meth:`_fast`, else :meth:`BatchedRounds.round`)."""
+        batch = self.batch
+        if not self._fast():
+            return super().round(k, r)
+        from consensus.vectorized.compiled import range_rounds
+
+        if type(batch).__name__ == "FlowBatch":
+            batch.x = range_rounds.flow_round(self.edges, self.live, self.degree, self.deg_heard, batch.sent,
+                                              batch.flows, batch.x, batch.phi)
+        else:
+            batch.x = range_rounds.dac_round(self.edges, self.live, self.degree, batch.x, batch._new, batch._old,
+                                             r == 0)
+
+
+def _carried(old, kept, e_old):
+    """Return a new per-edge array: ``old[e_old]`` on the ``kept`` edges, zero on the others."""
+    out = np.zeros((len(kept),) + old.shape[1:], dtype=old.dtype)
+    out[kept] = old[e_old]
+    return out
