@@ -160,6 +160,7 @@ def test_range_run_is_the_plain_loop_bit_for_bit(estimator):
     assert np.array_equal(out.edges[:-1], edges)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("estimator", ["dac", "flow"])
 def test_compiled_range_rounds_give_the_numpy_bits(estimator, monkeypatch):
     law, s0 = problem(600, 0.4 / 600, seed=4)
@@ -171,6 +172,7 @@ def test_compiled_range_rounds_give_the_numpy_bits(estimator, monkeypatch):
     assert np.array_equal(compiled.G_hat, plain.G_hat)
 
 
+@pytest.mark.slow
 def test_flow_keeps_the_sum_through_hundreds_of_link_changes():
     law, s0 = problem(80, 1.5 / 80, seed=7)
     s, G_hat, edges, drift = plain_range_run(law, s0, 300, 5.0, 0.0, "flow")

@@ -28,7 +28,10 @@ _EDGE_STATE = {"FlowBatch": ("sent", "flows"), "DacBatch": ("last", "heard")}
 
 
 def candidate_edges(cand, n):
-    """Return ``(edges, pair)``: the :class:`Edges` of the pairs ``cand`` (C, 2) and each edge's pair index."""
+    """Return ``(edges, pair, ends)``: the :class:`Edges` of the pairs ``cand`` (C, 2), each edge's pair, each pair's two edges.
+
+    ``ends[c]`` is ``[edge (i, j), edge (j, i)]`` of pair ``c = (i, j)``.
+    """
     C = len(cand)
     src = np.concatenate([cand[:, 0], cand[:, 1]])
     dst = np.concatenate([cand[:, 1], cand[:, 0]])
@@ -38,7 +41,8 @@ def candidate_edges(cand, n):
     position[order] = np.arange(2 * C)
     partner = np.where(order < C, order + C, order - C)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(row, minlength=n))])
-    return Edges(n, row, col, indptr, position[partner]), order % C if C else order
+    ends = np.column_stack([position[:C], position[C:]])
+    return Edges(n, row, col, indptr, position[partner]), order % C if C else order, ends
 
 
 class RangeRounds(BatchedRounds):
@@ -53,7 +57,7 @@ class RangeRounds(BatchedRounds):
     """
 
     def __init__(self, estimator, links, setup, params, phi, *, loss=0.0, seed=0, compiled=False):
-        edges, self.pair = candidate_edges(links.cand, links.n)
+        edges, self.pair, self.ends = candidate_edges(links.cand, links.n)
         super().__init__(estimator, edges, setup, params, phi, loss=loss, seed=seed, compiled=compiled)
         self.state = _EDGE_STATE.get(type(self.batch).__name__, ())
         self.live = links.up[self.pair].copy()
@@ -66,18 +70,23 @@ class RangeRounds(BatchedRounds):
 
     def directed(self, pairs):
         """Return the directed edges (both directions) of the candidate pair indices ``pairs``."""
-        mark = np.zeros(len(self.pair) // 2, dtype=bool)
-        mark[pairs] = True
-        return np.flatnonzero(mark[self.pair])
+        return self.ends[pairs].ravel()
 
     def relink(self, links, added, removed, old_of_new=None):
         """Take the step's links from ``links`` (after its ``advance``, which returned the arguments)."""
         if old_of_new is not None:
-            gone = self.directed(removed)
-            self.live[gone] = False
+            self.live[self.directed(removed)] = False
             self.rebase(links, old_of_new)
-        self.live = links.up[self.pair] & self.alive[self.edges.row] & self.alive[self.edges.col]
-        self._follow()
+            self.live = links.up[self.pair] & self.alive[self.edges.row] & self.alive[self.edges.col]
+            self._follow()
+        else:       # only the changed edges: their ends' degrees move by one
+            removed = removed[self.live[self.ends[removed, 0]]]     # a departure took the others down already
+            self.live[self.directed(removed)] = False
+            self.live[self.directed(added)] = True
+            degree = self.degree.copy()
+            np.subtract.at(degree, links.cand[removed].ravel(), 1)
+            np.add.at(degree, links.cand[added].ravel(), 1)
+            self.degree, self._heard_at, self._M_heard = degree, None, None
         fresh = self.directed(added)
         for name in self.state:
             getattr(self.batch, name)[fresh] = 0
@@ -85,10 +94,22 @@ class RangeRounds(BatchedRounds):
         if not self._fast():
             self.batch.forget(self)
 
+    def still_connected(self, pairs):
+        """Return True if every pair ``(i, j)`` of ``pairs`` has a common neighbour among the live edges.
+
+        Then a graph that was connected before those links went down still is (each one is
+        replaced by a path of two). False says nothing: check the whole graph.
+        """
+        if not len(pairs) or not self.compiled:
+            return not len(pairs)
+        from consensus.vectorized.compiled import range_rounds
+
+        return range_rounds.all_bridged(self.edges, self.live, np.ascontiguousarray(pairs, dtype=np.int64))
+
     def rebase(self, links, old_of_new):
         """Carry every edge's state over to the edges of the rebuilt candidates ``links.cand``."""
         old_edges, old_pair = self.edges, self.pair
-        self.edges, self.pair = candidate_edges(links.cand, links.n)
+        self.edges, self.pair, self.ends = candidate_edges(links.cand, links.n)
         old_of_pair = np.full(len(old_pair) // 2 + 1, -1, dtype=np.int64)   # old pair -> its edge (i, j), i < j
         first = old_edges.row < old_edges.col
         old_of_pair[old_pair[first]] = np.flatnonzero(first)

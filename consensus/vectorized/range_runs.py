@@ -76,8 +76,8 @@ def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, esti
         leaving = sorted(i for i, when in departures.items() if when == k)
         for i in leaving:
             swarm.depart(i)
-        changed = log.advance(k, swarm) if k > 0 or leaving else True
-        if changed or leaving:
+        gone = log.advance(k, swarm) if k > 0 or leaving else None
+        if gone is None or leaving or not swarm.net.still_connected(gone):
             parts = split_components(links.pairs, links.n, np.flatnonzero(swarm.alive).tolist())
             if parts is not None:
                 split = split_reason(k, parts)
@@ -105,7 +105,7 @@ class _Log:
         self.closed = []              # (pairs (m, 2), first (m,), last (m,)) of the intervals that ended
 
     def advance(self, k, swarm, relink=True):
-        """Decide ``E_k`` from the swarm's positions (and apply it); return True if a link went down."""
+        """Decide ``E_k`` from the swarm's positions (and apply it); return the pairs (m, 2) that went down."""
         links = self.links
         old_cand = links.cand
         added, removed, old_of_new = links.advance(swarm.s, swarm.alive)
@@ -123,7 +123,7 @@ class _Log:
             self.edges[k] = len(links.pairs)  # a departure at step 0 changes E_0
         else:
             self.edges.append(len(links.pairs))
-        return len(removed) > 0
+        return old_cand[removed]
 
     def into(self, out, last):
         """Set the history's link fields (intervals still open end at step ``last``)."""
@@ -137,3 +137,4 @@ class _Log:
         out.links, out.edges = "range", np.array(self.edges[:last + 1], dtype=np.int64)
         out.edge_pairs, out.edge_steps = pairs[order], steps[order]
         out.edge_changes, out.edges_min, out.edges_max = links.changes, links.edges_min, links.edges_max
+        out.rebuilds = links.rebuilds

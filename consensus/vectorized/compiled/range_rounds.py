@@ -20,7 +20,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["dac_round", "flow_round"]
+__all__ = ["all_bridged", "dac_round", "flow_round"]
 
 
 def dac_pass(indptr, col, live, degree, x, phi_new, phi_old, first, x_new):
@@ -87,3 +87,26 @@ def flow_round(edges, live, degree, deg_heard, sent, flows, x, phi):
     fused.jitted(flow_pass)(edges.indptr, edges.row, edges.col, edges.reverse, live, degree, deg_heard, sent, flows,
                             x, phi, x_new)
     return x_new
+
+
+def bridged_pass(indptr, col, live, pairs, stamp):
+    """Return -1 if every pair ``(i, j)`` has a common live neighbour, else the first that has none."""
+    for t in range(len(pairs)):
+        i, j = pairs[t, 0], pairs[t, 1]
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                stamp[col[e]] = t + 1
+        found = False
+        for e in range(indptr[j], indptr[j + 1]):
+            if live[e] and stamp[col[e]] == t + 1:
+                found = True
+                break
+        if not found:
+            return t
+    return -1
+
+
+def all_bridged(edges, live, pairs):
+    """Return True if every pair of ``pairs`` (m, 2) has a common neighbour over the ``live`` edges."""
+    stamp = np.zeros(edges.n, dtype=np.int64)
+    return fused.jitted(bridged_pass)(edges.indptr, edges.col, live, pairs, stamp) < 0
