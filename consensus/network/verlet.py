@@ -41,6 +41,11 @@ class VerletLinks:
     margin : float, optional
         How far beyond ``radius + hysteresis`` the candidates reach (default: a fifth of
         ``radius + hysteresis``).
+    decide : callable, optional
+        ``decide(s, cand, was, r2, R2, alive) -> (up, changed, m)``: the rule on every
+        candidate, the candidates whose state changed (increasing) and the links up, with
+        :func:`~consensus.network.range_links.pairs_d2`'s arithmetic (a compiled twin of
+        the numpy decision, :func:`consensus.vectorized.compiled.range_rounds.decide`).
 
     Attributes
     ----------
@@ -48,15 +53,15 @@ class VerletLinks:
         The candidate pairs ``i < j``, sorted.
     up : ndarray of bool, shape (C,)
         The candidates that are links of the current step.
-    pairs : ndarray, shape (m, 2)
-        The links of the current step (``cand[up]``).
+    m : int
+        The links of the current step, counted.
     changes, edges_min, edges_max : int
         As :class:`~consensus.network.range_links.RangeLinks`'.
     rebuilds : int
         Candidate searches after the first.
     """
 
-    def __init__(self, s0, radius, hysteresis=0.0, margin=None):
+    def __init__(self, s0, radius, hysteresis=0.0, margin=None, decide=None):
         s0 = np.asarray(s0, dtype=float)
         self.radius, self.hysteresis = float(radius), float(hysteresis)
         self.outer = self.radius + self.hysteresis
@@ -66,10 +71,17 @@ class VerletLinks:
         self.r2, self.R2 = thresholds(self.radius, self.hysteresis)
         self.n, self.rebuilds = s0.shape[0], -1
         self._rebuild(s0)
-        self.up = pairs_d2(s0, self.cand) <= self.r2
-        self.pairs = self.cand[self.up]
-        self.changes = 0
-        self.edges_min = self.edges_max = len(self.pairs)
+        self.decide = decide
+        self.up, self._pairs = pairs_d2(s0, self.cand) <= self.r2, None
+        self.changes, self.m = 0, int(np.count_nonzero(self.up))
+        self.edges_min = self.edges_max = self.m
+
+    @property
+    def pairs(self):
+        """The links of the current step, (m, 2), sorted (``cand[up]``)."""
+        if self._pairs is None:
+            self._pairs = self.cand[self.up]
+        return self._pairs
 
     def _rebuild(self, s):
         self.anchor = s.copy()
@@ -101,20 +113,23 @@ class VerletLinks:
             was[old_of_new >= 0] = old_up[old_of_new[old_of_new >= 0]]
         else:
             was = old_up
-        d2 = pairs_d2(s, self.cand)
-        up = (d2 <= self.r2) | (was & (d2 <= self.R2))
-        if alive is not None:
-            up &= alive[self.cand[:, 0]] & alive[self.cand[:, 1]]
-        added = np.flatnonzero(up & ~was)
-        if old_of_new is None:
-            removed = np.flatnonzero(was & ~up)
+        if self.decide is not None:
+            up, changed, m = self.decide(s, self.cand, was, self.r2, self.R2,
+                                         np.ones(self.n, dtype=bool) if alive is None else alive)
+            added = changed[up[changed]]
+            removed = changed[~up[changed]]
         else:
+            d2 = pairs_d2(s, self.cand)
+            up = (d2 <= self.r2) | (was & (d2 <= self.R2))
+            if alive is not None:
+                up &= alive[self.cand[:, 0]] & alive[self.cand[:, 1]]
+            added, removed, m = np.flatnonzero(up & ~was), np.flatnonzero(was & ~up), int(np.count_nonzero(up))
+        if old_of_new is not None:
             kept = np.zeros(len(old_cand), dtype=bool)
             kept[old_of_new[up & (old_of_new >= 0)]] = True
             removed = np.flatnonzero(old_up & ~kept)
-        self.up, self.pairs = up, self.cand[up]
+        self.up, self._pairs, self.m = up, None, m
         self.changes += len(added) + len(removed)
-        m = len(self.pairs)
         self.edges_min, self.edges_max = min(self.edges_min, m), max(self.edges_max, m)
         return added, removed, old_of_new
 

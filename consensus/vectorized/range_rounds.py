@@ -60,6 +60,8 @@ class RangeRounds(BatchedRounds):
         edges, self.pair, self.ends = candidate_edges(links.cand, links.n)
         super().__init__(estimator, edges, setup, params, phi, loss=loss, seed=seed, compiled=compiled)
         self.state = _EDGE_STATE.get(type(self.batch).__name__, ())
+        if self.state == _EDGE_STATE["DacBatch"] and self.loss <= 0.0:
+            self.state = ()     # every live edge's x_j arrives every round: nothing held is ever read
         self.live = links.up[self.pair].copy()
         self._follow()
         self.deg_heard = self.degree[edges.col].copy()
@@ -118,8 +120,12 @@ class RangeRounds(BatchedRounds):
         e_old = old_of_pair[src[kept]]
         e_old = np.where(self.edges.row[kept] < self.edges.col[kept], e_old, old_edges.reverse[e_old])
         self.deg_heard = _carried(self.deg_heard, kept, e_old)
-        for name in self.state:
-            setattr(self.batch, name, _carried(getattr(self.batch, name), kept, e_old))
+        for name in _EDGE_STATE.get(type(self.batch).__name__, ()):
+            old = getattr(self.batch, name)
+            if name in self.state:
+                setattr(self.batch, name, _carried(old, kept, e_old))
+            else:                                           # never read: only its size follows
+                setattr(self.batch, name, np.zeros((len(kept),) + old.shape[1:], dtype=old.dtype))
 
     def depart(self, k):
         """Sensor ``k`` takes no part from now on (its links go down for good; the split check is the run's)."""

@@ -25,6 +25,7 @@ import numpy as np
 from consensus.estimators.registry import get as get_estimator
 from consensus.network.range_links import split_components, split_reason
 from consensus.network.verlet import VerletLinks
+from consensus.vectorized.compiled.range_rounds import decide_for
 from consensus.vectorized.faults import _Swarm, recorded
 from consensus.vectorized.record import Recorder, check_every
 from consensus.vectorized.runs import _placement, _steps
@@ -63,7 +64,7 @@ def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, esti
         raise ValueError(f"estimator: range links run with {' or '.join(map(repr, RANGE_ESTIMATORS))}, "
                          f"got {estimator!r}")
     s, steps = _placement(s0, law), _steps(steps)
-    links = VerletLinks(s, radius, hysteresis, margin)
+    links = VerletLinks(s, radius, hysteresis, margin, decide=decide_for(len(s)))
     swarm = _Swarm(law, s, None, get_estimator(estimator), float(loss), int(seed), links=links)
     rec = Recorder(steps, check_every(every), s.shape, True, box=True)
     log = _Log(links)
@@ -100,7 +101,7 @@ class _Log:
 
     def __init__(self, links):
         self.links = links
-        self.edges = [len(links.pairs)]
+        self.edges = [links.m]
         self.start = np.where(links.up, 0, -1)
         self.closed = []              # (pairs (m, 2), first (m,), last (m,)) of the intervals that ended
 
@@ -120,9 +121,9 @@ class _Log:
             self.start = start
         self.start[added] = k
         if k < len(self.edges):
-            self.edges[k] = len(links.pairs)  # a departure at step 0 changes E_0
+            self.edges[k] = links.m  # a departure at step 0 changes E_0
         else:
-            self.edges.append(len(links.pairs))
+            self.edges.append(links.m)
         return old_cand[removed]
 
     def into(self, out, last):

@@ -20,7 +20,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["all_bridged", "dac_round", "flow_round"]
+__all__ = ["all_bridged", "dac_round", "decide", "decide_for", "flow_round"]
 
 
 def dac_pass(indptr, col, live, degree, x, phi_new, phi_old, first, x_new):
@@ -110,3 +110,44 @@ def all_bridged(edges, live, pairs):
     """Return True if every pair of ``pairs`` (m, 2) has a common neighbour over the ``live`` edges."""
     stamp = np.zeros(edges.n, dtype=np.int64)
     return fused.jitted(bridged_pass)(edges.indptr, edges.col, live, pairs, stamp) < 0
+
+
+def decide_pass(s, cand, was, r2, R2, alive, up, changed):
+    """Decide the rule on every candidate (``pairs_d2``'s arithmetic); return (changed count, links up)."""
+    d = s.shape[1]
+    m = 0
+    count = 0
+    for c in range(len(cand)):
+        i, j = cand[c, 0], cand[c, 1]
+        total = 0.0
+        for a in range(d):
+            dx = s[i, a] - s[j, a]
+            total = total + dx * dx
+        u = (total <= r2 or (was[c] and total <= R2)) and alive[i] and alive[j]
+        up[c] = u
+        if u:
+            count += 1
+        if u != was[c]:
+            changed[m] = c
+            m += 1
+    return m, count
+
+
+def decide(s, cand, was, r2, R2, alive):
+    """Return ``(up, changed, links up)`` of the range rule on the candidates (see :class:`~consensus.network.verlet.VerletLinks`)."""
+    up = np.empty(len(cand), dtype=bool)
+    changed = np.empty(len(cand), dtype=np.int64)
+    m, count = fused.jitted(decide_pass)(np.ascontiguousarray(s), cand, was, float(r2), float(R2), alive, up,
+                                         changed)
+    return up, changed[:m], int(count)
+
+
+def decide_for(n):
+    """Return :func:`decide`, or None where the numpy decision runs (the conditions of :func:`~consensus.vectorized.compiled.fused.kernel_for`)."""
+    if n < fused.MIN_SENSORS or not fused.enabled():
+        return None
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return None
+    return decide
