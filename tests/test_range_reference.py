@@ -222,7 +222,7 @@ def test_fixed_links_keep_every_bit(name):
     assert plain.swarm.links is None and fixed.swarm.links is None
 
 
-@pytest.mark.parametrize("engine", ["vectorized", "processes"])
+@pytest.mark.parametrize("engine", ["processes"])
 def test_the_other_engines_refuse_range_links(engine, tmp_path, capsys):
     path = write_scenario(moving_swarm(steps=5), str(tmp_path))
     assert main(["run", path, "--engine", engine, "--out", str(tmp_path / "out")]) == 2

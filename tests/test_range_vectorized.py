@@ -10,6 +10,7 @@ must give its bits.
 import numpy as np
 import pytest
 
+from consensus.network.link_record import LinkRecord
 from consensus.network.range_links import RangeLinks, range_pairs
 from consensus.network.verlet import VerletLinks
 from consensus.problem.law import Law
@@ -154,10 +155,10 @@ def test_range_run_is_the_plain_loop_bit_for_bit(estimator):
     law, s0 = problem(30, 0.8 / 30)
     out = run_range(law, s0, 120, radius=8.0, hysteresis=0.3, estimator=estimator, rounds_per_step=2)
     s, G_hat, edges, _ = plain_range_run(law, s0, 120, 8.0, 0.3, estimator, rounds=2)
-    assert out.split_reason is None and out.edge_changes >= 50
+    assert out.links.split == "" and out.links.changes() >= 50
     assert np.array_equal(out.positions, s)
     assert np.array_equal(out.G_hat, G_hat)
-    assert np.array_equal(out.edges[:-1], edges)
+    assert np.array_equal(out.links.counts()[:-1], edges)
 
 
 @pytest.mark.slow
@@ -167,7 +168,8 @@ def test_compiled_range_rounds_give_the_numpy_bits(estimator, monkeypatch):
     compiled = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.3)
     monkeypatch.setenv("SWARM_FUSED", "0")
     plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.05)
-    assert compiled.edge_changes == plain.edge_changes >= 50
+    assert compiled.links.changes() == plain.links.changes() >= 50
+    assert np.array_equal(compiled.links.pairs, plain.links.pairs) and np.array_equal(compiled.links.steps, plain.links.steps)
     assert np.array_equal(compiled.positions, plain.positions)
     assert np.array_equal(compiled.G_hat, plain.G_hat)
 
@@ -177,7 +179,7 @@ def test_flow_keeps_the_sum_through_hundreds_of_link_changes():
     law, s0 = problem(80, 1.5 / 80, seed=7)
     s, G_hat, edges, drift = plain_range_run(law, s0, 300, 5.0, 0.0, "flow")
     out = run_range(law, s0, 300, radius=5.0, estimator="flow")
-    assert out.split_reason is None and out.edge_changes >= 300
+    assert out.links.split == "" and out.links.changes() >= 300
     assert np.array_equal(out.positions, s) and np.array_equal(out.G_hat, G_hat)
     assert drift.max() < 1e-12   # sum x = sum phi to round-off (entries of order 1)
     # on the vectorized side: sum_i G_hat_i / n = G of the positions, to round-off
@@ -186,18 +188,19 @@ def test_flow_keeps_the_sum_through_hundreds_of_link_changes():
 
 
 def test_links_of_every_step_are_kept():
-    law, s0 = problem(30, 0.3 / 30)
+    law, s0 = problem(30, 0.8 / 30)
     out = run_range(law, s0, 80, radius=8.0, hysteresis=0.3, estimator="flow")
     expected = RangeLinks(out.positions[0], 8.0, 0.3)
-    for k in range(len(out.positions)):
-        if k:
-            expected.advance(out.positions[k])
-        covering = (out.edge_steps[:, 0] <= k) & (k <= out.edge_steps[:, 1])
-        at_k = out.edge_pairs[covering]
-        assert np.array_equal(at_k[np.lexsort((at_k[:, 1], at_k[:, 0]))], expected.pairs)
-        assert out.edges[k] == len(expected.pairs)
-    assert (out.edge_changes, out.edges_min, out.edges_max) == (expected.changes, expected.edges_min,
-                                                                expected.edges_max)
+    sets = [expected.pairs]
+    for k in range(1, len(out.positions)):
+        expected.advance(out.positions[k])
+        sets.append(expected.pairs)
+        assert np.array_equal(out.links.at(k), expected.pairs)
+    assert out.links.records == len(out.positions) and out.links.changes() == expected.changes >= 30
+    truth = LinkRecord.from_sets(sets)
+    assert np.array_equal(out.links.pairs, truth.pairs) and np.array_equal(out.links.steps, truth.steps)
+    assert out.links.summary_fields() == {"links": "range", "edge_changes": expected.changes,
+                                          "edges_min": expected.edges_min, "edges_max": expected.edges_max}
 
 
 @pytest.mark.parametrize("estimator", ["dac", "flow"])
@@ -206,8 +209,8 @@ def test_a_departure_takes_its_links_down_for_good(estimator):
     out = run_range(law, s0, 60, radius=8.0, hysteresis=0.3, estimator=estimator, departures={5: 20})
     s, G_hat, edges, _ = plain_range_run(law, s0, 60, 8.0, 0.3, estimator, departures={5: 20})
     assert np.array_equal(out.positions, s) and np.array_equal(out.G_hat, G_hat)
-    gone = out.edge_pairs[(out.edge_pairs == 5).any(axis=1)]
-    assert len(gone) and out.edge_steps[(out.edge_pairs == 5).any(axis=1), 1].max() == 19
+    touching = (out.links.pairs == 5).any(axis=1)
+    assert touching.any() and out.links.steps[touching, 1].max() == 19
     assert not out.alive[21:, 5].any()
 
 
@@ -215,5 +218,52 @@ def test_a_split_stops_the_run_with_its_reason():
     law, s0 = problem(30, 0.3 / 30)
     ids = np.argsort(s0[:, 0])
     out = run_range(law, s0, 60, radius=8.0, estimator="flow", departures={int(i): 3 for i in ids[10:25]})
-    assert out.split_reason.startswith("the range graph split at step 3 into components [[")
-    assert len(out.positions) == 4 and len(out.edges) == 4
+    assert out.links.split.startswith("the range graph split at step 3 into components [[")
+    assert len(out.positions) == 4 and out.links.records == 4
+
+
+def _engines(sc):
+    from agents.engines.reference import run_reference
+    from agents.engines.vectorized import run_vectorized
+
+    return run_reference(sc), run_vectorized(sc)
+
+
+@pytest.mark.parametrize("estimator", ["dac", "flow"])
+def test_the_vectorized_engine_is_the_reference_engine_bit_for_bit(estimator):
+    from test_range_reference import moving_swarm
+
+    ref, vec = _engines(moving_swarm(estimator, keep_connected=False, steps=60))
+    assert ref.status == vec.status == "completed", (ref.reason, vec.reason)
+    a, b = ref.swarm, vec.swarm
+    assert a.links.changes() >= 50
+    assert np.array_equal(a.positions, b.positions) and np.array_equal(a.G_hat, b.G_hat)
+    assert np.array_equal(a.links.pairs, b.links.pairs) and np.array_equal(a.links.steps, b.links.steps)
+    assert a.links.summary_fields() == b.links.summary_fields()
+    assert np.array_equal(a.messages_sent, b.messages_sent) and np.array_equal(a.bytes_sent, b.bytes_sent)
+
+
+def test_a_crash_and_a_split_as_the_reference_engine():
+    from test_range_reference import moving_swarm
+
+    for sc in (moving_swarm(keep_connected=False, steps=60, faults={"crashes": [{"agent": 4, "step": 20}]}),
+               moving_swarm(radius=2.0, keep_connected=False, steps=300)):
+        ref, vec = _engines(sc)
+        assert (ref.status, ref.reason) == (vec.status, vec.reason)
+        assert np.array_equal(ref.swarm.positions, vec.swarm.positions)
+        assert np.array_equal(ref.swarm.G_hat, vec.swarm.G_hat)
+        assert np.array_equal(ref.swarm.links.steps, vec.swarm.links.steps)
+        assert np.array_equal(ref.swarm.alive, vec.swarm.alive)
+    assert vec.status == "failed" and vec.reason.startswith("the range graph split at step ")
+
+
+def test_the_vectorized_engine_refuses_the_spacing_filter(tmp_path, capsys):
+    from agents.cli import main
+    from swarm_util import write_scenario
+    from test_range_reference import moving_swarm
+
+    path = write_scenario(moving_swarm(steps=5), str(tmp_path))
+    assert main(["run", path, "--engine", "vectorized", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().split("\n")
+    assert len(err) == 1 and err[0].startswith("swarm: error: network.keep_connected:"), err
+    assert not (tmp_path / "out").exists()

@@ -19,7 +19,9 @@ from consensus import vectorized
 from consensus.estimators.registry import get as get_estimator
 from consensus.estimators.sparse import sparse_form
 from consensus.estimators.swarm import setup_of
+from consensus.estimators.base import Setup
 from consensus.network.traffic import periodic_traffic
+from consensus.vectorized.range_runs import link_traffic, run_range
 from scenarios.fields import ScenarioError
 from scenarios.output import output_every
 
@@ -30,7 +32,12 @@ def check_vectorized(scenario):
     """Raise :class:`ScenarioError` for what the vectorized engine does not run."""
     net = scenario.resolved.get("network")
     if scenario.links == "range":
-        raise ScenarioError('network.links: "range" does not run on the vectorized engine; use --engine reference')
+        if scenario.keep_connected:
+            raise ScenarioError("network.keep_connected: true (the spacing filter) does not run on the vectorized "
+                                "engine; set network.keep_connected = false or use --engine reference")
+        if scenario.resolved.get("control", {}).get("safety_distance") is not None:
+            raise ScenarioError("control.safety_distance: the spacing filter does not run on the vectorized engine; "
+                                "use --engine reference")
     if net is not None and get_estimator(net["estimator"]).batched is None:
         raise ScenarioError(f"network.estimator: {net['estimator']!r} has no batched form for the vectorized "
                             "engine; it runs on the reference and processes engines (--engine reference or processes)")
@@ -50,7 +57,8 @@ def run_vectorized(scenario):
         "vectorized",
         partial(vectorized.run_all_to_all, every=every),
         partial(_distributed, every=every),
-        _counted(partial(run_faulty, run=vectorized.run_with_faults, every=every)),
+        _counted(partial(run_faulty, run=_range_faults if scenario.links == "range" else vectorized.run_with_faults,
+                         every=every)),
         partial(run_tracking_reference, run=partial(vectorized.run_tracking, every=every), engine="vectorized",
                 consensus_run=vectorized.run_consensus_tracking),
     )
@@ -60,11 +68,21 @@ def run_vectorized(scenario):
 def _distributed(scenario, law, *, every):
     """Run the estimator's batched form with the options the reference reads (``options_of``)."""
     ctl, net = scenario["control"], scenario["network"]
+    if scenario.links == "range":
+        history = _range_faults(law, scenario.positions, None, ctl["steps"], rounds_per_step=net["rounds_per_step"],
+                                estimator=net["estimator"], tolerance=ctl["tolerance"], every=every,
+                                links=scenario.range_links())
+        return count_traffic(scenario, history)
     estimator = sparse_form(get_estimator(net["estimator"]), net)
     history = vectorized.run_batched(estimator, law, scenario.positions, scenario.graph(), ctl["steps"],
                                      rounds_per_step=net["rounds_per_step"], weights=net["weights"],
                                      options=estimator.batched_options(net), tolerance=ctl["tolerance"], every=every)
     return count_traffic(scenario, history)
+
+
+def _range_faults(law, s0, graph, steps, *, links, **options):
+    """:func:`consensus.vectorized.range_runs.run_range` with the arguments of a run with faults (``graph`` unused)."""
+    return run_range(law, s0, steps, radius=links.radius, hysteresis=links.hysteresis, **options)
 
 
 def _counted(run):
@@ -84,6 +102,11 @@ def count_traffic(scenario, history):
         return history
     net = scenario["network"]
     estimator = get_estimator(net["estimator"])
+    if history.links is not None:
+        setup = Setup(n=scenario.n, dim=scenario.dim, edges=(), weights="metropolis",
+                      rounds_per_step=net["rounds_per_step"], robust=True)
+        history.messages_sent, history.bytes_sent = link_traffic(estimator, setup, history.links, history.alive)
+        return history
     robust = "faults" in scenario.resolved or estimator.survives_departures
     setup = setup_of(estimator, scenario.graph(), scenario.dim, rounds_per_step=net["rounds_per_step"],
                      weights=net["weights"], options=estimator.options_of(net), robust=robust)

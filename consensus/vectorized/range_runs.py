@@ -9,20 +9,21 @@ before the move (:meth:`~consensus.vectorized.range_rounds.RangeRounds.relink`: 
 that went down is forgotten at both ends, one that came up starts afresh), the weights are
 Metropolis from the degrees heard, and a departure (``departures``, the crashes of
 ``[faults]``) takes every link of the sensor down for good. If the graph of the sensors
-alive is split after a step's links are decided, the run stops there and the history's
-``split_reason`` is :func:`~consensus.network.range_links.split_reason`'s (the steps done
-are kept). The step and the measures are :func:`consensus.vectorized.faults.run_with_faults`'.
+alive is split after the links of a step k >= 1 are decided, the run stops there (the steps
+done are kept) and ``links.split`` is :func:`~consensus.network.range_links.split_reason`'s.
+The step and the measures are :func:`consensus.vectorized.faults.run_with_faults`'; all of
+it is :mod:`consensus.estimators.range_rounds`' (the reference engine's), to the bit.
 
-The history also holds the links: ``edges`` (|E_k| of every recorded step k; the last
-record's links are decided from its positions as a next step would), ``edge_pairs`` (m, 2)
-and ``edge_steps`` (m, 2), ``[first step, last step]`` of each interval a link was up,
-``edge_changes`` (links that came up or went down, summed over the steps), ``edges_min``,
-``edges_max`` and ``links = "range"``.
+The history's ``links`` is the :class:`~consensus.network.link_record.LinkRecord` of every
+record (the last record's links decided from its positions as a next step would), built
+from the intervals each link was up as the steps go; ``rebuilds`` counts the Verlet list's
+candidate searches.
 """
 
 import numpy as np
 
 from consensus.estimators.registry import get as get_estimator
+from consensus.network.link_record import LinkRecord
 from consensus.network.range_links import split_components, split_reason
 from consensus.network.verlet import VerletLinks
 from consensus.vectorized.compiled.range_rounds import decide_for
@@ -30,7 +31,7 @@ from consensus.vectorized.faults import _Swarm, recorded
 from consensus.vectorized.record import Recorder, check_every
 from consensus.vectorized.runs import _placement, _steps
 
-__all__ = ["RANGE_ESTIMATORS", "run_range"]
+__all__ = ["RANGE_ESTIMATORS", "link_traffic", "run_range"]
 
 #: The estimators that run with range links (they survive a link that goes down or comes up).
 RANGE_ESTIMATORS = ("dac", "flow")
@@ -70,72 +71,104 @@ def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, esti
     log = _Log(links)
     alive = [swarm.alive.copy()]
     row = swarm.record(rec, 0)
-    departures, split = dict(departures or {}), None
-    for k in range(steps):
+    departures, split = dict(departures or {}), ""
+    parts = split_components(links.pairs, links.n)
+    for k in range(steps if parts is None else 0):
         if tolerance > 0 and row[1] < tolerance and row[2] < tolerance:
             break
         leaving = sorted(i for i, when in departures.items() if when == k)
         for i in leaving:
             swarm.depart(i)
-        gone = log.advance(k, swarm) if k > 0 or leaving else None
-        if gone is None or leaving or not swarm.net.still_connected(gone):
-            parts = split_components(links.pairs, links.n, np.flatnonzero(swarm.alive).tolist())
-            if parts is not None:
-                split = split_reason(k, parts)
-                break
+        if k > 0 or leaving:
+            gone = log.advance(k, swarm)
+            if k > 0 and (leaving or not swarm.net.still_connected(gone)):
+                parts = split_components(links.pairs, links.n, np.flatnonzero(swarm.alive).tolist())
+                if parts is not None:
+                    break
         swarm.step(k, int(rounds_per_step))
         alive.append(swarm.alive.copy())
         row = swarm.record(rec, k + 1)
         if rec.left is not None:
             break
-    if split is None:
+    if parts is not None:
+        split = split_reason(len(alive) - 1, parts)
+    else:
         log.advance(len(alive) - 1, swarm, relink=False)
     out = recorded(rec, alive, swarm.lost)
-    log.into(out, len(alive) - 1)
-    out.split_reason = split
+    out.links, out.rebuilds = log.record(len(alive), split), links.rebuilds
     return out
 
 
+def link_traffic(estimator, setup, record, alive):
+    """Return ``(messages, bytes)`` of a range run, cumulative by record (row 0 zero), as the reference counts them.
+
+    In step k every sensor alive sends one message a round, whose size is that of its
+    degree in ``E_k`` (:func:`~consensus.network.traffic.probe_bytes`); ``alive[k + 1]``
+    says who took part in step k, ``record`` is the run's :class:`LinkRecord`.
+    """
+    from consensus.network.traffic import probe_bytes
+
+    params, n, steps = estimator.prepare(setup), setup.n, record.records - 1
+    rounds, size = estimator.rounds(setup, params), setup.dim * setup.dim
+    events = [(record.steps[:, 0], 1), (record.steps[:, 1] + 1, -1)]
+    at = np.concatenate([e for e, _ in events])
+    ends = np.concatenate([record.pairs] * 2)
+    sign = np.concatenate([np.full(len(e), v) for e, v in events])
+    order = np.argsort(at, kind="stable")
+    at, ends, sign = at[order], ends[order], sign[order]
+    bounds = np.searchsorted(at, np.arange(steps + 1))
+    degree, cost = np.zeros(n, dtype=np.int64), {}
+    messages, sent = np.zeros(steps + 1, dtype=np.int64), np.zeros(steps + 1, dtype=np.int64)
+    for k in range(steps):
+        lo, hi = bounds[k], bounds[k + 1]
+        for side in (0, 1):
+            np.add.at(degree, ends[lo:hi, side], sign[lo:hi])
+        live = np.asarray(alive[k + 1], dtype=bool)
+        values, counts = np.unique(degree[live], return_counts=True)
+        for v in values.tolist():
+            if v not in cost:
+                cost[v] = probe_bytes(estimator, setup, params, int(v), size)
+        messages[k + 1] = rounds * int(live.sum())
+        sent[k + 1] = rounds * sum(cost[v] * int(c) for v, c in zip(values.tolist(), counts.tolist()))
+    return np.cumsum(messages), np.cumsum(sent)
+
+
 class _Log:
-    """The links of every step of a run: |E_k| and the intervals each link was up."""
+    """The links of every record of a run: the up intervals of each link (a :class:`LinkRecord`)."""
 
     def __init__(self, links):
         self.links = links
-        self.edges = [links.m]
         self.start = np.where(links.up, 0, -1)
         self.closed = []              # (pairs (m, 2), first (m,), last (m,)) of the intervals that ended
 
     def advance(self, k, swarm, relink=True):
-        """Decide ``E_k`` from the swarm's positions (and apply it); return the pairs (m, 2) that went down."""
+        """Decide the links of record ``k`` from the swarm's positions (and apply them); return the pairs that went down.
+
+        At record 0 only a departure changes them: the record keeps ``E_0``, the departed
+        sensor's links end there.
+        """
         links = self.links
         old_cand = links.cand
         added, removed, old_of_new = links.advance(swarm.s, swarm.alive)
         if relink:
             swarm.net.relink(links, added, removed, old_of_new)
         if len(removed):
-            self.closed.append((old_cand[removed], self.start[removed], np.full(len(removed), k - 1)))
+            self.closed.append((old_cand[removed], self.start[removed], np.full(len(removed), max(k - 1, 0))))
         if old_of_new is not None:
             start = np.full(len(links.cand), -1)
             start[old_of_new >= 0] = self.start[old_of_new[old_of_new >= 0]]
             start[~links.up] = -1
             self.start = start
         self.start[added] = k
-        if k < len(self.edges):
-            self.edges[k] = links.m  # a departure at step 0 changes E_0
-        else:
-            self.edges.append(links.m)
         return old_cand[removed]
 
-    def into(self, out, last):
-        """Set the history's link fields (intervals still open end at step ``last``)."""
+    def record(self, records, split):
+        """Return the :class:`LinkRecord` of records ``0..records - 1`` (open intervals end at the last)."""
         links = self.links
         up = np.flatnonzero(links.up)
-        parts = self.closed + [(links.cand[up], self.start[up], np.full(len(up), last))]
+        parts = self.closed + [(links.cand[up], self.start[up], np.full(len(up), records - 1))]
         pairs = np.concatenate([p for p, _, _ in parts]).astype(np.int64).reshape(-1, 2)
         steps = np.column_stack([np.concatenate([f for _, f, _ in parts]),
                                  np.concatenate([t for _, _, t in parts])]).astype(np.int64).reshape(-1, 2)
-        order = np.lexsort((steps[:, 0], pairs[:, 1], pairs[:, 0]))
-        out.links, out.edges = "range", np.array(self.edges[:last + 1], dtype=np.int64)
-        out.edge_pairs, out.edge_steps = pairs[order], steps[order]
-        out.edge_changes, out.edges_min, out.edges_max = links.changes, links.edges_min, links.edges_max
-        out.rebuilds = links.rebuilds
+        order = np.lexsort((pairs[:, 1], pairs[:, 0], steps[:, 0]))
+        return LinkRecord(pairs[order], steps[order], records, split)
