@@ -76,6 +76,7 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--degree", type=float, default=20.0)
     parser.add_argument("--move", type=float, default=0.5)
+    parser.add_argument("--margin", type=float, default=None, help="Verlet margin as a fraction of radius + hysteresis")
     parser.add_argument("--hysteresis", type=float, default=0.05, help="hysteresis as a fraction of the radius")
     args = parser.parse_args(argv)
     print(f"load before: {os.popen('uptime').read().strip()}")
@@ -92,8 +93,10 @@ def main(argv=None):
                 return fixed_run(law, s0, edges, k, every=k)
 
             def ranged(k, name=name):
+                outer = radius * (1.0 + args.hysteresis)
+                margin = None if args.margin is None else args.margin * outer
                 return run_range(law, s0, k, radius=radius, hysteresis=args.hysteresis * radius, estimator=name,
-                                 every=k)
+                                 every=k, margin=margin)
 
             fixed(2), ranged(2)                            # compiles (or loads) the passes
             t_fixed, t_range = np.inf, np.inf
@@ -101,11 +104,11 @@ def main(argv=None):
                 t_fixed = min(t_fixed, per_step(fixed, steps, 1)[0])
                 step, out = per_step(ranged, steps, 1)
                 t_range = min(t_range, step)
-            if out.split_reason:
-                print(f"{n:>7} {name:>9}: {out.split_reason[:60]}...")
+            if out.links.split:
+                print(f"{n:>7} {name:>9}: {out.links.split[:60]}...")
                 continue
             print(f"{n:>7} {name:>9} {radius:7.3f} {len(edges.row) // 2:>8} {1e6 * t_fixed:10.0f} "
-                  f"{1e6 * t_range:10.0f} {t_range / t_fixed:6.2f} {out.edge_changes / steps:12.1f} "
+                  f"{1e6 * t_range:10.0f} {t_range / t_fixed:6.2f} {out.links.changes() / steps:12.1f} "
                   f"{out.rebuilds:>8}", flush=True)
     print(f"load after: {os.popen('uptime').read().strip()}")
 

@@ -126,9 +126,11 @@ def plain_range_run(law, s0, steps, radius, hysteresis, estimator, rounds=1, dep
 
 def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     rng = np.random.default_rng(1)
-    for n, r, h in ((200, 1.5, 0.3), (2500, 0.9, 0.0)):   # brute force and k-d tree candidates
+    compiled = pytest.importorskip("consensus.vectorized.compiled.range_rounds").decide
+    # brute force and k-d tree candidates, the numpy decision and the compiled one (with its shortcuts)
+    for n, r, h, decide in ((200, 1.5, 0.3, None), (2500, 0.9, 0.0, None), (2500, 0.9, 0.2, compiled)):
         s = rng.uniform(0, 6, (n, 3))
-        verlet, plain = VerletLinks(s, r, h, margin=0.3), RangeLinks(s, r, h)
+        verlet, plain = VerletLinks(s, r, h, margin=0.3, decide=decide), RangeLinks(s, r, h)
         for _ in range(40):
             s = s + rng.normal(0, 0.01, (n, 3))
             verlet.advance(s)
@@ -136,6 +138,23 @@ def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
             assert np.array_equal(verlet.pairs, plain.pairs)
         assert 2 <= verlet.rebuilds < 30 and verlet.changes == plain.changes > 100
         assert (verlet.edges_min, verlet.edges_max) == (plain.edges_min, plain.edges_max)
+
+
+def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
+    pytest.importorskip("numba")
+    from consensus.vectorized.compiled.range_rounds import dac_matrix
+    from consensus.vectorized.network import consensus_matrix, edges_of
+    from consensus.vectorized.range_rounds import candidate_edges
+
+    rng = np.random.default_rng(8)
+    s = rng.uniform(0, 10, (700, 3))
+    links = VerletLinks(s, 1.4, 0.1)
+    edges, pair, _ = candidate_edges(links.cand, 700)
+    live = links.up[pair]
+    W = dac_matrix(edges, live, np.bincount(edges.row[live], minlength=700))
+    expected = consensus_matrix(edges_of(range_pairs(s, 1.4, 0.1), 700))
+    for name in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(W, name), getattr(expected, name))
 
 
 def test_verlet_links_follow_departures():

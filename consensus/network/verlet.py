@@ -42,10 +42,14 @@ class VerletLinks:
         How far beyond ``radius + hysteresis`` the candidates reach (default: a fifth of
         ``radius + hysteresis``).
     decide : callable, optional
-        ``decide(s, cand, was, r2, R2, alive) -> (up, changed, m)``: the rule on every
-        candidate, the candidates whose state changed (increasing) and the links up, with
-        :func:`~consensus.network.range_links.pairs_d2`'s arithmetic (a compiled twin of
-        the numpy decision, :func:`consensus.vectorized.compiled.range_rounds.decide`).
+        ``decide(s, cand, was, r2, R2, alive, anchor_d, moved) -> (up, changed, m)``: the
+        rule on every candidate, the candidates whose state changed (increasing) and the
+        links up, with :func:`~consensus.network.range_links.pairs_d2`'s arithmetic (a
+        compiled twin of the numpy decision,
+        :func:`consensus.vectorized.compiled.range_rounds.decide`). ``anchor_d`` are the
+        candidates' distances at the rebuild and ``moved`` bounds how much any of them has
+        changed since: a pair well inside the radius (or beyond radius + hysteresis) by more
+        than that is decided without its distance.
 
     Attributes
     ----------
@@ -87,6 +91,7 @@ class VerletLinks:
         self.anchor = s.copy()
         self.cand = _candidates(s, self.outer + self.margin)
         self.rebuilds += 1
+        self.moved, self._anchor_d = 0.0, None
 
     def stale(self, s):
         """Return True when the candidates may miss a pair at positions ``s`` (a rebuild is due)."""
@@ -94,7 +99,8 @@ class VerletLinks:
             return False
         moved = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
         two = np.partition(moved, self.n - 2)[-2:]
-        return not float(two[0] + two[1]) < self.margin * _SAFE
+        self.moved = float(two[0] + two[1])
+        return not self.moved < self.margin * _SAFE
 
     def advance(self, s, alive=None):
         """Move to the next step, whose links ``s`` decide; return ``(added, removed, old_of_new)``.
@@ -114,8 +120,11 @@ class VerletLinks:
         else:
             was = old_up
         if self.decide is not None:
+            if self._anchor_d is None:
+                self._anchor_d = np.sqrt(pairs_d2(self.anchor, self.cand))
             up, changed, m = self.decide(s, self.cand, was, self.r2, self.R2,
-                                         np.ones(self.n, dtype=bool) if alive is None else alive)
+                                         np.ones(self.n, dtype=bool) if alive is None else alive,
+                                         self._anchor_d, self.moved)
             added = changed[up[changed]]
             removed = changed[~up[changed]]
         else:

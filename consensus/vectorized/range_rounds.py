@@ -18,6 +18,7 @@ numpy rounds.
 
 import numpy as np
 
+from consensus.estimators.dac import first_round
 from consensus.vectorized.batched import BatchedRounds
 from consensus.vectorized.network import Edges
 
@@ -66,6 +67,7 @@ class RangeRounds(BatchedRounds):
         self._follow()
         self.deg_heard = self.degree[edges.col].copy()
         self.batch.forget(self)
+        self._W = None
 
     def _fast(self):
         return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
@@ -89,6 +91,7 @@ class RangeRounds(BatchedRounds):
             np.subtract.at(degree, links.cand[removed].ravel(), 1)
             np.add.at(degree, links.cand[added].ravel(), 1)
             self.degree, self._heard_at, self._M_heard = degree, None, None
+        self._W = None
         fresh = self.directed(added)
         for name in self.state:
             getattr(self.batch, name)[fresh] = 0
@@ -132,6 +135,7 @@ class RangeRounds(BatchedRounds):
         self.alive[k] = False
         self.live &= self.alive[self.edges.row] & self.alive[self.edges.col]
         self._follow()
+        self._W = None
         self.batch.forget(self)
 
     def round(self, k, r):
@@ -145,8 +149,10 @@ class RangeRounds(BatchedRounds):
             batch.x = range_rounds.flow_round(self.edges, self.live, self.degree, self.deg_heard, batch.sent,
                                               batch.flows, batch.x, batch.phi)
         else:
-            batch.x = range_rounds.dac_round(self.edges, self.live, self.degree, batch.x, batch._new, batch._old,
-                                             r == 0)
+            if self._W is None:
+                self._W = range_rounds.dac_matrix(self.edges, self.live, self.degree)
+            mixed = self._W @ batch.x
+            batch.x = first_round(mixed, batch._new, batch._old, out=mixed) if r == 0 else mixed
 
 
 def _carried(old, kept, e_old):

@@ -7,9 +7,9 @@ what :class:`consensus.estimators.dac.DacBatch` and
 :class:`~consensus.vectorized.batched.BatchedRounds` with every message arriving, skipping
 the edges that are not live, in the same order of operations:
 
-- dac: ``w_e = 1 / (1 + max(deg_row, deg_col))``, ``w_ii = 1 - w_e1 - w_e2 - ...`` (neighbours
-  increasing), ``x_i <- (0 + w_ii x_i) + w_e1 x_j1 + ...`` and, in round 0,
-  ``(... + phi_i(new)) - phi_i(old)``;
+- dac: ``W_k`` built once a step as a CSR matrix, ``w_e = 1 / (1 + max(deg_row, deg_col))``,
+  ``w_ii = 1 - w_e1 - w_e2 - ...`` (neighbours increasing), stored own weight first (scipy then
+  sums ``(0 + w_ii x_i) + w_e1 x_j1 + ...``, as :class:`~consensus.estimators.dac.DacNode` does);
 - flow: ``A_e <- A_e + w_e x_row(e)`` with the degree last heard, ``f_e = A_e - A_reverse(e)``,
   then ``x_i <- (0 + 1 phi_i) + (-1) f_e1 + ...``.
 
@@ -20,34 +20,39 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["all_bridged", "dac_round", "decide", "decide_for", "flow_round"]
+__all__ = ["all_bridged", "dac_matrix", "decide", "decide_for", "flow_round"]
 
 
-def dac_pass(indptr, col, live, degree, x, phi_new, phi_old, first, x_new):
-    """Write one dac round of every sensor into ``x_new`` (``first``: round 0 adds the change of phi)."""
-    n, k = x.shape
+def dac_matrix_pass(indptr, col, live, degree, recip, out_indptr, indices, data):
+    """Write ``W_k`` as CSR (own weight first, then the live neighbours increasing); return its entries.
+
+    ``w_e = recip[max(deg_i, deg_j)]`` with ``recip[d] = 1 / (1 + d)`` (the same division,
+    done once per degree) and ``w_ii = 1 - w_e1 - w_e2 - ...`` in increasing neighbour order.
+    """
+    n = len(indptr) - 1
+    at = 0
     for i in range(n):
+        out_indptr[i] = at
         mine = degree[i]
         w_ii = 1.0
+        start = at
+        at += 1
         for e in range(indptr[i], indptr[i + 1]):
             if live[e]:
-                far = degree[np.uint64(col[e])]
-                w_ii = w_ii - 1.0 / (1.0 + (mine if mine >= far else far))
-        for c in range(k):
-            x_new[i, c] = 0.0 + w_ii * x[i, c]
-        for e in range(indptr[i], indptr[i + 1]):
-            if live[e]:
-                j = np.uint64(col[e])
+                j = col[e]
                 far = degree[j]
-                w = 1.0 / (1.0 + (mine if mine >= far else far))
-                for c in range(k):
-                    x_new[i, c] = x_new[i, c] + w * x[j, c]
-        if first:
-            for c in range(phi_new.shape[1]):
-                x_new[i, c] = (x_new[i, c] + phi_new[i, c]) - phi_old[i, c]
+                w = recip[mine if mine >= far else far]
+                w_ii = w_ii - w
+                indices[at] = j
+                data[at] = w
+                at += 1
+        indices[start] = i
+        data[start] = w_ii
+    out_indptr[n] = at
+    return at
 
 
-def flow_pass(indptr, row, col, reverse, live, degree, deg_heard, sent, flows, x, phi, x_new):
+def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
     """Do one flow round with every message arriving on the live edges; write ``x_new``."""
     n, k = x.shape
     E = len(row)
@@ -56,7 +61,7 @@ def flow_pass(indptr, row, col, reverse, live, degree, deg_heard, sent, flows, x
             i = np.uint64(row[e])
             heard = deg_heard[e]
             mine = degree[i]
-            w = 1.0 / (1.0 + (mine if mine >= heard else heard))
+            w = recip[mine if mine >= heard else heard]
             for c in range(k):
                 sent[e, c] = sent[e, c] + w * x[i, c]
     for e in range(E):
@@ -74,18 +79,35 @@ def flow_pass(indptr, row, col, reverse, live, degree, deg_heard, sent, flows, x
                     x_new[i, c] = x_new[i, c] + -1.0 * flows[e, c]
 
 
-def dac_round(edges, live, degree, x, phi_new, phi_old, first):
-    """Return the ``x`` after one compiled dac round (see :func:`dac_pass`)."""
-    x_new = np.empty_like(x)
-    fused.jitted(dac_pass)(edges.indptr, edges.col, live, degree, x, phi_new, phi_old, bool(first), x_new)
-    return x_new
+_RECIP = {}
+
+
+def _recip(n):
+    """Return ``1.0 / (1.0 + d)`` for every degree ``d`` of ``0..n`` (numpy's division: the same bits)."""
+    if n not in _RECIP:
+        _RECIP.clear()
+        _RECIP[n] = 1.0 / (1.0 + np.arange(n + 1))
+    return _RECIP[n]
+
+
+def dac_matrix(edges, live, degree):
+    """Return ``W_k``, Metropolis of the live edges' degrees, as a CSR matrix in the agents' order (see :func:`dac_matrix_pass`)."""
+    import scipy.sparse as sp
+
+    n = edges.n
+    size = n + int(np.count_nonzero(live))
+    indptr, indices, data = np.empty(n + 1, dtype=np.int64), np.empty(size, dtype=np.int64), np.empty(size)
+    fused.jitted(dac_matrix_pass)(edges.indptr, edges.col, live, degree, _recip(n), indptr, indices, data)
+    W = sp.csr_matrix((n, n))
+    W.data, W.indices, W.indptr = data, indices, indptr    # stored as built: never sorted (the sums' order)
+    return W
 
 
 def flow_round(edges, live, degree, deg_heard, sent, flows, x, phi):
     """Return the ``x`` after one compiled flow round (``deg_heard``, ``sent``, ``flows`` updated in place)."""
     x_new = np.empty_like(x)
-    fused.jitted(flow_pass)(edges.indptr, edges.row, edges.col, edges.reverse, live, degree, deg_heard, sent, flows,
-                            x, phi, x_new)
+    fused.jitted(flow_pass)(edges.indptr, edges.row, edges.col, edges.reverse, live, degree, _recip(edges.n),
+                            deg_heard, sent, flows, x, phi, x_new)
     return x_new
 
 
@@ -112,18 +134,28 @@ def all_bridged(edges, live, pairs):
     return fused.jitted(bridged_pass)(edges.indptr, edges.col, live, pairs, stamp) < 0
 
 
-def decide_pass(s, cand, was, r2, R2, alive, up, changed):
-    """Decide the rule on every candidate (``pairs_d2``'s arithmetic); return (changed count, links up)."""
+def decide_pass(s, cand, was, r2, R2, alive, anchor_d, inside, beyond, moved, up, changed):
+    """Decide the rule on every candidate (``pairs_d2``'s arithmetic); return (changed count, links up).
+
+    A pair whose distance at the rebuild, ``anchor_d``, is below ``inside - moved`` is within
+    the radius now, one above ``beyond + moved`` beyond radius + hysteresis: neither needs
+    its distance.
+    """
     d = s.shape[1]
     m = 0
     count = 0
     for c in range(len(cand)):
         i, j = cand[c, 0], cand[c, 1]
-        total = 0.0
-        for a in range(d):
-            dx = s[i, a] - s[j, a]
-            total = total + dx * dx
-        u = (total <= r2 or (was[c] and total <= R2)) and alive[i] and alive[j]
+        if anchor_d[c] + moved < inside:
+            u = alive[i] and alive[j]
+        elif anchor_d[c] - moved > beyond:
+            u = False
+        else:
+            total = 0.0
+            for a in range(d):
+                dx = s[i, a] - s[j, a]
+                total = total + dx * dx
+            u = (total <= r2 or (was[c] and total <= R2)) and alive[i] and alive[j]
         up[c] = u
         if u:
             count += 1
@@ -133,12 +165,17 @@ def decide_pass(s, cand, was, r2, R2, alive, up, changed):
     return m, count
 
 
-def decide(s, cand, was, r2, R2, alive):
-    """Return ``(up, changed, links up)`` of the range rule on the candidates (see :class:`~consensus.network.verlet.VerletLinks`)."""
+def decide(s, cand, was, r2, R2, alive, anchor_d, moved):
+    """Return ``(up, changed, links up)`` of the range rule on the candidates (see :class:`~consensus.network.verlet.VerletLinks`).
+
+    The shortcuts of :func:`decide_pass` are taken with a relative ``1e-6`` to spare (far
+    above the round-off of a distance), so every decision is that of the distance itself.
+    """
     up = np.empty(len(cand), dtype=bool)
     changed = np.empty(len(cand), dtype=np.int64)
-    m, count = fused.jitted(decide_pass)(np.ascontiguousarray(s), cand, was, float(r2), float(R2), alive, up,
-                                         changed)
+    inside, beyond = np.sqrt(r2) * (1.0 - 1e-6), np.sqrt(R2) * (1.0 + 1e-6)
+    m, count = fused.jitted(decide_pass)(np.ascontiguousarray(s), cand, was, float(r2), float(R2), alive, anchor_d,
+                                         float(inside), float(beyond), float(moved) * (1.0 + 1e-6), up, changed)
     return up, changed[:m], int(count)
 
 
