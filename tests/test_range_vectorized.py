@@ -181,12 +181,14 @@ def test_range_run_is_the_plain_loop_bit_for_bit(estimator):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("estimator", ["dac", "flow"])
-def test_compiled_range_rounds_give_the_numpy_bits(estimator, monkeypatch):
+@pytest.mark.parametrize("estimator, rounds", [("dac", 1), ("dac", 2), ("flow", 1)])
+def test_compiled_range_rounds_give_the_numpy_bits(estimator, rounds, monkeypatch):
     law, s0 = problem(600, 0.4 / 600, seed=4)
-    compiled = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.3)
+    compiled = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.3,
+                         rounds_per_step=rounds)
     monkeypatch.setenv("SWARM_FUSED", "0")
-    plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.05)
+    plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.05,
+                      rounds_per_step=rounds)
     assert compiled.links.changes() == plain.links.changes() >= 50
     assert np.array_equal(compiled.links.pairs, plain.links.pairs) and np.array_equal(compiled.links.steps, plain.links.steps)
     assert np.array_equal(compiled.positions, plain.positions)
