@@ -68,8 +68,6 @@ class RangeRounds(BatchedRounds):
         self.deg_heard = self.degree[edges.col].copy()
         self.batch.forget(self)
         self._W = None
-        #: The rounds of a step, when the run says (1: dac's round needs no matrix).
-        self.rounds = None
 
     def _fast(self):
         return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
@@ -150,8 +148,6 @@ class RangeRounds(BatchedRounds):
         if type(batch).__name__ == "FlowBatch":
             batch.x = range_rounds.flow_round(self.edges, self.live, self.degree, self.deg_heard, batch.sent,
                                               batch.flows, batch.x, batch.phi)
-        elif r == 0 and self.rounds == 1:      # the weights serve once: no matrix
-            batch.x = range_rounds.dac_first_round(self.edges, self.live, self.degree, batch.x, batch._new, batch._old)
         else:
             if self._W is None:
                 self._W = range_rounds.dac_matrix(self.edges, self.live, self.degree)

@@ -67,7 +67,6 @@ def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, esti
     s, steps = _placement(s0, law), _steps(steps)
     links = VerletLinks(s, radius, hysteresis, margin, decide=decide_for(len(s)))
     swarm = _Swarm(law, s, None, get_estimator(estimator), float(loss), int(seed), links=links)
-    swarm.net.rounds = int(rounds_per_step)
     rec = Recorder(steps, check_every(every), s.shape, True, box=True)
     log = _Log(links)
     alive = [swarm.alive.copy()]

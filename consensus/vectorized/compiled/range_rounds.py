@@ -20,7 +20,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["all_bridged", "dac_first_round", "dac_matrix", "decide", "decide_for", "flow_round"]
+__all__ = ["all_bridged", "dac_matrix", "decide", "decide_for", "flow_round"]
 
 
 def dac_matrix_pass(indptr, col, live, degree, recip, out_indptr, indices, data):
@@ -88,40 +88,6 @@ def _recip(n):
         _RECIP.clear()
         _RECIP[n] = 1.0 / (1.0 + np.arange(n + 1))
     return _RECIP[n]
-
-
-def dac_pass(indptr, col, live, degree, recip, x, phi_new, phi_old, w, x_new):
-    """Write round 0 of every sensor into ``x_new``: ``((0 + w_ii x_i) + w_e1 x_j1 + ...) + phi_i(new) - phi_i(old)``.
-
-    The weights are :func:`dac_matrix_pass`'s (``w`` is scratch space, one per edge), the sums
-    scipy's CSR product's order: the same bits as ``first_round(W_k @ x, ...)``.
-    """
-    n, k = x.shape
-    for i in range(n):
-        mine = degree[i]
-        w_ii = 1.0
-        for e in range(indptr[i], indptr[i + 1]):
-            if live[e]:
-                far = degree[col[e]]
-                w[e] = recip[mine if mine >= far else far]
-                w_ii = w_ii - w[e]
-        for c in range(k):
-            x_new[i, c] = 0.0 + w_ii * x[i, c]
-        for e in range(indptr[i], indptr[i + 1]):
-            if live[e]:
-                j = col[e]
-                for c in range(k):
-                    x_new[i, c] = x_new[i, c] + w[e] * x[j, c]
-        for c in range(phi_new.shape[1]):
-            x_new[i, c] = (x_new[i, c] + phi_new[i, c]) - phi_old[i, c]
-
-
-def dac_first_round(edges, live, degree, x, phi_new, phi_old):
-    """Return round 0 of a dac step in one compiled pass (:func:`dac_pass`), for a step of one round."""
-    x_new = np.empty_like(x)
-    fused.jitted(dac_pass)(edges.indptr, edges.col, live, degree, _recip(edges.n), x, phi_new, phi_old,
-                           np.empty(len(edges.col)), x_new)
-    return x_new
 
 
 def dac_matrix(edges, live, degree):
