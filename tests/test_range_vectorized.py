@@ -264,13 +264,15 @@ def test_the_vectorized_engine_is_the_reference_engine_bit_for_bit(estimator):
     assert np.array_equal(a.messages_sent, b.messages_sent) and np.array_equal(a.bytes_sent, b.bytes_sent)
 
 
-def test_a_crash_and_a_split_as_the_reference_engine():
+def test_a_crash_loss_and_a_split_as_the_reference_engine():
     from test_range_reference import moving_swarm
 
     for sc in (moving_swarm(keep_connected=False, steps=60, faults={"crashes": [{"agent": 4, "step": 20}]}),
+               moving_swarm("dac", keep_connected=False, steps=40, faults={"loss": 0.2}),
+               moving_swarm(keep_connected=False, steps=40, faults={"loss": 0.2, "crashes": [{"agent": 7, "step": 9}]}),
                moving_swarm(radius=2.0, keep_connected=False, steps=300)):
         ref, vec = _engines(sc)
-        assert (ref.status, ref.reason) == (vec.status, vec.reason)
+        assert (ref.status, ref.reason, ref.swarm.lost) == (vec.status, vec.reason, vec.swarm.lost)
         assert np.array_equal(ref.swarm.positions, vec.swarm.positions)
         assert np.array_equal(ref.swarm.G_hat, vec.swarm.G_hat)
         assert np.array_equal(ref.swarm.links.steps, vec.swarm.links.steps)
