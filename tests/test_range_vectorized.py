@@ -128,16 +128,20 @@ def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     rng = np.random.default_rng(1)
     compiled = pytest.importorskip("consensus.vectorized.compiled.range_rounds").decide
     # brute force and k-d tree candidates, the numpy decision and the compiled one (with its shortcuts)
-    for n, r, h, decide in ((200, 1.5, 0.3, None), (2500, 0.9, 0.0, None), (2500, 0.9, 0.2, compiled)):
+    rebuilds, kept = 0, 0
+    for n, r, h, margin, decide in ((200, 1.5, 0.3, 0.3, None), (2500, 0.9, 0.0, 0.1, None),
+                                    (2500, 0.9, 0.2, 0.3, compiled)):
         s = rng.uniform(0, 6, (n, 3))
-        verlet, plain = VerletLinks(s, r, h, margin=0.3, decide=decide), RangeLinks(s, r, h)
+        verlet, plain = VerletLinks(s, r, h, margin=margin, decide=decide), RangeLinks(s, r, h)
         for _ in range(40):
             s = s + rng.normal(0, 0.01, (n, 3))
             verlet.advance(s)
             plain.advance(s)
             assert np.array_equal(verlet.pairs, plain.pairs)
-        assert 2 <= verlet.rebuilds < 30 and verlet.changes == plain.changes > 100
+        assert verlet.rebuilds < 30 and verlet.changes == plain.changes > 100
         assert (verlet.edges_min, verlet.edges_max) == (plain.edges_min, plain.edges_max)
+        rebuilds, kept = rebuilds + verlet.rebuilds, kept + verlet.kept
+    assert rebuilds >= 3 and kept >= 10   # both ways of going on: a new search, a direct look
 
 
 def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():

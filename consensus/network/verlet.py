@@ -10,7 +10,11 @@ candidate pairs only now and then. At a rebuild it keeps every pair within
 
 so while the two largest displacements sum to less than the margin (less a relative
 ``1e-6`` of it, far above round-off) no pair left out can be within ``radius +
-hysteresis``: the candidates hold every pair the rule can bring or keep up. The rule is
+hysteresis``: the candidates hold every pair the rule can bring or keep up. Beyond that,
+only a pair of two sensors that each moved at least the margin less the largest
+displacement can be missed; while the largest displacement is below the margin and those
+sensors are few, their pairs within ``radius + hysteresis`` now are searched directly, and
+the list stands as long as each of them is a candidate. The rule is
 then decided on the candidates by :func:`~consensus.network.range_links.pairs_d2` and the
 same comparisons as :func:`~consensus.network.range_links.range_pairs`, pair by pair, so
 the links are ``range_pairs``' to the bit. A rebuild happens at the first step whose
@@ -22,12 +26,14 @@ The candidates are indexed once per rebuild; the link state is a boolean over th
 
 import numpy as np
 
-from consensus.network.range_links import _candidates, pairs_d2, thresholds
+from consensus.network.range_links import _SLACK, _candidates, pairs_d2, thresholds
 
 __all__ = ["VerletLinks"]
 
 #: A rebuild happens once the two largest displacements reach this fraction of the margin.
 _SAFE = 1.0 - 1e-6
+#: Beyond that, the pairs of the sensors that moved most are checked directly, up to this many sensors.
+_FAST_MAX = 5000
 
 
 class VerletLinks:
@@ -63,6 +69,8 @@ class VerletLinks:
         As :class:`~consensus.network.range_links.RangeLinks`'.
     rebuilds : int
         Candidate searches after the first.
+    kept : int
+        Steps at which the direct look at the sensors that moved most kept the list.
     """
 
     def __init__(self, s0, radius, hysteresis=0.0, margin=None, decide=None):
@@ -73,7 +81,7 @@ class VerletLinks:
         if not self.margin >= 0.0:
             raise ValueError(f"margin: expected a number >= 0, got {margin!r}")
         self.r2, self.R2 = thresholds(self.radius, self.hysteresis)
-        self.n, self.rebuilds = s0.shape[0], -1
+        self.n, self.rebuilds, self.kept = s0.shape[0], -1, 0
         self._rebuild(s0)
         self.decide = decide
         self.up, self._pairs = pairs_d2(s0, self.cand) <= self.r2, None
@@ -100,7 +108,23 @@ class VerletLinks:
         moved = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
         two = np.partition(moved, self.n - 2)[-2:]
         self.moved = float(two[0] + two[1])
-        return not self.moved < self.margin * _SAFE
+        if self.moved < self.margin * _SAFE:
+            return False
+        # A pair left out can be within range only if both ends moved at least margin - (the most
+        # any moved): look at those pairs themselves (at most _FAST_MAX sensors, else rebuild).
+        fast = np.flatnonzero(moved >= self.margin * _SAFE - float(two[1]))
+        if len(fast) > _FAST_MAX or float(two[1]) >= self.margin * _SAFE:
+            return True
+        from scipy.spatial import cKDTree
+
+        reach = self.outer * (1.0 + _SLACK) + _SLACK
+        near = fast[cKDTree(s[fast]).query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)]
+        near = np.sort(near, axis=1)
+        keys, have = near[:, 0] * self.n + near[:, 1], self.cand[:, 0] * self.n + self.cand[:, 1]
+        at = np.minimum(np.searchsorted(have, keys), max(len(have) - 1, 0))
+        missed = len(keys) > 0 and (len(have) == 0 or bool(np.any(have[at] != keys)))
+        self.kept += not missed
+        return missed
 
     def advance(self, s, alive=None):
         """Move to the next step, whose links ``s`` decide; return ``(added, removed, old_of_new)``.
