@@ -12,8 +12,8 @@ table says how many change a step). For each n and estimator (dac, flow):
 - range: :func:`consensus.vectorized.range_runs.run_range`, the same radius, hysteresis
   ``--hysteresis`` x radius (``network.links = "range"``).
 
-Microseconds per step of a run with its one-off set-up taken off (a 1-step run is timed
-first and subtracted), the best of ``--repeat`` interleaved runs; the ratio range / fixed;
+Microseconds per step of a run with its one-off set-up taken off (the best 1-step run
+subtracted from the best long run, ``--repeat`` rounds, fixed and range interleaved); the ratio range / fixed;
 link changes per step. The machine's load (``uptime``) is printed next to the table.
 
 Usage::
@@ -58,14 +58,19 @@ def _timed(run, steps):
     return time.perf_counter() - start, out
 
 
-def per_step(run, steps, repeat):
-    """Return (seconds per step, the last history): best of ``repeat`` (steps-run minus 1-step run)."""
-    best, out = np.inf, None
+def per_step(runs, steps, repeat):
+    """Return the seconds per step of each of ``runs`` and their last histories.
+
+    ``repeat`` rounds, the runs interleaved in each: a 1-step run and a ``steps + 1``-step
+    run of each; per run, (best long run - best 1-step run) / steps.
+    """
+    one, many, out = [np.inf] * len(runs), [np.inf] * len(runs), [None] * len(runs)
     for _ in range(repeat):
-        one, _ = _timed(run, 1)
-        many, out = _timed(run, steps + 1)
-        best = min(best, (many - one) / steps)
-    return best, out
+        for k, run in enumerate(runs):
+            one[k] = min(one[k], _timed(run, 1)[0])
+            took, out[k] = _timed(run, steps + 1)
+            many[k] = min(many[k], took)
+    return [(b - a) / steps for a, b in zip(one, many)], out
 
 
 def main(argv=None):
@@ -85,7 +90,7 @@ def main(argv=None):
     for n in (int(v) for v in args.sizes.split(",")):
         law, s0, radius = problem(n, args.move, args.degree)
         edges = edges_of(proximity_pairs(s0, radius), n)
-        steps = max(4, args.steps * 10_000 // max(n, 10_000)) if n > 10_000 else args.steps
+        steps = max(10, args.steps * 10_000 // n) if n > 10_000 else args.steps
         for name in args.estimators.split(","):
             fixed_run = vectorized.run_distributed if name == "dac" else vectorized.run_flow
 
@@ -99,11 +104,7 @@ def main(argv=None):
                                  every=k, margin=margin)
 
             fixed(2), ranged(2)                            # compiles (or loads) the passes
-            t_fixed, t_range = np.inf, np.inf
-            for _ in range(args.repeat):                   # interleaved: both see the same load
-                t_fixed = min(t_fixed, per_step(fixed, steps, 1)[0])
-                step, out = per_step(ranged, steps, 1)
-                t_range = min(t_range, step)
+            (t_fixed, t_range), (_, out) = per_step([fixed, ranged], steps, args.repeat)
             if out.links.split:
                 print(f"{n:>7} {name:>9}: {out.links.split[:60]}...")
                 continue
