@@ -21,7 +21,7 @@ from consensus.estimators.sparse import sparse_form
 from consensus.estimators.swarm import setup_of
 from consensus.estimators.base import Setup
 from consensus.network.traffic import periodic_traffic
-from consensus.vectorized.range_runs import link_traffic, run_range
+from consensus.vectorized.range_runs import RANGE_ESTIMATORS, link_traffic, run_range
 from scenarios.fields import ScenarioError
 from scenarios.output import output_every
 
@@ -35,6 +35,9 @@ def check_vectorized(scenario):
         if scenario.keep_connected:
             raise ScenarioError("network.keep_connected: true (the spacing filter) does not run on the vectorized "
                                 "engine; set network.keep_connected = false or use --engine reference")
+        if net["estimator"] not in RANGE_ESTIMATORS:
+            raise ScenarioError(f"network.estimator: {net['estimator']!r} has no range-links form on the vectorized "
+                                f"engine ({' or '.join(map(repr, RANGE_ESTIMATORS))}); use --engine reference")
         if scenario.resolved.get("control", {}).get("safety_distance") is not None:
             raise ScenarioError("control.safety_distance: the spacing filter does not run on the vectorized engine; "
                                 "use --engine reference")
