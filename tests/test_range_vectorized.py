@@ -200,6 +200,19 @@ def test_compiled_range_rounds_give_the_numpy_bits(estimator, rounds, monkeypatc
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("estimator", ["dac", "flow"])
+def test_a_departure_leaves_the_compiled_rounds_for_the_numpy_ones_with_the_same_bits(estimator, monkeypatch):
+    law, s0 = problem(600, 0.4 / 600, seed=4)
+    options = dict(radius=4.0, hysteresis=0.2, estimator=estimator, departures={17: 12, 300: 20})
+    compiled = run_range(law, s0, 30, margin=0.3, **options)
+    monkeypatch.setenv("SWARM_FUSED", "0")
+    plain = run_range(law, s0, 30, margin=0.05, **options)
+    assert compiled.links.split == plain.links.split == "" and compiled.links.changes() >= 50
+    assert np.array_equal(compiled.positions, plain.positions) and np.array_equal(compiled.G_hat, plain.G_hat)
+    assert np.array_equal(compiled.links.steps, plain.links.steps)
+
+
+@pytest.mark.slow
 def test_flow_keeps_the_sum_through_hundreds_of_link_changes():
     law, s0 = problem(80, 1.5 / 80, seed=7)
     s, G_hat, edges, drift = plain_range_run(law, s0, 300, 5.0, 0.0, "flow")
