@@ -152,13 +152,22 @@ def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
 
     rng = np.random.default_rng(8)
     s = rng.uniform(0, 10, (700, 3))
-    links = VerletLinks(s, 1.4, 0.1)
+    links = VerletLinks(s, 1.4, 0.1, margin=1.0)
     edges, pair, _ = candidate_edges(links.cand, 700)
     live = links.up[pair]
     W = dac_matrix(edges, live, np.bincount(edges.row[live], minlength=700))
     expected = consensus_matrix(edges_of(range_pairs(s, 1.4, 0.1), 700))
     for name in ("indptr", "indices", "data"):
         assert np.array_equal(getattr(W, name), getattr(expected, name))
+    # the next step's matrix from this one, only the rows near a change computed, is the whole build
+    added, removed, _ = links.advance(s + rng.normal(0, 0.1, s.shape))
+    assert len(added) and len(removed) and links.rebuilds == 0
+    live = links.up[pair]
+    degree = np.bincount(edges.row[live], minlength=700)
+    touched = links.cand[np.concatenate([added, removed])].ravel()
+    updated, whole = dac_matrix(edges, live, degree, W, touched), dac_matrix(edges, live, degree)
+    for name in ("indptr", "indices", "data"):
+        assert np.array_equal(getattr(updated, name), getattr(whole, name))
 
 
 def test_verlet_links_follow_departures():

@@ -67,7 +67,7 @@ class RangeRounds(BatchedRounds):
         self._follow()
         self.deg_heard = self.degree[edges.col].copy()
         self.batch.forget(self)
-        self._W = None
+        self._W, self._touched = None, []
 
     def _fast(self):
         return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
@@ -91,7 +91,9 @@ class RangeRounds(BatchedRounds):
             np.subtract.at(degree, links.cand[removed].ravel(), 1)
             np.add.at(degree, links.cand[added].ravel(), 1)
             self.degree, self._heard_at, self._M_heard = degree, None, None
-        self._W = None
+            self._touched.append(links.cand[np.concatenate([added, removed])].ravel())
+        if old_of_new is not None:
+            self._W = None
         fresh = self.directed(added)
         for name in self.state:
             getattr(self.batch, name)[fresh] = 0
@@ -135,7 +137,7 @@ class RangeRounds(BatchedRounds):
         self.alive[k] = False
         self.live &= self.alive[self.edges.row] & self.alive[self.edges.col]
         self._follow()
-        self._W = None
+        self._W, self._touched = None, []
         self.batch.forget(self)
 
     def round(self, k, r):
@@ -151,6 +153,10 @@ class RangeRounds(BatchedRounds):
         else:
             if self._W is None:
                 self._W = range_rounds.dac_matrix(self.edges, self.live, self.degree)
+            elif self._touched:
+                self._W = range_rounds.dac_matrix(self.edges, self.live, self.degree, self._W,
+                                                  np.concatenate(self._touched))
+            self._touched = []
             mixed = self._W @ batch.x
             batch.x = first_round(mixed, batch._new, batch._old, out=mixed) if r == 0 else mixed
 

@@ -90,7 +90,169 @@ def _recip(n):
     return _RECIP[n]
 
 
-def dac_matrix(edges, live, degree):
+def dac_update_pass(indptr, col, live, degree, recip, touched, old_indptr, old_indices, old_data, out_indptr,
+                    indices, data, dirty):
+    """Write ``W_k`` from the previous step's: the rows of the sensors ``touched`` (ends of a link
+    that changed) and of their neighbours computed as :func:`dac_matrix_pass` does, every other
+    row copied (its links and its neighbours' degrees are those of the previous step)."""
+    for t in range(len(touched)):
+        i = touched[t]
+        dirty[i] = True
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                dirty[col[e]] = True
+    n = len(indptr) - 1
+    at = 0
+    for i in range(n):
+        out_indptr[i] = at
+        if not dirty[i]:
+            for q in range(old_indptr[i], old_indptr[i + 1]):
+                indices[at] = old_indices[q]
+                data[at] = old_data[q]
+                at += 1
+            continue
+        mine = degree[i]
+        w_ii = 1.0
+        start = at
+        at += 1
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                j = col[e]
+                far = degree[j]
+                w = recip[mine if mine >= far else far]
+                w_ii = w_ii - w
+                indices[at] = j
+                data[at] = w
+                at += 1
+        indices[start] = i
+        data[start] = w_ii
+    out_indptr[n] = at
+    return at
+
+
+def dac_matrix(edges, live, degree, old=None, touched=None):
+    """Return ``W_k``, Metropolis of the live edges' degrees, as a CSR matrix in the agents' order (see :func:`dac_matrix_pass`).
+
+    With ``old`` (the previous step's matrix) and ``touched`` (the sensors at either end of a
+    link that changed since), only the rows that can differ are computed (:func:`dac_update_pass`).
+    """
+    import scipy.sparse as sp
+
+    n = edges.n
+    size = n + int(np.count_nonzero(live))
+    indptr, indices, data = np.empty(n + 1, dtype=np.int64), np.empty(size, dtype=np.int64), np.empty(size)
+    if old is None:
+        fused.jitted(dac_matrix_pass)(edges.indptr, edges.col, live, degree, _recip(n), indptr, indices, data)
+    else:
+        fused.jitted(dac_update_pass)(edges.indptr, edges.col, live, degree, _recip(n),
+                                      np.ascontiguousarray(touched, dtype=np.int64), old.indptr, old.indices,
+                                      old.data, indptr, indices, data, np.zeros(n, dtype=np.bool_))
+    W = sp.csr_matrix((n, n))
+    W.data, W.indices, W.indptr = data, indices, indptr    # stored as built: never sorted (the sums' order)
+    return W
+
+
+def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
+    """Do one flow round with every message arriving on the live edges; write ``x_new``."""
+    n, k = x.shape
+    E = len(row)
+    for e in range(E):
+        if live[e]:
+            i = np.uint64(row[e])
+            heard = deg_heard[e]
+            mine = degree[i]
+            w = recip[mine if mine >= heard else heard]
+            for c in range(k):
+                sent[e, c] = sent[e, c] + w * x[i, c]
+    for e in range(E):
+        if live[e]:
+            back = np.uint64(reverse[e])
+            for c in range(k):
+                flows[e, c] = sent[e, c] - sent[back, c]
+            deg_heard[e] = degree[np.uint64(col[e])]
+    for i in range(n):
+        for c in range(k):
+            x_new[i, c] = 0.0 + 1.0 * phi[i, c]
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                for c in range(k):
+                    x_new[i, c] = x_new[i, c] + -1.0 * flows[e, c]
+
+
+_RECIP = {}
+
+
+def _recip(n):
+    """Return ``1.0 / (1.0 + d)`` for every degree ``d`` of ``0..n`` (numpy's division: the same bits)."""
+    if n not in _RECIP:
+        _RECIP.clear()
+        _RECIP[n] = 1.0 / (1.0 + np.arange(n + 1))
+    return _RECIP[n]
+
+
+def dac_update_pass(indptr, col, live, degree, recip, touched, old_indptr, old_indices, old_data, out_indptr,
+                    indices, data, dirty):
+    """Write ``W_k`` from the previous step's: the rows of the sensors ``touched`` (ends of a link
+    that changed) and of their neighbours computed as :func:`dac_matrix_pass` does, every other
+    row copied (its links and its neighbours' degrees are those of the previous step)."""
+    for t in range(len(touched)):
+        i = touched[t]
+        dirty[i] = True
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                dirty[col[e]] = True
+    n = len(indptr) - 1
+    at = 0
+    for i in range(n):
+        out_indptr[i] = at
+        if not dirty[i]:
+            for q in range(old_indptr[i], old_indptr[i + 1]):
+                indices[at] = old_indices[q]
+                data[at] = old_data[q]
+                at += 1
+            continue
+        mine = degree[i]
+        w_ii = 1.0
+        start = at
+        at += 1
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                j = col[e]
+                far = degree[j]
+                w = recip[mine if mine >= far else far]
+                w_ii = w_ii - w
+                indices[at] = j
+                data[at] = w
+                at += 1
+        indices[start] = i
+        data[start] = w_ii
+    out_indptr[n] = at
+    return at
+
+
+def dac_matrix(edges, live, degree, old=None, touched=None):
+    """Return ``W_k``, Metropolis of the live edges' degrees, as a CSR matrix in the agents' order (see :func:`dac_matrix_pass`).
+
+    With ``old`` (the previous step's matrix) and ``touched`` (the sensors at either end of a
+    link that changed since), only the rows that can differ are computed (:func:`dac_update_pass`).
+    """
+    import scipy.sparse as sp
+
+    n = edges.n
+    size = n + int(np.count_nonzero(live))
+    indptr, indices, data = np.empty(n + 1, dtype=np.int64), np.empty(size, dtype=np.int64), np.empty(size)
+    if old is None:
+        fused.jitted(dac_matrix_pass)(edges.indptr, edges.col, live, degree, _recip(n), indptr, indices, data)
+    else:
+        fused.jitted(dac_update_pass)(edges.indptr, edges.col, live, degree, _recip(n),
+                                      np.ascontiguousarray(touched, dtype=np.int64), old.indptr, old.indices,
+                                      old.data, indptr, indices, data, np.zeros(n, dtype=np.bool_))
+    W = sp.csr_matrix((n, n))
+    W.data, W.indices, W.indptr = data, indices, indptr    # stored as built: never sorted (the sums' order)
+    return W
+
+
+def _full_matrix(edges, live, degree):
     """Return ``W_k``, Metropolis of the live edges' degrees, as a CSR matrix in the agents' order (see :func:`dac_matrix_pass`)."""
     import scipy.sparse as sp
 
