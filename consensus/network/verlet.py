@@ -53,9 +53,10 @@ class VerletLinks:
         links up, with :func:`~consensus.network.range_links.pairs_d2`'s arithmetic (a
         compiled twin of the numpy decision,
         :func:`consensus.vectorized.compiled.range_rounds.decide`). ``anchor_d`` are the
-        candidates' distances at the rebuild and ``moved`` bounds how much any of them has
-        changed since: a pair well inside the radius (or beyond radius + hysteresis) by more
-        than that is decided without its distance.
+        candidates' distances at the rebuild and ``moved`` (n,) how far each sensor is from
+        where it was then: a pair's distance has changed by at most the sum of its two, so a
+        pair farther inside the radius (or beyond radius + hysteresis) than that is decided
+        without its distance.
 
     Attributes
     ----------
@@ -67,6 +68,8 @@ class VerletLinks:
         The links of the current step, counted.
     changes, edges_min, edges_max : int
         As :class:`~consensus.network.range_links.RangeLinks`'.
+    each : ndarray, shape (n,)
+        How far each sensor is from where it was at the last rebuild (as of the last step).
     rebuilds : int
         Candidate searches after the first.
     kept : int
@@ -99,13 +102,13 @@ class VerletLinks:
         self.anchor = s.copy()
         self.cand = _candidates(s, self.outer + self.margin)
         self.rebuilds += 1
-        self.moved, self._anchor_d = 0.0, None
+        self.moved, self.each, self._anchor_d = 0.0, np.zeros(len(s)), None
 
     def stale(self, s):
         """Return True when the candidates may miss a pair at positions ``s`` (a rebuild is due)."""
         if self.n < 2:
             return False
-        moved = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
+        moved = self.each = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
         two = np.partition(moved, self.n - 2)[-2:]
         self.moved = float(two[0] + two[1])
         if self.moved < self.margin * _SAFE:
@@ -148,7 +151,7 @@ class VerletLinks:
                 self._anchor_d = np.sqrt(pairs_d2(self.anchor, self.cand))
             up, changed, m = self.decide(s, self.cand, was, self.r2, self.R2,
                                          np.ones(self.n, dtype=bool) if alive is None else alive,
-                                         self._anchor_d, self.moved)
+                                         self._anchor_d, self.each)
             added = changed[up[changed]]
             removed = changed[~up[changed]]
         else:

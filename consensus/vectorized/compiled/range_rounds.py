@@ -299,18 +299,20 @@ def all_bridged(edges, live, pairs):
 def decide_pass(s, cand, was, r2, R2, alive, anchor_d, inside, beyond, moved, up, changed):
     """Decide the rule on every candidate (``pairs_d2``'s arithmetic); return (changed count, links up).
 
-    A pair whose distance at the rebuild, ``anchor_d``, is below ``inside - moved`` is within
-    the radius now, one above ``beyond + moved`` beyond radius + hysteresis: neither needs
-    its distance.
+    ``moved[i]`` is how far sensor i is from where it was at the rebuild: a pair whose
+    distance then, ``anchor_d``, is below ``inside - moved[i] - moved[j]`` is within the
+    radius now, one above ``beyond + moved[i] + moved[j]`` beyond radius + hysteresis:
+    neither needs its distance.
     """
     d = s.shape[1]
     m = 0
     count = 0
     for c in range(len(cand)):
         i, j = cand[c, 0], cand[c, 1]
-        if anchor_d[c] + moved < inside:
+        both = moved[i] + moved[j]
+        if anchor_d[c] + both < inside:
             u = alive[i] and alive[j]
-        elif anchor_d[c] - moved > beyond:
+        elif anchor_d[c] - both > beyond:
             u = False
         else:
             total = 0.0
@@ -337,7 +339,8 @@ def decide(s, cand, was, r2, R2, alive, anchor_d, moved):
     changed = np.empty(len(cand), dtype=np.int64)
     inside, beyond = np.sqrt(r2) * (1.0 - 1e-6), np.sqrt(R2) * (1.0 + 1e-6)
     m, count = fused.jitted(decide_pass)(np.ascontiguousarray(s), cand, was, float(r2), float(R2), alive, anchor_d,
-                                         float(inside), float(beyond), float(moved) * (1.0 + 1e-6), up, changed)
+                                         float(inside), float(beyond), np.asarray(moved, dtype=float) * (1.0 + 1e-6),
+                                         up, changed)
     return up, changed[:m], int(count)
 
 
