@@ -126,7 +126,7 @@ def plain_range_run(law, s0, steps, radius, hysteresis, estimator, rounds=1, dep
 
 def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     rng = np.random.default_rng(1)
-    compiled = pytest.importorskip("consensus.vectorized.compiled.range_rounds").decide
+    compiled = pytest.importorskip("consensus.vectorized.compiled.range_decide").decide
     # brute force and k-d tree candidates, the numpy decision and the compiled one (with its shortcuts)
     rebuilds, kept = 0, 0
     for n, r, h, margin, decide in ((200, 1.5, 0.3, 0.3, None), (2500, 0.9, 0.0, 0.1, None),

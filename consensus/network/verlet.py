@@ -52,7 +52,7 @@ class VerletLinks:
         rule on every candidate, the candidates whose state changed (increasing) and the
         links up, with :func:`~consensus.network.range_links.pairs_d2`'s arithmetic (a
         compiled twin of the numpy decision,
-        :func:`consensus.vectorized.compiled.range_rounds.decide`). ``anchor_d`` are the
+        :func:`consensus.vectorized.compiled.range_decide.decide`). ``anchor_d`` are the
         candidates' distances at the rebuild and ``moved`` (n,) how far each sensor is from
         where it was then: a pair's distance has changed by at most the sum of its two, so a
         pair farther inside the radius (or beyond radius + hysteresis) than that is decided

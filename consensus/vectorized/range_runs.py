@@ -26,7 +26,7 @@ from consensus.estimators.registry import get as get_estimator
 from consensus.network.link_record import LinkRecord
 from consensus.network.range_links import split_components, split_reason
 from consensus.network.verlet import VerletLinks
-from consensus.vectorized.compiled.range_rounds import decide_for
+from consensus.vectorized.compiled.range_decide import decide_for
 from consensus.vectorized.faults import _Swarm, recorded
 from consensus.vectorized.record import Recorder, check_every
 from consensus.vectorized.runs import _placement, _steps
