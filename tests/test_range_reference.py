@@ -240,15 +240,6 @@ def test_fixed_links_keep_every_bit(name):
     assert plain.swarm.links is None and fixed.swarm.links is None
 
 
-@pytest.mark.parametrize("engine", ["vectorized"])  # the processes engine runs them: tests/test_range_processes.py
-def test_the_other_engines_refuse_range_links(engine, tmp_path, capsys):
-    path = write_scenario(moving_swarm(steps=5), str(tmp_path))
-    assert main(["run", path, "--engine", engine, "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err.strip().split("\n")
-    assert len(err) == 1 and err[0].startswith("swarm: error: network.links:"), err
-    assert not (tmp_path / "out").exists()
-
-
 def test_link_record_counts_and_cut():
     from consensus.network.link_record import LinkRecord
 

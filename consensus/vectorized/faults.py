@@ -16,7 +16,7 @@ rounds run in the compiled passes of :mod:`consensus.vectorized.compiled.fused_f
 
 import numpy as np
 
-from consensus.estimators.base import Estimator
+from consensus.estimators.base import Estimator, Setup
 from consensus.estimators.registry import available, get as get_estimator
 from consensus.faults.runs import FaultHistory, consensus_errors, survivor_bound
 from consensus.problem.law import Law
@@ -73,10 +73,16 @@ def run_with_faults(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_s
             traffic.close_step()
         if rec.left is not None:
             break
+    return recorded(rec, alive, swarm.lost, traffic)
+
+
+def recorded(rec, alive, lost, traffic=None):
+    """Return the :class:`~consensus.faults.runs.FaultHistory` of a recorder, who was alive at each step, the losses
+    (and the messages and bytes a batch that counts its sends, ``traffic``, has counted)."""
     positions, G_hat, stored = rec.arrays()
     obj, err, v_e, cons = rec.columns()
     out = FaultHistory(positions, obj, err, v_e, G_hat, stored_steps=stored, alive=np.array(alive),
-                       consensus_error=cons, lost=swarm.lost)
+                       consensus_error=cons, lost=lost)
     if traffic is not None:
         out.messages_sent, out.bytes_sent = (a[:len(obj)] for a in traffic.arrays())
     if rec.left is not None:
@@ -94,18 +100,26 @@ def run_flow(law: Law, s0: np.ndarray, graph, steps: int, *, rounds_per_step: in
 class _Swarm:
     """Every sensor's position and local term, and its estimator's batch over the rounds (see the module)."""
 
-    def __init__(self, law, s, graph, estimator, loss, seed):
-        self.law, self.arrays = law, LawArrays.of(law)
+    def __init__(self, law, s, graph, estimator, loss, seed, links=None, spacing=None):
+        self.law, self.arrays, self.spacing, self.links = law, LawArrays.of(law), spacing, links
         n, d = s.shape
-        self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, n)
         self.s = s
         g, _ = local_bearings(s.T, self.arrays.p)
         self.phi = local_phi(g, self.arrays.c2)
-        fast = estimator.batched_form().fast and loss <= 0.0
+        fast = (links is not None or estimator.batched_form().fast) and loss <= 0.0
         self.kernel = flow_kernel_for(self.arrays, n) if fast else None     # the compiled move and rounds
-        setup = setup_of(self.edges, d, robust=True)
-        self.net = BatchedRounds(estimator, self.edges, setup, estimator.prepare(setup), self.phi, loss=loss,
-                                 seed=seed, compiled=self.kernel is not None)
+        if links is None:
+            self.edges = graph if hasattr(graph, "reverse") else edges_of(graph, n)
+            setup = setup_of(self.edges, d, robust=True)
+            self.net = BatchedRounds(estimator, self.edges, setup, estimator.prepare(setup), self.phi, loss=loss,
+                                     seed=seed, compiled=self.kernel is not None)
+        else:                                   # range links (consensus.vectorized.range_runs)
+            from consensus.vectorized.range_rounds import RangeRounds
+
+            setup = Setup(n=n, dim=d, edges=(), weights="metropolis", rounds_per_step=1, robust=True)
+            self.net = RangeRounds(estimator, links, setup, estimator.prepare(setup), self.phi, loss=loss, seed=seed,
+                                   compiled=self.kernel is not None)
+            self.edges = self.net.edges
         self.alive = self.net.alive
         self._rebuild()
 
@@ -139,11 +153,40 @@ class _Swarm:
             g, _ = local_bearings(s[idx].T, self.own.p)
             phi_new = self.phi.copy()
             phi_new[idx] = local_phi(g, self.own.c2)
+        if self.spacing is not None:
+            phi_new = self._spaced(s, phi_new)
         self.s = s
         batch.inject(phi_new, self.phi)
         for r in range(m):
             self.net.round(k, r)
         self.phi = phi_new
+
+    def _spaced(self, s, phi_new):
+        """Apply the spacing filter (:class:`consensus.problem.spacing.Spacing`) to the moves in ``s``, in place.
+
+        Sensor by sensor, as the reference engine does: from its position at the start of the
+        step and its neighbours' in the step's links (increasing id), in Python floats, so the
+        bits are the reference's; the local terms of the sensors whose move it changed are
+        computed anew from their filtered positions. Returns the local terms.
+        """
+        start, pairs, alive = self.s, self.links.pairs, self.alive
+        nbrs = {}
+        for i, j in pairs[alive[pairs[:, 0]] & alive[pairs[:, 1]]].tolist():
+            nbrs.setdefault(i, []).append(j)
+            nbrs.setdefault(j, []).append(i)
+        changed = []
+        for i in self.idx.tolist():
+            s_i, moved = tuple(start[i].tolist()), tuple(s[i].tolist())
+            kept = self.spacing.apply(i, s_i, moved, [tuple(start[j].tolist()) for j in sorted(nbrs.get(i, ()))])
+            if kept is not moved:
+                s[i] = kept
+                changed.append(i)
+        if changed:
+            rows = np.array(changed)
+            g, _ = local_bearings(s[rows].T, self.arrays.p)
+            phi_new = phi_new.copy()
+            phi_new[rows] = local_phi(g, self.arrays.c2[rows])
+        return phi_new
 
     def record(self, rec, k):
         """Record step ``k`` (measures over the survivors, as :func:`consensus.faults.runs.fault_history`)."""
