@@ -248,3 +248,17 @@ def test_a_crash_that_splits_the_range_graph_fails_both_engines_at_its_step():
     assert got.swarm.steps == ref.swarm.steps == 3
     assert np.array_equal(got.swarm.positions, ref.swarm.positions)
     _same_links(got, ref)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, steps", [("range-safety-ellipse-2d-n3", 400), ("range-cluster-3d-n12", 150)])
+def test_the_shipped_range_scenarios_with_the_spacing_filter_are_the_reference_bit_for_bit(name, steps):
+    from scenarios.loader import load_scenario
+
+    sc = load_scenario(name, [f"control.steps={steps}"])
+    ref = run_reference(sc)
+    got = run_processes(sc, quiet=True)
+    assert got.status == "completed" and ref.status == "completed", explain(got)
+    assert np.array_equal(got.swarm.positions, ref.swarm.positions), explain(got)
+    assert np.array_equal(got.swarm.G_hat, ref.swarm.G_hat), explain(got)
+    _same_links(got, ref)
