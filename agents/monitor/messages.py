@@ -98,8 +98,13 @@ class MessagesMixin:
         self._diverging = True
         self._send(wire.ABORT)  # every agent flushes its telemetry as it ends
         wanted = self.collector.diverged[0] - 1
-        end = time.monotonic() + DONE_GRACE_S
+        # The steps before are what judges the run (an energy that rose earlier is the reason):
+        # wait for them until every agent has ended, within the run's own timeout (a loaded
+        # machine can take longer than DONE_GRACE_S to flush them).
+        end = time.monotonic() + max(DONE_GRACE_S, self.watchdog.timeout_s)
         while self.collector.complete < wanted and time.monotonic() < end:
+            if len(self.done | self.left) >= self.n:
+                break
             self._poll(0.02)
         k, what = self.collector.diverged
         raise RunFailed(divergence_reason(k, what, self.scenario["control"]["step"]))
