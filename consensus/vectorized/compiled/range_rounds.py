@@ -23,35 +23,6 @@ from consensus.vectorized.compiled import fused
 __all__ = ["all_bridged", "dac_matrix", "flow_round"]
 
 
-def dac_matrix_pass(indptr, col, live, degree, recip, out_indptr, indices, data):
-    """Write ``W_k`` as CSR (own weight first, then the live neighbours increasing); return its entries.
-
-    ``w_e = recip[max(deg_i, deg_j)]`` with ``recip[d] = 1 / (1 + d)`` (the same division,
-    done once per degree) and ``w_ii = 1 - w_e1 - w_e2 - ...`` in increasing neighbour order.
-    """
-    n = len(indptr) - 1
-    at = 0
-    for i in range(n):
-        out_indptr[i] = at
-        mine = degree[i]
-        w_ii = 1.0
-        start = at
-        at += 1
-        for e in range(indptr[i], indptr[i + 1]):
-            if live[e]:
-                j = col[e]
-                far = degree[j]
-                w = recip[mine if mine >= far else far]
-                w_ii = w_ii - w
-                indices[at] = j
-                data[at] = w
-                at += 1
-        indices[start] = i
-        data[start] = w_ii
-    out_indptr[n] = at
-    return at
-
-
 def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
     """Do one flow round with every message arriving on the live edges; write ``x_new``."""
     n, k = x.shape
@@ -90,11 +61,17 @@ def _recip(n):
     return _RECIP[n]
 
 
-def dac_update_pass(indptr, col, live, degree, recip, touched, old_indptr, old_indices, old_data, out_indptr,
+def dac_matrix_pass(indptr, col, live, degree, recip, touched, old_indptr, old_indices, old_data, out_indptr,
                     indices, data, dirty):
-    """Write ``W_k`` from the previous step's: the rows of the sensors ``touched`` (ends of a link
-    that changed) and of their neighbours computed as :func:`dac_matrix_pass` does, every other
-    row copied (its links and its neighbours' degrees are those of the previous step)."""
+    """Write ``W_k`` as CSR (own weight first, then the live neighbours increasing); return its entries.
+
+    ``w_e = recip[max(deg_i, deg_j)]`` with ``recip[d] = 1 / (1 + d)`` (the same division,
+    done once per degree) and ``w_ii = 1 - w_e1 - w_e2 - ...`` in increasing neighbour order.
+    A row is computed where ``dirty`` is set on entry (every row, for a matrix built anew),
+    for the sensors ``touched`` (ends of a link that changed) and for their neighbours; every
+    other row is copied from the previous step's matrix ``old_*`` (its links and its
+    neighbours' degrees are those of the previous step).
+    """
     for t in range(len(touched)):
         i = touched[t]
         dirty[i] = True
@@ -134,19 +111,20 @@ def dac_matrix(edges, live, degree, old=None, touched=None):
     """Return ``W_k``, Metropolis of the live edges' degrees, as a CSR matrix in the agents' order (see :func:`dac_matrix_pass`).
 
     With ``old`` (the previous step's matrix) and ``touched`` (the sensors at either end of a
-    link that changed since), only the rows that can differ are computed (:func:`dac_update_pass`).
+    link that changed since), only the rows that can differ are computed (:func:`dac_matrix_pass`).
     """
     import scipy.sparse as sp
 
     n = edges.n
     size = n + int(np.count_nonzero(live))
     indptr, indices, data = np.empty(n + 1, dtype=np.int64), np.empty(size, dtype=np.int64), np.empty(size)
-    if old is None:
-        fused.jitted(dac_matrix_pass)(edges.indptr, edges.col, live, degree, _recip(n), indptr, indices, data)
+    if old is None:   # every row computed; nothing to copy
+        none = np.empty(0, dtype=np.int64)
+        touched, prev, dirty = none, (none, none, np.empty(0)), np.ones(n, dtype=np.bool_)
     else:
-        fused.jitted(dac_update_pass)(edges.indptr, edges.col, live, degree, _recip(n),
-                                      np.ascontiguousarray(touched, dtype=np.int64), old.indptr, old.indices,
-                                      old.data, indptr, indices, data, np.zeros(n, dtype=np.bool_))
+        prev, dirty = (old.indptr, old.indices, old.data), np.zeros(n, dtype=np.bool_)
+    fused.jitted(dac_matrix_pass)(edges.indptr, edges.col, live, degree, _recip(n),
+                                  np.ascontiguousarray(touched, dtype=np.int64), *prev, indptr, indices, data, dirty)
     W = sp.csr_matrix((n, n))
     W.data, W.indices, W.indptr = data, indices, indptr    # stored as built: never sorted (the sums' order)
     return W
