@@ -13,7 +13,7 @@ its neighbours cheaply.
 
 import numpy as np
 
-__all__ = ["BRUTE_FORCE_MAX", "components", "connect_radius", "proximity_edges", "proximity_pairs",
+__all__ = ["BRUTE_FORCE_MAX", "components", "connect_radius", "pairs_within", "proximity_edges", "proximity_pairs",
            "rounded_up"]
 
 #: Up to this many sensors the pairs are found by numpy (blocks of rows), beyond by a k-d tree.
@@ -44,17 +44,27 @@ def proximity_pairs(positions, radius: float) -> np.ndarray:
     radius : float
         The radio range, in the positions' units (> 0).
     """
-    x = _points(positions, radius)
+    return pairs_within(_points(positions, radius), radius)
+
+
+def pairs_within(x, reach, *, tree_above=BRUTE_FORCE_MAX, ordered=True) -> np.ndarray:
+    """Return every pair ``(i, j)``, ``i < j``, of the rows of ``x`` within ``reach``: an (m, 2) int array.
+
+    Up to ``tree_above`` rows, numpy in blocks of rows (``sum((x_i - x_j)**2) <= reach * reach``);
+    beyond, ``scipy.spatial.cKDTree.query_pairs`` (when scipy is installed; its own distances).
+    ``ordered``: sorted by ``i``, then ``j`` (the blocks are; the tree's pairs are sorted).
+    """
+    x = np.asarray(x, dtype=float)
     n = x.shape[0]
-    if n > BRUTE_FORCE_MAX:
+    if n > tree_above:
         try:
             from scipy.spatial import cKDTree
         except ImportError:  # pragma: no cover - scipy comes with cvxpy and filterpy
             cKDTree = None
         if cKDTree is not None:
-            pairs = cKDTree(x).query_pairs(radius, output_type="ndarray").astype(np.int64).reshape(-1, 2)
-            return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-    blocks, r2 = [np.zeros((0, 2), dtype=np.int64)], radius * radius
+            pairs = cKDTree(x).query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)
+            return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if ordered else pairs
+    blocks, r2 = [np.zeros((0, 2), dtype=np.int64)], reach * reach
     for start in range(0, n, _BLOCK):
         rows = x[start:start + _BLOCK]
         d2 = np.sum((rows[:, None, :] - x[None, :, :]) ** 2, axis=2)

@@ -22,7 +22,7 @@ arrays give the same bits, so every engine brings up the same links at the same 
 
 import numpy as np
 
-from consensus.network.proximity import BRUTE_FORCE_MAX
+from consensus.network.proximity import BRUTE_FORCE_MAX, pairs_within
 
 __all__ = ["RangeLinks", "format_components", "link_up", "pair_d2", "pairs_d2", "range_pairs",
            "split_components", "split_reason", "thresholds"]
@@ -30,7 +30,6 @@ __all__ = ["RangeLinks", "format_components", "link_up", "pair_d2", "pairs_d2", 
 #: Candidate pairs from the k-d tree are searched this much (relative) beyond the outer
 #: threshold, then decided by :func:`pairs_d2` (the tree's own distances are not ours).
 _SLACK = 1e-9
-_BLOCK = 256
 
 
 def thresholds(radius, hysteresis=0.0):
@@ -78,21 +77,7 @@ def link_up(d2, was_up, r2, R2) -> bool:
 
 def _candidates(s, outer):
     """Return every pair ``i < j`` that may lie within ``outer`` (sorted; a superset near the edge)."""
-    n = s.shape[0]
-    reach = outer * (1.0 + _SLACK) + _SLACK
-    if n > BRUTE_FORCE_MAX:
-        from scipy.spatial import cKDTree
-
-        pairs = cKDTree(s).query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)
-        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
-    blocks = [np.zeros((0, 2), dtype=np.int64)]
-    for start in range(0, n, _BLOCK):
-        rows = s[start:start + _BLOCK]
-        d2 = np.sum((rows[:, None, :] - s[None, :, :]) ** 2, axis=2)
-        k, j = np.nonzero(d2 <= reach * reach)
-        keep = start + k < j
-        blocks.append(np.column_stack([start + k[keep], j[keep]]).astype(np.int64))
-    return np.concatenate(blocks)
+    return pairs_within(s, outer * (1.0 + _SLACK) + _SLACK, tree_above=BRUTE_FORCE_MAX)
 
 
 def range_pairs(s, radius, hysteresis=0.0, up=None) -> np.ndarray:

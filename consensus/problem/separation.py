@@ -13,6 +13,8 @@ moves farther, or a change of who is alive, makes the step a new base.
 
 import numpy as np
 
+from consensus.network.proximity import pairs_within
+
 #: Above this many sensors the searches use a k-d tree (scipy), below it numpy blocks.
 TREE_MIN = 256
 __all__ = ["Separations", "close_pairs", "min_separation", "nearest", "run_separations"]
@@ -58,20 +60,8 @@ def min_separation(s, alive=None) -> float:
 
 
 def close_pairs(s, reach) -> np.ndarray:
-    """Return every pair ``i < j`` of ``s`` within ``reach`` (an (m, 2) int array)."""
-    s = np.asarray(s, dtype=float)
-    if len(s) > TREE_MIN:
-        from scipy.spatial import cKDTree
-
-        return cKDTree(s).query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)
-    blocks = [np.zeros((0, 2), dtype=np.int64)]
-    for start in range(0, len(s), _BLOCK):
-        rows = s[start:start + _BLOCK]
-        d2 = np.sum((rows[:, None, :] - s[None, :, :]) ** 2, axis=2)
-        k, j = np.nonzero(d2 <= reach * reach)
-        keep = start + k < j
-        blocks.append(np.column_stack([start + k[keep], j[keep]]).astype(np.int64))
-    return np.concatenate(blocks)
+    """Return every pair ``i < j`` of ``s`` within ``reach`` (an (m, 2) int array, in no set order)."""
+    return pairs_within(s, reach, tree_above=TREE_MIN, ordered=False)
 
 
 class Separations:
