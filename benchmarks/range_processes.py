@@ -1,6 +1,6 @@
 """What range links cost a processes run: rounds/s with ``network.links = "range"`` against ``"fixed"``.
 
-The scenario: 30 sensors in 2-d around a target (the placement of ``tests/test_range_processes.py``),
+The scenario: 30 sensors in 2-d around a target (the placement of ``tests/range_links/test_range_processes.py``),
 ``graph = "proximity"``, radius 3, hysteresis 0.2, m = 2 rounds a step. For each estimator the
 same run is made alternately with fixed links (the proximity graph of the start, for the whole
 run) and with range links, ``--repeat`` pairs; rounds/s is the monitor's ``timing.rounds_per_s``.

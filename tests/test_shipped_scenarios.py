@@ -78,7 +78,7 @@ def test_shipped_scenario_converges_on_the_reference_engine(name):
     if "tracking" in sc.resolved:
         pytest.skip("a moving target has no static optimum; tracking runs are tested on their own")
     if sc.links == "range":
-        pytest.skip("range links keep sensors connected and apart short of the optimum; tested in test_spacing_runs")
+        pytest.skip("range links keep sensors connected and apart short of the optimum; tested in tests/range_links/test_spacing_runs.py")
     if "faults" in sc.resolved:
         ctl = sc["control"]
         baseline = run_all_to_all(sc.law(), sc.positions, ctl["steps"], integrator=ctl["integrator"])

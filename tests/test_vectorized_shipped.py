@@ -77,7 +77,7 @@ def _steps_to(history, threshold=1e-6):
 def test_shipped_scenario_ends_as_on_the_reference(name):
     sc = load_scenario(name)
     if sc.links == "range":
-        pytest.skip("range scenarios stop short of the optimum on purpose; engines compared in test_range_vectorized")
+        pytest.skip("range scenarios stop short of the optimum on purpose; engines compared in tests/range_links")
     if "tracking" in sc.resolved:
         (theirs, rmse), (ours, our_rmse) = (_tracking(sc, run_tracking, run_consensus_tracking),
                                             _tracking(sc, vectorized.run_tracking, vectorized.run_consensus_tracking))
