@@ -25,7 +25,7 @@ import numpy as np
 from consensus.estimators.rounds import Rounds
 from consensus.network.link_record import LinkLog, LinkRecord
 from consensus.network.range_links import split_components, split_reason
-from consensus.network.traffic import NUMBER_BYTES, Traffic
+from consensus.network.traffic import Traffic, position_bytes
 
 __all__ = ["RangeRounds"]
 
@@ -45,7 +45,7 @@ class RangeRounds(Rounds):
         if not setup.robust:
             raise ValueError("RangeRounds: range links take the weights from the degrees heard (robust=True)")
         super().__init__(estimator, graph, setup, params, terms, loss=loss, seed=seed)
-        self.traffic = Traffic(extra=NUMBER_BYTES * setup.dim)  # each message ends with s_i
+        self.traffic = Traffic(extra=position_bytes(setup.dim))  # each message ends with s_i
         self.links = links
         #: The up intervals of the links of every record so far.
         self.log = LinkLog()

@@ -28,7 +28,7 @@ import numpy as np
 from consensus.estimators.base import Hood
 
 __all__ = ["HEADER_BYTES", "HEADER_FORMAT", "NUMBER_BYTES", "Traffic", "message_bytes", "payload_numbers",
-           "periodic_traffic", "probe_bytes"]
+           "periodic_traffic", "position_bytes", "probe_bytes"]
 
 #: The header of every wire message (:mod:`agents.transport.wire`): magic, version, kind,
 #: flags, run tag, sender, step, round, degree, stop, payload length.
@@ -73,6 +73,17 @@ def message_bytes(payload):
     return HEADER_BYTES + NUMBER_BYTES * payload_numbers(payload)
 
 
+def position_bytes(dim):
+    """Return the bytes a round message of a range run carries after its payload: its sender's position.
+
+    Examples
+    --------
+    >>> position_bytes(3)
+    24
+    """
+    return NUMBER_BYTES * int(dim)
+
+
 def probe_bytes(estimator, setup, params, degree, size):
     """Return the bytes of one round message of ``estimator`` from a sensor of ``degree`` neighbours.
 
@@ -94,7 +105,7 @@ class Traffic:
     ----------
     extra : int
         Bytes every message that is sent carries after its payload: ``8 d`` over range links
-        (the sender's position, d float64 numbers), else 0.
+        (the sender's position, :func:`position_bytes`), else 0.
     """
 
     def __init__(self, extra=0):

@@ -111,7 +111,7 @@ def link_traffic(estimator, setup, record, alive):
     degree in ``E_k`` (:func:`~consensus.network.traffic.probe_bytes`); ``alive[k + 1]``
     says who took part in step k, ``record`` is the run's :class:`LinkRecord`.
     """
-    from consensus.network.traffic import probe_bytes
+    from consensus.network.traffic import position_bytes, probe_bytes
 
     params, n, steps = estimator.prepare(setup), setup.n, record.records - 1
     rounds, size = estimator.rounds(setup, params), setup.dim * setup.dim
@@ -132,7 +132,7 @@ def link_traffic(estimator, setup, record, alive):
         values, counts = np.unique(degree[live], return_counts=True)
         for v in values.tolist():
             if v not in cost:
-                cost[v] = probe_bytes(estimator, setup, params, int(v), size) + 8 * setup.dim  # + position
+                cost[v] = probe_bytes(estimator, setup, params, int(v), size) + position_bytes(setup.dim)
         messages[k + 1] = rounds * int(live.sum())
         sent[k + 1] = rounds * sum(cost[v] * int(c) for v, c in zip(values.tolist(), counts.tolist()))
     return np.cumsum(messages), np.cumsum(sent)
