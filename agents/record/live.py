@@ -25,11 +25,11 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 
 import numpy as np
 
 from agents.transport import wire
+from agents.transport.listener import Listener
 
 __all__ = ["DEFAULT_HOST", "DEFAULT_PORT", "FoxgloveHub", "FoxgloveProcess", "SnapshotFeed", "main",
            "open_foxglove"]
@@ -106,7 +106,7 @@ def _plan_edges(scenario):
     return plan_run(scenario).edges()
 
 
-class SnapshotFeed:
+class SnapshotFeed(Listener):
     """Follow the monitor's snapshots of one run and hand them to ``hub``, on a daemon thread.
 
     It opens its own client session of the run's router, subscribes to ``snapshot`` only (a
@@ -116,27 +116,14 @@ class SnapshotFeed:
     def __init__(self, scenario, run_id, endpoint, hub, *, zenoh_config=None):
         import zenoh
 
-        from agents.transport.zconfig import client_config
-
+        super().__init__(scenario, endpoint, "swarm-foxglove-feed", POLL_S, zenoh_config=zenoh_config)
         keys = wire.Keys(run_id)
         self.hub, self.run = hub, keys.run
         self.n, self.d, self.tracking = scenario.n, scenario.dim, hub.spec is not None
         self.links = scenario.links == "range"
-        self.session = zenoh.open(client_config(endpoint, timeout_s=scenario.timeout_s, zenoh_config=zenoh_config))
         self._sub = self.session.declare_subscriber(keys.snapshot, zenoh.handlers.RingChannel(RING))
-        self._lock, self._stop = threading.Lock(), threading.Event()
-        self.error = None
-        self._thread = threading.Thread(target=self._main, name="swarm-foxglove-feed", daemon=True)
-        self._thread.start()
-
-    def _main(self):
-        try:
-            while not self._stop.is_set():
-                with self._lock:
-                    self._drain()
-                self._stop.wait(POLL_S)
-        except Exception as exc:  # noqa: BLE001 - the server must never take the run down
-            self.error = f"{type(exc).__name__}: {exc}"
+        self.subscribers.append(self._sub)
+        self.start()
 
     def _drain(self):
         from agents.transport.snapshotcodec import decode_snapshot
@@ -151,21 +138,6 @@ class SnapshotFeed:
             except wire.Dropped as exc:
                 drops[exc.reason] += 1
         self.hub.take(batch)
-
-    def close(self):
-        """Stop the reader (after a last drain) and close the session."""
-        self._stop.set()
-        self._thread.join(5.0)
-        with self._lock:
-            try:
-                self._drain()
-            except Exception:  # noqa: BLE001 - the session may be closing already
-                pass
-        try:
-            self._sub.undeclare()
-        except Exception:  # noqa: BLE001
-            pass
-        self.session.close()
 
 
 def serve(scenario, run_id, endpoint, *, host=DEFAULT_HOST, port=DEFAULT_PORT, zenoh_config=None):

@@ -13,10 +13,10 @@ it declares no token and publishes nothing, and it does not subscribe to the rou
 messages (``agent/*/state``), the bulk of the traffic.
 """
 
-import threading
 import time
 
 from agents.transport import wire
+from agents.transport.listener import Listener
 from agents.transport.departures import all_done_key
 from agents.view.model import LiveModel
 
@@ -30,7 +30,7 @@ TICK_S = 0.2
 RING = 1 << 14
 
 
-class ZenohFeed:
+class ZenohFeed(Listener):
     """Listen to one run and keep ``hub`` up to date, on a daemon thread.
 
     Parameters
@@ -49,14 +49,12 @@ class ZenohFeed:
     def __init__(self, scenario, run_id, endpoint, hub, *, zenoh_config=None, meta=True):
         import zenoh
 
-        from agents.transport.zconfig import client_config
-
+        super().__init__(scenario, endpoint, "swarm-view-feed", POLL_S, zenoh_config=zenoh_config)
         self.keys = keys = wire.Keys(run_id)
         self.hub = hub
         self.model = LiveModel(scenario, keys.run, meta=meta)
         self._put = zenoh.SampleKind.PUT
-        self.session = zenoh.open(client_config(endpoint, timeout_s=scenario.timeout_s,
-                                                zenoh_config=zenoh_config))
+        self._last_tick = 0.0
 
         def ring():
             return zenoh.handlers.RingChannel(RING)
@@ -69,25 +67,14 @@ class ZenohFeed:
         ]
         if self.model.spec is not None:
             self._subs.append(("estimate", self.session.declare_subscriber(keys.estimate, ring())))
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self.error = None
-        self._thread = threading.Thread(target=self._main, name="swarm-view-feed", daemon=True)
-        self._thread.start()
+        self.subscribers.extend(sub for _, sub in self._subs)
+        self.start()
 
-    def _main(self):
-        last_tick = 0.0
-        try:
-            while not self._stop.is_set():
-                with self._lock:
-                    self._drain()
-                    now = time.monotonic()
-                    if now - last_tick >= TICK_S:
-                        last_tick = now
-                        self._publish(now)
-                self._stop.wait(POLL_S)
-        except Exception as exc:  # noqa: BLE001 - the view must never take the run down
-            self.error = f"{type(exc).__name__}: {exc}"
+    def _tick(self):
+        now = time.monotonic()
+        if now - self._last_tick >= TICK_S:
+            self._last_tick = now
+            self._publish(now)
 
     def _drain(self):
         model, now = self.model, time.monotonic()
@@ -117,19 +104,9 @@ class ZenohFeed:
 
     def close(self, status=None, reason=""):
         """Stop the reader (after a last drain and tick), record ``status``, close the session."""
-        self._stop.set()
-        self._thread.join(5.0)
-        with self._lock:
-            try:
-                self._drain()
-            except Exception:  # noqa: BLE001 - the session may be closing already
-                pass
+        def last():
             if status is not None:
                 self.model.finish(status, reason)
             self._publish(time.monotonic())
-        for _, sub in self._subs:
-            try:
-                sub.undeclare()
-            except Exception:  # noqa: BLE001
-                pass
-        self.session.close()
+
+        super().close(last)
