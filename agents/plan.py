@@ -78,6 +78,8 @@ class RunPlan:
     fusion: str | None = None
     #: ``tracking.consensus`` of a consensus-fusion run (what its information block holds).
     consensus: str = "measurements"
+    #: ``tracking.process_model`` of a tracking run (the length of its filter state).
+    process_model: str = "random_walk"
     #: ``(network.radius, network.hysteresis)`` of a run with ``network.links = "range"``
     #: (the links of each step follow the positions, :mod:`agents.agent.range_sensor`), else None.
     range_links: tuple | None = None
@@ -101,7 +103,7 @@ class RunPlan:
         d = self.dim
         if not self.consensus_fusion:
             return d * d
-        return d * d + block_size(d, self.consensus)
+        return d * d + block_size(d, self.consensus, self.process_model)
 
     @property
     def telemetry_extra(self):
@@ -163,6 +165,7 @@ def plan_run(scenario):
         monitor_timeout_s=timeout_s + max(1.0, 0.5 * timeout_s),
         fusion=scenario.resolved["tracking"].get("fusion", "central") if "tracking" in scenario.resolved else None,
         consensus=scenario.resolved.get("tracking", {}).get("consensus", "measurements"),
+        process_model=scenario.resolved.get("tracking", {}).get("process_model", "random_walk"),
         range_links=ranged,
     )
 

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from consensus.estimators.registry import get
-from consensus.tracking.motion import MOTIONS, make_motion
+from consensus.tracking.motion import MOTIONS, largest, make_motion, rms
+from consensus.tracking.process import PROCESS_MODELS, start_state
 from consensus.problem.placement import MIN_RANGE
 from scenarios.estimator_schema import estimator_names
 from scenarios.fields import (
@@ -32,12 +33,13 @@ from scenarios.fields import (
     read_vector,
 )
 
-__all__ = ["COMMON_KEYS", "FUSIONS", "TrackingSpec", "check_faults", "gradient_step_count",
+__all__ = ["COMMON_KEYS", "FUSIONS", "TrackingSpec", "check_faults", "gradient_step_count", "lag_matched_noise",
            "tracking_section", "tracking_spec"]
 
 P = "tracking"
 COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial_covariance",
-               "process_noise", "gradient_steps_per_update", "compare_stationary", "fusion", "consensus")
+               "process_noise", "gradient_steps_per_update", "compare_stationary", "fusion", "consensus",
+               "process_model", "initial_velocity_covariance")
 #: Values of ``tracking.fusion``; the first is the default.
 FUSIONS = ("central", "consensus")
 #: Values of ``tracking.consensus`` (consensus.tracking.weighted.CONSENSUS_KINDS) and its default.
@@ -62,7 +64,15 @@ def tracking_section(t, sc):
         out.update(errors.read(_horizon, t, out["dt"]) or {})
     out["initial_estimate"] = errors.read(_initial_estimate, t, sc)
     out["initial_covariance"] = errors.read(_covariance, t, dim)
-    out["process_noise"] = errors.read(read_float, t, P, "process_noise", default=1.0, low=0.0)
+    out["process_model"] = errors.read(read_choice, t, P, "process_model", PROCESS_MODELS, default=PROCESS_MODELS[0])
+    if out["process_model"] == "constant_velocity":
+        errors.check()
+        out.update(errors.read(_velocity_model, t, sc, out) or {})
+    else:
+        out["process_noise"] = errors.read(read_float, t, P, "process_noise", default=1.0, low=0.0)
+        if "initial_velocity_covariance" in t:
+            errors.add(ScenarioError(f"{P}.initial_velocity_covariance: only with "
+                                     "tracking.process_model = 'constant_velocity'"))
     out["gradient_steps_per_update"] = errors.read(read_int, t, P, "gradient_steps_per_update", default=1,
                                                    low=1, high=100_000)
     out["compare_stationary"] = errors.read(read_bool, t, P, "compare_stationary", default=False)
@@ -177,9 +187,46 @@ def _initial_estimate(t, sc):
     return tuple(est)
 
 
-def _covariance(t, dim):
-    key = "initial_covariance"
-    value = t.get(key, 1.0)
+def _velocity_model(t, sc, out):
+    """Return ``process_noise`` and ``initial_velocity_covariance`` of the constant-velocity model.
+
+    Defaults from the target's motion over the run (:mod:`consensus.tracking.motion`):
+    ``process_noise`` (the acceleration's spectral density, m^2/s^3) :func:`lag_matched_noise` of the
+    RMS acceleration, the velocity's covariance ``v_M^2 I`` with ``v_M`` the largest speed
+    (1 m^2/s^2 if the target does not move).
+    """
+    params = {k: out[k] for k in MOTIONS[out["motion"]][1]}
+    motion = make_motion(out["motion"], sc["target"]["position"], **params)
+    errors = Errors()
+    a_rms = rms(motion, "acceleration", out["dt"], out["steps"])
+    sigma2 = float(np.mean(np.square(sc["sensors"]["sigmas"])))
+    q = errors.read(read_float, t, P, "process_noise", default=lag_matched_noise(a_rms, sigma2, out["dt"]), low=0.0)
+    v_M = largest(motion, "velocity", out["dt"], out["steps"])
+    cov = errors.read(_covariance, t, sc["dim"], "initial_velocity_covariance", v_M * v_M if v_M > 0 else 1.0)
+    errors.check()
+    return {"process_noise": q, "initial_velocity_covariance": cov}
+
+
+def lag_matched_noise(a_rms, sigma2, dt):
+    """Return the constant-velocity model's ``q = 2^(-2/5) a_rms^(8/5) (sigma2 dt)^(1/5)`` (m^2/s^3).
+
+    Per axis, the steady-state Kalman-Bucy filter of the continuous white-noise acceleration model
+    (spectral density ``q``) fed a position measurement of noise spectral density ``N = sigma2 dt``
+    has the position variance ``P = sqrt(2) q^(1/4) N^(3/4)``, and an acceleration ``a`` it does not
+    model makes it lag by ``a sqrt(N / q)``. The ``q`` whose time-mean square lag equals ``P`` (the
+    filter claims as much error as its lag makes) is this one, with ``a_rms`` the target's RMS
+    acceleration over the run and ``sigma2`` the sensors' mean range variance.
+
+    Examples
+    --------
+    >>> round(lag_matched_noise(2.0 ** 0.25, 1.0, 1.0), 12)   # a^(8/5) = 2^(2/5)
+    1.0
+    """
+    return 2.0 ** -0.4 * a_rms ** 1.6 * (sigma2 * dt) ** 0.2
+
+
+def _covariance(t, dim, key="initial_covariance", default=1.0):
+    value = t.get(key, default)
     if not isinstance(value, list):
         return read_float({key: value}, P, key, low=0.0, low_open=True)
     rows = read_matrix(t, P, key, dim)
@@ -213,6 +260,15 @@ class TrackingSpec:
     compare_stationary: bool
     fusion: str = FUSIONS[0]
     consensus: str = CONSENSUS_DEFAULT
+    process_model: str = PROCESS_MODELS[0]
+    initial_velocity_covariance: np.ndarray | None = None
+
+    def filter_start(self):
+        """Return the filters' initial state and covariance ``(x0, P0)``: the estimate's, with the
+        constant-velocity model followed by a velocity 0 of ``initial_velocity_covariance``
+        (:func:`consensus.tracking.process.start_state`)."""
+        return start_state(self.initial_estimate, self.initial_covariance, self.initial_velocity_covariance,
+                           self.process_model)
 
 
 def tracking_spec(scenario):
@@ -221,8 +277,8 @@ def tracking_spec(scenario):
     if t is None:
         return None
     params = {k: t[k] for k in MOTIONS[t["motion"]][1]}
-    cov = t["initial_covariance"]
-    P0 = np.array(cov, dtype=float) if isinstance(cov, tuple) else cov * np.eye(scenario.dim)
+    P0 = _matrix(t["initial_covariance"], scenario.dim)
+    Pv = t.get("initial_velocity_covariance")
     return TrackingSpec(
         motion=make_motion(t["motion"], scenario.target, **params),
         dt=t["dt"],
@@ -234,7 +290,13 @@ def tracking_spec(scenario):
         compare_stationary=t["compare_stationary"],
         fusion=t.get("fusion", FUSIONS[0]),
         consensus=t.get("consensus", CONSENSUS_DEFAULT),
+        process_model=t.get("process_model", PROCESS_MODELS[0]),
+        initial_velocity_covariance=None if Pv is None else _matrix(Pv, scenario.dim),
     )
+
+
+def _matrix(cov, dim):
+    return np.array(cov, dtype=float) if isinstance(cov, (tuple, list)) else cov * np.eye(dim)
 
 
 def gradient_step_count(scenario):

@@ -39,7 +39,7 @@ def test_defaults_and_steps_instead_of_duration():
     assert t == {"motion": "static", "dt": 0.5, "duration": 3.5, "steps": 7,
                  "initial_estimate": (0.0, 0.0, 0.0), "initial_covariance": 1.0,
                  "process_noise": 1.0, "gradient_steps_per_update": 1, "compare_stationary": False,
-                 "fusion": "central"}
+                 "fusion": "central", "process_model": "random_walk"}
 
 
 def test_resolved_tracking_round_trips_through_toml():

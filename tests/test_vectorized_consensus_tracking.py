@@ -76,14 +76,27 @@ def test_the_stacked_filter_functions_are_the_per_sensor_ones_bit_for_bit():
     sigmas, z, p = 0.5 + rng.random(n), rng.standard_normal(n), rng.standard_normal(d)
     A = rng.standard_normal((n, d, d))
     P = A @ np.swapaxes(A, 1, 2) + np.eye(d)
-    np.testing.assert_array_equal(predict_all(P, dt=0.1, q=4.0), [predict_i(x[i], P[i], dt=0.1, q=4.0)[1]
-                                                                  for i in range(n)])
+    np.testing.assert_array_equal(predict_all(x, P, dt=0.1, q=4.0)[1], [predict_i(x[i], P[i], dt=0.1, q=4.0)[1]
+                                                                     for i in range(n)])
+    xv = np.concatenate([x, rng.standard_normal((n, d))], axis=1)
+    B = rng.standard_normal((n, 2 * d, 2 * d))
+    Pv = B @ np.swapaxes(B, 1, 2) + np.eye(2 * d)
+    mine = predict_all(xv, Pv, dt=0.1, q=0.3, model="constant_velocity")
+    theirs = [predict_i(xv[i], Pv[i], dt=0.1, q=0.3, model="constant_velocity") for i in range(n)]
+    np.testing.assert_array_equal(mine[0], [a for a, _ in theirs])
+    np.testing.assert_array_equal(mine[1], [b for _, b in theirs])
     m = measure_ranges(p, s, sigmas, z)
     np.testing.assert_array_equal(m, [measure_range(p, s[i], sigmas[i], z[i]) for i in range(n)])
     c = contributions(x, s, m, sigmas)
     np.testing.assert_array_equal(c, [contribution_i(x[i], s[i], m[i], sigmas[i]) for i in range(n)])
     fused = fuse_all(x, P, 0.3 * c, 8)
     theirs = [fuse_i(x[i], P[i], 0.3 * c[i], 8) for i in range(n)]
+    np.testing.assert_array_equal(fused[0], [a for a, _ in theirs])
+    np.testing.assert_array_equal(fused[1], [b for _, b in theirs])
+    cv = contributions(xv, s, m, sigmas)
+    np.testing.assert_array_equal(cv, [contribution_i(xv[i], s[i], m[i], sigmas[i]) for i in range(n)])
+    fused = fuse_all(xv, Pv, 0.3 * cv, 8)
+    theirs = [fuse_i(xv[i], Pv[i], 0.3 * cv[i], 8) for i in range(n)]
     np.testing.assert_array_equal(fused[0], [a for a, _ in theirs])
     np.testing.assert_array_equal(fused[1], [b for _, b in theirs])
 

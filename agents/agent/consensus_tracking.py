@@ -6,7 +6,8 @@ its neighbours in the same round messages as G_hat_i's state. Its round state is
 vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.tracking.info_rounds`, starting at
 ``[phi_i(s0, x0) | 0]``. Time step ``k`` (``t_k = k dt``):
 
-1. ``k > 0``: ``(x_i, P_i) <- predict_i(x_i, P_i, dt=dt, q=q)``;
+1. ``k > 0``: ``(x_i, P_i) <- predict_i(x_i, P_i, dt=dt, q=q, model=...)`` (``tracking.process_model``;
+   with ``"constant_velocity"`` the state is ``[p | v]`` and the sensor steers by its position part);
 2. measure ``m_i = measure_range(p_k, s_i, sigma_i, z_ik)`` (its own noise stream) and
    compute ``c = contribution_i(x_i, s_i, m_i, sigma_i)``; its estimator node takes it in
    at once (``node.shift``: estimator ``"dac"`` ``x_info <- x_info + c - c_old``, ``"flow"``
@@ -66,7 +67,8 @@ class ConsensusTrackingSensor(RobustSensor):
         self.robust = plan.survives_departures
         self.per_update, self.time_steps = spec.gradient_steps, spec.steps
         self.motion, self.dt, self.q = spec.motion, spec.dt, spec.process_noise
-        self.x0, self.P0 = spec.initial_estimate, spec.initial_covariance
+        self.x0, self.P0 = spec.filter_start()
+        self.model = spec.process_model
         self.sigma = float(scenario["sensors"]["sigmas"][i])
         self.noise = noise_stream(scenario.seed, i)
         self.d = scenario.dim
@@ -83,13 +85,13 @@ class ConsensusTrackingSensor(RobustSensor):
         s = tuple(float(v) for v in self.s0)
         x, P = np.array(self.x0, dtype=float), np.array(self.P0, dtype=float)
         phi = self.law.local(i).phi(s)  # about the initial estimate
-        c_old = [0.0] * block_size(d, self.consensus)
+        c_old = [0.0] * block_size(d, self.consensus, self.model)
         node = self.start_node(list(phi) + c_old)
-        link.report(0, s, [self.n * v for v in node.x[:gd]], self._row(x, P))
+        link.report(0, s, [self.n * v for v in node.x[:gd]], self._row(x, P, d))
         step = 0
         for k in range(self.time_steps):
             if k:
-                x, P = predict_i(x, P, dt=self.dt, q=self.q)
+                x, P = predict_i(x, P, dt=self.dt, q=self.q, model=self.model)
             m = measure_range(self.motion.position(k * self.dt), s, self.sigma, self.noise.standard_normal())
             c = contribute(self.consensus, x, P, contribution_i(x, s, m, self.sigma), self.n_alive(),
                            s_i=s, m_i=m, sigma_i=self.sigma).tolist()
@@ -99,7 +101,7 @@ class ConsensusTrackingSensor(RobustSensor):
                 if self.robust:
                     self.scheduled_fault(step)
                 n_alive = self.n_alive()
-                own = replace(self.law, p=x).local(i)
+                own = replace(self.law, p=x[:d]).local(i)
                 io.send(step, 0, node.message(0, io.hood()))
                 s = own.move(s, [n_alive * v for v in node.x[:gd]])
                 phi_new = own.phi(s)
@@ -113,9 +115,10 @@ class ConsensusTrackingSensor(RobustSensor):
                 step += 1
                 if g == self.per_update - 1:
                     x, P = fuse(self.consensus, x, P, node.x[gd:], n_alive)
-                link.report(step, s, [n_alive * v for v in node.x[:gd]], self._row(x, P))
+                link.report(step, s, [n_alive * v for v in node.x[:gd]], self._row(x, P, d))
         return step
 
     @staticmethod
-    def _row(x, P):
-        return [*x.tolist(), *np.ravel(P).tolist()]
+    def _row(x, P, d):
+        """Return the telemetry numbers of the filter: the position's estimate and covariance."""
+        return [*x[:d].tolist(), *np.ravel(P[:d, :d]).tolist()]

@@ -58,12 +58,12 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference",
             timing["moving_wall_s"] = time.perf_counter() - t0
             if records["moving"].failure:
                 status, reason = "failed", f"the moving run stopped at {records['moving'].failure}"
+        x0, P0 = spec.filter_start()
         for label, mover in tracking_movers(scenario).items():
             t0 = time.perf_counter()
             records[label] = run(
-                law, scenario.positions, spec.motion, z, sigmas, spec.initial_estimate,
-                spec.initial_covariance, dt=spec.dt, q=spec.process_noise,
-                gradient_steps=spec.gradient_steps, mover=mover)
+                law, scenario.positions, spec.motion, z, sigmas, x0, P0, dt=spec.dt, q=spec.process_noise,
+                gradient_steps=spec.gradient_steps, mover=mover, model=spec.process_model)
             timing[f"{label}_wall_s"] = time.perf_counter() - t0
             if records[label].failure and status == "completed":
                 status, reason = "failed", f"the {label} run stopped at {records[label].failure}"
@@ -84,9 +84,10 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference",
 def run_consensus_moving(scenario, spec, law, z, sigmas, *, run=run_consensus_tracking):
     """Return the :class:`~consensus.tracking.fusion.ConsensusTrackingRecord` of the swarm (``run``: the runner)."""
     net, faults = scenario["network"], faults_of(scenario)
+    x0, P0 = spec.filter_start()
     return run(
-        law, scenario.positions, scenario.graph(), spec.motion, z, sigmas, spec.initial_estimate,
-        spec.initial_covariance, dt=spec.dt, q=spec.process_noise, gradient_steps=spec.gradient_steps,
+        law, scenario.positions, scenario.graph(), spec.motion, z, sigmas, x0, P0,
+        dt=spec.dt, q=spec.process_noise, model=spec.process_model, gradient_steps=spec.gradient_steps,
         rounds_per_step=net["rounds_per_step"], weights=net["weights"], estimator=net["estimator"],
         departures={c["agent"]: c["step"] for c in faults["crashes"]}, loss=faults["loss"], seed=scenario.seed,
         consensus=spec.consensus)

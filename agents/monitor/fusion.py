@@ -92,7 +92,7 @@ class Fusion:
         self.closed = False
         self.watchdog = None
         self.heard = set()
-        self._x, self._P = spec.initial_estimate.copy(), spec.initial_covariance.copy()
+        self._x, self._P = (v.copy() for v in spec.filter_start())
         self._session, self._nudge = session, nudge
         self._keys = [keys.range(i) for i in range(self.n)]
         self._subs = [session.declare_subscriber(key, zenoh.handlers.RingChannel(RANGE_CHANNEL))
@@ -161,15 +161,16 @@ class Fusion:
         rows = [self._receive(i, k) for i in range(self.n)]
         s = np.array([row[:self.d] for row in rows])
         m = [float(row[self.d]) for row in rows]
-        self._x, self._P = ekf_step(self._x, self._P, s, m, self.sigmas,
-                                    dt=self.spec.dt if k else 0.0, q=self.spec.process_noise)
+        self._x, self._P = ekf_step(self._x, self._P, s, m, self.sigmas, dt=self.spec.dt if k else 0.0,
+                                    q=self.spec.process_noise, model=self.spec.process_model)
         if not np.isfinite(self._x).all():
             raise ValueError(f"the estimate is not finite: {self._x}")
+        d = self.d
         self.positions.append(s)
         self.ranges.append(m)
-        self.estimates.append(self._x)
-        self.covariances.append(self._P)
-        self._estimate.put(wire.encode(wire.ESTIMATE, self.run, wire.MONITOR, k, -1, 0, self._x))
+        self.estimates.append(self._x[:d])
+        self.covariances.append(self._P[:d, :d])
+        self._estimate.put(wire.encode(wire.ESTIMATE, self.run, wire.MONITOR, k, -1, 0, self._x[:d]))
 
     def _receive(self, i, k):
         """Return agent ``i``'s RANGE payload of time step ``k``, waiting for it."""

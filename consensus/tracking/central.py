@@ -185,7 +185,8 @@ class TrackingRecord:
     measures: np.ndarray | None = None
 
 
-def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1, mover=AllToAll()):
+def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1, mover=AllToAll(),
+                 model="random_walk"):
     """Return the :class:`TrackingRecord` of Algorithm 1 over ``len(z)`` time steps.
 
     Parameters
@@ -198,20 +199,24 @@ def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
     z : ndarray, shape (K, n)
         Standard normal draws, ``z[k, i]`` for sensor ``i`` at step ``k`` (:func:`noise_draws`).
     sigmas : ndarray, shape (n,)
-    x0 : ndarray, shape (d,)
-        Initial estimate.
-    P0 : ndarray, shape (d, d)
+    x0 : ndarray, shape (D,)
+        Initial state: the estimate (d), with ``model = "constant_velocity"`` followed by the
+        velocity's (d).
+    P0 : ndarray, shape (D, D)
         Its covariance.
     dt, q : float
-        Time step (s) and process-noise intensity (m^2/s).
+        Time step (s) and process-noise spectral density (:mod:`consensus.tracking.process`).
     gradient_steps : int
         Steps of the law between two EKF updates.
     mover : AllToAll, Dac or Still
+    model : {"random_walk", "constant_velocity"}
+        The process model. The record holds the position part of the state and of its covariance.
     """
     sigmas = np.asarray(sigmas, dtype=float)
     x, P = np.array(x0, dtype=float), np.array(P0, dtype=float)
-    state = mover.start(s0, x, law.c)
-    rows, traj = [], [(mover.positions(state), x, mover.G_hat(state))]
+    d = np.shape(s0)[1]
+    state = mover.start(s0, x[:d], law.c)
+    rows, traj = [], [(mover.positions(state), x[:d], mover.G_hat(state))]
     failure, box = "", start_box(s0)
     try:
         for k in range(len(z)):
@@ -219,17 +224,18 @@ def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
             p = motion.position(t)
             s = mover.positions(state)
             m = [measure_range(p, s[i], sigmas[i], z[k, i]) for i in range(len(s))]
-            x, P = ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q)
-            tracking_check(len(traj), s, box, law.h, x)
-            rows.append((t, p, x, P, s, true_optimality_error(s, p, law.c)))
-            steer = replace(law, p=x)
+            x, P = ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q, model=model)
+            p_hat = x[:d]
+            tracking_check(len(traj), s, box, law.h, p_hat)
+            rows.append((t, p, p_hat, P[:d, :d], s, true_optimality_error(s, p, law.c)))
+            steer = replace(law, p=p_hat)
             for _ in range(gradient_steps):
                 state = mover.step(state, steer)
                 tracking_check(len(traj), mover.positions(state), box, law.h)
-                traj.append((mover.positions(state), x, mover.G_hat(state)))
+                traj.append((mover.positions(state), p_hat, mover.G_hat(state)))
     except PlacementError as exc:
         failure = f"time step {len(rows)}: {exc}"
-    return _record(rows, traj, len(s0), len(x0), failure)
+    return _record(rows, traj, len(s0), d, failure)
 
 
 def _record(rows, traj, n, d, failure):

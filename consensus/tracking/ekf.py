@@ -3,7 +3,8 @@
 Models (the paper's Section IV-B, in discrete time with step ``dt``):
 
 - process: ``dp/dt = v`` with white ``v``, i.e. a random walk
-  ``p_k = p_{k-1} + u_k``, ``u_k ~ N(0, q dt I)``, so ``F = I`` and ``Q = q dt I``;
+  ``p_k = p_{k-1} + u_k``, ``u_k ~ N(0, q dt I)``, so ``F = I`` and ``Q = q dt I``; or, with
+  ``model="constant_velocity"``, the state ``[p | v]`` of :mod:`consensus.tracking.process`;
 - measurement: ``m_i = ||p - s_i|| + w_i``, ``w_i ~ N(0, sigma_i^2)``, ``R = diag(sigma_i^2)``.
 
 The filter arithmetic is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter`
@@ -15,6 +16,7 @@ object) stay inside :func:`ekf_predict` and :func:`ekf_update`, which map
 import numpy as np
 
 from consensus.problem.placement import relative_positions
+from consensus.tracking.process import noise, position_dim, transition
 
 __all__ = ["ekf_predict", "ekf_step", "ekf_update", "nees", "range_jacobian", "ranges"]
 
@@ -56,31 +58,37 @@ def _filter(x, P, n):
     return kf
 
 
-def ekf_predict(x, P, *, dt, q):
-    """Return the predicted ``(x, P)`` of the random-walk model after ``dt`` seconds.
+def ekf_predict(x, P, *, dt, q, model="random_walk"):
+    """Return the predicted ``(x, P)`` of the process model after ``dt`` seconds.
 
     Parameters
     ----------
-    x : ndarray, shape (d,)
-        Posterior estimate at the previous time.
-    P : ndarray, shape (d, d)
+    x : ndarray, shape (D,)
+        Posterior state at the previous time (``D = d``, or ``2 d`` with a velocity).
+    P : ndarray, shape (D, D)
         Its covariance.
     dt : float
         Time since the previous estimate (0 at the first update: nothing changes).
     q : float
-        Process-noise intensity, m^2/s: ``Q = q dt I``.
+        Process-noise spectral density: m^2/s for the random walk (``Q = q dt I``), m^2/s^3
+        for the constant-velocity model (:func:`consensus.tracking.process.noise`).
+    model : {"random_walk", "constant_velocity"}
 
     Returns
     -------
     x : ndarray, shape (d,)
     P : ndarray, shape (d, d)
     """
-    d = len(x)
+    D = len(x)
     kf = _filter(x, P, 1)
-    kf.F = np.eye(d)
-    kf.Q = (q * dt) * np.eye(d)
+    if model == "random_walk":
+        kf.F = np.eye(D)
+        kf.Q = (q * dt) * np.eye(D)
+    else:
+        d = position_dim(D, model)
+        kf.F, kf.Q = transition(d, dt, model), noise(d, dt, q, model)
     kf.predict()
-    return kf.x.reshape(d).copy(), kf.P.copy()
+    return kf.x.reshape(D).copy(), kf.P.copy()
 
 
 def ekf_update(x, P, s, m, sigmas):
@@ -88,9 +96,10 @@ def ekf_update(x, P, s, m, sigmas):
 
     Parameters
     ----------
-    x : ndarray, shape (d,)
-        Prior estimate.
-    P : ndarray, shape (d, d)
+    x : ndarray, shape (D,)
+        Prior state: the position first (``D = d``, or ``2 d`` with a velocity, which the
+        ranges do not see: ``H = [J | 0]``).
+    P : ndarray, shape (D, D)
         Prior covariance.
     s : ndarray, shape (n, d)
         Sensor positions at the time of the measurements.
@@ -101,26 +110,30 @@ def ekf_update(x, P, s, m, sigmas):
 
     Returns
     -------
-    x : ndarray, shape (d,)
-    P : ndarray, shape (d, d)
+    x : ndarray, shape (D,)
+    P : ndarray, shape (D, D)
     """
     s = np.asarray(s, dtype=float)
     n, d = s.shape
+    D = len(x)
     kf = _filter(x, P, n)
     kf.R = np.diag(np.asarray(sigmas, dtype=float) ** 2)
     z = np.asarray(m, dtype=float).reshape(n, 1)
-    kf.update(z, HJacobian=lambda xc: range_jacobian(xc.reshape(d), s),
-              Hx=lambda xc: ranges(xc.reshape(d), s).reshape(n, 1))
-    return kf.x.reshape(d).copy(), kf.P.copy()
+    if D == d:
+        jacobian = lambda xc: range_jacobian(xc.reshape(d), s)  # noqa: E731
+    else:
+        jacobian = lambda xc: np.hstack([range_jacobian(xc.reshape(D)[:d], s), np.zeros((n, D - d))])  # noqa: E731
+    kf.update(z, HJacobian=jacobian, Hx=lambda xc: ranges(xc.reshape(D)[:d], s).reshape(n, 1))
+    return kf.x.reshape(D).copy(), kf.P.copy()
 
 
-def ekf_step(x, P, s, m, sigmas, *, dt, q):
+def ekf_step(x, P, s, m, sigmas, *, dt, q, model="random_walk"):
     """Return ``(x, P)`` after one predict (``dt`` seconds) and one update with ``m``.
 
     The one call a fusion node makes per time step; see :func:`ekf_predict` and
     :func:`ekf_update` for the shapes.
     """
-    x, P = ekf_predict(x, P, dt=dt, q=q)
+    x, P = ekf_predict(x, P, dt=dt, q=q, model=model)
     return ekf_update(x, P, s, m, sigmas)
 
 

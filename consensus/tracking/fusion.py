@@ -35,6 +35,7 @@ from consensus.faults.runs import survivor_bound
 from consensus.network.graphs import GraphError
 from consensus.problem.divergence import start_box, tracking_check
 from consensus.tracking.info_rounds import InfoNetwork
+from consensus.tracking.process import state_dim
 from consensus.tracking.infofilter import contribution_i, fuse_i, predict_i
 from consensus.tracking.weighted import block_size, contribute, fuse as fuse_kind
 from consensus.problem.placement import PlacementError, bearings, fisher_G, local_term
@@ -84,7 +85,8 @@ def survivor_optimality_error(s, p, c, alive) -> float:
 def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: float, q: float,
                            gradient_steps: int = 1, rounds_per_step: int = 1, weights: str = "metropolis",
                            estimator: str = "dac", moving: bool = True, departures=None, loss: float = 0.0,
-                           seed: int = 0, fuse=fuse_i, consensus: str = "measurements") -> ConsensusTrackingRecord:
+                           seed: int = 0, fuse=fuse_i, consensus: str = "measurements",
+                           model: str = "random_walk") -> ConsensusTrackingRecord:
     """Return the :class:`ConsensusTrackingRecord` of consensus tracking over ``len(z)`` steps.
 
     Parameters
@@ -98,9 +100,10 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     z : ndarray, shape (K, n)
         Standard normal draws (:func:`consensus.tracking.ranging.noise_draws`).
     sigmas : ndarray, shape (n,)
-    x0 : ndarray, shape (d,)
-        Every sensor's initial estimate.
-    P0 : ndarray, shape (d, d)
+    x0 : ndarray, shape (D,)
+        Every sensor's initial state: the estimate (d), with ``model = "constant_velocity"``
+        followed by the velocity (d); the record holds the position part.
+    P0 : ndarray, shape (D, D)
     dt, q : float
     gradient_steps : int
         Gradient steps (each with ``rounds_per_step`` rounds) per time step.
@@ -123,6 +126,8 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     consensus : {"measurements", "hybrid", "information_weighted", "squared_ranges", "common_point"}
         ``tracking.consensus``: what the information block averages and how it is fused
         (:mod:`consensus.tracking.weighted`).
+    model : {"random_walk", "constant_velocity"}
+        The filters' process model (:mod:`consensus.tracking.process`).
 
     A run whose estimate or target reaches a sensor, whose survivors' graph falls apart
     or whose fused information is not positive definite stops early; the record keeps
@@ -135,25 +140,27 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     consensus.problem.placement.PlacementError
         If ``x0`` sits on a sensor (there is no first local term).
     """
-    s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step)
+    s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step, model)
     if consensus != "measurements":
         fuse = lambda x_i, P_i, info_i, n: fuse_kind(consensus, x_i, P_i, info_i, n)  # noqa: E731
+    d = s0.shape[1]
     run = _Run(law, s0, sigmas, x0, P0, dict(departures or {}), fuse,
-               InfoNetwork(graph, [local_term(s0[i], x0, law.c[i]) for i in range(len(s0))],
+               InfoNetwork(graph, [local_term(s0[i], x0[:d], law.c[i]) for i in range(len(s0))],
                            estimator=estimator, weights=weights, loss=loss, seed=seed,
-                           block=block_size(len(x0), consensus)))
-    run.consensus = consensus
+                           block=block_size(d, consensus, model)))
+    run.consensus, run.model = consensus, model
     return run.drive(motion, z, dt, q, gradient_steps, rounds_per_step, moving)
 
 
-def _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step):
+def _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step, model="random_walk"):
     s0, z = np.asarray(s0, dtype=float), np.asarray(z, dtype=float)
     sigmas, x0, P0 = (np.asarray(v, dtype=float) for v in (sigmas, x0, P0))
     if s0.ndim != 2 or graph.number_of_nodes() != len(s0):
         raise ValueError(f"s0: expected shape (n, d) with n = {graph.number_of_nodes()} graph nodes, "
                          f"got {s0.shape}")
     n, d = s0.shape
-    for name, v, shape in (("z", z, (len(z), n)), ("sigmas", sigmas, (n,)), ("x0", x0, (d,)), ("P0", P0, (d, d))):
+    D = state_dim(d, model)
+    for name, v, shape in (("z", z, (len(z), n)), ("sigmas", sigmas, (n,)), ("x0", x0, (D,)), ("P0", P0, (D, D))):
         if v.shape != shape:
             raise ValueError(f"{name}: expected shape {shape}, got {v.shape}")
     if not all(np.isfinite(v).all() for v in (s0, z, sigmas, x0, P0)):
@@ -235,7 +242,7 @@ class _Run(TrackingRun):
 
     def _snapshot(self):
         G_hat = np.array([self.net.G_hat(i) for i in range(self.n)])
-        return np.array(self.s), np.array(self.x), G_hat, self.net.alive.copy()
+        return np.array(self.s), np.array(self.x)[:, :self.d], G_hat, self.net.alive.copy()
 
     def time_step(self, k, t, p, z_k, dt, q, gradient_steps, m, moving):
         self._leave(k * gradient_steps)
@@ -243,7 +250,7 @@ class _Run(TrackingRun):
         measured_from = np.array(self.s)
         for i in live:
             if k:
-                self.x[i], self.P[i] = predict_i(self.x[i], self.P[i], dt=dt, q=q)
+                self.x[i], self.P[i] = predict_i(self.x[i], self.P[i], dt=dt, q=q, model=self.model)
             m_i = measure_range(p, self.s[i], self.sigmas[i], z_k[i])
             c_i = contribution_i(self.x[i], self.s[i], m_i, self.sigmas[i])
             self.net.measured(i, contribute(self.consensus, self.x[i], self.P[i], c_i, len(live),
@@ -256,18 +263,21 @@ class _Run(TrackingRun):
         n_alive = int(self.net.alive.sum())
         for i in self.net.live():
             self.x[i], self.P[i] = self.fuse(self.x[i], self.P[i], self.net.info(i), n_alive)
-        self.check(np.array(self.x))
-        self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), np.array(self.x), np.array(self.P)))
+        d = self.d
+        self.check(np.array(self.x)[:, :d])
+        self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), np.array(self.x)[:, :d],
+                          np.array(self.P)[:, :d, :d]))
 
     def _gradient_step(self, step, m, moving):
         live, law = self.net.live(), self.law
         phi_new = {}
+        d = self.d
         for i in live:
-            law_i = replace(law, p=self.x[i])
+            law_i = replace(law, p=self.x[i][:d])
             if moving:
                 self.s[i] = move(law_i, i, self.s[i], self.net.G_hat(i))
         self.check()
         for i in live:
-            phi_new[i] = local_term(self.s[i], self.x[i], law.c[i])
+            phi_new[i] = local_term(self.s[i], self.x[i][:d], law.c[i])
         self.net.rounds(step, m, phi_new)
         self.traj.append(self._snapshot())

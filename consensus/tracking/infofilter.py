@@ -33,8 +33,9 @@ agent process receives), so the reference loop and an agent call the same arithm
 import numpy as np
 
 from consensus.tracking.ekf import range_jacobian, ranges
+from consensus.tracking.process import predict_covariance, predict_state
 
-__all__ = ["contribution_i", "fuse_i", "info_size", "inject", "predict_i", "split_info"]
+__all__ = ["contribution_i", "fuse_i", "info_size", "inject", "pad", "predict_i", "split_info"]
 
 
 def info_size(d: int) -> int:
@@ -67,16 +68,17 @@ def _estimate(x, P):
     return x, P
 
 
-def predict_i(x_i, P_i, *, dt: float, q: float):
-    """Return sensor ``i``'s prior ``(x, P)`` after ``dt`` seconds of the random walk.
+def predict_i(x_i, P_i, *, dt: float, q: float, model: str = "random_walk"):
+    """Return sensor ``i``'s prior ``(x, P)`` after ``dt`` seconds of the process model.
 
-    The result of :func:`consensus.tracking.ekf.ekf_predict` bit for bit (filterpy's
-    ``F P F^T + Q`` with ``F = I`` is ``P + Q``, ``Q = (q dt) I``), without filterpy, so an
-    agent process need not import it (nor scipy); ``dt = 0`` (the first time step)
-    changes nothing.
+    Random walk: the result of :func:`consensus.tracking.ekf.ekf_predict` bit for bit
+    (filterpy's ``F P F^T + Q`` with ``F = I`` is ``P + Q``, ``Q = (q dt) I``), without filterpy,
+    so an agent process need not import it (nor scipy); ``dt = 0`` (the first time step)
+    changes nothing. Constant velocity: :func:`consensus.tracking.process.predict_covariance`
+    (``F P F^T + Q`` block by block) and ``F x``.
     """
     x_i, P_i = _estimate(x_i, P_i)
-    return x_i.copy(), P_i + (q * dt) * np.eye(len(x_i))
+    return predict_state(x_i, dt, model), predict_covariance(P_i, dt, q, model)
 
 
 def contribution_i(x_i, s_i, m_i: float, sigma_i: float) -> np.ndarray:
@@ -84,8 +86,10 @@ def contribution_i(x_i, s_i, m_i: float, sigma_i: float) -> np.ndarray:
 
     Parameters
     ----------
-    x_i : array_like, shape (d,)
-        The sensor's own prior estimate, the linearisation point.
+    x_i : array_like, shape (D,)
+        The sensor's own prior state, its position (the first d) the linearisation point;
+        with a velocity (``D = 2 d``) ``U_i`` and ``y_i`` are zero in the velocity's rows and
+        columns (the range does not see it).
     s_i : array_like, shape (d,)
         Where it measured from.
     m_i : float
@@ -99,15 +103,30 @@ def contribution_i(x_i, s_i, m_i: float, sigma_i: float) -> np.ndarray:
         If the estimate sits on the sensor (no range derivative there).
     """
     x_i = np.asarray(x_i, dtype=float)
-    d = len(x_i)
-    s = _vector(s_i, "s_i", d)[None, :]
+    D, d = len(x_i), np.size(s_i)
+    s = _vector(s_i, "s_i", D if D != 2 * d else d)[None, :]
     if not (np.isfinite(x_i).all() and np.isfinite(m_i) and sigma_i > 0):
         raise ValueError("contribution_i: x_i and m_i must be finite and sigma_i > 0")
-    H = range_jacobian(x_i, s)[0]
+    p = x_i[:d]
+    H = range_jacobian(p, s)[0]
     inv_R = 1.0 / (float(sigma_i) * float(sigma_i))
+    y = H * ((float(m_i) - ranges(p, s)[0] + H @ p) * inv_R)
+    if D != d:
+        H, y = pad(H, D), pad(y, D)
     U = np.outer(H, H) * inv_R
-    y = H * ((float(m_i) - ranges(x_i, s)[0] + H @ x_i) * inv_R)
     return np.concatenate([U.ravel(), y])
+
+
+def pad(v, D):
+    """Return ``v`` (d,) or (d, d) in the position rows (and columns) of a state of length ``D``, zeros
+    elsewhere; ``v`` itself when ``D = d``."""
+    v = np.asarray(v, dtype=float)
+    d = v.shape[0]
+    if D == d:
+        return v
+    out = np.zeros((D,) * v.ndim)
+    out[(slice(0, d),) * v.ndim] = v
+    return out
 
 
 def inject(info_i, new, old) -> np.ndarray:

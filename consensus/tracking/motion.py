@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MOTIONS", "Circular", "Linear", "PaperPath", "Static", "make_motion"]
+__all__ = ["MOTIONS", "Circular", "Linear", "PaperPath", "Static", "largest", "make_motion", "rms"]
 
 
 @dataclass(frozen=True)
@@ -21,6 +21,14 @@ class Static:
     def position(self, t):
         """Return ``p0``, shape (d,)."""
         return np.array(self.p0, dtype=float)
+
+    def velocity_at(self, t):
+        """Return ``p'(t) = 0``, shape (d,)."""
+        return np.zeros(len(self.p0))
+
+    def acceleration_at(self, t):
+        """Return ``p''(t) = 0``, shape (d,)."""
+        return np.zeros(len(self.p0))
 
 
 @dataclass(frozen=True)
@@ -41,6 +49,16 @@ class PaperPath:
                          3.0 - 3.0 * np.cos(np.pi * t / 20.0)])
         return np.array(self.p0, dtype=float) + path
 
+    def velocity_at(self, t):
+        """Return ``p'(t) = [0.5, 2 pi cos(pi t / 5), (3 pi / 20) sin(pi t / 20)]``."""
+        w1, w2 = np.pi / 5.0, np.pi / 20.0
+        return np.array([0.5, 10.0 * w1 * np.cos(w1 * t), 3.0 * w2 * np.sin(w2 * t)])
+
+    def acceleration_at(self, t):
+        """Return ``p''(t) = [0, -10 (pi/5)^2 sin(pi t / 5), 3 (pi/20)^2 cos(pi t / 20)]``."""
+        w1, w2 = np.pi / 5.0, np.pi / 20.0
+        return np.array([0.0, -10.0 * w1 * w1 * np.sin(w1 * t), 3.0 * w2 * w2 * np.cos(w2 * t)])
+
 
 @dataclass(frozen=True)
 class Linear:
@@ -52,6 +70,14 @@ class Linear:
     def position(self, t):
         """Return ``p0 + velocity t``, shape (d,)."""
         return np.array(self.p0, dtype=float) + float(t) * np.array(self.velocity, dtype=float)
+
+    def velocity_at(self, t):
+        """Return ``p'(t) = velocity``, shape (d,)."""
+        return np.array(self.velocity, dtype=float)
+
+    def acceleration_at(self, t):
+        """Return ``p''(t) = 0``, shape (d,)."""
+        return np.zeros(len(self.p0))
 
 
 @dataclass(frozen=True)
@@ -79,6 +105,26 @@ class Circular:
         out[1] = center[1] + sin * dx + cos * dy
         return out
 
+    def _turned(self, t, factor):
+        # d^j/dt^j of the horizontal offset is omega^j R(angle + j pi / 2) (dx, dy).
+        p0, center = np.array(self.p0, dtype=float), np.array(self.center, dtype=float)
+        angle = self.omega * float(t)
+        dx, dy = p0[0] - center[0], p0[1] - center[1]
+        out = np.zeros(len(p0))
+        out[0], out[1] = dx * np.cos(angle) - dy * np.sin(angle), dx * np.sin(angle) + dy * np.cos(angle)
+        return factor * out
+
+    def velocity_at(self, t):
+        """Return ``p'(t)``: the offset from the axis turned a quarter turn, times omega."""
+        r = self._turned(t, self.omega)
+        out = r.copy()
+        out[0], out[1] = -r[1], r[0]
+        return out
+
+    def acceleration_at(self, t):
+        """Return ``p''(t) = -omega^2 (p(t) - center)`` horizontally (0 vertically)."""
+        return self._turned(t, -self.omega * self.omega)
+
 
 #: Motion name -> (class, parameter names besides p0).
 MOTIONS = {
@@ -87,6 +133,19 @@ MOTIONS = {
     "linear": (Linear, ("velocity",)),
     "circular": (Circular, ("center", "omega")),
 }
+
+
+def largest(motion, what, dt, steps):
+    """Return ``max_k |what(t_k)|`` over the run's times ``t_k = k dt`` (``what``: "velocity" or
+    "acceleration"): the target's largest speed or acceleration."""
+    f = getattr(motion, f"{what}_at")
+    return float(max(np.linalg.norm(f(k * dt)) for k in range(steps)))
+
+
+def rms(motion, what, dt, steps):
+    """Return ``sqrt(mean_k |what(t_k)|^2)`` over the run's times ``t_k = k dt`` (see :func:`largest`)."""
+    f = getattr(motion, f"{what}_at")
+    return float(np.sqrt(np.mean([float(np.sum(f(k * dt) ** 2)) for k in range(steps)])))
 
 
 def make_motion(kind, p0, **params):

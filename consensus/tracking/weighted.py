@@ -63,7 +63,8 @@ loop and an agent call the same arithmetic.
 
 import numpy as np
 
-from consensus.tracking.infofilter import _estimate, _vector, fuse_i, info_size
+from consensus.tracking.infofilter import _estimate, _vector, fuse_i, info_size, pad
+from consensus.tracking.process import state_dim
 
 __all__ = ["CONSENSUS_KINDS", "block_size", "common_point_fuse_i", "contribute", "fuse", "hybrid_contribution_i",
            "hybrid_fuse_i", "moments_size", "squared_contribution_i", "squared_fuse_i", "squared_information",
@@ -82,12 +83,24 @@ def moments_size(d: int) -> int:
     return 2 + 2 * d + d * d
 
 
-def block_size(d: int, kind: str) -> int:
-    """Return the length of the information block for ``kind``: ``d*d + d``, twice that for "hybrid",
-    ``d*d + d`` plus :func:`moments_size` for "squared_ranges" and "common_point"."""
+def block_size(d: int, kind: str, model: str = "random_walk") -> int:
+    """Return the length of the information block for ``kind``: ``D*D + D``, twice that for "hybrid",
+    ``D*D + D`` plus :func:`moments_size` ``(d)`` for "squared_ranges" and "common_point", with ``d``
+    the position's dimension and ``D`` the filter state's (``d``, or ``2 d`` with the
+    constant-velocity ``model``)."""
+    D = state_dim(d, model)
     if kind in _SQUARED:
-        return info_size(d) + moments_size(d)
-    return 2 * info_size(d) if kind == "hybrid" else info_size(d)
+        return info_size(D) + moments_size(d)
+    return 2 * info_size(D) if kind == "hybrid" else info_size(D)
+
+
+def _moments_dim(D, length):
+    """Return the position's dimension ``d`` (``D`` or ``D / 2``) of a squared-range block of ``length``."""
+    for d in (D, D // 2):
+        if length == info_size(D) + moments_size(d):
+            return d
+    raise ValueError(f"info: expected shape ({info_size(D) + moments_size(D)},) or "
+                     f"({info_size(D) + moments_size(D // 2)},), got ({length},)")
 
 
 def _information(x_i, P_i):
@@ -158,8 +171,9 @@ def squared_contribution_i(x_i, P_i, s_i, m_i: float, sigma_i: float, n: int) ->
     """
     omega, q = _information(x_i, P_i)
     x_i = np.asarray(x_i, dtype=float)
-    s = _vector(s_i, "s_i", len(x_i))
-    r = float(np.linalg.norm(x_i - s))
+    d = np.size(s_i) if len(x_i) == 2 * np.size(s_i) else len(x_i)
+    s = _vector(s_i, "s_i", d)
+    r = float(np.linalg.norm(x_i[:d] - s))
     if not (r > 0 and np.isfinite(m_i) and sigma_i > 0):
         raise ValueError("squared_contribution_i: x_i off the sensor, m_i finite and sigma_i > 0 expected")
     w = 1.0 / (4.0 * float(sigma_i) * float(sigma_i) * r * r)
@@ -189,8 +203,8 @@ def squared_fuse_i(x_i, P_i, info_i, n: int):
     numpy.linalg.LinAlgError
         If the fused information is not positive definite.
     """
-    d, k, info = _block(x_i, P_i, info_i, lambda d: info_size(d) + moments_size(d))
-    U, y = squared_information(x_i, n * info[k:])
+    d, k, info = _squared_block(x_i, P_i, info_i)
+    U, y = _padded(x_i, n * info[k:], d)
     post = n * info[: d * d].reshape(d, d) + U
     return _solve(0.5 * (post + post.T), n * info[d * d:k] + y, f"{n:g} Omega_bar + U(x_i)")
 
@@ -206,14 +220,30 @@ def common_point_fuse_i(x_i, P_i, info_i, n: int):
     numpy.linalg.LinAlgError
         If ``n Omega_bar`` or the fused information is not positive definite.
     """
-    d, k, info = _block(x_i, P_i, info_i, lambda d: info_size(d) + moments_size(d))
+    d, k, info = _squared_block(x_i, P_i, info_i)
     prior = n * info[: d * d].reshape(d, d)
     prior = 0.5 * (prior + prior.T)
     q = n * info[d * d:k]
     x_bar = _solve(prior, q, f"{n:g} Omega_bar")[0]
-    U, y = squared_information(x_bar, n * info[k:])
+    U, y = _padded(x_bar, n * info[k:], d)
     post = prior + U
     return _solve(0.5 * (post + post.T), q + y, f"{n:g} Omega_bar + U(x_bar)")
+
+
+def _squared_block(x_i, P_i, info_i):
+    """Return ``(D, D*D + D, info)`` of a checked prior and a squared-range block (:func:`block_size`)."""
+    x_i, _ = _estimate(x_i, P_i)
+    D = len(x_i)
+    info = np.asarray(info_i, dtype=float)
+    return D, info_size(D), _vector(info, "info", info_size(D) + moments_size(_moments_dim(D, info.size)))
+
+
+def _padded(x, sums, D):
+    """Return :func:`squared_information` about the position of the state ``x`` (the first d of its
+    ``D``), in the state's rows and columns."""
+    d = _moments_dim(D, info_size(D) + len(sums))
+    U, y = squared_information(np.asarray(x, dtype=float)[:d], sums)
+    return pad(U, D), pad(y, D)
 
 
 def _block(x_i, P_i, info_i, size):

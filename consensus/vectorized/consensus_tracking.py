@@ -29,7 +29,8 @@ __all__ = ["run_consensus_tracking"]
 def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: float, q: float,
                            gradient_steps: int = 1, rounds_per_step: int = 1, weights: str = "metropolis",
                            estimator: str = "dac", moving: bool = True, departures=None, loss: float = 0.0,
-                           seed: int = 0, consensus: str = "measurements") -> ConsensusTrackingRecord:
+                           seed: int = 0, consensus: str = "measurements",
+                           model: str = "random_walk") -> ConsensusTrackingRecord:
     """Return the :class:`ConsensusTrackingRecord` of :func:`consensus.tracking.fusion.run_consensus_tracking`.
 
     Same arguments (without ``fuse``: the filter is that of ``consensus``, :mod:`consensus.tracking.weighted`),
@@ -44,16 +45,17 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
     consensus.problem.placement.PlacementError
         If ``x0`` sits on a sensor.
     """
-    s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step)
+    s0, z, sigmas, x0, P0 = _checked(s0, graph, z, sigmas, x0, P0, gradient_steps, rounds_per_step, model)
     departures = dict(departures or {})
     if departures and estimator != "flow":
         raise ValueError("departures: the vectorized consensus tracking runs them with estimator 'flow' only")
     arrays = LawArrays.of(law)
-    g0, _ = local_bearings(np.ascontiguousarray(s0.T), x0)
+    d = s0.shape[1]
+    g0, _ = local_bearings(np.ascontiguousarray(s0.T), x0[:d])
     net = InfoArrays(edges_of(graph, len(s0)), local_phi(g0, arrays.c2), estimator=estimator, weights=weights,
-                     loss=loss, seed=seed, block=block_size(len(x0), consensus))
+                     loss=loss, seed=seed, block=block_size(d, consensus, model))
     run = _Run(law, arrays, s0, sigmas, x0, P0, departures, net)
-    run.consensus = consensus
+    run.consensus, run.model = consensus, model
     return run.drive(motion, z, dt, q, gradient_steps, rounds_per_step, moving)
 
 
@@ -71,14 +73,14 @@ class _Run(TrackingRun):
 
     def _snapshot(self):
         n, d = self.n, self.d
-        return self.s.copy(), self.x.copy(), self.net.G_hat().reshape(n, d, d), self.net.alive.copy()
+        return self.s.copy(), self.x[:, :d].copy(), self.net.G_hat().reshape(n, d, d), self.net.alive.copy()
 
     def time_step(self, k, t, p, z_k, dt, q, gradient_steps, m, moving):
         self._leave(k * gradient_steps)
         live = self.net.live()
         measured_from = self.s.copy()
         if k:
-            self.P[live] = predict_all(self.P[live], dt=dt, q=q)
+            self.x[live], self.P[live] = predict_all(self.x[live], self.P[live], dt=dt, q=q, model=self.model)
         ranges = measure_ranges(p, self.s[live], self.sigmas[live], z_k[live])
         c = contributions(self.x[live], self.s[live], ranges, self.sigmas[live])
         self.net.measured(live, contribute_all(self.consensus, self.x[live], self.P[live], c, len(live),
@@ -92,12 +94,14 @@ class _Run(TrackingRun):
         n_alive = int(self.net.alive.sum())
         self.x[live], self.P[live] = fuse_kind_all(self.consensus, self.x[live], self.P[live], self.net.info()[live],
                                                    n_alive)
-        self.check(self.x)
-        self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), self.x.copy(), self.P.copy()))
+        d = self.d
+        self.check(self.x[:, :d])
+        self.rows.append((t, p, measured_from, opt, self.net.alive.copy(), self.x[:, :d].copy(),
+                          self.P[:, :d, :d].copy()))
 
     def _gradient_step(self, step, m, moving):
         live = self.net.live()
-        own = self.arrays.rows(live).about(np.ascontiguousarray(self.x[live].T))
+        own = self.arrays.rows(live).about(np.ascontiguousarray(self.x[live, :self.d].T))
         if moving:
             G_hat = self.net.G_hat()[live]
             self.s[live] = local_move(own, np.ascontiguousarray(self.s[live].T), G_hat).T

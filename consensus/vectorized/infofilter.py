@@ -11,14 +11,16 @@ for sensor ``i``, bit for bit (tested).
 import numpy as np
 
 from consensus.problem.local import MIN_RANGE, PlacementError
+from consensus.tracking.process import predict_covariance, predict_state
 from consensus.tracking.weighted import common_point_fuse_i, squared_contribution_i, squared_fuse_i
 
 __all__ = ["contribute_all", "contributions", "fuse_all", "fuse_kind_all", "measure_ranges", "predict_all"]
 
 
-def predict_all(P: np.ndarray, *, dt: float, q: float) -> np.ndarray:
-    """Return every prior covariance ``P_i + (q dt) I`` (:func:`consensus.tracking.infofilter.predict_i`), shape (n, d, d)."""
-    return P + (q * dt) * np.eye(P.shape[-1])
+def predict_all(x: np.ndarray, P: np.ndarray, *, dt: float, q: float, model: str = "random_walk"):
+    """Return every prior ``(x_i, P_i)`` of :func:`consensus.tracking.infofilter.predict_i`, shapes (n, D), (n, D, D)
+    (random walk: ``x_i`` and ``P_i + (q dt) I``)."""
+    return predict_state(x, dt, model), predict_covariance(P, dt, q, model)
 
 
 def measure_ranges(p: np.ndarray, s: np.ndarray, sigmas: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -38,7 +40,9 @@ def contributions(x: np.ndarray, s: np.ndarray, m: np.ndarray, sigmas: np.ndarra
     consensus.problem.placement.PlacementError
         If an estimate sits on its sensor (the message of the first such sensor's twin).
     """
-    n, d = x.shape
+    n, D = x.shape
+    d = s.shape[1]
+    x = x[:, :d]
     r = s - x
     rn = np.linalg.norm(r, axis=-1)
     close = np.flatnonzero(rn < MIN_RANGE)
@@ -49,7 +53,10 @@ def contributions(x: np.ndarray, s: np.ndarray, m: np.ndarray, sigmas: np.ndarra
     inv_R = 1.0 / (sigmas * sigmas)
     U = (H[:, :, None] * H[:, None, :]) * inv_R[:, None, None]
     y = H * ((m - np.linalg.norm(x - s, axis=-1) + np.vecdot(H, x)) * inv_R)[:, None]
-    return np.concatenate([U.reshape(n, d * d), y], axis=1)
+    if D != d:
+        H, y = np.concatenate([H, np.zeros((n, D - d))], axis=1), np.concatenate([y, np.zeros((n, D - d))], axis=1)
+        U = (H[:, :, None] * H[:, None, :]) * inv_R[:, None, None]
+    return np.concatenate([U.reshape(n, D * D), y], axis=1)
 
 
 def _apply(A, v):

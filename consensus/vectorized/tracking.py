@@ -36,8 +36,9 @@ def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.nd
 
     Parameters
     ----------
-    x : ndarray, shape (d,)
-    P : ndarray, shape (d, d)
+    x : ndarray, shape (D,)
+        The position first (``D = d``, or ``2 d`` with a velocity: ``H = [J | 0]``).
+    P : ndarray, shape (D, D)
     s : ndarray, shape (n, d)
     m : ndarray, shape (n,)
     sigmas : ndarray, shape (n,)
@@ -49,21 +50,24 @@ def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.nd
     """
     x, P, s = np.asarray(x, dtype=float), np.asarray(P, dtype=float), np.asarray(s, dtype=float)
     m, sigmas = np.asarray(m, dtype=float), np.asarray(sigmas, dtype=float)
-    d = len(x)
-    if P.shape != (d, d) or s.ndim != 2 or s.shape[1] != d or m.shape != (len(s),) \
-            or sigmas.shape != (len(s),):
+    D = len(x)
+    d = s.shape[1] if s.ndim == 2 else -1
+    if P.shape != (D, D) or D not in (d, 2 * d) or m.shape != (len(s),) or sigmas.shape != (len(s),):
         raise ValueError(f"ekf_update_information: shapes x {x.shape}, P {P.shape}, s {s.shape}, "
                          f"m {m.shape}, sigmas {sigmas.shape} do not fit")
-    H = range_jacobian(x, s)
+    H = range_jacobian(x[:d], s)
+    if D != d:
+        H = np.hstack([H, np.zeros((len(s), D - d))])
     r_inv = 1.0 / (sigmas * sigmas)
     information = np.linalg.inv(P) + H.T @ (r_inv[:, None] * H)
     P_new = np.linalg.inv(information)
-    x_new = x + P_new @ (H.T @ (r_inv * (m - ranges(x, s))))
+    x_new = x + P_new @ (H.T @ (r_inv * (m - ranges(x[:d], s))))
     return x_new, P_new
 
 
 def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np.ndarray, P0: np.ndarray,
-                 *, dt: float, q: float, gradient_steps: int = 1, mover=None, every: int = 1) -> TrackingRecord:
+                 *, dt: float, q: float, gradient_steps: int = 1, mover=None, every: int = 1,
+                 model: str = "random_walk") -> TrackingRecord:
     """Return the :class:`~consensus.tracking.central.TrackingRecord` of :func:`consensus.tracking.central.run_tracking`.
 
     Same arguments (``mover``: an ``AllToAll``, ``Dac`` or ``Still`` of
@@ -77,12 +81,14 @@ def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np
     mover = AllToAll() if mover is None else mover
     s0, sigmas = _placement(s0, law), np.asarray(sigmas, dtype=float)
     x, P = np.array(x0, dtype=float), np.array(P0, dtype=float)
+    d = s0.shape[1]
+    x_pos = x[:d]
     K, every = len(z), check_every(every)
-    move = _mover(mover, law, s0, x)
+    move = _mover(mover, law, s0, x_pos)
     traj = Recorder(K * gradient_steps, every, s0.shape, move.G_hat() is not None)
     seen = Recorder(max(K - 1, 0), every, s0.shape, False)
-    bound, rows, steering, failure = run_bound(law), [], [x], ""
-    traj.add(0, move.s, move.G_hat(), measures(replace(law, p=x), move.s, bound)[0])
+    bound, rows, steering, failure = run_bound(law), [], [x_pos], ""
+    traj.add(0, move.s, move.G_hat(), measures(replace(law, p=x_pos), move.s, bound)[0])
     box = start_box(move.s)
     try:
         for k in range(K):
@@ -90,17 +96,18 @@ def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np
             p = motion.position(t)
             diff = p - s
             m = np.sqrt(np.einsum("ij,ij->i", diff, diff)) + sigmas * np.asarray(z[k], dtype=float)
-            x, P = ekf_predict(x, P, dt=dt if k else 0.0, q=q)
+            x, P = ekf_predict(x, P, dt=dt if k else 0.0, q=q, model=model)
             x, P = ekf_update_information(x, P, s, m, sigmas)
-            tracking_check(len(steering), s, box, law.h, x)
+            x_pos = x[:d]
+            tracking_check(len(steering), s, box, law.h, x_pos)
             G = fisher_G(bearings(s, p), law.c)
-            rows.append((t, p, x, P, float(np.sum(G * G)) - bound))
+            rows.append((t, p, x_pos, P[:d, :d], float(np.sum(G * G)) - bound))
             seen.add(k, s, None, ())
-            steer = replace(law, p=x)
+            steer = replace(law, p=x_pos)
             for _ in range(gradient_steps):
                 move.step(steer)
                 tracking_check(len(steering), move.s, box, law.h)
-                steering.append(x)
+                steering.append(x_pos)
                 traj.add(len(steering) - 1, move.s, move.G_hat(), measures(steer, move.s, bound)[0])
     except PlacementError as exc:
         failure = f"time step {len(rows)}: {exc}"
