@@ -43,6 +43,7 @@ from consensus.tracking.metrics import per_sensor_rmse  # noqa: E402
 from consensus.vectorized import consensus_tracking as vectorized_consensus  # noqa: E402
 from consensus.vectorized import run_consensus_tracking, run_tracking  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
+from scenarios.tracking_schema import tracking_spec  # noqa: E402
 
 WINDOWS = ((0, 20), (20, 60), (60, 130), (130, None))
 #: ``--set``s of every run: the choice of ``tracking.consensus`` (``--kind``; none: the scenario's default).
@@ -77,17 +78,17 @@ def run(sets):
 
 def same_path_ekf(sc, own):
     """Return one central EKF's estimates from every range measured along ``own``'s sensor positions."""
-    tr = sc["tracking"]
+    spec = tracking_spec(sc)
     z = noise_draws(sc.seed, sc.n, len(own.t))
     sigmas = np.array(sc["sensors"]["sigmas"], dtype=float)
-    x, P = np.array(tr["initial_estimate"], dtype=float), float(tr["initial_covariance"]) * np.eye(sc.dim)
+    x, P = spec.filter_start()
     out = []
     for k in range(len(own.t)):
         if k:
-            x, P = ekf_predict(x, P, dt=float(tr["dt"]), q=float(tr["process_noise"]))
+            x, P = ekf_predict(x, P, dt=spec.dt, q=spec.process_noise, model=spec.process_model)
         s = own.measured_from[k]
         x, P = ekf_update(x, P, s, np.linalg.norm(own.truth[k] - s, axis=1) + sigmas * z[k], sigmas)
-        out.append(x)
+        out.append(x[:sc.dim])
     return np.array(out)
 
 

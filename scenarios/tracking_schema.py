@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from consensus.estimators.registry import get
-from consensus.tracking.motion import MOTIONS, largest, make_motion, rms
+from consensus.tracking.motion import MOTIONS, make_motion
 from consensus.tracking.process import PROCESS_MODELS, start_state
 from consensus.problem.placement import MIN_RANGE
 from scenarios.estimator_schema import estimator_names
@@ -190,46 +190,69 @@ def _initial_estimate(t, sc):
 def _velocity_model(t, sc, out):
     """Return ``process_noise`` and ``initial_velocity_covariance`` of the constant-velocity model.
 
-    Defaults from the target's motion over the run (:mod:`consensus.tracking.motion`):
-    ``process_noise`` (the acceleration's spectral density, m^2/s^3) :func:`lag_matched_noise` of the
-    RMS acceleration, the velocity's covariance ``v_M^2 I`` with ``v_M`` the largest speed
-    (1 m^2/s^2 if the target does not move).
+    ``process_noise``: the acceleration's spectral density per axis (m^2/s^3), a number (every axis)
+    or ``dim`` numbers, >= 0. Defaults from the target's motion over the run
+    (:mod:`consensus.tracking.motion`): on each axis :func:`lag_matched_noise` of that axis' RMS
+    acceleration and of ``r = dim / sum_i sigma_i^-2``, the variance per axis of the ranges of an
+    optimal placement (whose information is ``sum_i sigma_i^-2 / dim`` on every axis); the velocity's covariance ``diag(v_a^2)`` with ``v_a`` the largest speed along
+    axis ``a`` (1 m^2/s^2 on an axis the target does not move along).
     """
     params = {k: out[k] for k in MOTIONS[out["motion"]][1]}
     motion = make_motion(out["motion"], sc["target"]["position"], **params)
+    dim, dt, steps = sc["dim"], out["dt"], out["steps"]
+    r = dim / float(np.sum(1.0 / np.square(sc["sensors"]["sigmas"])))
+    acc = np.array([motion.acceleration_at(k * dt) for k in range(steps)])
+    vel = np.array([motion.velocity_at(k * dt) for k in range(steps)])
+    default = tuple(lag_matched_noise(float(np.sqrt(np.mean(acc[:, a] ** 2))), r, dt) for a in range(dim))
     errors = Errors()
-    a_rms = rms(motion, "acceleration", out["dt"], out["steps"])
-    sigma2 = float(np.mean(np.square(sc["sensors"]["sigmas"])))
-    q = errors.read(read_float, t, P, "process_noise", default=lag_matched_noise(a_rms, sigma2, out["dt"]), low=0.0)
-    v_M = largest(motion, "velocity", out["dt"], out["steps"])
-    cov = errors.read(_covariance, t, sc["dim"], "initial_velocity_covariance", v_M * v_M if v_M > 0 else 1.0)
+    q = errors.read(_per_axis, t, "process_noise", dim, default)
+    v_M = np.max(np.abs(vel), axis=0)
+    cov = errors.read(_covariance, t, dim, "initial_velocity_covariance",
+                      [[float(v_M[a] ** 2 if v_M[a] > 0 else 1.0) if a == b else 0.0 for b in range(dim)]
+                       for a in range(dim)])
     errors.check()
     return {"process_noise": q, "initial_velocity_covariance": cov}
 
 
-def lag_matched_noise(a_rms, sigma2, dt):
-    """Return the constant-velocity model's ``q = 2^(-2/5) a_rms^(8/5) (sigma2 dt)^(1/5)`` (m^2/s^3).
+def _per_axis(t, key, dim, default):
+    value = t.get(key)
+    if value is None:
+        return default
+    if not isinstance(value, list):
+        return read_float(t, P, key, low=0.0)
+    out = read_vector(t, P, key, dim)
+    for a, v in enumerate(out):
+        if v < 0:
+            raise ScenarioError(f"{P}.{key}[{a}]: expected a number >= 0, got {v:g}")
+    return out
 
-    Per axis, the steady-state Kalman-Bucy filter of the continuous white-noise acceleration model
-    (spectral density ``q``) fed a position measurement of noise spectral density ``N = sigma2 dt``
-    has the position variance ``P = sqrt(2) q^(1/4) N^(3/4)``, and an acceleration ``a`` it does not
-    model makes it lag by ``a sqrt(N / q)``. The ``q`` whose time-mean square lag equals ``P`` (the
-    filter claims as much error as its lag makes) is this one, with ``a_rms`` the target's RMS
-    acceleration over the run and ``sigma2`` the sensors' mean range variance.
+
+def lag_matched_noise(a_rms, r, dt):
+    """Return the constant-velocity model's ``q = 2^(6/5) a_rms^(8/5) (r dt)^(1/5)`` on one axis (m^2/s^3).
+
+    On one axis, the steady-state Kalman-Bucy filter of the continuous white-noise acceleration
+    model (spectral density ``q``) fed a position measurement of noise spectral density
+    ``N = r dt`` has the gains ``k1 = sqrt(2) w``, ``k2 = w^2`` (``w = (q / N)^(1/4)``) and the
+    position variance ``P = sqrt(2) q^(1/4) N^(3/4)``. Of it, the measurement noise makes
+    ``N (k1^2 + k2) / (2 k1) = 3 P / 4``; an acceleration ``a`` the model does not have makes it
+    lag by ``a / k2 = a sqrt(N / q)``. The filter is consistent (mean square error = ``P``) when
+    the time-mean square lag is the remaining ``P / 4``: ``a_rms^2 N / q = sqrt(2) q^(1/4) N^(3/4) / 4``,
+    this ``q``, with ``a_rms`` the target's RMS acceleration along the axis over the run and ``r``
+    the variance of one position measurement along the axis.
 
     Examples
     --------
-    >>> round(lag_matched_noise(2.0 ** 0.25, 1.0, 1.0), 12)   # a^(8/5) = 2^(2/5)
+    >>> round(lag_matched_noise(2.0 ** -0.75, 1.0, 1.0), 12)   # a^(8/5) = 2^(-6/5)
     1.0
     """
-    return 2.0 ** -0.4 * a_rms ** 1.6 * (sigma2 * dt) ** 0.2
+    return 2.0 ** 1.2 * a_rms ** 1.6 * (r * dt) ** 0.2
 
 
 def _covariance(t, dim, key="initial_covariance", default=1.0):
     value = t.get(key, default)
     if not isinstance(value, list):
         return read_float({key: value}, P, key, low=0.0, low_open=True)
-    rows = read_matrix(t, P, key, dim)
+    rows = read_matrix({key: value}, P, key, dim)
     if len(rows) != dim:
         raise ScenarioError(
             f"{P}.{key}: expected a number or {dim} rows of {dim} numbers, got {len(rows)} rows")
@@ -255,7 +278,7 @@ class TrackingSpec:
     steps: int
     initial_estimate: np.ndarray
     initial_covariance: np.ndarray
-    process_noise: float
+    process_noise: float | np.ndarray
     gradient_steps: int
     compare_stationary: bool
     fusion: str = FUSIONS[0]
@@ -285,7 +308,8 @@ def tracking_spec(scenario):
         steps=t["steps"],
         initial_estimate=np.array(t["initial_estimate"], dtype=float),
         initial_covariance=P0,
-        process_noise=t["process_noise"],
+        process_noise=t["process_noise"] if not isinstance(t["process_noise"], (tuple, list))
+        else np.array(t["process_noise"], dtype=float),
         gradient_steps=t["gradient_steps_per_update"],
         compare_stationary=t["compare_stationary"],
         fusion=t.get("fusion", FUSIONS[0]),

@@ -9,8 +9,8 @@ to Tracking and Navigation", Wiley 2001, Sec. 6.2):
 ``F = I``, ``Q = q dt I``; ``q`` in m^2/s.
 
 ``"constant_velocity"`` (the continuous white-noise acceleration model, ``p'' = a``, ``a``
-white with spectral density ``q`` in m^2/s^3, Sec. 6.2.2): the state is ``[p (d) | v (d)]``
-(2d), with ``I`` the d x d identity
+white with spectral density ``q`` in m^2/s^3, Sec. 6.2.2; ``q`` one number or one per axis,
+``q I`` then read ``diag(q)``): the state is ``[p (d) | v (d)]`` (2d), with ``I`` the d x d identity
 
     F = [[I, dt I], [0, I]],   Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]].
 
@@ -58,11 +58,14 @@ def transition(d: int, dt: float, model: str = "random_walk") -> np.ndarray:
 
 
 def noise(d: int, dt: float, q: float, model: str = "random_walk") -> np.ndarray:
-    """Return ``Q``, shape (D, D), of ``model`` over ``dt`` seconds with spectral density ``q``."""
+    """Return ``Q``, shape (D, D), of ``model`` over ``dt`` seconds with spectral density ``q``.
+
+    ``q``: a number, or (constant velocity) one number per axis: ``diag(q)`` in place of ``q I``.
+    """
     if not _check(model):
         return (q * dt) * np.eye(d)
-    I = np.eye(d)
-    return q * np.block([[(dt ** 3 / 3.0) * I, (dt ** 2 / 2.0) * I], [(dt ** 2 / 2.0) * I, dt * I]])
+    Iq = np.diag(np.broadcast_to(np.asarray(q, dtype=float), (d,)))
+    return np.block([[(dt ** 3 / 3.0) * Iq, (dt ** 2 / 2.0) * Iq], [(dt ** 2 / 2.0) * Iq, dt * Iq]])
 
 
 def predict_state(x: np.ndarray, dt: float, model: str = "random_walk") -> np.ndarray:

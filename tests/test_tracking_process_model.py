@@ -1,0 +1,178 @@
+"""tracking.process_model: the constant-velocity (white-noise acceleration) model of the filters.
+
+F and Q against the textbook's matrices (by hand and by Van Loan's integral), the predict
+against F P F^T + Q and filterpy, the range information padded into the state, the default
+noise intensity by hand, the schema's one-line errors, and the Monte-Carlo NEES of the central
+EKF and of the default consensus filter on a target that truly follows the model.
+"""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+from scipy.stats import chi2
+
+from consensus.network.graphs import build_graph
+from consensus.problem.law import Law
+from consensus.tracking.central import Still, noise_draws, run_tracking
+from consensus.tracking.ekf import ekf_predict, ekf_update, nees
+from consensus.tracking.infofilter import contribution_i, predict_i
+from consensus.tracking.process import noise, predict_covariance, start_state, transition
+from consensus.tracking.weighted import block_size
+from consensus.vectorized import run_consensus_tracking
+from scenarios import ScenarioError, load_scenario
+from scenarios.tracking_schema import lag_matched_noise
+
+CV = "constant_velocity"
+
+
+def test_F_and_Q_are_the_textbook_matrices_by_hand():
+    dt, q = 0.4, (1.5, 0.2)
+    F = transition(2, dt, CV)
+    np.testing.assert_array_equal(F, [[1, 0, 0.4, 0], [0, 1, 0, 0.4], [0, 0, 1, 0], [0, 0, 0, 1]])
+    Q = noise(2, dt, q, CV)
+    # per axis q [[dt^3/3, dt^2/2], [dt^2/2, dt]] (Bar-Shalom et al., eq. 6.2.3-8): 0.064/3, 0.08, 0.4
+    expected = np.zeros((4, 4))
+    for a, qa in enumerate(q):
+        expected[np.ix_([a, a + 2], [a, a + 2])] = qa * np.array([[0.064 / 3, 0.08], [0.08, 0.4]])
+    np.testing.assert_allclose(Q, expected, rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(transition(3, dt), np.eye(3))          # the random walk
+    np.testing.assert_array_equal(noise(3, dt, 2.0), 0.8 * np.eye(3))
+
+
+def test_Q_is_the_integral_of_the_white_acceleration_van_loan():
+    # Q = int_0^dt e^{A t} G Qc G^T e^{A^T t} dt for p' = v, v' = a (Van Loan, IEEE TAC 23(3), 1978)
+    d, dt, q = 3, 0.7, np.array([0.3, 2.0, 0.05])
+    A = np.zeros((2 * d, 2 * d))
+    A[:d, d:] = np.eye(d)
+    GQG = np.zeros((2 * d, 2 * d))
+    GQG[d:, d:] = np.diag(q)
+    M = expm(np.block([[-A, GQG], [np.zeros_like(A), A.T]]) * dt)
+    F = M[2 * d:, 2 * d:].T
+    np.testing.assert_allclose(F, transition(d, dt, CV), atol=1e-14)
+    np.testing.assert_allclose(F @ M[:2 * d, 2 * d:], noise(d, dt, q, CV), rtol=1e-12, atol=1e-15)
+
+
+def test_the_predict_is_F_P_Ft_plus_Q_and_filterpys():
+    rng = np.random.default_rng(3)
+    B = rng.standard_normal((6, 6))
+    P, x = B @ B.T + np.eye(6), rng.standard_normal(6)
+    F, Q = transition(3, 0.1, CV), noise(3, 0.1, 0.7, CV)
+    xp, Pp = predict_i(x, P, dt=0.1, q=0.7, model=CV)
+    np.testing.assert_allclose(Pp, F @ P @ F.T + Q, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(xp, F @ x, rtol=1e-15)
+    xf, Pf = ekf_predict(x, P, dt=0.1, q=0.7, model=CV)
+    np.testing.assert_allclose(Pf, Pp, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(xf, xp, rtol=1e-15)
+    # the random walk keeps its bits: P + (q dt) I
+    np.testing.assert_array_equal(predict_i(x[:3], P[:3, :3], dt=0.1, q=4.0)[1], P[:3, :3] + 0.4 * np.eye(3))
+    np.testing.assert_array_equal(predict_covariance(P[:3, :3], 0.1, 4.0), P[:3, :3] + 0.4 * np.eye(3))
+
+
+def test_the_range_information_sits_in_the_position_block():
+    x = np.array([1.0, 2.0, 0.0, 0.5, -0.3, 0.1])
+    s, m, sigma = np.array([10.0, 0.0, 10.0]), 15.0, 3.0
+    c, c_pos = contribution_i(x, s, m, sigma), contribution_i(x[:3], s, m, sigma)
+    U, y = c[:36].reshape(6, 6), c[36:]
+    np.testing.assert_array_equal(U[:3, :3].ravel(), c_pos[:9])
+    np.testing.assert_array_equal(y[:3], c_pos[9:])
+    assert not U[3:].any() and not U[:, 3:].any() and not y[3:].any()
+    # the EKF update moves the velocity only through its correlation with the position
+    P = np.eye(6)
+    x1, P1 = ekf_update(x, P, s[None], [m], [sigma])
+    np.testing.assert_array_equal(x1[3:], x[3:])
+    np.testing.assert_array_equal(P1[3:, 3:], np.eye(3))
+    assert block_size(3, "measurements", CV) == 42 and block_size(3, "common_point", CV) == 42 + 17
+    assert block_size(3, "common_point") == 29
+
+
+def test_the_default_noise_and_velocity_covariance_by_hand():
+    t = load_scenario("paper-tracking", ["tracking.process_model=constant_velocity"])["tracking"]
+    # RMS accelerations over the 400 samples (whole periods): 0, 10 (pi/5)^2 / sqrt 2, 3 (pi/20)^2 / sqrt 2
+    a = [0.0, 10 * (np.pi / 5) ** 2 / np.sqrt(2), 3 * (np.pi / 20) ** 2 / np.sqrt(2)]
+    expected = [2 ** 1.2 * v ** 1.6 * (9.0 * 0.1) ** 0.2 for v in a]
+    np.testing.assert_allclose(t["process_noise"], expected, rtol=1e-9)
+    assert lag_matched_noise(a[1], 9.0, 0.1) == pytest.approx(expected[1], rel=1e-12)
+    # the largest speed along each axis: 0.5, 2 pi (t = 0), 3 pi / 20 (t = 20 s)
+    np.testing.assert_allclose(np.diag(t["initial_velocity_covariance"]),
+                               [0.25, 4 * np.pi ** 2, (3 * np.pi / 20) ** 2], rtol=1e-9)
+    t = load_scenario("paper-tracking", ["tracking.process_model=constant_velocity", "tracking.process_noise=2.5",
+                                         "tracking.initial_velocity_covariance=4.0"])["tracking"]
+    assert t["process_noise"] == 2.5 and t["initial_velocity_covariance"] == 4.0
+    assert load_scenario("paper-tracking", ["tracking.process_model=random_walk"])["tracking"]["process_noise"] == 1.0
+
+
+@pytest.mark.parametrize("sets, message", [
+    (["tracking.process_model=nearly_constant"], r"^tracking.process_model: "),
+    (["tracking.initial_velocity_covariance=1.0"],
+     r"^tracking.initial_velocity_covariance: only with tracking.process_model = 'constant_velocity'$"),
+    ([f"tracking.process_model={CV}", "tracking.process_noise=[1.0, -1.0, 0.0]"],
+     r"^tracking.process_noise\[1\]: expected a number >= 0"),
+    ([f"tracking.process_model={CV}", "tracking.process_noise=[1.0, 1.0]"],
+     r"^tracking.process_noise: expected 3 numbers, got 2$"),
+    ([f"tracking.process_model={CV}", "tracking.initial_velocity_covariance=-1.0"],
+     r"^tracking.initial_velocity_covariance: "),
+])
+def test_bad_process_model_keys_are_one_line_errors_naming_the_key(sets, message):
+    with pytest.raises(ScenarioError, match=message) as info:
+        load_scenario("paper-tracking", ["tracking.process_model=random_walk", *sets])
+    assert "\n" not in str(info.value)
+
+
+# ------------------------------------------------------------- consistency on a truly constant-velocity target
+
+class _Samples:
+    """A target whose positions at t_k = k dt are given."""
+
+    def __init__(self, p, dt):
+        self.p, self.dt = p, dt
+
+    def position(self, t):
+        return self.p[int(round(t / self.dt))].copy()
+
+
+RING = np.array([[30 * np.cos(a), 30 * np.sin(a), 10.0] for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)])
+SIGMA, DT, Q_CV, K = 3.0, 0.1, 0.5, 60
+
+
+def _truth(seed, x0, P0):
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(99,)))
+    F, Q = transition(3, DT, CV), noise(3, DT, Q_CV, CV)
+    x = x0 + np.linalg.cholesky(P0) @ rng.standard_normal(6)
+    out = []
+    for _ in range(K):
+        out.append(x[:3].copy())
+        x = F @ x + np.linalg.cholesky(Q) @ rng.standard_normal(6)
+    return np.array(out)
+
+
+def _monte_carlo(N, consensus):
+    x0, P0 = start_state([0.0, 0.0, 0.0], 4.0 * np.eye(3), 1.0 * np.eye(3), CV)
+    law, graph, out = Law(p=x0[:3], c=np.full(8, 1 / SIGMA)), build_graph("cycle", 8, seed=0), []
+    for seed in range(N):
+        motion = _Samples(_truth(seed, x0, P0), DT)
+        z, sigmas = noise_draws(seed, 8, K), np.full(8, SIGMA)
+        if consensus:
+            rec = run_consensus_tracking(law, RING, graph, motion, z, sigmas, x0, P0, dt=DT, q=Q_CV,
+                                         rounds_per_step=3, moving=False, consensus="common_point", model=CV)
+            x, P = rec.sensor_estimate, rec.sensor_P
+        else:
+            rec = run_tracking(law, RING, motion, z, sigmas, x0, P0, dt=DT, q=Q_CV, mover=Still(), model=CV)
+            x, P = rec.estimate[:, None], rec.P[:, None]
+        assert rec.failure == ""
+        out.append([[nees(x[k, i] - rec.truth[k], P[k, i]) for i in range(x.shape[1])] for k in (20, K - 1)])
+    return np.array(out)       # (N, 2 steps, sensors)
+
+
+def test_the_central_ekf_is_consistent_on_a_constant_velocity_target():
+    stats = _monte_carlo(40, consensus=False)
+    lo, hi = chi2.ppf([0.025, 0.975], 40 * 3) / 40
+    means = stats.mean(axis=0)
+    assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
+
+
+@pytest.mark.slow
+def test_the_default_consensus_filter_is_consistent_on_a_constant_velocity_target():
+    stats = _monte_carlo(30, consensus=True)
+    lo, hi = chi2.ppf([0.025, 0.975], 30 * 3) / 30
+    means = stats.mean(axis=0)
+    assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
