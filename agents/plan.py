@@ -108,9 +108,13 @@ class RunPlan:
     @property
     def telemetry_extra(self):
         """Return the numbers a telemetry row carries after ``s_i`` and ``G_hat_i``: the
-        sensor's own estimate ``x_i`` (d) and ``P_i`` (d*d) in a consensus-fusion run."""
+        sensor's own estimate ``x_i`` (d) and ``P_i`` (d*d) in a consensus-fusion run (their position
+        parts), with ``tracking.process_model = "constant_velocity"`` also the position that steered
+        the gradient step (d; with the random walk it is the last reported ``x_i``)."""
         d = self.dim
-        return d + d * d if self.consensus_fusion else 0
+        if not self.consensus_fusion:
+            return 0
+        return d + d * d + (d if self.process_model == "constant_velocity" else 0)
 
     @property
     def max_degree(self):

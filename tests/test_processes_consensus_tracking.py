@@ -40,16 +40,19 @@ def _run_watched(sc, run_id):
     return got, len(seen)
 
 
-@pytest.mark.parametrize("estimator, consensus", [("dac", "measurements"), ("flow", "measurements"),
-                                                   ("dac", "hybrid"), ("flow", "information_weighted"),
-                                                   ("dac", "squared_ranges"), ("flow", "common_point"),
-                                                   ("dac", "common_point")])
-def test_processes_reproduce_the_reference_bit_for_bit(estimator, consensus):
+@pytest.mark.parametrize("estimator, consensus, model", [
+    ("dac", "measurements", "constant_velocity"), ("flow", "measurements", "constant_velocity"),
+    ("dac", "hybrid", "constant_velocity"), ("flow", "information_weighted", "constant_velocity"),
+    ("dac", "squared_ranges", "constant_velocity"), ("flow", "common_point", "constant_velocity"),
+    ("dac", "common_point", "constant_velocity"), ("dac", "common_point", "random_walk"),
+    ("flow", "hybrid", "random_walk")])
+def test_processes_reproduce_the_reference_bit_for_bit(estimator, consensus, model):
     sc = load_scenario("consensus-tracking-cycle8", [
         f"network.estimator={estimator}", "tracking.duration=3.0", "network.rounds_per_step=2",
-        "tracking.gradient_steps_per_update=2", f"tracking.consensus={consensus}"])
+        "tracking.gradient_steps_per_update=2", f"tracking.consensus={consensus}", f"tracking.process_model={model}"])
+    assert sc["tracking"]["process_model"] == model
     ref = run_reference(sc)
-    got, fusion_messages = _run_watched(sc, f"consensus-{estimator}-{consensus.replace('_', '-')}")
+    got, fusion_messages = _run_watched(sc, f"consensus-{estimator}-{consensus.replace('_', '-')}-{model[0]}")
     assert got.status == "completed", got.reason
     assert fusion_messages == 0  # no RANGE, no ESTIMATE: nobody holds the whole picture
     a, b = ref.records["moving"], got.records["moving"]

@@ -172,7 +172,7 @@ def test_the_central_ekf_is_consistent_on_a_constant_velocity_target():
 
 @pytest.mark.slow
 def test_the_default_consensus_filter_is_consistent_on_a_constant_velocity_target():
-    stats = _monte_carlo(30, consensus=True)
-    lo, hi = chi2.ppf([0.025, 0.975], 30 * 3) / 30
+    stats = _monte_carlo(40, consensus=True)
+    lo, hi = chi2.ppf([0.025, 0.975], 40 * 3) / 40
     means = stats.mean(axis=0)
     assert ((lo < means) & (means < hi)).all(), (lo, means, hi)

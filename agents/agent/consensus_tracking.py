@@ -87,7 +87,7 @@ class ConsensusTrackingSensor(RobustSensor):
         phi = self.law.local(i).phi(s)  # about the initial estimate
         c_old = [0.0] * block_size(d, self.consensus, self.model)
         node = self.start_node(list(phi) + c_old)
-        link.report(0, s, [self.n * v for v in node.x[:gd]], self._row(x, P, d))
+        link.report(0, s, [self.n * v for v in node.x[:gd]], self._row(x, P, d, x))
         step = 0
         for k in range(self.time_steps):
             if k:
@@ -101,6 +101,7 @@ class ConsensusTrackingSensor(RobustSensor):
                 if self.robust:
                     self.scheduled_fault(step)
                 n_alive = self.n_alive()
+                steer = x
                 own = replace(self.law, p=x[:d]).local(i)
                 io.send(step, 0, node.message(0, io.hood()))
                 s = own.move(s, [n_alive * v for v in node.x[:gd]])
@@ -115,10 +116,11 @@ class ConsensusTrackingSensor(RobustSensor):
                 step += 1
                 if g == self.per_update - 1:
                     x, P = fuse(self.consensus, x, P, node.x[gd:], n_alive)
-                link.report(step, s, [n_alive * v for v in node.x[:gd]], self._row(x, P, d))
+                link.report(step, s, [n_alive * v for v in node.x[:gd]], self._row(x, P, d, steer))
         return step
 
-    @staticmethod
-    def _row(x, P, d):
-        """Return the telemetry numbers of the filter: the position's estimate and covariance."""
-        return [*x[:d].tolist(), *np.ravel(P[:d, :d]).tolist()]
+    def _row(self, x, P, d, steer):
+        """Return the telemetry numbers of the filter: the position's estimate and covariance, with a
+        velocity state also the position that steered the gradient step."""
+        row = [*x[:d].tolist(), *np.ravel(P[:d, :d]).tolist()]
+        return row + steer[:d].tolist() if self.model == "constant_velocity" else row

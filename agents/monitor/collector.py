@@ -89,6 +89,15 @@ class Collector:
         d = self.d
         return self.rows[:, :, 2 * d + d * d:2 * d + 2 * d * d].reshape(self.steps + 1, self.n, d, d)
 
+    @property
+    def steering(self):
+        """Return every reported steering position (consensus fusion with a velocity state), shape
+        (steps + 1, n, d), or None when the rows do not carry it."""
+        d, start = self.d, 2 * self.d + 2 * self.d * self.d
+        if self._drops_at < start + d:
+            return None
+        return self.rows[:, :, start:start + d]
+
     def add(self, msg):
         """Store one TELEMETRY message (a batch of steps); return None, or why it was dropped.
 

@@ -68,6 +68,8 @@ def consensus_record(collector, scenario, failure=""):
     alive = in_run[g:K * g + 1:g] if K else np.zeros((0, scenario.n), dtype=bool)
     sensor_x, sensor_P = x[g:K * g + 1:g], P[g:K * g + 1:g]
     steer = np.concatenate([x[:1], x[:last]])
+    if collector.steering is not None and collector.complete >= 0:  # a velocity state: the prior steered
+        steer = _filled(collector.steering, collector, last)
     w = alive[..., None] / alive.sum(axis=1)[:, None, None]
     w_steer = in_run[..., None] / in_run.sum(axis=1)[:, None, None]
     return ConsensusTrackingRecord(

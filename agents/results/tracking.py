@@ -112,6 +112,7 @@ def tracking_block(scenario, spec, records):
         "duration": scenario["tracking"]["duration"],
         "gradient_steps_per_update": spec.gradient_steps,
         "process_noise": spec.process_noise,
+        "process_model": spec.process_model,
         "initial_estimate": spec.initial_estimate,
         "optimality_error_about": "true target",
         "fusion": spec.fusion,
