@@ -18,8 +18,8 @@ square) about 25 m from a target that circles the origin, sigma = 3, from three 
 (0, 120, 240 degrees) and two target paths (radius 12 m at 0.15 rad/s, radius 8 m at
 -0.2 rad/s), seeds 0-5 (36 runs per choice). Steps and errors do not depend on the machine.
 Run from the repository root: ``python benchmarks/consensus_tracking_study.py [--seeds N] [--kinds K,..]
-[--only shipped|bad]`` (``--kinds``: the choices to run, default every one; ``--only``: the shipped cases or the bad
-starts alone).
+[--only shipped|bad] [--model random_walk|constant_velocity]`` (``--kinds``: the choices to run, default every one;
+``--only``: the shipped cases or the bad starts alone; ``--model``: the filters' process model of every case).
 """
 
 import argparse
@@ -32,12 +32,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agents.engines.reference_tracking import run_tracking_reference  # noqa: E402
 from consensus.tracking.metrics import per_sensor_rmse  # noqa: E402
+from consensus.tracking.process import PROCESS_MODELS  # noqa: E402
 from consensus.tracking.weighted import CONSENSUS_KINDS  # noqa: E402
 from consensus.vectorized import run_consensus_tracking, run_tracking  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 
 #: NEES is averaged over the time steps after these.
 SKIP = 10
+#: ``--set``s of every run (``--model``).
+EXTRA = []
 
 
 def bad_start(theta_deg, radius, omega, seed):
@@ -61,7 +64,7 @@ def nees(x, P, truth):
 
 def measure(name, sets, kind):
     """Return (mean ratio, worst-sensor ratio, min NEES, max NEES, central NEES, K d) of one run."""
-    sc = load_scenario(name, [*sets, "tracking.fusion=consensus", f"tracking.consensus={kind}"])
+    sc = load_scenario(name, [*sets, "tracking.fusion=consensus", f"tracking.consensus={kind}", *EXTRA])
     result = run_tracking_reference(sc, run=run_tracking, consensus_run=run_consensus_tracking)
     own, central = result.records["moving"], result.records["central"]
     if own.failure:
@@ -87,8 +90,14 @@ def main():
     parser.add_argument("--kinds", default=",".join(CONSENSUS_KINDS),
                         help="tracking.consensus choices, comma-separated")
     parser.add_argument("--only", choices=("shipped", "bad"), help="only the shipped cases or only the bad starts")
+    parser.add_argument("--model", choices=PROCESS_MODELS,
+                        help="tracking.process_model of every case (default: each scenario's own)")
     args = parser.parse_args()
     kinds = args.kinds.split(",")
+    if args.model:
+        EXTRA.append(f"tracking.process_model={args.model}")
+    if args.model == "constant_velocity":      # its own noise, not a random walk's q the scenario may set
+        EXTRA.append("tracking.process_noise=lag_matched")
     cases = [("paper-tracking", ["network.graph=cycle"], "paper-tracking (cycle of 3, m = 1)"),
              ("consensus-tracking-cycle8", [], "consensus-tracking-cycle8 (m = 4)"),
              ("consensus-tracking-cycle8", ["network.rounds_per_step=3"], "consensus-tracking-cycle8, m = 3")]

@@ -191,7 +191,7 @@ def _velocity_model(t, sc, out):
     """Return ``process_noise`` and ``initial_velocity_covariance`` of the constant-velocity model.
 
     ``process_noise``: the acceleration's spectral density per axis (m^2/s^3), a number (every axis)
-    or ``dim`` numbers, >= 0. Defaults from the target's motion over the run
+    or ``dim`` numbers, >= 0, or ``"lag_matched"`` (the default, as when absent). Defaults from the target's motion over the run
     (:mod:`consensus.tracking.motion`): on each axis :func:`lag_matched_noise` of that axis' RMS
     acceleration and of ``r = dim / sum_i sigma_i^-2``, the variance per axis of the ranges of an
     optimal placement (whose information is ``sum_i sigma_i^-2 / dim`` on every axis); the velocity's covariance ``diag(v_a^2)`` with ``v_a`` the largest speed along
@@ -216,7 +216,7 @@ def _velocity_model(t, sc, out):
 
 def _per_axis(t, key, dim, default):
     value = t.get(key)
-    if value is None:
+    if value is None or value == "lag_matched":
         return default
     if not isinstance(value, list):
         return read_float(t, P, key, low=0.0)
