@@ -78,6 +78,8 @@ class RunPlan:
     fusion: str | None = None
     #: ``tracking.consensus`` of a consensus-fusion run (what its information block holds).
     consensus: str = "measurements"
+    #: ``tracking.process_model`` of a tracking run (the length of its filter state).
+    process_model: str = "random_walk"
     #: ``(network.radius, network.hysteresis)`` of a run with ``network.links = "range"``
     #: (the links of each step follow the positions, :mod:`agents.agent.range_sensor`), else None.
     range_links: tuple | None = None
@@ -101,14 +103,18 @@ class RunPlan:
         d = self.dim
         if not self.consensus_fusion:
             return d * d
-        return d * d + block_size(d, self.consensus)
+        return d * d + block_size(d, self.consensus, self.process_model)
 
     @property
     def telemetry_extra(self):
         """Return the numbers a telemetry row carries after ``s_i`` and ``G_hat_i``: the
-        sensor's own estimate ``x_i`` (d) and ``P_i`` (d*d) in a consensus-fusion run."""
+        sensor's own estimate ``x_i`` (d) and ``P_i`` (d*d) in a consensus-fusion run (their position
+        parts), with ``tracking.process_model = "constant_velocity"`` also the position that steered
+        the gradient step (d; with the random walk it is the last reported ``x_i``)."""
         d = self.dim
-        return d + d * d if self.consensus_fusion else 0
+        if not self.consensus_fusion:
+            return 0
+        return d + d * d + (d if self.process_model == "constant_velocity" else 0)
 
     @property
     def max_degree(self):
@@ -163,6 +169,7 @@ def plan_run(scenario):
         monitor_timeout_s=timeout_s + max(1.0, 0.5 * timeout_s),
         fusion=scenario.resolved["tracking"].get("fusion", "central") if "tracking" in scenario.resolved else None,
         consensus=scenario.resolved.get("tracking", {}).get("consensus", "measurements"),
+        process_model=scenario.resolved.get("tracking", {}).get("process_model", "random_walk"),
         range_links=ranged,
     )
 

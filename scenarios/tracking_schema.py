@@ -18,6 +18,8 @@ import numpy as np
 
 from consensus.estimators.registry import get
 from consensus.tracking.motion import MOTIONS, make_motion
+from consensus.tracking.process import PROCESS_MODELS, start_state
+from scenarios.process_schema import lag_matched_noise, read_covariance, velocity_model
 from consensus.problem.placement import MIN_RANGE
 from scenarios.estimator_schema import estimator_names
 from scenarios.fields import (
@@ -28,16 +30,16 @@ from scenarios.fields import (
     read_choice,
     read_float,
     read_int,
-    read_matrix,
     read_vector,
 )
 
-__all__ = ["COMMON_KEYS", "FUSIONS", "TrackingSpec", "check_faults", "gradient_step_count",
+__all__ = ["COMMON_KEYS", "FUSIONS", "TrackingSpec", "check_faults", "gradient_step_count", "lag_matched_noise",
            "tracking_section", "tracking_spec"]
 
 P = "tracking"
 COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial_covariance",
-               "process_noise", "gradient_steps_per_update", "compare_stationary", "fusion", "consensus")
+               "process_noise", "gradient_steps_per_update", "compare_stationary", "fusion", "consensus",
+               "process_model", "initial_velocity_covariance")
 #: Values of ``tracking.fusion``; the first is the default.
 FUSIONS = ("central", "consensus")
 #: Values of ``tracking.consensus`` (consensus.tracking.weighted.CONSENSUS_KINDS) and its default.
@@ -61,8 +63,16 @@ def tracking_section(t, sc):
     if out["dt"] is not None:
         out.update(errors.read(_horizon, t, out["dt"]) or {})
     out["initial_estimate"] = errors.read(_initial_estimate, t, sc)
-    out["initial_covariance"] = errors.read(_covariance, t, dim)
-    out["process_noise"] = errors.read(read_float, t, P, "process_noise", default=1.0, low=0.0)
+    out["initial_covariance"] = errors.read(read_covariance, t, dim)
+    out["process_model"] = errors.read(read_choice, t, P, "process_model", PROCESS_MODELS, default=PROCESS_MODELS[0])
+    if out["process_model"] == "constant_velocity":
+        errors.check()
+        out.update(errors.read(velocity_model, t, sc, out) or {})
+    else:
+        out["process_noise"] = errors.read(read_float, t, P, "process_noise", default=1.0, low=0.0)
+        if "initial_velocity_covariance" in t:
+            errors.add(ScenarioError(f"{P}.initial_velocity_covariance: only with "
+                                     "tracking.process_model = 'constant_velocity'"))
     out["gradient_steps_per_update"] = errors.read(read_int, t, P, "gradient_steps_per_update", default=1,
                                                    low=1, high=100_000)
     out["compare_stationary"] = errors.read(read_bool, t, P, "compare_stationary", default=False)
@@ -177,28 +187,6 @@ def _initial_estimate(t, sc):
     return tuple(est)
 
 
-def _covariance(t, dim):
-    key = "initial_covariance"
-    value = t.get(key, 1.0)
-    if not isinstance(value, list):
-        return read_float({key: value}, P, key, low=0.0, low_open=True)
-    rows = read_matrix(t, P, key, dim)
-    if len(rows) != dim:
-        raise ScenarioError(
-            f"{P}.{key}: expected a number or {dim} rows of {dim} numbers, got {len(rows)} rows")
-    m = np.array(rows)
-    if np.max(np.abs(m - m.T)) > 1e-12 * max(1.0, np.max(np.abs(m))):
-        raise ScenarioError(f"{P}.{key}: expected a symmetric matrix")
-    try:
-        np.linalg.cholesky(m)
-    except np.linalg.LinAlgError:
-        smallest = float(np.linalg.eigvalsh(m)[0])
-        raise ScenarioError(
-            f"{P}.{key}: not positive definite (smallest eigenvalue {smallest:.3g})"
-        ) from None
-    return rows
-
-
 @dataclass(frozen=True)
 class TrackingSpec:
     """The ``[tracking]`` table as the engines use it (numbers as arrays, the motion built)."""
@@ -208,11 +196,20 @@ class TrackingSpec:
     steps: int
     initial_estimate: np.ndarray
     initial_covariance: np.ndarray
-    process_noise: float
+    process_noise: float | np.ndarray
     gradient_steps: int
     compare_stationary: bool
     fusion: str = FUSIONS[0]
     consensus: str = CONSENSUS_DEFAULT
+    process_model: str = PROCESS_MODELS[0]
+    initial_velocity_covariance: np.ndarray | None = None
+
+    def filter_start(self):
+        """Return the filters' initial state and covariance ``(x0, P0)``: the estimate's, with the
+        constant-velocity model followed by a velocity 0 of ``initial_velocity_covariance``
+        (:func:`consensus.tracking.process.start_state`)."""
+        return start_state(self.initial_estimate, self.initial_covariance, self.initial_velocity_covariance,
+                           self.process_model)
 
 
 def tracking_spec(scenario):
@@ -221,20 +218,27 @@ def tracking_spec(scenario):
     if t is None:
         return None
     params = {k: t[k] for k in MOTIONS[t["motion"]][1]}
-    cov = t["initial_covariance"]
-    P0 = np.array(cov, dtype=float) if isinstance(cov, tuple) else cov * np.eye(scenario.dim)
+    P0 = _matrix(t["initial_covariance"], scenario.dim)
+    Pv = t.get("initial_velocity_covariance")
     return TrackingSpec(
         motion=make_motion(t["motion"], scenario.target, **params),
         dt=t["dt"],
         steps=t["steps"],
         initial_estimate=np.array(t["initial_estimate"], dtype=float),
         initial_covariance=P0,
-        process_noise=t["process_noise"],
+        process_noise=t["process_noise"] if not isinstance(t["process_noise"], (tuple, list))
+        else np.array(t["process_noise"], dtype=float),
         gradient_steps=t["gradient_steps_per_update"],
         compare_stationary=t["compare_stationary"],
         fusion=t.get("fusion", FUSIONS[0]),
         consensus=t.get("consensus", CONSENSUS_DEFAULT),
+        process_model=t.get("process_model", PROCESS_MODELS[0]),
+        initial_velocity_covariance=None if Pv is None else _matrix(Pv, scenario.dim),
     )
+
+
+def _matrix(cov, dim):
+    return np.array(cov, dtype=float) if isinstance(cov, (tuple, list)) else cov * np.eye(dim)
 
 
 def gradient_step_count(scenario):
