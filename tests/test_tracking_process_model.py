@@ -88,7 +88,8 @@ def test_the_range_information_sits_in_the_position_block():
 
 
 def test_the_default_noise_and_velocity_covariance_by_hand():
-    t = load_scenario("paper-tracking", ["tracking.process_model=constant_velocity"])["tracking"]
+    t = load_scenario("paper-tracking", ["tracking.process_model=constant_velocity",
+                                         "tracking.process_noise=lag_matched"])["tracking"]
     # RMS accelerations over the 400 samples (whole periods): 0, 10 (pi/5)^2 / sqrt 2, 3 (pi/20)^2 / sqrt 2
     a = [0.0, 10 * (np.pi / 5) ** 2 / np.sqrt(2), 3 * (np.pi / 20) ** 2 / np.sqrt(2)]
     expected = [2 ** 1.2 * v ** 1.6 * (9.0 * 0.1) ** 0.2 for v in a]
@@ -100,7 +101,9 @@ def test_the_default_noise_and_velocity_covariance_by_hand():
     t = load_scenario("paper-tracking", ["tracking.process_model=constant_velocity", "tracking.process_noise=2.5",
                                          "tracking.initial_velocity_covariance=4.0"])["tracking"]
     assert t["process_noise"] == 2.5 and t["initial_velocity_covariance"] == 4.0
-    assert load_scenario("paper-tracking", ["tracking.process_model=random_walk"])["tracking"]["process_noise"] == 1.0
+    assert load_scenario("paper-tracking", ["tracking.process_model=random_walk"])["tracking"]["process_noise"] == 4.0
+    assert load_scenario("paper-tracking", ["tracking.process_model=random_walk", "tracking.process_noise=1.0"])[
+        "tracking"]["process_noise"] == 1.0
 
 
 @pytest.mark.parametrize("sets, message", [
@@ -213,13 +216,13 @@ def _rmse(x, truth):
 
 
 @pytest.mark.slow
-def test_paper_tracking_ships_the_constant_velocity_model_and_is_nearer_consistency():
-    assert load_scenario("paper-tracking")["tracking"]["process_model"] == CV
+def test_paper_tracking_is_nearer_consistency_with_the_velocity_state():
+    assert load_scenario("paper-tracking")["tracking"]["process_model"] == "random_walk"    # the paper's model
     # seeds 0-5, central EKF: the mean over the seeds of the time-averaged NEES is near d = 3 with the
-    # velocity state, well over it with the random walk (q = 4, the scenario's former model)
+    # velocity state, well over it with the random walk (q = 4, the scenario's model)
     cv, rw = [], []
     for seed in range(6):
-        for out, sets in ((cv, []), (rw, ["tracking.process_model=random_walk", "tracking.process_noise=4.0"])):
+        for out, sets in ((cv, [f"tracking.process_model={CV}", "tracking.process_noise=lag_matched"]), (rw, [])):
             _, rec = _central("paper-tracking", [f"seed={seed}", *sets])
             m = rec["moving"]
             out.append((_mean_nees(m.estimate, m.P, m.truth), _rmse(m.estimate, m.truth)))
@@ -232,7 +235,7 @@ def test_paper_tracking_ships_the_constant_velocity_model_and_is_nearer_consiste
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, sets", [
-    ("paper-tracking", ["network.graph=cycle"]),
+    ("paper-tracking", ["network.graph=cycle", f"tracking.process_model={CV}", "tracking.process_noise=lag_matched"]),
     ("consensus-tracking-cycle8", [f"tracking.process_model={CV}", "tracking.process_noise=lag_matched"]),
     ("consensus-tracking-cycle8", [f"tracking.process_model={CV}", "tracking.process_noise=lag_matched",
                                    "network.rounds_per_step=3"])])
