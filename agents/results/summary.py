@@ -15,7 +15,6 @@ from agents.results.angles import angle_fields
 from consensus.estimators.registry import get as get_estimator
 from consensus.network.graphs import edges_of
 from consensus.network.fitted_weights import fitted_weights
-from consensus.problem.placement import PlacementError
 from consensus.problem.separation import run_separations
 from consensus.network.spectral import graph_rho
 
@@ -81,11 +80,9 @@ def consensus_errors(history, law):
     if getattr(history, "consensus_error", None) is not None:  # over the survivors (FaultHistory)
         return np.asarray(history.consensus_error, dtype=float)
     out = np.full(len(history.G_hat), np.nan)
-    for k, (s, G_hat) in enumerate(zip(history.positions, history.G_hat)):
-        try:
-            G = law.G(s)
-        except PlacementError:
-            continue
+    Gs, defined = law.G_of(history.positions[:len(out)])  # law.G of every step, its bits
+    for k in np.flatnonzero(defined):
+        G, G_hat = Gs[k], history.G_hat[k]
         diff = np.linalg.norm(np.asarray(G_hat) - G, axis=(1, 2))
         out[k] = float(np.max(diff)) / float(np.linalg.norm(G))
     return out

@@ -120,17 +120,57 @@ def fault_history(law, positions, G_hat, alive):
     positions : ndarray, shape (K + 1, n, d)
     G_hat : ndarray, shape (K + 1, n, d, d)
     alive : ndarray of bool, shape (K + 1, n)
+
+    The steps with the same survivors are measured together (:func:`_measure_alike`),
+    with the bits of :func:`survivor_measures` and :func:`consensus_errors` step by step.
     """
     positions, G_hat = np.asarray(positions, dtype=float), np.asarray(G_hat, dtype=float)
     alive = np.asarray(alive, dtype=bool)
-    rows, errs = [], []
-    for s, g, a in zip(positions, G_hat, alive):
-        obj, err, v_e, G = survivor_measures(law, s, a)
-        rows.append((obj, err, v_e))
-        errs.append(consensus_errors(g, G, a))
-    rows = np.array(rows).reshape(-1, 3)
+    rows, errs = np.empty((len(positions), 3)), np.empty(len(positions))
+    if len(positions):
+        sets, which = np.unique(alive, axis=0, return_inverse=True)
+        try:
+            for a, ks in ((a, np.flatnonzero(which.ravel() == m)) for m, a in enumerate(sets)):
+                rows[ks], errs[ks] = _measure_alike(law, positions[ks], G_hat[ks], a)
+        except local.PlacementError:  # the error of the first such step
+            for k, (s, g, a) in enumerate(zip(positions, G_hat, alive)):
+                *rows[k], G = survivor_measures(law, s, a)
+                errs[k] = consensus_errors(g, G, a)
     return FaultHistory(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat,
-                        alive=alive, consensus_error=np.array(errs))
+                        alive=alive, consensus_error=errs)
+
+
+def _measure_alike(law, positions, G_hat, alive):
+    """Return the rows (objective, optimality error, V_E) and consensus errors of steps with survivors ``alive``.
+
+    :func:`_sum_of_terms` of every step at once (the same operations, element by
+    element, the terms added in row order from 0), then each step's sums as
+    :func:`survivor_measures` and :func:`consensus_errors` take them.
+    """
+    idx = np.flatnonzero(alive)
+    s, p, c = positions[:, idx], np.asarray(law.p, dtype=float), law.c[idx]
+    d = len(p)
+    r = s - p
+    rn2 = np.zeros(s.shape[:2])
+    for a in range(d):
+        rn2 = rn2 + r[..., a] * r[..., a]
+    rn = np.sqrt(rn2)
+    if not (rn >= local.MIN_RANGE).all():
+        raise local.at_target(float(rn[~(rn >= local.MIN_RANGE)][0]))
+    g = r / rn[..., None]
+    c2 = c * c
+    terms = c2[:, None, None] * (g[..., :, None] * g[..., None, :])
+    G = np.zeros((len(s), d, d))
+    for i in range(len(idx)):
+        G = G + terms[:, i]
+    bound, potential = _survivor_bound_of(law, alive), law.potential.restrict(idx)
+    mine = G_hat if alive.all() else G_hat[:, idx]
+    rows, errs = np.empty((len(s), 3)), np.empty(len(s))
+    for k, G_k in enumerate(G):
+        objective = float(np.sum(G_k * G_k))
+        rows[k] = objective, objective - bound, potential.value(s[k])
+        errs[k] = float(np.linalg.norm(mine[k] - G_k, axis=(1, 2)).max() / np.linalg.norm(G_k))
+    return rows, errs
 
 
 def survivor_components(graph, alive):

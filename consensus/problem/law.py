@@ -4,9 +4,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from consensus.problem.bounds import optimality_error
+from consensus.problem.bounds import lower_bound
 from consensus.problem.local import LocalLaw
-from consensus.problem.placement import bearings, fisher_G, grad_V_I, V_I
+from consensus.problem.placement import MIN_RANGE, bearings, fisher_G, grad_V_I, V_I
 from consensus.problem.potentials import NoPotential
 
 __all__ = ["History", "Law", "converged", "euler_step", "history_from_positions", "rk4_step",
@@ -44,6 +44,7 @@ class Law:
 
     def __post_init__(self):
         object.__setattr__(self, "_local", {})
+        object.__setattr__(self, "_bound", {})
 
     def local(self, i):
         """Return sensor ``i``'s :class:`~consensus.problem.local.LocalLaw` (its terms on plain floats)."""
@@ -64,10 +65,55 @@ class Law:
         """Return the true G of the placement ``s``, shape (d, d)."""
         return fisher_G(bearings(s, self.p), self.c)
 
+    def lower_bound(self, d):
+        """Return the lower bound of ``||G||^2`` of this law's weights in dimension ``d`` (computed once)."""
+        found = self._bound.get(d)
+        if found is None:
+            found = self._bound[d] = lower_bound(self.c, d)
+        return found
+
     def measures(self, s):
         """Return (objective ``||G||^2``, optimality error, ``V_E``) of a placement."""
         G = self.G(s)
-        return V_I(G), optimality_error(G, self.c), self.potential.value(s)
+        objective = V_I(G)
+        return objective, objective - self.lower_bound(G.shape[0]), self.potential.value(s)
+
+    def G_of(self, positions):
+        """Return the true G of every placement of ``positions`` (K, n, d), shape (K, d, d), and which are defined.
+
+        The operations of :meth:`G`, element by element (the ranges, bearings and weighted
+        bearings of the whole stack at once, each ``G`` by the same product on the same
+        layout): the same bits in a few numpy calls a placement. A placement with a sensor
+        within :data:`~consensus.problem.local.MIN_RANGE` of the target is not defined
+        (False; its G is left NaN), where :meth:`G` raises.
+        """
+        positions = np.asarray(positions, dtype=float)
+        r = positions - np.asarray(self.p, dtype=float)
+        ranges = np.linalg.norm(r, axis=-1)
+        defined = ~(ranges < MIN_RANGE).any(axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):  # the placements not defined
+            g = r / ranges[..., None]
+        c2 = np.asarray(self.c, dtype=float) ** 2
+        G = np.full((len(positions), positions.shape[2], positions.shape[2]), np.nan)
+        for k in np.flatnonzero(defined):
+            g_k = g[k]
+            G[k] = (g_k * c2[:, None]).T @ g_k
+        return G, defined
+
+    def measures_of(self, positions):
+        """Return :meth:`measures` of every placement of ``positions`` (K, n, d), shape (K, 3), with its bits."""
+        positions = np.asarray(positions, dtype=float)
+        if positions.ndim != 3 or not len(positions):
+            return np.array([self.measures(s) for s in positions]).reshape(-1, 3)
+        G, defined = self.G_of(positions)
+        if not defined.all():  # the error of the first such placement
+            return np.array([self.measures(s) for s in positions]).reshape(-1, 3)
+        bound, value = self.lower_bound(positions.shape[2]), self.potential.value
+        out = np.empty((len(positions), 3))
+        for k, G_k in enumerate(G):
+            objective = float(np.sum(G_k * G_k))
+            out[k] = objective, objective - bound, value(positions[k])
+        return out
 
 
 def euler_step(law, s):
@@ -147,7 +193,7 @@ class History:
 def history_from_positions(law, positions, G_hat=None):
     """Return the :class:`History` of a sequence of placements, shape (K + 1, n, d)."""
     positions = np.asarray(positions, dtype=float)
-    rows = np.array([law.measures(s) for s in positions]).reshape(-1, 3)
+    rows = law.measures_of(positions)
     return History(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat)
 
 
