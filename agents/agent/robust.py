@@ -69,8 +69,8 @@ class HeardRounds:
             elif value is LOST:
                 got[j] = self.missed
             else:
-                got[j] = (value.ravel().tolist() if isinstance(value, np.ndarray)
-                          else value if isinstance(value, Packed) else list(value))
+                got[j] = (list(value) if type(value) is tuple else value.ravel().tolist()
+                          if isinstance(value, np.ndarray) else value if isinstance(value, Packed) else list(value))
                 if self.degs.get(j) != link.heard[j]:
                     self.degs[j], self._hood = link.heard[j], None
         return [got.get(j) or None for j in self.hood().ids]  # a header alone: None

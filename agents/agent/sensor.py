@@ -134,14 +134,20 @@ class Sensor:
         s = tuple(float(v) for v in self.s0)
         phi = law.local(i).phi(s)
         node = self.start_node(phi)
-        link.report(start, s, [self.n_alive() * v for v in node.x])
+        # G_hat_i as last reported, of (scale, node.x): the move of the next step uses it
+        # when neither changed (a node replaces its x, never changes it in place).
+        G_scale, x = self.n_alive(), node.x
+        G_hat = [G_scale * v for v in x]
+        link.report(start, s, G_hat)
         k = start
         while k < self.steps and not link.agree_stop(k):
             self.top_of_step(k)
             local, scale = self.wait_for_law(k, s).local(i), self.n_alive()
             if before:
                 io.send(k, 0, node.message(0, hood()))
-            s = local.move(s, [scale * v for v in node.x])
+            if node.x is not x or scale != G_scale:
+                G_hat = [scale * v for v in node.x]
+            s = local.move(s, G_hat)
             check_finite(i, k + 1, s)
             s = self.after_move(k, s)
             phi_new = local.phi(s)
@@ -153,7 +159,8 @@ class Sensor:
                 received = io.gather(k, r)
                 node.update(r, hood(), received)
             k += 1
-            G_hat = [scale * v for v in node.x]
+            x, G_scale = node.x, scale
+            G_hat = [scale * v for v in x]
             check_finite(i, k, s, G_hat)
             link.report(k, s, G_hat)
         return k

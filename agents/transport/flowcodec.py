@@ -36,7 +36,7 @@ class FlowCodec:
     def __init__(self, run, size):
         self.run, self.size, self.width = run, size, 1 + size
         self.prefix = struct.pack("<4sBBHQ", wire.MAGIC, wire.VERSION, wire.STATE, 0, run)
-        self._head = struct.Struct("<iiiiiI")
+        #: Packers by number of blocks; readers by message length.
         self._packers, self._payloads = {}, {}
         #: Per sender: the labels of its last payload taken apart, and where the receiver's block was.
         self._labels = {}
@@ -60,19 +60,22 @@ class FlowCodec:
         """Return ``(block, degree, stop)`` of ``j``'s STATE message of (step, round) for ``me``, or None.
 
         ``block`` is a tuple of ``size`` floats. None for anything else, which the caller
-        decodes the slow way.
+        decodes the slow way. The header's fields after the prefix and the payload are
+        taken by one ``struct`` call, whose layout the message's length gives.
         """
-        if not raw.startswith(self.prefix) or len(raw) < wire.HEADER.size:
-            return None
-        sender, m_step, m_rnd, degree, stop, length = self._head.unpack_from(raw, 16)
-        width = self.width
-        if (sender != j or m_step != step or m_rnd != rnd or degree < 1 or length != len(raw) - wire.HEADER.size
-                or length != 8 * degree * width):
-            return None
-        reader = self._payloads.get(degree)
+        reader = self._payloads.get(len(raw))
         if reader is None:
-            reader = self._payloads[degree] = struct.Struct(f"<{degree * width}d")
-        payload = reader.unpack_from(raw, wire.HEADER.size)
+            reader = self._reader(len(raw))
+            if reader is None:
+                return None
+        if not raw.startswith(self.prefix):
+            return None
+        f = reader.unpack_from(raw, 16)  # sender, step, round, degree, stop, length, *payload
+        width = self.width
+        if (f[0] != j or f[1] != step or f[2] != rnd or f[5] != len(raw) - wire.HEADER.size
+                or f[5] != 8 * f[3] * width):
+            return None
+        payload = f[6:]
         if not math.isfinite(sum(payload)):
             return None
         labels = payload[::width]
@@ -85,7 +88,15 @@ class FlowCodec:
                 return None
             self._labels[j] = (labels, me, at)
         start = at * width + 1
-        return payload[start:start + self.size], degree, stop
+        return payload[start:start + self.size], f[3], f[4]
+
+    def _reader(self, nbytes):
+        """Return the ``struct`` of a message of ``nbytes`` bytes after its prefix (kept), or None if none fits."""
+        blocks, rest = divmod(nbytes - wire.HEADER.size, 8 * self.width)
+        if blocks < 1 or rest:
+            return None
+        reader = self._payloads[nbytes] = struct.Struct(f"<iiiiiI{blocks * self.width}d")
+        return reader
 
 
 def _position(labels, me):

@@ -222,6 +222,8 @@ class RejoinMixin:
         Returns the ``(j, degree)`` that are neighbours again from this step on (the
         estimator starts their edges with no flow).
         """
+        if not (self._joins or self._admitting or self._rejoined):
+            return ()
         if self._joins:
             self.answer_joins(k)
         taken = []

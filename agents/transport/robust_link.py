@@ -151,9 +151,18 @@ class RobustLink(RejoinMixin, SensorLink):
             if self._joins or self.departures.gone(j):
                 hit = self._wait(j, step, rnd)
             else:  # the usual case: the next message on j's key is the awaited one
-                self.watchdog.waiting_key = self._state_keys[j]
+                watchdog = self.watchdog
+                watchdog.waiting_key = self._state_keys[j]
                 raw = self._subs[j].recv().payload.to_bytes()
-                hit = self._take(j, raw, step, rnd) or self._wait(j, step, rnd)
+                fast = self._flow_codec.unpack(raw, j, step, rnd, self.i) if self.flow else None
+                if fast is not None:  # what _take does with it, inline
+                    payload, degree, stop = fast
+                    watchdog.progress += 1
+                    if stop >= 0 and (self.stop_at is None or stop < self.stop_at):
+                        self.stop_at = stop
+                    hit = payload, degree
+                else:
+                    hit = self._take(j, raw, step, rnd) or self._wait(j, step, rnd)
             if hit is GONE:
                 return GONE
         payload, degree = hit

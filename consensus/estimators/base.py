@@ -124,7 +124,9 @@ class Node:
     ----------
     x : list of float
         The state whose ``n_alive`` multiple is ``G_hat_i`` (row-major d * d floats; an
-        estimator may keep more behind it, e.g. the information block of tracking).
+        estimator may keep more behind it, e.g. the information block of tracking). A
+        method that changes it replaces it with a new list, never changes it in place
+        (an agent reuses ``G_hat_i`` while ``x`` is the same object).
     """
 
     __slots__ = ("x",)

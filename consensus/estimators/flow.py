@@ -74,8 +74,12 @@ class FlowNode(Node):
     def refresh(self):
         """Set and return ``x_i = phi_i - sum_j f_ij`` (neighbours in increasing order)."""
         x, flows = self.phi, self.flows
-        for j in sorted(flows):
-            x = [a - b for a, b in zip(x, flows[j])]
+        if len(flows) == 2:  # a cycle: ((phi - f_1) - f_2) in one pass, the same operations
+            f1, f2 = (flows[j] for j in sorted(flows))
+            x = [p - a - b for p, a, b in zip(x, f1, f2)]
+        else:
+            for j in sorted(flows):
+                x = [a - b for a, b in zip(x, flows[j])]
         self.x = x
         return x
 

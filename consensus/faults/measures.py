@@ -164,13 +164,16 @@ def _measure_alike(law, positions, G_hat, alive):
     for i in range(len(idx)):
         G = G + terms[:, i]
     bound, potential = _survivor_bound_of(law, alive), law.potential.restrict(idx)
-    mine = G_hat if alive.all() else G_hat[:, idx]
-    rows, errs = np.empty((len(s), 3)), np.empty(len(s))
-    for k, G_k in enumerate(G):
-        objective = float(np.sum(G_k * G_k))
-        rows[k] = objective, objective - bound, potential.value(s[k])
-        errs[k] = float(np.linalg.norm(mine[k] - G_k, axis=(1, 2)).max() / np.linalg.norm(G_k))
-    return rows, errs
+    diff = (G_hat if alive.all() else G_hat[:, idx]) - G[:, None]
+    # np.linalg.norm's operations: the sum of squares over each (d, d) block, then the
+    # square root; the norm of G is the square root of its flat dot product.
+    spread = np.sqrt(np.add.reduce(diff * diff, axis=(2, 3))).max(axis=1)
+    flat = G.reshape(len(G), d * d)
+    rows = np.empty((len(s), 3))
+    rows[:, 0] = np.add.reduce(flat * flat, axis=1)  # each np.sum(G * G): one pass over its d * d numbers
+    rows[:, 1] = rows[:, 0] - bound
+    rows[:, 2] = [potential.value(s_k) for s_k in s]
+    return rows, spread / np.sqrt([f.dot(f) for f in flat])
 
 
 def survivor_components(graph, alive):

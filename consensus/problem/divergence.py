@@ -70,8 +70,12 @@ def finite_step(*arrays) -> bool:
 
 
 def finite_floats(values) -> bool:
-    """Return True when every float of a plain sequence is finite (the agent loop's check)."""
-    return all(map(math.isfinite, values))
+    """Return True when every float of a plain sequence is finite (the agent loop's check).
+
+    A finite sum says so at once (an infinity or a NaN among them makes the sum one); a
+    sum that is not finite, which finite numbers may overflow to, is looked at number by number.
+    """
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
 def tracking_check(k, s, box, h, x=None):

@@ -108,11 +108,11 @@ class Law:
         G, defined = self.G_of(positions)
         if not defined.all():  # the error of the first such placement
             return np.array([self.measures(s) for s in positions]).reshape(-1, 3)
-        bound, value = self.lower_bound(positions.shape[2]), self.potential.value
+        flat = G.reshape(len(G), -1)
         out = np.empty((len(positions), 3))
-        for k, G_k in enumerate(G):
-            objective = float(np.sum(G_k * G_k))
-            out[k] = objective, objective - bound, value(positions[k])
+        out[:, 0] = np.add.reduce(flat * flat, axis=1)  # each V_I(G): one pass over its d * d numbers
+        out[:, 1] = out[:, 0] - self.lower_bound(positions.shape[2])
+        out[:, 2] = [self.potential.value(s) for s in positions]
         return out
 
 

@@ -131,7 +131,7 @@ class LocalLaw:
     i : int
     """
 
-    __slots__ = ("i", "p", "c_i", "h", "k_I", "k_E", "_grad_E")
+    __slots__ = ("i", "p", "c_i", "h", "k_I", "k_E", "_grad_E", "_seen")
 
     def __init__(self, law, i):
         self.i = i
@@ -139,19 +139,53 @@ class LocalLaw:
         self.c_i = float(law.c[i])
         self.h, self.k_I, self.k_E = float(law.h), float(law.k_I), float(law.k_E)
         self._grad_E = law.potential.grad_one_floats
+        #: The last position (a tuple) whose bearing was taken, with its bearing and range:
+        #: the agent loop asks for phi_i at its new position, then moves from there.
+        self._seen = None
+
+    def bearing(self, s_i):
+        """Return :func:`bearing` of ``s_i``: ``(g_i, ||r_i||)`` (kept for the last tuple asked for)."""
+        seen = self._seen
+        if seen is not None and seen[0] is s_i:
+            return seen[1]
+        found = bearing(s_i, self.p)
+        if type(s_i) is tuple:
+            self._seen = (s_i, found)
+        return found
 
     def force(self, s_i, G):
         """Return ``k_I grad V_I + k_E grad V_E`` of this sensor at ``s_i`` with ``G``, d floats."""
+        if len(s_i) == 3:
+            f0, f1, f2 = self._grad_I3(s_i, G)
+            e0, e1, e2 = self._grad_E(self.i, s_i)
+            k_I, k_E = self.k_I, self.k_E
+            return (k_I * f0 + k_E * e0, k_I * f1 + k_E * e1, k_I * f2 + k_E * e2)
         f_I = grad_V_I_floats(s_i, self.p, self.c_i, G)
         f_E = self._grad_E(self.i, s_i)
         k_I, k_E = self.k_I, self.k_E
         return tuple([k_I * a + k_E * b for a, b in zip(f_I, f_E)])
 
+    def _grad_I3(self, s_i, G):
+        """:func:`grad_V_I_floats` in 3-d, with the bearing of :meth:`bearing` (the same operations)."""
+        (g0, g1, g2), rn = self.bearing(s_i)
+        c_i = self.c_i
+        k = 4.0 * c_i * c_i / rn
+        a0 = G[0] * g0 + G[1] * g1 + G[2] * g2
+        a1 = G[3] * g0 + G[4] * g1 + G[5] * g2
+        a2 = G[6] * g0 + G[7] * g1 + G[8] * g2
+        q = g0 * a0 + g1 * a1 + g2 * a2
+        return k * (a0 - g0 * q), k * (a1 - g1 * q), k * (a2 - g2 * q)
+
     def move(self, s_i, G_hat_i):
         """Return the position after one Euler step with the estimate ``G_hat_i``, d floats."""
         h = self.h
+        if len(s_i) == 3:
+            f0, f1, f2 = self.force(s_i, G_hat_i)
+            return (s_i[0] - h * f0, s_i[1] - h * f1, s_i[2] - h * f2)
         return tuple([a - h * b for a, b in zip(s_i, self.force(s_i, G_hat_i))])
 
     def phi(self, s_i):
-        """Return the local term at ``s_i``, d * d floats."""
-        return phi(s_i, self.p, self.c_i)
+        """Return the local term at ``s_i``, d * d floats (:func:`phi`'s operations)."""
+        g, _ = self.bearing(s_i)
+        c2 = self.c_i * self.c_i
+        return tuple([c2 * (a * b) for a in g for b in g])
