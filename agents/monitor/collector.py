@@ -239,6 +239,10 @@ class Collector:
         """
         return tuple(int(g.sum()) for g in self._growth(a, b))
 
+    def traffic_growth(self, a, b):
+        """Return ``(messages, bytes)`` growth at each step ``a .. b`` (0 at ``a``), float arrays of counts."""
+        return self._growth(a, b)
+
     def _growth(self, a, b):
         """Return what the messages and the bytes counts grew by at each step ``a .. b`` (0 at ``a``)."""
         seen = self.seen[a:b + 1]

@@ -21,6 +21,8 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
+
 from agents.results.atomic import write_atomic
 from agents.results.runresult import RunResult
 from agents.results.summary import TIMESERIES_HEADER, consensus_errors, timeseries_rows
@@ -55,6 +57,8 @@ class LiveFolder:
         self.out.mkdir(parents=True, exist_ok=True)
         self.law = scenario.law()
         self.written = -1
+        #: The bytes sent by the end of step ``written``.
+        self._bytes_total = 0
         self._last = 0.0
         self._fh = open(self.out / "timeseries.csv", "w", newline="")
         self._csv = csv.writer(self._fh, lineterminator="\n")
@@ -71,7 +75,7 @@ class LiveFolder:
         self._last = now
         first = self.written + 1
         history = self._slice(first, upto)
-        history.bytes_sent = self.collector.traffic(upto + 1)[1][first:]  # the final file's column
+        history.bytes_sent = self._bytes(first, upto)  # the final file's column
         _, rows = timeseries_rows(RunResult(self.scenario, "processes", history, None),
                                   consensus=consensus_errors(history, self.law))
         for k, row in enumerate(rows):
@@ -80,6 +84,16 @@ class LiveFolder:
         self._fh.flush()
         self.written = upto
         write_status(self.out, "running", upto, pid=os.getpid())
+
+    def _bytes(self, first, last):
+        """Return the bytes sent by the end of each step ``first..last`` (``collector.traffic``'s, from
+        the total at ``first - 1`` on: counts, so the same integers)."""
+        if first == 0:
+            out = self.collector.traffic(last + 1)[1]
+        else:
+            out = (self._bytes_total + np.cumsum(self.collector.traffic_growth(first - 1, last)[1][1:])).astype(np.int64)
+        self._bytes_total = int(out[-1])
+        return out
 
     def _slice(self, first, last):
         """Return the History of the complete steps ``first..last`` (measures per step)."""
