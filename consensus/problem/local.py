@@ -14,7 +14,7 @@ Notation of the paper: ``r_i = s_i - p``, ``g_i = r_i / ||r_i||``,
 import math
 
 __all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "at_target", "bearing", "first_round_floats",
-           "first_round_stacked_floats", "grad_V_I_floats", "mix_floats", "phi"]
+           "first_round_stacked_floats", "grad_V_I_bearing", "grad_V_I_floats", "mix_floats", "phi"]
 
 #: A sensor closer than this to the target has no defined bearing.
 MIN_RANGE = 1e-9
@@ -62,7 +62,11 @@ def grad_V_I_floats(s_i, p, c_i, G):
 
     ``G`` is the true G (all-to-all) or the sensor's own estimate ``G_hat_i``.
     """
-    g, rn = bearing(s_i, p)
+    return grad_V_I_bearing(*bearing(s_i, p), c_i, G)
+
+
+def grad_V_I_bearing(g, rn, c_i, G):
+    """Return :func:`grad_V_I_floats` from the sensor's bearing ``g`` and range ``rn`` (d floats)."""
     k = 4.0 * c_i * c_i / rn
     if len(g) == 3:
         g0, g1, g2 = g
@@ -155,26 +159,13 @@ class LocalLaw:
 
     def force(self, s_i, G):
         """Return ``k_I grad V_I + k_E grad V_E`` of this sensor at ``s_i`` with ``G``, d floats."""
-        if len(s_i) == 3:
-            f0, f1, f2 = self._grad_I3(s_i, G)
-            e0, e1, e2 = self._grad_E(self.i, s_i)
-            k_I, k_E = self.k_I, self.k_E
-            return (k_I * f0 + k_E * e0, k_I * f1 + k_E * e1, k_I * f2 + k_E * e2)
-        f_I = grad_V_I_floats(s_i, self.p, self.c_i, G)
+        f_I = grad_V_I_bearing(*self.bearing(s_i), self.c_i, G)
         f_E = self._grad_E(self.i, s_i)
         k_I, k_E = self.k_I, self.k_E
+        if len(f_I) == 3:
+            (a0, a1, a2), (b0, b1, b2) = f_I, f_E
+            return (k_I * a0 + k_E * b0, k_I * a1 + k_E * b1, k_I * a2 + k_E * b2)
         return tuple([k_I * a + k_E * b for a, b in zip(f_I, f_E)])
-
-    def _grad_I3(self, s_i, G):
-        """:func:`grad_V_I_floats` in 3-d, with the bearing of :meth:`bearing` (the same operations)."""
-        (g0, g1, g2), rn = self.bearing(s_i)
-        c_i = self.c_i
-        k = 4.0 * c_i * c_i / rn
-        a0 = G[0] * g0 + G[1] * g1 + G[2] * g2
-        a1 = G[3] * g0 + G[4] * g1 + G[5] * g2
-        a2 = G[6] * g0 + G[7] * g1 + G[8] * g2
-        q = g0 * a0 + g1 * a1 + g2 * a2
-        return k * (a0 - g0 * q), k * (a1 - g1 * q), k * (a2 - g2 * q)
 
     def move(self, s_i, G_hat_i):
         """Return the position after one Euler step with the estimate ``G_hat_i``, d floats."""
