@@ -20,6 +20,8 @@ the ``"dac"`` iteration, ``x_i(r+1) - x_i(r) = dphi_i - sum_j w_ij (x_i(r) - x_j
 up to round-off.
 """
 
+from operator import add, sub
+
 import numpy as np
 
 from consensus.estimators.base import Estimator, Node
@@ -59,7 +61,8 @@ class FlowNode(Node):
         x, sent, out = self.x, self.sent, {}
         for j, w in zip(hood.ids, hood.weights):
             previous = sent.get(j)
-            out[j] = [w * v for v in x] if previous is None else [a + w * v for a, v in zip(previous, x)]
+            wx = map(float(w).__mul__, x)  # w_ij * v, element by element (no Python frame per list)
+            out[j] = list(wx) if previous is None else list(map(add, previous, wx))
         self._next = out
         return out
 
@@ -68,18 +71,14 @@ class FlowNode(Node):
         self.sent = {j: nxt[j] for j in hood.ids if j in nxt}
         for j, a_ji in zip(hood.ids, received):
             if a_ji is not None:
-                flows[j] = [a - b for a, b in zip(self.sent[j], a_ji)]
+                flows[j] = list(map(sub, self.sent[j], a_ji))
         self.refresh()
 
     def refresh(self):
         """Set and return ``x_i = phi_i - sum_j f_ij`` (neighbours in increasing order)."""
         x, flows = self.phi, self.flows
-        if len(flows) == 2:  # a cycle: ((phi - f_1) - f_2) in one pass, the same operations
-            f1, f2 = (flows[j] for j in sorted(flows))
-            x = [p - a - b for p, a, b in zip(x, f1, f2)]
-        else:
-            for j in sorted(flows):
-                x = [a - b for a, b in zip(x, flows[j])]
+        for j in sorted(flows):
+            x = list(map(sub, x, flows[j]))
         self.x = x
         return x
 
