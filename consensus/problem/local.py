@@ -14,7 +14,7 @@ Notation of the paper: ``r_i = s_i - p``, ``g_i = r_i / ||r_i||``,
 import math
 
 __all__ = ["MIN_RANGE", "LocalLaw", "PlacementError", "at_target", "bearing", "first_round_floats",
-           "first_round_stacked_floats", "grad_V_I_floats", "mix_floats", "phi"]
+           "first_round_stacked_floats", "grad_V_I_bearing", "grad_V_I_floats", "mix_floats", "phi"]
 
 #: A sensor closer than this to the target has no defined bearing.
 MIN_RANGE = 1e-9
@@ -62,7 +62,11 @@ def grad_V_I_floats(s_i, p, c_i, G):
 
     ``G`` is the true G (all-to-all) or the sensor's own estimate ``G_hat_i``.
     """
-    g, rn = bearing(s_i, p)
+    return grad_V_I_bearing(*bearing(s_i, p), c_i, G)
+
+
+def grad_V_I_bearing(g, rn, c_i, G):
+    """Return :func:`grad_V_I_floats` from the sensor's bearing ``g`` and range ``rn`` (d floats)."""
     k = 4.0 * c_i * c_i / rn
     if len(g) == 3:
         g0, g1, g2 = g
@@ -131,7 +135,7 @@ class LocalLaw:
     i : int
     """
 
-    __slots__ = ("i", "p", "c_i", "h", "k_I", "k_E", "_grad_E")
+    __slots__ = ("i", "p", "c_i", "h", "k_I", "k_E", "_grad_E", "_seen")
 
     def __init__(self, law, i):
         self.i = i
@@ -139,19 +143,40 @@ class LocalLaw:
         self.c_i = float(law.c[i])
         self.h, self.k_I, self.k_E = float(law.h), float(law.k_I), float(law.k_E)
         self._grad_E = law.potential.grad_one_floats
+        #: The last position (a tuple) whose bearing was taken, with its bearing and range:
+        #: the agent loop asks for phi_i at its new position, then moves from there.
+        self._seen = None
+
+    def bearing(self, s_i):
+        """Return :func:`bearing` of ``s_i``: ``(g_i, ||r_i||)`` (kept for the last tuple asked for)."""
+        seen = self._seen
+        if seen is not None and seen[0] is s_i:
+            return seen[1]
+        found = bearing(s_i, self.p)
+        if type(s_i) is tuple:
+            self._seen = (s_i, found)
+        return found
 
     def force(self, s_i, G):
         """Return ``k_I grad V_I + k_E grad V_E`` of this sensor at ``s_i`` with ``G``, d floats."""
-        f_I = grad_V_I_floats(s_i, self.p, self.c_i, G)
+        f_I = grad_V_I_bearing(*self.bearing(s_i), self.c_i, G)
         f_E = self._grad_E(self.i, s_i)
         k_I, k_E = self.k_I, self.k_E
+        if len(f_I) == 3:
+            (a0, a1, a2), (b0, b1, b2) = f_I, f_E
+            return (k_I * a0 + k_E * b0, k_I * a1 + k_E * b1, k_I * a2 + k_E * b2)
         return tuple([k_I * a + k_E * b for a, b in zip(f_I, f_E)])
 
     def move(self, s_i, G_hat_i):
         """Return the position after one Euler step with the estimate ``G_hat_i``, d floats."""
         h = self.h
+        if len(s_i) == 3:
+            f0, f1, f2 = self.force(s_i, G_hat_i)
+            return (s_i[0] - h * f0, s_i[1] - h * f1, s_i[2] - h * f2)
         return tuple([a - h * b for a, b in zip(s_i, self.force(s_i, G_hat_i))])
 
     def phi(self, s_i):
-        """Return the local term at ``s_i``, d * d floats."""
-        return phi(s_i, self.p, self.c_i)
+        """Return the local term at ``s_i``, d * d floats (:func:`phi`'s operations)."""
+        g, _ = self.bearing(s_i)
+        c2 = self.c_i * self.c_i
+        return tuple([c2 * (a * b) for a in g for b in g])
