@@ -42,6 +42,7 @@ import time
 
 import zenoh
 
+from agents import timeline
 from agents.agent import exits
 from agents.agent.robust import RobustSensor
 from agents.agent.roles import make_sensor, open_link
@@ -99,9 +100,11 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     except zenoh.ZError as exc:
         print(f"swarm agent {i}: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
+    timeline.mark("session")
     link = None
     try:
         link = open_link(session, keys, scenario, plan, i)
+        timeline.mark("subscribed")
         try:
             heard = link.handshake(deadline)
         except Rejoin as news:  # a departed sensor's new process: the swarm already runs
@@ -110,6 +113,8 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
             sensor = make_sensor(scenario, plan, i, link, heard, session, keys, deadline)
             link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
             link.announce(deadline)
+            timeline.mark("start")
+            timeline.write(f"agent {i}")
             last = sensor.run()
         link.done(last)
         # Long enough for a monitor that died to be replaced and to ask for a replay.

@@ -36,6 +36,8 @@ import select
 import signal
 import sys
 
+from agents import timeline
+
 __all__ = ["main"]
 
 _PR_SET_NAME = 15
@@ -82,6 +84,10 @@ def _child(request, scenarios, wake_fds):
     """The forked agent: never returns (``os._exit`` with the agent's exit code)."""
     code = 1
     try:
+        from agents import timeline
+
+        timeline.forget()
+        timeline.mark("fork")
         os.setsid()
         signal.set_wakeup_fd(-1)
         for fd in wake_fds:
@@ -166,6 +172,8 @@ def serve(scenarios):
                     _fork(json.loads(line), scenarios, names, (wake_r, wake_w))
             if not reading:
                 _say("closed")
+                timeline.mark("closed")
+                timeline.write("fork server")
         _reap(names)
 
 
@@ -177,6 +185,7 @@ def _fork(request, scenarios, names, wake_fds):
         _child(request, scenarios, wake_fds)
     names[pid] = request["name"]
     _say(f"pid {pid} {request['name']}")
+    timeline.mark("forked")
 
 
 def main(argv=None):
@@ -187,6 +196,7 @@ def main(argv=None):
     scenarios = _preload(argv[0] if argv else None)
     gc.collect()
     gc.freeze()  # the children share these objects: no collection walks (and copies) them
+    timeline.mark("ready")
     serve(scenarios)
     return 0
 

@@ -25,6 +25,7 @@ import time
 
 import zenoh
 
+from agents import timeline
 from agents.agent.exits import EXIT_DIVERGED
 from agents.engines.children import Children
 from agents.engines.forked import fork_server_wanted
@@ -99,6 +100,8 @@ def run_processes(scenario, *, connect=None, quiet=False, run_id=None, zenoh_con
     except (zenoh.ZError, RuntimeError) as exc:
         where = connect or "an embedded router on 127.0.0.1"
         return _failed(scenario, f"cannot connect to {where}: {zenoh_message(exc)}", t0)
+    timeline.mark("launch", t0)
+    timeline.mark("router")
     view, live, result = None, None, None
     try:
         if foxglove is not None:  # the Foxglove server: its own process, following the monitor's snapshots
@@ -164,6 +167,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
         try:
             monitor = start_monitor(False)
             _start_agents(children, scenario.n, path, common, run_id, endpoint, zenoh_config)
+            timeline.mark("requested")
             failure = supervisor.wait(monitor)
         except KeyboardInterrupt:
             _abort(session, keys)
@@ -173,6 +177,7 @@ def _launch(scenario, plan, session, keys, endpoint, tmp, t0, quiet, zenoh_confi
             progress.undeclare()
             killer.close()
             bar.close()
+    timeline.write("launcher")
     result = _collect(scenario, result_file, failure, t0, children)
     killer.annotate(result)
     _annotate_restarts(result, supervisor.restarted, children)

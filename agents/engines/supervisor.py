@@ -15,6 +15,7 @@
 
 import time
 
+from agents import timeline
 from agents.transport import wire
 
 __all__ = ["MONITOR_RESTARTS", "NOTICE_PERIOD_S", "Supervisor"]
@@ -58,8 +59,9 @@ class Supervisor:
 
     def on_progress(self, step):
         """Note the monitor's count of complete steps (a zenoh callback)."""
-        if step >= 0:
+        if step >= 0 and not self.started:
             self.started = True
+            timeline.mark("start")
 
     def wait(self, monitor):
         """Wait for the monitor's verdict; return None, or what went wrong with the children."""

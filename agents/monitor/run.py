@@ -12,6 +12,7 @@ import time
 
 import zenoh
 
+from agents import timeline
 from agents.engines.progress import ProgressBar, follow_progress
 from agents.monitor.monitor import Monitor, RunFailed
 from agents.plan import check_supported, plan_run
@@ -47,8 +48,12 @@ def monitor_run(session, scenario, keys, *, t0=None, recover=False, live_out=Non
         monitor.live = LiveFolder(live_out, scenario, monitor.collector)
     status, reason, t_start, t_end = "completed", "", None, None
     try:
+        timeline.mark("subscribed")
         monitor.wait_ready(deadline)
+        timeline.mark("all_ready")
         t_start = monitor.start(deadline)
+        timeline.mark("start", t_start)
+        timeline.write("monitor")
         monitor.collect()
         t_end = time.monotonic()
         monitor.end()
@@ -143,6 +148,7 @@ def run_monitor(scenario, run_id, connect, *, out=None, plots=True, result_file=
     except zenoh.ZError as exc:
         print(f"swarm monitor: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
+    timeline.mark("session")
     if out is None and result_file is None:
         out = default_out_dir(scenario)
     bar = ProgressBar(plan.steps, enabled=not quiet and sys.stderr.isatty())

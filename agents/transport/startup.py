@@ -11,6 +11,7 @@ hello handshake, and nobody computes before the monitor's START.
 import gc
 import time
 
+from agents import timeline
 from agents.transport import wire
 from agents.transport.errors import Aborted, WaitTimeout
 
@@ -74,6 +75,8 @@ class StartupMixin:
                 raise WaitTimeout(f"sensor {self.i}: no handshake with neighbours {missing} within the start-up time")
             every = max(repeat_s, min(HELLO_REPEAT_S * 2.0 ** max(sent - HELLO_FAST, 0), HELLO_SLOW_S))
             if (told != len(heard) and now - last_sent >= news_s) or now - last_sent >= every:
+                if not sent:
+                    timeline.mark("hello")
                 self._hello(heard)
                 last_sent, told, sent = now, len(heard), sent + 1
             time.sleep(nap)
@@ -81,7 +84,10 @@ class StartupMixin:
             for j in self.neighbours:
                 got |= self._poll(j, heard, acked, degrees)
             nap = POLL_MIN_S if got else min(2.0 * nap, POLL_MAX_S)
+            if got and wanted <= heard:
+                timeline.mark("heard")
         self._hello(heard)
+        timeline.mark("handshake")
         return degrees
 
     def absent_neighbours(self):
@@ -140,6 +146,7 @@ class StartupMixin:
         """
         if self._token is None:
             self._token = self._session.liveliness().declare_token(self._keys.alive(self.i))
+        timeline.mark("token")
         # The payload: the fingerprint of this agent's scenario (agents.fingerprint), if set.
         ready = wire.encode(wire.READY, self.run, self.i, -1, -1, self.degree, getattr(self, "fingerprint", ()))
         self.repeat_until(lambda: self.started, lambda: self._telemetry.put(ready), period_s, deadline,
