@@ -12,12 +12,15 @@ Without the variable nothing is noted or written.
 """
 
 import os
+import sys
 import time
 
 __all__ = ["ENV", "forget", "mark", "write"]
 
 ENV = "SWARM_STARTUP_TRACE"
 _marks = []
+#: The modules of the process that forked this one (None: not a forked child).
+_inherited = None
 
 
 def mark(event, when=None):
@@ -27,8 +30,14 @@ def mark(event, when=None):
 
 
 def forget():
-    """Drop the events noted so far (a forked child: they are its parent's)."""
+    """Drop the events noted so far (a forked child: they are its parent's); note its modules.
+
+    :func:`write` then also lists, on a line ``imported<TAB>name,name...``, the modules the
+    child imported itself (each costs it CPU and private memory).
+    """
+    global _inherited
     _marks.clear()
+    _inherited = set(sys.modules)
 
 
 def write(name):
@@ -39,6 +48,8 @@ def write(name):
     try:
         with open(os.path.join(folder, name.replace(" ", "-") + ".tsv"), "w") as fh:
             fh.writelines(f"{event}\t{t:.6f}\t{cpu:.6f}\n" for event, t, cpu in _marks)
+            if _inherited is not None:
+                fh.write("imported\t" + ",".join(sorted(set(sys.modules) - _inherited)) + "\n")
     except OSError:
         pass
     _marks.clear()

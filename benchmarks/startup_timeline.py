@@ -39,7 +39,11 @@ def read_traces(folder):
         events = {}
         with open(os.path.join(folder, name)) as fh:
             for line in fh:
-                event, t, cpu = line.split("\t")
+                fields = line.rstrip("\n").split("\t")
+                if len(fields) != 3:  # "imported<TAB>modules": what a forked agent imported itself
+                    events[fields[0]] = fields[1:]
+                    continue
+                event, t, cpu = fields
                 events.setdefault(event, (float(t), float(cpu)))
                 events[event + "_last"] = (float(t), float(cpu))
         traces[name[:-4]] = events

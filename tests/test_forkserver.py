@@ -93,3 +93,41 @@ def test_a_fork_server_that_cannot_start_leaves_the_launcher_its_popen_path(tmp_
         assert children.start_fork_server(str(tmp_path / "no-such-scenario.toml")) is None
     assert time.monotonic() - t0 < 30  # it says so as soon as the server ends, not after a time-out
     assert "no-such-scenario" in (tmp_path / "fork-server.err").read_text()
+
+
+def _trace(path):
+    """Return ``{event: (monotonic_s, cpu_s)}`` and the modules listed on the ``imported`` line."""
+    events, imported = {}, None
+    for line in path.read_text().splitlines():
+        fields = line.split("\t")
+        if fields[0] == "imported":
+            imported = [m for m in fields[1].split(",") if m]
+        else:
+            events.setdefault(fields[0], (float(fields[1]), float(fields[2])))
+    return events, imported
+
+
+def test_the_start_up_timeline_is_ordered_and_a_forked_agent_imports_nothing_itself(tmp_path, monkeypatch):
+    from agents.engines.launcher import run_processes
+    from swarm_util import completed
+
+    n = 4
+    monkeypatch.setenv("SWARM_STARTUP_TRACE", str(tmp_path))
+    sc = make_scenario("traced", random_positions(n, 3, seed=4), [0.0, 0.0, 0.0], control={"steps": 3},
+                       network={"graph": "cycle", "estimator": "flow", "timeout_s": 10.0})
+    got = completed(run_processes(sc, quiet=True))
+    launcher, _ = _trace(tmp_path / "launcher.tsv")
+    monitor, _ = _trace(tmp_path / "monitor.tsv")
+    t0 = launcher["launch"][0]
+    assert got.timing["startup_s"] == pytest.approx(monitor["start"][0] - t0, abs=1e-3)
+    steps = ("fork", "session", "subscribed", "hello", "heard", "handshake", "token", "start")
+    for i in range(n):
+        events, imported = _trace(tmp_path / f"agent-{i}.tsv")
+        # Everything an agent runs was imported by the fork server: a module imported after
+        # the fork costs every agent CPU and private memory.
+        assert imported == [], imported
+        times = [events[s][0] for s in steps]
+        assert t0 <= times[0] and times == sorted(times), events
+        cpus = [events[s][1] for s in steps]
+        assert cpus == sorted(cpus) and 0 < cpus[-1] < 30.0, events  # its own CPU seconds, from the fork
+        assert events["start"][0] >= monitor["start"][0]  # START comes from the monitor

@@ -79,10 +79,16 @@ def _rejoin(scenario, plan, i, link, deadline, news):
     return RobustSensor(scenario, plan, i, link, plan.degree_map()).run(start, degrees)
 
 
-def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
+def run_agent(scenario, i, run_id, connect, *, zenoh_config=None, plan=None, scenario_fingerprint=None,
+              fresh=False):
     """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3, 4 or 130).
 
     4: its position or estimate stopped being finite (it sent DIVERGED to the monitor).
+    ``plan`` and ``scenario_fingerprint``: the scenario's :func:`agents.plan.plan_run` and
+    :func:`agents.fingerprint.fingerprint` of its resolved form, when already computed (the
+    fork server computes them once for all its agents); default: computed here. ``fresh``:
+    this is the first process of sensor ``i`` in the run, started with it (by the fork
+    server): no earlier process of ``i`` can hold its liveliness token, so it does not ask.
 
     Raises
     ------
@@ -91,7 +97,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     """
     check_agent_flags(scenario, i, run_id, connect)
     check_supported(scenario)
-    plan = plan_run(scenario)
+    plan = plan_run(scenario) if plan is None else plan
     keys = wire.Keys(run_id)
     deadline = time.monotonic() + plan.startup_s
     try:
@@ -103,7 +109,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     timeline.mark("session")
     link = None
     try:
-        link = open_link(session, keys, scenario, plan, i)
+        link = open_link(session, keys, scenario, plan, i, fresh=fresh)
         timeline.mark("subscribed")
         try:
             heard = link.handshake(deadline)
@@ -111,7 +117,8 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
             last = _rejoin(scenario, plan, i, link, deadline, news)
         else:
             sensor = make_sensor(scenario, plan, i, link, heard, session, keys, deadline)
-            link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
+            # READY carries it: one scenario per run.
+            link.fingerprint = fingerprint(scenario.resolved) if scenario_fingerprint is None else scenario_fingerprint
             link.announce(deadline)
             timeline.mark("start")
             timeline.write(f"agent {i}")

@@ -33,8 +33,11 @@ from agents.transport.robust_link import RobustLink
 __all__ = ["make_sensor", "open_link"]
 
 
-def open_link(session, keys, scenario, plan, i):
-    """Return the link of sensor ``i``: a RobustLink when the run survives departures."""
+def open_link(session, keys, scenario, plan, i, *, fresh=False):
+    """Return the link of sensor ``i``: a RobustLink when the run survives departures.
+
+    ``fresh``: this is the first process of sensor ``i`` in the run (see RobustLink).
+    """
     shape = (plan.dim, plan.dim)
     args = (session, keys, i, plan.n, plan.neighbours[i], plan.degrees[i], shape, plan.timeout_s)
     widths = {"size": plan.round_size, "row_extra": plan.telemetry_extra} if plan.consensus_fusion else {}
@@ -46,11 +49,11 @@ def open_link(session, keys, scenario, plan, i):
     estimator = estimator_of(scenario)
     if plan.moving_links:
         return RangeLink(*args, side=sum(plan.range_links), s0=scenario.positions[i], flow=estimator.per_neighbour,
-                         loss=faults["loss"], delay_s=faults["delay_s"], seed=scenario.seed)
+                         loss=faults["loss"], delay_s=faults["delay_s"], seed=scenario.seed, fresh=fresh)
     if hasattr(estimator, "round_size") and not widths:  # the running sums of rounds that survive loss
         widths = {"size": estimator.round_size(plan.dim)}
     return RobustLink(*args, flow=estimator.per_neighbour, loss=faults["loss"],
-                      delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, **widths)
+                      delay_s=faults["delay_s"], seed=scenario.seed, rejoins=plan.rejoins, fresh=fresh, **widths)
 
 
 def make_sensor(scenario, plan, i, link, heard_degrees, session, keys, deadline):

@@ -9,7 +9,8 @@ run must not fork), and it checks that it still has one thread before each fork.
 Protocol, one line each way (the launcher's side is :mod:`agents.engines.forked`):
 
 - stdin, one JSON object per line: ``{"name": "agent 3", "log": PATH, "scenario": PATH,
-  "id": 3, "run_id": R, "connect": ENDPOINT, "zenoh_config": PATH or null}``;
+  "id": 3, "run_id": R, "connect": ENDPOINT, "zenoh_config": PATH or null, "fresh": BOOL}``
+  (``fresh``: the first process of that id in the run, see :func:`agents.agent.process.run_agent`);
 - stdout: ``ready`` once the imports are done; ``pid PID NAME`` once a child is forked;
   ``exit CODE NAME`` once it is reaped (``CODE`` negative: killed by that signal);
   ``closed`` when stdin has ended and every request read has been forked. The server
@@ -44,15 +45,30 @@ _PR_SET_NAME = 15
 
 
 def _preload(scenario_path):
-    """Import what an agent runs; return ``{path: scenario}`` with the run's scenario loaded."""
+    """Import what an agent runs; return ``{path: (scenario, prepared)}`` with the run's scenario loaded.
+
+    ``prepared``: the keywords of :func:`agents.agent.process.run_agent` that every agent of
+    the run would compute alike (its plan, the scenario's fingerprint).
+    """
     import numpy  # noqa: F401
+    import numpy.random  # noqa: F401  (numpy imports it on first use: 8-16 ms in every child otherwise)
     import zenoh  # noqa: F401  (the module only: no session, no runtime thread)
 
     import agents.agent.process  # noqa: F401
     import agents.agent.roles  # noqa: F401  (every sensor loop and link)
+    import agents.command  # noqa: F401  (the frame every child runs in)
+    from agents.fingerprint import fingerprint
+    from agents.plan import plan_run
     from scenarios import load_scenario
 
-    return {scenario_path: load_scenario(scenario_path)} if scenario_path else {}
+    if not scenario_path:
+        return {}
+    scenario = load_scenario(scenario_path)
+    try:  # what every agent of the run computes alike: once here (2-4 ms an agent at n = 500)
+        prepared = {"plan": plan_run(scenario), "scenario_fingerprint": fingerprint(scenario.resolved)}
+    except Exception:  # noqa: BLE001 - each agent then finds (and reports) the problem itself
+        prepared = {}
+    return {scenario_path: (scenario, prepared)}
 
 
 def _threads():
@@ -104,10 +120,11 @@ def _child(request, scenarios, wake_fds):
 
         def agent(_):
             path = request["scenario"]
-            scenario = scenarios[path] if path in scenarios else load_scenario(path)
+            scenario, prepared = scenarios[path] if path in scenarios else (load_scenario(path), {})
             try:
                 return run_agent(scenario, int(request["id"]), request["run_id"], request["connect"],
-                                 zenoh_config=request.get("zenoh_config"))
+                                 zenoh_config=request.get("zenoh_config"), fresh=bool(request.get("fresh")),
+                                 **prepared)
             except ValueError as exc:  # --id, --run-id, --connect, --zenoh-config: as `swarm agent`
                 return bad_input(str(exc))
 

@@ -193,7 +193,8 @@ def _start_agents(children, n, path, common, run_id, endpoint, zenoh_config):
     for i in range(n):
         if server is not None:
             children.start_forked(f"agent {i}", scenario=path, id=i, run_id=run_id, connect=endpoint,
-                                  zenoh_config=None if zenoh_config is None else os.path.abspath(zenoh_config))
+                                  zenoh_config=None if zenoh_config is None else os.path.abspath(zenoh_config),
+                                  fresh=True)  # the run's first process of each id (restarts are not forked)
         else:
             children.start(f"agent {i}", [sys.executable, "-m", "agents.agent", path, "--id", str(i),
                                           "--quiet", *common])

@@ -50,9 +50,9 @@ class RangeLink(RobustLink):
     """
 
     def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *, side, s0, flow=False,
-                 loss=0.0, delay_s=0.0, seed=0):
+                 loss=0.0, delay_s=0.0, seed=0, fresh=False):
         super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s, flow=flow, loss=loss,
-                         delay_s=delay_s, seed=seed)
+                         delay_s=delay_s, seed=seed, fresh=fresh)
         self.dim = int(shape[0])
         self._tail = struct.Struct(f"<{self.dim}d")
         self._tail_bytes = 8 * self.dim

@@ -69,10 +69,13 @@ class RobustLink(RejoinMixin, SensorLink):
     rejoins : bool
         Departed neighbours may rejoin (:mod:`agents.transport.rejoin`; the RobustSensor loop
         with estimator "flow").
+    fresh : bool
+        This is the first process of sensor ``i`` in the run (started with it): no earlier
+        one can hold its liveliness token.
     """
 
     def __init__(self, session, keys, i, n, neighbours, degree, shape, timeout_s, *,
-                 flow=False, loss=0.0, delay_s=0.0, seed=0, size=None, row_extra=0, rejoins=False):
+                 flow=False, loss=0.0, delay_s=0.0, seed=0, size=None, row_extra=0, rejoins=False, fresh=False):
         super().__init__(session, keys, i, n, neighbours, degree, shape, timeout_s, size=size,
                          row_extra=row_extra)
         self.flow, self.loss, self.delay_s, self.seed = flow, float(loss), float(delay_s), seed
@@ -83,8 +86,11 @@ class RobustLink(RejoinMixin, SensorLink):
         self.departures = Departures(session, keys, i, n, self.drops, self.watchdog.post, watch=neighbours)
         self._init_rejoin(session, keys, neighbours if rejoins else ())
         # A new process for a departed id declares its token once the old one's is gone
-        # (zenoh merges tokens of one key: the old one's removal would never be seen).
-        self._wait_token_free(session, keys)
+        # (zenoh merges tokens of one key: the old one's removal would never be seen). The
+        # first process of an id, started with the run, has no predecessor: it skips the
+        # query (a round trip to a router that is busy with every other agent's start).
+        if not fresh:
+            self._wait_token_free(session, keys)
         # The token comes before the handshake: a death during the start-up is then a
         # departure that the neighbours' handshakes and the monitor see.
         self._token = session.liveliness().declare_token(keys.alive(i))
