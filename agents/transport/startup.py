@@ -25,10 +25,14 @@ HELLO_FAST, HELLO_SLOW_S = 4, 1.0
 #: The handshake's pause between two looks at the channels: from POLL_MIN_S, doubling
 #: while nothing comes, up to POLL_MAX_S.
 POLL_MIN_S, POLL_MAX_S = 0.001, 0.05
-#: READY repeats ever more slowly, down to once every READY_SLOW_S.
-READY_SLOW_S = 1.0
-#: The longest pause of a wait before START without a look at the neighbours' channels.
-DRAIN_S = 0.5
+#: READY repeats ever more slowly, down to once every READY_SLOW_S (a READY is lost only if
+#: sent before the monitor's subscription reached the router: early in a start-up).
+READY_SLOW_S = 2.0
+#: The longest pause of a wait before START without a look at the neighbours' channels (the
+#: late hellos of a neighbour still shaking hands: a few a second at most). Every pause is
+#: a wake-up of each of the n agents waiting: at n = 500, with 0.5 s, the wait before START
+#: took a fifth of their start-up CPU.
+DRAIN_S = 1.0
 #: Above this many neighbours the hello periods grow with the degree: every hello goes
 #: to every neighbour, and n sensors of degree n - 1 would otherwise flood the router.
 HELLO_FANOUT = 8
@@ -53,9 +57,12 @@ class StartupMixin:
 
         A hello lists the neighbours its sender has heard. Messages published before a
         subscription has propagated are lost silently, so hellos repeat (at once when there
-        is news, else every :data:`HELLO_REPEAT_S`, that period doubling after
-        :data:`HELLO_FAST` hellos up to :data:`HELLO_SLOW_S`) until both directions of every
-        link are proven; one last hello then tells the neighbours. Both periods grow with
+        is news -- a neighbour newly heard, or a hello from one that has not heard us yet --,
+        else every :data:`HELLO_REPEAT_S`, that period doubling after :data:`HELLO_FAST`
+        hellos up to :data:`HELLO_SLOW_S`) until both directions of every link are proven;
+        one last hello then tells the neighbours. An agent started long before its
+        neighbour thus answers the neighbour's first hellos at once rather than at its
+        slowest period (at n = 500 the last links of the start-up took up to a second each). Both periods grow with
         the degree above :data:`HELLO_FANOUT` neighbours. Between two looks at the
         neighbours' channels the agent sleeps :data:`POLL_MIN_S`, doubling while nothing
         comes up to :data:`POLL_MAX_S`: n agents polling every 10 ms took the CPU that the
@@ -64,7 +71,7 @@ class StartupMixin:
         heard, acked, degrees = set(), set(), {}
         self.heard_tags = {}
         wanted = set(self.neighbours)
-        last_sent, told, sent, nap = 0.0, None, 0, POLL_MIN_S
+        last_sent, told, sent, nap, asked = 0.0, None, 0, POLL_MIN_S, False
         news_s = HANDSHAKE_PERIOD_S * max(1.0, len(wanted) / HELLO_FANOUT)
         repeat_s = max(HELLO_REPEAT_S, 4.0 * news_s)
         while not wanted <= (heard & acked):
@@ -74,15 +81,17 @@ class StartupMixin:
                 missing = sorted(wanted - (heard & acked))
                 raise WaitTimeout(f"sensor {self.i}: no handshake with neighbours {missing} within the start-up time")
             every = max(repeat_s, min(HELLO_REPEAT_S * 2.0 ** max(sent - HELLO_FAST, 0), HELLO_SLOW_S))
-            if (told != len(heard) and now - last_sent >= news_s) or now - last_sent >= every:
+            if ((told != len(heard) or asked) and now - last_sent >= news_s) or now - last_sent >= every:
                 if not sent:
                     timeline.mark("hello")
                 self._hello(heard)
-                last_sent, told, sent = now, len(heard), sent + 1
+                last_sent, told, sent, asked = now, len(heard), sent + 1, False
             time.sleep(nap)
             got = False
             for j in self.neighbours:
-                got |= self._poll(j, heard, acked, degrees)
+                if self._poll(j, heard, acked, degrees):
+                    got = True
+                    asked |= j not in acked  # j is listening and has not heard us: answer at once
             nap = POLL_MIN_S if got else min(2.0 * nap, POLL_MAX_S)
             if got and wanted <= heard:
                 timeline.mark("heard")
