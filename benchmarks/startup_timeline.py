@@ -70,15 +70,21 @@ def summarize(traces):
     return {"agents": len(agents), "steps": steps, "others": others, "cpu": cpu, "cpu_total": sum(cpu.values())}
 
 
-def one_run(n, steps, estimator, env):
-    """Run once with ``env`` added to the environment; return the figures (``error`` if it failed)."""
+def one_run(n, steps, estimator, env, keep=None):
+    """Run once with ``env`` added to the environment; return the figures (``error`` if it failed).
+
+    ``keep``: a folder to leave the trace files in (default: a temporary one, removed).
+    """
     saved = {k: os.environ.get(k) for k in (*env, "SWARM_STARTUP_TRACE")}
     load = os.getloadavg()[0]
-    with tempfile.TemporaryDirectory(prefix="startup-trace-") as folder:
+    with tempfile.TemporaryDirectory(prefix="startup-trace-") as tmp:
+        folder = tmp if keep is None else keep
+        os.makedirs(folder, exist_ok=True)
         os.environ.update(env, SWARM_STARTUP_TRACE=folder)
         try:
             fig = run_engine("cycle", n, steps=steps, estimator=estimator)
-            row = {"completed": True, "startup_s": fig.get("monitor_startup_s"), "rss_mb": fig.get("rss_mb")}
+            row = {"completed": True, "startup_s": fig.get("monitor_startup_s"), "rss_mb": fig.get("rss_mb"),
+                   "private_mb": fig.get("private_mb")}
         except RuntimeError as exc:
             row = {"completed": False, "error": str(exc)[:300]}
         finally:
@@ -103,7 +109,8 @@ def _variant(text):
 
 def print_run(name, row):
     print(f"\n### {name}: completed {row['completed']}, START at {row.get('startup_s') or float('nan'):.2f} s, "
-          f"load {row['load']:.1f}, RSS {row.get('rss_mb') or float('nan'):.1f} MB/agent {row.get('error', '')}")
+          f"load {row['load']:.1f}, RSS {row.get('rss_mb') or float('nan'):.1f} MB/agent "
+          f"({row.get('private_mb') or float('nan'):.1f} private) {row.get('error', '')}")
     if "steps" not in row:
         print(row.get("trace_error", ""))
         return
@@ -133,13 +140,15 @@ def main(argv=None):
     parser.add_argument("--variant", action="append", type=_variant,
                         help="NAME[:KEY=VALUE;KEY=VALUE...] (default: one variant, 'base')")
     parser.add_argument("--json", metavar="PATH")
+    parser.add_argument("--keep", metavar="DIR", help="keep each run's trace files in DIR/<variant>-<run>")
     args = parser.parse_args(argv)
     variants = args.variant or [("base", {})]
     rows = {name: [] for name, _ in variants}
     print(f"cycle of {args.n}, estimator {args.estimator}, load {os.getloadavg()}")
     for k in range(args.runs):
         for name, env in variants:
-            row = one_run(args.n, args.steps, args.estimator, env)
+            keep = None if args.keep is None else os.path.join(args.keep, f"{name}-{k + 1}")
+            row = one_run(args.n, args.steps, args.estimator, env, keep)
             rows[name].append(row)
             print_run(f"{name}, run {k + 1}", row)
     print("\n| variant | completed | START s (each run) | CPU s to START, all processes | "
