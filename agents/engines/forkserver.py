@@ -100,8 +100,6 @@ def _child(request, scenarios, wake_fds):
     """The forked agent: never returns (``os._exit`` with the agent's exit code)."""
     code = 1
     try:
-        from agents import timeline
-
         timeline.forget()
         timeline.mark("fork")
         os.setsid()
