@@ -42,6 +42,7 @@ import time
 
 import zenoh
 
+from agents import timeline
 from agents.agent import exits
 from agents.agent.robust import RobustSensor
 from agents.agent.roles import make_sensor, open_link
@@ -78,10 +79,16 @@ def _rejoin(scenario, plan, i, link, deadline, news):
     return RobustSensor(scenario, plan, i, link, plan.degree_map()).run(start, degrees)
 
 
-def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
+def run_agent(scenario, i, run_id, connect, *, zenoh_config=None, plan=None, scenario_fingerprint=None,
+              fresh=False):
     """Run sensor ``i`` of a run until it ends; return the exit code (0, 1, 3, 4 or 130).
 
     4: its position or estimate stopped being finite (it sent DIVERGED to the monitor).
+    ``plan`` and ``scenario_fingerprint``: the scenario's :func:`agents.plan.plan_run` and
+    :func:`agents.fingerprint.fingerprint` of its resolved form, when already computed (the
+    fork server computes them once for all its agents); default: computed here. ``fresh``:
+    this is the first process of sensor ``i`` in the run, started with it (by the fork
+    server): no earlier process of ``i`` can hold its liveliness token, so it does not ask.
 
     Raises
     ------
@@ -90,7 +97,7 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     """
     check_agent_flags(scenario, i, run_id, connect)
     check_supported(scenario)
-    plan = plan_run(scenario)
+    plan = plan_run(scenario) if plan is None else plan
     keys = wire.Keys(run_id)
     deadline = time.monotonic() + plan.startup_s
     try:
@@ -99,17 +106,22 @@ def run_agent(scenario, i, run_id, connect, *, zenoh_config=None):
     except zenoh.ZError as exc:
         print(f"swarm agent {i}: cannot connect to {connect}: {zenoh_message(exc)}", file=sys.stderr)
         return 1
+    timeline.mark("session")
     link = None
     try:
-        link = open_link(session, keys, scenario, plan, i)
+        link = open_link(session, keys, scenario, plan, i, fresh=fresh)
+        timeline.mark("subscribed")
         try:
             heard = link.handshake(deadline)
         except Rejoin as news:  # a departed sensor's new process: the swarm already runs
             last = _rejoin(scenario, plan, i, link, deadline, news)
         else:
             sensor = make_sensor(scenario, plan, i, link, heard, session, keys, deadline)
-            link.fingerprint = fingerprint(scenario.resolved)  # READY carries it: one scenario per run
+            # READY carries it: one scenario per run.
+            link.fingerprint = fingerprint(scenario.resolved) if scenario_fingerprint is None else scenario_fingerprint
             link.announce(deadline)
+            timeline.mark("start")
+            timeline.write(f"agent {i}")
             last = sensor.run()
         link.done(last)
         # Long enough for a monitor that died to be replaced and to ask for a replay.
