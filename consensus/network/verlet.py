@@ -48,15 +48,14 @@ class VerletLinks:
         How far beyond ``radius + hysteresis`` the candidates reach (default: a fifth of
         ``radius + hysteresis``).
     decide : callable, optional
-        ``decide(s, cand, was, r2, R2, alive, anchor_d, moved) -> (up, changed, m)``: the
-        rule on every candidate, the candidates whose state changed (increasing) and the
-        links up, with :func:`~consensus.network.range_links.pairs_d2`'s arithmetic (a
-        compiled twin of the numpy decision,
-        :func:`consensus.vectorized.compiled.range_decide.decide`). ``anchor_d`` are the
-        candidates' distances at the rebuild and ``moved`` (n,) how far each sensor is from
-        where it was then: a pair's distance has changed by at most the sum of its two, so a
-        pair farther inside the radius (or beyond radius + hysteresis) than that is decided
-        without its distance.
+        ``decide(s, cand, was, r2, R2, alive, fresh) -> (up, changed)``: the rule on every
+        candidate (``was`` may be updated in place and returned) and the candidates whose
+        state changed (increasing), with :func:`~consensus.network.range_links.pairs_d2`'s
+        arithmetic; ``fresh`` says the candidates are new. A compiled twin of the numpy
+        decision that looks again only at the pairs near a threshold
+        (:class:`consensus.vectorized.compiled.range_decide.Watch`); its ``motion(s, anchor)
+        -> (each, largest, second)`` then measures the displacements and its ``search(s,
+        reach, guess)`` finds the candidates.
 
     Attributes
     ----------
@@ -85,8 +84,8 @@ class VerletLinks:
             raise ValueError(f"margin: expected a number >= 0, got {margin!r}")
         self.r2, self.R2 = thresholds(self.radius, self.hysteresis)
         self.n, self.rebuilds, self.kept = s0.shape[0], -1, 0
-        self._rebuild(s0)
         self.decide = decide
+        self._rebuild(s0)
         self.up, self._pairs = pairs_d2(s0, self.cand) <= self.r2, None
         self.changes, self.m = 0, int(np.count_nonzero(self.up))
         self.edges_min = self.edges_max = self.m
@@ -100,16 +99,26 @@ class VerletLinks:
 
     def _rebuild(self, s):
         self.anchor = s.copy()
-        self.cand = _candidates(s, self.outer + self.margin)
+        search = getattr(self.decide, "search", None)
+        if search is None:
+            self.cand = _candidates(s, self.outer + self.margin)
+        else:
+            guess = len(self.cand) if self.rebuilds >= 0 else 0
+            self.cand = search(s, (self.outer + self.margin) * (1.0 + _SLACK) + _SLACK, guess)
         self.rebuilds += 1
-        self.moved, self.each, self._anchor_d = 0.0, np.zeros(len(s)), None
+        self.moved, self.each = 0.0, np.zeros(len(s))
 
     def stale(self, s):
         """Return True when the candidates may miss a pair at positions ``s`` (a rebuild is due)."""
         if self.n < 2:
             return False
-        moved = self.each = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
-        two = np.partition(moved, self.n - 2)[-2:]
+        motion = getattr(self.decide, "motion", None)
+        if motion is None:
+            moved = self.each = np.sqrt(np.sum((s - self.anchor) ** 2, axis=1))
+            two = np.partition(moved, self.n - 2)[-2:]
+        else:
+            moved, top, second = motion(s, self.anchor)
+            self.each, two = moved, (second, top)
         self.moved = float(two[0] + two[1])
         if self.moved < self.margin * _SAFE:
             return False
@@ -139,6 +148,7 @@ class VerletLinks:
         """
         s = np.asarray(s, dtype=float)
         old_up, old_cand, old_of_new = self.up, self.cand, None
+        old_m = self.m
         if self.stale(s):
             self._rebuild(s)
             old_of_new = _index_of(old_cand, self.cand, self.n)
@@ -147,13 +157,11 @@ class VerletLinks:
         else:
             was = old_up
         if self.decide is not None:
-            if self._anchor_d is None:
-                self._anchor_d = np.sqrt(pairs_d2(self.anchor, self.cand))
-            up, changed, m = self.decide(s, self.cand, was, self.r2, self.R2,
-                                         np.ones(self.n, dtype=bool) if alive is None else alive,
-                                         self._anchor_d, self.each)
+            up, changed = self.decide(s, self.cand, was, self.r2, self.R2,
+                                      np.ones(self.n, dtype=bool) if alive is None else alive, old_of_new is not None)
             added = changed[up[changed]]
             removed = changed[~up[changed]]
+            m = int(np.count_nonzero(up)) if old_of_new is not None else old_m + len(added) - len(removed)
         else:
             d2 = pairs_d2(s, self.cand)
             up = (d2 <= self.r2) | (was & (d2 <= self.R2))

@@ -18,7 +18,6 @@ numpy rounds.
 
 import numpy as np
 
-from consensus.estimators.dac import first_round
 from consensus.vectorized.batched import BatchedRounds
 from consensus.vectorized.network import Edges
 
@@ -28,11 +27,18 @@ __all__ = ["RangeRounds", "candidate_edges"]
 _EDGE_STATE = {"FlowBatch": ("sent", "flows"), "DacBatch": ("last", "heard")}
 
 
-def candidate_edges(cand, n):
+def candidate_edges(cand, n, compiled=False):
     """Return ``(edges, pair, ends)``: the :class:`Edges` of the pairs ``cand`` (C, 2), each edge's pair, each pair's two edges.
 
-    ``ends[c]`` is ``[edge (i, j), edge (j, i)]`` of pair ``c = (i, j)``.
+    ``ends[c]`` is ``[edge (i, j), edge (j, i)]`` of pair ``c = (i, j)``. ``compiled``: by the
+    counting sort of :func:`consensus.vectorized.compiled.range_cells.candidate_edges` (the
+    same arrays).
     """
+    if compiled:
+        from consensus.vectorized.compiled import range_cells
+
+        indptr, row, col, reverse, pair, ends = range_cells.candidate_edges(cand, n)
+        return Edges(n, row, col, indptr, reverse), pair, ends
     C = len(cand)
     src = np.concatenate([cand[:, 0], cand[:, 1]])
     dst = np.concatenate([cand[:, 1], cand[:, 0]])
@@ -58,7 +64,7 @@ class RangeRounds(BatchedRounds):
     """
 
     def __init__(self, estimator, links, setup, params, phi, *, loss=0.0, seed=0, compiled=False):
-        edges, self.pair, self.ends = candidate_edges(links.cand, links.n)
+        edges, self.pair, self.ends = candidate_edges(links.cand, links.n, compiled)
         super().__init__(estimator, edges, setup, params, phi, loss=loss, seed=seed, compiled=compiled)
         self.state = _EDGE_STATE.get(type(self.batch).__name__, ())
         if self.state == _EDGE_STATE["DacBatch"] and self.loss <= 0.0:
@@ -67,7 +73,7 @@ class RangeRounds(BatchedRounds):
         self._follow()
         self.deg_heard = self.degree[edges.col].copy()
         self.batch.forget(self)
-        self._W, self._touched = None, []
+        self._W, self._touched = None, []      # the compiled rounds' weights (DacWeights), the rows near a change
 
     def _fast(self):
         return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
@@ -116,7 +122,7 @@ class RangeRounds(BatchedRounds):
     def rebase(self, links, old_of_new):
         """Carry every edge's state over to the edges of the rebuilt candidates ``links.cand``."""
         old_edges, old_pair = self.edges, self.pair
-        self.edges, self.pair, self.ends = candidate_edges(links.cand, links.n)
+        self.edges, self.pair, self.ends = candidate_edges(links.cand, links.n, self.compiled)
         old_of_pair = np.full(len(old_pair) // 2 + 1, -1, dtype=np.int64)   # old pair -> its edge (i, j), i < j
         first = old_edges.row < old_edges.col
         old_of_pair[old_pair[first]] = np.flatnonzero(first)
@@ -152,13 +158,12 @@ class RangeRounds(BatchedRounds):
                                               batch.flows, batch.x, batch.phi)
         else:
             if self._W is None:
-                self._W = range_rounds.dac_matrix(self.edges, self.live, self.degree)
+                self._W = range_rounds.DacWeights()
+                self._W.update(self.edges, self.live, self.degree)
             elif self._touched:
-                self._W = range_rounds.dac_matrix(self.edges, self.live, self.degree, self._W,
-                                                  np.concatenate(self._touched))
+                self._W.update(self.edges, self.live, self.degree, np.concatenate(self._touched))
             self._touched = []
-            mixed = self._W @ batch.x
-            batch.x = first_round(mixed, batch._new, batch._old, out=mixed) if r == 0 else mixed
+            batch.x = self._W.round(self.edges, self.live, batch.x, *((batch._new, batch._old) if r == 0 else ()))
 
 
 def _carried(old, kept, e_old):

@@ -126,13 +126,16 @@ def plain_range_run(law, s0, steps, radius, hysteresis, estimator, rounds=1, dep
 
 def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     rng = np.random.default_rng(1)
-    compiled = pytest.importorskip("consensus.vectorized.compiled.range_decide").decide
-    # brute force and k-d tree candidates, the numpy decision and the compiled one (with its shortcuts)
+    pytest.importorskip("numba")
+    from consensus.vectorized.compiled.range_decide import Watch
+
+    # brute force and k-d tree candidates with the numpy decision; the compiled search and watch list
     rebuilds, kept = 0, 0
     for n, r, h, margin, decide in ((200, 1.5, 0.3, 0.3, None), (2500, 0.9, 0.0, 0.1, None),
-                                    (2500, 0.9, 0.2, 0.3, compiled)):
+                                    (2500, 0.9, 0.2, 0.3, Watch), (2500, 0.9, 0.0, 0.1, Watch)):
         s = rng.uniform(0, 6, (n, 3))
-        verlet, plain = VerletLinks(s, r, h, margin=margin, decide=decide), RangeLinks(s, r, h)
+        verlet = VerletLinks(s, r, h, margin=margin, decide=decide and decide(n))
+        plain = RangeLinks(s, r, h)
         for _ in range(40):
             s = s + rng.normal(0, 0.01, (n, 3))
             verlet.advance(s)
@@ -146,7 +149,7 @@ def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
 
 def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     pytest.importorskip("numba")
-    from consensus.vectorized.compiled.range_rounds import dac_matrix
+    from consensus.vectorized.compiled.range_rounds import DacWeights
     from consensus.vectorized.network import consensus_matrix, edges_of
     from consensus.vectorized.range_rounds import candidate_edges
 
@@ -154,20 +157,32 @@ def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     s = rng.uniform(0, 10, (700, 3))
     links = VerletLinks(s, 1.4, 0.1, margin=1.0)
     edges, pair, _ = candidate_edges(links.cand, 700)
+    assert all(np.array_equal(a, b) for a, b in zip(candidate_edges(links.cand, 700, compiled=True)[0].__dict__.values(),
+                                                     edges.__dict__.values()))
+
+    def as_csr(weights, live):
+        """The weights as the rows of a CSR matrix stored own weight first, then the live edges."""
+        rows = [np.concatenate([[weights.w_own[i]], weights.w[edges.indptr[i]:edges.indptr[i + 1]][
+            live[edges.indptr[i]:edges.indptr[i + 1]]]]) for i in range(700)]
+        return np.concatenate(rows)
+
     live = links.up[pair]
-    W = dac_matrix(edges, live, np.bincount(edges.row[live], minlength=700))
+    weights = DacWeights()
+    weights.update(edges, live, np.bincount(edges.row[live], minlength=700))
     expected = consensus_matrix(edges_of(range_pairs(s, 1.4, 0.1), 700))
-    for name in ("indptr", "indices", "data"):
-        assert np.array_equal(getattr(W, name), getattr(expected, name))
-    # the next step's matrix from this one, only the rows near a change computed, is the whole build
+    assert np.array_equal(as_csr(weights, live), expected.data)
+    x = rng.normal(size=(700, 9))
+    assert np.array_equal(weights.round(edges, live, x), expected @ x)
+    # the next step's weights from these, only the rows near a change computed, are the whole build
     added, removed, _ = links.advance(s + rng.normal(0, 0.1, s.shape))
     assert len(added) and len(removed) and links.rebuilds == 0
     live = links.up[pair]
     degree = np.bincount(edges.row[live], minlength=700)
-    touched = links.cand[np.concatenate([added, removed])].ravel()
-    updated, whole = dac_matrix(edges, live, degree, W, touched), dac_matrix(edges, live, degree)
-    for name in ("indptr", "indices", "data"):
-        assert np.array_equal(getattr(updated, name), getattr(whole, name))
+    weights.update(edges, live, degree, links.cand[np.concatenate([added, removed])].ravel())
+    whole = DacWeights()
+    whole.update(edges, live, degree)
+    assert np.array_equal(as_csr(weights, live), as_csr(whole, live))
+    assert np.array_equal(as_csr(whole, live), consensus_matrix(edges_of(links.pairs, 700)).data)
 
 
 def test_verlet_links_follow_departures():

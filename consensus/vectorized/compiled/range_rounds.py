@@ -7,9 +7,11 @@ what :class:`consensus.estimators.dac.DacBatch` and
 :class:`~consensus.vectorized.batched.BatchedRounds` with every message arriving, skipping
 the edges that are not live, in the same order of operations:
 
-- dac: ``W_k`` built once a step as a CSR matrix, ``w_e = 1 / (1 + max(deg_row, deg_col))``,
-  ``w_ii = 1 - w_e1 - w_e2 - ...`` (neighbours increasing), stored own weight first (scipy then
-  sums ``(0 + w_ii x_i) + w_e1 x_j1 + ...``, as :class:`~consensus.estimators.dac.DacNode` does);
+- dac: ``W_k`` kept as weights on the candidate edges, ``w_e = 1 / (1 + max(deg_row, deg_col))``,
+  ``w_ii = 1 - w_e1 - w_e2 - ...`` (neighbours increasing), computed again only in the rows
+  near a link that changed; a round sums ``(0 + w_ii x_i) + w_e1 x_j1 + ...`` over the live
+  edges (the order of scipy's product of a CSR matrix stored own weight first, as
+  :class:`~consensus.estimators.dac.DacNode` does), then adds the change of the local term;
 - flow: ``A_e <- A_e + w_e x_row(e)`` with the degree last heard, ``f_e = A_e - A_reverse(e)``,
   then ``x_i <- (0 + 1 phi_i) + (-1) f_e1 + ...``.
 
@@ -20,7 +22,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["all_bridged", "dac_matrix", "flow_round"]
+__all__ = ["DacWeights", "all_bridged", "flow_round"]
 
 
 def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
@@ -61,16 +63,15 @@ def _recip(n):
     return _RECIP[n]
 
 
-def dac_matrix_pass(indptr, col, live, degree, recip, touched, old_indptr, old_indices, old_data, out_indptr,
-                    indices, data, dirty):
-    """Write ``W_k`` as CSR (own weight first, then the live neighbours increasing); return its entries.
+def dac_weights_pass(indptr, col, live, degree, recip, touched, w, w_own, dirty):
+    """Write the Metropolis weights of the rows that can have changed into ``w`` (E,) and ``w_own`` (n,).
 
-    ``w_e = recip[max(deg_i, deg_j)]`` with ``recip[d] = 1 / (1 + d)`` (the same division,
-    done once per degree) and ``w_ii = 1 - w_e1 - w_e2 - ...`` in increasing neighbour order.
-    A row is computed where ``dirty`` is set on entry (every row, for a matrix built anew),
-    for the sensors ``touched`` (ends of a link that changed) and for their neighbours; every
-    other row is copied from the previous step's matrix ``old_*`` (its links and its
-    neighbours' degrees are those of the previous step).
+    ``w[e] = recip[max(deg_i, deg_j)]`` on the live edges with ``recip[d] = 1 / (1 + d)`` (the
+    same division, done once per degree) and ``w_own[i] = 1 - w_e1 - w_e2 - ...`` in
+    increasing neighbour order. A row is computed where ``dirty`` is set on entry (every row,
+    for weights built anew), for the sensors ``touched`` (ends of a link that changed) and
+    for their neighbours; the others are the previous step's (their links and their
+    neighbours' degrees are).
     """
     for t in range(len(touched)):
         i = touched[t]
@@ -79,55 +80,64 @@ def dac_matrix_pass(indptr, col, live, degree, recip, touched, old_indptr, old_i
             if live[e]:
                 dirty[col[e]] = True
     n = len(indptr) - 1
-    at = 0
     for i in range(n):
-        out_indptr[i] = at
         if not dirty[i]:
-            for q in range(old_indptr[i], old_indptr[i + 1]):
-                indices[at] = old_indices[q]
-                data[at] = old_data[q]
-                at += 1
             continue
         mine = degree[i]
         w_ii = 1.0
-        start = at
-        at += 1
         for e in range(indptr[i], indptr[i + 1]):
             if live[e]:
-                j = col[e]
-                far = degree[j]
-                w = recip[mine if mine >= far else far]
-                w_ii = w_ii - w
-                indices[at] = j
-                data[at] = w
-                at += 1
-        indices[start] = i
-        data[start] = w_ii
-    out_indptr[n] = at
-    return at
+                far = degree[col[e]]
+                v = recip[mine if mine >= far else far]
+                w_ii = w_ii - v
+                w[e] = v
+        w_own[i] = w_ii
 
 
-def dac_matrix(edges, live, degree, old=None, touched=None):
-    """Return ``W_k``, Metropolis of the live edges' degrees, as a CSR matrix in the agents' order (see :func:`dac_matrix_pass`).
+def dac_round_pass(indptr, col, live, w, w_own, x, first, phi_new, phi_old, out):
+    """Write one dac round into ``out``: ``(0 + w_ii x_i) + w_e1 x_j1 + ...`` (the CSR product's order), then
+    ``(mixed + phi_i(new)) - phi_i(old)`` in round 0 (``first``)."""
+    n, k = x.shape
+    for i in range(n):
+        for c in range(k):
+            out[i, c] = 0.0 + w_own[i] * x[i, c]
+        for e in range(indptr[i], indptr[i + 1]):
+            if live[e]:
+                v = w[e]
+                j = np.uint64(col[e])
+                for c in range(k):
+                    out[i, c] = out[i, c] + v * x[j, c]
+        if first:
+            for c in range(k):
+                out[i, c] = (out[i, c] + phi_new[i, c]) - phi_old[i, c]
 
-    With ``old`` (the previous step's matrix) and ``touched`` (the sensors at either end of a
-    link that changed since), only the rows that can differ are computed (:func:`dac_matrix_pass`).
-    """
-    import scipy.sparse as sp
 
-    n = edges.n
-    size = n + int(np.count_nonzero(live))
-    indptr, indices, data = np.empty(n + 1, dtype=np.int64), np.empty(size, dtype=np.int64), np.empty(size)
-    if old is None:   # every row computed; nothing to copy
-        none = np.empty(0, dtype=np.int64)
-        touched, prev, dirty = none, (none, none, np.empty(0)), np.ones(n, dtype=np.bool_)
-    else:
-        prev, dirty = (old.indptr, old.indices, old.data), np.zeros(n, dtype=np.bool_)
-    fused.jitted(dac_matrix_pass)(edges.indptr, edges.col, live, degree, _recip(n),
-                                  np.ascontiguousarray(touched, dtype=np.int64), *prev, indptr, indices, data, dirty)
-    W = sp.csr_matrix((n, n))
-    W.data, W.indices, W.indptr = data, indices, indptr    # stored as built: never sorted (the sums' order)
-    return W
+class DacWeights:
+    """``W_k`` of a range step as weights on the candidate edges (see :func:`dac_weights_pass`), kept from step to step."""
+
+    def __init__(self):
+        self.w = self.w_own = None
+
+    def update(self, edges, live, degree, touched=None):
+        """Bring the weights to the step's ``live`` edges and ``degree``; ``touched`` None: every row anew."""
+        n = edges.n
+        if touched is None or self.w is None or len(self.w) != len(edges.col):
+            self.w, self.w_own = np.zeros(len(edges.col)), np.ones(n)
+            touched, dirty = np.empty(0, dtype=np.int64), np.ones(n, dtype=np.bool_)
+        else:
+            dirty = np.zeros(n, dtype=np.bool_)
+        fused.jitted(dac_weights_pass)(edges.indptr, edges.col, live, degree, _recip(n),
+                                       np.ascontiguousarray(touched, dtype=np.int64), self.w, self.w_own, dirty)
+
+    def round(self, edges, live, x, phi_new=None, phi_old=None):
+        """Return one round ``W_k x`` (plus ``phi_new - phi_old``, round 0's, when given)."""
+        out = np.empty_like(x)
+        first = phi_new is not None
+        if not first:
+            phi_new = phi_old = x
+        fused.jitted(dac_round_pass)(edges.indptr, edges.col, live, self.w, self.w_own, x, first, phi_new, phi_old,
+                                     out)
+        return out
 
 
 def flow_round(edges, live, degree, deg_heard, sent, flows, x, phi):
