@@ -106,7 +106,7 @@ class VerletLinks:
             guess = len(self.cand) if self.rebuilds >= 0 else 0
             self.cand = search(s, (self.outer + self.margin) * (1.0 + _SLACK) + _SLACK, guess)
         self.rebuilds += 1
-        self.moved, self.each = 0.0, np.zeros(len(s))
+        self.moved, self.each, self._keys = 0.0, np.zeros(len(s)), None
 
     def stale(self, s):
         """Return True when the candidates may miss a pair at positions ``s`` (a rebuild is due)."""
@@ -127,12 +127,18 @@ class VerletLinks:
         fast = np.flatnonzero(moved >= self.margin * _SAFE - float(two[1]))
         if len(fast) > _FAST_MAX or float(two[1]) >= self.margin * _SAFE:
             return True
-        from scipy.spatial import cKDTree
-
         reach = self.outer * (1.0 + _SLACK) + _SLACK
-        near = fast[cKDTree(s[fast]).query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)]
-        near = np.sort(near, axis=1)
-        keys, have = near[:, 0] * self.n + near[:, 1], self.cand[:, 0] * self.n + self.cand[:, 1]
+        search = getattr(self.decide, "search", None)
+        if search is None:
+            from scipy.spatial import cKDTree
+
+            near = fast[cKDTree(s[fast]).query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)]
+            near = np.sort(near, axis=1)
+        else:       # fast is increasing: the pairs come out i < j
+            near = fast[search(s[fast], reach)].reshape(-1, 2)
+        if self._keys is None:
+            self._keys = self.cand[:, 0] * self.n + self.cand[:, 1]
+        keys, have = near[:, 0] * self.n + near[:, 1], self._keys
         at = np.minimum(np.searchsorted(have, keys), max(len(have) - 1, 0))
         missed = len(keys) > 0 and (len(have) == 0 or bool(np.any(have[at] != keys)))
         self.kept += not missed

@@ -73,7 +73,7 @@ class RangeRounds(BatchedRounds):
         self._follow()
         self.deg_heard = self.degree[edges.col].copy()
         self.batch.forget(self)
-        self._W, self._touched = None, []      # the compiled rounds' weights (DacWeights), the rows near a change
+        self._W, self._touched = None, []      # the compiled rounds' links (DacRows), the rows near a change
 
     def _fast(self):
         return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
@@ -123,6 +123,13 @@ class RangeRounds(BatchedRounds):
         """Carry every edge's state over to the edges of the rebuilt candidates ``links.cand``."""
         old_edges, old_pair = self.edges, self.pair
         self.edges, self.pair, self.ends = candidate_edges(links.cand, links.n, self.compiled)
+        if not self.state and self.loss <= 0.0 and type(self.batch).__name__ == "DacBatch":
+            # dac with every message arriving: each round hears every live edge's degree and x_j
+            # before reading them, so nothing held is carried; the arrays only take the new size
+            E = len(self.edges.col)
+            self.deg_heard = self.degree[self.edges.col]
+            self.batch.last, self.batch.heard = np.zeros((E,) + self.batch.last.shape[1:]), np.zeros(E, dtype=bool)
+            return
         old_of_pair = np.full(len(old_pair) // 2 + 1, -1, dtype=np.int64)   # old pair -> its edge (i, j), i < j
         first = old_edges.row < old_edges.col
         old_of_pair[old_pair[first]] = np.flatnonzero(first)
@@ -158,12 +165,12 @@ class RangeRounds(BatchedRounds):
                                               batch.flows, batch.x, batch.phi)
         else:
             if self._W is None:
-                self._W = range_rounds.DacWeights()
-                self._W.update(self.edges, self.live, self.degree)
+                self._W = range_rounds.DacRows()
+                self._W.update(self.edges, self.live)
             elif self._touched:
-                self._W.update(self.edges, self.live, self.degree, np.concatenate(self._touched))
+                self._W.update(self.edges, self.live, np.concatenate(self._touched))
             self._touched = []
-            batch.x = self._W.round(self.edges, self.live, batch.x, *((batch._new, batch._old) if r == 0 else ()))
+            batch.x = self._W.round(self.edges, self.degree, batch.x, *((batch._new, batch._old) if r == 0 else ()))
 
 
 def _carried(old, kept, e_old):

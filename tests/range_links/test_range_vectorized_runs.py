@@ -149,7 +149,7 @@ def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
 
 def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     pytest.importorskip("numba")
-    from consensus.vectorized.compiled.range_rounds import DacWeights
+    from consensus.vectorized.compiled.range_rounds import DacRows
     from consensus.vectorized.network import consensus_matrix, edges_of
     from consensus.vectorized.range_rounds import candidate_edges
 
@@ -160,29 +160,26 @@ def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     assert all(np.array_equal(a, b) for a, b in zip(candidate_edges(links.cand, 700, compiled=True)[0].__dict__.values(),
                                                      edges.__dict__.values()))
 
-    def as_csr(weights, live):
-        """The weights as the rows of a CSR matrix stored own weight first, then the live edges."""
-        rows = [np.concatenate([[weights.w_own[i]], weights.w[edges.indptr[i]:edges.indptr[i + 1]][
-            live[edges.indptr[i]:edges.indptr[i + 1]]]]) for i in range(700)]
-        return np.concatenate(rows)
-
     live = links.up[pair]
-    weights = DacWeights()
-    weights.update(edges, live, np.bincount(edges.row[live], minlength=700))
+    rows = DacRows()
+    rows.update(edges, live)
+    degree = np.bincount(edges.row[live], minlength=700)
     expected = consensus_matrix(edges_of(range_pairs(s, 1.4, 0.1), 700))
-    assert np.array_equal(as_csr(weights, live), expected.data)
+    assert all(np.array_equal(a, b) for a, b in zip(rows.matrix(edges, degree),
+                                                    (expected.indptr, expected.indices, expected.data)))
     x = rng.normal(size=(700, 9))
-    assert np.array_equal(weights.round(edges, live, x), expected @ x)
-    # the next step's weights from these, only the rows near a change computed, are the whole build
+    assert np.array_equal(rows.round(edges, degree, x), expected @ x)
+    assert np.array_equal(rows.round(edges, degree, x[:, :4]), expected @ x[:, :4])     # 2D rows
+    # the next step's rows from these, only the ends of the changes packed again, are the whole build
     added, removed, _ = links.advance(s + rng.normal(0, 0.1, s.shape))
     assert len(added) and len(removed) and links.rebuilds == 0
     live = links.up[pair]
     degree = np.bincount(edges.row[live], minlength=700)
-    weights.update(edges, live, degree, links.cand[np.concatenate([added, removed])].ravel())
-    whole = DacWeights()
-    whole.update(edges, live, degree)
-    assert np.array_equal(as_csr(weights, live), as_csr(whole, live))
-    assert np.array_equal(as_csr(whole, live), consensus_matrix(edges_of(links.pairs, 700)).data)
+    rows.update(edges, live, links.cand[np.concatenate([added, removed])].ravel())
+    expected = consensus_matrix(edges_of(links.pairs, 700))
+    for a, b in zip(rows.matrix(edges, degree), (expected.indptr, expected.indices, expected.data)):
+        assert np.array_equal(a, b)
+    assert np.array_equal(rows.round(edges, degree, x), expected @ x)
 
 
 def test_verlet_links_follow_departures():

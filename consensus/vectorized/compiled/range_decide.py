@@ -98,7 +98,7 @@ class Watch:
     """
 
     def __init__(self, n):
-        self.P, self.last, self.due, self.alive = np.zeros(n), None, None, None
+        self.P, self.last, self.due, self.alive, self.changed = np.zeros(n), None, None, None, None
 
     def motion(self, s, anchor):
         """Return ``(each, largest, second)``: every sensor's distance from ``anchor`` and the two largest of them.
@@ -133,10 +133,11 @@ class Watch:
         self.alive = alive.copy()
         if self.last is None:
             self.motion(s, s)
-        changed = np.empty(len(cand), dtype=np.int64)
+        if self.changed is None or len(self.changed) < len(cand):
+            self.changed = np.empty(len(cand), dtype=np.int64)
         m = fused.jitted(decide_pass)(np.ascontiguousarray(s, dtype=float), cand, was, self.due, self.P, float(r2),
-                                      float(R2), float(np.sqrt(r2)), float(np.sqrt(R2)), _ROOM, alive, changed)
-        return was, changed[:m]
+                                      float(R2), float(np.sqrt(r2)), float(np.sqrt(R2)), _ROOM, alive, self.changed)
+        return was, self.changed[:m].copy()
 
 
 def decide_for(n):

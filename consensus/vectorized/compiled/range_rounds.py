@@ -7,9 +7,9 @@ what :class:`consensus.estimators.dac.DacBatch` and
 :class:`~consensus.vectorized.batched.BatchedRounds` with every message arriving, skipping
 the edges that are not live, in the same order of operations:
 
-- dac: ``W_k`` kept as weights on the candidate edges, ``w_e = 1 / (1 + max(deg_row, deg_col))``,
-  ``w_ii = 1 - w_e1 - w_e2 - ...`` (neighbours increasing), computed again only in the rows
-  near a link that changed; a round sums ``(0 + w_ii x_i) + w_e1 x_j1 + ...`` over the live
+- dac: the live neighbours of every sensor kept packed (increasing) on its candidate edges'
+  places, packed again only at the ends of a link that changed; a round weighs them,
+  ``w_e = 1 / (1 + max(deg_row, deg_col))``, ``w_ii = 1 - w_e1 - w_e2 - ...``, and sums ``(0 + w_ii x_i) + w_e1 x_j1 + ...`` over the live
   edges (the order of scipy's product of a CSR matrix stored own weight first, as
   :class:`~consensus.estimators.dac.DacNode` does), then adds the change of the local term;
 - flow: ``A_e <- A_e + w_e x_row(e)`` with the degree last heard, ``f_e = A_e - A_reverse(e)``,
@@ -22,7 +22,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["DacWeights", "all_bridged", "flow_round"]
+__all__ = ["DacRows", "all_bridged", "flow_round"]
 
 
 def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
@@ -63,48 +63,61 @@ def _recip(n):
     return _RECIP[n]
 
 
-def dac_weights_pass(indptr, col, live, degree, recip, touched, w, w_own, dirty):
-    """Write the Metropolis weights of the rows that can have changed into ``w`` (E,) and ``w_own`` (n,).
+def pack_pass(indptr, col, live, touched, every, count, near, packed):
+    """Pack the live neighbours of the rows ``touched`` (every row with ``every``), increasing.
 
-    ``w[e] = recip[max(deg_i, deg_j)]`` on the live edges with ``recip[d] = 1 / (1 + d)`` (the
-    same division, done once per degree) and ``w_own[i] = 1 - w_e1 - w_e2 - ...`` in
-    increasing neighbour order. A row is computed where ``dirty`` is set on entry (every row,
-    for weights built anew), for the sensors ``touched`` (ends of a link that changed) and
-    for their neighbours; the others are the previous step's (their links and their
-    neighbours' degrees are).
+    Row ``i``'s are ``near[indptr[i]:indptr[i] + count[i]]``, at the start of its candidate
+    edges' places; every other row is the previous step's (its links are).
     """
-    for t in range(len(touched)):
-        i = touched[t]
-        dirty[i] = True
-        for e in range(indptr[i], indptr[i + 1]):
-            if live[e]:
-                dirty[col[e]] = True
-    n = len(indptr) - 1
-    for i in range(n):
-        if not dirty[i]:
+    for t in range(len(indptr) - 1 if every else len(touched)):
+        i = t if every else touched[t]
+        if packed[i]:
             continue
-        mine = degree[i]
-        w_ii = 1.0
+        packed[i] = True
+        at = indptr[i]
         for e in range(indptr[i], indptr[i + 1]):
             if live[e]:
-                far = degree[col[e]]
-                v = recip[mine if mine >= far else far]
-                w_ii = w_ii - v
-                w[e] = v
-        w_own[i] = w_ii
+                near[at] = col[e]
+                at += 1
+        count[i] = at - indptr[i]
 
 
-def dac_round_pass(indptr, col, live, w, w_own, x, first, phi_new, phi_old, out):
-    """Write one dac round into ``out``: ``(0 + w_ii x_i) + w_e1 x_j1 + ...`` (the CSR product's order), then
-    ``(mixed + phi_i(new)) - phi_i(old)`` in round 0 (``first``)."""
+def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_old, out, w):
+    """Write one dac round into ``out`` over the packed rows (see :func:`pack_pass`).
+
+    Row ``i``: ``w_j = recip[max(deg_i, deg_j)]`` (``recip[d] = 1 / (1 + d)``, numpy's
+    division done once per degree), ``w_ii = 1 - w_1 - w_2 - ...`` in increasing neighbour
+    order, then ``(0 + w_ii x_i) + w_1 x_j1 + ...`` (the order of the product of a CSR matrix
+    stored own weight first), then ``(mixed + phi_i(new)) - phi_i(old)`` in round 0
+    (``first``). ``w`` is room for a row's weights.
+    """
     n, k = x.shape
     for i in range(n):
-        for c in range(k):
-            out[i, c] = 0.0 + w_own[i] * x[i, c]
-        for e in range(indptr[i], indptr[i + 1]):
-            if live[e]:
-                v = w[e]
-                j = np.uint64(col[e])
+        lo, size = indptr[i], count[i]
+        mine = degree[i]
+        a = 1.0
+        for q in range(size):
+            v = recip[max(mine, degree[near[lo + q]])]
+            a = a - v
+            w[q] = v
+        if k == 9:      # the 3D rows: the sums in registers
+            y0 = 0.0 + a * x[i, 0]; y1 = 0.0 + a * x[i, 1]; y2 = 0.0 + a * x[i, 2]
+            y3 = 0.0 + a * x[i, 3]; y4 = 0.0 + a * x[i, 4]; y5 = 0.0 + a * x[i, 5]
+            y6 = 0.0 + a * x[i, 6]; y7 = 0.0 + a * x[i, 7]; y8 = 0.0 + a * x[i, 8]
+            for q in range(size):
+                v = w[q]
+                j = np.uint64(near[lo + q])
+                y0 += v * x[j, 0]; y1 += v * x[j, 1]; y2 += v * x[j, 2]
+                y3 += v * x[j, 3]; y4 += v * x[j, 4]; y5 += v * x[j, 5]
+                y6 += v * x[j, 6]; y7 += v * x[j, 7]; y8 += v * x[j, 8]
+            out[i, 0] = y0; out[i, 1] = y1; out[i, 2] = y2; out[i, 3] = y3; out[i, 4] = y4
+            out[i, 5] = y5; out[i, 6] = y6; out[i, 7] = y7; out[i, 8] = y8
+        else:
+            for c in range(k):
+                out[i, c] = 0.0 + a * x[i, c]
+            for q in range(size):
+                v = w[q]
+                j = np.uint64(near[lo + q])
                 for c in range(k):
                     out[i, c] = out[i, c] + v * x[j, c]
         if first:
@@ -112,31 +125,40 @@ def dac_round_pass(indptr, col, live, w, w_own, x, first, phi_new, phi_old, out)
                 out[i, c] = (out[i, c] + phi_new[i, c]) - phi_old[i, c]
 
 
-class DacWeights:
-    """``W_k`` of a range step as weights on the candidate edges (see :func:`dac_weights_pass`), kept from step to step."""
+class DacRows:
+    """The links of a range step as packed rows on the candidate edges' places (see :func:`pack_pass`), kept from step to step."""
 
     def __init__(self):
-        self.w = self.w_own = None
+        self.count = self.near = None
 
-    def update(self, edges, live, degree, touched=None):
-        """Bring the weights to the step's ``live`` edges and ``degree``; ``touched`` None: every row anew."""
-        n = edges.n
-        if touched is None or self.w is None or len(self.w) != len(edges.col):
-            self.w, self.w_own = np.zeros(len(edges.col)), np.ones(n)
-            touched, dirty = np.empty(0, dtype=np.int64), np.ones(n, dtype=np.bool_)
-        else:
-            dirty = np.zeros(n, dtype=np.bool_)
-        fused.jitted(dac_weights_pass)(edges.indptr, edges.col, live, degree, _recip(n),
-                                       np.ascontiguousarray(touched, dtype=np.int64), self.w, self.w_own, dirty)
+    def update(self, edges, live, touched=None):
+        """Bring the rows to the step's ``live`` edges; ``touched`` (ends of the links that changed) None: every row."""
+        n, E = edges.n, len(edges.col)
+        every = touched is None or self.near is None or len(self.near) != E
+        if every:
+            self.count, self.near = np.zeros(n, dtype=np.int64), np.zeros(E, dtype=np.int64)
+            touched = np.empty(0, dtype=np.int64)
+        fused.jitted(pack_pass)(edges.indptr, edges.col, live, np.ascontiguousarray(touched, dtype=np.int64), every,
+                                self.count, self.near, np.zeros(n, dtype=np.bool_))
 
-    def round(self, edges, live, x, phi_new=None, phi_old=None):
+    def matrix(self, edges, degree):
+        """Return ``(indptr, indices, data)`` of ``W_k`` (a CSR matrix stored own weight first), the round's weights."""
+        x = np.eye(edges.n)
+        W = self.round(edges, degree, x)
+        at = edges.indptr
+        indices = [np.concatenate([[i], self.near[at[i]:at[i] + self.count[i]]]) for i in range(edges.n)]
+        indices = np.concatenate(indices)
+        rows = np.repeat(np.arange(edges.n), self.count + 1)
+        return np.concatenate([[0], np.cumsum(self.count + 1)]), indices, W[rows, indices]
+
+    def round(self, edges, degree, x, phi_new=None, phi_old=None):
         """Return one round ``W_k x`` (plus ``phi_new - phi_old``, round 0's, when given)."""
         out = np.empty_like(x)
         first = phi_new is not None
         if not first:
             phi_new = phi_old = x
-        fused.jitted(dac_round_pass)(edges.indptr, edges.col, live, self.w, self.w_own, x, first, phi_new, phi_old,
-                                     out)
+        fused.jitted(dac_round_pass)(edges.indptr, self.count, self.near, degree, _recip(edges.n), x, first,
+                                     phi_new, phi_old, out, np.empty(int(self.count.max(initial=0))))
         return out
 
 
