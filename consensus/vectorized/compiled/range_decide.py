@@ -28,36 +28,39 @@ __all__ = ["Watch", "decide_for"]
 _ROOM = 1e-6
 
 
-def decide_pass(s, cand, up, due, P, r2, R2, r, R, room, alive, changed):
+def decide_pass(s, rows, col, up, due, P, r2, R2, r, R, room, alive, changed):
     """Decide the rule on the candidates that are due (``up`` and ``due`` updated in place); return how many changed.
 
-    ``changed`` is written with the candidates whose state changed, increasing.
+    The candidates ``(i, col[c])`` of sensor ``i`` are ``rows[i]:rows[i + 1]``; ``changed`` is
+    written with those whose state changed, increasing.
     """
     d = s.shape[1]
     m = 0
-    for c in range(len(cand)):
-        i, j = cand[c, 0], cand[c, 1]
-        reach = P[i] + P[j]
-        if reach < due[c]:
-            continue
-        total = 0.0
-        size = 0.0
-        for a in range(d):
-            dx = s[i, a] - s[j, a]
-            total = total + dx * dx
-            size = max(size, abs(s[i, a]), abs(s[j, a]))
-        was = up[c]
-        live = alive[i] and alive[j]
-        u = (total <= r2 or (was and total <= R2)) and live
-        if not live:
-            due[c] = np.inf
-        else:
-            T = R if u else r
-            due[c] = reach + (abs(np.sqrt(total) - T) - room * T - 1e-9 * size)
-        if u != was:
-            up[c] = u
-            changed[m] = c
-            m += 1
+    for i in range(len(rows) - 1):
+        mine = P[i]
+        for c in range(rows[i], rows[i + 1]):
+            j = col[c]
+            reach = mine + P[j]
+            if reach < due[c]:
+                continue
+            total = 0.0
+            size = 0.0
+            for a in range(d):
+                dx = s[i, a] - s[j, a]
+                total = total + dx * dx
+                size = max(size, abs(s[i, a]), abs(s[j, a]))
+            was = up[c]
+            live = alive[i] and alive[j]
+            u = (total <= r2 or (was and total <= R2)) and live
+            if not live:
+                due[c] = np.inf
+            else:
+                T = R if u else r
+                due[c] = reach + (abs(np.sqrt(total) - T) - room * T - 1e-9 * size)
+            if u != was:
+                up[c] = u
+                changed[m] = c
+                m += 1
     return m
 
 
@@ -128,6 +131,8 @@ class Watch:
         """
         if fresh or self.due is None or len(self.due) != len(cand):
             self.due = np.full(len(cand), -np.inf)
+            self.rows = np.searchsorted(cand[:, 0], np.arange(len(self.P) + 1)).astype(np.int64)
+            self.col = cand[:, 1].astype(np.int32)
         if self.alive is not None and not np.array_equal(alive, self.alive):
             self.due[~(alive[cand[:, 0]] & alive[cand[:, 1]])] = -np.inf   # departures: their pairs go down
         self.alive = alive.copy()
@@ -135,8 +140,9 @@ class Watch:
             self.motion(s, s)
         if self.changed is None or len(self.changed) < len(cand):
             self.changed = np.empty(len(cand), dtype=np.int64)
-        m = fused.jitted(decide_pass)(np.ascontiguousarray(s, dtype=float), cand, was, self.due, self.P, float(r2),
-                                      float(R2), float(np.sqrt(r2)), float(np.sqrt(R2)), _ROOM, alive, self.changed)
+        m = fused.jitted(decide_pass)(np.ascontiguousarray(s, dtype=float), self.rows, self.col, was, self.due, self.P,
+                                      float(r2), float(R2), float(np.sqrt(r2)), float(np.sqrt(R2)), _ROOM, alive,
+                                      self.changed)
         return was, self.changed[:m].copy()
 
 

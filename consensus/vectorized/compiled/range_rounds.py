@@ -92,12 +92,16 @@ def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_ol
     (``first``). ``w`` is room for a row's weights.
     """
     n, k = x.shape
+    own = np.empty(n)
+    for i in range(n):
+        own[i] = recip[degree[i]]
     for i in range(n):
         lo, size = indptr[i], count[i]
-        mine = degree[i]
+        mine = own[i]
         a = 1.0
         for q in range(size):
-            v = recip[max(mine, degree[near[lo + q]])]
+            far = own[near[lo + q]]
+            v = mine if mine <= far else far    # recip[max(deg_i, deg_j)]: recip decreases
             a = a - v
             w[q] = v
         if k == 9:      # the 3D rows: the sums in registers
