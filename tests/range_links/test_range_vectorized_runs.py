@@ -218,6 +218,25 @@ def test_compiled_range_rounds_give_the_numpy_bits(estimator, rounds, monkeypatc
     assert np.array_equal(compiled.links.pairs, plain.links.pairs) and np.array_equal(compiled.links.steps, plain.links.steps)
     assert np.array_equal(compiled.positions, plain.positions)
     assert np.array_equal(compiled.G_hat, plain.G_hat)
+    assert np.array_equal(compiled.consensus_error, plain.consensus_error)     # the compiled measure's bits
+    assert np.array_equal(compiled.optimality_error, plain.optimality_error)
+
+
+def test_the_compiled_consensus_error_is_numpys_bit_for_bit():
+    pytest.importorskip("numba")
+    from consensus.faults.measures import consensus_errors
+    from consensus.vectorized.compiled.range_rounds import consensus_error
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(1, 2000))
+        x = rng.normal(size=(n, 3, 3)) * rng.uniform(0.0, 10.0, size=(n, 1, 1))
+        x = (x + x.transpose(0, 2, 1)).reshape(n, 9)
+        G = rng.normal(size=(3, 3))
+        G = G + G.T
+        assert consensus_error(n, x, G) == consensus_errors((n * x).reshape(-1, 3, 3), G, np.ones(n, dtype=bool))
+    x[5, 4] = np.nan
+    assert np.isnan(consensus_error(n, x, G))
 
 
 @pytest.mark.slow

@@ -22,7 +22,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["DacRows", "all_bridged", "flow_round"]
+__all__ = ["DacRows", "all_bridged", "consensus_error", "flow_round"]
 
 
 def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
@@ -195,3 +195,30 @@ def all_bridged(edges, live, pairs):
     """Return True if every pair of ``pairs`` (m, 2) has a common neighbour over the ``live`` edges."""
     stamp = np.zeros(edges.n, dtype=np.int64)
     return fused.jitted(bridged_pass)(edges.indptr, edges.col, live, pairs, stamp) < 0
+
+
+def spread_pass(n_f, x, G):
+    """Return ``max_i ||n x_i - G||_F^2`` over the rows ``x`` (n, 9) and ``G`` (9,); nan if a row's is.
+
+    Each row's nine squares are added as numpy's ``add.reduce`` adds them (its pairwise sum:
+    eight partial sums paired, then the ninth), so the square root of the result is
+    :func:`consensus.faults.measures.consensus_errors`' largest norm to the bit.
+    """
+    best = 0.0
+    for i in range(x.shape[0]):
+        a0 = n_f * x[i, 0] - G[0]; a1 = n_f * x[i, 1] - G[1]; a2 = n_f * x[i, 2] - G[2]
+        a3 = n_f * x[i, 3] - G[3]; a4 = n_f * x[i, 4] - G[4]; a5 = n_f * x[i, 5] - G[5]
+        a6 = n_f * x[i, 6] - G[6]; a7 = n_f * x[i, 7] - G[7]; a8 = n_f * x[i, 8] - G[8]
+        total = (((a0 * a0 + a1 * a1) + (a2 * a2 + a3 * a3)) + ((a4 * a4 + a5 * a5) + (a6 * a6 + a7 * a7))) + a8 * a8
+        if not total <= best:
+            if total != total:
+                return total
+            best = total
+    return best
+
+
+def consensus_error(n, x, G):
+    """Return :func:`consensus.faults.measures.consensus_errors` of ``G_hat = n x`` (x (n, 9): 3D rows, every sensor alive)."""
+    G = np.ascontiguousarray(G, dtype=float).reshape(-1)
+    worst = fused.jitted(spread_pass)(float(n), x, G)
+    return float(np.sqrt(np.float64(worst)) / np.linalg.norm(G.reshape(3, 3)))
