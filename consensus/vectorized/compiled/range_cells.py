@@ -19,11 +19,12 @@ __all__ = ["candidate_edges", "pairs_within"]
 _CELLS_PER_SENSOR = 8
 
 
-def cells_pass(x, reach2, cell, dims, order, start, out):
+def cells_pass(x, reach2, cell, dims, order, start, xs, out):
     """Write the pairs ``i < j`` with ``sum((x_i - x_j)**2) <= reach2`` into ``out``, sorted; return their count.
 
     ``cell`` (n, 3) is each row's cell, ``dims`` (3,) the grid's, ``order`` the rows by cell
-    id and ``start`` each cell's first place in ``order``. Returns -1 if ``out`` is too short.
+    id (increasing within a cell), ``start`` each cell's first place in ``order`` and ``xs``
+    the rows in that order. Returns -1 if ``out`` is too short.
     """
     n, d = x.shape
     at = 0
@@ -34,13 +35,14 @@ def cells_pass(x, reach2, cell, dims, order, start, out):
             for b in range(max(c1 - 1, 0), min(c1 + 2, dims[1])):
                 for c in range(max(c2 - 1, 0), min(c2 + 2, dims[2])):
                     k = (a * dims[1] + b) * dims[2] + c
-                    for q in range(start[k], start[k + 1]):
+                    lo, hi = start[k], start[k + 1]
+                    while lo < hi and order[lo] <= i:      # the cell's rows above i are a tail
+                        lo += 1
+                    for q in range(lo, hi):
                         j = order[q]
-                        if j <= i:
-                            continue
                         total = 0.0
                         for axis in range(d):
-                            dx = x[i, axis] - x[j, axis]
+                            dx = x[i, axis] - xs[q, axis]
                             total = total + dx * dx
                         if total <= reach2:
                             if at >= len(out):
@@ -77,10 +79,11 @@ def pairs_within(x, reach, guess=0):
     ids = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
     order = np.argsort(ids, kind="stable")
     start = np.concatenate([[0], np.cumsum(np.bincount(ids, minlength=int(np.prod(dims))))]).astype(np.int64)
+    xs = x[order]
     size = max(int(guess * 1.25), 16 * n, 1024)
     while True:
         out = np.empty((size, 2), dtype=np.int64)
-        m = fused.jitted(cells_pass)(x, float(reach) * float(reach), cell, dims, order, start, out)
+        m = fused.jitted(cells_pass)(x, float(reach) * float(reach), cell, dims, order, start, xs, out)
         if m >= 0:
             return out[:m].copy()
         size *= 2
