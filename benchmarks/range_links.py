@@ -15,10 +15,12 @@ table says how many change a step). For each n and estimator (dac, flow):
 Microseconds per step of a run with its one-off set-up taken off (the best 1-step run
 subtracted from the best long run, ``--repeat`` rounds, fixed and range interleaved); the ratio range / fixed;
 link changes per step. The machine's load (``uptime``) is printed next to the table.
+``--cpu`` times the process's CPU time (``time.process_time``) instead of the wall clock:
+steadier on a loaded machine (it leaves out the time other processes hold the cores).
 
 Usage::
 
-    python benchmarks/range_links.py [--sizes 1000,10000,100000] [--steps 40] [--repeat 2]
+    python benchmarks/range_links.py [--sizes 1000,10000,100000] [--steps 40] [--repeat 2] [--cpu]
 """
 
 import argparse
@@ -52,10 +54,14 @@ def problem(n, move, degree):
     return Law(p=np.zeros(3), c=np.ones(n), potential=NoPotential(), h=move / n), s0, radius
 
 
+#: The clock of :func:`_timed` (``--cpu``: the process's CPU time).
+CLOCK = [time.perf_counter]
+
+
 def _timed(run, steps):
-    start = time.perf_counter()
+    start = CLOCK[0]()
     out = run(steps)
-    return time.perf_counter() - start, out
+    return CLOCK[0]() - start, out
 
 
 def per_step(runs, steps, repeat):
@@ -83,7 +89,9 @@ def main(argv=None):
     parser.add_argument("--move", type=float, default=0.5)
     parser.add_argument("--margin", type=float, default=None, help="Verlet margin as a fraction of radius + hysteresis")
     parser.add_argument("--hysteresis", type=float, default=0.05, help="hysteresis as a fraction of the radius")
+    parser.add_argument("--cpu", action="store_true", help="time the process's CPU time, not the wall clock")
     args = parser.parse_args(argv)
+    CLOCK[0] = time.process_time if args.cpu else time.perf_counter
     print(f"load before: {os.popen('uptime').read().strip()}")
     print(f"{'n':>7} {'estimator':>9} {'radius':>7} {'edges':>8} {'fixed us':>10} {'range us':>10} "
           f"{'ratio':>6} {'changes/step':>12} {'rebuilds':>8}")
