@@ -170,6 +170,15 @@ def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     x = rng.normal(size=(700, 9))
     assert np.array_equal(rows.round(edges, degree, x), expected @ x)
     assert np.array_equal(rows.round(edges, degree, x[:, :4]), expected @ x[:, :4])     # 2D rows
+
+    def symmetric(a):
+        a = a.reshape(-1, 3, 3)
+        return (a + a.transpose(0, 2, 1)).reshape(-1, 9)
+
+    xs, new, old = (symmetric(rng.normal(size=(700, 9))) for _ in range(3))
+    assert np.array_equal(rows.round(edges, degree, xs), expected @ xs)     # the triangle's sums, mirrored
+    assert np.array_equal(rows.round(edges, degree, xs, new, old), (expected @ xs + new) - old)
+    assert np.array_equal(rows.round(edges, degree, xs, x, old), (expected @ xs + x) - old)
     # the next step's rows from these, only the ends of the changes packed again, are the whole build
     added, removed, _ = links.advance(s + rng.normal(0, 0.1, s.shape))
     assert len(added) and len(removed) and links.rebuilds == 0

@@ -82,14 +82,16 @@ def pack_pass(indptr, col, live, touched, every, count, near, packed):
         count[i] = at - indptr[i]
 
 
-def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_old, out, w):
+def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_old, sym, out, w):
     """Write one dac round into ``out`` over the packed rows (see :func:`pack_pass`).
 
     Row ``i``: ``w_j = recip[max(deg_i, deg_j)]`` (``recip[d] = 1 / (1 + d)``, numpy's
     division done once per degree), ``w_ii = 1 - w_1 - w_2 - ...`` in increasing neighbour
     order, then ``(0 + w_ii x_i) + w_1 x_j1 + ...`` (the order of the product of a CSR matrix
     stored own weight first), then ``(mixed + phi_i(new)) - phi_i(old)`` in round 0
-    (``first``). ``w`` is room for a row's weights.
+    (``first``). ``w`` is room for a row's weights. ``sym``: every row of ``x`` (and of
+    ``phi_new``, ``phi_old`` in round 0) is a symmetric 3 x 3 matrix, bit for bit: the entries
+    below the diagonal are then the same sums of the same bits as those above, and are copied.
     """
     n, k = x.shape
     own = np.empty(n)
@@ -104,18 +106,16 @@ def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_ol
             v = mine if mine <= far else far    # recip[max(deg_i, deg_j)]: recip decreases
             a = a - v
             w[q] = v
-        if k == 9:      # the 3D rows: the sums in registers
+        if sym:     # symmetric 3D rows: the six sums of the triangle in registers, mirrored
             y0 = 0.0 + a * x[i, 0]; y1 = 0.0 + a * x[i, 1]; y2 = 0.0 + a * x[i, 2]
-            y3 = 0.0 + a * x[i, 3]; y4 = 0.0 + a * x[i, 4]; y5 = 0.0 + a * x[i, 5]
-            y6 = 0.0 + a * x[i, 6]; y7 = 0.0 + a * x[i, 7]; y8 = 0.0 + a * x[i, 8]
+            y4 = 0.0 + a * x[i, 4]; y5 = 0.0 + a * x[i, 5]; y8 = 0.0 + a * x[i, 8]
             for q in range(size):
                 v = w[q]
                 j = np.uint64(near[lo + q])
                 y0 += v * x[j, 0]; y1 += v * x[j, 1]; y2 += v * x[j, 2]
-                y3 += v * x[j, 3]; y4 += v * x[j, 4]; y5 += v * x[j, 5]
-                y6 += v * x[j, 6]; y7 += v * x[j, 7]; y8 += v * x[j, 8]
-            out[i, 0] = y0; out[i, 1] = y1; out[i, 2] = y2; out[i, 3] = y3; out[i, 4] = y4
-            out[i, 5] = y5; out[i, 6] = y6; out[i, 7] = y7; out[i, 8] = y8
+                y4 += v * x[j, 4]; y5 += v * x[j, 5]; y8 += v * x[j, 8]
+            out[i, 0] = y0; out[i, 1] = y1; out[i, 2] = y2; out[i, 3] = y1; out[i, 4] = y4
+            out[i, 5] = y5; out[i, 6] = y2; out[i, 7] = y5; out[i, 8] = y8
         else:
             for c in range(k):
                 out[i, c] = 0.0 + a * x[i, c]
@@ -127,6 +127,12 @@ def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_ol
         if first:
             for c in range(k):
                 out[i, c] = (out[i, c] + phi_new[i, c]) - phi_old[i, c]
+
+
+def _symmetric(rows):
+    """Return True if every row (n, 9) is a symmetric 3 x 3 matrix, bit for bit."""
+    bits = np.ascontiguousarray(rows).view(np.int64)
+    return all(np.array_equal(bits[:, a], bits[:, b]) for a, b in ((1, 3), (2, 6), (5, 7)))
 
 
 class DacRows:
@@ -161,8 +167,9 @@ class DacRows:
         first = phi_new is not None
         if not first:
             phi_new = phi_old = x
+        sym = x.shape[1] == 9 and all(map(_symmetric, (x, phi_new, phi_old) if first else (x,)))
         fused.jitted(dac_round_pass)(edges.indptr, self.count, self.near, degree, _recip(edges.n), x, first,
-                                     phi_new, phi_old, out, np.empty(int(self.count.max(initial=0))))
+                                     phi_new, phi_old, sym, out, np.empty(int(self.count.max(initial=0))))
         return out
 
 
