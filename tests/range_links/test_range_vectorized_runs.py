@@ -126,13 +126,16 @@ def plain_range_run(law, s0, steps, radius, hysteresis, estimator, rounds=1, dep
 
 def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     rng = np.random.default_rng(1)
-    compiled = pytest.importorskip("consensus.vectorized.compiled.range_decide").decide
-    # brute force and k-d tree candidates, the numpy decision and the compiled one (with its shortcuts)
+    pytest.importorskip("numba")
+    from consensus.vectorized.compiled.range_decide import Watch
+
+    # brute force and k-d tree candidates with the numpy decision; the compiled search and watch list
     rebuilds, kept = 0, 0
     for n, r, h, margin, decide in ((200, 1.5, 0.3, 0.3, None), (2500, 0.9, 0.0, 0.1, None),
-                                    (2500, 0.9, 0.2, 0.3, compiled)):
+                                    (2500, 0.9, 0.2, 0.3, Watch), (2500, 0.9, 0.0, 0.1, Watch)):
         s = rng.uniform(0, 6, (n, 3))
-        verlet, plain = VerletLinks(s, r, h, margin=margin, decide=decide), RangeLinks(s, r, h)
+        verlet = VerletLinks(s, r, h, margin=margin, decide=decide and decide(n))
+        plain = RangeLinks(s, r, h)
         for _ in range(40):
             s = s + rng.normal(0, 0.01, (n, 3))
             verlet.advance(s)
@@ -146,7 +149,7 @@ def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
 
 def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     pytest.importorskip("numba")
-    from consensus.vectorized.compiled.range_rounds import dac_matrix
+    from consensus.vectorized.compiled.range_rounds import DacRows
     from consensus.vectorized.network import consensus_matrix, edges_of
     from consensus.vectorized.range_rounds import candidate_edges
 
@@ -154,20 +157,38 @@ def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
     s = rng.uniform(0, 10, (700, 3))
     links = VerletLinks(s, 1.4, 0.1, margin=1.0)
     edges, pair, _ = candidate_edges(links.cand, 700)
+    assert all(np.array_equal(a, b) for a, b in zip(candidate_edges(links.cand, 700, compiled=True)[0].__dict__.values(),
+                                                     edges.__dict__.values()))
+
     live = links.up[pair]
-    W = dac_matrix(edges, live, np.bincount(edges.row[live], minlength=700))
+    rows = DacRows()
+    rows.update(edges, live)
+    degree = np.bincount(edges.row[live], minlength=700)
     expected = consensus_matrix(edges_of(range_pairs(s, 1.4, 0.1), 700))
-    for name in ("indptr", "indices", "data"):
-        assert np.array_equal(getattr(W, name), getattr(expected, name))
-    # the next step's matrix from this one, only the rows near a change computed, is the whole build
+    assert all(np.array_equal(a, b) for a, b in zip(rows.matrix(edges, degree),
+                                                    (expected.indptr, expected.indices, expected.data)))
+    x = rng.normal(size=(700, 9))
+    assert np.array_equal(rows.round(edges, degree, x), expected @ x)
+    assert np.array_equal(rows.round(edges, degree, x[:, :4]), expected @ x[:, :4])     # 2D rows
+
+    def symmetric(a):
+        a = a.reshape(-1, 3, 3)
+        return (a + a.transpose(0, 2, 1)).reshape(-1, 9)
+
+    xs, new, old = (symmetric(rng.normal(size=(700, 9))) for _ in range(3))
+    assert np.array_equal(rows.round(edges, degree, xs), expected @ xs)     # the triangle's sums, mirrored
+    assert np.array_equal(rows.round(edges, degree, xs, new, old), (expected @ xs + new) - old)
+    assert np.array_equal(rows.round(edges, degree, xs, x, old), (expected @ xs + x) - old)
+    # the next step's rows from these, only the ends of the changes packed again, are the whole build
     added, removed, _ = links.advance(s + rng.normal(0, 0.1, s.shape))
     assert len(added) and len(removed) and links.rebuilds == 0
     live = links.up[pair]
     degree = np.bincount(edges.row[live], minlength=700)
-    touched = links.cand[np.concatenate([added, removed])].ravel()
-    updated, whole = dac_matrix(edges, live, degree, W, touched), dac_matrix(edges, live, degree)
-    for name in ("indptr", "indices", "data"):
-        assert np.array_equal(getattr(updated, name), getattr(whole, name))
+    rows.update(edges, live, links.cand[np.concatenate([added, removed])].ravel())
+    expected = consensus_matrix(edges_of(links.pairs, 700))
+    for a, b in zip(rows.matrix(edges, degree), (expected.indptr, expected.indices, expected.data)):
+        assert np.array_equal(a, b)
+    assert np.array_equal(rows.round(edges, degree, x), expected @ x)
 
 
 def test_verlet_links_follow_departures():
@@ -206,6 +227,25 @@ def test_compiled_range_rounds_give_the_numpy_bits(estimator, rounds, monkeypatc
     assert np.array_equal(compiled.links.pairs, plain.links.pairs) and np.array_equal(compiled.links.steps, plain.links.steps)
     assert np.array_equal(compiled.positions, plain.positions)
     assert np.array_equal(compiled.G_hat, plain.G_hat)
+    assert np.array_equal(compiled.consensus_error, plain.consensus_error)     # the compiled measure's bits
+    assert np.array_equal(compiled.optimality_error, plain.optimality_error)
+
+
+def test_the_compiled_consensus_error_is_numpys_bit_for_bit():
+    pytest.importorskip("numba")
+    from consensus.faults.measures import consensus_errors
+    from consensus.vectorized.compiled.range_rounds import consensus_error
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        n = int(rng.integers(1, 2000))
+        x = rng.normal(size=(n, 3, 3)) * rng.uniform(0.0, 10.0, size=(n, 1, 1))
+        x = (x + x.transpose(0, 2, 1)).reshape(n, 9)
+        G = rng.normal(size=(3, 3))
+        G = G + G.T
+        assert consensus_error(n, x, G) == consensus_errors((n * x).reshape(-1, 3, 3), G, np.ones(n, dtype=bool))
+    x[5, 4] = np.nan
+    assert np.isnan(consensus_error(n, x, G))
 
 
 @pytest.mark.slow
