@@ -3,6 +3,8 @@
 Every process a test starts inherits ``SWARM_TEST_SESSION`` (set here, once per pytest
 session), so the guard finds this session's leftovers by scanning ``/proc`` for that
 marker and a swarm command line, and never confuses them with another session's.
+Under pytest-xdist (``-n 2``) each worker is a session of its own: the worker's id is
+appended to the marker, so one worker's guard never sees, nor kills, another's processes.
 """
 
 import os
@@ -14,6 +16,9 @@ import pytest
 
 MARKER = "SWARM_TEST_SESSION"
 os.environ.setdefault(MARKER, uuid.uuid4().hex)
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER")
+if _WORKER and not os.environ[MARKER].endswith(f"-{_WORKER}"):
+    os.environ[MARKER] = f"{os.environ[MARKER]}-{_WORKER}"
 _TAG = f"{MARKER}={os.environ[MARKER]}".encode()
 _PATTERNS = (b"agents.agent", b"agents.monitor", b"agents.cli", b"bin/swarm", b"bare_worker", b"forkserver")
 GRACE_S = 5.0

@@ -1,7 +1,9 @@
 """The installed ``swarm`` console script, run as a real subprocess.
 
 The subprocesses of this module are started together on a thread pool (each one is mostly
-interpreter start-up), then every test checks its own finished run.
+interpreter start-up), then every test checks its own finished run. Every bad scenario
+file is also refused by the command line's ``main`` in this interpreter (exit code 2, one
+line naming the key); two of them, and a bad flag, go through the real script too.
 """
 
 import csv
@@ -13,6 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
+from agents.cli import main
 from agents.engines.reference import run_reference
 from scenarios import list_shipped, load_scenario
 from swarm_util import swarm_script
@@ -20,6 +23,13 @@ from test_loader import BAD_FILES, bad_case
 
 E2E = "fig4b-ellipse-2d-n3"
 TIMEOUT_S = 120
+#: The bad scenario files that the real script refuses too: the first (a plain scenario
+#: error) and the first with extra flags (``# args:``), so both paths cross the process boundary.
+SCRIPT_BAD = sorted({BAD_FILES[0], next((p for p in BAD_FILES if bad_case(p)[1]), BAD_FILES[0])})
+
+
+def _bad_argv(path, out):
+    return ["run", str(path), "--engine", "reference", "--out", str(out), "--no-plots", *bad_case(path)[1]]
 
 
 def _run(args, cwd):
@@ -34,11 +44,9 @@ def runs(tmp_path_factory):
     """Run every command of this module at once; return {label: (CompletedProcess, out dir)}."""
     root = tmp_path_factory.mktemp("cli")
     jobs = {}
-    for path in BAD_FILES:
-        _, args = bad_case(path)
+    for path in SCRIPT_BAD:
         out = root / f"bad-{path.stem}"
-        jobs[f"bad:{path.stem}"] = (["run", str(path), "--engine", "reference", "--out", str(out),
-                                     "--no-plots", *args], out)
+        jobs[f"bad:{path.stem}"] = (_bad_argv(path, out), out)
     jobs["e2e"] = (["run", E2E, "--engine", "reference", "--out", str(root / "e2e")], root / "e2e")
     jobs["list"] = (["list"], None)
     jobs["bad-flag"] = (["run", E2E, "--engine", "warp"], None)
@@ -53,7 +61,7 @@ def runs(tmp_path_factory):
         return {label: (futures[label].result(), jobs[label][1]) for label in jobs}
 
 
-@pytest.mark.parametrize("path", BAD_FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", SCRIPT_BAD, ids=lambda p: p.stem)
 def test_bad_scenario_exits_2_with_one_line_naming_the_key(runs, path):
     key, _ = bad_case(path)
     proc, out = runs[f"bad:{path.stem}"]
@@ -62,6 +70,19 @@ def test_bad_scenario_exits_2_with_one_line_naming_the_key(runs, path):
     assert len(lines) == 1, proc.stderr
     assert key in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout
+    assert not (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("path", BAD_FILES, ids=lambda p: p.stem)
+def test_main_refuses_every_bad_scenario_with_exit_2_and_one_line_naming_the_key(path, tmp_path, capsys):
+    key, _ = bad_case(path)
+    out = tmp_path / "out"
+    assert main(_bad_argv(path, out)) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert key in lines[0]
+    assert "Traceback" not in captured.err + captured.out
     assert not (out / "summary.json").exists()
 
 
