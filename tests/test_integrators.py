@@ -20,8 +20,12 @@ def _end(sc, h, integrator):
 
 @functools.cache
 def _reference_end(name):
-    """Return the end point at time T of a fine RK4 run (h = T / 4096)."""
-    return _end(load_scenario(name), T / 4096, "rk4")
+    """Return the end point at time T of a fine RK4 run (h = T / 1024).
+
+    Its own error is (h / 0.0125)^4 < 6e-4 of the smallest step's below: it moves the
+    measured ratios by less than 0.1 %, against the 5 % the tests allow.
+    """
+    return _end(load_scenario(name), T / 1024, "rk4")
 
 
 @pytest.mark.parametrize("name", ["fig4b-ellipse-2d-n3", "fig5a-altitude-3d-n3"])

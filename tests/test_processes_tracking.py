@@ -18,6 +18,7 @@ import zenoh
 from conftest import agent_processes
 
 from agents.transport import wire
+from agents.cli import main
 from agents.engines.launcher import run_processes
 from agents.engines.reference import run_reference
 from agents.results.folder import write_results
@@ -198,12 +199,13 @@ BAD = [
 
 
 @pytest.mark.parametrize("overrides, key", BAD, ids=["flow", "faults", "rk4"])
-def test_unsupported_tracking_combinations_exit_2_naming_the_key(tmp_path, overrides, key):
+def test_unsupported_tracking_combinations_exit_2_naming_the_key(tmp_path, overrides, key, capsys):
+    # The command line's main in this interpreter: refused before any process is started.
     sets = [arg for o in overrides for arg in ("--set", o)]
-    proc = swarm("run", "paper-tracking", *sets, "--out", tmp_path / "o", "--quiet", timeout=60)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert main(["run", "paper-tracking", *sets, "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err
     assert lines[0].startswith(f"swarm: error: {key}"), lines[0]
     assert not (tmp_path / "o" / "summary.json").exists()
 

@@ -17,6 +17,7 @@ pytest.importorskip("google.protobuf")
 
 from mcap.reader import make_reader
 
+from agents.cli import main
 from agents.record.readback import read_messages
 from agents.record.scene import ellipsoid, quaternion
 from agents.view.folder import load_run
@@ -138,10 +139,11 @@ def test_covariance_ellipsoid_has_the_covariances_axes():
     assert np.allclose(quaternion(np.eye(3)), (0, 0, 0, 1))
 
 
-def test_export_of_what_is_not_a_results_folder_is_bad_input(tmp_path):
-    proc = swarm("export", tmp_path / "nothing", "--mcap", tmp_path / "x.mcap")
-    assert proc.returncode == 2 and proc.stderr.strip().count("\n") == 0, explain(proc)
-    assert "no such folder" in proc.stderr and "Traceback" not in proc.stderr
+def test_export_of_what_is_not_a_results_folder_is_bad_input(tmp_path, capsys):
+    assert main(["export", str(tmp_path / "nothing"), "--mcap", str(tmp_path / "x.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0, err
+    assert "no such folder" in err and "Traceback" not in err
     assert not Path(tmp_path / "x.mcap").exists()
 
 
@@ -149,7 +151,7 @@ def test_export_of_what_is_not_a_results_folder_is_bad_input(tmp_path):
                                          (["--foxglove", "--engine", "reference"], "--foxglove"),
                                          (["--run-id", "a/b"], "--run-id"),
                                          (["--run-id", "x", "--engine", "vectorized"], "--run-id")])
-def test_run_flags_refused_before_anything_starts(tmp_path, flags, word):
-    proc = swarm("run", "fig4b-ellipse-2d-n3", *flags, "--out", tmp_path / "o", "--quiet")
-    assert proc.returncode == 2, explain(proc)
-    assert proc.stderr.startswith("swarm: error: ") and word in proc.stderr and proc.stderr.count("\n") == 1
+def test_run_flags_refused_before_anything_starts(tmp_path, flags, word, capsys):
+    assert main(["run", "fig4b-ellipse-2d-n3", *flags, "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("swarm: error: ") and word in err and err.count("\n") == 1, err

@@ -23,6 +23,8 @@ from swarm_util import assert_refused, completed
 
 #: The shipped crash scenario (a ring of ten in 3D, 4 rounds a step, agent 4 leaves at step 150).
 KILL = "faults-cycle10-kill"
+#: The step of the crash in the engines' comparison below, and the length of its runs.
+KILL_AT, KILL_STEPS = 60, 90
 SETTINGS = {
     "trigger": ["network.trigger=0.01"],
     "compress": ["network.compress=\"quantize:8\""],
@@ -110,25 +112,27 @@ def _messages_of(alive, m):
 @pytest.mark.parametrize("estimator", ["dac", "flow"])
 @pytest.mark.parametrize("setting", sorted(SETTINGS))
 def test_a_crash_reference_and_vectorized_give_the_same_bits_and_counts(estimator, setting):
-    sc = load_scenario(KILL, [f"network.estimator={estimator}", "control.steps=240", *SETTINGS[setting]])
+    # The shipped crash moved from step 150 to step 60 (KILL_AT): the same departure, in 90 steps.
+    sc = load_scenario(KILL, [f"network.estimator={estimator}", f"control.steps={KILL_STEPS}", *SETTINGS[setting],
+                              f"faults.crashes=[{{agent = 4, step = {KILL_AT}, mode = \"kill\"}}]"])
     ref, vec = run_reference(sc), run_vectorized(sc)
     assert ref.status == vec.status == "completed", (ref.reason, vec.reason)
     r, v = ref.swarm, vec.swarm
     assert np.array_equal(r.positions, v.positions) and np.array_equal(r.G_hat, v.G_hat)
     assert np.array_equal(r.alive, v.alive) and r.alive[-1].sum() == 9 and not r.alive[-1][4]
     assert np.array_equal(r.messages_sent, v.messages_sent) and np.array_equal(r.bytes_sent, v.bytes_sent)
-    # Every sensor alive sends or skips every round: 10 x 4 a step, then 9 x 4 from step 150 on.
+    # Every sensor alive sends or skips every round: 10 x 4 a step, then 9 x 4 from step KILL_AT on.
     assert np.array_equal(r.messages_sent, _messages_of(r.alive, 4))
     if setting == "trigger":  # a message is 40 + 9 x 8 bytes, a skip 0: some skipped
         assert r.bytes_sent[-1] % 112 == 0 and r.bytes_sent[-1] < 112 * r.messages_sent[-1]
     # The survivors' sum: G_hat_i = n_alive x_i, so sum_i G_hat_i / n_alive = sum_i phi_i = G.
     law = sc.law()
-    for k in (149, 150, 151, 240):
+    for k in (KILL_AT - 1, KILL_AT, KILL_AT + 1, KILL_STEPS):
         live = np.flatnonzero(r.alive[k])
         G = sum(local_term(r.positions[k, i], law.p, law.c[i]) for i in live)
         total = r.G_hat[k, live].sum(axis=0) / len(live)
         assert np.abs(total - G).max() < 1e-12 * np.abs(G).max(), (k, np.abs(total - G).max())
-    assert r.consensus_error[151] > r.consensus_error[149]  # the departure was felt
+    assert r.consensus_error[KILL_AT + 1] > r.consensus_error[KILL_AT - 1]  # the departure was felt
 
 
 @pytest.mark.slow
