@@ -28,7 +28,8 @@ def test_the_readme_is_short_and_starts_with_the_quick_start():
     assert len(text.splitlines()) < 300
     first = [line for line in text.splitlines() if line.startswith("python3 -m venv")]
     assert first[:2] == ['python3 -m venv .venv && .venv/bin/pip install -e . && .venv/bin/swarm run',
-                         'python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && .venv/bin/python -m pytest']
+                         ('python3 -m venv .venv && .venv/bin/pip install -e ".[test]" && '
+                          '.venv/bin/python -m pytest -n 2 --dist loadscope')]
 
 
 def test_every_docs_page_is_linked_from_the_readme():

@@ -165,7 +165,7 @@ def test_fault_surviving_runs_need_metropolis_weights(override):
 
 
 def test_reference_engine_fault_runs():
-    kill = run_reference(load_scenario("faults-cycle10-kill"))
+    kill = run_reference(load_scenario("faults-cycle10-kill", ["control.steps=160"]))  # the crash is at 150
     assert kill.status == "completed" and not kill.swarm.alive[-1][4] and kill.swarm.alive[150].all()
     summary = build_summary(kill)
     assert summary["faults"]["departed"][0] == {"agent": 4, "cause": "kill", "step": 151, "last_step": 150,
