@@ -61,14 +61,19 @@ def _swarm(rng, n, dim, radius, hysteresis, d_s):
     return s, pairs
 
 
+#: Random trials of the property tests: a quarter in the quick suite, all of them in the slow one.
+TRIALS = [250, pytest.param(1000, marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("trials", TRIALS)
 @pytest.mark.parametrize("dim", [2, 3])
-def test_random_swarms_stay_connected_and_apart(dim):
-    rng = np.random.default_rng(11 + dim)
+def test_random_swarms_stay_connected_and_apart(dim, trials):
+    rng = np.random.default_rng(11 + dim + trials)
     radius, hysteresis, d_s = 1.0, 0.3, 0.25
     _, R2 = thresholds(radius, hysteresis)
     spacing = Spacing(radius, hysteresis, keep_connected=True, safety_distance=d_s)
     checked = changed = 0
-    for trial in range(1000):
+    for trial in range(trials):
         n = int(rng.integers(3, 14))
         s, pairs = _swarm(rng, n, dim, radius, hysteresis, d_s)
         delta = rng.normal(size=(n, dim)) * rng.choice([0.05, 0.3, 1.5])
@@ -79,14 +84,15 @@ def test_random_swarms_stay_connected_and_apart(dim):
             assert pair_d2(s1[i], s1[j]) <= R2, (trial, i, j)
         assert split_components(range_pairs(s1, radius, hysteresis, up=pairs), n) is None, trial
         checked += 1
-    assert checked == 1000 and changed > 600  # the filter was at work in most trials
+    assert checked == trials and changed > 0.6 * trials  # the filter was at work in most trials
 
 
-def test_witness_never_marks_a_minimum_spanning_tree_edge():
-    rng = np.random.default_rng(4)
+@pytest.mark.parametrize("trials", TRIALS)
+def test_witness_never_marks_a_minimum_spanning_tree_edge(trials):
+    rng = np.random.default_rng(4 + trials)
     radius, hysteresis = 1.0, 0.4
     unprotected = 0
-    for _ in range(1000):
+    for _ in range(trials):
         n = int(rng.integers(3, 16))
         s, pairs = _swarm(rng, n, int(rng.integers(2, 4)), radius, hysteresis, None)
         nbrs = _neighbours(pairs, n)
