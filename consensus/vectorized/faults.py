@@ -193,14 +193,15 @@ class _Swarm:
         idx, d = self.idx, self.s.shape[1]
         everyone = len(idx) == self.edges.n                  # then views: the same numbers, no copies
         phi, s = (self.phi, self.s) if everyone else (self.phi[idx], self.s[idx])
-        G = phi.sum(axis=0).reshape(d, d)
         x, m = self.net.batch.x, len(idx)
         if self.links is not None and self.kernel is not None and everyone and x.shape[1] == 9:
-            from consensus.vectorized.compiled.range_rounds import consensus_error
+            from consensus.vectorized.compiled.range_rounds import column_sums, consensus_error
 
+            G = column_sums(phi).reshape(d, d)          # numpy's phi.sum(axis=0), to the bit
             cons = consensus_error(m, x, G)             # the same bits, one pass; G_hat written only when stored
             G_hat = lambda out: np.multiply(m, x.reshape(out.shape), out=out)  # noqa: E731
         else:
+            G = phi.sum(axis=0).reshape(d, d)
             G_hat = (m * x).reshape(-1, d, d)
             cons = consensus_errors(G_hat, G, self.alive)
         row = (V_I(G), float(np.sum(G * G)) - self.k0_bound, self.potential.value(s), cons)

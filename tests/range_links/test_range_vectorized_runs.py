@@ -248,6 +248,23 @@ def test_the_compiled_consensus_error_is_numpys_bit_for_bit():
     assert np.isnan(consensus_error(n, x, G))
 
 
+def test_the_compiled_sums_and_symmetry_check_are_numpys():
+    pytest.importorskip("numba")
+    from consensus.vectorized.compiled.range_rounds import _symmetric, column_sums
+
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        n = int(rng.integers(1, 3000))
+        x = rng.normal(size=(n, 9)) * 10.0 ** rng.uniform(-8.0, 8.0, size=(n, 1))
+        assert np.array_equal(column_sums(x), x.sum(axis=0))          # numpy's bits, every size
+        m = (x.reshape(n, 3, 3) + x.reshape(n, 3, 3).transpose(0, 2, 1)).reshape(n, 9)
+        assert _symmetric(m) and (n == 0 or not _symmetric(x))
+        i, (a, b) = int(rng.integers(n)), [(1, 3), (2, 6), (5, 7)][int(rng.integers(3))]
+        m[i, a] = np.nextafter(m[i, b], np.inf)                       # one bit off one mirrored entry
+        assert not _symmetric(m)
+    assert np.array_equal(column_sums(np.zeros((0, 9))), np.zeros(9))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("estimator", ["dac", "flow"])
 def test_a_departure_leaves_the_compiled_rounds_for_the_numpy_ones_with_the_same_bits(estimator, monkeypatch):

@@ -22,7 +22,7 @@ import numpy as np
 
 from consensus.vectorized.compiled import fused
 
-__all__ = ["DacRows", "all_bridged", "consensus_error", "flow_round"]
+__all__ = ["DacRows", "all_bridged", "column_sums", "consensus_error", "flow_round"]
 
 
 def flow_pass(indptr, row, col, reverse, live, degree, recip, deg_heard, sent, flows, x, phi, x_new):
@@ -129,10 +129,17 @@ def dac_round_pass(indptr, count, near, degree, recip, x, first, phi_new, phi_ol
                 out[i, c] = (out[i, c] + phi_new[i, c]) - phi_old[i, c]
 
 
+def symmetric_pass(bits):
+    """Return True if every row of ``bits`` (n, 9: the int64 bits of 3 x 3 matrices) is symmetric."""
+    for i in range(bits.shape[0]):
+        if bits[i, 1] != bits[i, 3] or bits[i, 2] != bits[i, 6] or bits[i, 5] != bits[i, 7]:
+            return False
+    return True
+
+
 def _symmetric(rows):
-    """Return True if every row (n, 9) is a symmetric 3 x 3 matrix, bit for bit."""
-    bits = np.ascontiguousarray(rows).view(np.int64)
-    return all(np.array_equal(bits[:, a], bits[:, b]) for a, b in ((1, 3), (2, 6), (5, 7)))
+    """Return True if every row (n, 9) is a symmetric 3 x 3 matrix, bit for bit (one compiled pass)."""
+    return bool(fused.jitted(symmetric_pass)(np.ascontiguousarray(rows).view(np.int64)))
 
 
 class DacRows:
@@ -229,3 +236,26 @@ def consensus_error(n, x, G):
     G = np.ascontiguousarray(G, dtype=float).reshape(-1)
     worst = fused.jitted(spread_pass)(float(n), x, G)
     return float(np.sqrt(np.float64(worst)) / np.linalg.norm(G.reshape(3, 3)))
+
+
+def sums_pass(x, out):
+    """Write the column sums of ``x`` (n >= 1, k) into ``out`` (k,), row after row from row 0."""
+    for c in range(x.shape[1]):
+        out[c] = x[0, c]
+    for i in range(1, x.shape[0]):
+        for c in range(x.shape[1]):
+            out[c] = out[c] + x[i, c]
+
+
+def column_sums(x):
+    """Return ``x.sum(axis=0)`` of a C-contiguous (n, k) array in one compiled pass, numpy's bits.
+
+    numpy reduces the outer axis of a C-contiguous array row after row (no pairwise sum
+    across rows), which is the order here.
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.shape[0] == 0:
+        return x.sum(axis=0)
+    out = np.empty(x.shape[1])
+    fused.jitted(sums_pass)(x, out)
+    return out
