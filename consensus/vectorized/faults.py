@@ -143,6 +143,19 @@ class _Swarm:
 
     def step(self, k, m):
         idx, batch = self.idx, self.net.batch
+        fused = getattr(self.net, "fused_step", None)
+        if fused is not None and m >= 1 and self.spacing is None and self.kernel is not None:
+            done = fused(self.kernel, self.s, self.phi)     # the move and round 0 in one pass, or None
+            if done is not None:
+                s, phi_new, x, bad, rn = done
+                if bad >= 0:
+                    raise at_target(rn)
+                self.s, batch.x = s, x
+                batch.inject(phi_new, self.phi)
+                for r in range(1, m):
+                    self.net.round(k, r)
+                self.phi = phi_new
+                return
         if self.kernel is not None and len(idx) == self.edges.n:
             s, phi_new, bad, rn = self.kernel.move(self.s, batch.x)
             if bad >= 0:

@@ -164,13 +164,36 @@ class RangeRounds(BatchedRounds):
             batch.x = range_rounds.flow_round(self.edges, self.live, self.degree, self.deg_heard, batch.sent,
                                               batch.flows, batch.x, batch.phi)
         else:
-            if self._W is None:
-                self._W = range_rounds.DacRows()
-                self._W.update(self.edges, self.live)
-            elif self._touched:
-                self._W.update(self.edges, self.live, np.concatenate(self._touched))
-            self._touched = []
-            batch.x = self._W.round(self.edges, self.degree, batch.x, *((batch._new, batch._old) if r == 0 else ()))
+            batch.x = self._rows().round(self.edges, self.degree, batch.x, *((batch._new, batch._old) if r == 0 else ()))
+
+    def _rows(self):
+        """Return the compiled rounds' :class:`~consensus.vectorized.compiled.range_rounds.DacRows`, brought to the step's links."""
+        from consensus.vectorized.compiled import range_rounds
+
+        if self._W is None:
+            self._W = range_rounds.DacRows()
+            self._W.update(self.edges, self.live)
+        elif self._touched:
+            self._W.update(self.edges, self.live, np.concatenate(self._touched))
+        self._touched = []
+        return self._W
+
+    def fused_step(self, kernel, s, phi):
+        """Return ``(s, phi, x, bad, range)`` of the move and round 0 in one compiled pass, or None where it does not apply.
+
+        It applies to dac on the compiled rounds in 3D (``kernel`` the move's ``FlowKernel``)
+        with every ``x_i`` and ``phi_i`` a symmetric matrix
+        (:func:`consensus.vectorized.compiled.range_step.step_pass`).
+        """
+        x = self.batch.x
+        if not (self._fast() and type(self.batch).__name__ == "DacBatch" and x.shape[1] == 9 and s.shape[1] == 3):
+            return None
+        from consensus.vectorized.compiled import range_rounds, range_step
+
+        if not (range_rounds._symmetric(x) and range_rounds._symmetric(phi)):
+            return None
+        rows = self._rows()
+        return range_step.step(kernel, rows, self.edges, self.degree, range_rounds._recip(self.n), s, x, phi)
 
 
 def _carried(old, kept, e_old):
