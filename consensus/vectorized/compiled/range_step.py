@@ -31,9 +31,11 @@ def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, in
     """
     n = s_old.shape[0]
     p0, p1, p2 = p[0], p[1], p[2]
-    own = np.empty(n)
+    tri = np.empty((n, 8))      # the triangle of every x_j and its 1 / (1 + deg_j): 64 bytes a neighbour
     for i in range(n):
-        own[i] = recip[degree[i]]
+        tri[i, 6] = recip[degree[i]]
+        tri[i, 0] = x[i, 0]; tri[i, 1] = x[i, 1]; tri[i, 2] = x[i, 2]
+        tri[i, 3] = x[i, 4]; tri[i, 4] = x[i, 5]; tri[i, 5] = x[i, 8]
     for i in range(n):
         r0 = s_old[i, 0] - p0
         total = r0 * r0
@@ -92,10 +94,10 @@ def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, in
         phi[i, 5] = q5; phi[i, 6] = q2; phi[i, 7] = q5; phi[i, 8] = q8
         # round 0 of row i: dac_round_pass' symmetric branch, then + phi_i(new) - phi_i(old)
         lo, size = indptr[i], count[i]
-        mine = own[i]
+        mine = tri[i, 6]
         a = 1.0
         for t in range(size):
-            far = own[near[lo + t]]
+            far = tri[near[lo + t], 6]
             v = mine if mine <= far else far
             a = a - v
             w[t] = v
@@ -104,8 +106,8 @@ def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, in
         for t in range(size):
             v = w[t]
             j = np.uint64(near[lo + t])
-            y0 += v * x[j, 0]; y1 += v * x[j, 1]; y2 += v * x[j, 2]
-            y4 += v * x[j, 4]; y5 += v * x[j, 5]; y8 += v * x[j, 8]
+            y0 += v * tri[j, 0]; y1 += v * tri[j, 1]; y2 += v * tri[j, 2]
+            y4 += v * tri[j, 3]; y5 += v * tri[j, 4]; y8 += v * tri[j, 5]
         y0 = (y0 + q0) - phi_old[i, 0]; y1 = (y1 + q1) - phi_old[i, 1]; y2 = (y2 + q2) - phi_old[i, 2]
         y4 = (y4 + q4) - phi_old[i, 4]; y5 = (y5 + q5) - phi_old[i, 5]; y8 = (y8 + q8) - phi_old[i, 8]
         out[i, 0] = y0; out[i, 1] = y1; out[i, 2] = y2; out[i, 3] = y1; out[i, 4] = y4
