@@ -31,10 +31,14 @@ from consensus.vectorized.faults import _Swarm, recorded
 from consensus.vectorized.record import Recorder, check_every
 from consensus.vectorized.runs import _placement, _steps
 
-__all__ = ["RANGE_ESTIMATORS", "link_traffic", "run_range"]
+__all__ = ["DAC_MARGIN", "RANGE_ESTIMATORS", "link_traffic", "run_range"]
 
 #: The estimators that run with range links (they survive a link that goes down or comes up).
 RANGE_ESTIMATORS = ("dac", "flow")
+#: dac's default Verlet margin, a fraction of ``radius + hysteresis`` (flow keeps the list's
+#: default, a fifth): a dac step costs only a comparison per candidate (the rounds run on the
+#: live links), a flow round visits every candidate edge, so dac gains more from rarer rebuilds.
+DAC_MARGIN = 0.4
 
 
 def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, estimator="flow", departures=None,
@@ -59,7 +63,8 @@ def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, esti
         Store positions and ``G_hat`` every ``every``-th step and at the last.
     margin : float, optional
         The Verlet list's margin (:class:`~consensus.network.verlet.VerletLinks`); it changes
-        the cost, never the links.
+        the cost, never the links. Default: :data:`DAC_MARGIN` of ``radius + hysteresis`` for
+        dac, the list's default (a fifth) for flow.
     spacing : consensus.problem.spacing.Spacing, optional
         The spacing filter of ``network.keep_connected`` and ``control.safety_distance``,
         applied to every sensor's move from the positions at the start of the step and its
@@ -70,6 +75,8 @@ def run_range(law, s0, steps, *, radius, hysteresis=0.0, rounds_per_step=1, esti
         raise ValueError(f"estimator: range links run with {' or '.join(map(repr, RANGE_ESTIMATORS))}, "
                          f"got {estimator!r}")
     s, steps = _placement(s0, law), _steps(steps)
+    if margin is None and estimator == "dac":
+        margin = DAC_MARGIN * (float(radius) + float(hysteresis))
     links = VerletLinks(s, radius, hysteresis, margin, decide=decide_for(len(s)))
     swarm = _Swarm(law, s, None, get_estimator(estimator), float(loss), int(seed), links=links, spacing=spacing)
     rec = Recorder(steps, check_every(every), s.shape, True, box=True)
