@@ -248,6 +248,28 @@ def test_the_compiled_consensus_error_is_numpys_bit_for_bit():
     assert np.isnan(consensus_error(n, x, G))
 
 
+def test_the_fused_dac_step_gives_the_numpy_bits_with_a_potential(monkeypatch):
+    pytest.importorskip("numba")
+    from consensus.problem.potentials import Altitude
+    from consensus.vectorized.compiled import range_step
+
+    law, s0 = problem(600, 0.4 / 600, seed=5)
+    rng = np.random.default_rng(5)
+    law = Law(p=np.array([0.5, -0.25, 0.125]), c=rng.uniform(0.5, 1.5, 600), k_I=1.5, k_E=0.25, h=law.h,
+              potential=Altitude(tuple(rng.uniform(-2.0, 2.0, 600))))
+    calls = []
+    step = range_step.step
+    monkeypatch.setattr(range_step, "step", lambda *a: calls.append(1) or step(*a))
+    fused = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator="dac", rounds_per_step=2)
+    assert len(calls) == 30                                     # every step took the one-pass move and round
+    monkeypatch.setenv("SWARM_FUSED", "0")
+    plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator="dac", rounds_per_step=2)
+    assert len(calls) == 30 and fused.links.changes() == plain.links.changes() >= 50
+    assert np.array_equal(fused.links.pairs, plain.links.pairs) and np.array_equal(fused.links.steps, plain.links.steps)
+    assert np.array_equal(fused.positions, plain.positions)
+    assert np.array_equal(fused.G_hat, plain.G_hat)
+
+
 def test_the_compiled_sums_and_symmetry_check_are_numpys():
     pytest.importorskip("numba")
     from consensus.vectorized.compiled.range_rounds import _symmetric, column_sums
