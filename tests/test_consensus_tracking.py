@@ -244,6 +244,10 @@ def _runs(name, sets, seed, **extra):
     return consensus, central, still
 
 
+#: Seeds of the paper scenario: two in the quick suite, all six in the slow one.
+SEEDS = [0, 1, *(pytest.param(seed, marks=pytest.mark.slow) for seed in range(2, 6))]
+
+
 def _check_targets(consensus, central, still):
     assert consensus.failure == ""
     rmse = tracking_metrics(consensus)["rmse"]
@@ -253,7 +257,7 @@ def _check_targets(consensus, central, still):
     assert rmse <= STILL * stationary and per.max() <= STILL * stationary, (per, stationary)
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", SEEDS)
 def test_paper_scenario_on_a_path_with_3_rounds(seed):
     _check_targets(*_runs("paper-tracking", ["network.graph=path", "network.rounds_per_step=3"], seed))
 

@@ -248,7 +248,9 @@ def _settled(errors, tol=1e-6):
 @pytest.mark.parametrize("crashes", ["[]", pytest.param("[{agent = 4, step = 150, mode = \"kill\"}]",
                                                       marks=pytest.mark.slow)], ids=["loss", "loss-kill"])
 def test_under_loss_reference_and_vectorized_give_the_same_bits_and_counts_and_reach_the_optimum(crashes, setting):
-    base = [f"faults.crashes={crashes}", "control.steps=400", *setting]
+    # Without a crash both runs settle near step 120: 200 steps leave the check its room; the
+    # crash at step 150 needs the 400.
+    base = [f"faults.crashes={crashes}", f"control.steps={200 if crashes == '[]' else 400}", *setting]
     sc = load_scenario(KILL, [*base, "faults.loss=0.1"])
     ref, vec = run_reference(sc), run_vectorized(sc)
     assert ref.status == vec.status == "completed", (ref.reason, vec.reason)

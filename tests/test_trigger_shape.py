@@ -92,12 +92,14 @@ def test_the_vectorized_engine_gives_the_reference_bits(estimator, name, extra):
 def test_with_the_deadband_a_converged_swarm_falls_silent_and_without_it_keeps_sending():
     # A fixed trigger alone: the copies disagree by up to the trigger, the states drift by
     # sum_j w_ij (xhat_j - xhat_i) a round and cross it again, so messages go on for good.
+    # With the deadband the last message goes out near step 170: the last 200 of 600 steps are
+    # silent with room to spare.
     keys = ["network.estimator=flow", "network.trigger=1e-4"]
-    plain = run_vectorized(_scenario(*keys, steps=1500)).swarm.bytes_sent
-    banded = run_vectorized(_scenario(*keys, "network.deadband=1e-4", steps=1500))
+    plain = run_vectorized(_scenario(*keys, steps=600)).swarm.bytes_sent
+    banded = run_vectorized(_scenario(*keys, "network.deadband=1e-4", steps=600))
     last = banded.swarm.bytes_sent
-    assert plain[-1] - plain[1000] > 0
-    assert last[-1] - last[1000] == 0
+    assert plain[-1] - plain[400] > 0
+    assert last[-1] - last[400] == 0
     summary = build_summary(banded)
     assert summary["final"]["optimality_error"] < 1e-6
     assert (summary["network"]["deadband"], summary["network"]["trigger_initial"]) == (1e-4, 0.0)

@@ -14,8 +14,10 @@ from scenarios import list_shipped, load_scenario
 from scenarios.tracking_schema import tracking_spec
 
 SHIPPED = [name for name, _ in list_shipped()]
-#: Scenarios whose run takes over a second here: left to the whole suite (marked slow).
-HEAVY = {"study-ellipse-2d", "swarm-rgg-3d-n30"}
+#: Scenarios whose run takes over a second here: left to the whole suite (marked slow). The
+#: 60 s of consensus-tracking-cycle8 (over 2 s) are compared in the quick suite on their first
+#: 2 s, every sensor's filter bit for bit (tests/test_vectorized_consensus_tracking.py).
+HEAVY = {"study-ellipse-2d", "swarm-rgg-3d-n30", "consensus-tracking-cycle8"}
 
 
 def _swarm(sc, engine):
