@@ -13,6 +13,13 @@ import numpy as np
 
 from scenarios import validate
 
+def chi2_ppf(q, dof):
+    """``scipy.stats.chi2.ppf(q, dof)``; scipy.stats (half a second to import) is imported on first use."""
+    from scipy.stats import chi2
+
+    return chi2.ppf(q, dof)
+
+
 def require(available, reason):
     """Skip a test whose requirement is missing on a developer's machine; fail it in CI.
 

@@ -4,7 +4,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 
 from consensus.problem import local
 from consensus.tracking.fusion import run_consensus_tracking
@@ -20,6 +19,7 @@ from consensus.tracking.ranging import measure_range, noise_draws
 from consensus.tracking.central import Dac, Still, run_tracking, tracking_metrics
 from scenarios import load_scenario
 from scenarios.tracking_schema import tracking_spec
+from swarm_util import chi2_ppf
 
 SIGMA = 3.0
 TARGET = np.array([1.0, 2.0, 0.0])
@@ -193,7 +193,7 @@ def _static_nees(graph, s0, rounds, *, N=30, K=40, fuse=fuse_i, departures=None)
 
 def _band(N, dim=3):
     """The 95 % band of the mean of N independent chi-square(dim) NEES values."""
-    return chi2.ppf([0.025, 0.975], N * dim) / N
+    return chi2_ppf([0.025, 0.975], N * dim) / N
 
 
 def _double_counting(x, P, info, n):

@@ -4,8 +4,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from filterpy.kalman import ExtendedKalmanFilter
-from scipy.stats import chi2
 
 from consensus.estimators.dac import run_distributed
 from consensus.tracking.ekf import ekf_predict, ekf_step, ekf_update, nees, range_jacobian, ranges
@@ -25,6 +23,7 @@ from consensus.tracking.central import (
     tracking_history,
     true_optimality_error,
 )
+from swarm_util import chi2_ppf
 
 SIGMA = 3.0
 TARGET = np.array([1.0, 2.0, 3.0])
@@ -107,6 +106,8 @@ def test_range_jacobian_refuses_an_estimate_on_a_sensor():
 
 def test_pure_step_equals_a_persistent_filterpy_filter():
     """The wrapper keeps no state: a loop of ekf_step is filterpy's own filter, to 1e-12."""
+    from filterpy.kalman import ExtendedKalmanFilter  # with scipy.stats: half a second to import
+
     rng = np.random.default_rng(5)
     s = TETRA.copy()
     kf = ExtendedKalmanFilter(dim_x=3, dim_z=4)
@@ -164,7 +165,7 @@ def _static_runs(seeds, K, sigma_model=SIGMA, P0_scale=4.0):
 
 
 def _band(seeds, dim=3):
-    return chi2.ppf([0.025, 0.975], len(seeds) * dim) / len(seeds)
+    return chi2_ppf([0.025, 0.975], len(seeds) * dim) / len(seeds)
 
 
 def test_ekf_converges_on_a_static_target_with_consistent_covariance():

@@ -3,7 +3,6 @@ filters against theory and the central EKF."""
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 
 from consensus.network.graphs import build_graph
 from consensus.problem.law import Law
@@ -17,6 +16,7 @@ from consensus.tracking.weighted import CONSENSUS_KINDS, hybrid_fuse_i, weighted
 from consensus.vectorized import run_consensus_tracking as vectorized_run
 from scenarios import ScenarioError, load_scenario
 from agents.engines.reference_tracking import run_tracking_reference
+from swarm_util import chi2_ppf
 
 SIGMA = 3.0
 TARGET = np.array([1.0, 2.0, 0.0])
@@ -112,7 +112,7 @@ def _static_nees(kind, rounds, N=30, K=40):
 def test_every_sensors_filter_is_consistent_on_a_static_target(kind, rounds):
     # the mean of N independent chi-square(3) NEES values lies in its 95 % band for every sensor
     stats = _static_nees(kind, rounds)
-    lo, hi = chi2.ppf([0.025, 0.975], len(stats) * 3) / len(stats)
+    lo, hi = chi2_ppf([0.025, 0.975], len(stats) * 3) / len(stats)
     means = stats.mean(axis=0)
     assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
 

@@ -11,7 +11,6 @@ import functools
 import numpy as np
 import pytest
 from scipy.linalg import expm
-from scipy.stats import chi2
 
 from consensus.network.graphs import build_graph
 from consensus.problem.law import Law
@@ -23,6 +22,7 @@ from consensus.tracking.weighted import block_size
 from consensus.vectorized import run_consensus_tracking
 from scenarios import ScenarioError, load_scenario
 from scenarios.tracking_schema import lag_matched_noise
+from swarm_util import chi2_ppf
 
 CV = "constant_velocity"
 
@@ -170,7 +170,7 @@ def _monte_carlo(N, consensus):
 
 def test_the_central_ekf_is_consistent_on_a_constant_velocity_target():
     stats = _monte_carlo(40, consensus=False)
-    lo, hi = chi2.ppf([0.025, 0.975], 40 * 3) / 40
+    lo, hi = chi2_ppf([0.025, 0.975], 40 * 3) / 40
     means = stats.mean(axis=0)
     assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
 
@@ -182,7 +182,7 @@ def _consensus_stats():
 
 @pytest.mark.slow
 def test_the_default_consensus_filter_is_consistent_early_on_a_constant_velocity_target():
-    lo, hi = chi2.ppf([0.025, 0.975], 40 * 3) / 40
+    lo, hi = chi2_ppf([0.025, 0.975], 40 * 3) / 40
     means = _consensus_stats().mean(axis=0)[0]          # step 20
     assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
 
@@ -191,7 +191,7 @@ def test_the_default_consensus_filter_is_consistent_early_on_a_constant_velocity
 @pytest.mark.xfail(strict=True, reason="with a velocity state the dynamic averages' stale information makes the "
                                        "consensus filters overconfident later in the run (docs/tracking.md)")
 def test_the_default_consensus_filter_is_consistent_late_on_a_constant_velocity_target():
-    lo, hi = chi2.ppf([0.025, 0.975], 40 * 3) / 40
+    lo, hi = chi2_ppf([0.025, 0.975], 40 * 3) / 40
     means = _consensus_stats().mean(axis=0)[1]          # step 59
     assert ((lo < means) & (means < hi)).all(), (lo, means, hi)
 
@@ -227,7 +227,7 @@ def test_paper_tracking_is_nearer_consistency_with_the_velocity_state():
             m = rec["moving"]
             out.append((_mean_nees(m.estimate, m.P, m.truth), _rmse(m.estimate, m.truth)))
     cv, rw = np.array(cv), np.array(rw)
-    lo, hi = chi2.ppf([0.025, 0.975], 6 * 390 * 3) / (6 * 390)      # 6 runs x 390 steps, as if independent
+    lo, hi = chi2_ppf([0.025, 0.975], 6 * 390 * 3) / (6 * 390)      # 6 runs x 390 steps, as if independent
     assert rw[:, 0].mean() > hi
     assert abs(cv[:, 0].mean() - 3.0) < abs(rw[:, 0].mean() - 3.0) / 2
     assert (cv[:, 1] < rw[:, 1]).all()                                # a lower RMSE on every seed
@@ -250,6 +250,6 @@ def test_the_default_consensus_filter_keeps_its_rmse_targets_with_the_velocity_s
     if name == "consensus-tracking-cycle8":
         # every sensor's time-averaged NEES in the 95 % band of a consistent filter (590 steps x 3)
         K = len(own.t) - 10
-        lo, hi = chi2.ppf([0.025, 0.975], K * 3) / K
+        lo, hi = chi2_ppf([0.025, 0.975], K * 3) / K
         stats = [_mean_nees(own.sensor_estimate[:, i], own.sensor_P[:, i], own.truth) for i in range(sc.n)]
         assert lo < min(stats) and max(stats) < hi, (lo, stats, hi)

@@ -115,7 +115,10 @@ CLI_BAD = [
 
 
 @pytest.mark.parametrize("old, new, key", CLI_BAD, ids=["dt", "covariance", "motion", "estimate", "paper-2d"])
-def test_cli_exits_2_with_one_line_naming_the_key(tmp_path, old, new, key):
+def test_cli_exits_2_with_one_line_naming_the_key(tmp_path, capsys, old, new, key):
+    """The command line's ``main`` refuses every bad file in this interpreter; the first also
+    goes through the real ``swarm`` script (a subprocess)."""
+    from agents.cli import main
     from scenarios.loader import find_scenario
 
     text, _ = find_scenario("paper-tracking")
@@ -131,13 +134,16 @@ def test_cli_exits_2_with_one_line_naming_the_key(tmp_path, old, new, key):
         key = "tracking.motion: 'paper'"
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    proc = subprocess.run([swarm_script(), "run", str(path), "--engine", "reference", "--out", str(tmp_path / "o")],
-                          capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in proc.stderr
-    assert lines[0].startswith(f"swarm: error: {key}"), lines[0]
+    argv = ["run", str(path), "--engine", "reference", "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"swarm: error: {key}"), lines
     assert not (tmp_path / "o").exists()
+    if (old, new) == CLI_BAD[0][:2]:
+        proc = subprocess.run([swarm_script(), *argv], capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.strip().splitlines() == lines and "Traceback" not in proc.stderr
+        assert not (tmp_path / "o").exists()
 
 
 # ---------------------------------------------------------------- tracking.fusion

@@ -1,6 +1,7 @@
 """The compiled dac and flow steps (Numba) against the numpy passes and the reference: the same bits."""
 
 import dataclasses
+import importlib.util
 import subprocess
 import sys
 
@@ -20,7 +21,8 @@ from consensus.vectorized.dac import DacPlan, dac_start, dac_step
 from consensus.vectorized.compiled.fused_flow import flow_kernel_for
 from consensus.vectorized.network import consensus_matrix, edges_of
 
-pytest.importorskip("numba")
+#: Numba is imported by the first compiled run, not at collection (a fifth of a second).
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
 
 GRAPHS = [("cycle", {}), ("path", {}), ("grid", {}), ("random_geometric", {"radius": 0.6}),
           ("complete", {})]
