@@ -4,7 +4,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
 
 from consensus.problem import local
 from consensus.tracking.fusion import run_consensus_tracking
@@ -20,6 +19,7 @@ from consensus.tracking.ranging import measure_range, noise_draws
 from consensus.tracking.central import Dac, Still, run_tracking, tracking_metrics
 from scenarios import load_scenario
 from scenarios.tracking_schema import tracking_spec
+from swarm_util import chi2_ppf
 
 SIGMA = 3.0
 TARGET = np.array([1.0, 2.0, 0.0])
@@ -193,7 +193,7 @@ def _static_nees(graph, s0, rounds, *, N=30, K=40, fuse=fuse_i, departures=None)
 
 def _band(N, dim=3):
     """The 95 % band of the mean of N independent chi-square(dim) NEES values."""
-    return chi2.ppf([0.025, 0.975], N * dim) / N
+    return chi2_ppf([0.025, 0.975], N * dim) / N
 
 
 def _double_counting(x, P, info, n):
@@ -244,6 +244,10 @@ def _runs(name, sets, seed, **extra):
     return consensus, central, still
 
 
+#: Seeds of the paper scenario: two in the quick suite, all six in the slow one.
+SEEDS = [0, 1, *(pytest.param(seed, marks=pytest.mark.slow) for seed in range(2, 6))]
+
+
 def _check_targets(consensus, central, still):
     assert consensus.failure == ""
     rmse = tracking_metrics(consensus)["rmse"]
@@ -253,7 +257,7 @@ def _check_targets(consensus, central, still):
     assert rmse <= STILL * stationary and per.max() <= STILL * stationary, (per, stationary)
 
 
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", SEEDS)
 def test_paper_scenario_on_a_path_with_3_rounds(seed):
     _check_targets(*_runs("paper-tracking", ["network.graph=path", "network.rounds_per_step=3"], seed))
 
