@@ -32,8 +32,10 @@ __all__ = ["VerletLinks"]
 
 #: A rebuild happens once the two largest displacements reach this fraction of the margin.
 _SAFE = 1.0 - 1e-6
-#: Beyond that, the pairs of the sensors that moved most are checked directly, up to this many sensors.
-_FAST_MAX = 5000
+#: Beyond that, the pairs of the sensors that moved most are checked directly, up to this share of
+#: the sensors: a direct look costs about a microsecond a sensor it takes in, a rebuild about six
+#: a sensor of the swarm (n = 10,000), so past a tenth a few steps of looks cost a rebuild.
+_FAST_SHARE = 0.1
 
 
 class VerletLinks:
@@ -123,9 +125,9 @@ class VerletLinks:
         if self.moved < self.margin * _SAFE:
             return False
         # A pair left out can be within range only if both ends moved at least margin - (the most
-        # any moved): look at those pairs themselves (at most _FAST_MAX sensors, else rebuild).
+        # any moved): look at those pairs themselves (at most a share _FAST_SHARE of the sensors, else rebuild).
         fast = np.flatnonzero(moved >= self.margin * _SAFE - float(two[1]))
-        if len(fast) > _FAST_MAX or float(two[1]) >= self.margin * _SAFE:
+        if len(fast) > max(_FAST_SHARE * self.n, 2.0) or float(two[1]) >= self.margin * _SAFE:
             return True
         reach = self.outer * (1.0 + _SLACK) + _SLACK
         search = getattr(self.decide, "search", None)

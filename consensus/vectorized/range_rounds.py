@@ -74,6 +74,7 @@ class RangeRounds(BatchedRounds):
         self.deg_heard = self.degree[edges.col].copy()
         self.batch.forget(self)
         self._W, self._touched = None, []      # the compiled rounds' links (DacRows), the rows near a change
+        self._bearings = None                  # the fused step's bearings at the positions it wrote
 
     def _fast(self):
         return self.compiled and self.loss <= 0.0 and len(self.idx) == self.n and type(self.batch).__name__ in _EDGE_STATE
@@ -193,7 +194,10 @@ class RangeRounds(BatchedRounds):
         if not (range_rounds._symmetric(x) and range_rounds._symmetric(phi)):
             return None
         rows = self._rows()
-        return range_step.step(kernel, rows, self.edges, self.degree, range_rounds._recip(self.n), s, x, phi)
+        if self._bearings is None:
+            self._bearings = range_step.Bearings(self.n)
+        return range_step.step(kernel, rows, self.edges, self.degree, range_rounds._recip(self.n), s, x, phi,
+                               self._bearings)
 
 
 def _carried(old, kept, e_old):

@@ -259,9 +259,10 @@ def test_the_fused_dac_step_gives_the_numpy_bits_with_a_potential(monkeypatch):
               potential=Altitude(tuple(rng.uniform(-2.0, 2.0, 600))))
     calls = []
     step = range_step.step
-    monkeypatch.setattr(range_step, "step", lambda *a: calls.append(1) or step(*a))
+    # each call records whether it reuses the bearings the step before left (args: ..., s_old, x, phi_old, bearings)
+    monkeypatch.setattr(range_step, "step", lambda *a: calls.append(a[8].at(a[5])) or step(*a))
     fused = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator="dac", rounds_per_step=2)
-    assert len(calls) == 30                                     # every step took the one-pass move and round
+    assert calls == [False] + [True] * 29                       # every step took the one-pass move and round
     monkeypatch.setenv("SWARM_FUSED", "0")
     plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator="dac", rounds_per_step=2)
     assert len(calls) == 30 and fused.links.changes() == plain.links.changes() >= 50

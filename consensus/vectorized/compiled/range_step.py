@@ -21,13 +21,16 @@ __all__ = ["step_pass"]
 
 
 def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, indptr, count, near, degree, recip,
-              phi_old, s, phi, out, w):
+              phi_old, s, phi, out, w, have, g, rn_all):
     """Move every sensor and write round 0's ``x`` into ``out``; return ``(bad, range)`` as ``move_pass`` does.
 
     The arguments are :func:`~consensus.vectorized.compiled.fused_flow.move_pass`' (``s``,
     ``phi`` written) and :func:`~consensus.vectorized.compiled.range_rounds.dac_round_pass`'
     (``x`` the round's, ``phi_old`` the previous step's local terms, ``out`` written, ``w``
     room for a row's weights); every row of ``x`` and ``phi_old`` is a symmetric 3 x 3 matrix.
+    ``g`` (n, 3) and ``rn_all`` (n,): each sensor's bearing and range; read as those at
+    ``s_old`` when ``have`` (a pass that wrote ``s_old`` computed them, with the same
+    operations), and overwritten with those at ``s``.
     """
     n = s_old.shape[0]
     p0, p1, p2 = p[0], p[1], p[2]
@@ -37,16 +40,20 @@ def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, in
         tri[i, 0] = x[i, 0]; tri[i, 1] = x[i, 1]; tri[i, 2] = x[i, 2]
         tri[i, 3] = x[i, 4]; tri[i, 4] = x[i, 5]; tri[i, 5] = x[i, 8]
     for i in range(n):
-        r0 = s_old[i, 0] - p0
-        total = r0 * r0
-        r1 = s_old[i, 1] - p1
-        total = total + r1 * r1
-        r2 = s_old[i, 2] - p2
-        total = total + r2 * r2
-        rn = np.sqrt(total)
-        if not rn >= MIN_RANGE:
-            return 2 * i, rn
-        g0 = r0 / rn; g1 = r1 / rn; g2 = r2 / rn
+        if have:
+            rn = rn_all[i]
+            g0 = g[i, 0]; g1 = g[i, 1]; g2 = g[i, 2]
+        else:
+            r0 = s_old[i, 0] - p0
+            total = r0 * r0
+            r1 = s_old[i, 1] - p1
+            total = total + r1 * r1
+            r2 = s_old[i, 2] - p2
+            total = total + r2 * r2
+            rn = np.sqrt(total)
+            if not rn >= MIN_RANGE:
+                return 2 * i, rn
+            g0 = r0 / rn; g1 = r1 / rn; g2 = r2 / rn
         a0 = (n_f * x[i, 0]) * g0
         a0 = a0 + (n_f * x[i, 1]) * g1
         a0 = a0 + (n_f * x[i, 2]) * g2
@@ -87,6 +94,8 @@ def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, in
         if not rn >= MIN_RANGE:
             return 2 * i + 1, rn
         g0 = r0 / rn; g1 = r1 / rn; g2 = r2 / rn
+        g[i, 0] = g0; g[i, 1] = g1; g[i, 2] = g2
+        rn_all[i] = rn
         c = c2[i]
         q0 = c * (g0 * g0); q1 = c * (g0 * g1); q2 = c * (g0 * g2)
         q4 = c * (g1 * g1); q5 = c * (g1 * g2); q8 = c * (g2 * g2)
@@ -115,11 +124,32 @@ def step_pass(n_f, s_old, x, p, c2, kc, h, k_I, k_E, kind, params, altitudes, in
     return -1, 0.0
 
 
-def step(kernel, rows, edges, degree, recip, s_old, x, phi_old):
-    """Return ``(s, phi, x, bad, range)``: :func:`step_pass` with the law of ``kernel`` (a ``FlowKernel``) and ``rows`` (a ``DacRows``)."""
+class Bearings:
+    """The bearings and ranges :func:`step_pass` left at the positions it wrote (``s``), for the next step's pass."""
+
+    def __init__(self, n):
+        self.g, self.rn, self.s = np.empty((n, 3)), np.empty(n), None
+
+    def at(self, s_old):
+        """Return True when the bearings are those of ``s_old`` (the very array the last pass wrote)."""
+        return self.s is not None and self.s is s_old
+
+
+def step(kernel, rows, edges, degree, recip, s_old, x, phi_old, bearings=None):
+    """Return ``(s, phi, x, bad, range)``: :func:`step_pass` with the law of ``kernel`` (a ``FlowKernel``) and ``rows`` (a ``DacRows``).
+
+    ``bearings`` (a :class:`Bearings`): reused where they are those of ``s_old``, then left at ``s``.
+    """
     a, n = kernel.arrays, len(s_old)
     s, phi, out = np.empty_like(s_old), np.empty_like(x), np.empty_like(x)
+    if bearings is None:
+        bearings = Bearings(n)
+    have = bearings.at(s_old)
+    bearings.s = None
     bad, rn = fused.jitted(step_pass)(float(n), s_old, x, a.p, a.c2, a.kc, a.h, a.k_I, a.k_E, kernel.kind,
                                       kernel.params, kernel.altitudes, edges.indptr, rows.count, rows.near, degree,
-                                      recip, phi_old, s, phi, out, np.empty(int(rows.count.max(initial=0))))
+                                      recip, phi_old, s, phi, out, np.empty(int(rows.count.max(initial=0))),
+                                      have, bearings.g, bearings.rn)
+    if bad < 0:
+        bearings.s = s
     return s, phi, out, bad, rn
