@@ -20,6 +20,18 @@ def chi2_ppf(q, dof):
     return chi2.ppf(q, dof)
 
 
+def turns(first, second, ids=str):
+    """Parameters for every pair of ``first`` x ``second``, the pairs outside the quick suite marked slow.
+
+    The quick suite runs each of ``first`` once, the values of ``second`` taking turns (the
+    i-th of ``first`` with the (i mod len(second))-th of ``second``); the whole suite runs all.
+    """
+    import pytest
+
+    return [pytest.param(a, b, id=f"{a}-{ids(b)}", marks=() if i % len(second) == j else pytest.mark.slow)
+            for i, a in enumerate(first) for j, b in enumerate(second)]
+
+
 def require(available, reason):
     """Skip a test whose requirement is missing on a developer's machine; fail it in CI.
 

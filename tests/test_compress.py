@@ -52,8 +52,15 @@ def test_a_packed_message_is_the_header_and_the_bytes():
     assert msg.kind == wire.PACKED and msg.payload.tobytes() == data
 
 
-@pytest.mark.parametrize("name", QUICK)
-@pytest.mark.parametrize("trigger", [0.0, 0.01])
+def _sum_cases():
+    """Each compressor but quantize at one trigger in the quick suite (0 and 0.01 taking turns); all in the whole."""
+    for k, name in enumerate(COMPRESSORS):
+        for j, trigger in enumerate([0.0, 0.01]):
+            quick = (k + j) % 2 == 0 and not name.startswith("quantize")
+            yield pytest.param(name, trigger, id=f"{trigger}-{name}", marks=() if quick else pytest.mark.slow)
+
+
+@pytest.mark.parametrize("name, trigger", list(_sum_cases()))
 def test_the_sum_invariant_holds_over_hundreds_of_rounds(name, trigger):
     rng = np.random.default_rng(11)
     graph = nx.random_regular_graph(3, 10, seed=2)

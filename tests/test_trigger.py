@@ -14,7 +14,7 @@ from consensus.estimators.rounds import Rounds
 from consensus.estimators.sparse import SparseEstimator, moved
 from consensus.network.graphs import edges_of
 from scenarios import load_scenario
-from swarm_util import assert_refused, completed
+from swarm_util import assert_refused, completed, turns
 
 BASE = ["control.steps=80", "control.tolerance=0.0"]
 
@@ -30,8 +30,8 @@ def test_the_trigger_compares_the_infinity_norm_of_the_change_with_the_last_mess
     assert moved([1.0, -2.21], [1.0, -2.0], 0.1)             # 0.21 > 0.1 * 2
 
 
-@pytest.mark.parametrize("trigger", [1e-3, 0.05, 0.5])
-@pytest.mark.parametrize("robust", [False, True])
+#: Each trigger once in the quick suite (the plain and the robust form taking turns), all six in the whole suite.
+@pytest.mark.parametrize("trigger, robust", turns([1e-3, 0.05, 0.5], [False, True]))
 def test_the_sum_of_the_states_follows_the_sum_of_the_local_terms_over_hundreds_of_rounds(trigger, robust):
     rng = np.random.default_rng(7)
     graph = nx.random_regular_graph(3, 12, seed=1)
@@ -63,12 +63,13 @@ def test_trigger_zero_is_todays_run_bit_for_bit():
         assert np.array_equal(plain.swarm.bytes_sent, zero.swarm.bytes_sent)
 
 
-@pytest.mark.parametrize("estimator", ["dac", "flow"])
-@pytest.mark.parametrize("name, extra", [
-    ("swarm-ellipse-path-2d", []),
-    ("swarm-uav-ugv-ring-3d", []),
-    ("swarm-rgg-3d-n30", ["network.rounds_per_step=1"]),
-], ids=["path-2d", "ring-3d", "rgg-3d"])
+#: Each scenario on one estimator in the quick suite (dac and flow taking turns), on both in the whole suite.
+@pytest.mark.parametrize("name, extra, estimator", [
+    pytest.param(name, extra, estimator, id=f"{label}-{estimator}", marks=() if k % 2 == j else pytest.mark.slow)
+    for k, (label, name, extra) in enumerate([("path-2d", "swarm-ellipse-path-2d", []),
+                                              ("ring-3d", "swarm-uav-ugv-ring-3d", []),
+                                              ("rgg-3d", "swarm-rgg-3d-n30", ["network.rounds_per_step=1"])])
+    for j, estimator in enumerate(["dac", "flow"])])
 def test_the_vectorized_engine_gives_the_reference_bits(estimator, name, extra):
     sc = _scenario(f"network.estimator={estimator}", "network.trigger=0.01", *extra, name=name)
     ref, vec = run_reference(sc), run_vectorized(sc)

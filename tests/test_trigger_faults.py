@@ -19,7 +19,7 @@ from consensus.network.compress import parse_compress
 from consensus.network.graphs import edges_of
 from consensus.problem.placement import local_term
 from scenarios import load_scenario
-from swarm_util import assert_refused, completed
+from swarm_util import assert_refused, completed, turns
 
 #: The shipped crash scenario (a ring of ten in 3D, 4 rounds a step, agent 4 leaves at step 150).
 KILL = "faults-cycle10-kill"
@@ -70,8 +70,7 @@ def _rounds(estimator, *, leaves=None, loss=0.0, loss_until=None, steps=160, n=1
     return np.array(residuals), net
 
 
-@pytest.mark.parametrize("inner", [DAC, FLOW], ids=["dac", "flow"])
-@pytest.mark.parametrize("setting", sorted(SETTINGS))
+@pytest.mark.parametrize("setting, inner", turns(sorted(SETTINGS), [DAC, FLOW], ids=lambda e: e.name))
 def test_departures_keep_the_sum_of_the_states_over_the_survivors(inner, setting):
     # Three sensors leave at steps 40, 70 and 100: after every step sum_i x_i = sum_i phi_i over
     # those still in the run.
@@ -109,8 +108,7 @@ def _messages_of(alive, m):
     return np.concatenate([[0], np.cumsum(m * alive[1:].sum(axis=1))])
 
 
-@pytest.mark.parametrize("estimator", ["dac", "flow"])
-@pytest.mark.parametrize("setting", sorted(SETTINGS))
+@pytest.mark.parametrize("setting, estimator", turns(sorted(SETTINGS), ["flow", "dac"]))
 def test_a_crash_reference_and_vectorized_give_the_same_bits_and_counts(estimator, setting):
     # The shipped crash moved from step 150 to step 60 (KILL_AT): the same departure, in 90 steps.
     sc = load_scenario(KILL, [f"network.estimator={estimator}", f"control.steps={KILL_STEPS}", *SETTINGS[setting],
@@ -188,8 +186,8 @@ LOSSY = {
 }
 
 
-@pytest.mark.parametrize("form", sorted(LOSSY))
-@pytest.mark.parametrize("leaves", [None, {30: 3, 60: 8}], ids=["loss", "loss-and-departures"])
+@pytest.mark.parametrize("form, leaves", turns(sorted(LOSSY), [None, {30: 3, 60: 8}],
+                                                ids=lambda leaves: "loss" if leaves is None else "loss-and-departures"))
 def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_again(leaves, form):
     residuals, net = _rounds(LOSSY[form](), leaves=leaves, loss=0.2, loss_until=100)
     assert net.lost > 1000
@@ -204,7 +202,7 @@ def test_after_losses_stop_the_running_sums_agree_to_the_bit_and_the_sum_holds_a
           f"{residuals[100:].max():.1e} after it stopped ({net.lost} messages lost)")
 
 
-@pytest.mark.parametrize("codec", [None, "float16"])
+@pytest.mark.parametrize("codec", [None, pytest.param("float16", marks=pytest.mark.slow)])
 def test_the_increments_of_the_plain_sparse_form_stay_wrong_after_losses_stop(codec):
     # Why the form under loss exists: with the increments of consensus.estimators.sparse a lost
     # message leaves the two ends' flows (and, compressed, their copies) different for good.

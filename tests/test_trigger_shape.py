@@ -71,12 +71,15 @@ def test_absent_shape_keys_and_zeros_are_the_plain_trigger_bit_for_bit():
     assert np.array_equal(plain.swarm.bytes_sent, zeros.swarm.bytes_sent)
 
 
-@pytest.mark.parametrize("estimator", ["dac", "flow"])
-@pytest.mark.parametrize("name, extra", [
-    ("swarm-ellipse-path-2d", []),
-    ("swarm-uav-ugv-ring-3d", ["network.compress=\"float16\""]),
-    ("swarm-uav-ugv-ring-3d", ["network.rounds_per_step=2", "network.compress=\"quantize:8\""]),
-], ids=["path-2d", "ring-3d-float16", "ring-3d-two-rounds-quantize"])
+#: Each case on one estimator in the quick suite (dac and flow taking turns), on both in the whole suite.
+@pytest.mark.parametrize("name, extra, estimator", [
+    pytest.param(name, extra, estimator, id=f"{label}-{estimator}", marks=() if k % 2 == j else pytest.mark.slow)
+    for k, (label, name, extra) in enumerate([
+        ("path-2d", "swarm-ellipse-path-2d", []),
+        ("ring-3d-float16", "swarm-uav-ugv-ring-3d", ["network.compress=\"float16\""]),
+        ("ring-3d-two-rounds-quantize", "swarm-uav-ugv-ring-3d",
+         ["network.rounds_per_step=2", "network.compress=\"quantize:8\""])])
+    for j, estimator in enumerate(["dac", "flow"])])
 def test_the_vectorized_engine_gives_the_reference_bits(estimator, name, extra):
     sc = _scenario(f"network.estimator={estimator}", *SHAPED, *extra, name=name)
     ref, vec = run_reference(sc), run_vectorized(sc)
