@@ -43,7 +43,9 @@ def _same(ours, theirs):
 
 @pytest.mark.parametrize("estimator", ["dac", "flow"])
 @pytest.mark.parametrize("m", [1, 3])
-@pytest.mark.parametrize("kind", ["cycle", "path", "grid", "random_geometric", "complete"])
+@pytest.mark.parametrize("kind", ["cycle", pytest.param("path", marks=pytest.mark.slow),   # path, grid: sparse like
+                                  pytest.param("grid", marks=pytest.mark.slow),             # the cycle; whole suite
+                                  "random_geometric", "complete"])
 def test_every_sensor_filter_is_the_reference_bit_for_bit(kind, m, estimator):
     theirs, ours = _runs([f"network.estimator={estimator}", f"network.rounds_per_step={m}"], kind)
     assert theirs.failure == "" and len(theirs.t) == 20

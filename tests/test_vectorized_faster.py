@@ -13,7 +13,9 @@ from consensus.estimators.finite_time import run_finite_time
 from consensus.network.graphs import build_graph
 from scenarios import ScenarioError, load_scenario
 
-GRAPHS = ["cycle", "path", "grid", "random_geometric", "complete"]
+#: The path and the grid (more sparse graphs of even degrees, like the cycle) run in the whole suite.
+GRAPHS = ["cycle", pytest.param("path", marks=pytest.mark.slow), pytest.param("grid", marks=pytest.mark.slow),
+          "random_geometric", "complete"]
 STEPS = 30
 
 

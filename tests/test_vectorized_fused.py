@@ -24,8 +24,9 @@ from consensus.vectorized.network import consensus_matrix, edges_of
 #: Numba is imported by the first compiled run, not at collection (a fifth of a second).
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None, reason="numba is not installed")
 
-GRAPHS = [("cycle", {}), ("path", {}), ("grid", {}), ("random_geometric", {"radius": 0.6}),
-          ("complete", {})]
+#: The path and the grid (more sparse graphs of even degrees, like the cycle) run in the whole suite.
+GRAPHS = [("cycle", {}), pytest.param("path", {}, marks=pytest.mark.slow),
+          pytest.param("grid", {}, marks=pytest.mark.slow), ("random_geometric", {"radius": 0.6}), ("complete", {})]
 
 
 def _law(n, d, potential, seed, *, unit_c=False, k_I=1.0, h=0.05):

@@ -10,8 +10,10 @@ from consensus.vectorized.batched_runs import run_accelerated
 from consensus.vectorized.runs import run_distributed
 from scenarios.loader import load_scenario
 
-GRAPHS = [("cycle", 10), ("cycle", 100), ("path", 100), ("grid", 12), ("grid", 100), ("random_geometric", 20),
-          ("random_geometric", 100), ("star", 7), ("complete", 6)]
+#: The grid and the random geometric graph of 100 (the same kinds are checked at 12 and 20) run in the whole suite.
+GRAPHS = [("cycle", 10), ("cycle", 100), ("path", 100), ("grid", 12), pytest.param("grid", 100, marks=pytest.mark.slow),
+          ("random_geometric", 20), pytest.param("random_geometric", 100, marks=pytest.mark.slow), ("star", 7),
+          ("complete", 6)]
 
 
 @pytest.mark.parametrize("kind, n", GRAPHS)
