@@ -18,6 +18,10 @@ SHIPPED = [name for name, _ in list_shipped()]
 #: 60 s of consensus-tracking-cycle8 (over 2 s) are compared in the quick suite on their first
 #: 2 s, every sensor's filter bit for bit (tests/test_vectorized_consensus_tracking.py).
 HEAVY = {"study-ellipse-2d", "swarm-rgg-3d-n30", "consensus-tracking-cycle8"}
+#: Scenarios that the quick suite compares on both engines already, as shipped or on their
+#: first 200-700 steps (tests/test_vectorized_engine.py): whole suite only.
+ENGINE_CASES = {"faults-cycle8-loss", "faults-cycle10-kill", "swarm-uav-ugv-ring-3d", "fig4b-ellipse-2d-n3",
+                "fig5b-altitude-3d-n4", "paper-tracking"}
 
 
 def _swarm(sc, engine):
@@ -74,8 +78,8 @@ def _steps_to(history, threshold=1e-6):
     return int(below[0]) if below.size else None
 
 
-@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name in HEAVY else name
-                                  for name in SHIPPED])
+@pytest.mark.parametrize("name", [pytest.param(name, marks=pytest.mark.slow) if name in HEAVY | ENGINE_CASES
+                                  else name for name in SHIPPED])
 def test_shipped_scenario_ends_as_on_the_reference(name):
     sc = load_scenario(name)
     if sc.links == "range":
