@@ -130,20 +130,23 @@ def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     from consensus.vectorized.compiled.range_decide import Watch
 
     # brute force and k-d tree candidates with the numpy decision; the compiled search and watch list
+    # (the numpy decision and the watch list follow one trajectory against one plain RangeLinks)
     rebuilds, kept = 0, 0
-    for n, r, h, margin, decide in ((200, 1.5, 0.3, 0.3, None), (2500, 0.9, 0.0, 0.1, None),
-                                    (2500, 0.9, 0.2, 0.3, Watch), (2500, 0.9, 0.0, 0.1, Watch)):
+    for n, r, h, margin, decides in ((200, 1.5, 0.3, 0.3, [None]), (2500, 0.9, 0.0, 0.1, [None, Watch]),
+                                     (2500, 0.9, 0.2, 0.3, [Watch])):
         s = rng.uniform(0, 6, (n, 3))
-        verlet = VerletLinks(s, r, h, margin=margin, decide=decide and decide(n))
+        verlets = [VerletLinks(s, r, h, margin=margin, decide=decide and decide(n)) for decide in decides]
         plain = RangeLinks(s, r, h)
         for _ in range(40):
             s = s + rng.normal(0, 0.01, (n, 3))
-            verlet.advance(s)
             plain.advance(s)
-            assert np.array_equal(verlet.pairs, plain.pairs)
-        assert verlet.rebuilds < 30 and verlet.changes == plain.changes > 100
-        assert (verlet.edges_min, verlet.edges_max) == (plain.edges_min, plain.edges_max)
-        rebuilds, kept = rebuilds + verlet.rebuilds, kept + verlet.kept
+            for verlet in verlets:
+                verlet.advance(s)
+                assert np.array_equal(verlet.pairs, plain.pairs)
+        for verlet in verlets:
+            assert verlet.rebuilds < 30 and verlet.changes == plain.changes > 100
+            assert (verlet.edges_min, verlet.edges_max) == (plain.edges_min, plain.edges_max)
+            rebuilds, kept = rebuilds + verlet.rebuilds, kept + verlet.kept
     assert rebuilds >= 3 and kept >= 10   # both ways of going on: a new search, a direct look
 
 
