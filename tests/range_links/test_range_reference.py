@@ -231,7 +231,8 @@ def test_links_that_come_up_reach_an_optimum_as_the_fixed_path_does():
     assert math.isclose(ranged.swarm.objective[-1], fixed.swarm.objective[-1], rel_tol=1e-9)
 
 
-@pytest.mark.parametrize("name", ["swarm-star-ellipse-2d-n7", "faults-cycle8-loss"])
+#: The star without faults runs in the whole suite; the ring with lost messages in both.
+@pytest.mark.parametrize("name", [pytest.param("swarm-star-ellipse-2d-n7", marks=pytest.mark.slow), "faults-cycle8-loss"])
 def test_fixed_links_keep_every_bit(name):
     plain = run_reference(load_scenario(name))
     fixed = run_reference(load_scenario(name, ['network.links="fixed"']))

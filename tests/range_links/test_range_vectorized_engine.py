@@ -42,12 +42,13 @@ def test_a_crash_loss_and_a_split_as_the_reference_engine():
     assert vec.status == "failed" and vec.reason.startswith("the range graph split at step ")
 
 
-@pytest.mark.parametrize("estimator", ["dac", "flow"])
+@pytest.mark.parametrize("estimator", ["dac", pytest.param("flow", marks=pytest.mark.slow)])  # flow: whole suite
 def test_the_spacing_filter_on_the_vectorized_engine_is_the_reference_s(estimator):
     from test_range_reference import moving_swarm
 
-    # radius 2: without the filter this swarm splits (test_a_crash_loss_and_a_split_as_the_reference_engine)
-    ref, vec = _engines(moving_swarm(estimator, radius=2.0, keep_connected=True, steps=300))
+    # radius 2: without the filter this swarm splits (test_a_crash_loss_and_a_split_as_the_reference_engine),
+    # at step 8-10; 150 steps hold every link change of 300 steps but one (dac 166 of 167, flow 224 of 224)
+    ref, vec = _engines(moving_swarm(estimator, radius=2.0, keep_connected=True, steps=150))
     assert ref.status == vec.status == "completed", (ref.reason, vec.reason)
     a, b = ref.swarm, vec.swarm
     assert np.array_equal(a.positions, b.positions) and np.array_equal(a.G_hat, b.G_hat)

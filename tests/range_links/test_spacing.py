@@ -66,7 +66,7 @@ TRIALS = [250, pytest.param(1000, marks=pytest.mark.slow)]
 
 
 @pytest.mark.parametrize("trials", TRIALS)
-@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_random_swarms_stay_connected_and_apart(dim, trials):
     rng = np.random.default_rng(11 + dim + trials)
     radius, hysteresis, d_s = 1.0, 0.3, 0.25
