@@ -244,8 +244,8 @@ def _runs(name, sets, seed, **extra):
     return consensus, central, still
 
 
-#: Seeds of the paper scenario: two in the quick suite, all six in the slow one.
-SEEDS = [0, 1, *(pytest.param(seed, marks=pytest.mark.slow) for seed in range(2, 6))]
+#: Seeds of the paper scenario: one in the quick suite, all six in the slow one.
+SEEDS = [0, *(pytest.param(seed, marks=pytest.mark.slow) for seed in range(1, 6))]
 
 
 def _check_targets(consensus, central, still):

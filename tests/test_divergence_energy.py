@@ -9,6 +9,7 @@ found here from the law's own measures of an uncut run, not from the detector.
 import numpy as np
 import pytest
 
+from agents.cli import main
 from agents.engines.reference import run_distributed_reference, run_reference
 from agents.engines.vectorized import run_vectorized
 from consensus.problem.bounds import lower_bound
@@ -111,13 +112,17 @@ def test_every_estimator_fails_the_overflowing_command_alike_on_both_in_process_
     assert np.allclose(ref.swarm.positions, vec.swarm.positions, rtol=1e-12, atol=0)
 
 
-def test_animate_refuses_a_run_that_kept_only_its_start(tmp_path):
+def test_animate_refuses_a_run_that_kept_only_its_start(tmp_path, capsys):
+    # In this interpreter: tests/test_cli.py runs a diverging run and tests/test_view_commands.py
+    # a refused view command through the real script.
     out = tmp_path / "run"
-    done = swarm("run", "fig4b-ellipse-2d-n3", "--set", "control.step=1e5", "--engine", "reference",
-                 "--out", out, "--no-plots", "--quiet")
-    assert done.returncode == 1 and read_summary(out)["steps"] == 0, done.stdout
-    anim = swarm("animate", out, "--out", tmp_path / "one.gif")
-    assert anim.returncode == 1 and "only its initial placement" in anim.stderr, anim.stderr
+    done = main(["run", "fig4b-ellipse-2d-n3", "--set", "control.step=1e5", "--engine", "reference",
+                 "--out", str(out), "--no-plots", "--quiet"])
+    assert done == 1 and read_summary(out)["steps"] == 0, capsys.readouterr()
+    capsys.readouterr()
+    assert main(["animate", str(out), "--out", str(tmp_path / "one.gif")]) == 1
+    err = capsys.readouterr().err
+    assert "only its initial placement" in err, err
     assert not (tmp_path / "one.gif").exists()
 
 

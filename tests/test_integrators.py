@@ -28,7 +28,7 @@ def _reference_end(name):
     return _end(load_scenario(name), T / 1024, "rk4")
 
 
-@pytest.mark.parametrize("name", ["fig4b-ellipse-2d-n3", "fig5a-altitude-3d-n3"])
+@pytest.mark.parametrize("name", ["fig4b-ellipse-2d-n3", pytest.param("fig5a-altitude-3d-n3", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("integrator, ratio", [pytest.param("euler", 2.0, marks=pytest.mark.slow), ("rk4", 16.0)])
 def test_halving_h_divides_the_global_error_by_2_to_the_order(name, integrator, ratio):
     sc = load_scenario(name)

@@ -80,7 +80,7 @@ def test_record_of_fig4b_has_the_folders_positions_and_figures(tmp_path):
     assert all(f["consensus_error"] is None and f.get("bytes") is None for f in figures)  # all-to-all: no rounds
 
 
-@pytest.mark.parametrize("engine", ["reference", "vectorized"])
+@pytest.mark.parametrize("engine", ["reference", pytest.param("vectorized", marks=pytest.mark.slow)])
 def test_export_of_a_networked_folder_draws_the_runs_links(tmp_path, engine):
     out = tmp_path / "run"
     proc = swarm("run", "swarm-star-ellipse-2d-n7", "--engine", engine, "--set", "control.steps=30",

@@ -13,17 +13,31 @@ from agents.results.runresult import TrackingRunResult
 from scenarios import load_scenario
 from swarm_util import swarm_script
 
-SEEDS = range(6)
+#: Seeds of the paper's comparison: three in the quick suite, all six in the whole suite.
+SEEDS = [pytest.param(range(3), id="seeds-0-2"), pytest.param(range(6), id="seeds-0-5", marks=pytest.mark.slow)]
 #: Moving sensors must beat stationary ones by at least this fraction of the RMSE.
 MARGIN = 0.3
 
 
+_RUNS = {}
+
+
+def _paper_runs(seeds):
+    """The paper's tracking runs of ``seeds``, each run once in this module."""
+    for seed in seeds:
+        if seed not in _RUNS:
+            _RUNS[seed] = run_reference(load_scenario("paper-tracking", [f"seed={seed}"]))
+    return {seed: _RUNS[seed] for seed in seeds}
+
+
 @pytest.fixture(scope="module")
 def paper_runs():
-    return {seed: run_reference(load_scenario("paper-tracking", [f"seed={seed}"])) for seed in SEEDS}
+    return _paper_runs(range(2))
 
 
-def test_moving_sensors_track_better_than_stationary_ones(paper_runs):
+@pytest.mark.parametrize("seeds", SEEDS)
+def test_moving_sensors_track_better_than_stationary_ones(seeds):
+    paper_runs = _paper_runs(seeds)
     moving = np.array([r.extra["tracking"]["moving"]["rmse"] for r in paper_runs.values()])
     still = np.array([r.extra["tracking"]["stationary"]["rmse"] for r in paper_runs.values()])
     assert all(r.status == "completed" for r in paper_runs.values())
@@ -35,8 +49,10 @@ def test_moving_sensors_track_better_than_stationary_ones(paper_runs):
     assert max(opt_m) < 0.5 * min(opt_s)
 
 
-def test_moving_sensors_approach_right_angles_at_the_true_target(paper_runs):
+@pytest.mark.parametrize("seeds", SEEDS)
+def test_moving_sensors_approach_right_angles_at_the_true_target(seeds):
     """The paper's Fig. 7: three sensors try to subtend 90 deg pairwise at the target."""
+    paper_runs = _paper_runs(seeds)
     angles = np.array([r.extra["tracking"]["moving"]["final_angles_deg"] for r in paper_runs.values()])
     still = np.array([r.extra["tracking"]["stationary"]["final_angles_deg"] for r in paper_runs.values()])
     assert np.abs(angles - 90.0).mean() < 20.0
