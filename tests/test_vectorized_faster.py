@@ -108,7 +108,8 @@ def test_the_tolerance_stops_at_the_reference_step():
 
 @pytest.mark.parametrize("name, sets", [
     ("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated"]),
-    ("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated", "network.weights=optimal", "network.rounds_per_step=1"]),
+    pytest.param("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated", "network.weights=optimal",   # as on the
+                                           "network.rounds_per_step=1"], marks=pytest.mark.slow),     # path below
     ("swarm-uav-ugv-ring-3d", ["network.estimator=finite_time", "network.rounds_per_step=5"]),
     ("swarm-uav-ugv-ring-3d", ["network.estimator=dac", "network.weights=optimal"]),
     ("swarm-grid-3d-n12", ["network.estimator=accelerated", "network.rounds_per_step=1"]),

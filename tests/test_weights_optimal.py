@@ -93,7 +93,8 @@ def _grid_search(edges, n, low=-0.3, high=1.0, steps=7, levels=9):
 @pytest.mark.parametrize("edges, n", [
     (((0, 1), (0, 2), (1, 2), (2, 3)), 4),              # paw: triangle and a pendant
     (((0, 1), (1, 2), (2, 3), (0, 3), (3, 4)), 5),      # banner: square and a pendant
-    (((0, 1), (0, 2), (0, 3), (1, 2), (3, 4)), 5),      # triangle with a tail, a leaf on the hub
+    pytest.param(((0, 1), (0, 2), (0, 3), (1, 2), (3, 4)), 5,  # triangle with a tail, a leaf on the hub
+                 marks=pytest.mark.slow),
 ])
 def test_sdp_beats_a_brute_force_search_on_small_graphs(edges, n):
     ow = optimal_weights(edges, n)
