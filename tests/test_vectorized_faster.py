@@ -13,7 +13,9 @@ from consensus.estimators.finite_time import run_finite_time
 from consensus.network.graphs import build_graph
 from scenarios import ScenarioError, load_scenario
 
-GRAPHS = ["cycle", "path", "grid", "random_geometric", "complete"]
+#: The path and the grid (more sparse graphs of even degrees, like the cycle) run in the whole suite.
+GRAPHS = ["cycle", pytest.param("path", marks=pytest.mark.slow), pytest.param("grid", marks=pytest.mark.slow),
+          "random_geometric", "complete"]
 STEPS = 30
 
 
@@ -106,7 +108,8 @@ def test_the_tolerance_stops_at_the_reference_step():
 
 @pytest.mark.parametrize("name, sets", [
     ("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated"]),
-    ("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated", "network.weights=optimal", "network.rounds_per_step=1"]),
+    pytest.param("swarm-uav-ugv-ring-3d", ["network.estimator=accelerated", "network.weights=optimal",   # as on the
+                                           "network.rounds_per_step=1"], marks=pytest.mark.slow),     # path below
     ("swarm-uav-ugv-ring-3d", ["network.estimator=finite_time", "network.rounds_per_step=5"]),
     ("swarm-uav-ugv-ring-3d", ["network.estimator=dac", "network.weights=optimal"]),
     ("swarm-grid-3d-n12", ["network.estimator=accelerated", "network.rounds_per_step=1"]),
