@@ -149,3 +149,40 @@ def test_departures_follow_the_neighbours_tokens_until_the_start_then_every_agen
     declared[0][1](_token(keys, 2, put))              # ... and a new process is alive again
     every(_token(keys, 2, delete))                    # the old token's removal on the other one: not counted twice
     assert deps.gone(2) and deps.alive_again(2)
+
+
+def test_nudges_during_the_done_grace_do_not_start_a_grace_of_their_own(monkeypatch):
+    """A token that goes after step 0 waits DONE_GRACE_S for its DONE, then departs, however often
+    a nudge (the launcher's GONE notice every 0.25 s, another token) wakes the monitor meanwhile.
+
+    Every poll of the wait here handles a nudge, as the wake of a notice does: a nudge that
+    began a grace of its own inside the wait would nest without end (RecursionError here;
+    in a run, the monitor waited until its no-telemetry timeout failed the run).
+    """
+    import agents.monitor.monitor as monitor_module
+    from agents.monitor.monitor import Monitor
+
+    monkeypatch.setattr(monitor_module, "DONE_GRACE_S", 0.05)
+    sc = _ring()
+    plan = plan_run(sc)
+    mon = Monitor.__new__(Monitor)
+    mon.faults, mon.collector = FaultWatch(sc, plan), Collector(sc, plan)
+    for i in range(sc.n):
+        assert _report(mon.collector, sc, i, 0, 1) is None
+    assert mon.collector.update() == 0 and mon.collector.complete == 0     # step 0 done: the run started
+    mon.launcher_pid, mon.interrupted, mon.fusion, mon._rejoin_news = None, False, None, {}
+    mon._silence_started, mon._in_grace, mon.started = False, False, True
+    mon.done, mon.left = set(), {3}
+    mon.faults.token_lost(3)
+    polls = []
+
+    def poll(period_s):
+        polls.append(period_s)
+        time.sleep(period_s)
+        mon._check_flags()              # the nudge of a notice, handled inside the wait
+
+    mon._poll = poll
+    t0 = time.monotonic()
+    mon._check_flags()
+    assert list(mon.faults.departed) == [3] and mon.faults.departed[3]["last_step"] == 0
+    assert len(polls) >= 2 and time.monotonic() - t0 < 30.0   # one grace, not one per nudge

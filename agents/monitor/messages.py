@@ -123,8 +123,9 @@ class MessagesMixin:
         if self.range_watch is not None:
             self.follow_links()
         now = time.monotonic()
-        if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps:
-            self._last_progress = now
+        # The first complete step always goes out: the launcher stops its GONE notices on it.
+        if now - self._last_progress > PROGRESS_PERIOD_S or complete == self.collector.steps or not self._run_told:
+            self._last_progress, self._run_told = now, True
             self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, complete, -1, 0))
             self._check_launcher()
         if self.live is not None:

@@ -71,6 +71,8 @@ class Monitor(MessagesMixin):
         self.range_watch = RangeWatch(plan) if plan.moving_links else None
         self.collector.links = self.range_watch
         self._silence_started = self._diverging = False
+        #: True while _check_flags waits out DONE_GRACE_S for the DONE of agents whose token went.
+        self._in_grace = False
         self._fingerprint = fingerprint(scenario.resolved)
         self.ready, self.alive, self.left, self.done = set(), set(), set(), set()
         #: Agents whose handshake HELLO was seen (start-up only: who came up at all).
@@ -98,6 +100,8 @@ class Monitor(MessagesMixin):
         self._wake_key = keys.telemetry("monitor")
         self._token = session.liveliness().declare_token(keys.monitor_alive)
         self._last_progress = 0.0
+        #: Whether a PROGRESS of a complete step (the run has started) went out yet.
+        self._run_told = False
         #: The EKF of a central-fusion tracking run (its own thread on this session), or None.
         self.fusion = None
         if plan.tracking and not plan.consensus_fusion:
@@ -253,17 +257,24 @@ class Monitor(MessagesMixin):
             raise KeyboardInterrupt
         if self.fusion is not None and self.fusion.failure:
             raise RunFailed(self.fusion.failure)
-        if self.left - self.done - set(self.faults.departed) and not self._silence_started:
+        if self.left - self.done - set(self.faults.departed) and not self._silence_started and not self._in_grace:
             if self.collector.complete < 0 and self.faults.tolerant:
                 if self.started:  # after START, before step 0: nobody is done yet
                     failure = self.faults.depart(sorted(self.left - set(self.faults.departed)), self.collector)
                     if failure:
                         raise RunFailed(failure)
                 return  # before START: wait_ready decides the set of starters
-            # A DONE may trail the token's removal, by more on a crowded machine.
+            # A DONE may trail the token's removal, by more on a crowded machine. A nudge
+            # handled in this wait (a GONE notice every NOTICE_PERIOD_S, another token) looks
+            # at the flags again but must not start a grace of its own inside this one: that
+            # wait would never end while the nudges keep coming.
             end = time.monotonic() + DONE_GRACE_S
-            while self.left - self.done - set(self.faults.departed) and time.monotonic() < end:
-                self._poll(0.02)
+            self._in_grace = True
+            try:
+                while self.left - self.done - set(self.faults.departed) and time.monotonic() < end:
+                    self._poll(0.02)
+            finally:
+                self._in_grace = False
             gone = sorted(self.left - self.done - set(self.faults.departed))
             if gone and self.collector.complete < 0:
                 raise RunFailed(f"{agent_ids(gone)} left the run before it started")
