@@ -186,3 +186,35 @@ def test_nudges_during_the_done_grace_do_not_start_a_grace_of_their_own(monkeypa
     mon._check_flags()
     assert list(mon.faults.departed) == [3] and mon.faults.departed[3]["last_step"] == 0
     assert len(polls) >= 2 and time.monotonic() - t0 < 30.0   # one grace, not one per nudge
+
+
+def test_an_agent_that_leaves_before_step_0_is_named_to_every_agent():
+    """After START and before step 0 is complete the monitor departs an agent whose token went
+    and publishes GONE naming it; an agent's link counts it out of the run on that notice
+    (a non-neighbour follows the tokens only from START on: it may have missed the removal)."""
+    from agents.monitor.monitor import Monitor
+    from agents.transport.robust_link import RobustLink
+
+    sc = _ring()
+    plan = plan_run(sc)
+    mon = Monitor.__new__(Monitor)
+    mon.faults, mon.collector = FaultWatch(sc, plan), Collector(sc, plan)
+    mon.launcher_pid, mon.interrupted, mon.fusion, mon._rejoin_news = None, False, None, {}
+    mon._silence_started, mon._in_grace, mon.started = False, False, True
+    mon.done, mon.left = set(), {3}
+    sent = []
+    mon._send = lambda kind, payload=(), step=-1: sent.append((kind, list(payload)))
+    mon._check_flags()
+    assert list(mon.faults.departed) == [3] and mon.faults.departed[3]["never_started"]
+    assert sent == [(wire.GONE, [3.0])]
+    mon._check_flags()
+    assert sent == [(wire.GONE, [3.0])]                  # once: 3 is departed now
+
+    keys = wire.Keys("t2")
+    link = RobustLink.__new__(RobustLink)
+    link.i, link.n, link.drops, link.gone_notices = 0, sc.n, dict.fromkeys(wire.DROP_REASONS, 0), set()
+    link.departures = Departures(_Session(), keys, 0, sc.n, link.drops, lambda: None, watch=[1, 4])
+    link._control_message(wire.Message(wire.GONE, wire.LAUNCHER, -1, -1, 0, -1, np.array([2.0])))
+    assert link.departures.departed() == set() and link.gone_notices == {2}   # the launcher's: start-up only
+    link._control_message(wire.Message(wire.GONE, wire.MONITOR, -1, -1, 0, -1, np.array([3.0, 0.0, 9.0])))
+    assert link.departures.departed() == {3}             # not itself, not an id outside the run

@@ -174,7 +174,7 @@ class Monitor(MessagesMixin):
             self.watchdog.post()
         elif msg.sender not in (wire.MONITOR, wire.LAUNCHER):
             self.drops["unknown_sender"] += 1
-        elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END):
+        elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END, wire.GONE):
             self.drops["unexpected"] += 1  # not one of this monitor's own messages
 
     # -- phases --------------------------------------------------------------------
@@ -260,9 +260,11 @@ class Monitor(MessagesMixin):
         if self.left - self.done - set(self.faults.departed) and not self._silence_started and not self._in_grace:
             if self.collector.complete < 0 and self.faults.tolerant:
                 if self.started:  # after START, before step 0: nobody is done yet
-                    failure = self.faults.depart(sorted(self.left - set(self.faults.departed)), self.collector)
+                    gone = sorted(self.left - set(self.faults.departed))
+                    failure = self.faults.depart(gone, self.collector)
                     if failure:
                         raise RunFailed(failure)
+                    self._tell_departed(gone)
                 return  # before START: wait_ready decides the set of starters
             # A DONE may trail the token's removal, by more on a crowded machine. A nudge
             # handled in this wait (a GONE notice every NOTICE_PERIOD_S, another token) looks
@@ -281,6 +283,19 @@ class Monitor(MessagesMixin):
             failure = self.faults.depart(gone, self.collector) if gone else None
             if failure:
                 raise RunFailed(failure)
+
+    def _tell_departed(self, gone):
+        """Publish GONE naming the agents that left after START, before step 0 was complete.
+
+        An agent follows the tokens of its non-neighbours only from START on, so a death
+        between the READY that START waited for and that subscription reaches no one but the
+        neighbours and this monitor (whose token subscriber is older than every token): the
+        notice makes every agent count it out of ``n_alive``. Only then: a later departure
+        reaches every agent's own subscriber, and a notice of it could come after a new
+        process of that agent had rejoined.
+        """
+        if gone:
+            self._send(wire.GONE, [float(j) for j in gone])
 
 
     def _send(self, kind, payload=(), step=-1):

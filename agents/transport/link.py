@@ -245,6 +245,9 @@ class SensorLink(SendMixin, StartupMixin, TelemetryMixin):
             raise WaitTimeout(f"sensor {self.i}: {waiting_for} within "
                               f"network.timeout_s = {self.watchdog.timeout_s:g} s")
 
+    def departed_notice(self, ids):
+        """The monitor's GONE: the run goes on without ``ids`` (a zenoh callback; a run without departures ignores it)."""
+
     def remove_neighbour(self, j):
         """Stop waiting for neighbour ``j`` (it left the run): the neighbour set can shrink.
 
@@ -279,6 +282,8 @@ class SensorLink(SendMixin, StartupMixin, TelemetryMixin):
             self._news.set()
         elif msg.kind == wire.GONE and msg.sender == wire.LAUNCHER:
             self.gone_notices.update(int(v) for v in msg.payload if 0 <= v < self.n)
+        elif msg.kind == wire.GONE:     # the monitor: agents the run goes on without
+            self.departed_notice({int(v) for v in msg.payload if 0 <= v < self.n} - {self.i})
         elif msg.kind == wire.STOP:
             self.stop_requested = True
         elif msg.kind == wire.ABORT:

@@ -124,6 +124,15 @@ class RobustLink(RejoinMixin, SensorLink):
             if j in self._subs:
                 self.remove_neighbour(j)
 
+    def departed_notice(self, ids):
+        """Count ``ids`` out of the run (the monitor's GONE; a zenoh callback: it only records).
+
+        The tokens of non-neighbours are followed only from START on: one that went between
+        the READY that START waited for and that subscription is known from this notice.
+        """
+        for j in ids:
+            self.departures.mark(j)
+
     # -- sending -------------------------------------------------------------------
     def send(self, step, rnd, x):
         """Publish a round message, after the injected delay if any; ``{j: A_ij}`` as a flow payload."""
@@ -278,7 +287,7 @@ class RobustLink(RejoinMixin, SensorLink):
     def _control_message(self, msg):
         # From the zenoh callback: count what the base class ignores, then let it act.
         if ((msg.sender == wire.MONITOR and msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END,
-                                                             wire.REPLAY))
+                                                             wire.REPLAY, wire.GONE))
                 or (msg.sender == wire.LAUNCHER and msg.kind not in (wire.ABORT, wire.GONE))):
             self.drops["unexpected"] += 1
             return

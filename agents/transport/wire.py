@@ -74,8 +74,9 @@ DIVERGED = 13
 KINDS[DIVERGED] = "diverged"
 #: What stopped being finite, by the code a DIVERGED message carries.
 DIVERGED_WHAT = ("the positions stopped being finite", "the estimates G_hat stopped being finite")
-#: GONE (launcher, on ``control``): the agents in the payload died before they could hold a
-#: token (a START's payload, from the monitor, lists the agents the run starts without).
+#: GONE (on ``control``): from the launcher, the agents in the payload died before they could
+#: hold a token; from the monitor, they left after START, before step 0 was complete (a
+#: START's payload lists the agents the run starts without).
 GONE = 14
 #: REPLAY (a monitor that replaced a dead one, on ``control``; ``step`` is its nonce): every
 #: agent publishes again all the telemetry it has sent, once per nonce.
