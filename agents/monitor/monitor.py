@@ -1,4 +1,4 @@
-"""The monitor's Zenoh side and the phases of a run: ready, start, collect, end.
+"""The monitor's Zenoh side and the phases of a run: ready, start (:mod:`agents.monitor.startup`), collect, end.
 
 It declares its subscribers (all agents' telemetry, the liveliness tokens, control)
 and its own token ``alive/monitor``; waits until all n agents are alive and READY;
@@ -34,22 +34,18 @@ import zenoh
 
 from agents.monitor.collector import Collector
 from agents.monitor.faultwatch import FaultWatch
-from agents.monitor.messages import DONE_GRACE_S, PROGRESS_PERIOD_S, MessagesMixin, RunFailed
+from agents.monitor.messages import DONE_GRACE_S, MessagesMixin, RunFailed
 from agents.fingerprint import fingerprint
 from agents.monitor.range_watch import RangeWatch
 from agents.monitor.recovery import Recovery
-from agents.monitor.startup import startup_failure
+from agents.monitor.startup import StartupMixin
 from agents.results.ids import agent_ids
 from agents.transport import wire
-from agents.transport.errors import WaitTimeout
 from agents.transport.watchdog import Watchdog
 
 __all__ = ["DONE_GRACE_S", "Monitor", "RunFailed"]
 
-START_PERIOD_S = 0.05
-
-
-class Monitor(MessagesMixin):
+class Monitor(StartupMixin, MessagesMixin):
     """The monitor's zenoh side and the run's bookkeeping.
 
     Parameters
@@ -177,54 +173,7 @@ class Monitor(MessagesMixin):
         elif msg.sender == wire.LAUNCHER or msg.kind not in (wire.START, wire.STOP, wire.ABORT, wire.END, wire.GONE):
             self.drops["unexpected"] += 1  # not one of this monitor's own messages
 
-    # -- phases --------------------------------------------------------------------
-    def wait_ready(self, deadline):
-        """Wait until every agent is alive and READY, or gone; decide the set of starters.
-
-        In a run that survives departures an agent that died during the start-up (its
-        token went, or the launcher saw it die before it had one) is a departure before
-        step 0: the run starts without it if the others stay connected, and START names it.
-        """
-        everyone = set(range(self.n))
-        while not (self.ready & self.alive) | (self.left - self.done) >= everyone:
-            if self.recovery is not None:
-                self.recovery.tick()
-            self._check_flags()
-            if time.monotonic() > deadline:
-                gone = self.left - self.done  # those that died are no part of the start-up's failure
-                raise WaitTimeout(startup_failure(self.n, self.alive | gone, self.ready | gone, self.hello))
-            self._poll(0.02)
-            self._startup_progress()
-        absent = sorted(self.left - self.done)
-        failure = self.faults.depart(absent, self.collector) if absent else None
-        if failure:
-            raise RunFailed(failure)
-        self.absent = absent
-
-    def _startup_progress(self):
-        """Publish how many agents are ready (PROGRESS with step -1; round: ready, degree: n)."""
-        now = time.monotonic()
-        if now - self._last_progress > 2 * PROGRESS_PERIOD_S:
-            self._last_progress = now
-            ready = len(self.ready & self.alive)
-            self._progress.put(wire.encode(wire.PROGRESS, self.keys.run, wire.MONITOR, -1, ready, self.n))
-
-    def start(self, deadline):
-        """Publish START until every starter's step-0 telemetry arrived; return the START time.
-
-        START's payload lists the agents the run starts without.
-        """
-        self._stop_watching_hellos()
-        t_start = time.monotonic()
-        self.started = True
-        while self.collector.complete < 0:
-            self._check_flags()
-            if time.monotonic() > deadline:
-                raise WaitTimeout("monitor: not every agent acknowledged START within the start-up time")
-            self._send(wire.START, [float(j) for j in self.absent])
-            self._poll(START_PERIOD_S)
-        return t_start
-
+    # -- phases (the start-up's: agents.monitor.startup.StartupMixin) ----------------
     def collect(self):
         """Read telemetry until every agent sent DONE (or the run fails)."""
         watchdog = self.watchdog
