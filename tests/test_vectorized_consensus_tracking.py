@@ -89,18 +89,13 @@ def test_the_stacked_filter_functions_are_the_per_sensor_ones_bit_for_bit():
     np.testing.assert_array_equal(mine[1], [b for _, b in theirs])
     m = measure_ranges(p, s, sigmas, z)
     np.testing.assert_array_equal(m, [measure_range(p, s[i], sigmas[i], z[i]) for i in range(n)])
-    c = contributions(x, s, m, sigmas)
-    np.testing.assert_array_equal(c, [contribution_i(x[i], s[i], m[i], sigmas[i]) for i in range(n)])
-    fused = fuse_all(x, P, 0.3 * c, 8)
-    theirs = [fuse_i(x[i], P[i], 0.3 * c[i], 8) for i in range(n)]
-    np.testing.assert_array_equal(fused[0], [a for a, _ in theirs])
-    np.testing.assert_array_equal(fused[1], [b for _, b in theirs])
-    cv = contributions(xv, s, m, sigmas)
-    np.testing.assert_array_equal(cv, [contribution_i(xv[i], s[i], m[i], sigmas[i]) for i in range(n)])
-    fused = fuse_all(xv, Pv, 0.3 * cv, 8)
-    theirs = [fuse_i(xv[i], Pv[i], 0.3 * cv[i], 8) for i in range(n)]
-    np.testing.assert_array_equal(fused[0], [a for a, _ in theirs])
-    np.testing.assert_array_equal(fused[1], [b for _, b in theirs])
+    for xs, Ps in ((x, P), (xv, Pv)):                   # the random walk's state, then [p, v]
+        c = contributions(xs, s, m, sigmas)
+        np.testing.assert_array_equal(c, [contribution_i(xs[i], s[i], m[i], sigmas[i]) for i in range(n)])
+        fused = fuse_all(xs, Ps, 0.3 * c, 8)
+        theirs = [fuse_i(xs[i], Ps[i], 0.3 * c[i], 8) for i in range(n)]
+        np.testing.assert_array_equal(fused[0], [a for a, _ in theirs])
+        np.testing.assert_array_equal(fused[1], [b for _, b in theirs])
 
 
 def _summaries(sets):
