@@ -61,9 +61,12 @@ class HeardRounds:
 
     def gather(self, k, r):
         """Return the payloads of (k, r), aligned with the hood's ids after it (None: lost)."""
-        got, link = {}, self.link
-        for j in list(link.neighbours):
-            value = link.receive(j, k, r)
+        link = self.link
+        ids, values, plain = link.receive_all(k, r)
+        if plain and self._hood is not None and self._hood.ids == tuple(ids):
+            return [list(value) for value in values]  # every block arrived, no degree changed
+        got = {}
+        for j, value in zip(ids, values):
             if value is GONE:
                 self.leave(j)
             elif value is LOST:
