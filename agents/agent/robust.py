@@ -61,12 +61,9 @@ class HeardRounds:
 
     def gather(self, k, r):
         """Return the payloads of (k, r), aligned with the hood's ids after it (None: lost)."""
-        link = self.link
-        ids, values, plain = link.receive_all(k, r)
-        if plain and self._hood is not None and self._hood.ids == tuple(ids):
-            return [list(value) for value in values]  # every block arrived, no degree changed
-        got = {}
-        for j, value in zip(ids, values):
+        got, link = {}, self.link
+        for j in list(link.neighbours):
+            value = link.receive(j, k, r)
             if value is GONE:
                 self.leave(j)
             elif value is LOST:

@@ -51,8 +51,8 @@ class FlowCodec:
         """Return the bytes of the STATE message of ``{j: block}`` (labels in increasing order)."""
         flat = []
         for j in sorted(blocks):
-            flat += (float(j),)
-            flat += blocks[j]
+            flat.append(float(j))
+            flat.extend(blocks[j])
         return self._packer(len(blocks)).pack(wire.MAGIC, wire.VERSION, wire.STATE, 0, self.run, sender, step,
                                               rnd, degree, stop, 8 * len(flat), *flat)
 
@@ -63,21 +63,22 @@ class FlowCodec:
         decodes the slow way. The header's fields after the prefix and the payload are
         taken by one ``struct`` call, whose layout the message's length gives.
         """
-        layout = self._payloads.get(len(raw))
-        if layout is None:
-            layout = self._reader(len(raw))
-            if layout is None:
+        reader = self._payloads.get(len(raw))
+        if reader is None:
+            reader = self._reader(len(raw))
+            if reader is None:
                 return None
-        reader, length, blocks = layout
         if not raw.startswith(self.prefix):
             return None
-        f = reader(raw, 16)  # sender, step, round, degree, stop, length, *payload
-        if f[0] != j or f[1] != step or f[2] != rnd or f[5] != length or f[3] != blocks:
-            return None
-        if not math.isfinite(sum(f)):  # the header's integers are small: the payload decides
-            return None
+        f = reader.unpack_from(raw, 16)  # sender, step, round, degree, stop, length, *payload
         width = self.width
-        labels = f[6::width]
+        if (f[0] != j or f[1] != step or f[2] != rnd or f[5] != len(raw) - wire.HEADER.size
+                or f[5] != 8 * f[3] * width):
+            return None
+        payload = f[6:]
+        if not math.isfinite(sum(payload)):
+            return None
+        labels = payload[::width]
         known = self._labels.get(j)
         if known is not None and known[0] == labels and known[1] == me:
             at = known[2]
@@ -86,17 +87,16 @@ class FlowCodec:
             if at is None:
                 return None
             self._labels[j] = (labels, me, at)
-        start = 7 + at * width
-        return f[start:start + self.size], f[3], f[4]
+        start = at * width + 1
+        return payload[start:start + self.size], f[3], f[4]
 
     def _reader(self, nbytes):
-        """Return ``(unpack_from, payload bytes, blocks)`` of a message of ``nbytes`` bytes after its prefix (kept), or None if none fits."""
+        """Return the ``struct`` of a message of ``nbytes`` bytes after its prefix (kept), or None if none fits."""
         blocks, rest = divmod(nbytes - wire.HEADER.size, 8 * self.width)
         if blocks < 1 or rest:
             return None
-        reader = struct.Struct(f"<iiiiiI{blocks * self.width}d").unpack_from
-        layout = self._payloads[nbytes] = (reader, nbytes - wire.HEADER.size, blocks)
-        return layout
+        reader = self._payloads[nbytes] = struct.Struct(f"<iiiiiI{blocks * self.width}d")
+        return reader
 
 
 def _position(labels, me):

@@ -187,49 +187,6 @@ class RobustLink(RejoinMixin, SensorLink):
         self.heard[j] = degree
         return payload
 
-    def receive_all(self, step, rnd):
-        """Return ``(ids, values, plain)``: :meth:`receive` of every neighbour of (step, round).
-
-        ``ids`` are the neighbours asked, in :attr:`neighbours` order, ``values`` what
-        :meth:`receive` gives for each; ``plain`` is True when every value is a payload
-        (a tuple) taken by the fast path below, from a neighbour whose degree has not
-        changed. The usual case of a flow run without loss is taken here: nothing kept
-        for the neighbour, its token there, no rejoin under way, and its next message is
-        the awaited one (:meth:`FlowCodec.unpack <agents.transport.flowcodec.FlowCodec.unpack>`);
-        anything else is :meth:`receive`'s, with that message.
-        """
-        ids = list(self.neighbours)
-        if not self.flow or self.loss > 0 or self._joins:
-            return ids, [self.receive(j, step, rnd) for j in ids], False
-        unpack, me, early, gone = self._flow_codec.unpack, self.i, self._early, self.departures.gone
-        watchdog, heard, subs, keys = self.watchdog, self.heard, self._subs, self._state_keys
-        out, plain = [], True
-        for j in ids:
-            if early[j] or gone(j):
-                out.append(self.receive(j, step, rnd))
-                plain = False
-                continue
-            watchdog.waiting_key = keys[j]
-            raw = subs[j].recv().payload.to_bytes()
-            fast = unpack(raw, j, step, rnd, me)
-            if fast is None:
-                plain = False
-                hit = self._take(j, raw, step, rnd) or self._wait(j, step, rnd)
-                if hit is GONE:
-                    out.append(GONE)
-                    continue
-                payload, degree = hit
-            else:
-                payload, degree, stop = fast
-                watchdog.progress += 1
-                if stop >= 0 and (self.stop_at is None or stop < self.stop_at):
-                    self.stop_at = stop
-                if heard.get(j) != degree:
-                    plain = False
-            heard[j] = degree
-            out.append(payload)
-        return ids, out, plain
-
     def _wait(self, j, step, rnd):
         sub, watchdog = self._subs[j], self.watchdog
         watchdog.waiting_key = self._state_keys[j]

@@ -42,14 +42,12 @@ class FlowNode(Node):
     sensors in the run holds through the re-admission (a rejoiner starts with ``x_i = phi_i``).
     """
 
-    __slots__ = ("phi", "sent", "flows", "_next", "_ids")
+    __slots__ = ("phi", "sent", "flows", "_next")
 
     def __init__(self, phi):
         self.phi = list(phi)
         self.x = list(phi)
         self.sent, self.flows, self._next = {}, {}, {}
-        #: The neighbours the last message was made for (``hood.ids``).
-        self._ids = None
 
     def inject(self, phi_new, phi_old):
         phi = self.phi
@@ -65,28 +63,22 @@ class FlowNode(Node):
             previous = sent.get(j)
             wx = map(float(w).__mul__, x)  # w_ij * v, element by element (no Python frame per list)
             out[j] = list(wx) if previous is None else list(map(add, previous, wx))
-        self._next, self._ids = out, hood.ids
+        self._next = out
         return out
 
     def update(self, r, hood, received):
-        nxt, flows, ids = self._next, self.flows, hood.ids
-        # The blocks sent to the neighbours still in the hood (all of them, unless one left this round).
-        sent = self.sent = nxt if ids is self._ids else {j: nxt[j] for j in ids if j in nxt}
-        for j, a_ji in zip(ids, received):
+        nxt, flows = self._next, self.flows
+        self.sent = {j: nxt[j] for j in hood.ids if j in nxt}
+        for j, a_ji in zip(hood.ids, received):
             if a_ji is not None:
-                flows[j] = list(map(sub, sent[j], a_ji))
+                flows[j] = list(map(sub, self.sent[j], a_ji))
         self.refresh()
 
     def refresh(self):
         """Set and return ``x_i = phi_i - sum_j f_ij`` (neighbours in increasing order)."""
-        flows = self.flows
-        if len(flows) == 2:  # a cycle: one pass, the same operations ((phi - f_1) - f_2)
-            f1, f2 = (flows[j] for j in sorted(flows))
-            x = [p - a - b for p, a, b in zip(self.phi, f1, f2)]
-        else:
-            x = self.phi
-            for j in sorted(flows):
-                x = list(map(sub, x, flows[j]))
+        x, flows = self.phi, self.flows
+        for j in sorted(flows):
+            x = list(map(sub, x, flows[j]))
         self.x = x
         return x
 
