@@ -48,3 +48,38 @@ def test_roles_from_command_lines_including_fork_server_children():
 def test_launched_at_reads_the_monitors_flag():
     assert launched_at("python -m agents.monitor s.toml --launched-at 1388.743561408 --x") == 1388.743561408
     assert launched_at("python -m agents.monitor s.toml") is None
+
+
+def test_thread_cpu_puts_each_threads_time_in_its_group():
+    import ctypes
+    import os
+    import threading
+    import time
+
+    from agent_threads import GROUPS, table, thread_cpu
+
+    def spin(seconds):
+        end = time.thread_time() + seconds
+        while time.thread_time() < end:
+            pass
+
+    sampled, done = threading.Event(), threading.Event()
+
+    def worker():
+        ctypes.CDLL(None).prctl(15, b"rx-7", 0, 0, 0)  # PR_SET_NAME: the OS name that /proc shows
+        spin(0.3)
+        done.set()
+        sampled.wait(10)
+
+    before = thread_cpu(os.getpid())
+    thread = threading.Thread(target=worker)
+    thread.start()
+    spin(0.2)
+    done.wait(10)
+    after = thread_cpu(os.getpid())  # while the worker lives: /proc keeps a task only that long
+    sampled.set()
+    thread.join()
+    assert set(after) == set(GROUPS)
+    assert after["rx"] - before["rx"] >= 0.25 and after["main"] - before["main"] >= 0.15  # 10 ms ticks
+    row = {"kind": "x", "rounds_per_s": 100.0, "agent_us": dict.fromkeys(GROUPS, 1.0), "router_us": 2.0}
+    assert table([row]).splitlines()[2] == "| x | 100 | 1.0 | 1.0 | 1.0 | 1.0 | 1.0 | 1.0 | 1.0 | 7.0 | 2.0 |"
