@@ -99,12 +99,15 @@ class MessagesMixin:
         self._send(wire.ABORT)  # every agent flushes its telemetry as it ends
         wanted = self.collector.diverged[0] - 1
         # The steps before are what judges the run (an energy that rose earlier is the reason):
-        # wait for them until every agent has ended, within the run's own timeout (a loaded
-        # machine can take longer than DONE_GRACE_S to flush them).
-        end = time.monotonic() + max(DONE_GRACE_S, self.watchdog.timeout_s)
+        # wait for them within the run's own timeout (a loaded machine can take longer than
+        # DONE_GRACE_S to flush them). An agent's token can go before the telemetry it flushed
+        # as it ended has arrived (they travel apart): once every agent has ended, what is still
+        # on its way gets DONE_GRACE_S more.
+        end, settled = time.monotonic() + max(DONE_GRACE_S, self.watchdog.timeout_s), None
         while self.collector.complete < wanted and time.monotonic() < end:
-            if len(self.done | self.left) >= self.n:
-                break
+            if settled is None and len(self.done | self.left) >= self.n:
+                settled = time.monotonic() + DONE_GRACE_S
+                end = min(end, settled)
             self._poll(0.02)
         k, what = self.collector.diverged
         raise RunFailed(divergence_reason(k, what, self.scenario["control"]["step"]))
