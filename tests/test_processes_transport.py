@@ -108,6 +108,7 @@ def test_watchdog_ends_a_blocking_recv_within_timeout_and_a_fifth(clients, start
         dog.close()
 
 
+@pytest.mark.slow
 def test_progress_restarts_the_watchdog_clock(clients):
     # Progress at half the timeout: the wake comes a whole timeout after the progress.
     timeout_s = TIMED_TIMEOUT_S
@@ -201,6 +202,7 @@ def test_sensor_link_drops_and_counts_every_bad_message(clients):
         link.close()
 
 
+@pytest.mark.slow
 def test_sensor_link_times_out_on_a_silent_neighbour(clients):
     link = _link(clients(), "silent", 0, 2, [1], timeout_s=TIMED_TIMEOUT_S)
     try:

@@ -101,6 +101,7 @@ def test_export_of_a_networked_folder_draws_the_runs_links(tmp_path, engine):
     assert figures[3]["consensus_error"] == run.timeseries()["consensus_error"][3]
 
 
+@pytest.mark.slow
 def test_tracking_recording_moves_the_target_and_draws_the_estimate(tmp_path):
     out = tmp_path / "run"
     proc = swarm("run", "paper-tracking", "--engine", "reference", "--set", "tracking.duration=2.0",

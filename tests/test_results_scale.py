@@ -66,6 +66,7 @@ def test_sparse_rho_of_a_ring_of_ten_thousand_is_its_cosine():
     assert r == pytest.approx(1 / 3 + 2 / 3 * np.cos(2 * np.pi / n), abs=1e-12)
 
 
+@pytest.mark.slow
 def test_summary_of_two_thousand_sensors_is_under_a_megabyte(tmp_path):
     n = 2000
     sc = make_scenario("n2000", _sphere(n, 3, seed=1), [0.0, 0.0, 0.0],

@@ -11,6 +11,7 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 N = 6
 
 
+@pytest.mark.slow
 def test_the_timeline_of_a_small_run_lines_up_with_its_summary(tmp_path):
     out = tmp_path / "timeline.json"
     argv = [sys.executable, str(BENCHMARKS / "startup_timeline.py"), "--n", str(N), "--steps", "3",

@@ -139,6 +139,7 @@ def test_drop_foreign_none_and_no_plots(rgg, tmp_path, capsys):
     assert int(rows["random_geometric", "none"]["steps_to_1e-6"]) == summary["steps_to_1e-6"]
 
 
+@pytest.mark.slow
 def test_a_sweep_of_failed_rows_exits_1_naming_the_first_reason(rgg, tmp_path, capsys):
     assert main(["sweep", rgg, "--vary", "control.step=-1,-2", "--out", str(tmp_path / "s"), "--quiet"]) == 1
     err = capsys.readouterr().err

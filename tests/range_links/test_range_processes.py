@@ -127,6 +127,7 @@ def _position(run, sender, step, s):
     return wire.encode(wire.POSITION, run, sender, step, -1, 1, s)
 
 
+@pytest.mark.slow
 def test_an_agent_follows_only_the_cells_around_its_own_and_hears_positions_there():
     import time
 

@@ -26,6 +26,7 @@ def test_the_vectorized_engine_is_the_reference_engine_bit_for_bit(estimator):
     assert np.array_equal(a.messages_sent, b.messages_sent) and np.array_equal(a.bytes_sent, b.bytes_sent)
 
 
+@pytest.mark.slow
 def test_a_crash_loss_and_a_split_as_the_reference_engine():
     from test_range_reference import moving_swarm
 
@@ -55,6 +56,7 @@ def test_the_spacing_filter_on_the_vectorized_engine_is_the_reference_s(estimato
     assert np.array_equal(a.links.steps, b.links.steps)
 
 
+@pytest.mark.slow
 def test_the_shipped_range_scenarios_run_on_the_vectorized_engine_as_on_the_reference():
     from scenarios.loader import load_scenario
 

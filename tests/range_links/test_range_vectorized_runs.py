@@ -15,6 +15,7 @@ from consensus.vectorized.range_runs import run_range
 from range_util import plain_range_run, problem
 
 
+@pytest.mark.slow
 def test_verlet_links_are_range_pairs_bit_for_bit_through_rebuilds():
     rng = np.random.default_rng(1)
     pytest.importorskip("numba")

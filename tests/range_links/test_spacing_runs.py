@@ -76,6 +76,7 @@ def test_the_law_s_move_then_the_filter_is_every_step_of_a_safe_run():
             assert np.array_equal(H.positions[k + 1, i], expected), (k, i)
 
 
+@pytest.mark.slow
 def test_the_ellipse_sensors_meet_without_the_safety_distance_and_not_with_it(tmp_path):
     out = tmp_path / "safe"
     assert main(["run", ELLIPSE, "--engine", "reference", "--out", str(out), "--no-plots"]) == 0
