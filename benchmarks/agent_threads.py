@@ -26,6 +26,7 @@ sys.path.insert(0, HERE)
 
 from engine import scenario_toml  # noqa: E402
 from procs import machine_info  # noqa: E402
+from sampler import cmdline, descendants, proc_table  # noqa: E402
 
 __all__ = ["thread_cpu", "measure", "main"]
 
@@ -50,19 +51,17 @@ def thread_cpu(pid):
     return out
 
 
-def _find(match, deadline):
-    """Return the pid of the first process whose ``(comm, cmdline)`` satisfies ``match``, waiting for it."""
+def _find(root, match, deadline):
+    """Return the pid of the first process under ``root`` whose ``(comm, cmdline)`` satisfies ``match``, waiting for it."""
     while time.monotonic() < deadline:
-        for pid in filter(str.isdigit, os.listdir("/proc")):
+        for pid in descendants(proc_table(), root):
             try:
                 with open(f"/proc/{pid}/comm") as fh:
                     comm = fh.read().strip()
-                with open(f"/proc/{pid}/cmdline", "rb") as fh:
-                    cmdline = fh.read().replace(b"\0", b" ").decode(errors="replace")
             except OSError:
                 continue
-            if match(comm, cmdline):
-                return int(pid)
+            if match(comm, cmdline(pid)):
+                return pid
         time.sleep(0.05)
     raise RuntimeError("the process to sample did not appear")
 
@@ -84,21 +83,18 @@ def measure(kind, n, agent, *, rounds, warmup_s, window_s):
         if kind == "bare":
             argv = [sys.executable, os.path.join(HERE, "bare_loop.py"), "--n", str(n), "--rounds", str(rounds),
                     "--layout", "router", "--json"]
-            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-            deadline = time.monotonic() + 60
-            router = proc.pid
-            pid = _find(lambda comm, cmd: f"bare_worker.py --id {agent} " in cmd, deadline)
+            out, match = subprocess.PIPE, lambda comm, cmd: f"bare_worker.py --id {agent} " in cmd
         else:
             path = os.path.join(tmp, "scenario.toml")
             with open(path, "w") as fh:
                 fh.write(scenario_toml("cycle", n, steps=rounds, estimator=kind))
             swarm = os.path.join(os.path.dirname(sys.executable), "swarm")
             argv = [swarm, "run", path, "--engine", "processes", "--out", os.path.join(tmp, "out"), "--no-plots"]
-            proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True)
-            deadline = time.monotonic() + 60
-            router = proc.pid
-            pid = _find(lambda comm, cmd: comm == f"agent {agent}", deadline)
-        agent_cpu, router_cpu = _window(pid, router, warmup_s, window_s)
+            out, match = subprocess.DEVNULL, lambda comm, cmd: comm == f"agent {agent}"
+        # the launcher holds the router in both: the bare loop's and swarm run's
+        proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL, text=True)
+        pid = _find(proc.pid, match, time.monotonic() + 60)
+        agent_cpu, router_cpu = _window(pid, proc.pid, warmup_s, window_s)
         stdout, _ = proc.communicate(timeout=600)
         if proc.returncode != 0:
             raise RuntimeError(f"{kind}: exited {proc.returncode}")

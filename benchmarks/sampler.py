@@ -16,7 +16,7 @@ import time
 
 from procs import memory_of
 
-__all__ = ["RunSampler", "launched_at", "proc_table"]
+__all__ = ["RunSampler", "cmdline", "descendants", "launched_at", "proc_table"]
 
 AGENT_MARKERS = ("agents.agent", "swarm agent")
 MONITOR_MARKERS = ("agents.monitor", "swarm monitor")
@@ -39,6 +39,20 @@ def proc_table():
             continue
         table[int(entry)] = (int(fields[1]), int(fields[19]), (int(fields[11]) + int(fields[12])) / TICKS)
     return table
+
+
+def descendants(table, root):
+    """Return ``root`` (if alive) and every descendant of it in ``table`` (:func:`proc_table`)."""
+    found = [root] if root in table else []
+    children = {}
+    for pid, (ppid, _, _) in table.items():
+        children.setdefault(ppid, []).append(pid)
+    stack = [root]
+    while stack:
+        for child in children.get(stack.pop(), ()):
+            found.append(child)
+            stack.append(child)
+    return found
 
 
 def cmdline(pid):
@@ -79,7 +93,7 @@ class RunSampler:
         """Take one sample: new descendants classified, every CPU time recorded."""
         table = proc_table()
         now = time.monotonic()
-        for pid in self._descendants(table):
+        for pid in descendants(table, self.root):
             ppid, start, cpu = table[pid]
             if self.role.get(pid, "other") == "other":
                 # Seen between fork and exec, a child still shows its parent's command line:
@@ -92,18 +106,6 @@ class RunSampler:
         if now - self._last_memory >= self.memory_period_s:
             self._last_memory = now
             self._sample_memory(table)
-
-    def _descendants(self, table):
-        found = [self.root] if self.root in table else []
-        children = {}
-        for pid, (ppid, _, _) in table.items():
-            children.setdefault(ppid, []).append(pid)
-        stack = [self.root]
-        while stack:
-            for child in children.get(stack.pop(), ()):
-                found.append(child)
-                stack.append(child)
-        return found
 
     def _classify(self, pid, ppid):
         cmd = self.cmd[pid]
