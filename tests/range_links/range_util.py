@@ -12,7 +12,16 @@ from consensus.network.range_links import RangeLinks, range_pairs
 from consensus.problem.law import Law
 from consensus.problem.potentials import NoPotential
 
-__all__ = ["plain_range_run", "problem"]
+__all__ = ["assert_same_moves", "plain_range_run", "problem"]
+
+
+def assert_same_moves(a, b, min_changes=50):
+    """Assert that two range runs have the same links, through at least ``min_changes`` changes,
+    and the same positions and G_hat to the bit."""
+    assert a.links.changes() == b.links.changes() >= min_changes
+    assert np.array_equal(a.links.pairs, b.links.pairs) and np.array_equal(a.links.steps, b.links.steps)
+    assert np.array_equal(a.positions, b.positions)
+    assert np.array_equal(a.G_hat, b.G_hat)
 
 
 def problem(n, h, seed=0):

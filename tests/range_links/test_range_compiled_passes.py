@@ -12,7 +12,7 @@ from consensus.network.range_links import range_pairs
 from consensus.network.verlet import VerletLinks
 from consensus.problem.law import Law
 from consensus.vectorized.range_runs import run_range
-from range_util import problem
+from range_util import assert_same_moves, problem
 
 
 def test_the_compiled_weights_are_the_consensus_matrix_bit_for_bit():
@@ -68,10 +68,7 @@ def test_compiled_range_rounds_give_the_numpy_bits(estimator, rounds, monkeypatc
     monkeypatch.setenv("SWARM_FUSED", "0")
     plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator=estimator, margin=0.05,
                       rounds_per_step=rounds)
-    assert compiled.links.changes() == plain.links.changes() >= 50
-    assert np.array_equal(compiled.links.pairs, plain.links.pairs) and np.array_equal(compiled.links.steps, plain.links.steps)
-    assert np.array_equal(compiled.positions, plain.positions)
-    assert np.array_equal(compiled.G_hat, plain.G_hat)
+    assert_same_moves(compiled, plain)
     assert np.array_equal(compiled.consensus_error, plain.consensus_error)     # the compiled measure's bits
     assert np.array_equal(compiled.optimality_error, plain.optimality_error)
 
@@ -110,10 +107,8 @@ def test_the_fused_dac_step_gives_the_numpy_bits_with_a_potential(monkeypatch):
     assert calls == [False] + [True] * 29                       # every step took the one-pass move and round
     monkeypatch.setenv("SWARM_FUSED", "0")
     plain = run_range(law, s0, 30, radius=4.0, hysteresis=0.2, estimator="dac", rounds_per_step=2)
-    assert len(calls) == 30 and fused.links.changes() == plain.links.changes() >= 50
-    assert np.array_equal(fused.links.pairs, plain.links.pairs) and np.array_equal(fused.links.steps, plain.links.steps)
-    assert np.array_equal(fused.positions, plain.positions)
-    assert np.array_equal(fused.G_hat, plain.G_hat)
+    assert len(calls) == 30
+    assert_same_moves(fused, plain)
 
 
 def test_the_compiled_sums_and_symmetry_check_are_numpys():
