@@ -103,11 +103,10 @@ class MessagesMixin:
         # DONE_GRACE_S to flush them). An agent's token can go before the telemetry it flushed
         # as it ended has arrived (they travel apart): once every agent has ended, what is still
         # on its way gets DONE_GRACE_S more.
-        end, settled = time.monotonic() + max(DONE_GRACE_S, self.watchdog.timeout_s), None
+        end, settling = time.monotonic() + max(DONE_GRACE_S, self.watchdog.timeout_s), False
         while self.collector.complete < wanted and time.monotonic() < end:
-            if settled is None and len(self.done | self.left) >= self.n:
-                settled = time.monotonic() + DONE_GRACE_S
-                end = min(end, settled)
+            if not settling and len(self.done | self.left) >= self.n:
+                settling, end = True, min(end, time.monotonic() + DONE_GRACE_S)
             self._poll(0.02)
         k, what = self.collector.diverged
         raise RunFailed(divergence_reason(k, what, self.scenario["control"]["step"]))

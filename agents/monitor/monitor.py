@@ -45,6 +45,7 @@ from agents.transport.watchdog import Watchdog
 
 __all__ = ["DONE_GRACE_S", "Monitor", "RunFailed"]
 
+
 class Monitor(StartupMixin, MessagesMixin):
     """The monitor's zenoh side and the run's bookkeeping.
 
@@ -245,7 +246,6 @@ class Monitor(StartupMixin, MessagesMixin):
         """
         if gone:
             self._send(wire.GONE, [float(j) for j in gone])
-
 
     def _send(self, kind, payload=(), step=-1):
         self._control.put(wire.encode(kind, self.keys.run, wire.MONITOR, step, -1, 0, payload))
