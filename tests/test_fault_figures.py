@@ -96,6 +96,8 @@ def test_a_run_that_failed_after_going_below_1e6_has_no_steps_to(tmp_path):
     assert done.returncode == 1, done.stdout + done.stderr
     s = read_summary(out)
     assert s["status"] == "failed" and "disconnected" in s["reason"]
+    (gone,) = s["faults"]["departed"]
+    assert gone["agent"] == 1 and gone["last_step"] == gone["killed_at_step"] == 250, gone
     with open(out / "timeseries.csv", newline="") as fh:
         errors = [float(r["optimality_error"]) for r in csv.DictReader(fh)]
     assert _first_below(errors) is not None and _first_below(errors) < 250   # it had converged

@@ -107,7 +107,8 @@ def test_killing_one_agent_of_a_cycle_of_ten_the_survivors_reconverge(tmp_path):
     s = read_summary(out)
     faults = s["faults"]
     (gone,) = faults["departed"]
-    assert gone["agent"] == 4 and gone["cause"] == "kill" and gone["last_step"] >= 150
+    assert gone["agent"] == 4 and gone["cause"] == "kill"
+    assert gone["last_step"] == gone["killed_at_step"] == 150, gone       # it waits at its step for the kill
     assert 0.0 <= gone["detection_s"] < TOKEN_GONE_S, gone       # by the token, long before timeout_s = 10 s
     assert faults["survivors"] == [0, 1, 2, 3, 5, 6, 7, 8, 9]
     final = s["final"]

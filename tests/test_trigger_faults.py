@@ -286,6 +286,7 @@ def test_under_loss_processes_give_the_reference_bits_and_counts(crashes, compre
     assert sum(dropped.values()) == dropped["lost"] > 0               # nothing malformed or of the wrong length
     gone = proc.extra["faults"]["departed"]
     last = gone[0]["last_step"] if gone else 250
+    assert [(d["agent"], d["last_step"]) for d in gone] == ([(4, 100)] if "4" in crashes else [])
     ref = run_recorded(sc, {4: last}, {}) if gone else run_reference(sc).swarm
     assert np.array_equal(p.positions[:last + 1], ref.positions[:last + 1])
     assert np.array_equal(p.G_hat[:last + 1], ref.G_hat[:last + 1])

@@ -18,8 +18,16 @@ A departed sensor's new process rejoins (:mod:`agents.transport.rejoin`): at the
 each step the link answers JOINs and returns the rejoiners taken back at that step, whose
 edges start afresh (``node.admit``); the rejoiner itself runs from the agreed step K
 (:meth:`RobustSensor.run` with ``start``) at its initial position with a fresh node.
+
+A sensor due for a scheduled kill (``faults.crashes`` mode ``"kill"``) stops at the top of its
+step, sends its telemetry and waits, still and silent, for the launcher's SIGKILL
+(:class:`agents.engines.killer.Killer`), so the kill lands at that step however loaded the
+machine; with no launcher to send it (an agent started by hand) it sends SIGKILL to itself
+after :data:`KILL_WAIT` x ``network.timeout_s``.
 """
 
+import os
+import signal
 import sys
 import time
 
@@ -33,7 +41,12 @@ from agents.transport.robust_link import GONE, LOST
 from consensus.estimators.base import MISSED, Hood
 from consensus.network.compress import Packed
 
-__all__ = ["HeardRounds", "RobustSensor"]
+__all__ = ["KILL_WAIT", "HeardRounds", "RobustSensor"]
+
+#: A sensor due for a scheduled kill waits this fraction of ``network.timeout_s`` for the
+#: launcher's SIGKILL before it sends it itself: well inside the neighbours' wait for its
+#: next round message (``timeout_s``), so they see a departure, never a silence.
+KILL_WAIT = 0.5
 
 
 class HeardRounds:
@@ -116,8 +129,9 @@ class RobustSensor(Sensor):
     def __init__(self, scenario, plan, i, link, heard_degrees):
         super().__init__(scenario, plan, i, link, heard_degrees)
         faults = faults_of(scenario)
-        self.exit_at = next((c["step"] for c in faults["crashes"]
-                             if c["agent"] == i and c["mode"] == "exit"), None)
+        self.exit_at, self.kill_at = (next((c["step"] for c in faults["crashes"]
+                                            if c["agent"] == i and c["mode"] == mode), None)
+                                      for mode in ("exit", "kill"))
         self.stall_at = next((s["step"] for s in faults["stalls"] if s["agent"] == i), None)
         self.timeout_s = plan.timeout_s
         self._admitted = {}
@@ -156,13 +170,30 @@ class RobustSensor(Sensor):
         self.scheduled_fault(k)
 
     def scheduled_fault(self, k):
-        """Leave (mode "exit") or fall silent (a stall) at step ``k`` if ``[faults]`` says so."""
+        """Leave (mode "exit"), wait for SIGKILL (mode "kill") or fall silent (a stall) at step
+        ``k`` if ``[faults]`` says so."""
         if k == self.exit_at:
             self.link.flush()
             raise ScheduledExit(f"sensor {self.i}: leaving the run at step {k} (faults.crashes)")
+        if k == self.kill_at:
+            self.link.flush()
+            self._await_kill(k)
         if k == self.stall_at:
             self.link.flush()
             self._stall(k)
+
+    def _await_kill(self, k, kill=os.kill):
+        """Send nothing until SIGKILL ends this process; raise Aborted on ABORT; after
+        :data:`KILL_WAIT` x ``timeout_s`` with neither, ``kill`` this process itself."""
+        wait_s = KILL_WAIT * self.timeout_s
+        end = time.monotonic() + wait_s
+        while not self.link.aborted and time.monotonic() < end:
+            time.sleep(0.005)
+        if self.link.aborted:
+            raise Aborted(f"sensor {self.i}: the run was aborted while it waited for its kill at step {k}")
+        print(f"swarm agent {self.i}: no SIGKILL came within {wait_s:g} s of step {k} (faults.crashes); "
+              "it sends it itself", file=sys.stderr, flush=True)
+        kill(os.getpid(), signal.SIGKILL)
 
     def _stall(self, k):
         """Stay alive and connected but send nothing, until ABORT (or a generous bound)."""

@@ -1,8 +1,10 @@
 """Scheduled crashes on the processes engine: the launcher kills each victim at its step.
 
 ``faults.crashes`` entries with mode ``"kill"`` are carried out here: SIGKILL to the agent
-as soon as its telemetry shows the scheduled step reached (telemetry comes in batches,
-so a few steps later; ``faults.departed[].killed_at_step`` says when).
+as soon as its telemetry shows the scheduled step reached. The victim sends that telemetry at
+the top of the step and then waits, sending nothing (:meth:`agents.agent.robust.RobustSensor.scheduled_fault`),
+so it dies at that step however late the SIGKILL comes; ``faults.departed[].killed_at_step``
+records the step its telemetry had reached.
 """
 
 import os
