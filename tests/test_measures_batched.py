@@ -15,7 +15,7 @@ from agents.results.summary import consensus_errors
 from consensus.faults.measures import consensus_errors as survivor_spread
 from consensus.faults.measures import fault_history, survivor_measures
 from consensus.problem import local
-from consensus.problem.law import History, Law, history_from_positions
+from consensus.problem.law import History, Law, consensus_errors_of, history_from_positions
 from consensus.problem.placement import PlacementError
 from consensus.problem.potentials import Altitude, Ellipse, NoPotential
 
@@ -37,6 +37,27 @@ def test_history_from_positions_is_the_step_by_step_measures(d, seed):
     assert np.array_equal(history.objective, one_by_one[:, 0])
     assert np.array_equal(history.optimality_error, one_by_one[:, 1])
     assert np.array_equal(history.constraint_residual, one_by_one[:, 2])
+    assert history.consensus_error is None                              # no estimates, nothing to measure
+
+
+@pytest.mark.parametrize("d", [2, 3])
+@pytest.mark.parametrize("n", [3, 9, 64, 600])
+def test_the_stacked_G_and_consensus_errors_are_each_steps_own(d, n):
+    # One stacked matmul for every step's G, one norm call for a chunk of steps: the bits of law.G
+    # and of np.linalg.norm taken step by step, with small and large swarms (BLAS blocks differ).
+    rng = np.random.default_rng(n + d)
+    law, K = _law(rng, d, n, 0), 5
+    positions, G_hat = rng.normal(size=(K, n, d)) * 6, rng.normal(size=(K, n, d, d))
+    G, defined = law.G_of(positions)
+    history = history_from_positions(law, positions, G_hat)
+    assert defined.all()
+    for k in range(K):
+        G_k = law.G(positions[k])
+        assert np.array_equal(G[k], G_k)
+        assert history.consensus_error[k] == (float(np.max(np.linalg.norm(G_hat[k] - G_k, axis=(1, 2))))
+                                              / float(np.linalg.norm(G_k)))
+    chunked = consensus_errors_of(G, defined, G_hat, chunk=2)
+    assert np.array_equal(chunked, history.consensus_error)
 
 
 def test_a_placement_with_a_sensor_on_the_target_raises_as_one_step_does():

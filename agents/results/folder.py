@@ -137,8 +137,7 @@ def _csv_text(header, rows):
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(header)
-    for row in rows:
-        writer.writerow("" if v is None else repr(v) for v in row)
+    writer.writerows(rows)  # None as an empty cell, a float as its repr (str of a float is its repr)
     return buf.getvalue()
 
 

@@ -80,7 +80,7 @@ class LiveFolder:
                                   consensus=consensus_errors(history, self.law))
         for k, row in enumerate(rows):
             row[0] = first + k
-            self._csv.writerow("" if v is None else repr(v) for v in row)
+        self._csv.writerows(rows)  # None as an empty cell, a float as its repr (as the final file)
         self._fh.flush()
         self.written = upto
         write_status(self.out, "running", upto, pid=os.getpid())

@@ -11,6 +11,7 @@ import numpy as np
 from agents.results.settle import settled_step
 from agents.results.survivors import describe_faults
 from consensus.problem.bounds import irregularity, lower_bound
+from consensus.problem.law import consensus_errors_of
 from agents.results.angles import angle_fields
 from consensus.estimators.registry import get as get_estimator
 from consensus.network.graphs import edges_of
@@ -77,15 +78,10 @@ def consensus_errors(history, law):
     """
     if history is None or history.G_hat is None:
         return None
-    if getattr(history, "consensus_error", None) is not None:  # over the survivors (FaultHistory)
+    if getattr(history, "consensus_error", None) is not None:  # measured (an engine, the survivors, history_from_positions)
         return np.asarray(history.consensus_error, dtype=float)
-    out = np.full(len(history.G_hat), np.nan)
-    Gs, defined = law.G_of(history.positions[:len(out)])  # law.G of every step, its bits
-    for k in np.flatnonzero(defined):
-        G, G_hat = Gs[k], history.G_hat[k]
-        diff = np.linalg.norm(np.asarray(G_hat) - G, axis=(1, 2))
-        out[k] = float(np.max(diff)) / float(np.linalg.norm(G))
-    return out
+    positions = history.positions[:len(history.G_hat)]
+    return consensus_errors_of(*law.G_of(positions), history.G_hat)  # law.G of every step, its bits
 
 
 def _measures(history, k, consensus=None):

@@ -185,7 +185,7 @@ def write_tracking_files(result, out, plots=True):
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(header)
-    writer.writerows(["" if v is None else repr(v) for v in row] for row in rows)
+    writer.writerows(rows)  # None as an empty cell, a float as its repr
     write_atomic(out / "tracking.csv", buf.getvalue())
     names = ["tracking.csv"]
     if plots:

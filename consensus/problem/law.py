@@ -9,7 +9,7 @@ from consensus.problem.local import LocalLaw
 from consensus.problem.placement import MIN_RANGE, bearings, fisher_G, grad_V_I, V_I
 from consensus.problem.potentials import NoPotential
 
-__all__ = ["History", "Law", "converged", "euler_step", "history_from_positions", "rk4_step",
+__all__ = ["History", "Law", "consensus_errors_of", "converged", "euler_step", "history_from_positions", "rk4_step",
            "run_all_to_all"]
 
 
@@ -83,7 +83,7 @@ class Law:
 
         The operations of :meth:`G`, element by element (the ranges, bearings and weighted
         bearings of the whole stack at once, each ``G`` by the same product on the same
-        layout): the same bits in a few numpy calls a placement. A placement with a sensor
+        layout, one stacked ``matmul`` for them all): the same bits as :meth:`G` of each. A placement with a sensor
         within :data:`~consensus.problem.local.MIN_RANGE` of the target is not defined
         (False; its G is left NaN), where :meth:`G` raises.
         """
@@ -95,17 +95,20 @@ class Law:
             g = r / ranges[..., None]
         c2 = np.asarray(self.c, dtype=float) ** 2
         G = np.full((len(positions), positions.shape[2], positions.shape[2]), np.nan)
-        for k in np.flatnonzero(defined):
-            g_k = g[k]
-            G[k] = (g_k * c2[:, None]).T @ g_k
+        if defined.any():
+            g_k = g[defined]  # each slice's product is the one G makes: the same BLAS call on the same layout
+            G[defined] = np.matmul(np.swapaxes(g_k * c2[:, None], 1, 2), g_k)
         return G, defined
 
-    def measures_of(self, positions):
-        """Return :meth:`measures` of every placement of ``positions`` (K, n, d), shape (K, 3), with its bits."""
+    def measures_of(self, positions, G_of=None):
+        """Return :meth:`measures` of every placement of ``positions`` (K, n, d), shape (K, 3), with its bits.
+
+        ``G_of``: :meth:`G_of` of ``positions`` if the caller has it already.
+        """
         positions = np.asarray(positions, dtype=float)
         if positions.ndim != 3 or not len(positions):
             return np.array([self.measures(s) for s in positions]).reshape(-1, 3)
-        G, defined = self.G_of(positions)
+        G, defined = self.G_of(positions) if G_of is None else G_of
         if not defined.all():  # the error of the first such placement
             return np.array([self.measures(s) for s in positions]).reshape(-1, 3)
         flat = G.reshape(len(G), -1)
@@ -190,11 +193,40 @@ class History:
         return np.asarray(self.stored_steps)
 
 
+def consensus_errors_of(G, defined, G_hat, chunk=256):
+    """Return ``max_i ||G_hat_i - G||_F / ||G||_F`` of every step, shape (K,), NaN where not ``defined``.
+
+    ``G, defined``: :meth:`Law.G_of` of the steps' placements; ``G_hat`` shape (K, n, d, d).
+    The numbers of ``np.linalg.norm`` step by step (the numerator's sum of squares over each
+    d x d block, the denominator's dot product of G with itself), for ``chunk`` steps a call.
+    """
+    G_hat = np.asarray(G_hat, dtype=float)
+    out = np.full(len(G_hat), np.nan)
+    for a in range(0, len(out), chunk):
+        b = min(a + chunk, len(out))
+        k = a + np.flatnonzero(defined[a:b])
+        if not k.size:
+            continue
+        worst = np.linalg.norm(G_hat[k] - G[k][:, None], axis=(2, 3)).max(axis=1)
+        scale = np.sqrt([v @ v for v in G[k].reshape(len(k), -1)])  # norm(G): ravel, dot
+        with np.errstate(divide="ignore", invalid="ignore"):  # an overflowed placement: G = 0 or not finite
+            out[k] = worst / scale
+    return out
+
+
 def history_from_positions(law, positions, G_hat=None):
-    """Return the :class:`History` of a sequence of placements, shape (K + 1, n, d)."""
+    """Return the :class:`History` of a sequence of placements, shape (K + 1, n, d).
+
+    With estimates ``G_hat`` (rows as ``positions``) its ``consensus_error`` is measured too
+    (:func:`consensus_errors_of`, from the same true G as the measures).
+    """
     positions = np.asarray(positions, dtype=float)
-    rows = law.measures_of(positions)
-    return History(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat)
+    G_of = law.G_of(positions) if positions.ndim == 3 and len(positions) else None
+    rows = law.measures_of(positions, G_of)
+    consensus = None
+    if G_hat is not None and G_of is not None and len(G_hat) == len(positions):
+        consensus = consensus_errors_of(*G_of, G_hat)
+    return History(positions, rows[:, 0], rows[:, 1], rows[:, 2], G_hat, consensus_error=consensus)
 
 
 def run_all_to_all(law, s0, steps, *, integrator="euler", tolerance=0.0):
