@@ -6,7 +6,9 @@ Runs the bare Zenoh loop (``bare_loop.py``) and ``swarm run`` of the benchmark s
 holds the router (the launcher), over a window in the middle of the run. Each thread's CPU is
 divided by the rounds of that window (the run's rounds/s times the window): microseconds per
 round. The agent's main thread is where its Python runs (and zenoh's ``put`` and ``recv``);
-``rx-*``, ``tx-*``, ``app-*``, ``net-*`` and ``acc-*`` are zenoh's runtime threads.
+``rx-*``, ``tx-*``, ``app-*``, ``net-*`` and ``acc-*`` are zenoh's runtime threads. Over the same
+window it reads every process of the run too (all agents, the monitor, the process that holds
+the router, anything else): the second table, where the two cores' time goes.
 
 Usage::
 
@@ -28,10 +30,11 @@ from engine import scenario_toml  # noqa: E402
 from procs import machine_info  # noqa: E402
 from sampler import cmdline, descendants, proc_table  # noqa: E402
 
-__all__ = ["thread_cpu", "measure", "main"]
+__all__ = ["ROLES", "process_cpu", "role_of", "run_cpu", "thread_cpu", "measure", "main"]
 
 TICK_S = 1.0 / os.sysconf("SC_CLK_TCK")
 GROUPS = ("main", "rx", "tx", "app", "net", "acc", "other")
+ROLES = ("agents", "monitor", "router process", "other")
 
 
 def thread_cpu(pid):
@@ -48,6 +51,34 @@ def thread_cpu(pid):
         cpu = (int(fields[11]) + int(fields[12])) * TICK_S  # utime, stime
         group = "main" if tid == str(pid) else name.split("-")[0] if name.split("-")[0] in GROUPS else "other"
         out[group] += cpu
+    return out
+
+
+def process_cpu(pid):
+    """Return the CPU seconds (user + system, every thread) of process ``pid``."""
+    with open(f"/proc/{pid}/stat") as fh:
+        stat = fh.read()
+    fields = stat[stat.rindex(")") + 2:].split()
+    return (int(fields[11]) + int(fields[12])) * TICK_S
+
+
+def role_of(comm, cmd):
+    """Return the :data:`ROLES` entry of a process of the run other than its root, from its name and command line."""
+    if comm.startswith("agent ") or "bare_worker.py" in cmd:
+        return "agents"
+    return "monitor" if "agents.monitor" in cmd else "other"
+
+
+def run_cpu(root):
+    """Return ``{pid: (role, CPU seconds)}`` of ``root`` (the router's process) and every process under it."""
+    out = {root: ("router process", process_cpu(root))}
+    for pid in (p for p in descendants(proc_table(), root) if p != root):
+        try:
+            with open(f"/proc/{pid}/comm") as fh:
+                comm = fh.read().strip()
+            out[pid] = (role_of(comm, cmdline(pid)), process_cpu(pid))
+        except OSError:  # it ended meanwhile
+            continue
     return out
 
 
@@ -69,12 +100,16 @@ def _find(root, match, deadline):
 def _window(agent, router, warmup_s, window_s):
     time.sleep(warmup_s)
     try:
-        a0, r0 = thread_cpu(agent), thread_cpu(router)
+        a0, r0, p0 = thread_cpu(agent), thread_cpu(router), run_cpu(router)
         time.sleep(window_s)
-        a1, r1 = thread_cpu(agent), thread_cpu(router)
+        a1, r1, p1 = thread_cpu(agent), thread_cpu(router), run_cpu(router)
     except FileNotFoundError:
         raise RuntimeError("the run ended before the window did: give it more --rounds") from None
-    return ({g: a1[g] - a0[g] for g in GROUPS}, {g: r1[g] - r0[g] for g in GROUPS})
+    roles = dict.fromkeys(ROLES, 0.0)
+    for pid, (role, cpu) in p1.items():
+        if pid in p0:  # a process of the whole window
+            roles[role] += cpu - p0[pid][1]
+    return ({g: a1[g] - a0[g] for g in GROUPS}, {g: r1[g] - r0[g] for g in GROUPS}, roles)
 
 
 def measure(kind, n, agent, *, rounds, warmup_s, window_s):
@@ -94,7 +129,7 @@ def measure(kind, n, agent, *, rounds, warmup_s, window_s):
         # the launcher holds the router in both: the bare loop's and swarm run's
         proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL, text=True)
         pid = _find(proc.pid, match, time.monotonic() + 60)
-        agent_cpu, router_cpu = _window(pid, proc.pid, warmup_s, window_s)
+        agent_cpu, router_cpu, roles = _window(pid, proc.pid, warmup_s, window_s)
         stdout, _ = proc.communicate(timeout=600)
         if proc.returncode != 0:
             raise RuntimeError(f"{kind}: exited {proc.returncode}")
@@ -106,7 +141,8 @@ def measure(kind, n, agent, *, rounds, warmup_s, window_s):
     per_round = 1e6 / (rate * window_s)
     return {"kind": kind, "rounds_per_s": rate,
             "agent_us": {g: v * per_round for g, v in agent_cpu.items()},
-            "router_us": sum(router_cpu.values()) * per_round}
+            "router_us": sum(router_cpu.values()) * per_round,
+            "run_us": {r: v * per_round for r, v in roles.items()}, "run_cores": sum(roles.values()) / window_s}
 
 
 def table(rows):
@@ -117,6 +153,18 @@ def table(rows):
         agent = row["agent_us"]
         cells = [row["kind"], f"{row['rounds_per_s']:.0f}", *[f"{agent[g]:.1f}" for g in GROUPS],
                  f"{sum(agent.values()):.1f}", f"{row['router_us']:.1f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def run_table(rows):
+    """Return the Markdown table of where the whole run's CPU goes, µs per round, from :func:`measure`'s rows."""
+    head = ["run", "rounds/s", *ROLES, "all", "cores busy"]
+    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
+    for row in rows:
+        run = row["run_us"]
+        cells = [row["kind"], f"{row['rounds_per_s']:.0f}", *[f"{run[r]:.0f}" for r in ROLES],
+                 f"{sum(run.values()):.0f}", f"{row['run_cores']:.2f}"]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -138,6 +186,8 @@ def main(argv=None):
     print(f"{info.get('cpu')}, {info.get('nproc')} cores, load {os.getloadavg()[0]:.1f}; cycle of {args.n}, "
           f"3D, m = 1; agent {args.agent}'s threads over {args.window:g} s, µs per round\n")
     print(table(rows))
+    print("\nevery process of each run over the same window, µs per round:\n")
+    print(run_table(rows))
     return 0
 
 

@@ -1,6 +1,9 @@
-"""The /proc sampler of benchmarks/engine.py: roles, CPU interpolation, the launch time (no processes)."""
+"""The /proc samplers of benchmarks/engine.py and agent_threads.py: roles, CPU interpolation, the launch time."""
 
+import os
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -83,3 +86,24 @@ def test_thread_cpu_puts_each_threads_time_in_its_group():
     assert after["rx"] - before["rx"] >= 0.25 and after["main"] - before["main"] >= 0.15  # 10 ms ticks
     row = {"kind": "x", "rounds_per_s": 100.0, "agent_us": dict.fromkeys(GROUPS, 1.0), "router_us": 2.0}
     assert table([row]).splitlines()[2] == "| x | 100 | 1.0 | 1.0 | 1.0 | 1.0 | 1.0 | 1.0 | 1.0 | 7.0 | 2.0 |"
+
+
+def test_the_run_split_names_each_process_and_sums_its_rows():
+    from agent_threads import ROLES, role_of, run_cpu, run_table
+
+    assert role_of("agent 3", "python -m agents.engines.forkserver x.toml") == "agents"
+    assert role_of("python3", "python bare_worker.py --id 3 --n 10") == "agents"
+    assert role_of("python3", "python -m agents.monitor x.toml --run-id r") == "monitor"
+    assert role_of("python3", "python -m agents.engines.forkserver x.toml") == "other"  # the fork server
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(5)"])
+    try:
+        deadline = time.monotonic() + 10
+        while child.pid not in (got := run_cpu(os.getpid())) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert got[os.getpid()][0] == "router process" and got[child.pid][0] == "other"
+    finally:
+        child.kill()
+        child.wait()
+    row = {"kind": "x", "rounds_per_s": 100.0, "run_us": dict(zip(ROLES, (1000.0, 50.0, 400.0, 2.0))),
+           "run_cores": 1.8}
+    assert run_table([row]).splitlines()[2] == "| x | 100 | 1000 | 50 | 400 | 2 | 1452 | 1.80 |"
