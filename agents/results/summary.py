@@ -246,6 +246,7 @@ def timeseries_rows(result, *, consensus=_UNSET):
     header.append("bytes")
     if alive is not None:
         header.append("n_alive")
+        n_alive = np.asarray(alive, dtype=bool).sum(axis=1).tolist()  # every step's count at once
     links = getattr(swarm, "links", None)  # a range run: how many links each step had
     if links is not None:
         header.append("edges")
@@ -254,19 +255,22 @@ def timeseries_rows(result, *, consensus=_UNSET):
         consensus = consensus_errors(swarm, result.scenario.law())
     bytes_sent = getattr(swarm, "bytes_sent", None)
     n_base = _length(baseline)
+    K = _length(swarm)
+    # Each column as Python numbers at once (tolist: the same doubles and integers).
+    columns = [np.asarray(getattr(swarm, name)[:K], dtype=float).tolist() if K else []
+               for name in ("objective", "optimality_error", "constraint_residual")]
+    cons = [None] * K if consensus is None else np.asarray(consensus[:K], dtype=float).tolist()
+    base = np.asarray(baseline.optimality_error[:min(n_base, K)], dtype=float).tolist() if n_base else []
+    sent = [] if bytes_sent is None else np.asarray(bytes_sent[:K]).astype(np.int64).tolist()
     rows = []
-    for k in range(_length(swarm)):
+    for k in range(K):
         rows.append([
-            k,
-            float(swarm.objective[k]),
-            float(swarm.optimality_error[k]),
-            float(swarm.constraint_residual[k]),
-            None if consensus is None else float(consensus[k]),
-            float(baseline.optimality_error[k]) if k < n_base else None,
-            int(bytes_sent[k]) if bytes_sent is not None and k < len(bytes_sent) else None,
+            k, columns[0][k], columns[1][k], columns[2][k], cons[k],
+            base[k] if k < len(base) else None,
+            sent[k] if k < len(sent) else None,
         ])
         if alive is not None:
-            rows[-1].append(int(np.sum(alive[k])))
+            rows[-1].append(n_alive[k])
         if links is not None:
             rows[-1].append(int(edges[k]) if k < len(edges) else None)
     return header, rows
