@@ -145,28 +145,24 @@ def measure(kind, n, agent, *, rounds, warmup_s, window_s):
             "run_us": {r: v * per_round for r, v in roles.items()}, "run_cores": sum(roles.values()) / window_s}
 
 
+def _markdown(head, cells):
+    """Return a Markdown table: the header ``head``, then one line per list of ``cells`` (first column left)."""
+    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in cells])
+
+
 def table(rows):
     """Return the Markdown table of :func:`measure`'s rows."""
     head = ["run", "rounds/s", *[f"agent {g}" for g in GROUPS], "agent total", "router (all agents)"]
-    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
-    for row in rows:
-        agent = row["agent_us"]
-        cells = [row["kind"], f"{row['rounds_per_s']:.0f}", *[f"{agent[g]:.1f}" for g in GROUPS],
-                 f"{sum(agent.values()):.1f}", f"{row['router_us']:.1f}"]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return _markdown(head, ([row["kind"], f"{row['rounds_per_s']:.0f}", *[f"{row['agent_us'][g]:.1f}" for g in GROUPS],
+                             f"{sum(row['agent_us'].values()):.1f}", f"{row['router_us']:.1f}"] for row in rows))
 
 
 def run_table(rows):
     """Return the Markdown table of where the whole run's CPU goes, µs per round, from :func:`measure`'s rows."""
     head = ["run", "rounds/s", *ROLES, "all", "cores busy"]
-    lines = ["| " + " | ".join(head) + " |", "| --- |" + " ---: |" * (len(head) - 1)]
-    for row in rows:
-        run = row["run_us"]
-        cells = [row["kind"], f"{row['rounds_per_s']:.0f}", *[f"{run[r]:.0f}" for r in ROLES],
-                 f"{sum(run.values()):.0f}", f"{row['run_cores']:.2f}"]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return _markdown(head, ([row["kind"], f"{row['rounds_per_s']:.0f}", *[f"{row['run_us'][r]:.0f}" for r in ROLES],
+                             f"{sum(row['run_us'].values()):.0f}", f"{row['run_cores']:.2f}"] for row in rows))
 
 
 def main(argv=None):
