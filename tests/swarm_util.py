@@ -173,6 +173,14 @@ def stop_process(proc, grace_s=20.0):
     return proc.wait()
 
 
+def kill_groups(procs):
+    """SIGKILL the process group of every process of ``procs`` still running, and reap each (a test's clean-up)."""
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
 def read_summary(folder):
     """Return the parsed summary.json of a results folder."""
     with open(os.path.join(folder, "summary.json")) as fh:

@@ -1,6 +1,5 @@
 """A scheduled kill with no launcher to send it: the agent sends SIGKILL to itself, at its step."""
 
-import os
 import signal
 import tomllib
 
@@ -8,7 +7,7 @@ import pytest
 
 from agents.agent.robust import KILL_WAIT
 from scenarios import dump_toml, validate
-from swarm_util import free_port, make_scenario, random_positions, read_summary, start_swarm, stop_process, \
+from swarm_util import free_port, kill_groups, make_scenario, random_positions, read_summary, start_swarm, stop_process, \
     write_scenario
 
 #: A timeout far above a round on a loaded machine: the kill waits half of it (KILL_WAIT).
@@ -39,10 +38,7 @@ def test_an_agent_started_by_hand_kills_itself_at_its_step_and_the_run_goes_on(t
         context = f"monitor {code}: {monitor.stderr.read()[-2000:]}\nagents {codes}: {[e[-500:] for e in errs]}"
     finally:
         stop_process(router)
-        for p in [monitor, *agents]:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+        kill_groups([monitor, *agents])
     assert code == 0, context
     assert codes[1] == -signal.SIGKILL and codes[0] == codes[2] == codes[3] == 0, context
     wait_s = KILL_WAIT * TIMEOUT_S

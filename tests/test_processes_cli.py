@@ -17,8 +17,8 @@ from agents.transport.zconfig import client_config, open_router
 from conftest import agent_processes, swarm_processes
 from agents.engines.children import TERM_GRACE_S
 from agents.monitor.monitor import DONE_GRACE_S
-from swarm_util import (LOAD_SLACK_S, explain, free_port, make_scenario, random_positions, read_summary, start_swarm,
-                        stop_process, swarm, write_scenario)
+from swarm_util import (LOAD_SLACK_S, explain, free_port, kill_groups, make_scenario, random_positions, read_summary,
+                        start_swarm, stop_process, swarm, write_scenario)
 
 PATH = "swarm-ellipse-path-2d"
 
@@ -122,10 +122,7 @@ def test_routers_monitor_and_agents_as_separate_commands(tmp_path):
         assert [a.wait(timeout=30) for a in agents] == [0] * sc.n, "\n".join(explain(a) for a in agents)
     finally:
         router_codes = [stop_process(router) for router in routers]
-        for p in [monitor, *agents]:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+        kill_groups([monitor, *agents])
     assert router_codes == [0, 0]
     summary = read_summary(tmp_path / "out")
     assert summary["status"] == "completed" and summary["engine"] == "processes"

@@ -1,13 +1,11 @@
 """Agents started with another scenario file than the monitor's (a multi-machine run) are refused."""
 
-import os
-import signal
 
 import pytest
 
 from agents.fingerprint import differing_keys, fingerprint, mismatch_reason
 from scenarios import load_scenario
-from swarm_util import free_port, read_summary, start_swarm, stop_process, write_scenario
+from swarm_util import free_port, kill_groups, read_summary, start_swarm, stop_process, write_scenario
 
 NAME = "fig4a-ellipse-2d-n2"
 
@@ -40,10 +38,7 @@ def test_an_agent_with_another_control_step_fails_the_run_naming_it(tmp_path):
         errs = [a.stderr.read() for a in agents]
     finally:
         stop_process(router)
-        for p in [monitor, *agents]:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+        kill_groups([monitor, *agents])
     s = read_summary(tmp_path / "out")
     assert s["status"] == "failed"
     assert s["reason"].startswith("agent 1 runs another scenario than the monitor: control.step differs"), s["reason"]

@@ -5,9 +5,7 @@ TELEMETRY batches of a reference run, DONE, the monitor's START and END): one su
 """
 
 import json
-import os
 import re
-import signal
 import time
 import urllib.request
 
@@ -19,7 +17,7 @@ from agents.transport import wire
 from agents.engines.reference import run_reference
 from agents.transport.zconfig import client_config, open_router
 from scenarios import load_scenario
-from swarm_util import explain, read_summary, start_swarm, write_scenario
+from swarm_util import explain, kill_groups, read_summary, start_swarm, write_scenario
 
 SETS = ["control.steps=20"]
 
@@ -118,8 +116,5 @@ def test_a_view_started_before_the_monitor_shows_every_step_and_the_written_stat
         assert steps and [p[0] for p in steps] == list(range(len(steps)))
         assert all(p[1] is not None and None not in p[3][0] for p in steps)
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
+        kill_groups(procs)
         router.close()
