@@ -11,7 +11,7 @@ from functools import lru_cache
 import numpy as np
 
 from consensus.problem.bounds import irregularity, lower_bound
-from consensus.problem.law import History
+from consensus.problem.law import History, consensus_errors_of
 from consensus.problem import local
 from consensus.problem.placement import V_I
 
@@ -164,16 +164,14 @@ def _measure_alike(law, positions, G_hat, alive):
     for i in range(len(idx)):
         G = G + terms[:, i]
     bound, potential = _survivor_bound_of(law, alive), law.potential.restrict(idx)
-    diff = (G_hat if alive.all() else G_hat[:, idx]) - G[:, None]
-    # np.linalg.norm's operations: the sum of squares over each (d, d) block, then the
-    # square root; the norm of G is the square root of its flat dot product.
-    spread = np.sqrt(np.add.reduce(diff * diff, axis=(2, 3))).max(axis=1)
+    mine = G_hat if alive.all() else G_hat[:, idx]
     flat = G.reshape(len(G), d * d)
     rows = np.empty((len(s), 3))
     rows[:, 0] = np.add.reduce(flat * flat, axis=1)  # each np.sum(G * G): one pass over its d * d numbers
     rows[:, 1] = rows[:, 0] - bound
     rows[:, 2] = [potential.value(s_k) for s_k in s]
-    return rows, spread / np.sqrt([f.dot(f) for f in flat])
+    # np.linalg.norm's numbers step by step, as consensus_errors takes them
+    return rows, consensus_errors_of(G, np.ones(len(G), dtype=bool), mine)
 
 
 def survivor_components(graph, alive):
