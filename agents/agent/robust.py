@@ -186,10 +186,7 @@ class RobustSensor(Sensor):
         """Send nothing until SIGKILL ends this process; raise Aborted on ABORT; after
         :data:`KILL_WAIT` x ``timeout_s`` with neither, ``kill`` this process itself."""
         wait_s = KILL_WAIT * self.timeout_s
-        end = time.monotonic() + wait_s
-        while not self.link.aborted and time.monotonic() < end:
-            time.sleep(0.005)
-        if self.link.aborted:
+        if _aborted_within(self.link, wait_s, 0.005):
             raise Aborted(f"sensor {self.i}: the run was aborted while it waited for its kill at step {k}")
         print(f"swarm agent {self.i}: no SIGKILL came within {wait_s:g} s of step {k} (faults.crashes); "
               "it sends it itself", file=sys.stderr, flush=True)
@@ -198,9 +195,15 @@ class RobustSensor(Sensor):
     def _stall(self, k):
         """Stay alive and connected but send nothing, until ABORT (or a generous bound)."""
         print(f"swarm agent {self.i}: silent from step {k} on (faults.stalls)", file=sys.stderr, flush=True)
-        end = time.monotonic() + 3.0 * self.timeout_s + 10.0
-        while not self.link.aborted:
-            if time.monotonic() > end:
-                raise WaitTimeout(f"sensor {self.i}: stalled at step {k} and nobody ended the run")
-            time.sleep(0.02)
+        if not _aborted_within(self.link, 3.0 * self.timeout_s + 10.0, 0.02):
+            raise WaitTimeout(f"sensor {self.i}: stalled at step {k} and nobody ended the run")
         raise Aborted(f"sensor {self.i}: the run was aborted while it stalled")
+
+
+def _aborted_within(link, wait_s, period_s):
+    """Send nothing, looking every ``period_s`` for the monitor's ABORT, for at most ``wait_s``;
+    return whether it came."""
+    end = time.monotonic() + wait_s
+    while not link.aborted and time.monotonic() < end:
+        time.sleep(period_s)
+    return link.aborted
