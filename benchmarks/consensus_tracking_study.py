@@ -56,10 +56,15 @@ def bad_start(theta_deg, radius, omega, seed):
 BAD = [(th, r, w) for th in (0, 120, 240) for r, w in ((12.0, 0.15), (8.0, -0.2))]
 
 
+def nees_series(x, P, truth):
+    """Return the NEES of every step of one estimate series: ``e_k' P_k^-1 e_k``, shape (K,)."""
+    e = np.asarray(x) - np.asarray(truth)
+    return np.einsum("ka,ka->k", e, np.linalg.solve(P, e[..., None])[..., 0])
+
+
 def nees(x, P, truth):
     """Return the mean NEES of one estimate series after :data:`SKIP` steps."""
-    e = (x - truth)[SKIP:]
-    return float(np.mean(np.einsum("ka,ka->k", e, np.linalg.solve(P[SKIP:], e[..., None])[..., 0])))
+    return float(np.mean(nees_series(x, P, truth)[SKIP:]))
 
 
 def measure(name, sets, kind):

@@ -32,7 +32,7 @@ sys.path.insert(0, str(HERE))
 
 from agents.engines.reference_tracking import run_tracking_reference  # noqa: E402
 from consensus.vectorized import run_consensus_tracking, run_tracking  # noqa: E402
-from consensus_tracking_study import BAD, SKIP, bad_start  # noqa: E402
+from consensus_tracking_study import BAD, SKIP, bad_start, nees_series  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 
 __all__ = ["CASES", "nees_series", "share_in_band", "run_case", "main"]
@@ -40,12 +40,6 @@ __all__ = ["CASES", "nees_series", "share_in_band", "run_case", "main"]
 #: (shipped scenario, its ``--set`` list, label): the study's shipped cases.
 CASES = [("paper-tracking", ["network.graph=cycle"], "paper-tracking (cycle of 3, m = 1)"),
          ("consensus-tracking-cycle8", [], "consensus-tracking-cycle8 (m = 4)")]
-
-
-def nees_series(x, P, truth):
-    """Return the NEES of every step of one estimate series: ``e_k' P_k^-1 e_k``, shape (K,)."""
-    e = np.asarray(x) - np.asarray(truth)
-    return np.einsum("ka,ka->k", e, np.linalg.solve(P, e[..., None])[..., 0])
 
 
 def share_in_band(nees, dim):
