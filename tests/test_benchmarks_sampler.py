@@ -55,9 +55,7 @@ def test_launched_at_reads_the_monitors_flag():
 
 def test_thread_cpu_puts_each_threads_time_in_its_group():
     import ctypes
-    import os
     import threading
-    import time
 
     from agent_threads import GROUPS, table, thread_cpu
 
