@@ -7,9 +7,16 @@ import numpy as np
 from consensus.tracking.motion import MOTIONS, make_motion
 from scenarios.fields import Errors, ScenarioError, read_float, read_matrix, read_vector
 
-__all__ = ["lag_matched_noise", "read_covariance", "velocity_model"]
+__all__ = ["STILL_AXIS_VARIANCE", "lag_matched_noise", "read_covariance", "velocity_model"]
 
 P = "tracking"
+
+#: The default initial velocity variance (m^2/s^2) on an axis the target does not move along: its
+#: velocity there is 0, known to 1 cm/s (positive, so that P stays invertible for the information
+#: filters). With that axis' lag-matched noise 0, a larger variance lets an early error of the
+#: position along it turn into a velocity that the filter then keeps: over the altitude
+#: constraint's plane, a drift through the sensors' plane to the ranges' mirror solution.
+STILL_AXIS_VARIANCE = 1e-4
 
 
 def velocity_model(t, sc, out):
@@ -20,7 +27,7 @@ def velocity_model(t, sc, out):
     (:mod:`consensus.tracking.motion`): on each axis :func:`lag_matched_noise` of that axis' RMS
     acceleration and of ``r = dim / sum_i sigma_i^-2``, the variance per axis of the ranges of an
     optimal placement (whose information is ``sum_i sigma_i^-2 / dim`` on every axis); the velocity's covariance ``diag(v_a^2)`` with ``v_a`` the largest speed along
-    axis ``a`` (1 m^2/s^2 on an axis the target does not move along).
+    axis ``a``, and :data:`STILL_AXIS_VARIANCE` on an axis the target does not move along.
     """
     params = {k: out[k] for k in MOTIONS[out["motion"]][1]}
     motion = make_motion(out["motion"], sc["target"]["position"], **params)
@@ -32,9 +39,9 @@ def velocity_model(t, sc, out):
     errors = Errors()
     q = errors.read(_per_axis, t, "process_noise", dim, default)
     v_M = np.max(np.abs(vel), axis=0)
+    var = [float(v_M[a] ** 2) if v_M[a] > 0 else STILL_AXIS_VARIANCE for a in range(dim)]
     cov = errors.read(read_covariance, t, dim, "initial_velocity_covariance",
-                      [[float(v_M[a] ** 2 if v_M[a] > 0 else 1.0) if a == b else 0.0 for b in range(dim)]
-                       for a in range(dim)])
+                      [[var[a] if a == b else 0.0 for b in range(dim)] for a in range(dim)])
     errors.check()
     return {"process_noise": q, "initial_velocity_covariance": cov}
 

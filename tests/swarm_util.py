@@ -20,6 +20,16 @@ def chi2_ppf(q, dof):
     return chi2.ppf(q, dof)
 
 
+def bad_start(theta_deg, radius, omega, seed):
+    """Return the ``--set`` list of a bad start (benchmarks/consensus_tracking_study.py's)."""
+    rng = np.random.default_rng(100 + seed)
+    th = np.radians(theta_deg)
+    centre = np.array([radius + 22.9 * np.cos(th), 22.9 * np.sin(th)])
+    positions = [[float(centre[0] + u), float(centre[1] + v), 10.0] for u, v in rng.uniform(-3.0, 3.0, (8, 2))]
+    return [f"sensors.positions={positions}", f"target.position=[{radius}, 0.0, 0.0]", f"tracking.omega={omega}",
+            f"seed={seed}", "network.rounds_per_step=3", "tracking.compare_stationary=false"]
+
+
 def turns(first, second, ids=str):
     """Parameters for every pair of ``first`` x ``second``, the pairs outside the quick suite marked slow.
 

@@ -16,7 +16,7 @@ from consensus.tracking.weighted import CONSENSUS_KINDS, hybrid_fuse_i, weighted
 from consensus.vectorized import run_consensus_tracking as vectorized_run
 from scenarios import ScenarioError, load_scenario
 from agents.engines.reference_tracking import run_tracking_reference
-from swarm_util import chi2_ppf
+from swarm_util import bad_start, chi2_ppf
 
 SIGMA = 3.0
 TARGET = np.array([1.0, 2.0, 0.0])
@@ -152,16 +152,6 @@ def _ratios(name, sets, kind):
 def test_within_1_10_of_the_central_ekf_and_the_worst_sensor_within_1_25(name, sets, kind):
     mean, worst = _ratios(name, sets, kind)
     assert mean <= 1.10 and worst <= 1.25, (mean, worst)
-
-
-def bad_start(theta_deg, radius, omega, seed):
-    """Return the ``--set`` list of a bad start (benchmarks/consensus_tracking_study.py's)."""
-    rng = np.random.default_rng(100 + seed)
-    th = np.radians(theta_deg)
-    centre = np.array([radius + 22.9 * np.cos(th), 22.9 * np.sin(th)])
-    positions = [[float(centre[0] + u), float(centre[1] + v), 10.0] for u, v in rng.uniform(-3.0, 3.0, (8, 2))]
-    return [f"sensors.positions={positions}", f"target.position=[{radius}, 0.0, 0.0]", f"tracking.omega={omega}",
-            f"seed={seed}", "network.rounds_per_step=3", "tracking.compare_stationary=false"]
 
 
 @pytest.mark.slow

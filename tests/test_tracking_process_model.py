@@ -2,11 +2,15 @@
 
 F and Q against the textbook's matrices (by hand and by Van Loan's integral), the predict
 against F P F^T + Q and filterpy, the range information padded into the state, the default
-noise intensity by hand, the schema's one-line errors, and the Monte-Carlo NEES of the central
-EKF and of the default consensus filter on a target that truly follows the model.
+noise intensity by hand, the schema's one-line errors, the Monte-Carlo NEES of the central
+EKF and of the default consensus filter on a target that truly follows the model and on the
+shipped scenarios, and a start that the velocity state must not carry to the ranges' mirror
+solution.
 """
 
 import functools
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,8 +25,11 @@ from consensus.tracking.process import noise, predict_covariance, start_state, t
 from consensus.tracking.weighted import block_size
 from consensus.vectorized import run_consensus_tracking
 from scenarios import ScenarioError, load_scenario
+from scenarios.process_schema import STILL_AXIS_VARIANCE
 from scenarios.tracking_schema import lag_matched_noise
-from swarm_util import chi2_ppf
+from swarm_util import bad_start, chi2_ppf
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 CV = "constant_velocity"
 
@@ -104,6 +111,17 @@ def test_the_default_noise_and_velocity_covariance_by_hand():
     assert load_scenario("paper-tracking", ["tracking.process_model=random_walk"])["tracking"]["process_noise"] == 4.0
     assert load_scenario("paper-tracking", ["tracking.process_model=random_walk", "tracking.process_noise=1.0"])[
         "tracking"]["process_noise"] == 1.0
+
+
+def test_an_axis_the_target_does_not_move_along_starts_with_its_velocity_known():
+    # The circle of consensus-tracking-cycle8 (radius 12 m at 0.15 rad/s, constant height): the largest
+    # speed is 12 x 0.15 = 1.8 m/s along y (at t = 0), along x the largest 1.8 |sin(0.015 k)| of the 600
+    # samples, none along z.
+    t = load_scenario("consensus-tracking-cycle8",
+                      [f"tracking.process_model={CV}", "tracking.process_noise=lag_matched"])["tracking"]
+    v_x = 1.8 * np.abs(np.sin(0.015 * np.arange(600))).max()
+    np.testing.assert_allclose(np.diag(t["initial_velocity_covariance"]), [v_x ** 2, 1.8 ** 2, 1e-4], rtol=1e-9)
+    assert STILL_AXIS_VARIANCE == 1e-4 and t["process_noise"][2] == 0.0
 
 
 @pytest.mark.parametrize("sets, message", [
@@ -247,9 +265,41 @@ def test_the_default_consensus_filter_keeps_its_rmse_targets_with_the_velocity_s
     assert _rmse(own.estimate, own.truth) <= 1.10 * base
     worst = max(_rmse(own.sensor_estimate[:, i], own.truth) for i in range(sc.n))
     assert worst <= 1.25 * base
-    if name == "consensus-tracking-cycle8":
-        # every sensor's time-averaged NEES in the 95 % band of a consistent filter (590 steps x 3)
-        K = len(own.t) - 10
-        lo, hi = chi2_ppf([0.025, 0.975], K * 3) / K
-        stats = [_mean_nees(own.sensor_estimate[:, i], own.sensor_P[:, i], own.truth) for i in range(sc.n)]
-        assert lo < min(stats) and max(stats) < hi, (lo, stats, hi)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, sets", [("paper-tracking", ["network.graph=cycle"]),
+                                        ("consensus-tracking-cycle8", []),
+                                        ("consensus-tracking-cycle8", ["network.rounds_per_step=3"])],
+                         ids=["paper-cycle3", "cycle8-m4", "cycle8-m3"])
+def test_with_the_velocity_state_every_sensors_nees_is_in_the_95_percent_band(name, sets):
+    # The Monte-Carlo test (Bar-Shalom, Li & Kirubarajan 2001, sec. 5.4.2): seeds 0-5, and at every step
+    # after the first 10 the 6-run average NEES of a consistent filter is chi2(6 x 3) / 6 distributed, so
+    # about 95 % of the steps lie in its two-sided 95 % band. (One run's time average is no test: its
+    # steps' errors are correlated, docs/tracking.md.) Measured: the central EKF and every sensor of the
+    # default consensus filter 95.4-100 % (constant velocity, lag-matched noise).
+    from tracking_consistency import run_case, share_in_band
+
+    central, sensors, dim = run_case(name, sets, CV, 6)
+    lo, hi = chi2_ppf([0.025, 0.975], 6 * 3) / 6
+    assert share_in_band(central, dim)[3] == pytest.approx((lo, hi))
+    for series in (central, *sensors):
+        assert share_in_band(series, dim)[1] >= 0.95
+
+
+@pytest.mark.slow
+def test_the_velocity_state_does_not_drift_to_the_mirror_solution():
+    # Sensors clustered at 10 m altitude, 25 m from a target circling at height 0: the ranges have a
+    # mirror solution at height 20. On z the lag-matched noise is 0, so a velocity the filter believes
+    # in there is never forgotten: with an initial z-velocity variance of 1 m^2/s^2 (the default before
+    # STILL_AXIS_VARIANCE) the central EKF of this start (seed 9) coasts through the sensors' plane and
+    # ends 20 m high (RMSE 21.2 m, measured); with the velocity known to be 0 on z it stays below it.
+    sets = [*bad_start(0, 12.0, 0.15, 9), f"tracking.process_model={CV}", "tracking.process_noise=lag_matched"]
+    for cov, crossed in ((None, False), ("[[3.24, 0, 0], [0, 3.24, 0], [0, 0, 1.0]]", True)):
+        _, rec = _central("consensus-tracking-cycle8", sets + ([] if cov is None else
+                                                               [f"tracking.initial_velocity_covariance={cov}"]))
+        m = rec["moving"]
+        assert m.failure == "" and len(m.t) == 600
+        assert bool(m.estimate[:, 2].max() > 15.0) is crossed, m.estimate[:, 2].max()
+        assert bool(abs(m.estimate[-1, 2] - m.truth[-1, 2]) > 10.0) is crossed
+        assert bool(_rmse(m.estimate, m.truth) > 10.0) is crossed
