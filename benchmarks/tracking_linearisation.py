@@ -34,13 +34,15 @@ from consensus_tracking_study import SKIP, bad_start, nees_series  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 from scenarios.tracking_schema import tracking_spec  # noqa: E402
 
-__all__ = ["update_at", "replay", "run_start", "main"]
+__all__ = ["UPDATES", "cubature_moments", "cubature_update", "inflated_update", "update_at", "replay", "run_start", "main"]
 
 MODEL = ["tracking.process_model=constant_velocity", "tracking.process_noise=lag_matched"]
 
 
 def update_at(x, P, s, m, sigmas, point):
     """Return the Kalman update of ``(x, P)`` by the ranges ``m`` linearised about ``point`` (d,).
+
+    Signature ``(x, P, s, m, sigmas, point)``, as every entry of :data:`UPDATES`.
 
     ``h(x) ~ h(point) + H (x - point)`` with ``H = dh/dp`` at ``point``; the Joseph-form covariance.
     """
@@ -55,11 +57,60 @@ def update_at(x, P, s, m, sigmas, point):
     return x + K @ innovation, A @ P @ A.T + K @ R @ K.T
 
 
-def replay(spec, record, z, sigmas, at_truth):
+def cubature_moments(x, P, s):
+    """Return the ranges' mean (n,), their cross-covariance with the state (D, n) and covariance (n, n)
+    over ``N(x, P)`` by the spherical-radial cubature rule (the 2 D points ``x +- sqrt(D) L e_j``)."""
+    D, d = len(x), np.shape(s)[1]
+    L = np.linalg.cholesky(P) * np.sqrt(D)
+    points = np.vstack([x + L.T, x - L.T])
+    Z = np.array([ranges(p[:d], s) for p in points])
+    mean = Z.mean(axis=0)
+    dx, dz = points - x, Z - mean
+    return mean, dx.T @ dz / len(points), dz.T @ dz / len(points)
+
+
+def cubature_update(x, P, s, m, sigmas):
+    """Return the cubature Kalman filter's update of ``(x, P)`` by the ranges ``m``."""
+    mean, Pxz, Pzz = cubature_moments(x, P, s)
+    S = Pzz + np.diag(np.square(sigmas))
+    K = np.linalg.solve(S, Pxz.T).T
+    P = P - K @ S @ K.T
+    return x + K @ (np.asarray(m) - mean), 0.5 * (P + P.T)
+
+
+def inflated_update(x, P, s, m, sigmas, pairs=True):
+    """Return the EKF's update with ``R`` plus the covariance of its linearisation's error over the prior.
+
+    The error ``h(p) - h(x) - H (p - x)`` has covariance ``P_zz - H P_xz - P_xz^T H^T + H P H^T``
+    by the cubature rule (:func:`cubature_moments`); ``pairs=False`` keeps only its diagonal (what
+    each sensor could add to its own range's variance).
+    """
+    n, d = np.shape(s)
+    H = np.hstack([range_jacobian(x[:d], s), np.zeros((n, len(x) - d))])
+    _, Pxz, Pzz = cubature_moments(x, P, s)
+    error = Pzz - H @ Pxz - Pxz.T @ H.T + H @ P @ H.T
+    R = np.diag(np.square(sigmas)) + (0.5 * (error + error.T) if pairs else np.diag(np.diag(error)))
+    S = H @ P @ H.T + R
+    K = np.linalg.solve(S, H @ P).T
+    A = np.eye(len(x)) - K @ H
+    return x + K @ (np.asarray(m) - ranges(x[:d], s)), A @ P @ A.T + K @ R @ K.T
+
+
+#: label -> update(x, P, s, m, sigmas, p): the replays :func:`run_start` makes (p the true position).
+UPDATES = {
+    "EKF (about its prior)": lambda x, P, s, m, sigmas, p: ekf_update(x, P, s, m, sigmas),
+    "about the true position": update_at,
+    "cubature Kalman filter": lambda x, P, s, m, sigmas, p: cubature_update(x, P, s, m, sigmas),
+    "EKF, R + linearisation error (pairs)": lambda x, P, s, m, sigmas, p: inflated_update(x, P, s, m, sigmas),
+    "EKF, R + linearisation error (own)": lambda x, P, s, m, sigmas, p: inflated_update(x, P, s, m, sigmas, False),
+}
+
+
+def replay(spec, record, z, sigmas, update):
     """Return the estimates and position covariances of the run's filter replayed over its data.
 
-    ``record``: the run's :class:`~consensus.tracking.central.TrackingRecord`; ``at_truth``:
-    linearise every update about the true position instead of the prior.
+    ``record``: the run's :class:`~consensus.tracking.central.TrackingRecord`; ``update``: one of
+    :data:`UPDATES`.
     """
     x, P = spec.filter_start()
     d = record.truth.shape[1]
@@ -68,7 +119,7 @@ def replay(spec, record, z, sigmas, at_truth):
         s, p = record.measured_from[k], record.truth[k]
         m = [measure_range(p, s[i], sigmas[i], z[k, i]) for i in range(len(s))]
         x, P = ekf_predict(x, P, dt=spec.dt if k else 0.0, q=spec.process_noise, model=spec.process_model)
-        x, P = update_at(x, P, s, m, sigmas, p) if at_truth else ekf_update(x, P, s, m, sigmas)
+        x, P = update(x, P, s, m, sigmas, p)
         estimates.append(x[:d].copy())
         covariances.append(P[:d, :d].copy())
     return np.array(estimates), np.array(covariances)
@@ -84,9 +135,9 @@ def run_start(start, seed):
         raise RuntimeError(f"{start} seed {seed}: {record.failure}")
     z, sigmas = noise_draws(sc.seed, sc.n, spec.steps), np.array(sc["sensors"]["sigmas"], dtype=float)
     out = {}
-    for label, at_truth in (("EKF (about its prior)", False), ("about the true position", True)):
-        x, P = replay(spec, record, z, sigmas, at_truth)
-        if not at_truth and not np.array_equal(x, record.estimate):
+    for label, update in UPDATES.items():
+        x, P = replay(spec, record, z, sigmas, update)
+        if label.startswith("EKF (") and not np.array_equal(x, record.estimate):
             raise RuntimeError("the replay does not reproduce the run's estimates")
         rmse = float(np.sqrt(np.mean(np.sum((x - record.truth) ** 2, axis=1))))
         out[label] = (nees_series(x, P, record.truth)[SKIP:], rmse)
@@ -104,7 +155,7 @@ def main(argv=None):
     start = tuple(float(v) for v in args.start.split(","))
     runs = [run_start(start, seed) for seed in range(args.seeds)]
     print(f"bad start {args.start}, N = {args.seeds} runs\n")
-    print("| linearised | mean NEES | steps in the band | above | below | mean RMSE (m) | band |")
+    print("| update | mean NEES | steps in the band | above | below | mean RMSE (m) | band |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | --- |")
     for label in runs[0]:
         nees = np.array([r[label][0] for r in runs])
