@@ -28,13 +28,14 @@ sys.path.insert(0, str(HERE))
 
 from agents.engines.reference_tracking import run_tracking_reference  # noqa: E402
 from consensus.tracking.central import measure_range, noise_draws  # noqa: E402
+from consensus.tracking.cubature import cubature_moments, cubature_update  # noqa: E402
 from consensus.tracking.ekf import ekf_predict, ekf_update, range_jacobian, ranges  # noqa: E402
 from consensus.tracking.process import state_dim  # noqa: E402
 from consensus_tracking_study import SKIP, bad_start, nees_series  # noqa: E402
 from scenarios.loader import load_scenario  # noqa: E402
 from scenarios.tracking_schema import tracking_spec  # noqa: E402
 
-__all__ = ["UPDATES", "cubature_moments", "cubature_update", "inflated_update", "update_at", "replay", "run_start", "main"]
+__all__ = ["UPDATES", "inflated_update", "update_at", "replay", "run_start", "main"]
 
 MODEL = ["tracking.process_model=constant_velocity", "tracking.process_noise=lag_matched"]
 
@@ -55,27 +56,6 @@ def update_at(x, P, s, m, sigmas, point):
     innovation = np.asarray(m) - ranges(point, s) - H[:, :d] @ (x[:d] - point)
     A = np.eye(D) - K @ H
     return x + K @ innovation, A @ P @ A.T + K @ R @ K.T
-
-
-def cubature_moments(x, P, s):
-    """Return the ranges' mean (n,), their cross-covariance with the state (D, n) and covariance (n, n)
-    over ``N(x, P)`` by the spherical-radial cubature rule (the 2 D points ``x +- sqrt(D) L e_j``)."""
-    D, d = len(x), np.shape(s)[1]
-    L = np.linalg.cholesky(P) * np.sqrt(D)
-    points = np.vstack([x + L.T, x - L.T])
-    Z = np.array([ranges(p[:d], s) for p in points])
-    mean = Z.mean(axis=0)
-    dx, dz = points - x, Z - mean
-    return mean, dx.T @ dz / len(points), dz.T @ dz / len(points)
-
-
-def cubature_update(x, P, s, m, sigmas):
-    """Return the cubature Kalman filter's update of ``(x, P)`` by the ranges ``m``."""
-    mean, Pxz, Pzz = cubature_moments(x, P, s)
-    S = Pzz + np.diag(np.square(sigmas))
-    K = np.linalg.solve(S, Pxz.T).T
-    P = P - K @ S @ K.T
-    return x + K @ (np.asarray(m) - mean), 0.5 * (P + P.T)
 
 
 def inflated_update(x, P, s, m, sigmas, pairs=True):

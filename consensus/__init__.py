@@ -38,6 +38,7 @@ _EXPORTS = {
     "loss_draw": "faults.loss",
     # tracking (Algorithm 1) and the consensus filter
     "ekf_predict": "tracking.ekf", "ekf_update": "tracking.ekf", "ekf_step": "tracking.ekf", "nees": "tracking.ekf",
+    "cubature_update": "tracking.cubature",
     "make_motion": "tracking.motion", "measure_range": "tracking.ranging", "noise_stream": "tracking.ranging",
     "run_tracking": "tracking.central", "TrackingRecord": "tracking.central", "AllToAll": "tracking.central", "Dac": "tracking.central",
     "Still": "tracking.central",

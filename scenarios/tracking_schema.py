@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from consensus.estimators.registry import get
+from consensus.tracking.cubature import UPDATES
 from consensus.tracking.motion import MOTIONS, make_motion
 from consensus.tracking.process import PROCESS_MODELS, start_state
 from scenarios.process_schema import lag_matched_noise, read_covariance, velocity_model
@@ -39,7 +40,7 @@ __all__ = ["COMMON_KEYS", "FUSIONS", "TrackingSpec", "check_faults", "gradient_s
 P = "tracking"
 COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial_covariance",
                "process_noise", "gradient_steps_per_update", "compare_stationary", "fusion", "consensus",
-               "process_model", "initial_velocity_covariance")
+               "process_model", "initial_velocity_covariance", "update")
 #: Values of ``tracking.fusion``; the first is the default.
 FUSIONS = ("central", "consensus")
 #: Values of ``tracking.consensus`` (consensus.tracking.weighted.CONSENSUS_KINDS) and its default.
@@ -83,6 +84,8 @@ def tracking_section(t, sc):
         out["consensus"] = errors.read(read_choice, t, P, "consensus", CONSENSUS_KINDS, default=CONSENSUS_DEFAULT)
     elif "consensus" in t:
         errors.add(ScenarioError(f"{P}.consensus: only with tracking.fusion = 'consensus'"))
+    if "update" in t:  # the resolved table holds it when given (the default "ekf" otherwise)
+        out["update"] = errors.read(read_choice, t, P, "update", UPDATES)
     errors.check()
     if out["steps"] * out["gradient_steps_per_update"] > MAX_STEPS:
         raise ScenarioError(f"{P}.steps: steps x gradient_steps_per_update exceeds {MAX_STEPS}")
@@ -203,6 +206,8 @@ class TrackingSpec:
     consensus: str = CONSENSUS_DEFAULT
     process_model: str = PROCESS_MODELS[0]
     initial_velocity_covariance: np.ndarray | None = None
+    #: The central filter's measurement update: ``"ekf"`` or ``"cubature"``.
+    update: str = UPDATES[0]
 
     def filter_start(self):
         """Return the filters' initial state and covariance ``(x0, P0)``: the estimate's, with the
@@ -234,6 +239,7 @@ def tracking_spec(scenario):
         consensus=t.get("consensus", CONSENSUS_DEFAULT),
         process_model=t.get("process_model", PROCESS_MODELS[0]),
         initial_velocity_covariance=None if Pv is None else _matrix(Pv, scenario.dim),
+        update=t.get("update", UPDATES[0]),
     )
 
 

@@ -114,6 +114,10 @@ DAC = {
     # the paper's UAVs on a path, 2 consensus rounds, 2 gradient steps per EKF update
     "paper-path": ("paper-tracking", ["network.graph=path", "network.rounds_per_step=2",
                                       "tracking.duration=10.0", "tracking.gradient_steps_per_update=2"]),
+    # the same with the cubature Kalman filter's update in the monitor's central filter
+    "paper-path-cubature": ("paper-tracking", ["network.graph=path", "network.rounds_per_step=2",
+                                               "tracking.duration=10.0", "tracking.gradient_steps_per_update=2",
+                                               "tracking.update=cubature", "tracking.compare_stationary=true"]),
     # 2D: seven sensors on an ellipse around a circling target, a star graph, unequal sigmas
     "star-circular-2d": ("swarm-star-ellipse-2d-n7", [
         "tracking.motion=circular", "tracking.center=[0.0, 0.0]", "tracking.omega=0.3",

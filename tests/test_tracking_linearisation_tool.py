@@ -32,20 +32,6 @@ def test_about_the_prior_it_is_the_ekfs_update():
     np.testing.assert_allclose(mine[1], theirs[1], rtol=1e-9, atol=1e-12)
 
 
-def test_the_cubature_moments_of_one_range_by_hand():
-    # D = 2, P = I: the points (3 +- sqrt 2, 4) and (3, 4 +- sqrt 2), each of weight 1/4.
-    from tracking_linearisation import cubature_moments
-
-    r = np.sqrt(2.0)
-    pts = [(3 + r, 4.0), (3.0, 4 + r), (3 - r, 4.0), (3.0, 4 - r)]
-    h = [np.hypot(a, b) for a, b in pts]
-    mean, Pxz, Pzz = cubature_moments(np.array([3.0, 4.0]), np.eye(2), np.zeros((1, 2)))
-    assert mean[0] == pytest.approx(sum(h) / 4, rel=1e-14)
-    dz = [v - sum(h) / 4 for v in h]
-    np.testing.assert_allclose(Pxz[:, 0], [(r * dz[0] - r * dz[2]) / 4, (r * dz[1] - r * dz[3]) / 4], rtol=1e-12)
-    assert Pzz[0, 0] == pytest.approx(sum(v * v for v in dz) / 4, rel=1e-12)
-
-
 def test_with_a_tiny_prior_cubature_and_inflated_updates_are_the_ekfs():
     from tracking_linearisation import cubature_update, inflated_update
 

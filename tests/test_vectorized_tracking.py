@@ -14,14 +14,14 @@ from scenarios.tracking_schema import tracking_spec
 REL = 1e-9
 
 
-def _runs(name, overrides, mover, every=1):
+def _runs(name, overrides, mover, every=1, update="ekf"):
     sc = load_scenario(name, overrides)
     spec = tracking_spec(sc)
     law = sc.law(p=spec.initial_estimate)
     z = noise_draws(sc.seed, sc.n, spec.steps)
     sigmas = np.array(sc["sensors"]["sigmas"], dtype=float)
     args = (law, sc.positions, spec.motion, z, sigmas, spec.initial_estimate, spec.initial_covariance)
-    kw = dict(dt=spec.dt, q=spec.process_noise, gradient_steps=spec.gradient_steps, mover=mover)
+    kw = dict(dt=spec.dt, q=spec.process_noise, gradient_steps=spec.gradient_steps, mover=mover, update=update)
     return law, reference_tracking(*args, **kw), run_tracking(*args, every=every, **kw)
 
 
@@ -45,10 +45,14 @@ def _assert_same(law, ours, theirs):
 
 
 @pytest.mark.parametrize("mover", [AllToAll(), Still()])
-def test_paper_tracking_is_the_reference_run(mover):
-    law, theirs, ours = _runs("paper-tracking", [], mover)
+@pytest.mark.parametrize("update", ["ekf", "cubature"])
+def test_paper_tracking_is_the_reference_run(mover, update):
+    law, theirs, ours = _runs("paper-tracking", [], mover, update=update)
     assert len(theirs.t) == 400 and not theirs.failure
     _assert_same(law, ours, theirs)
+    if update == "cubature":  # another filter: not the EKF's estimates
+        _, ekf, _ = _runs("paper-tracking", [], mover)
+        assert np.max(np.abs(ekf.estimate - theirs.estimate)) > 1e-3
 
 
 def test_a_dac_tracking_run_is_the_reference_run():

@@ -63,7 +63,8 @@ def run_tracking_reference(scenario, *, run=run_tracking, engine="reference",
             t0 = time.perf_counter()
             records[label] = run(
                 law, scenario.positions, spec.motion, z, sigmas, x0, P0, dt=spec.dt, q=spec.process_noise,
-                gradient_steps=spec.gradient_steps, mover=mover, model=spec.process_model)
+                gradient_steps=spec.gradient_steps, mover=mover, model=spec.process_model,
+                update=spec.update)
             timing[f"{label}_wall_s"] = time.perf_counter() - t0
             if records[label].failure and status == "completed":
                 status, reason = "failed", f"the {label} run stopped at {records[label].failure}"

@@ -162,7 +162,8 @@ class Fusion:
         s = np.array([row[:self.d] for row in rows])
         m = [float(row[self.d]) for row in rows]
         self._x, self._P = ekf_step(self._x, self._P, s, m, self.sigmas, dt=self.spec.dt if k else 0.0,
-                                    q=self.spec.process_noise, model=self.spec.process_model)
+                                    q=self.spec.process_noise, model=self.spec.process_model,
+                                    update=self.spec.update)
         if not np.isfinite(self._x).all():
             raise ValueError(f"the estimate is not finite: {self._x}")
         d = self.d

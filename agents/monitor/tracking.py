@@ -121,7 +121,7 @@ def finish_tracking(result, moving, drops=None):
         t0 = time.perf_counter()
         records[label] = run_tracking(law, scenario.positions, spec.motion, z, sigmas, *spec.filter_start(),
                                       dt=spec.dt, q=spec.process_noise, gradient_steps=spec.gradient_steps,
-                                      mover=mover, model=spec.process_model)
+                                      mover=mover, model=spec.process_model, update=spec.update)
         timing[f"{label}_wall_s"] = time.perf_counter() - t0
     records.setdefault("all_to_all", moving)
     swarm = tracking_history(law, moving)

@@ -186,7 +186,7 @@ class TrackingRecord:
 
 
 def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1, mover=AllToAll(),
-                 model="random_walk"):
+                 model="random_walk", update="ekf"):
     """Return the :class:`TrackingRecord` of Algorithm 1 over ``len(z)`` time steps.
 
     Parameters
@@ -211,6 +211,8 @@ def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
     mover : AllToAll, Dac or Still
     model : {"random_walk", "constant_velocity"}
         The process model. The record holds the position part of the state and of its covariance.
+    update : {"ekf", "cubature"}
+        The measurement update (``tracking.update``, :func:`consensus.tracking.ekf.ekf_step`).
     """
     sigmas = np.asarray(sigmas, dtype=float)
     x, P = np.array(x0, dtype=float), np.array(P0, dtype=float)
@@ -224,7 +226,7 @@ def run_tracking(law, s0, motion, z, sigmas, x0, P0, *, dt, q, gradient_steps=1,
             p = motion.position(t)
             s = mover.positions(state)
             m = [measure_range(p, s[i], sigmas[i], z[k, i]) for i in range(len(s))]
-            x, P = ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q, model=model)
+            x, P = ekf_step(x, P, s, m, sigmas, dt=dt if k else 0.0, q=q, model=model, update=update)
             p_hat = x[:d]
             tracking_check(len(traj), s, box, law.h, p_hat)
             rows.append((t, p, p_hat, P[:d, :d], s, true_optimality_error(s, p, law.c)))

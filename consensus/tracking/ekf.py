@@ -127,13 +127,18 @@ def ekf_update(x, P, s, m, sigmas):
     return kf.x.reshape(D).copy(), kf.P.copy()
 
 
-def ekf_step(x, P, s, m, sigmas, *, dt, q, model="random_walk"):
+def ekf_step(x, P, s, m, sigmas, *, dt, q, model="random_walk", update="ekf"):
     """Return ``(x, P)`` after one predict (``dt`` seconds) and one update with ``m``.
 
     The one call a fusion node makes per time step; see :func:`ekf_predict` and
-    :func:`ekf_update` for the shapes.
+    :func:`ekf_update` for the shapes. ``update="cubature"``: the cubature Kalman filter's
+    update instead (:func:`consensus.tracking.cubature.cubature_update`).
     """
     x, P = ekf_predict(x, P, dt=dt, q=q, model=model)
+    if update == "cubature":
+        from consensus.tracking.cubature import cubature_update
+
+        return cubature_update(x, P, s, m, sigmas)
     return ekf_update(x, P, s, m, sigmas)
 
 

@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from consensus.tracking.cubature import cubature_update
 from consensus.tracking.ekf import ekf_predict, range_jacobian, ranges
 from consensus.problem.law import INTEGRATORS, Law
 from consensus.problem.divergence import start_box, tracking_check
@@ -67,7 +68,7 @@ def ekf_update_information(x: np.ndarray, P: np.ndarray, s: np.ndarray, m: np.nd
 
 def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np.ndarray, P0: np.ndarray,
                  *, dt: float, q: float, gradient_steps: int = 1, mover=None, every: int = 1,
-                 model: str = "random_walk") -> TrackingRecord:
+                 model: str = "random_walk", update: str = "ekf") -> TrackingRecord:
     """Return the :class:`~consensus.tracking.central.TrackingRecord` of :func:`consensus.tracking.central.run_tracking`.
 
     Same arguments (``mover``: an ``AllToAll``, ``Dac`` or ``Still`` of
@@ -97,7 +98,10 @@ def run_tracking(law: Law, s0: np.ndarray, motion, z, sigmas: np.ndarray, x0: np
             diff = p - s
             m = np.sqrt(np.einsum("ij,ij->i", diff, diff)) + sigmas * np.asarray(z[k], dtype=float)
             x, P = ekf_predict(x, P, dt=dt if k else 0.0, q=q, model=model)
-            x, P = ekf_update_information(x, P, s, m, sigmas)
+            if update == "cubature":  # the reference's arithmetic, the same bits
+                x, P = cubature_update(x, P, s, m, sigmas)
+            else:
+                x, P = ekf_update_information(x, P, s, m, sigmas)
             x_pos = x[:d]
             tracking_check(len(steering), s, box, law.h, x_pos)
             G = fisher_G(bearings(s, p), law.c)
