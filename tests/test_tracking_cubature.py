@@ -93,3 +93,13 @@ def test_on_a_bad_start_the_cubature_update_is_consistent_where_the_ekf_is_overc
     ekf, cubature = _share_above("ekf", 18), _share_above("cubature", 18)
     assert ekf[1] > 0.10 and cubature[1] < 0.06
     assert cubature[0] >= 0.94 and cubature[2] <= ekf[2]
+
+
+def test_the_summary_says_which_update_ran():
+    from agents.engines.reference_tracking import run_tracking_reference
+    from consensus.vectorized import run_consensus_tracking, run_tracking
+
+    for sets, update in (([], None), (["tracking.update=cubature"], "cubature")):
+        sc = load_scenario("paper-tracking", [*sets, "tracking.duration=2.0"])
+        block = run_tracking_reference(sc, run=run_tracking, consensus_run=run_consensus_tracking).extra["tracking"]
+        assert block.get("update") == update and block["fusion"] == "central"

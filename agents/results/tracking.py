@@ -119,6 +119,8 @@ def tracking_block(scenario, spec, records):
     }
     if spec.fusion == "consensus":
         block["consensus"] = spec.consensus
+    if spec.update != "ekf":  # the default EKF's summaries keep their fields
+        block["update"] = spec.update
     for label in LABELS:
         if label in runs or label != "central":
             block[label] = run_block(runs[label], spec) if label in runs else None
