@@ -44,7 +44,8 @@ COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial
 #: Values of ``tracking.fusion``; the first is the default.
 FUSIONS = ("central", "consensus")
 #: Values of ``tracking.consensus`` (consensus.tracking.weighted.CONSENSUS_KINDS) and its default.
-CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point")
+CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point",
+                   "common_point_shared")
 CONSENSUS_DEFAULT = "common_point"
 MAX_STEPS = 10_000_000
 

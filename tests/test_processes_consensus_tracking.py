@@ -45,7 +45,8 @@ def _run_watched(sc, run_id):
     ("dac", "hybrid", "constant_velocity"), ("flow", "information_weighted", "constant_velocity"),
     ("dac", "squared_ranges", "constant_velocity"), ("flow", "common_point", "constant_velocity"),
     ("dac", "common_point", "constant_velocity"), ("dac", "common_point", "random_walk"),
-    ("flow", "hybrid", "random_walk")])
+    ("flow", "hybrid", "random_walk"), ("dac", "common_point_shared", "constant_velocity"),
+    ("flow", "common_point_shared", "random_walk")])
 def test_processes_reproduce_the_reference_bit_for_bit(estimator, consensus, model):
     sc = load_scenario("consensus-tracking-cycle8", [
         f"network.estimator={estimator}", "tracking.duration=3.0", "network.rounds_per_step=2",

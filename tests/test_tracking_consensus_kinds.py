@@ -38,10 +38,11 @@ def test_the_weighted_update_by_hand():
     assert Ph[0, 0] == pytest.approx(0.1, abs=1e-15) and xh[0] == pytest.approx(0.6, abs=1e-15)
 
 
-@pytest.mark.parametrize("kind", [k for k in CONSENSUS_KINDS if k != "squared_ranges"])
+@pytest.mark.parametrize("kind", [k for k in CONSENSUS_KINDS if k not in ("squared_ranges", "common_point_shared")])
 def test_complete_graph_gives_every_sensor_the_central_ekf(kind):
     """One Metropolis round on a complete graph is the exact average, and every prior is the same:
-    each sensor's filter is filterpy's central EKF to round-off (the prior counted once)."""
+    each sensor's filter is filterpy's central EKF to round-off (the prior counted once).
+    ("common_point_shared" adds the linearisation's error as noise on purpose: tested below.)"""
     n, K = 4, 30
     law = Law(p=TARGET, c=np.full(n, 1 / SIGMA))
     z = noise_draws(3, n, K)
@@ -172,3 +173,66 @@ def test_bad_starts_stay_near_the_central_ekf(seed, kind, mean_bound, worst_boun
     for th, radius, omega in [(0, 12.0, 0.15), (120, 12.0, 0.15), (240, 8.0, -0.2)]:
         mean, worst = _ratios("consensus-tracking-cycle8", bad_start(th, radius, omega, seed), kind)
         assert mean <= mean_bound and worst <= worst_bound, (th, radius, omega, mean, worst)
+
+
+def test_the_shared_linearisation_error_is_the_dense_noise_by_sherman_morrison():
+    # n squared-range pseudo-measurements a_j = |x|^2 - 2 s_j . x of weights w_j about x_bar: H_j =
+    # 2 (x_bar - s_j)^T; the dropped |x - x_bar|^2, common to all, adds omega 1 1^T to diag(1 / w_j),
+    # omega = 2 tr(P_bar^2). Dense: U = H^T W^-1 H, y = H^T W^-1 (a - h(x_bar) + H x_bar).
+    from consensus.tracking.weighted import shared_error_pair, squared_information
+
+    rng = np.random.default_rng(11)
+    n, d = 6, 3
+    s, w, a = rng.uniform(-30, 30, (n, d)), rng.uniform(1e-4, 1e-3, n), rng.uniform(100, 900, n)
+    x_bar = rng.uniform(-5, 5, d)
+    A = rng.standard_normal((d, d))
+    P_bar = A @ A.T + np.eye(d)
+    sums = np.concatenate([[w.sum()], w @ s, np.einsum("j,ja,jb->ab", w, s, s).ravel(), [w @ a], (w * a) @ s])
+    U, y = shared_error_pair(*squared_information(x_bar, sums), x_bar, P_bar, sums)
+    H = 2.0 * (x_bar - s)
+    W = np.diag(1.0 / w) + 2.0 * np.trace(P_bar @ P_bar) * np.ones((n, n))
+    h = x_bar @ x_bar - 2.0 * s @ x_bar
+    np.testing.assert_allclose(U, H.T @ np.linalg.solve(W, H), rtol=1e-9)
+    np.testing.assert_allclose(y, H.T @ np.linalg.solve(W, a - h + H @ x_bar), rtol=1e-9)
+    # and it only ever removes information: U - U_shared is positive semidefinite, of rank one
+    U0, _ = squared_information(x_bar, sums)
+    assert np.linalg.matrix_rank(U0 - U, tol=1e-9 * np.abs(U0).max()) == 1
+    assert np.linalg.eigvalsh(U0 - U).min() > -1e-9 * np.abs(U0).max()
+
+
+@pytest.mark.slow
+def test_the_shared_linearisation_error_halves_the_overconfidence_of_a_bad_start():
+    # The start 240 deg, r = 12 m with the velocity state, seeds 0-17, every sensor's 18-run average NEES
+    # at each step after the first 10 against chi2(54) / 18 (band 1.98-4.23). Measured: "common_point"
+    # 20-22 % of the steps above the band, "common_point_shared" 11-12 %, the mean estimate's RMSE
+    # 1.028 x and 0.962 x the central EKF's (docs/tracking.md).
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from consensus_tracking_study import SKIP, nees_series
+    from tracking_consistency import share_in_band
+
+    from consensus.vectorized import run_tracking as vectorized_central
+
+    def rmse(x, truth):
+        return float(np.sqrt(np.mean(np.sum((x - truth) ** 2, axis=1))))
+
+    above, ratio = {}, {}
+    for kind in ("common_point", "common_point_shared"):
+        nees, ratios = [], []
+        for seed in range(18):
+            sc = load_scenario("consensus-tracking-cycle8", [
+                *bad_start(240, 12.0, 0.15, seed), "tracking.process_model=constant_velocity",
+                "tracking.process_noise=lag_matched", f"tracking.consensus={kind}"])
+            rec = run_tracking_reference(sc, run=vectorized_central, consensus_run=vectorized_run).records
+            own, central = rec["moving"], rec["central"]
+            assert own.failure == ""
+            nees.append([nees_series(own.sensor_estimate[:, i], own.sensor_P[:, i], own.truth)[SKIP:]
+                         for i in range(sc.n)])
+            ratios.append(rmse(own.estimate, own.truth) / rmse(central.estimate, central.truth))
+        nees = np.swapaxes(np.array(nees), 0, 1)                  # (sensors, runs, steps)
+        above[kind] = [share_in_band(x, 3)[2] for x in nees]
+        ratio[kind] = float(np.mean(ratios))
+    assert min(above["common_point"]) > 0.18 and max(above["common_point_shared"]) < 0.14, above
+    assert ratio["common_point_shared"] < ratio["common_point"], ratio

@@ -123,7 +123,7 @@ def run_consensus_tracking(law, s0, graph, motion, z, sigmas, x0, P0, *, dt: flo
         ``fuse(x_i, P_i, info_i, n_alive) -> (x, P)``, :func:`consensus.tracking.infofilter.fuse_i`
         (a variant may be put in its place, e.g. to show what double counting does); used
         with ``consensus = "measurements"`` only.
-    consensus : {"measurements", "hybrid", "information_weighted", "squared_ranges", "common_point"}
+    consensus : {"measurements", "hybrid", "information_weighted", "squared_ranges", "common_point", "common_point_shared"}
         ``tracking.consensus``: what the information block averages and how it is fused
         (:mod:`consensus.tracking.weighted`).
     model : {"random_walk", "constant_velocity"}

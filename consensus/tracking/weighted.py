@@ -57,6 +57,15 @@ posterior is ``Omega^+ = n Omega_bar + U(x_bar_i)``, ``Omega^+ x^+ = n q_bar + y
 (:func:`common_point_fuse_i`; the prior term ``n q_bar`` is unchanged, only the point the ranges
 are linearised about moves, as in one step of an iterated EKF started at ``x_bar_i``).
 
+``"common_point_shared"``: ``"common_point"`` with the error of that linearisation counted as a
+noise that every range shares. About ``x_bar`` the pseudo-measurement ``|x|^2 - 2 s_j . x`` is
+``|x_bar|^2 - 2 s_j . x_bar + H_j (x - x_bar) + |x - x_bar|^2`` exactly, ``H_j = 2 (x_bar - s_j)^T``:
+the dropped term ``|x - x_bar|^2`` is the same for every range, of variance ``omega = 2 tr(P_bar^2)``
+under the prior ``N(x_bar, P_bar)``, ``P_bar = (n Omega_bar)^-1`` (its position block). With the
+noise covariance ``diag(1 / w_j) + omega 1 1^T`` in place of ``diag(1 / w_j)`` (Sherman-Morrison)
+the pair becomes ``U - omega g g^T / (1 + omega S0)``, ``y - omega g (A0 + S0 |x_bar|^2) / (1 + omega S0)``,
+``g = 2 (S0 x_bar - S1)``: all from the sums the rounds already average.
+
 All functions take and return small numpy arrays (plain sequences accepted) so the reference
 loop and an agent call the same arithmetic.
 """
@@ -67,15 +76,17 @@ from consensus.tracking.infofilter import _estimate, _vector, fuse_i, info_size,
 from consensus.tracking.process import state_dim
 
 __all__ = ["CONSENSUS_KINDS", "block_size", "common_point_fuse_i", "contribute", "fuse", "hybrid_contribution_i",
+           "shared_error_pair",
            "hybrid_fuse_i", "moments_size", "squared_contribution_i", "squared_fuse_i", "squared_information",
            "weighted_contribution_i", "weighted_fuse_i"]
 
 #: ``tracking.consensus``.
-CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point")
+CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point",
+                   "common_point_shared")
 
 
 #: The choices that carry the squared-range moments.
-_SQUARED = ("squared_ranges", "common_point")
+_SQUARED = ("squared_ranges", "common_point", "common_point_shared")
 
 
 def moments_size(d: int) -> int:
@@ -209,11 +220,13 @@ def squared_fuse_i(x_i, P_i, info_i, n: int):
     return _solve(0.5 * (post + post.T), n * info[d * d:k] + y, f"{n:g} Omega_bar + U(x_i)")
 
 
-def common_point_fuse_i(x_i, P_i, info_i, n: int):
+def common_point_fuse_i(x_i, P_i, info_i, n: int, shared: bool = False):
     """Return ``Omega^+ = n Omega_bar + U(x_bar)``, ``Omega^+ x^+ = n q_bar + y(x_bar)``.
 
     ``x_bar = (n Omega_bar)^-1 (n q_bar)`` is the sensor's consensus estimate of the information-weighted
-    average of the priors (the block's prior part); ``x_i`` and ``P_i`` are only checked.
+    average of the priors (the block's prior part); ``x_i`` and ``P_i`` are only checked. ``shared``:
+    the pair with the linearisation's error counted as a noise every range shares
+    (``"common_point_shared"``, the module docstring: :func:`shared_error_pair`).
 
     Raises
     ------
@@ -224,10 +237,30 @@ def common_point_fuse_i(x_i, P_i, info_i, n: int):
     prior = n * info[: d * d].reshape(d, d)
     prior = 0.5 * (prior + prior.T)
     q = n * info[d * d:k]
-    x_bar = _solve(prior, q, f"{n:g} Omega_bar")[0]
+    x_bar, P_bar = _solve(prior, q, f"{n:g} Omega_bar")
     U, y = _padded(x_bar, n * info[k:], d)
+    if shared:
+        U, y = shared_error_pair(U, y, x_bar, P_bar, n * info[k:])
     post = prior + U
     return _solve(0.5 * (post + post.T), q + y, f"{n:g} Omega_bar + U(x_bar)")
+
+
+def shared_error_pair(U, y, x_bar, P_bar, sums):
+    """Return ``(U, y)`` (the state's rows) with the common linearisation error ``|x - x_bar|^2`` as
+    a noise of variance ``omega = 2 tr(P_bar^2)`` that every squared range shares (the module docstring).
+
+    ``x_bar`` and ``P_bar``: the prior's mean and covariance (the state's, position first); ``sums``:
+    ``[S0 | S1 | S2 | A0 | A1]`` (:func:`squared_information`).
+    """
+    D = len(x_bar)
+    d = _moments_dim(D, info_size(D) + len(sums))
+    P_pos = P_bar[:d, :d]
+    omega = 2.0 * float(np.sum(P_pos * P_pos.T))
+    S0, S1, A0 = sums[0], sums[1:1 + d], sums[1 + d + d * d]
+    x = x_bar[:d]
+    g = pad(2.0 * (S0 * x - S1), D)
+    scale = omega / (1.0 + omega * S0)
+    return U - scale * np.outer(g, g), y - scale * (A0 + S0 * float(x @ x)) * g
 
 
 def _squared_block(x_i, P_i, info_i):
@@ -281,6 +314,6 @@ def fuse(kind, x_i, P_i, info_i, n):
         return fuse_i(x_i, P_i, info_i, n)
     if kind == "squared_ranges":
         return squared_fuse_i(x_i, P_i, info_i, n)
-    if kind == "common_point":
-        return common_point_fuse_i(x_i, P_i, info_i, n)
+    if kind in ("common_point", "common_point_shared"):
+        return common_point_fuse_i(x_i, P_i, info_i, n, shared=kind == "common_point_shared")
     return (hybrid_fuse_i if kind == "hybrid" else weighted_fuse_i)(x_i, P_i, info_i, n)
