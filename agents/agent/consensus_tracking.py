@@ -19,10 +19,10 @@ vector ``z_i = [x_G (d*d) | x_info (d*d + d)]`` of :mod:`consensus.tracking.info
    of phi to G's block only);
 4. ``(x_i, P_i) <- fuse_i(x_i, P_i, x_info, n_alive)``.
 
-With ``tracking.consensus = "hybrid"``, ``"information_weighted"``, ``"squared_ranges"`` or
-``"common_point"`` the vector injected in step 2 and the fusion of step 4 are those of
-:mod:`consensus.tracking.weighted` (the contribution and the prior's information; for the last two
-the range, where it was measured from and its sigma), as in the reference.
+With ``tracking.consensus = "hybrid"``, ``"information_weighted"``, ``"squared_ranges"``,
+``"common_point"`` or ``"common_point_shared"`` the vector injected in step 2 and the fusion of step 4
+are those of :mod:`consensus.tracking.weighted` (the contribution and the prior's information; for the
+last three the range, where it was measured from and its sigma), as in the reference.
 
 This is :func:`consensus.tracking.fusion.run_consensus_tracking` for one sensor, in the
 same order with the same functions, so without faults a processes run reproduces the
