@@ -20,6 +20,7 @@ from consensus.estimators.registry import get
 from consensus.tracking.cubature import UPDATES
 from consensus.tracking.motion import MOTIONS, make_motion
 from consensus.tracking.process import PROCESS_MODELS, start_state
+from consensus.tracking.weighted import CONSENSUS_KINDS
 from scenarios.process_schema import lag_matched_noise, read_covariance, velocity_model
 from consensus.problem.placement import MIN_RANGE
 from scenarios.estimator_schema import estimator_names
@@ -43,9 +44,7 @@ COMMON_KEYS = ("motion", "dt", "duration", "steps", "initial_estimate", "initial
                "process_model", "initial_velocity_covariance", "update")
 #: Values of ``tracking.fusion``; the first is the default.
 FUSIONS = ("central", "consensus")
-#: Values of ``tracking.consensus`` (consensus.tracking.weighted.CONSENSUS_KINDS) and its default.
-CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ranges", "common_point",
-                   "common_point_shared")
+#: The default of ``tracking.consensus`` (its values: consensus.tracking.weighted.CONSENSUS_KINDS).
 CONSENSUS_DEFAULT = "common_point"
 MAX_STEPS = 10_000_000
 

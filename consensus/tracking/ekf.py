@@ -16,6 +16,7 @@ object) stay inside :func:`ekf_predict` and :func:`ekf_update`, which map
 import numpy as np
 
 from consensus.problem.placement import relative_positions
+from consensus.tracking.cubature import cubature_update
 from consensus.tracking.process import noise, position_dim, transition
 
 __all__ = ["ekf_predict", "ekf_step", "ekf_update", "nees", "range_jacobian", "ranges"]
@@ -136,8 +137,6 @@ def ekf_step(x, P, s, m, sigmas, *, dt, q, model="random_walk", update="ekf"):
     """
     x, P = ekf_predict(x, P, dt=dt, q=q, model=model)
     if update == "cubature":
-        from consensus.tracking.cubature import cubature_update
-
         return cubature_update(x, P, s, m, sigmas)
     return ekf_update(x, P, s, m, sigmas)
 

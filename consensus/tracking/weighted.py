@@ -75,7 +75,7 @@ import numpy as np
 from consensus.tracking.infofilter import _estimate, _vector, fuse_i, info_size, pad
 from consensus.tracking.process import state_dim
 
-__all__ = ["CONSENSUS_KINDS", "block_size", "common_point_fuse_i", "contribute", "fuse", "hybrid_contribution_i",
+__all__ = ["CONSENSUS_KINDS", "SQUARED_KINDS", "block_size", "common_point_fuse_i", "contribute", "fuse", "hybrid_contribution_i",
            "shared_error_pair",
            "hybrid_fuse_i", "moments_size", "squared_contribution_i", "squared_fuse_i", "squared_information",
            "weighted_contribution_i", "weighted_fuse_i"]
@@ -86,7 +86,7 @@ CONSENSUS_KINDS = ("measurements", "hybrid", "information_weighted", "squared_ra
 
 
 #: The choices that carry the squared-range moments.
-_SQUARED = ("squared_ranges", "common_point", "common_point_shared")
+SQUARED_KINDS = ("squared_ranges", "common_point", "common_point_shared")
 
 
 def moments_size(d: int) -> int:
@@ -100,7 +100,7 @@ def block_size(d: int, kind: str, model: str = "random_walk") -> int:
     the position's dimension and ``D`` the filter state's (``d``, or ``2 d`` with the
     constant-velocity ``model``)."""
     D = state_dim(d, model)
-    if kind in _SQUARED:
+    if kind in SQUARED_KINDS:
         return info_size(D) + moments_size(d)
     return 2 * info_size(D) if kind == "hybrid" else info_size(D)
 
@@ -303,7 +303,7 @@ def contribute(kind, x_i, P_i, c_i, n, s_i=None, m_i=None, sigma_i=None):
     ``c_i``)."""
     if kind == "measurements":
         return np.asarray(c_i, dtype=float)
-    if kind in _SQUARED:
+    if kind in SQUARED_KINDS:
         return squared_contribution_i(x_i, P_i, s_i, m_i, sigma_i, n)
     return (hybrid_contribution_i if kind == "hybrid" else weighted_contribution_i)(x_i, P_i, c_i, n)
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from consensus.problem.local import MIN_RANGE, PlacementError
 from consensus.tracking.process import predict_covariance, predict_state
-from consensus.tracking.weighted import common_point_fuse_i, squared_contribution_i, squared_fuse_i
+from consensus.tracking.weighted import SQUARED_KINDS, fuse, squared_contribution_i
 
 __all__ = ["contribute_all", "contributions", "fuse_all", "fuse_kind_all", "measure_ranges", "predict_all"]
 
@@ -103,7 +103,7 @@ def contribute_all(kind: str, x: np.ndarray, P: np.ndarray, c: np.ndarray, n: in
     """
     if kind == "measurements":
         return c
-    if kind in ("squared_ranges", "common_point", "common_point_shared"):
+    if kind in SQUARED_KINDS:
         return np.array([squared_contribution_i(x[r], P[r], s[r], m[r], sigmas[r], n) for r in range(len(x))])
     rows, d = x.shape
     omega, q = _information(x, P)
@@ -122,10 +122,8 @@ def fuse_kind_all(kind: str, x: np.ndarray, P: np.ndarray, info: np.ndarray, n: 
     """
     if kind == "measurements":
         return fuse_all(x, P, info, n)
-    if kind in ("squared_ranges", "common_point", "common_point_shared"):
-        shared = kind == "common_point_shared"
-        out = [squared_fuse_i(x[r], P[r], info[r], n) if kind == "squared_ranges"
-               else common_point_fuse_i(x[r], P[r], info[r], n, shared=shared) for r in range(len(x))]
+    if kind in SQUARED_KINDS:  # the per-sensor fusion row by row (its bits)
+        out = [fuse(kind, x[r], P[r], info[r], n) for r in range(len(x))]
         return np.array([o[0] for o in out]).reshape(x.shape), np.array([o[1] for o in out]).reshape(P.shape)
     rows, d = x.shape
     k = d * d + d
