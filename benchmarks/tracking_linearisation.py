@@ -50,11 +50,14 @@ def update_at(x, P, s, m, sigmas, point):
     n, d = np.shape(s)
     D = len(x)
     H = np.hstack([range_jacobian(point, s), np.zeros((n, D - d))])
-    R = np.diag(np.square(sigmas))
-    S = H @ P @ H.T + R
-    K = np.linalg.solve(S, H @ P).T
     innovation = np.asarray(m) - ranges(point, s) - H[:, :d] @ (x[:d] - point)
-    A = np.eye(D) - K @ H
+    return _kalman(x, P, H, np.diag(np.square(sigmas)), innovation)
+
+
+def _kalman(x, P, H, R, innovation):
+    """Return the Kalman update of ``(x, P)`` by gain ``P H^T (H P H^T + R)^-1``, Joseph-form covariance."""
+    K = np.linalg.solve(H @ P @ H.T + R, H @ P).T
+    A = np.eye(len(x)) - K @ H
     return x + K @ innovation, A @ P @ A.T + K @ R @ K.T
 
 
@@ -70,10 +73,7 @@ def inflated_update(x, P, s, m, sigmas, pairs=True):
     _, Pxz, Pzz = cubature_moments(x, P, s)
     error = Pzz - H @ Pxz - Pxz.T @ H.T + H @ P @ H.T
     R = np.diag(np.square(sigmas)) + (0.5 * (error + error.T) if pairs else np.diag(np.diag(error)))
-    S = H @ P @ H.T + R
-    K = np.linalg.solve(S, H @ P).T
-    A = np.eye(len(x)) - K @ H
-    return x + K @ (np.asarray(m) - ranges(x[:d], s)), A @ P @ A.T + K @ R @ K.T
+    return _kalman(x, P, H, R, np.asarray(m) - ranges(x[:d], s))
 
 
 #: label -> update(x, P, s, m, sigmas, p): the replays :func:`run_start` makes (p the true position).
